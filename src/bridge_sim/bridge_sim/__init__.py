@@ -1,0 +1,1 @@
+"""Vehicle-bridge interaction simulator for drive-by bridge identification."""

@@ -1,0 +1,1 @@
+"""Drive-by bridge mode-shape estimation from one vehicle accelerometer."""

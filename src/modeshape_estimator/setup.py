@@ -1,0 +1,30 @@
+"""Install modeshape_estimator as an ament_python package."""
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = 'modeshape_estimator'
+
+setup(
+    name=PACKAGE,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
+        ('share/' + PACKAGE, ['package.xml']),
+        ('share/' + PACKAGE + '/config', glob('config/*.yaml')),
+        ('share/' + PACKAGE + '/launch', glob('launch/*.launch.py')),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    description='Drive-by bridge mode-shape estimation from one vehicle accelerometer.',
+    license='Apache-2.0',
+    tests_require=['pytest'],
+    entry_points={
+        'console_scripts': [
+            'modeshape_estimator_node = modeshape_estimator.node:main',
+            'replay = modeshape_estimator.replay_cli:main',
+            'play = modeshape_estimator.play_cli:main',
+        ],
+    },
+)

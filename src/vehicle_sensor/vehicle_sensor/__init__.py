@@ -1,0 +1,1 @@
+"""Sensor models and drive recordings of an instrumented vehicle."""
