@@ -39,14 +39,14 @@ $(BUILD_STAMP): $(STAMP) $(SOURCES)
 	@touch $@
 
 demo: build
-	$(RUN) python tests/tools/demo.py --speed "$(SPEED)" --roughness "$(ROUGHNESS)" \
+	$(RUN) python ros2_ws/scripts/demo.py --speed "$(SPEED)" --roughness "$(ROUGHNESS)" \
 		--traffic "$(TRAFFIC)" --rtf "$(RTF)" --out out/demo
 
 test: build
 	$(RUN) python -m pytest -q $(PYTEST_ARGS)
 
 reproduce: build
-	$(RUN) python tests/tools/reproduce.py --out out/reproduce
+	$(RUN) python ros2_ws/scripts/reproduce.py --out out/reproduce
 
 bench: build
 	$(RUN) python tests/bench/run_all.py
