@@ -1,0 +1,374 @@
+"""
+``simulate``: run a scenario offline (no DDS, faster than real time) and write a drive bag.
+
+The same computation as the live graph, without the graph: the bridge_sim core
+(:func:`bridge_sim.simulation.simulate`, one call per pass) gives the ideal specific force
+and the true chainage; the vehicle_sensor models (:class:`Accelerometer`,
+:class:`PositionSensor`, one streaming instance for the whole drive, as the node keeps
+them) turn them into what the sensors report. Stamps, rates and frames follow
+``bridge_sim_node`` and ``vehicle_sensor_node`` defaults (first sample at sim time
+``--start-time``, odometry truth at ``--odom-rate``, passes back to back), so for the same
+seeds the bag holds the messages the nodes would publish.
+
+Topics written: ``/vehicle/imu``, ``/vehicle/odom`` (sensors), ``/bridge_sim/imu``,
+``/bridge_sim/odom`` (truth; ``--no-truth`` leaves them out), ``/clock`` (``--clock``) and
+``/bridge_sim/scenario`` (the scenario YAML, so ``replay`` needs no flags).
+"""
+import argparse
+from dataclasses import dataclass
+import math
+from pathlib import Path
+import sys
+import time
+
+import numpy as np
+import yaml
+
+from bridge_sim.errors import BridgeSimError
+from vehicle_sensor import drive_bag
+from vehicle_sensor.errors import SensorError
+
+ROUGHNESS_CHOICES = ('none', 'A', 'B', 'C', 'D', 'E', 'F', 'G', 'H')
+#: vehicle_sensor_node parameters that only concern the live node (ignored here).
+NODE_ONLY_KEYS = ('input_rate_hz', 'rate_check_samples', 'gap_factor', 'qos_depth',
+                  'use_sim_time')
+
+
+class SimulateError(BridgeSimError):
+    """The ``simulate`` command line cannot be carried out."""
+
+
+@dataclass(frozen=True)
+class SensorSetup:
+    """What ``vehicle_sensor_node`` would be configured with."""
+
+    accelerometer: object
+    position: object
+    seed: int = 0
+    imu_frame_id: str = drive_bag.IMU_FRAME_ID
+    odom_frame_id: str = drive_bag.ODOM_FRAME_ID
+    child_frame_id: str = drive_bag.ODOM_CHILD_FRAME_ID
+
+
+def load_sensor(spec, *, seed=None):
+    """
+    Build the sensor setup from ``'ideal'``, ``None`` (defaults) or a YAML file.
+
+    The file is either a ROS parameter file of ``vehicle_sensor_node`` (``/vehicle_sensor_node:
+    ros__parameters: ...``) or the bare mapping (``seed``, ``accelerometer: {...}``,
+    ``position: {...}``, frame ids).
+    """
+    from vehicle_sensor.accelerometer import AccelerometerConfig
+    from vehicle_sensor.position import PositionConfig
+    if spec == 'ideal':
+        setup = SensorSetup(AccelerometerConfig(ideal=True), PositionConfig(ideal=True))
+    elif spec is None:
+        setup = SensorSetup(AccelerometerConfig(), PositionConfig())
+    else:
+        path = Path(spec)
+        if not path.is_file():
+            msg = f'--sensor {spec}: no such file (give a YAML file or "ideal")'
+            raise SimulateError(msg)
+        try:
+            data = yaml.safe_load(path.read_text()) or {}
+        except yaml.YAMLError as exc:
+            reason = str(exc).splitlines()[0]
+            msg = f'--sensor {spec}: YAML does not parse ({reason})'
+            raise SimulateError(msg) from None
+        setup = _sensor_from_mapping(data, str(spec))
+    if seed is not None:
+        setup = SensorSetup(setup.accelerometer, setup.position, int(seed), setup.imu_frame_id,
+                            setup.odom_frame_id, setup.child_frame_id)
+    return setup
+
+
+def _sensor_from_mapping(data, where):
+    from vehicle_sensor.accelerometer import AccelerometerConfig
+    from vehicle_sensor.position import PositionConfig
+    if not isinstance(data, dict):
+        msg = f'--sensor {where}: expected a mapping, got {type(data).__name__}'
+        raise SimulateError(msg)
+    for key in ('/vehicle_sensor_node', 'vehicle_sensor_node', '/**'):
+        if isinstance(data.get(key), dict) and 'ros__parameters' in data[key]:
+            data = data[key]['ros__parameters']
+            break
+    allowed = ('seed', 'accelerometer', 'position', 'imu_frame_id', 'odom_frame_id',
+               'child_frame_id') + NODE_ONLY_KEYS
+    for key in data:
+        if key not in allowed:
+            msg = (f'--sensor {where}: unknown key {key}={data[key]!r}; allowed: '
+                   f'{", ".join(allowed)}')
+            raise SimulateError(msg)
+    seed = data.get('seed', 0)
+    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+        msg = f'--sensor {where}: seed={seed!r} must be a non-negative integer'
+        raise SimulateError(msg)
+    return SensorSetup(
+        AccelerometerConfig.from_dict(data.get('accelerometer') or {}),
+        PositionConfig.from_dict(data.get('position') or {}),
+        seed,
+        str(data.get('imu_frame_id', drive_bag.IMU_FRAME_ID)),
+        str(data.get('odom_frame_id', drive_bag.ODOM_FRAME_ID)),
+        str(data.get('child_frame_id', drive_bag.ODOM_CHILD_FRAME_ID)))
+
+
+@dataclass(frozen=True)
+class DriveArrays:
+    """Everything a drive bag holds, as arrays (int64 ns stamps, SI values)."""
+
+    truth_t_ns: np.ndarray
+    truth_f_m_s2: np.ndarray
+    truth_odom_t_ns: np.ndarray
+    truth_x_m: np.ndarray
+    truth_v_m_s: np.ndarray
+    clock_t_ns: np.ndarray
+    imu_t_ns: np.ndarray
+    imu_f_m_s2: np.ndarray
+    odom_t_ns: np.ndarray
+    odom_x_m: np.ndarray
+    odom_v_m_s: np.ndarray
+    imu_noise_var: float
+    position_var: float
+    speed_var: float
+
+
+def _every(rate_hz, dt_s):
+    return max(1, int(round(1.0 / (rate_hz * dt_s))))
+
+
+def simulate_drive(scenario, sensor, *, passes=1, odom_rate_hz=100.0, clock_rate_hz=100.0,
+                   start_time_s=1.0, progress=None):
+    """
+    Run ``passes`` crossings of ``scenario`` through the physics core and the sensor models.
+
+    Pass ``k`` starts one time step after pass ``k - 1`` ended (``pass_index=k``, so
+    roughness and traffic are redrawn when the scenario says ``redraw_per_pass``).
+    Returns :class:`DriveArrays`.
+    """
+    from bridge_sim.simulation import simulate
+    from vehicle_sensor.accelerometer import Accelerometer, decimation_factor
+    from vehicle_sensor.position import PositionSensor
+
+    dt_s = float(scenario.dt_s)
+    input_rate_hz = 1.0 / dt_s
+    acc_cfg = sensor.accelerometer
+    k = decimation_factor(input_rate_hz, acc_cfg.output_rate_hz)
+    accel = Accelerometer(acc_cfg, k * acc_cfg.output_rate_hz, sensor.seed)
+    position = PositionSensor(sensor.position, sensor.seed)
+    odom_every = _every(odom_rate_hz, dt_s)
+    clock_every = _every(clock_rate_hz, dt_s)
+    parts = {name: [] for name in DriveArrays.__dataclass_fields__ if 'var' not in name}
+    t0_ns = int(round(start_time_s * 1e9))
+    for index in range(passes):
+        started = time.perf_counter()
+        result = simulate(scenario, pass_index=index)
+        time_s = np.asarray(result.time_s, np.float64)
+        t_ns = t0_ns + np.round(time_s * 1e9).astype(np.int64)
+        f = np.asarray(result.specific_force_m_s2, np.float64)
+        x = np.asarray(result.chainage_m, np.float64)
+        x = x[:, 0] if x.ndim == 2 else x
+        v = np.broadcast_to(np.asarray(result.speed_m_s, np.float64), time_s.shape)
+        sel = slice(None, None, odom_every)
+        parts['truth_t_ns'].append(t_ns)
+        parts['truth_f_m_s2'].append(f)
+        parts['truth_odom_t_ns'].append(t_ns[sel])
+        parts['truth_x_m'].append(x[sel])
+        parts['truth_v_m_s'].append(np.array(v[sel]))
+        clock_t = t_ns[::clock_every]
+        if clock_t[-1] != t_ns[-1]:      # the node also stamps the end of each pass
+            clock_t = np.append(clock_t, t_ns[-1])
+        parts['clock_t_ns'].append(clock_t)
+        t_out, f_out = accel.process(t_ns, f)
+        parts['imu_t_ns'].append(t_out)
+        parts['imu_f_m_s2'].append(f_out)
+        to, xo, vo = position.process(t_ns[sel], x[sel], np.array(v[sel]))
+        parts['odom_t_ns'].append(to)
+        parts['odom_x_m'].append(xo)
+        parts['odom_v_m_s'].append(vo)
+        if progress is not None:
+            progress(index, passes, time_s.size, time_s[-1], time.perf_counter() - started)
+        t0_ns = int(t_ns[-1]) + int(round(dt_s * 1e9))
+    pos = sensor.position
+    return DriveArrays(
+        **{name: np.concatenate(chunks) for name, chunks in parts.items()},
+        imu_noise_var=float(acc_cfg.measurement_variance_m2_s4),
+        position_var=0.0 if pos.ideal else float(pos.noise_m) ** 2,
+        speed_var=0.0 if pos.ideal else float(pos.speed_noise_m_s) ** 2)
+
+
+def write_drive(path, drive, scenario_yaml, sensor, *, storage='mcap', truth=True,
+                clock=False, overwrite=False, custom_data=None):
+    """Write :class:`DriveArrays` to a bag with :class:`vehicle_sensor.drive_bag.DriveBagWriter`."""
+    imu_t = drive_bag.imu_template(frame_id=sensor.imu_frame_id,
+                                   noise_var=drive.imu_noise_var)
+    odom_t = drive_bag.odometry_template(frame_id=sensor.odom_frame_id,
+                                         child_frame_id=sensor.child_frame_id,
+                                         position_var=drive.position_var,
+                                         speed_var=drive.speed_var)
+    with drive_bag.DriveBagWriter(path, storage=storage, overwrite=overwrite,
+                                  custom_data=custom_data) as bag:
+        bag.write_imu(drive.imu_t_ns, drive.imu_f_m_s2, template=imu_t)
+        bag.write_odometry(drive.odom_t_ns, drive.odom_x_m, drive.odom_v_m_s, template=odom_t)
+        if truth:
+            bag.write_imu(drive.truth_t_ns, drive.truth_f_m_s2,
+                          topic=drive_bag.TRUTH_IMU_TOPIC,
+                          template=drive_bag.imu_template(frame_id=sensor.imu_frame_id))
+            bag.write_odometry(drive.truth_odom_t_ns, drive.truth_x_m, drive.truth_v_m_s,
+                               topic=drive_bag.TRUTH_ODOM_TOPIC,
+                               template=drive_bag.odometry_template(
+                                   frame_id=sensor.odom_frame_id,
+                                   child_frame_id=sensor.child_frame_id))
+        if clock:
+            bag.write_clock(drive.clock_t_ns)
+        bag.write_scenario(scenario_yaml)
+    return Path(path)
+
+
+def build_parser():
+    """Return the argument parser of ``simulate``."""
+    parser = argparse.ArgumentParser(
+        prog='simulate',
+        description='Simulate a drive across a bridge offline (no DDS, faster than real '
+        'time) and write it as a rosbag2 bag: /vehicle/imu, /vehicle/odom, the truth topics '
+        '/bridge_sim/imu and /bridge_sim/odom, and the scenario.')
+    parser.add_argument('--scenario', default='paper_2ms',
+                        help='scenario name (see --list) or YAML file (default paper_2ms)')
+    parser.add_argument('--list', action='store_true', help='list the named scenarios, exit')
+    parser.add_argument('--speed', type=float, metavar='M_S',
+                        help="test vehicle speed in m/s (default: the scenario's)")
+    parser.add_argument('--roughness', choices=ROUGHNESS_CHOICES,
+                        help="road roughness: none or ISO 8608 class A-H (default: the "
+                        "scenario's)")
+    parser.add_argument('--traffic', nargs='?', const='paper', choices=('paper', 'none'),
+                        help="accompanying traffic of the paper's Table 2 ('--traffic none' "
+                        "turns it off; default: the scenario's)")
+    parser.add_argument('--damping', type=float, metavar='RATIO',
+                        help='bridge damping ratio (Rayleigh, both fitted modes)')
+    parser.add_argument('--seed', type=int, metavar='N',
+                        help="seed of the roughness and traffic draws, and of the sensor "
+                        "models unless --sensor-seed (default: the scenario's / 0)")
+    parser.add_argument('--sensor-seed', type=int, metavar='N',
+                        help='seed of the sensor models (vehicle_sensor_node seed)')
+    parser.add_argument('--sensor', metavar='FILE.yaml|ideal',
+                        help='sensor parameters: a vehicle_sensor_node parameter file, or '
+                        '"ideal" (no noise, bias, quantisation, latency); default: the '
+                        "node's defaults")
+    parser.add_argument('--passes', type=int, default=1, metavar='N',
+                        help='number of crossings, back to back (default 1)')
+    parser.add_argument('--odom-rate', type=float, default=100.0, metavar='HZ',
+                        help='rate of the truth odometry fed to the position sensor '
+                        '(bridge_sim_node odom_rate_hz, default 100)')
+    parser.add_argument('--clock', action='store_true', help='also write /clock')
+    parser.add_argument('--clock-rate', type=float, default=100.0, metavar='HZ',
+                        help='rate of /clock with --clock (default 100)')
+    parser.add_argument('--start-time', type=float, default=1.0, metavar='S',
+                        help='sim time of the first sample (default 1.0, as the node)')
+    parser.add_argument('--no-truth', action='store_true',
+                        help='leave out /bridge_sim/imu and /bridge_sim/odom')
+    parser.add_argument('--storage', choices=drive_bag.STORAGES, default='mcap',
+                        help='rosbag2 storage (default mcap, zstd-compressed chunks)')
+    parser.add_argument('--out', metavar='DIR', help='bag directory to create')
+    parser.add_argument('--overwrite', action='store_true', help='replace an existing bag')
+    parser.add_argument('--quiet', action='store_true', help='no progress on stderr')
+    return parser
+
+
+def _scenario_from_args(args):
+    from bridge_sim.scenario import load_scenario
+    overrides = {}
+    if args.speed is not None:
+        overrides['speed_m_s'] = args.speed
+    if args.roughness is not None:
+        overrides['roughness'] = args.roughness
+    if args.traffic is not None:
+        overrides['traffic'] = args.traffic == 'paper'
+    if args.damping is not None:
+        overrides['damping_ratio'] = args.damping
+    if args.seed is not None:
+        overrides['seed'] = args.seed
+    return load_scenario(args.scenario, **overrides)
+
+
+def _check_args(args):
+    if args.out is None:
+        msg = 'the bag directory is missing: give --out DIR'
+        raise SimulateError(msg)
+    if args.passes < 1:
+        msg = f'--passes={args.passes} must be >= 1'
+        raise SimulateError(msg)
+    for name in ('odom_rate', 'clock_rate'):
+        value = getattr(args, name)
+        if not (value > 0 and math.isfinite(value)):
+            msg = f'--{name.replace("_", "-")}={value} must be a positive number of Hz'
+            raise SimulateError(msg)
+    if not args.start_time >= 0:
+        msg = f'--start-time={args.start_time} must be >= 0'
+        raise SimulateError(msg)
+    for name in ('seed', 'sensor_seed'):
+        value = getattr(args, name)
+        if value is not None and value < 0:
+            msg = f'--{name.replace("_", "-")}={value} must be >= 0'
+            raise SimulateError(msg)
+    out = Path(args.out)
+    if out.exists() and not args.overwrite:
+        msg = f'--out {out} exists already; choose another directory or pass --overwrite'
+        raise SimulateError(msg)
+
+
+def _list(stdout):
+    from bridge_sim.scenario import list_scenarios, load_scenario
+    for name in list_scenarios():
+        try:
+            description = load_scenario(name).description
+        except BridgeSimError as exc:
+            description = f'(does not load: {exc})'
+        print(f'{name:20s} {description}', file=stdout)
+
+
+def main(argv=None, *, stdout=None, stderr=None):
+    """Entry point of ``simulate``; returns the exit code (0 ok, 2 error)."""
+    stdout = sys.stdout if stdout is None else stdout
+    stderr = sys.stderr if stderr is None else stderr
+    args = build_parser().parse_args(argv)
+    try:
+        if args.list:
+            _list(stdout)
+            return 0
+        _check_args(args)
+        scenario = _scenario_from_args(args)
+        sensor_seed = args.sensor_seed if args.sensor_seed is not None else args.seed
+        sensor = load_sensor(args.sensor, seed=sensor_seed)
+
+        def progress(index, passes, steps, duration_s, wall_s):
+            if not args.quiet:
+                print(f'simulate: pass {index + 1}/{passes}: {steps} steps, '
+                      f'{duration_s:.2f} s simulated in {wall_s:.2f} s '
+                      f'({duration_s / max(wall_s, 1e-9):.0f}x real time)',
+                      file=stderr, flush=True)
+
+        started = time.perf_counter()
+        drive = simulate_drive(scenario, sensor, passes=args.passes,
+                               odom_rate_hz=args.odom_rate, clock_rate_hz=args.clock_rate,
+                               start_time_s=args.start_time, progress=progress)
+        command = ' '.join(['simulate'] + [str(a) for a in (
+            sys.argv[1:] if argv is None else argv)])
+        out = write_drive(args.out, drive, scenario.to_yaml(), sensor, storage=args.storage,
+                          truth=not args.no_truth, clock=args.clock, overwrite=args.overwrite,
+                          custom_data={'generator': command, 'scenario': scenario.name})
+        if not args.quiet:
+            size_mb = sum(p.stat().st_size for p in out.iterdir()) / 1e6
+            print(f'simulate: wrote {out} ({drive.imu_t_ns.size} Imu, '
+                  f'{drive.odom_t_ns.size} Odometry messages, {size_mb:.2f} MB, '
+                  f'{args.storage}) in {time.perf_counter() - started:.1f} s',
+                  file=stderr, flush=True)
+    except (BridgeSimError, SensorError) as exc:
+        print(f'simulate: error: {exc}', file=stderr)
+        return 2
+    except KeyboardInterrupt:
+        print('simulate: interrupted; no bag written', file=stderr)
+        return 130
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,24 @@
+# Parameters of bridge_sim_node (`ros2 param describe /bridge_sim_node <name>` for ranges).
+# Doubles must be written with a decimal point (2.0, not 2): ROS parameters are typed.
+/bridge_sim_node:
+  ros__parameters:
+    scenario: paper_2ms         # name (bridge_sim/scenarios/*.yaml) or path of a scenario YAML
+    speed_m_s: 0.0              # 0 = the scenario's speed (paper: 2 m/s)
+    roughness: ''               # '' = the scenario's; none or ISO 8608 class A-H
+    traffic: ''                 # '' = the scenario's; none or paper (Table 2)
+    seed: -1                    # -1 = the scenario's seed
+    passes: 1
+    redraw_per_pass: false
+    real_time_factor: 1.0       # lossless up to about 2.5 on the paper's case (3000 msg/s)
+    odom_rate_hz: 100.0
+    clock_rate_hz: 100.0
+    start_time_s: 1.0
+    publish_period_s: 0.01
+    qos_depth: 2000
+    wait_for_subscribers: 0
+    wait_timeout_s: 30.0
+    settle_s: 0.5
+    progress_period_s: 2.0
+    imu_frame_id: vehicle_imu
+    odom_frame_id: bridge
+    child_frame_id: vehicle

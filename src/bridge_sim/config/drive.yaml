@@ -1,0 +1,14 @@
+# The simulated drive (drive.launch.py `params_file`, nav2 pattern): one file with a section
+# per node, applied after each package's own defaults (config/<node>.yaml). This one is the
+# seed paper's case: 30 m simply supported bridge, 2 m/s, smooth road, default MEMS sensor.
+/bridge_sim_node:
+  ros__parameters:
+    scenario: paper_2ms
+    wait_for_subscribers: 1     # vehicle_sensor_node
+    wait_timeout_s: 30.0
+/vehicle_sensor_node:
+  ros__parameters:
+    use_sim_time: true
+/modeshape_estimator_node:
+  ros__parameters:
+    use_sim_time: true

@@ -1,0 +1,230 @@
+"""Mode components: pass-band rule, zero-phase band-pass, Hilbert envelope, signed shape.
+
+Physics of the component (seed paper Eqs. 22-33)
+------------------------------------------------
+While the sensor crosses a bridge of length ``L`` at speed ``v``, mode ``n`` (frequency
+``f_n``) appears in the vehicle's acceleration as ``s(t) cos(2 pi f_n t + phi)`` where
+``s(t) = A phi_n(x(t))`` follows the mode shape ``phi_n`` under the sensor. For a
+simply supported span ``s = A sin(n pi v t / L)``: two lines at ``f_n +/- n v / (2 L)``
+(Hz). The crossing lasts ``T = L / v`` only, so ``s`` is also truncated at entry and exit,
+which spreads its spectrum around each line: the spectrum of ``sin(n pi t / T)`` on
+``[0, T]`` has a main lobe ``1 / T = v / L`` wide on each side of the lines and tails
+falling as ``1 / df^2``; the energy outside ``+/- (n / 2 + d) v / L`` is about
+``n^2 / (100 d^3)`` of the total (``1.9e-4``, ``5.6e-4``, ``1.0e-3`` for n = 1, 2, 3 at
+``d = 4``). What is cut away is the sharp onset at the supports, so a narrower band rounds
+the shape off near the ends.
+
+Pass-band rule (:func:`pass_band`)
+----------------------------------
+Half-width ``B_n = c * n v / (2 L) + d * v / L`` with
+
+* ``c = 1``: the band is centred on ``f_n`` and must reach the two shifted lines at
+  ``+/- n v / (2 L)``; ``c < 1`` would cut them, ``c > 1`` only adds noise.
+* ``d = 4`` (default): four main-lobe widths beyond the lines keep >= 99.9 % of the
+  component's energy for the first three modes (numbers above) and bound the end rounding
+  of the shape to a paper-MAC loss below 1e-3.
+
+then clipped: at most ``neighbour_fraction`` (0.5) of the distance to the nearest other
+peak (vehicle frequency, other modes), so each neighbour stays outside the band (a
+Butterworth band of order 4 run forward and backward attenuates a line one half-width beyond
+its edge by ~48 dB); below ``f_n`` (band stays above 0 Hz) and below Nyquist. A clipped
+band is reported (``PassBand.limited_by``), because the shape's ends then lose accuracy.
+The same rule serves any bridge, speed and mode; nothing is tuned to one case.
+
+Filter and envelope
+-------------------
+:func:`band_component` filters with ``scipy.signal.butter(order, [lo, hi], 'bandpass',
+output='sos')`` and ``sosfiltfilt`` (zero phase: the envelope is not delayed). The record
+given is the long one (bridge part plus margins). Where the margins are shorter than the
+filter's settling time ``settle_cycles / B`` the record is extended with zeros (the bridge
+component is zero outside the bridge, and a vehicle at rest gives zero after removing the
+mean); the result is cut back to the record. :func:`analytic_signal` calls
+``scipy.signal.hilbert`` on the filtered record zero-padded to twice its length, so the
+FFT's circular wrap cannot bend the envelope at the record ends.
+
+Signs (:func:`signed_component`)
+--------------------------------
+``|z(t)|`` (instantaneous amplitude) is ``|phi_n|``. The sign comes from the phase: across a
+node the envelope has a minimum and the phase jumps by pi. Both are captured at once by
+demodulating with the refined carrier (see ``identification.refine_carrier``):
+``Re(z(t) exp(-i (2 pi f t + phi)))`` is the signed component (``s(t)``); it passes smoothly
+through zero at nodes. It also drops the quadrature part that the paper's factor ``R_m``
+(Eq. 37) adds to ``|z|`` near nodes.
+
+Normalisation (:func:`normalise_shape`)
+---------------------------------------
+``max |value| = 1``; sign fixed so that the first grid value with ``|value| >= 0.5`` is
+positive ("first lobe positive", as ``sin(n pi x / L)``). The same function normalises the
+reference shapes, so estimate and reference share the convention.
+"""
+from typing import NamedTuple
+
+import numpy as np
+from scipy import fft as sp_fft
+from scipy import signal
+
+from .errors import ConfigError
+
+__all__ = ['PassBand', 'analytic_signal', 'band_component', 'normalise_shape', 'pass_band',
+           'sample_at_chainage', 'signed_component']
+
+SHIFT_FACTOR = 1.0
+ENVELOPE_FACTOR = 4.0
+NEIGHBOUR_FRACTION = 0.5
+
+
+class PassBand(NamedTuple):
+    """Pass band of one mode."""
+
+    lo_hz: float
+    hi_hz: float
+    half_width_hz: float
+    wanted_half_width_hz: float     # before clipping
+    limited_by: str                 # '' or what clipped it (e.g. 'peak at 2.07 Hz')
+
+    @property
+    def centre_hz(self):
+        """Centre of the band, Hz."""
+        return 0.5 * (self.lo_hz + self.hi_hz)
+
+
+def pass_band(f_hz, mode, speed_m_s, length_m, *, neighbours_hz=(), fs_hz,
+              shift_factor=SHIFT_FACTOR, envelope_factor=ENVELOPE_FACTOR,
+              neighbour_fraction=NEIGHBOUR_FRACTION):
+    """Pass band around ``f_hz`` for mode number ``mode`` (rule in the module notes).
+
+    Parameters
+    ----------
+    f_hz : float
+        Carrier (bridge frequency) estimate, Hz.
+    mode : int
+        Mode number ``n`` (number of half-waves over the crossing), >= 1.
+    speed_m_s, length_m : float
+        Crossing speed and bridge length.
+    neighbours_hz : sequence of float
+        Other peaks (vehicle frequency, other modes) the band must stay clear of.
+    fs_hz : float
+        Sample rate (the band must stay below Nyquist).
+    shift_factor, envelope_factor, neighbour_fraction : float
+        ``c``, ``d`` and the neighbour clip fraction.
+
+    Returns
+    -------
+    PassBand
+
+    """
+    if not (f_hz > 0 and speed_m_s > 0 and length_m > 0 and mode >= 1 and fs_hz > 0):
+        msg = (f'pass_band needs f_hz={f_hz} > 0, speed_m_s={speed_m_s} > 0, '
+               f'length_m={length_m} > 0, mode={mode} >= 1, fs_hz={fs_hz} > 0')
+        raise ConfigError(msg)
+    rate = speed_m_s / length_m
+    wanted = shift_factor * mode * rate / 2.0 + envelope_factor * rate
+    half = wanted
+    limited = ''
+    for g in neighbours_hz:
+        if g is None or not np.isfinite(g) or abs(g - f_hz) < 1e-12:
+            continue
+        lim = neighbour_fraction * abs(g - f_hz)
+        if lim < half:
+            half, limited = lim, f'peak at {g:.4g} Hz'
+    nyq = 0.5 * fs_hz
+    if f_hz + half >= 0.98 * nyq:
+        half, limited = 0.98 * nyq - f_hz, 'Nyquist'
+    if f_hz - half <= 0.02 * f_hz:
+        half, limited = 0.98 * f_hz, '0 Hz'
+    if half <= 0:
+        msg = f'no pass band fits around {f_hz:.4g} Hz (fs_hz={fs_hz:g})'
+        raise ConfigError(msg)
+    return PassBand(f_hz - half, f_hz + half, half, wanted, limited)
+
+
+def band_component(x, fs_hz, band, *, order=4, settle_cycles=2.5, margins=(None, None)):
+    """Zero-phase Butterworth band-pass of the long record ``x``.
+
+    Parameters
+    ----------
+    x : ndarray
+        Record (bridge part + margins), mean removed.
+    fs_hz : float
+        Sample rate, Hz.
+    band : PassBand
+        Pass band.
+    order : int
+        Butterworth order (of the low-pass prototype; the band-pass has twice as many poles;
+        run forward and backward).
+    settle_cycles : float
+        Settling time of the filter in units of ``1 / half_width``.
+    margins : (int or None, int or None)
+        Samples before entry / after exit in ``x``; where fewer than the settling time, the
+        record is extended with zeros for filtering.
+
+    Returns
+    -------
+    (ndarray, int, int)
+        Filtered record (same length as ``x``) and the zeros added before / after.
+
+    """
+    sos = signal.butter(order, [band.lo_hz, band.hi_hz], btype='bandpass', fs=fs_hz,
+                        output='sos')
+    settle = int(np.ceil(settle_cycles / band.half_width_hz * fs_hz))
+    before = margins[0] if margins[0] is not None else 0
+    after = margins[1] if margins[1] is not None else 0
+    pad0 = max(0, settle - before)
+    pad1 = max(0, settle - after)
+    if pad0 or pad1:
+        xp = np.concatenate([np.zeros(pad0), x, np.zeros(pad1)])
+    else:
+        xp = x
+    y = signal.sosfiltfilt(sos, xp)
+    return y[pad0:pad0 + x.size], pad0, pad1
+
+
+def analytic_signal(y):
+    """Analytic signal ``y + i H(y)`` via ``scipy.signal.hilbert``, zero-padded x2."""
+    n = y.size
+    z = signal.hilbert(y, N=sp_fft.next_fast_len(2 * n))
+    return z[:n]
+
+
+def signed_component(z, fs_hz, f_hz, phi_rad, i0=0):
+    """Signed component ``Re(z exp(-i (2 pi f (t - t0) + phi)))``, ``t0`` = sample ``i0``."""
+    k = np.arange(z.size) - i0
+    return np.real(z * np.exp(-1j * (2.0 * np.pi * f_hz / fs_hz * k + phi_rad)))
+
+
+def sample_at_chainage(values, chainage_m, positions_m, i0, i1):
+    """Sample ``values`` (per record sample) where the chainage equals ``positions_m``.
+
+    Uses the measured chainage of samples ``i0:i1`` (the bridge part), made non-decreasing
+    (position noise), and interpolates linearly in sample index - never ``x = v t``.
+    Positions outside the covered chainage get the nearest end value.
+    """
+    x = np.maximum.accumulate(np.asarray(chainage_m[i0:i1], dtype=np.float64))
+    idx = np.arange(i0, i1, dtype=np.float64)
+    # strictly increasing abscissa for inversion: tiny ramp on flat stretches
+    x = x + np.arange(x.size) * 1e-12 * max(1.0, float(np.ptp(x)) if x.size else 1.0)
+    # include the sample just before entry / after exit so that 0 and L are bracketed
+    if i0 > 0 and np.isfinite(chainage_m[i0 - 1]) and chainage_m[i0 - 1] < x[0]:
+        x = np.concatenate([[chainage_m[i0 - 1]], x])
+        idx = np.concatenate([[i0 - 1.0], idx])
+    if i1 < len(chainage_m) and np.isfinite(chainage_m[i1]) and chainage_m[i1] > x[-1]:
+        x = np.concatenate([x, [chainage_m[i1]]])
+        idx = np.concatenate([idx, [float(i1)]])
+    at = np.interp(np.asarray(positions_m, dtype=np.float64), x, idx)
+    return np.interp(at, np.arange(len(values), dtype=np.float64), values), at
+
+
+def normalise_shape(shape, *, lobe_level=0.5):
+    """Scale to ``max |value| = 1``, first value with ``|value| >= lobe_level`` positive.
+
+    Returns (normalised copy, scale) with ``normalised = shape / scale``; a zero shape is
+    returned unchanged with scale 0.
+    """
+    s = np.asarray(shape, dtype=np.float64)
+    peak = float(np.max(np.abs(s))) if s.size else 0.0
+    if not peak > 0:
+        return s.copy(), 0.0
+    u = s / peak
+    first = int(np.flatnonzero(np.abs(u) >= lobe_level)[0])
+    sign = 1.0 if u[first] > 0 else -1.0
+    return sign * u, sign * peak

@@ -1,0 +1,792 @@
+"""Cut bridge passages out of a drive: the sensor's entry (chainage 0) to exit (chainage L).
+
+Inputs are what a recorded drive or the live topics give (stamps in integer nanoseconds):
+
+* IMU: ``imu_t_ns`` (int64), ``imu_f`` (vertical specific force, m/s^2, +g at rest);
+* odometry: ``odom_t_ns`` (int64), ``odom_x_m`` (chainage along the deck from the entry
+  support) and ``odom_v_m_s`` (speed).
+
+Two entry points share one implementation (the streaming :class:`PassageBuffer`;
+:func:`extract_passages` feeds a whole drive through it):
+
+* ``extract_passages(imu_t_ns, imu_f, odom_t_ns, odom_x_m, odom_v_m_s, *,
+  bridge_length_m, config=None, source='') -> list[Passage]`` for a recorded drive, which
+  may hold several crossings (the chainage resets to < 0 before each approach);
+* ``PassageBuffer(bridge_length_m=..., config=None, source='live')`` for a node:
+  ``add_imu(t_ns, f)`` and ``add_odom(t_ns, x_m, v_m_s)`` accept one sample or arrays and
+  return the passages completed by that call; ``finish()`` flushes at the end of a drive.
+
+What the cutter does (:class:`PassageConfig` holds the options):
+
+1. Crossings are found on the odometry with a small state machine: entry is the last
+   upward crossing of chainage 0 before the vehicle moves on (a dip below 0 shorter than
+   ``reverse_tolerance_m`` right after entry is position noise), exit the first crossing
+   of ``bridge_length_m``; both are interpolated linearly in time between odometry samples.
+   A vehicle whose chainage falls by more than ``reverse_tolerance_m`` below its maximum on
+   the bridge has *reversed*, one slower than ``min_speed_m_s`` for ``stop_duration_s`` has
+   *stopped*; such crossings come out with ``status='rejected'`` (estimating them raises
+   :class:`~modeshape_estimator.errors.VehicleMotionError`). A crossing whose entry (record
+   starts on the bridge) or exit (record ends on the bridge) was not seen comes out with
+   ``status='partial'`` and is never estimated as a whole one.
+2. The IMU record is cut from ``entry - margin`` to ``exit + margin`` (margin =
+   ``margin_fraction`` x crossing time, clipped to [``min_margin_s``, ``max_margin_s``],
+   less where the recording does not reach so far). The margins let the band-pass filter
+   and the Hilbert transform settle outside the bridge part; the estimator filters the long
+   record and only then cuts the bridge part.
+3. Stamps are checked: a stamp older than its predecessor raises
+   :class:`~modeshape_estimator.errors.TimeOrderError`; repeated stamps are dropped (first
+   kept) and counted; an interval longer than ``gap_factor`` nominal periods is a gap
+   (reported with its start stamp and duration). Stamps that deviate from a uniform clock by
+   more than ``jitter_tolerance`` of a period (or gaps) trigger resampling onto a uniform
+   clock at the nominal rate (cubic spline; linear across gaps). Uniform stamps are copied
+   unchanged.
+4. Chainage and speed are interpolated at the IMU stamps (linear in time) - the estimator
+   maps time to chainage with these measured positions, never with x = v t.
+5. The mean over the cut record is removed (it holds gravity, +9.81 m/s^2, and the sensor
+   bias).
+
+The buffer's memory is bounded: off the bridge it keeps ``max_margin_s`` of samples; on the
+bridge at most ``max_crossing_s`` (a longer crossing is rejected as stopped).
+"""
+from dataclasses import dataclass
+import math
+from typing import NamedTuple, Optional
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+from vehicle_sensor.ros_params import check_fields, config_from_dict, config_to_dict, param
+
+from .errors import (ConfigError, InsufficientDataError, PartialPassageError, PassageError,
+                     TimeOrderError, VehicleMotionError)
+
+__all__ = ['Gap', 'Passage', 'PassageBuffer', 'PassageConfig', 'extract_passages']
+
+STATUS_COMPLETE = 'complete'
+STATUS_PARTIAL = 'partial'
+STATUS_REJECTED = 'rejected'
+
+_NS = 1_000_000_000
+
+
+@dataclass(frozen=True)
+class PassageConfig:
+    """Options of the passage cutter (validated on construction; ROS parameters)."""
+
+    margin_fraction: float = param(
+        0.5, 'Record kept before entry and after exit, as a fraction of the crossing time',
+        lo=0.0, hi=10.0)
+    min_margin_s: float = param(2.0, 'Lower bound of the margin kept each side, s', lo=0.0,
+                                hi=600.0)
+    max_margin_s: float = param(30.0, 'Upper bound of the margin kept each side, s', lo=0.0,
+                                hi=600.0)
+    gap_factor: float = param(
+        1.5, 'An interval longer than this many nominal sample periods is a gap', lo=1.01,
+        hi=100.0)
+    jitter_tolerance: float = param(
+        0.01, 'Stamp deviation from a uniform clock (fraction of a period) tolerated without '
+        'resampling', lo=0.0, hi=0.5)
+    min_speed_m_s: float = param(
+        0.05, 'Below this speed on the bridge the vehicle counts as stopped, m/s', lo=0.0,
+        hi=100.0)
+    stop_duration_s: float = param(
+        1.0, 'Time below min_speed_m_s after which the crossing is rejected, s', lo=0.0,
+        hi=3600.0)
+    reverse_tolerance_m: float = param(
+        1.0, 'Chainage decrease on the bridge tolerated as position noise, m', lo=0.0,
+        hi=1000.0)
+    max_crossing_s: float = param(
+        1800.0, 'Longest crossing accepted (bounds the buffer memory), s', lo=1.0, hi=86400.0)
+    imu_timeout_s: float = param(
+        5.0, 'Cut a crossing without its full exit margin when the IMU lags the odometry by '
+        'this much beyond the margin, s', lo=0.0, hi=600.0)
+    min_samples: int = param(32, 'Fewest IMU samples on the bridge for a complete passage',
+                             lo=4, hi=10**9)
+
+    def __post_init__(self):
+        check_fields(self, ConfigError)
+        if self.min_margin_s > self.max_margin_s:
+            msg = (f'min_margin_s={self.min_margin_s} must not exceed '
+                   f'max_margin_s={self.max_margin_s}')
+            raise ConfigError(msg)
+
+    @classmethod
+    def from_dict(cls, d):
+        """Build from a mapping; unknown keys are rejected with their name."""
+        return config_from_dict(cls, d, error_cls=ConfigError)
+
+    def to_dict(self):
+        """Return the options as a plain dict."""
+        return config_to_dict(self)
+
+    def margin_s(self, crossing_s):
+        """Return the margin wanted each side of a crossing that lasts ``crossing_s``."""
+        return float(np.clip(self.margin_fraction * crossing_s, self.min_margin_s,
+                             self.max_margin_s))
+
+
+class Gap(NamedTuple):
+    """A gap in the IMU stamps: start stamp (ns, last sample before it) and its length."""
+
+    start_stamp_ns: int
+    duration_s: float
+
+
+@dataclass(frozen=True, eq=False)
+class Passage:
+    """One crossing of the bridge, on a uniform clock, margins included.
+
+    Arrays cover the whole cut record (margins + bridge part); ``on_bridge`` slices the
+    samples between entry and exit. Times in seconds are relative to ``t0_ns``, the stamp
+    of sample 0.
+
+    Attributes
+    ----------
+    index : int
+        Running number of the crossing in the drive (0, 1, ...).
+    t0_ns : int
+        Stamp of sample 0, ns.
+    fs_hz : float
+        Sample rate of the uniform clock, Hz.
+    accel_m_s2 : ndarray
+        Vertical specific force with its mean (gravity, bias) removed, m/s^2.
+    chainage_m, speed_m_s : ndarray
+        Odometry interpolated at the samples (linear in time; held flat beyond its ends).
+    entry_index, exit_index : int
+        ``accel_m_s2[entry_index:exit_index]`` is the part between entry and exit.
+    entry_ns, exit_ns : int or None
+        Interpolated crossing stamps of chainage 0 and ``bridge_length_m`` (None if not
+        observed).
+    bridge_length_m : float
+        Bridge length used to cut, m.
+    gaps : tuple of Gap
+        Gaps in the IMU stamps inside the record.
+    duplicates : int
+        Samples dropped because their stamp repeated the previous one.
+    resampled : bool
+        True when the stamps were jittered (or had gaps) and the record was resampled.
+    status : str
+        'complete', 'partial' or 'rejected'.
+    problem : str
+        '' when complete; else 'partial_entry', 'partial_exit', 'reversed', 'stopped',
+        'too_long' or 'insufficient'.
+    reason : str
+        Plain sentence explaining ``problem``.
+    warnings : tuple of str
+        Plain sentences (gaps, duplicates, resampling, speed spread).
+    source : str
+        'live' or the bag path.
+
+    """
+
+    index: int
+    t0_ns: int
+    fs_hz: float
+    accel_m_s2: np.ndarray
+    chainage_m: np.ndarray
+    speed_m_s: np.ndarray
+    entry_index: int
+    exit_index: int
+    entry_ns: Optional[int]
+    exit_ns: Optional[int]
+    bridge_length_m: float
+    gaps: tuple = ()
+    duplicates: int = 0
+    resampled: bool = False
+    status: str = STATUS_COMPLETE
+    problem: str = ''
+    reason: str = ''
+    warnings: tuple = ()
+    source: str = ''
+
+    @property
+    def ok(self):
+        """True for a complete passage that may be estimated."""
+        return self.status == STATUS_COMPLETE
+
+    @property
+    def on_bridge(self):
+        """Slice of the samples between entry and exit."""
+        return slice(self.entry_index, self.exit_index)
+
+    @property
+    def samples(self):
+        """Number of samples between entry and exit."""
+        return max(0, self.exit_index - self.entry_index)
+
+    @property
+    def t_s(self):
+        """Sample times relative to ``t0_ns``, s."""
+        return np.arange(self.accel_m_s2.size) / self.fs_hz
+
+    @property
+    def start_stamp_ns(self):
+        """Entry stamp (ns), or the first bridge sample's stamp for a partial passage."""
+        if self.entry_ns is not None:
+            return int(self.entry_ns)
+        return self.stamp_ns(self.entry_index)
+
+    @property
+    def end_stamp_ns(self):
+        """Exit stamp (ns), or the last bridge sample's stamp for a partial passage."""
+        if self.exit_ns is not None:
+            return int(self.exit_ns)
+        return self.stamp_ns(max(self.exit_index - 1, 0))
+
+    @property
+    def speed_mean_m_s(self):
+        """Mean speed between entry and exit, m/s (nan without samples)."""
+        v = self.speed_m_s[self.on_bridge]
+        return float(np.mean(v)) if v.size else float('nan')
+
+    @property
+    def speed_std_m_s(self):
+        """Standard deviation of the speed between entry and exit, m/s."""
+        v = self.speed_m_s[self.on_bridge]
+        return float(np.std(v)) if v.size else float('nan')
+
+    @property
+    def margin_before_s(self):
+        """Recorded time before entry kept in the record, s."""
+        return self.entry_index / self.fs_hz if self.fs_hz > 0 else 0.0
+
+    @property
+    def margin_after_s(self):
+        """Recorded time after exit kept in the record, s."""
+        if self.fs_hz <= 0:
+            return 0.0
+        return (self.accel_m_s2.size - self.exit_index) / self.fs_hz
+
+    def stamp_ns(self, i):
+        """Return the stamp (ns) of sample ``i``."""
+        return int(self.t0_ns + round(i * _NS / self.fs_hz)) if self.fs_hz > 0 else self.t0_ns
+
+    def require_complete(self):
+        """Raise the typed error that forbids estimating this passage, if any."""
+        if self.status == STATUS_COMPLETE:
+            return
+        msg = f'passage {self.index} is {self.status}: {self.reason}'
+        if self.status == STATUS_PARTIAL:
+            raise PartialPassageError(msg)
+        if self.problem in ('reversed', 'stopped', 'too_long'):
+            raise VehicleMotionError(msg)
+        if self.problem == 'insufficient':
+            raise InsufficientDataError(msg)
+        raise PassageError(msg)
+
+
+class _Crossing(NamedTuple):
+    entry_ns: Optional[int]
+    exit_ns: Optional[int]
+    end_ns: int          # last stamp the cut needs IMU data up to (before the margin)
+    problem: str
+    reason: str
+
+
+def _cross_time(tp, xp, t, x, level):
+    """Stamp (int ns) where chainage crosses ``level`` between two odometry samples."""
+    if x == xp:
+        return int(t)
+    frac = (level - xp) / (x - xp)
+    return int(tp + round(min(max(frac, 0.0), 1.0) * (t - tp)))
+
+
+class _CrossingTracker:
+    """State machine over odometry samples that emits entry/exit/rejection events."""
+
+    def __init__(self, length_m, config):
+        self.length_m = length_m
+        self.cfg = config
+        self.state = 'unknown'
+        self.last = None            # (t_ns, x_m)
+        self.entry_ns = None
+        self.start_ns = None        # first stamp of a partial crossing
+        self.x_max = -math.inf
+        self.slow_since = None
+
+    def feed(self, t_ns, x_m, v_m_s):
+        """Process one odometry sample; return a _Crossing or None."""
+        L = self.length_m
+        cfg = self.cfg
+        prev = self.last
+        self.last = (t_ns, x_m)
+        st = self.state
+        if st == 'unknown':
+            if x_m < 0.0:
+                self.state = 'approach'
+            elif x_m <= L:
+                self.state = 'partial'
+                self.start_ns = t_ns
+            else:
+                self.state = 'after'
+            return None
+        tp, xp = prev
+        if st == 'approach':
+            if 0.0 <= x_m <= L:
+                self._enter(_cross_time(tp, xp, t_ns, x_m, 0.0), x_m)
+            elif x_m > L:   # jumped over the whole bridge between two samples
+                self.state = 'after'
+            return None
+        if st == 'on':
+            if x_m > L:
+                self.state = 'after'
+                exit_ns = _cross_time(tp, xp, t_ns, x_m, L)
+                return _Crossing(self.entry_ns, exit_ns, exit_ns, '', '')
+            if x_m < self.x_max - cfg.reverse_tolerance_m:
+                if x_m < 0.0 and self.x_max <= cfg.reverse_tolerance_m:
+                    self.state = 'approach'      # position noise around the entry
+                    return None
+                self.state = 'rejected'
+                reason = (f'vehicle reversed on the bridge: chainage fell from '
+                          f'{self.x_max:.2f} m to {x_m:.2f} m (tolerance '
+                          f'{cfg.reverse_tolerance_m} m)')
+                return _Crossing(self.entry_ns, None, t_ns, 'reversed', reason)
+            self.x_max = max(self.x_max, x_m)
+            if v_m_s < cfg.min_speed_m_s:
+                if self.slow_since is None:
+                    self.slow_since = t_ns
+                if (t_ns - self.slow_since) / _NS >= cfg.stop_duration_s:
+                    self.state = 'rejected'
+                    reason = (f'vehicle stopped on the bridge at chainage {x_m:.2f} m: speed '
+                              f'{v_m_s:.3f} m/s below min_speed_m_s={cfg.min_speed_m_s} for '
+                              f'{cfg.stop_duration_s} s')
+                    return _Crossing(self.entry_ns, None, t_ns, 'stopped', reason)
+            else:
+                self.slow_since = None
+            if (t_ns - self.entry_ns) / _NS > cfg.max_crossing_s:
+                self.state = 'rejected'
+                reason = (f'crossing longer than max_crossing_s={cfg.max_crossing_s} s '
+                          f'(at chainage {x_m:.2f} m)')
+                return _Crossing(self.entry_ns, None, t_ns, 'too_long', reason)
+            return None
+        if st == 'partial':
+            if x_m > L:
+                self.state = 'after'
+                exit_ns = _cross_time(tp, xp, t_ns, x_m, L)
+                reason = 'recording started with the vehicle on the bridge (entry not seen)'
+                return _Crossing(None, exit_ns, exit_ns, 'partial_entry', reason)
+            if x_m < 0.0:
+                self.state = 'approach'
+            return None
+        # 'after' or 'rejected': wait for a new approach (chainage reset) or the far side.
+        if x_m < 0.0:
+            self.state = 'approach'
+        elif x_m > L:
+            self.state = 'after'
+        return None
+
+    def _enter(self, entry_ns, x_m):
+        self.state = 'on'
+        self.entry_ns = entry_ns
+        self.x_max = x_m
+        self.slow_since = None
+
+    def finish(self):
+        """Close an open crossing at the end of the drive."""
+        if self.state in ('on', 'partial') and self.last is not None:
+            t_ns = self.last[0]
+            entry = self.entry_ns if self.state == 'on' else None
+            state = self.state
+            self.state = 'after'
+            if state == 'on':
+                reason = 'recording ended with the vehicle on the bridge (exit not seen)'
+                return _Crossing(entry, None, t_ns, 'partial_exit', reason)
+            reason = 'recording started and ended with the vehicle on the bridge'
+            return _Crossing(None, None, t_ns, 'partial_entry', reason)
+        return None
+
+    def keep_from_ns(self):
+        """Oldest stamp the open state may still need (before subtracting the margin)."""
+        if self.state == 'on':
+            return self.entry_ns
+        if self.state == 'partial':
+            return self.start_ns
+        return self.last[0] if self.last is not None else None
+
+
+class _Store:
+    """Growable, trimmable column store (int64 stamps + float64 columns)."""
+
+    def __init__(self, n_cols):
+        self.t = np.empty(0, np.int64)
+        self.cols = [np.empty(0) for _ in range(n_cols)]
+        self.start = 0
+        self.end = 0
+
+    def __len__(self):
+        return self.end - self.start
+
+    def append(self, t, cols):
+        n = t.size
+        if self.end + n > self.t.size:
+            size = len(self)
+            cap = max(2 * (size + n), 1024)
+            new_t = np.empty(cap, np.int64)
+            new_t[:size] = self.t[self.start:self.end]
+            self.t = new_t
+            for i, c in enumerate(self.cols):
+                new_c = np.empty(cap)
+                new_c[:size] = c[self.start:self.end]
+                self.cols[i] = new_c
+            self.start, self.end = 0, size
+        self.t[self.end:self.end + n] = t
+        for c, v in zip(self.cols, cols):
+            c[self.end:self.end + n] = v
+        self.end += n
+
+    def view(self):
+        sl = slice(self.start, self.end)
+        return self.t[sl], [c[sl] for c in self.cols]
+
+    def last_t(self):
+        return int(self.t[self.end - 1]) if len(self) else None
+
+    def trim_before(self, t_ns):
+        if len(self) == 0:
+            return
+        k = int(np.searchsorted(self.t[self.start:self.end], t_ns, side='left'))
+        self.start += k
+
+
+def _as_stamps(t_ns, name):
+    t = np.atleast_1d(np.asarray(t_ns))
+    if t.dtype.kind not in 'iu':
+        if t.size and not np.all(np.isfinite(t)):
+            msg = f'{name} holds non-finite stamps'
+            raise TimeOrderError(msg)
+        t = np.round(t.astype(np.float64))
+    return t.astype(np.int64)
+
+
+def _check_order(t, name, last=None):
+    if t.size == 0:
+        return
+    if last is not None and t[0] < last:
+        msg = (f'{name}: stamp {int(t[0])} ns is older than the previous one {int(last)} ns '
+               f'(time must not go backwards)')
+        raise TimeOrderError(msg)
+    d = np.diff(t)
+    bad = np.flatnonzero(d < 0)
+    if bad.size:
+        i = int(bad[0]) + 1
+        msg = (f'{name}: stamp[{i}]={int(t[i])} ns is older than stamp[{i - 1}]='
+               f'{int(t[i - 1])} ns (time must not go backwards)')
+        raise TimeOrderError(msg)
+
+
+def _uniform_clock(t_ns, f, cfg):
+    """Drop duplicates, find gaps, resample onto a uniform clock.
+
+    Returns (t0_ns, fs_hz, values, gaps, duplicates, resampled, jitter_rel).
+    """
+    keep = np.ones(t_ns.size, bool)
+    keep[1:] = np.diff(t_ns) > 0
+    duplicates = int(t_ns.size - np.count_nonzero(keep))
+    t_ns = t_ns[keep]
+    f = f[keep]
+    t0 = int(t_ns[0])
+    if t_ns.size < 2:
+        return t0, 0.0, f.astype(np.float64), (), duplicates, False, 0.0
+    rel_ns = (t_ns - t0).astype(np.float64)
+    d = np.diff(rel_ns)
+    dt0 = float(np.median(d))
+    span = rel_ns[-1]
+    n_int = max(int(round(span / dt0)), 1)
+    dt = span / n_int
+    gap_idx = np.flatnonzero(d > cfg.gap_factor * dt)
+    gaps = tuple(Gap(int(t_ns[i]), float(d[i] / _NS)) for i in gap_idx)
+    jitter = float(np.max(np.abs(rel_ns - np.round(rel_ns / dt) * dt)) / dt)
+    if not gaps and t_ns.size == n_int + 1 and jitter <= cfg.jitter_tolerance:
+        return t0, _NS / dt, f.astype(np.float64), gaps, duplicates, False, jitter
+    grid = np.arange(n_int + 1) * dt
+    rel_s = rel_ns / _NS
+    grid_s = grid / _NS
+    if t_ns.size >= 4:
+        values = CubicSpline(rel_s, f, bc_type='not-a-knot')(grid_s)
+    else:
+        values = np.interp(grid_s, rel_s, f)
+    for i in gap_idx:     # no spline overshoot across gaps: linear there
+        inside = (grid > rel_ns[i]) & (grid < rel_ns[i + 1])
+        values[inside] = np.interp(grid[inside], rel_ns[i:i + 2], f[i:i + 2])
+    return t0, _NS / dt, values, gaps, duplicates, True, jitter
+
+
+def _empty_passage(index, crossing, length_m, source, status, problem, reason):
+    t0 = crossing.entry_ns if crossing.entry_ns is not None else crossing.end_ns
+    z = np.empty(0)
+    return Passage(index=index, t0_ns=int(t0), fs_hz=0.0, accel_m_s2=z, chainage_m=z,
+                   speed_m_s=z, entry_index=0, exit_index=0, entry_ns=crossing.entry_ns,
+                   exit_ns=crossing.exit_ns, bridge_length_m=length_m, status=status,
+                   problem=problem, reason=reason, source=source)
+
+
+def _cut(index, crossing, imu_t, imu_f, odom_t, odom_x, odom_v, length_m, cfg, source):
+    """Cut one crossing from the buffered data (the one implementation of cutting)."""
+    if crossing.problem in ('reversed', 'stopped', 'too_long'):
+        return _empty_passage(index, crossing, length_m, source, STATUS_REJECTED,
+                              crossing.problem, crossing.reason)
+    partial = crossing.problem.startswith('partial')
+    status = STATUS_PARTIAL if partial else STATUS_COMPLETE
+    lo_ns = crossing.entry_ns if crossing.entry_ns is not None else None
+    hi_ns = crossing.exit_ns if crossing.exit_ns is not None else crossing.end_ns
+    if lo_ns is not None:
+        margin = cfg.margin_s((hi_ns - lo_ns) / _NS)
+        w0 = lo_ns - int(margin * _NS)
+    else:
+        margin = cfg.max_margin_s
+        w0 = int(imu_t[0]) if imu_t.size else hi_ns
+    w1 = hi_ns + int(margin * _NS) if crossing.exit_ns is not None else hi_ns
+    i0 = int(np.searchsorted(imu_t, w0, side='left'))
+    i1 = int(np.searchsorted(imu_t, w1, side='right'))
+    t = imu_t[i0:i1]
+    f = imu_f[i0:i1]
+    if t.size < 2:
+        reason = (f'only {t.size} IMU sample(s) between {w0} ns and {w1} ns '
+                  f'(no IMU data over the crossing)')
+        return _empty_passage(index, crossing, length_m, source, STATUS_REJECTED,
+                              'insufficient', reason)
+    _check_order(t, 'imu_t_ns')
+    t0, fs, values, gaps, duplicates, resampled, jitter = _uniform_clock(t, f, cfg)
+    n = values.size
+    rel_s = np.arange(n) / fs
+    o_rel = (odom_t - t0) / _NS
+    if odom_t.size:
+        chain = np.interp(rel_s, o_rel, odom_x)
+        speed = np.interp(rel_s, o_rel, odom_v)
+    else:
+        chain = np.full(n, np.nan)
+        speed = np.full(n, np.nan)
+    if lo_ns is not None:
+        entry_index = int(np.ceil((lo_ns - t0) / _NS * fs - 1e-9))
+    else:
+        entry_index = 0
+    entry_index = min(max(entry_index, 0), n)
+    if crossing.exit_ns is not None:
+        exit_index = int(np.floor((crossing.exit_ns - t0) / _NS * fs + 1e-9)) + 1
+    else:
+        exit_index = n
+    exit_index = min(max(exit_index, entry_index), n)
+    accel = values - np.mean(values)
+    warnings = []
+    problem = crossing.problem
+    reason = crossing.reason
+    on_gaps = [g for g in gaps if crossing.entry_ns is None or crossing.entry_ns
+               <= g.start_stamp_ns <= hi_ns]
+    if on_gaps:
+        longest = max(g.duration_s for g in on_gaps)
+        warnings.append(f'{len(on_gaps)} gap(s) in the IMU stamps on the bridge (longest '
+                        f'{longest:.4f} s), filled by interpolation')
+    if duplicates:
+        warnings.append(f'{duplicates} IMU sample(s) with a repeated stamp dropped')
+    if resampled:
+        warnings.append(f'IMU stamps deviate from a uniform clock by up to {jitter:.3g} '
+                        f'periods: resampled to {fs:.6g} Hz')
+    samples = exit_index - entry_index
+    if status == STATUS_COMPLETE and samples < cfg.min_samples:
+        status = STATUS_REJECTED
+        problem = 'insufficient'
+        reason = (f'{samples} IMU samples on the bridge, fewer than '
+                  f'min_samples={cfg.min_samples}')
+    v_on = speed[entry_index:exit_index]
+    if v_on.size and np.all(np.isfinite(v_on)):
+        mean_v = float(np.mean(v_on))
+        if mean_v > 0 and np.std(v_on) > 0.1 * mean_v:
+            warnings.append(f'speed varies on the bridge by {np.std(v_on) / mean_v:.0%} of its '
+                            f'mean {mean_v:.3f} m/s: the envelope scales with speed')
+    return Passage(index=index, t0_ns=t0, fs_hz=float(fs), accel_m_s2=accel,
+                   chainage_m=chain, speed_m_s=speed, entry_index=entry_index,
+                   exit_index=exit_index, entry_ns=crossing.entry_ns,
+                   exit_ns=crossing.exit_ns, bridge_length_m=float(length_m), gaps=gaps,
+                   duplicates=duplicates, resampled=resampled, status=status,
+                   problem=problem, reason=reason, warnings=tuple(warnings), source=source)
+
+
+class PassageBuffer:
+    """Streaming passage cutter for a node: feed samples, get completed passages.
+
+    Parameters
+    ----------
+    bridge_length_m : float
+        Length of the bridge along the chainage, m (> 0).
+    config : PassageConfig, optional
+        Cutter options (defaults if None).
+    source : str
+        Recorded in each passage ('live' or a bag path).
+
+    Notes
+    -----
+    ``add_imu`` and ``add_odom`` take one sample (scalars) or arrays, in time order per
+    stream (the two streams may interleave in any order). Each returns the list of
+    passages completed by the call, in crossing order: complete ones once the IMU has
+    covered the exit margin (or lags the odometry by ``imu_timeout_s``), partial and
+    rejected ones as soon as they are known. A call whose stamps go backwards raises
+    :class:`~modeshape_estimator.errors.TimeOrderError` and leaves the buffer unchanged.
+    Two passages are never mixed: each cut only uses samples inside its own window.
+
+    """
+
+    def __init__(self, *, bridge_length_m, config=None, source='live', _bounded=True):
+        if not (isinstance(bridge_length_m, (int, float)) and math.isfinite(bridge_length_m)
+                and bridge_length_m > 0):
+            msg = f'bridge_length_m={bridge_length_m!r} must be a finite number > 0'
+            raise ConfigError(msg)
+        self.length_m = float(bridge_length_m)
+        self.config = config if config is not None else PassageConfig()
+        self.source = source
+        self._imu = _Store(1)
+        self._odom = _Store(2)
+        self._tracker = _CrossingTracker(self.length_m, self.config)
+        self._pending = []
+        self._count = 0
+        self._imu_last = None
+        self._odom_last = None
+        self._bounded = _bounded     # False: offline use, keep everything, no timeouts
+
+    @property
+    def state(self):
+        """Tracker state: 'unknown', 'approach', 'on', 'partial', 'after' or 'rejected'."""
+        return self._tracker.state
+
+    @property
+    def buffered_samples(self):
+        """IMU samples currently held (bounded, see the module notes)."""
+        return len(self._imu)
+
+    def progress(self):
+        """Return the fraction of the bridge covered in an open crossing (0-1), or None."""
+        if self._tracker.state != 'on' or self._tracker.last is None:
+            return None
+        return float(np.clip(self._tracker.last[1] / self.length_m, 0.0, 1.0))
+
+    def add_imu(self, t_ns, f_m_s2):
+        """Add IMU samples (stamps ns, specific force m/s^2); return completed passages."""
+        t = _as_stamps(t_ns, 'imu_t_ns')
+        f = np.atleast_1d(np.asarray(f_m_s2, dtype=np.float64))
+        if f.shape != t.shape:
+            msg = f'imu_f has shape {f.shape}, stamps have {t.shape}'
+            raise PassageError(msg)
+        _check_order(t, 'imu_t_ns', self._imu_last)
+        if t.size:
+            self._imu.append(t, [f])
+            self._imu_last = int(t[-1])
+        return self._process()
+
+    def add_odom(self, t_ns, x_m, v_m_s):
+        """Add odometry samples (stamps ns, chainage m, speed m/s); return passages."""
+        t = _as_stamps(t_ns, 'odom_t_ns')
+        x = np.atleast_1d(np.asarray(x_m, dtype=np.float64))
+        v = np.atleast_1d(np.asarray(v_m_s, dtype=np.float64))
+        if x.shape != t.shape or v.shape != t.shape:
+            msg = f'odometry shapes differ: t {t.shape}, x {x.shape}, v {v.shape}'
+            raise PassageError(msg)
+        _check_order(t, 'odom_t_ns', self._odom_last)
+        keep = np.ones(t.size, bool)
+        keep[1:] = np.diff(t) > 0
+        if t.size and self._odom_last is not None and t[0] == self._odom_last:
+            keep[0] = False
+        t, x, v = t[keep], x[keep], v[keep]
+        if t.size:
+            self._odom.append(t, [x, v])
+            self._odom_last = int(t[-1])
+        feed = self._tracker.feed
+        for ti, xi, vi in zip(t.tolist(), x.tolist(), v.tolist()):
+            event = feed(ti, xi, vi)
+            if event is not None:
+                self._pending.append(event)
+        return self._process()
+
+    def finish(self):
+        """End of the drive: close an open crossing and return everything still pending."""
+        event = self._tracker.finish()
+        if event is not None:
+            self._pending.append(event)
+        return self._process(final=True)
+
+    def _ready(self, c):
+        if c.exit_ns is None or c.problem in ('reversed', 'stopped', 'too_long'):
+            return True
+        if self._imu_last is None:
+            lag_ok = False
+        else:
+            margin = self.config.margin_s(
+                (c.exit_ns - c.entry_ns) / _NS if c.entry_ns is not None else 0.0)
+            lag_ok = self._imu_last >= c.exit_ns + int(margin * _NS)
+        timed_out = (self._bounded and self._odom_last is not None and self._odom_last
+                     >= c.exit_ns + int((self.config.max_margin_s
+                                         + self.config.imu_timeout_s) * _NS))
+        return lag_ok or timed_out
+
+    def _process(self, final=False):
+        out = []
+        while self._pending and (final or self._ready(self._pending[0])):
+            c = self._pending.pop(0)
+            imu_t, (imu_f,) = self._imu.view()
+            odom_t, (odom_x, odom_v) = self._odom.view()
+            out.append(_cut(self._count, c, imu_t, imu_f, odom_t, odom_x, odom_v,
+                            self.length_m, self.config, self.source))
+            self._count += 1
+        self._trim()
+        return out
+
+    def _trim(self):
+        if not self._bounded:
+            return
+        candidates = [c.entry_ns if c.entry_ns is not None else c.end_ns
+                      for c in self._pending]
+        k = self._tracker.keep_from_ns()
+        if k is not None:
+            candidates.append(k)
+        if self._imu_last is not None and self._tracker.state not in ('on', 'partial'):
+            candidates.append(self._imu_last)
+        if not candidates:
+            return
+        keep_from = min(candidates) - int(self.config.max_margin_s * _NS)
+        cap = int((self.config.max_crossing_s + 2 * self.config.max_margin_s
+                   + self.config.imu_timeout_s) * _NS)
+        if self._imu_last is not None:
+            keep_from = max(keep_from, self._imu_last - cap)
+        self._imu.trim_before(keep_from)
+        # keep one odometry sample before the window for interpolation
+        ot, _ = self._odom.view()
+        if ot.size:
+            k = int(np.searchsorted(ot, keep_from, side='left'))
+            self._odom.start += max(k - 1, 0)
+
+
+def extract_passages(imu_t_ns, imu_f, odom_t_ns, odom_x_m, odom_v_m_s, *, bridge_length_m,
+                     config=None, source=''):
+    """Cut every crossing of a recorded drive (same implementation as PassageBuffer).
+
+    Parameters
+    ----------
+    imu_t_ns, imu_f : array_like
+        IMU stamps (int ns, non-decreasing) and vertical specific force (m/s^2).
+    odom_t_ns, odom_x_m, odom_v_m_s : array_like
+        Odometry stamps (int ns), chainage (m) and speed (m/s).
+    bridge_length_m : float
+        Bridge length, m.
+    config : PassageConfig, optional
+        Cutter options.
+    source : str
+        Recorded in each passage (e.g. the bag path).
+
+    Returns
+    -------
+    list of Passage
+        In crossing order, complete, partial and rejected ones alike (check ``p.ok``).
+
+    Raises
+    ------
+    TimeOrderError
+        If either stream's stamps go backwards.
+
+    """
+    imu_t = _as_stamps(imu_t_ns, 'imu_t_ns')
+    odom_t = _as_stamps(odom_t_ns, 'odom_t_ns')
+    _check_order(imu_t, 'imu_t_ns')
+    _check_order(odom_t, 'odom_t_ns')
+    buf = PassageBuffer(bridge_length_m=bridge_length_m, config=config, source=source,
+                        _bounded=False)
+    out = buf.add_odom(odom_t, odom_x_m, odom_v_m_s)
+    out += buf.add_imu(imu_t, imu_f)
+    out += buf.finish()
+    return out

@@ -1,0 +1,298 @@
+"""The estimator: one passage in, frequencies and signed mode shapes out.
+
+``estimate(passage, config=None, reference=None, *, positions_m=None) -> EstimationResult``
+
+Steps (details in the modules named):
+
+1. ``passage.require_complete()`` - partial or rejected passages raise their typed error.
+2. Spectrum of the bridge part and peak picking of ``config.modes`` bridge frequencies,
+   the vehicle frequency kept out (given, or identified from the off-bridge margins)
+   (:mod:`.identification`).
+3. Per mode: pass band from the physics rule, zero-phase Butterworth band-pass of the long
+   record (margins included), analytic signal, carrier refinement from the squared
+   analytic signal (removes the ``n v / 2L`` bias of the spectrum peak), band-pass again
+   around the refined frequency, signed component by demodulation (:mod:`.envelope`).
+4. Time to chainage with the measured (interpolated) chainage of each sample; shape and raw
+   envelope sampled at ``positions_m`` (default ``config.grid_points`` nodes from 0 to L);
+   shape normalised (max |value| = 1, first lobe positive).
+5. MAC and the paper's Eq. 39 measure against ``reference`` (a
+   :class:`~modeshape_estimator.reference.ReferenceModes` or an array of shapes at
+   ``positions_m``, one row per mode), when given.
+
+The crossing speed used by the rules is ``L / (exit - entry)`` from the passage's crossing
+stamps (the mean speed over the bridge).
+
+:class:`EstimatorConfig` fields are ROS parameters (``vehicle_sensor.ros_params.param``:
+description and range); the passage cutter's options are nested under ``passage.``.
+"""
+from dataclasses import dataclass
+import math
+
+import numpy as np
+from vehicle_sensor.ros_params import (check_fields, config_from_dict, config_to_dict, nested,
+                                       param)
+
+from . import envelope as env
+from . import identification as ident
+from .errors import ConfigError, IdentificationError
+from .passage import PassageBuffer, PassageConfig
+from .reference import mac, paper_mac, ReferenceModes
+from .result import EstimationResult, ModeResult, PassageInfo
+
+__all__ = ['EstimatorConfig', 'estimate', 'make_passage_buffer']
+
+
+@dataclass(frozen=True)
+class EstimatorConfig:
+    """Configuration of the estimator (frozen, validated once; fields are ROS parameters)."""
+
+    bridge_length_m: float = param(30.0, 'Bridge length along the chainage, m', lo=0.001,
+                                   hi=100000.0)
+    modes: int = param(3, 'Number of bridge modes to identify', lo=1, hi=20)
+    grid_points: int = param(21, 'Chainage grid points from 0 to L for the shapes', lo=2,
+                             hi=100001)
+    vehicle_frequency_hz: float = param(
+        0.0, 'Vehicle (suspension) frequency kept out of the bridge peaks, Hz; 0 = identify '
+        'it from the off-bridge margins', lo=0.0, hi=10000.0)
+    search_bands_hz: tuple[float, ...] = param(
+        (0.0,), 'Optional search band per mode, flat [lo1, hi1, lo2, hi2, ...] Hz; [0.0] = '
+        'automatic peak picking', lo=0.0, hi=100000.0)
+    min_frequency_hz: float = param(
+        0.5, 'Lowest frequency searched for vehicle and bridge peaks, Hz', lo=0.0, hi=10000.0)
+    max_frequency_hz: float = param(
+        0.0, 'Highest frequency searched, Hz; 0 = 0.4 x sample rate', lo=0.0, hi=100000.0)
+    min_snr: float = param(
+        3.0, 'Smallest local SNR (peak over the median within +/-20 %) of a bridge peak',
+        lo=1.0, hi=1e9)
+    filter_order: int = param(4, 'Butterworth order of the band-pass prototype', lo=1, hi=12)
+    shift_factor: float = param(
+        1.0, 'c in the half-width c n v/(2L) + d v/L: reach of the shifted lines', lo=0.0,
+        hi=10.0)
+    envelope_factor: float = param(
+        4.0, 'd in the half-width c n v/(2L) + d v/L: envelope bandwidth in units of v/L',
+        lo=0.25, hi=100.0)
+    neighbour_fraction: float = param(
+        0.5, 'Half-width at most this fraction of the distance to the nearest other peak',
+        lo=0.05, hi=0.95)
+    settle_cycles: float = param(
+        2.5, 'Filter settling time in units of 1/half-width (zero padding where margins are '
+        'shorter)', lo=0.0, hi=100.0)
+    refine_carrier: bool = param(
+        True, 'Refine each frequency from the squared analytic signal of its component')
+    passage: PassageConfig = nested(PassageConfig, 'Passage cutter options')
+
+    def __post_init__(self):
+        check_fields(self, ConfigError)
+        b = self.search_bands
+        if b is not None:
+            if len(b) != self.modes:
+                msg = (f'search_bands_hz={list(self.search_bands_hz)} gives {len(b)} band(s) '
+                       f'but modes={self.modes}; give one (lo, hi) pair per mode')
+                raise ConfigError(msg)
+            for lo, hi in b:
+                if not lo < hi:
+                    msg = (f'search_bands_hz: band ({lo}, {hi}) must have lo < hi '
+                           f'(values in Hz)')
+                    raise ConfigError(msg)
+        if self.max_frequency_hz and self.max_frequency_hz <= self.min_frequency_hz:
+            msg = (f'max_frequency_hz={self.max_frequency_hz} must exceed '
+                   f'min_frequency_hz={self.min_frequency_hz} (or be 0 = automatic)')
+            raise ConfigError(msg)
+
+    @property
+    def search_bands(self):
+        """Search bands as ((lo, hi), ...) or None for automatic picking."""
+        v = self.search_bands_hz
+        if len(v) < 2 or all(x == 0 for x in v):
+            return None
+        if len(v) % 2:
+            msg = f'search_bands_hz={list(v)} must hold (lo, hi) pairs (even length)'
+            raise ConfigError(msg)
+        return tuple((float(v[i]), float(v[i + 1])) for i in range(0, len(v), 2))
+
+    def check_sample_rate(self, fs_hz):
+        """Raise ConfigError if a frequency setting is not below Nyquist of ``fs_hz``."""
+        nyq = 0.5 * fs_hz
+        if not fs_hz > 0:
+            msg = f'sample rate {fs_hz} Hz must be > 0'
+            raise ConfigError(msg)
+        checks = [('max_frequency_hz', self.max_frequency_hz),
+                  ('vehicle_frequency_hz', self.vehicle_frequency_hz),
+                  ('min_frequency_hz', self.min_frequency_hz)]
+        if self.search_bands:
+            checks += [('search_bands_hz', hi) for _, hi in self.search_bands]
+        for name, value in checks:
+            if value and value >= nyq:
+                msg = (f'{name}={value} Hz is not below the Nyquist frequency {nyq:g} Hz '
+                       f'(sample rate {fs_hz:g} Hz); allowed (0, {nyq:g})')
+                raise ConfigError(msg)
+
+    @classmethod
+    def from_dict(cls, d):
+        """Build from a (nested) mapping, e.g. YAML; unknown keys are rejected."""
+        return config_from_dict(cls, d, error_cls=ConfigError)
+
+    def to_dict(self):
+        """Return a nested dict of plain values."""
+        return config_to_dict(self)
+
+
+def make_passage_buffer(config, *, source='live'):
+    """Return a :class:`~modeshape_estimator.passage.PassageBuffer` for ``config``."""
+    return PassageBuffer(bridge_length_m=config.bridge_length_m, config=config.passage,
+                         source=source)
+
+
+def _reference_rows(reference, positions, n_modes):
+    """(rows of normalised reference shapes or None, frequency function)."""
+    if reference is None:
+        return None, (lambda k: None)
+    if isinstance(reference, ReferenceModes):
+        rows = reference.shapes_at(positions)
+        return rows, reference.frequency_hz
+    arr = np.atleast_2d(np.asarray(reference, dtype=np.float64))
+    if arr.shape[1] != positions.size:
+        msg = (f'reference array has {arr.shape[1]} columns, expected one per position '
+               f'({positions.size})')
+        raise ConfigError(msg)
+    rows = np.stack([env.normalise_shape(r)[0] for r in arr])
+    return rows, (lambda k: None)
+
+
+def _component(x, fs, band, cfg, i0, i1):
+    y, pad0, pad1 = env.band_component(x, fs, band, order=cfg.filter_order,
+                                       settle_cycles=cfg.settle_cycles,
+                                       margins=(i0, x.size - i1))
+    return env.analytic_signal(y), pad0, pad1
+
+
+def estimate(passage, config=None, reference=None, *, positions_m=None):
+    """Estimate frequencies and mode shapes from one complete passage.
+
+    Parameters
+    ----------
+    passage : Passage
+        From :func:`~modeshape_estimator.passage.extract_passages` or a PassageBuffer.
+    config : EstimatorConfig, optional
+        Defaults if None.
+    reference : ReferenceModes or array_like, optional
+        Reference shapes for MAC (array: shape (n_ref_modes, len(positions_m))).
+    positions_m : array_like, optional
+        Chainages of the shape samples (default ``config.grid_points`` from 0 to L).
+
+    Returns
+    -------
+    EstimationResult
+
+    Raises
+    ------
+    PartialPassageError, VehicleMotionError, InsufficientDataError
+        For a passage that is not complete.
+    IdentificationError
+        If no bridge frequency is found.
+    ConfigError
+        For settings that do not fit the passage (e.g. above Nyquist).
+
+    """
+    cfg = config if config is not None else EstimatorConfig()
+    passage.require_complete()
+    fs = float(passage.fs_hz)
+    cfg.check_sample_rate(fs)
+    length = float(passage.bridge_length_m)
+    warnings = list(passage.warnings)
+    if not math.isclose(length, cfg.bridge_length_m, rel_tol=1e-9):
+        warnings.append(f'passage was cut with bridge_length_m={length:g} m, configuration '
+                        f'says {cfg.bridge_length_m:g} m; using the passage value')
+    x = np.asarray(passage.accel_m_s2, dtype=np.float64)
+    i0, i1 = passage.entry_index, passage.exit_index
+    crossing_s = (passage.exit_ns - passage.entry_ns) / 1e9
+    speed = length / crossing_s
+    rate = speed / length
+    positions = (np.linspace(0.0, length, cfg.grid_points) if positions_m is None
+                 else np.asarray(positions_m, dtype=np.float64))
+
+    spec = ident.amplitude_spectrum(x[i0:i1], fs)
+    max_hz = cfg.max_frequency_hz or 0.4 * fs
+    fv, fv_src = ident.vehicle_frequency(
+        x, fs, i0, i1, given_hz=cfg.vehicle_frequency_hz or None,
+        min_hz=cfg.min_frequency_hz, max_hz=max_hz)
+    exclude = []
+    if fv is not None and fv_src != 'passage':
+        exclude.append(ident.exclusion_band(fv, 2.0 * spec.resolution_hz + rate))
+    elif fv_src == 'passage':
+        warnings.append(f'vehicle frequency unknown (no vehicle_frequency_hz, no off-bridge '
+                        f'margins): {fv:.4g} Hz, the strongest peak on the bridge, is only a '
+                        f'guess and is not kept out of the bridge peaks')
+    min_hz = max(cfg.min_frequency_hz, (cfg.modes + 2) * rate)
+    picks = ident.pick_bridge_peaks(
+        spec, cfg.modes, min_hz=min_hz, max_hz=max_hz,
+        merge_hz=ident.merge_distance_hz(cfg.modes, speed, length, spec.resolution_hz),
+        exclude=exclude, search_bands=cfg.search_bands, min_snr=cfg.min_snr)
+    warnings.extend(picks.warnings)
+    ref_rows, ref_freq = _reference_rows(reference, positions, cfg.modes)
+    vehicle = [fv] if fv is not None and fv_src != 'passage' else []
+    padded = [0, 0]
+    modes = []
+    for k, f_c in enumerate(picks.frequencies_hz, start=1):
+        others = [f for f in picks.frequencies_hz if f != f_c] + vehicle
+
+        def band_at(f):
+            return env.pass_band(f, k, speed, length, neighbours_hz=others, fs_hz=fs,
+                                 shift_factor=cfg.shift_factor,
+                                 envelope_factor=cfg.envelope_factor,
+                                 neighbour_fraction=cfg.neighbour_fraction)
+
+        band = band_at(f_c)
+        z, pad0, pad1 = _component(x, fs, band, cfg, i0, i1)
+        f_n = f_c
+        phi = None
+        if cfg.refine_carrier:
+            f_r, phi, found = ident.refine_carrier(z[i0:i1], fs, f_c, band.half_width_hz)
+            if not found:
+                warnings.append(f'mode {k}: carrier refinement found no line within '
+                                f'{band.half_width_hz:.3g} Hz of {f_c:.4g} Hz; spectrum peak '
+                                f'kept')
+            elif abs(f_r - f_c) > 0.02 * band.half_width_hz:
+                f_n = f_r
+                band = band_at(f_n)
+                z, pad0, pad1 = _component(x, fs, band, cfg, i0, i1)
+                _, phi, _ = ident.refine_carrier(z[i0:i1], fs, f_n, band.half_width_hz)
+            else:
+                f_n = f_r
+        if phi is None:
+            seg = z[i0:i1] * np.exp(-2j * np.pi * f_n / fs * np.arange(i1 - i0))
+            phi = 0.5 * float(np.angle(np.sum(seg ** 2)))
+        padded = [max(padded[0], pad0), max(padded[1], pad1)]
+        if band.limited_by:
+            warnings.append(f'mode {k}: pass band +/-{band.half_width_hz:.3g} Hz clipped from '
+                            f'+/-{band.wanted_half_width_hz:.3g} Hz by the {band.limited_by}; '
+                            f'the shape near the supports is less accurate')
+        signed = env.signed_component(z, fs, f_n, phi, i0)
+        raw, _ = env.sample_at_chainage(signed, passage.chainage_m, positions, i0, i1)
+        envelope, _ = env.sample_at_chainage(np.abs(z), passage.chainage_m, positions, i0, i1)
+        shape, _ = env.normalise_shape(raw)
+        snr = picks.snr[k - 1]
+        if snr < 2.0 * cfg.min_snr:
+            warnings.append(f'mode {k} at {f_n:.4g} Hz stands only {snr:.2g} times above the '
+                            f'spectrum around it: too little bridge response to trust its '
+                            f'shape')
+        m = dict(mode=k, frequency_hz=float(f_n), positions_m=tuple(positions.tolist()),
+                 shape=tuple(shape.tolist()), envelope=tuple(envelope.tolist()),
+                 peak_frequency_hz=float(f_c), band_hz=(band.lo_hz, band.hi_hz),
+                 snr=float(snr), amplitude_m_s2=float(np.max(np.abs(signed[i0:i1]))),
+                 reference_frequency_hz=ref_freq(k))
+        if ref_rows is not None and k <= ref_rows.shape[0]:
+            m.update(mac=mac(shape, ref_rows[k - 1]), paper_mac=paper_mac(shape, ref_rows[k - 1]),
+                     reference_shape=tuple(ref_rows[k - 1].tolist()))
+        modes.append(ModeResult(**m))
+    if padded[0] or padded[1]:
+        warnings.append(f'margins shorter than the filter settling time: record extended '
+                        f'with zeros ({padded[0] / fs:.3g} s before, {padded[1] / fs:.3g} s '
+                        f'after); assumes a quiet vehicle outside the record')
+    if not modes:
+        msg = 'no bridge mode identified'
+        raise IdentificationError(msg)
+    return EstimationResult(passage=PassageInfo.from_passage(passage),
+                            vehicle_frequency_hz=fv, modes=tuple(modes),
+                            warnings=tuple(warnings), vehicle_frequency_source=fv_src,
+                            spectrum=spec)

@@ -1,0 +1,214 @@
+"""
+``play``: publish a recorded drive on its topics with its original timing (like ``ros2 bag play``).
+
+Messages are published raw (their stored CDR bytes, no decode) in bag-time order, paced on
+the wall clock at ``--rate`` times the recorded speed, with ``/clock`` generated from bag
+time so nodes with ``use_sim_time`` follow the recording. The player never bursts: when it
+falls behind its schedule by more than ``--max-lag`` seconds it shifts the schedule instead
+of catching up, so the instantaneous rate never exceeds the recorded rate times ``--rate``
+and a subscriber with a KEEP_LAST depth of 1000 that keeps up on average loses nothing.
+
+The scenario topic (``/bridge_sim/scenario``) is published transient-local, so a late
+subscriber still gets it. This is the only module of the package besides the node that
+imports rclpy.
+"""
+import argparse
+import importlib
+import sys
+import time
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
+from vehicle_sensor import drive_bag
+
+#: Depth of every publisher's history (the subscribers' should be at least this).
+QOS_DEPTH = 1000
+
+
+def _message_class(msgtype):
+    """Import the rclpy message class of ``'pkg/msg/Type'``."""
+    try:
+        pkg, kind, name = msgtype.split('/')
+        return getattr(importlib.import_module(f'{pkg}.{kind}'), name)
+    except (ValueError, ImportError, AttributeError):
+        msg = f'message type {msgtype} is not installed (no Python module {msgtype})'
+        raise drive_bag.MessageTypeError(msg) from None
+
+
+def build_parser():
+    """Return the argument parser of ``play``."""
+    parser = argparse.ArgumentParser(
+        prog='play', description='Publish a recorded drive (rosbag2, MCAP or sqlite3) on its '
+        'topics with its original timing and /clock.')
+    parser.add_argument('bag', help='bag directory, .mcap or .db3 file')
+    parser.add_argument('--rate', type=float, default=1.0,
+                        help='playback speed factor (default 1.0; 10 = ten times faster)')
+    parser.add_argument('--topics', nargs='+', metavar='TOPIC',
+                        help='publish only these topics (default: all)')
+    parser.add_argument('--clock-hz', type=float, default=100.0,
+                        help='publish /clock at this rate of bag time (default 100; 0 = no '
+                        'generated clock, republish a recorded /clock instead)')
+    parser.add_argument('--wait-for-subscribers', type=float, default=0.0, metavar='S',
+                        help='wait up to S seconds until every topic has a subscriber')
+    parser.add_argument('--delay', type=float, default=0.0, metavar='S',
+                        help='sleep S seconds after creating the publishers')
+    parser.add_argument('--linger', type=float, default=1.0, metavar='S',
+                        help='keep publishers alive S seconds after the last message so '
+                        'reliable subscribers receive everything (default 1)')
+    parser.add_argument('--max-lag', type=float, default=0.05, metavar='S',
+                        help='largest lag behind schedule that is caught up (default 0.05)')
+    parser.add_argument('--quiet', action='store_true', help='no progress on stderr')
+    return parser
+
+
+def _validate(args):
+    for name in ('rate', 'clock_hz', 'wait_for_subscribers', 'delay', 'linger', 'max_lag'):
+        value = getattr(args, name)
+        if not value >= 0.0 or (name == 'rate' and value == 0.0):
+            bound = '> 0' if name == 'rate' else '>= 0'
+            msg = f'--{name.replace("_", "-")}={value} must be {bound}'
+            raise drive_bag.DriveBagError(msg)
+
+
+class BagPlayer(Node):
+    """Node that owns one publisher per topic of the bag."""
+
+    def __init__(self, topics, *, clock=True):
+        super().__init__('drive_player')
+        self._pubs = {}
+        for topic in topics:
+            qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=QOS_DEPTH,
+                             reliability=ReliabilityPolicy.RELIABLE)
+            if topic.name == drive_bag.SCENARIO_TOPIC:
+                qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                                 reliability=ReliabilityPolicy.RELIABLE,
+                                 durability=DurabilityPolicy.TRANSIENT_LOCAL)
+            self._pubs[topic.name] = self.create_publisher(
+                _message_class(topic.msgtype), topic.name, qos)
+        self._clock = None
+        if clock:
+            from rosgraph_msgs.msg import Clock
+            self._clock = self.create_publisher(
+                Clock, drive_bag.CLOCK_TOPIC,
+                QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=QOS_DEPTH,
+                           reliability=ReliabilityPolicy.RELIABLE))
+
+    def publish_raw(self, topic, data):
+        """Publish stored CDR bytes on ``topic``."""
+        self._pubs[topic].publish(bytes(data))
+
+    def publish_clock(self, t_ns):
+        """Publish ``/clock`` at bag time ``t_ns``."""
+        if self._clock is not None:
+            self._clock.publish(drive_bag.encode_clock([t_ns])[0])
+
+    def unsubscribed(self):
+        """Topics that have no subscriber yet."""
+        return [t for t, p in self._pubs.items() if p.get_subscription_count() == 0]
+
+
+def play(node, messages, *, rate=1.0, clock_hz=100.0, max_lag_s=0.05, progress=None):
+    """
+    Publish ``messages`` ((topic, log_t_ns, data) in time order) paced on the wall clock.
+
+    Returns the number of messages published.
+    """
+    clock_step_ns = int(1e9 / clock_hz) if clock_hz > 0 else 0
+    start_wall = None
+    t0 = None
+    next_clock = None
+    count = 0
+    for topic, t_ns, data in messages:
+        if t0 is None:
+            t0, start_wall = t_ns, time.monotonic()
+            next_clock = t_ns
+        if clock_step_ns:
+            while next_clock <= t_ns:
+                start_wall = _wait(start_wall, (next_clock - t0) * 1e-9 / rate, max_lag_s)
+                node.publish_clock(next_clock)
+                next_clock += clock_step_ns
+        start_wall = _wait(start_wall, (t_ns - t0) * 1e-9 / rate, max_lag_s)
+        node.publish_raw(topic, data)
+        count += 1
+        if progress is not None:
+            progress(count, t_ns - t0)
+    return count
+
+
+def _wait(start_wall, offset_s, max_lag_s):
+    """Sleep until ``start_wall + offset_s``; shift the schedule when lagging too far."""
+    now = time.monotonic()
+    due = start_wall + offset_s
+    if due > now:
+        time.sleep(due - now)
+        return start_wall
+    if now - due > max_lag_s:
+        return start_wall + (now - due)
+    return start_wall
+
+
+def main(argv=None):
+    """Entry point of ``play``."""
+    args = build_parser().parse_args(argv)
+    try:
+        _validate(args)
+        topics = drive_bag.bag_topics(args.bag)
+        if args.topics:
+            missing = sorted(set(args.topics) - {t.name for t in topics})
+            if missing:
+                names = ', '.join(t.name for t in topics)
+                msg = f'{args.bag}: no topic {", ".join(missing)} (topics: {names})'
+                raise drive_bag.MissingTopicError(msg)
+        selected = [t for t in topics if not args.topics or t.name in args.topics]
+        generate_clock = args.clock_hz > 0
+        if generate_clock:
+            selected = [t for t in selected if t.name != drive_bag.CLOCK_TOPIC]
+        for topic in selected:
+            _message_class(topic.msgtype)
+    except drive_bag.DriveBagError as exc:
+        print(f'play: error: {exc}', file=sys.stderr)
+        return 2
+    rclpy.init(args=None)
+    node = None
+    try:
+        node = BagPlayer(selected, clock=generate_clock)
+        deadline = time.monotonic() + args.wait_for_subscribers
+        while node.unsubscribed() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        if args.delay:
+            time.sleep(args.delay)
+        names = {t.name for t in selected}
+        stream = ((topic, t_ns, data) for topic, _, t_ns, data
+                  in drive_bag.iter_messages(args.bag, topics=names))
+        total = sum(t.message_count for t in selected)
+        last = [0.0]
+
+        def progress(count, elapsed_ns):
+            now = time.monotonic()
+            if not args.quiet and (now - last[0] > 1.0 or count == total):
+                last[0] = now
+                print(f'\rplay: {count}/{total} messages, bag time {elapsed_ns * 1e-9:.2f} s',
+                      end='', file=sys.stderr, flush=True)
+
+        count = play(node, stream, rate=args.rate, clock_hz=args.clock_hz,
+                     max_lag_s=args.max_lag, progress=progress)
+        if not args.quiet:
+            print(f'\nplay: published {count} messages', file=sys.stderr)
+        time.sleep(args.linger)
+    except drive_bag.DriveBagError as exc:
+        print(f'\nplay: error: {exc}', file=sys.stderr)
+        return 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        return 130
+    finally:
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,255 @@
+"""vehicle_sensor_node: YAML, live output equal to the offline models, rate checks, shutdown."""
+import os
+from pathlib import Path
+import signal
+import subprocess
+import time
+
+import numpy as np
+import pytest
+import yaml
+
+from vehicle_sensor.accelerometer import Accelerometer
+from vehicle_sensor.errors import ConfigError, RateError
+from vehicle_sensor.node import VehicleSensorNodeConfig
+from vehicle_sensor.position import PositionSensor
+from vehicle_sensor.ros_params import build_config, param_specs
+
+PKG = Path(__file__).resolve().parents[1]
+YAML_PATH = PKG / 'config' / 'vehicle_sensor.yaml'
+
+
+def flatten(tree, prefix=''):
+    out = {}
+    for key, value in tree.items():
+        if isinstance(value, dict):
+            out.update(flatten(value, f'{prefix}{key}.'))
+        else:
+            out[prefix + key] = value
+    return out
+
+
+def test_yaml_declares_every_parameter_with_its_default():
+    data = yaml.safe_load(YAML_PATH.read_text())
+    assert list(data) == ['/vehicle_sensor_node']
+    values = flatten(data['/vehicle_sensor_node']['ros__parameters'])
+    specs = {s.name: s for s in param_specs(VehicleSensorNodeConfig)}
+    assert set(values) == set(specs)
+    for name, value in values.items():
+        # ROS parameters are typed: a double written as 1000 would be rejected
+        assert type(value) is {'float': float, 'int': int, 'bool': bool,
+                               'str': str}[specs[name].kind], name
+    assert build_config(VehicleSensorNodeConfig, values) == VehicleSensorNodeConfig()
+
+
+# --- in-process graph over DDS, in a fresh context ---
+
+FS_IN = 2000.0
+OVERRIDES = {
+    'seed': 7,
+    'accelerometer.dropout_probability': 0.01,
+    'accelerometer.dropout_burst_samples': 3,
+    'position.latency_s': 0.02,
+    'position.rate_hz': 40.0,
+}
+
+
+class Graph:
+    """A feeder publishing simulator topics, the node under test, and a recorder."""
+
+    def __init__(self, ctx, overrides, tag):
+        from nav_msgs.msg import Odometry
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.node import Node
+        from rclpy.parameter import Parameter
+        from sensor_msgs.msg import Imu
+
+        from vehicle_sensor.node import sensor_qos, VehicleSensorNode
+
+        topics = {t: f'/{tag}{t}' for t in ('/bridge_sim/imu', '/bridge_sim/odom',
+                                            '/vehicle/imu', '/vehicle/odom')}
+        remaps = ['--ros-args'] + sum((['-r', f'{a}:={b}'] for a, b in topics.items()), [])
+        qos = sensor_qos(1000)
+        self.node = VehicleSensorNode(
+            context=ctx, cli_args=remaps,
+            parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
+        self.node.start(qos)
+        self.aux = Node('feeder_recorder', context=ctx)
+        self.imu_pub = self.aux.create_publisher(Imu, topics['/bridge_sim/imu'], qos)
+        self.odom_pub = self.aux.create_publisher(Odometry, topics['/bridge_sim/odom'], qos)
+        self.imu_out, self.odom_out = [], []
+        self.aux.create_subscription(Imu, topics['/vehicle/imu'], self.imu_out.append, qos)
+        self.aux.create_subscription(Odometry, topics['/vehicle/odom'], self.odom_out.append,
+                                     qos)
+        self.executor = SingleThreadedExecutor(context=ctx)
+        self.executor.add_node(self.node)
+        self.executor.add_node(self.aux)
+        self.spin_until(lambda: (self.imu_pub.get_subscription_count() == 1
+                                 and self.odom_pub.get_subscription_count() == 1
+                                 and self.node._imu_pub.get_subscription_count() == 1
+                                 and self.node._odom_pub.get_subscription_count() == 1))
+
+    def spin_until(self, done, timeout_s=10.0):
+        deadline = time.monotonic() + timeout_s
+        while not done():
+            assert time.monotonic() < deadline, 'graph did not get there in time'
+            self.executor.spin_once(timeout_sec=0.01)
+
+    def close(self):
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.aux.destroy_node()
+
+
+@pytest.fixture
+def ros_context():
+    import rclpy
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=int(os.environ.get('ROS_DOMAIN_ID', '0')))
+    try:
+        yield ctx
+    finally:
+        rclpy.try_shutdown(context=ctx)
+
+
+def feed(graph, t_ns, f, x, v, batch=50):
+    from vehicle_sensor.ros_convert import imu_msg, odom_msg
+
+    for start in range(0, t_ns.size, batch):
+        stop = min(start + batch, t_ns.size)
+        for i in range(start, stop):
+            graph.imu_pub.publish(imu_msg(int(t_ns[i]), float(f[i]), 'sim'))
+            graph.odom_pub.publish(odom_msg(int(t_ns[i]), float(x[i]), float(v[i])))
+        last = int(t_ns[stop - 1])
+        graph.spin_until(lambda: graph.node._last_imu_ns == last
+                         and graph.node._last_odom_ns == last)
+
+
+def drive(n, rng):
+    t = 10**9 + np.round(np.arange(n) * 1e9 / FS_IN).astype(np.int64)
+    f = 9.81 + 0.05 * np.sin(2 * np.pi * 3.0 * t * 1e-9) + 0.01 * rng.standard_normal(n)
+    v = 2.0 + 0.01 * rng.standard_normal(n)
+    x = -1.0 + np.cumsum(v) / FS_IN
+    return t, f, x, v
+
+
+@pytest.mark.dds
+def test_node_output_equals_offline_models(ros_context):
+    from vehicle_sensor.ros_convert import imu_arrays, odom_arrays
+
+    rng = np.random.default_rng(42)
+    t, f, x, v = drive(3000, rng)
+    graph = Graph(ros_context, OVERRIDES, f'vs{os.getpid()}a')
+    try:
+        cfg = graph.node.config
+        acc = Accelerometer(cfg.accelerometer, FS_IN, seed=7)
+        t_exp, f_exp = acc.process(t, f)
+        t_pos, x_pos, v_pos = PositionSensor(cfg.position, seed=7).process(t, x, v)
+        feed(graph, t, f, x, v)
+        graph.spin_until(lambda: len(graph.imu_out) == t_exp.size
+                         and len(graph.odom_out) == t_pos.size)
+        graph.executor.spin_once(timeout_sec=0.2)            # nothing more arrives
+        t_got, f_got = imu_arrays(graph.imu_out)
+        assert t_exp.size < 1500                              # decimated by 2, with dropouts
+        assert np.array_equal(t_got, t_exp) and np.array_equal(f_got, f_exp)
+        t_o, x_o, v_o = odom_arrays(graph.odom_out)
+        assert np.array_equal(t_o, t_pos) and np.array_equal(x_o, x_pos)
+        assert np.array_equal(v_o, v_pos)
+        first = graph.imu_out[0]
+        assert first.header.frame_id == 'vehicle_imu'
+        assert first.linear_acceleration_covariance[8] == pytest.approx(
+            cfg.accelerometer.measurement_variance_m2_s4)
+        assert graph.node.gaps == 0
+    finally:
+        graph.close()
+
+
+@pytest.mark.dds
+def test_node_warns_on_gaps_and_drops_stale_stamps(ros_context):
+    from vehicle_sensor.ros_convert import imu_msg
+
+    rng = np.random.default_rng(1)
+    t, f, x, v = drive(400, rng)
+    keep = np.ones(t.size, bool)
+    keep[200:210] = False                                     # 10 samples missing
+    graph = Graph(ros_context, {}, f'vs{os.getpid()}b')
+    try:
+        feed(graph, t[keep], f[keep], x[keep], v[keep])
+        assert graph.node.gaps == 1
+        n_before = graph.node._accel._inputs
+        graph.imu_pub.publish(imu_msg(int(t[5]), 9.81))      # goes backwards: dropped
+        graph.imu_pub.publish(imu_msg(int(t[-1]) + 500_000, 9.81))
+        graph.spin_until(lambda: graph.node._last_imu_ns == int(t[-1]) + 500_000)
+        assert graph.node._accel._inputs == n_before + 1
+    finally:
+        graph.close()
+
+
+@pytest.mark.dds
+@pytest.mark.parametrize('overrides, error, pattern', [
+    ({'input_rate_hz': 4000.0}, RateError, r'input_rate_hz=4000 Hz.*2000 Hz'),
+    ({'accelerometer.output_rate_hz': 1500.0}, ConfigError, r'2000 Hz / output rate 1500'),
+])
+def test_node_rejects_rate_mismatch(ros_context, overrides, error, pattern):
+    rng = np.random.default_rng(2)
+    t, f, x, v = drive(100, rng)
+    graph = Graph(ros_context, overrides, f'vs{os.getpid()}{len(overrides)}{error.__name__}')
+    try:
+        with pytest.raises(error, match=pattern):
+            feed(graph, t, f, x, v)
+    finally:
+        graph.close()
+
+
+# --- the installed executable ---
+
+def executable():
+    from ament_index_python.packages import get_package_prefix
+
+    return Path(get_package_prefix('vehicle_sensor')) / 'lib' / 'vehicle_sensor' / (
+        'vehicle_sensor_node')
+
+
+def start(args):
+    return subprocess.Popen([str(executable()), '--ros-args', *args], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, env=os.environ)
+
+
+def wait_for_line(proc, text, timeout_s=20.0):
+    deadline = time.monotonic() + timeout_s
+    lines = []
+    while time.monotonic() < deadline:
+        line = proc.stdout.readline()
+        if not line:
+            break
+        lines.append(line)
+        if text in line:
+            return lines
+    raise AssertionError(f'{text!r} not seen in {lines}')
+
+
+@pytest.mark.dds
+def test_executable_exits_cleanly_on_sigint():
+    proc = start(['--params-file', str(YAML_PATH)])
+    try:
+        wait_for_line(proc, 'publishing /vehicle/imu at 1000 Hz')
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=20) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+@pytest.mark.dds
+def test_executable_rejects_bad_parameter_with_exit_code_1():
+    proc = start(['--params-file', str(YAML_PATH), '-p', 'accelerometer.range_g:=-1.0'])
+    try:
+        out, _ = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 1
+    assert "'accelerometer.range_g'" in out and '-1.0' in out and '[0.01, 10000.0]' in out

@@ -1,0 +1,158 @@
+"""``play``: paced publishing of a recorded drive (schedule with a fake clock; DDS end to end)."""
+import os
+from pathlib import Path
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from vehicle_sensor import drive_bag as db
+
+ROOT = Path(__file__).resolve().parents[1]
+PLAY = ROOT / 'ros2_ws/install/modeshape_estimator/lib/modeshape_estimator/play'
+
+
+class FakeTime:
+    """Stands in for ``time`` in play_cli: sleeping advances the clock exactly."""
+
+    def __init__(self):
+        self.now = 100.0
+        self.stall_at = {}
+
+    def monotonic(self):
+        return self.now
+
+    def sleep(self, s):
+        assert s >= 0
+        self.now += s
+
+
+class Recorder:
+    def __init__(self, clock, stall_after=None, stall_s=0.0):
+        self.clock = clock
+        self.sent = []
+        self.clocks = []
+        self.stall_after = stall_after
+        self.stall_s = stall_s
+
+    def publish_raw(self, topic, data):
+        self.sent.append((self.clock.now, topic, data))
+        if self.stall_after is not None and len(self.sent) == self.stall_after:
+            self.clock.now += self.stall_s      # the process was descheduled
+
+    def publish_clock(self, t_ns):
+        self.clocks.append((self.clock.now, t_ns))
+
+
+def _messages(n=400, rate_hz=1000):
+    t_ns = 5 * 10**9 + np.arange(n, dtype=np.int64) * (10**9 // rate_hz)
+    return [('/vehicle/imu', int(t), b'%d' % i) for i, t in enumerate(t_ns)], t_ns
+
+
+def test_schedule_follows_bag_time_divided_by_rate(monkeypatch):
+    from modeshape_estimator import play_cli
+    fake = FakeTime()
+    monkeypatch.setattr(play_cli, 'time', fake)
+    msgs, t_ns = _messages()
+    node = Recorder(fake)
+    count = play_cli.play(node, iter(msgs), rate=4.0, clock_hz=100.0)
+    assert count == len(msgs)
+    wall = np.array([s[0] for s in node.sent])
+    np.testing.assert_allclose(wall - wall[0], (t_ns - t_ns[0]) * 1e-9 / 4.0, atol=1e-12)
+    assert [s[2] for s in node.sent] == [m[2] for m in msgs]
+    clock_wall = np.array([c[0] for c in node.clocks])
+    clock_t = np.array([c[1] for c in node.clocks])
+    np.testing.assert_array_equal(np.diff(clock_t), 10**7)     # every 10 ms of bag time
+    assert clock_t[0] == t_ns[0] and clock_t[-1] <= t_ns[-1] < clock_t[-1] + 10**7
+    np.testing.assert_allclose(clock_wall - wall[0], (clock_t - t_ns[0]) * 1e-9 / 4.0,
+                               atol=1e-12)
+
+
+def test_no_burst_after_a_stall(monkeypatch):
+    """A long stall shifts the schedule; a short one is caught up within --max-lag."""
+    from modeshape_estimator import play_cli
+    nominal = 1e-3
+    for stall_s, bunched in ((0.3, 0), (0.02, 20)):
+        fake = FakeTime()
+        monkeypatch.setattr(play_cli, 'time', fake)
+        msgs, t_ns = _messages()
+        node = Recorder(fake, stall_after=100, stall_s=stall_s)
+        play_cli.play(node, iter(msgs), rate=1.0, clock_hz=0.0, max_lag_s=0.05)
+        gaps = np.diff([s[0] for s in node.sent])
+        late = gaps > 2 * nominal
+        assert late.sum() == 1 and gaps[late][0] == pytest.approx(stall_s)
+        # messages sent back to back (catching up): none after a long stall, at most
+        # max_lag / period after a short one
+        assert np.sum(gaps < 0.5 * nominal) == pytest.approx(bunched, abs=1)
+        assert np.sum(gaps < 0.5 * nominal) <= 0.05 / nominal
+
+
+@pytest.mark.dds
+def test_play_publishes_every_message_byte_for_byte(tmp_path):
+    if not PLAY.exists():
+        pytest.fail(f'{PLAY} is not built; run make build')
+    import rclpy
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from nav_msgs.msg import Odometry
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import Imu
+    from std_msgs.msg import String
+
+    n = 2000
+    rng = np.random.default_rng(5)
+    t_ns = 10**9 + np.arange(n, dtype=np.int64) * 10**6
+    f = 9.81 + rng.normal(0, 0.01, n)
+    path = tmp_path / 'drive'
+    with db.DriveBagWriter(path) as bag:
+        bag.write_imu(t_ns, f)
+        bag.write_odometry(t_ns[::20], np.linspace(-1, 5, n // 20), np.full(n // 20, 2.0))
+        bag.write_scenario('name: test\n')
+    imu_bytes = db.encode_imu(t_ns, f)
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    node = rclpy.create_node('play_test_listener', context=ctx)
+    got = {'imu': [], 'odom': [], 'clock': [], 'scenario': []}
+    reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    node.create_subscription(Imu, '/vehicle/imu', got['imu'].append, reliable, raw=True)
+    node.create_subscription(Odometry, '/vehicle/odom', got['odom'].append, reliable,
+                             raw=True)
+    node.create_subscription(Clock, '/clock', got['clock'].append, reliable)
+    node.create_subscription(String, '/bridge_sim/scenario', got['scenario'].append, latched)
+    executor = rclpy.executors.SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+    env = dict(os.environ)
+    proc = subprocess.Popen([sys.executable, str(PLAY), str(path), '--rate', '4',
+                             '--wait-for-subscribers', '30', '--linger', '1', '--quiet'],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and (len(got['imu']) < n or proc.poll() is None):
+            executor.spin_once(timeout_sec=0.05)
+        out, err = proc.communicate(timeout=30)
+        assert proc.returncode == 0, err.decode()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
+    assert got['imu'] == imu_bytes, 'every Imu message arrives, in order, unchanged'
+    assert len(got['odom']) == n // 20
+    assert [m.data for m in got['scenario']] == ['name: test\n']
+    clock = np.array([c.clock.sec * 10**9 + c.clock.nanosec for c in got['clock']])
+    assert clock.size > 0 and np.all(np.diff(clock) > 0)
+    assert clock[0] == t_ns[0] and clock[-1] <= t_ns[-1]
+
+
+def test_play_rejects_bad_input_with_one_line(tmp_path):
+    if not PLAY.exists():
+        pytest.fail(f'{PLAY} is not built; run make build')
+    for args in ([str(tmp_path / 'missing')], [str(tmp_path), '--rate', '0']):
+        proc = subprocess.run([sys.executable, str(PLAY), *args], capture_output=True,
+                              text=True, timeout=60)
+        assert proc.returncode == 2
+        lines = proc.stderr.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith('play: error: '), proc.stderr
