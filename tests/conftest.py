@@ -59,13 +59,20 @@ class RosProbe:
         With ``graph`` and ``alive`` (process names), fail early if one of them exits.
         """
         deadline = time.monotonic() + timeout_s
+        last_check = 0.0
         while not predicate():
-            if time.monotonic() > deadline:
+            now = time.monotonic()
+            if now > deadline:
                 pytest.fail(f'timed out after {timeout_s:g} s waiting for {what}')
-            if graph is not None and alive:
-                graph.check_alive(*alive)
+            if graph is not None and now - last_check > 0.5:
+                last_check = now
                 graph.sample_shm()
-            self.executor.spin_once(timeout_sec=0.02)
+                if alive:
+                    graph.check_alive(*alive)
+            # drain for a while between checks: one spin_once handles one callback
+            until = now + 0.05
+            while time.monotonic() < until:
+                self.executor.spin_once(timeout_sec=0.01)
 
     def call(self, client, request, timeout_s, what):
         """Call a service and return its response (fails after ``timeout_s``)."""
@@ -74,6 +81,19 @@ class RosProbe:
         future = client.call_async(request)
         self.spin_until(future.done, timeout_s, what)
         return future.result()
+
+    def set_parameter(self, node_name, name, value, timeout_s=10.0):
+        """Set one parameter of a remote node; return its ``SetParametersResult``."""
+        from rcl_interfaces.srv import SetParameters
+        from rclpy.parameter import Parameter
+        client = self.node.create_client(SetParameters, f'/{node_name}/set_parameters')
+        try:
+            request = SetParameters.Request()
+            request.parameters = [Parameter(name, value=value).to_parameter_msg()]
+            response = self.call(client, request, timeout_s, f'{node_name}/set_parameters')
+            return response.results[0]
+        finally:
+            self.node.destroy_client(client)
 
     def close(self):
         """Destroy the node and shut the context down."""
@@ -91,17 +111,3 @@ def ros_probe(graph):
         yield probe
     finally:
         probe.close()
-
-
-def set_parameter(probe, node_name, name, value, timeout_s=10.0):
-    """Set one parameter of a remote node; return its ``SetParametersResult``."""
-    from rcl_interfaces.srv import SetParameters
-    from rclpy.parameter import Parameter
-    client = probe.node.create_client(SetParameters, f'/{node_name}/set_parameters')
-    try:
-        request = SetParameters.Request()
-        request.parameters = [Parameter(name, value=value).to_parameter_msg()]
-        response = probe.call(client, request, timeout_s, f'{node_name}/set_parameters')
-        return response.results[0]
-    finally:
-        probe.node.destroy_client(client)

@@ -390,3 +390,67 @@ def test_vectorised_encoding_is_byte_identical_to_rclpy_ros_convert():
         _assert_same_bytes(a, b, db.ODOM_TYPE)
     clock = db.encode_clock(t_ns)
     assert clock == [serialize_message(ros_convert.clock_msg(int(t))) for t in t_ns]
+
+
+@pytest.mark.parametrize('storage', STORAGES)
+def test_fast_mcap_path_and_rosbags_reader_give_the_same_record(tmp_path, monkeypatch, storage):
+    path = tmp_path / 'drive'
+    _write(path, storage)
+    used = []
+    original = db._collect_mcap
+
+    def spy(*args):
+        out = original(*args)
+        used.append(out[0])
+        return out
+
+    monkeypatch.setattr(db, '_collect_mcap', spy)
+    fast = db.read_drive(path)
+    assert used == (['mcap'] if storage == 'mcap' else []), 'MCAP takes the fast path'
+
+    def unavailable(*args):
+        raise db._NoFastPath('disabled for the test')
+
+    monkeypatch.setattr(db, '_collect_mcap', unavailable)
+    slow = db.read_drive(path)
+    for name in ('imu_t_ns', 'imu_f', 'odom_t_ns', 'odom_x_m', 'odom_v_m_s', 'imu_log_t_ns',
+                 'odom_log_t_ns'):
+        np.testing.assert_array_equal(getattr(fast, name), getattr(slow, name), err_msg=name)
+    for name in ('storage', 'scenario_yaml', 'topics', 'imu_frame_id', 'odom_frame_id'):
+        assert getattr(fast, name) == getattr(slow, name), name
+
+
+def test_mcap_written_by_the_mcap_library_reads_the_same(tmp_path):
+    """An MCAP file from another writer (mcap_ros2, its own CDR encoder, lz4 chunks)."""
+    from mcap.writer import CompressionType
+    from mcap_ros2.writer import Writer as McapWriter
+    rng = np.random.default_rng(8)
+    n = 3000
+    t_ns = 2 * 10**9 + np.arange(n, dtype=np.int64) * 2_000_000
+    f_z = 9.81 + rng.normal(0, 0.05, n)
+    path = tmp_path / 'other.mcap'
+    with open(path, 'wb') as stream:
+        writer = McapWriter(stream, chunk_size=64 * 1024, compression=CompressionType.LZ4)
+        imu_schema = writer.register_msgdef('sensor_msgs/msg/Imu', TS.generate_msgdef(
+            'sensor_msgs/msg/Imu', ros_version=2)[0])
+        odom_schema = writer.register_msgdef('nav_msgs/msg/Odometry', TS.generate_msgdef(
+            'nav_msgs/msg/Odometry', ros_version=2)[0])
+        for i in range(n):
+            stamp = {'sec': int(t_ns[i] // 10**9), 'nanosec': int(t_ns[i] % 10**9)}
+            writer.write_message('/vehicle/imu', imu_schema, {
+                'header': {'stamp': stamp, 'frame_id': 'vehicle_imu'},
+                'orientation': {'w': 1.0}, 'orientation_covariance': [-1.0] + [0.0] * 8,
+                'linear_acceleration': {'z': float(f_z[i])}}, log_time=int(t_ns[i]))
+            if i % 20 == 0:
+                writer.write_message('/vehicle/odom', odom_schema, {
+                    'header': {'stamp': stamp, 'frame_id': 'bridge'},
+                    'child_frame_id': 'vehicle',
+                    'pose': {'pose': {'position': {'x': i * 0.01}}},
+                    'twist': {'twist': {'linear': {'x': 5.0}}}}, log_time=int(t_ns[i]))
+        writer.finish()
+    rec = db.read_drive(path)
+    np.testing.assert_array_equal(rec.imu_t_ns, t_ns)
+    np.testing.assert_array_equal(rec.imu_z, f_z)
+    np.testing.assert_array_equal(rec.odom_x_m, np.arange(0, n, 20) * 0.01)
+    np.testing.assert_array_equal(rec.odom_v_m_s, 5.0)
+    assert rec.storage == 'mcap' and rec.scenario_yaml is None

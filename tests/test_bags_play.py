@@ -56,8 +56,8 @@ def test_schedule_follows_bag_time_divided_by_rate(monkeypatch):
     monkeypatch.setattr(play_cli, 'time', fake)
     msgs, t_ns = _messages()
     node = Recorder(fake)
-    count = play_cli.play(node, iter(msgs), rate=4.0, clock_hz=100.0)
-    assert count == len(msgs)
+    done = play_cli.play(node, iter(msgs), rate=4.0, clock_hz=100.0)
+    assert done.count == len(msgs) and done.shifts == 0
     wall = np.array([s[0] for s in node.sent])
     np.testing.assert_allclose(wall - wall[0], (t_ns - t_ns[0]) * 1e-9 / 4.0, atol=1e-12)
     assert [s[2] for s in node.sent] == [m[2] for m in msgs]
@@ -86,6 +86,21 @@ def test_no_burst_after_a_stall(monkeypatch):
         # max_lag / period after a short one
         assert np.sum(gaps < 0.5 * nominal) == pytest.approx(bunched, abs=1)
         assert np.sum(gaps < 0.5 * nominal) <= 0.05 / nominal
+
+
+def test_catch_up_burst_is_capped(monkeypatch):
+    """After a stall that --max-lag would let it catch up, at most max_burst go at once."""
+    from modeshape_estimator import play_cli
+    fake = FakeTime()
+    monkeypatch.setattr(play_cli, 'time', fake)
+    msgs, _ = _messages(n=1000)
+    node = Recorder(fake, stall_after=100, stall_s=0.3)
+    done = play_cli.play(node, iter(msgs), rate=1.0, clock_hz=0.0, max_lag_s=10.0,
+                         max_burst=50)
+    assert done.count == 1000 and done.shifts == 1
+    gaps = np.diff([s[0] for s in node.sent])
+    assert np.sum(gaps == 0) == 50            # 50 caught up back to back, then paced again
+    assert np.sum(gaps > 2e-3) == 1 and np.allclose(gaps[101 + 50:], 1e-3)
 
 
 @pytest.mark.dds
@@ -156,3 +171,52 @@ def test_play_rejects_bad_input_with_one_line(tmp_path):
         assert proc.returncode == 2
         lines = proc.stderr.strip().splitlines()
         assert len(lines) == 1 and lines[0].startswith('play: error: '), proc.stderr
+
+
+@pytest.mark.dds
+def test_played_bag_feeds_the_live_estimator_like_replay(graph, ros_probe, tmp_path):
+    """play -> modeshape_estimator_node (sim time) gives replay's result on the same bag."""
+    import json
+    from bridge_sim import simulate_cli
+    from bridge_sim.local_graph import config_file
+    from bridge_sim.scenario import load_scenario
+    from modeshape_estimator import replay_cli
+    from std_msgs.msg import String
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+    scenario = load_scenario('paper_8ms')
+    sensor = simulate_cli.load_sensor(None)
+    bag = simulate_cli.write_drive(tmp_path / 'drive', simulate_cli.simulate_drive(
+        scenario, sensor), scenario.to_yaml(), sensor)
+    params_file = config_file('modeshape_estimator', 'estimator.yaml')
+    with open(os.devnull, 'w') as devnull:
+        code = replay_cli.main([str(bag), '--reference', 'simply_supported', '--config',
+                                str(params_file), '--json', str(tmp_path / 'replay.json')],
+                               stdout=devnull)
+    assert code == 0
+    offline = json.loads((tmp_path / 'replay.json').read_text())
+
+    results = []
+    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    ros_probe.node.create_subscription(String, '/modeshape_estimator_node/result',
+                                       lambda m: results.append(m.data), latched)
+    graph.start('modeshape_estimator', 'modeshape_estimator_node',
+                name='modeshape_estimator_node',
+                params_files=[params_file],
+                params={'max_passages': 1, 'use_sim_time': True,
+                        'reference': 'simply_supported', 'idle_flush_s': 2.0})
+    graph.start('modeshape_estimator', 'play', name='play',
+                args=[str(bag), '--rate', '2', '--topics', '/vehicle/imu', '/vehicle/odom',
+                      '--wait-for-subscribers', '30', '--quiet'])
+    ros_probe.spin_until(lambda: results, 90.0, 'a result of the played drive', graph=graph,
+                         alive=['modeshape_estimator_node'])
+    live = json.loads(results[-1])
+    assert graph.wait('play', timeout_s=30) == 0
+    # every sample arrived: the live passage is the replayed one
+    for key in ('samples', 'sample_rate_hz', 'start_stamp_ns', 'end_stamp_ns', 'gaps'):
+        assert live['passage'][key] == offline['passage'][key], key
+    assert [m['mode'] for m in live['modes']] == [m['mode'] for m in offline['modes']]
+    for a, b in zip(live['modes'], offline['modes']):
+        assert a['frequency_hz'] == pytest.approx(b['frequency_hz'], rel=1e-9)
+        np.testing.assert_allclose(a['shape'], b['shape'], atol=1e-9)

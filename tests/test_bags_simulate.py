@@ -158,8 +158,7 @@ def test_passes_follow_each_other_and_sqlite3(tmp_path, short_scenario):
     assert 'pass 2/2' in err
     rec = db.read_drive(out)
     assert rec.storage == 'sqlite3'
-    assert {t.name for t in rec.topics} == {'/vehicle/imu', '/vehicle/odom',
-                                           '/bridge_sim/scenario'}
+    assert set(rec.topic_names) == {'/vehicle/imu', '/vehicle/odom', '/bridge_sim/scenario'}
     n = simulate(scenario).time_s.size
     assert rec.imu_t_ns.size == 2 * n
     np.testing.assert_array_equal(np.diff(rec.imu_t_ns), 10**6)   # back to back, 1 kHz

@@ -19,31 +19,15 @@ GOAL_MSG_S = 100_000.0
 REPEATS = 5
 
 
-def make_drive(path, n=N_IMU, seed=0):
-    """Write a paper-like drive: 30 m bridge at 2 m/s, 1 kHz Imu, 100 Hz odometry."""
-    from vehicle_sensor import drive_bag as db
-    rng = np.random.default_rng(seed)
-    fs_hz, speed_m_s, length_m = 1000.0, 2.0, 30.0
-    t_s = np.arange(n) / fs_hz
-    x_m = speed_m_s * t_s - (n / fs_hz * speed_m_s - length_m) / 2.0
-    # a decaying bridge mode at 3.9 Hz, the vehicle at 2.1 Hz, and sensor noise
-    f = (9.81 + 2.3e-3 * np.sin(np.pi * np.clip(x_m / length_m, 0, 1))
-         * np.sin(2 * np.pi * 3.9 * t_s) + 1e-2 * np.sin(2 * np.pi * 2.1 * t_s)
-         + rng.normal(0.0, 2.4e-4, n))
-    t_ns = 10**9 + np.round(t_s * 1e9).astype(np.int64)
-    scenario = None
-    try:
-        import yaml
-        from bridge_sim.scenario import load_scenario
-        scenario = yaml.safe_dump(load_scenario('paper').to_dict(), sort_keys=False)
-    except Exception as exc:  # noqa: B902 - the benchmark still runs without a scenario
-        print(f'(no scenario in the bench drive: {exc})')
-    with db.DriveBagWriter(path) as bag:
-        bag.write_imu(t_ns, f)
-        bag.write_odometry(t_ns[::10], x_m[::10], np.full(n // 10, speed_m_s))
-        if scenario:
-            bag.write_scenario(scenario)
-    return length_m
+def make_drive(path):
+    """Simulate the paper's bridge crossed at 4 m/s with 15 m approach and exit (15 s, 1 kHz)."""
+    from bridge_sim import simulate_cli
+    from bridge_sim.scenario import load_scenario
+    scenario = load_scenario('paper_2ms', speed_m_s=4.0, approach_m=15.0, exit_m=14.996)
+    sensor = simulate_cli.load_sensor(None)
+    drive = simulate_cli.simulate_drive(scenario, sensor)
+    simulate_cli.write_drive(path, drive, scenario.to_yaml(), sensor, truth=False)
+    return drive.imu_t_ns.size
 
 
 def naive_decode(path):
@@ -77,13 +61,36 @@ def _best(fn, repeats=REPEATS):
     return min(times), out
 
 
+def _one_core():
+    """Pin this process to one CPU (Linux); return (description, CPUs to restore)."""
+    import os
+    try:
+        before = os.sched_getaffinity(0)
+        cpu = min(before)
+        os.sched_setaffinity(0, {cpu})
+        return f'pinned to CPU {cpu}', before
+    except (AttributeError, OSError):
+        return 'not pinned', None
+
+
 def main():
-    """Run the benchmark; return 0 (figures are printed, no pass/fail on timings)."""
+    """Run the benchmark on one core; return 0 (figures are printed, no pass/fail)."""
+    import os
+    pinned, before = _one_core()
+    try:
+        return _run(pinned)
+    finally:
+        if before is not None:
+            os.sched_setaffinity(0, before)
+
+
+def _run(pinned):
     from modeshape_estimator import replay_cli
     from vehicle_sensor import drive_bag as db
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / 'bench_drive'
-        make_drive(path)
+        n_made = make_drive(path)
+        assert n_made == N_IMU, n_made
         size_mb = sum(p.stat().st_size for p in path.iterdir()) / 1e6
         db.read_drive(path)                       # warm caches (typestore, imports)
         naive_s, naive = _best(lambda: naive_decode(path))
@@ -92,7 +99,7 @@ def main():
 
         def run_replay():
             out = io.StringIO()
-            code = replay_cli.main([str(path), '--bridge-length', '30'], stdout=out)
+            code = replay_cli.main([str(path)], stdout=out)
             if code != 0:
                 raise RuntimeError(f'replay exited {code}: {out.getvalue()}')
             return out.getvalue()
@@ -100,7 +107,8 @@ def main():
         run_replay()
         replay_s, table = _best(run_replay)
     n = rec.imu_t_ns.size
-    print(f'drive: {n} Imu + {rec.odom_t_ns.size} Odometry messages, {size_mb:.2f} MB MCAP')
+    print(f'drive: {n} Imu + {rec.odom_t_ns.size} Odometry messages, {size_mb:.2f} MB MCAP; '
+          f'best of {REPEATS}, one process {pinned}')
     print(f'decode naive (rosbags deserialize_cdr per message): {naive_s * 1e3:8.1f} ms '
           f'{n / naive_s:10.0f} Imu msg/s')
     print(f'decode read_drive (vectorised):                     {fast_s * 1e3:8.1f} ms '
@@ -108,8 +116,12 @@ def main():
     print(f'replay (open, decode, estimate, table):             {replay_s * 1e3:8.1f} ms '
           f'{n / replay_s:10.0f} Imu msg/s   goal {GOAL_MSG_S:.0f}: '
           f'{"met" if n / replay_s >= GOAL_MSG_S else "NOT met"}')
-    print(f'estimate part (replay - decode):                    '
-          f'{(replay_s - fast_s) * 1e3:8.1f} ms')
+    estimate_s = replay_s - fast_s
+    naive_replay_s = naive_s + estimate_s
+    print(f'estimate part (replay - decode):                    {estimate_s * 1e3:8.1f} ms')
+    print(f'replay with the naive decode (naive + estimate):    {naive_replay_s * 1e3:8.1f} ms '
+          f'{n / naive_replay_s:10.0f} Imu msg/s   replay is x{naive_replay_s / replay_s:.1f} '
+          'faster')
     print('table printed by replay:')
     print(table.rstrip())
     return 0

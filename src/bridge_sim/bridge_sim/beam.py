@@ -327,12 +327,14 @@ class BeamModel:
         ix = np.ix_(self.free_dofs, self.free_dofs)
         self.stiffness_free = k_full[ix]
         self.mass_free = m_full[ix]
-        try:
-            scipy.linalg.cholesky(self.stiffness_free, lower=True)
-        except np.linalg.LinAlgError:
+        # Rigid-body motions w = a + b x are held iff the restraint rows span (a, b).
+        rows = [[1.0, s.x_m / config.length_m] for s in config.supports]
+        rows += [[0.0, 1.0] for s in config.supports if s.kind == 'fixed']
+        singular = np.linalg.matrix_rank(np.array(rows), tol=1e-9) < 2
+        if singular:
             msg = (f'the supports {[s.to_dict() for s in config.supports]!r} leave a '
                    'rigid-body motion free (stiffness matrix is singular)')
-            raise ModelError(msg) from None
+            raise ModelError(msg)
         self.rayleigh_alpha = 0.0
         self.rayleigh_beta = 0.0
         if config.damping is not None:
@@ -348,7 +350,7 @@ class BeamModel:
 
     @property
     def n_free(self):
-        """Number of free DOFs."""
+        """Return the number of free DOFs."""
         return int(self.free_dofs.size)
 
     def shape_functions(self, x_m):
@@ -385,7 +387,7 @@ class BeamModel:
         return f
 
     def static_response(self, f_full):
-        """Static displacement (full DOFs) under the full-DOF load vector ``f_full``."""
+        """Return the static displacement (full DOFs) under the load vector ``f_full``."""
         u = np.linalg.solve(self.stiffness_free, np.asarray(f_full, float)[self.free_dofs])
         return self.expand(u)
 

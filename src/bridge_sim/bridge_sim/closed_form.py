@@ -51,6 +51,11 @@ def ss_mode_shapes(x_m, n_modes, length_m, *, mass_normalised=False, mass_per_le
     return shapes
 
 
+def simply_supported_shapes(length_m, n_modes, x_m):
+    """Return ``sin(n pi x / L)`` with shape (n_modes, len(x)) (modes along the first axis)."""
+    return ss_mode_shapes(np.atleast_1d(x_m), n_modes, length_m).T
+
+
 def moving_force_deflection(x_m, t_s, *, force_n, speed_m_s, length_m, ei_n_m2,
                             mass_per_length_kg_m, n_modes=50):
     """Deflection (m) of a simply supported beam under a constant moving force.
@@ -151,6 +156,6 @@ def paper_envelope_amplitude(n, *, speed_m_s, length_m, ei_n_m2, mass_per_length
     wv2 = vehicle_stiffness_n_m / vehicle_mass_kg
     wb = ss_omega_rad_s(n, length_m, ei_n_m2, mass_per_length_kg_m)
     s = n * np.pi * speed_m_s / (length_m * wb)
-    dst = -2.0 * vehicle_mass_kg * gravity_m_s2 * length_m ** 3 / (n ** 4 * np.pi ** 4
-                                                                    * ei_n_m2)
+    dst = (-2.0 * vehicle_mass_kg * gravity_m_s2 * length_m ** 3
+           / (n ** 4 * np.pi ** 4 * ei_n_m2))
     return np.abs(wb ** 2 * s * dst * wv2 / ((1.0 - s ** 2) * np.abs(wv2 - wb ** 2)))

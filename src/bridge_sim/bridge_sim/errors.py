@@ -56,6 +56,11 @@ def check_number(name, value, *, low=None, high=None, low_open=False, high_open=
     The message names ``name``, the value and the allowed range.
     """
     import math
+    if isinstance(value, str):  # YAML 1.1 reads '27.5e9' (no dot in the mantissa) as text
+        try:
+            value = float(value)
+        except ValueError:
+            pass
     ok_type = isinstance(value, (int, float)) and not isinstance(value, bool)
     if integer:
         ok_type = ok_type and float(value).is_integer()

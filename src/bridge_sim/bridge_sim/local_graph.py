@@ -1,4 +1,5 @@
-"""Start the ROS 2 graph's executables as separate local processes (no rclpy, no launch).
+"""
+Start the ROS 2 graph's executables as separate local processes (no rclpy, no launch).
 
 This is what ``ros2 launch bridge_sim drive.launch.py`` does on a ROS install, for machines
 that only have the ROS 2 wheels: each node's own executable from
@@ -51,7 +52,8 @@ _domains_given: set = set()
 
 
 def free_domain_id(*, seed: Optional[int] = None) -> int:
-    """Pick a ROS domain id that no local participant uses and this process has not given out.
+    """
+    Pick a ROS domain id that no local participant uses and this process has not given out.
 
     Parameters
     ----------
@@ -141,15 +143,16 @@ def ros_args(*, node_name: Optional[str] = None,
     return args
 
 
-def _shm_names_of(pid: int) -> set:
-    """Fast DDS names (``/dev/shm`` basenames) that process ``pid`` maps or holds open."""
-    names = set()
+def _shm_files_of(pid: int) -> tuple:
+    """Return the Fast DDS ``/dev/shm`` names process ``pid`` (maps, holds open)."""
+    prefix = str(SHM_DIR) + '/'
+    mapped, opened = set(), set()
     try:
         with open(f'/proc/{pid}/maps', encoding='utf-8', errors='replace') as fh:
             for line in fh:
-                path = line.rstrip('\n').split(None, 5)[-1] if line.count(' ') >= 5 else ''
-                if path.startswith(str(SHM_DIR) + '/') and 'fastrtps' in path:
-                    names.add(path[len(str(SHM_DIR)) + 1:])
+                parts = line.rstrip('\n').split(None, 5)
+                if len(parts) == 6 and parts[5].startswith(prefix) and 'fastrtps' in parts[5]:
+                    mapped.add(parts[5][len(prefix):])
     except OSError:
         pass
     try:
@@ -158,20 +161,28 @@ def _shm_names_of(pid: int) -> set:
                 target = os.readlink(f'/proc/{pid}/fd/{fd}')
             except OSError:
                 continue
-            if target.startswith(str(SHM_DIR) + '/') and 'fastrtps' in target:
-                names.add(target[len(str(SHM_DIR)) + 1:])
+            if target.startswith(prefix) and 'fastrtps' in target:
+                opened.add(target[len(prefix):])
     except OSError:
         pass
-    return names
+    return mapped, opened
 
 
-def _shm_in_use() -> set:
-    """Every Fast DDS ``/dev/shm`` name that any living process maps or holds open."""
-    used = set()
+def _shm_names_of(pid: int) -> set:
+    """Return every Fast DDS name (``/dev/shm`` basename) that process ``pid`` uses."""
+    mapped, opened = _shm_files_of(pid)
+    return mapped | opened
+
+
+def _shm_in_use() -> tuple:
+    """Return (mapped, held open) Fast DDS names over every living process."""
+    mapped, opened = set(), set()
     for entry in os.listdir('/proc'):
         if entry.isdigit():
-            used |= _shm_names_of(int(entry))
-    return used
+            m, o = _shm_files_of(int(entry))
+            mapped |= m
+            opened |= o
+    return mapped, opened
 
 
 def _fast_dds_family(name: str) -> str:
@@ -192,26 +203,36 @@ def _list_fast_dds_shm() -> set:
 
 
 def remove_stale_shm(candidates: Iterable[str]) -> list:
-    """Remove the Fast DDS files of ``candidates`` that no living process uses.
+    """
+    Remove the Fast DDS files of ``candidates`` whose owners are gone; return their names.
 
-    A segment ``fastrtps_X`` comes with ``fastrtps_X_el`` (and port segments with
-    ``sem.fastrtps_X_mutex``); a family is removed only as a whole and only when none of its
-    files is mapped or open in any process. Returns the removed names.
+    A segment ``fastrtps_X`` comes with ``fastrtps_X_el``, which every process that owns or
+    shares the segment (its creator; all users of a port segment) keeps open; processes
+    that only write into a remote participant's segment map it but do not hold its
+    ``_el``. A family (segment, ``_el``, ``sem.fastrtps_X_mutex``) is removed as a whole,
+    only when no living process holds its ``_el`` open (or, without an ``_el`` file, when
+    no living process maps or opens any of its files).
     """
     families = {_fast_dds_family(n) for n in candidates}
     if not families:
         return []
-    in_use = {_fast_dds_family(n) for n in _shm_in_use()}
-    removed = []
+    mapped, opened = _shm_in_use()
     present = _list_fast_dds_shm()
+    alive = set()
+    for family in families:
+        lock = family + '_el'
+        if lock in present:
+            if lock in opened:
+                alive.add(family)
+        elif any(_fast_dds_family(n) == family for n in mapped | opened):
+            alive.add(family)
+    removed = []
     for name in sorted(present):
         family = _fast_dds_family(name)
-        if family in families and family not in in_use:
+        if family in families and family not in alive:
             try:
                 (SHM_DIR / name).unlink()
                 removed.append(name)
-            except FileNotFoundError:
-                pass
             except OSError:
                 pass
     return removed
@@ -239,13 +260,14 @@ class GraphProcess:
         return self.popen.poll()
 
     def output(self, last: Optional[int] = None) -> str:
-        """Captured stdout+stderr (the last ``last`` lines)."""
+        """Return the captured stdout+stderr (the last ``last`` lines)."""
         lines = list(self.lines)
         return ''.join(lines[-last:] if last else lines)
 
 
 class LocalGraph:
-    """Run graph executables as separate processes on a private DDS domain.
+    """
+    Run graph executables as separate processes on a private DDS domain.
 
     Parameters
     ----------
@@ -291,7 +313,8 @@ class LocalGraph:
               params: Optional[Mapping[str, object]] = None,
               remaps: Optional[Mapping[str, str]] = None,
               args: Sequence[str] = (), log_level: Optional[str] = None) -> GraphProcess:
-        """Start ``package``'s ``executable`` with ROS arguments; return its handle.
+        """
+        Start ``package``'s ``executable`` with ROS arguments; return its handle.
 
         ``name`` is both the handle's key and, when given, the node name (``__node:=``).
         """
@@ -381,7 +404,8 @@ class LocalGraph:
 
     # -- stopping -------------------------------------------------------------------------
     def stop(self, *, sigint_timeout_s: float = 10.0, sigterm_timeout_s: float = 5.0) -> dict:
-        """Stop every process (SIGINT, SIGTERM, SIGKILL) and clean shared memory.
+        """
+        Stop every process (SIGINT, SIGTERM, SIGKILL) and clean shared memory.
 
         Returns ``{name: exit code}``; a process that exited by itself keeps its own code.
         """

@@ -1,4 +1,5 @@
-"""bridge_sim_node: the simulated bridge crossing, published paced over ROS 2.
+"""
+bridge_sim_node: the simulated bridge crossing, published paced over ROS 2.
 
 Each pass of a scenario is computed up front with :func:`bridge_sim.simulation.simulate`
 and then published at ``real_time_factor`` times real time:
@@ -152,7 +153,8 @@ class PassStream:
 
 def pass_stream(result, *, t0_ns: int, odom_rate_hz: float, clock_rate_hz: float,
                 length_m: float) -> PassStream:
-    """Turn a :class:`~bridge_sim.simulation.SimulationResult` into a :class:`PassStream`.
+    """
+    Turn a :class:`~bridge_sim.simulation.SimulationResult` into a :class:`PassStream`.
 
     ``t0_ns`` is the sim-time stamp given to ``result.time_s == 0``.
     """
@@ -179,7 +181,8 @@ def messages_per_sim_second(stream: PassStream) -> float:
 
 
 class Pacer:
-    """Decide how many samples are due at each wall-clock tick (no ROS, testable).
+    """
+    Decide how many samples are due at each wall-clock tick (no ROS, testable).
 
     Sim time advances ``rtf`` times as fast as the wall clock from an anchor; at most
     ``max_batch`` samples are released per tick. When the cap bites, the anchor moves so that
@@ -226,12 +229,13 @@ class Pacer:
 
     @property
     def done(self) -> bool:
-        """True once every sample was released."""
+        """Return True once every sample was released."""
         return self.next_index >= self.t_ns.size
 
 
 class BridgeSimNode(Node):
-    """Publish the passes of a scenario paced on the wall clock.
+    """
+    Publish the passes of a scenario paced on the wall clock.
 
     Construct, then call :meth:`start` with the QoS profile chosen by the caller; the node
     calls ``on_done()`` once the last pass was published and acknowledged. Keyword

@@ -12,9 +12,9 @@ with ``n_i = i dn`` on a uniform grid inside the band ``[n_min, n_max]`` (defaul
 uniform in [0, 2 pi) from ``np.random.default_rng``. The period is at least
 ``1 / n_min`` and at least the requested length, so the profile does not repeat over a
 run. For speed the profile and its slope are tabulated once by inverse FFT on a grid of
-``1 / (64 n_max)`` spacing and evaluated by cubic Hermite interpolation (relative error
-below 1e-6 of the amplitude of the shortest wave); :meth:`RoadProfile.elevation_exact_m`
-evaluates the sum directly.
+``1 / (64 n_max)`` spacing and evaluated by cubic Hermite interpolation (error below
+1e-7 of the profile's rms); :meth:`RoadProfile.elevation_exact_m` evaluates the sum
+directly.
 
 An optional fade-in (``ramp_start_m``, ``ramp_m``) multiplies the profile by a raised
 cosine from 0 to 1, so that a vehicle starting at rest in static equilibrium on the

@@ -10,9 +10,10 @@ travels inside recorded bags so that replay can rebuild the bridge). Top-level k
 chainage ``-approach_m`` for the first axle to ``L + exit_m`` for the last; default 5 m
 each), ``dt_s``, ``gravity_m_s2``, ``roughness``
 (:class:`~bridge_sim.roughness.RoughnessConfig`), ``traffic``
-(:class:`~bridge_sim.traffic.TrafficConfig`), ``seed`` and ``redraw_per_pass`` (new
-roughness/traffic draws for each ``pass_index``). Unknown keys are rejected; every
-error names the key and the value.
+(:class:`~bridge_sim.traffic.TrafficConfig`), ``ambient`` (:class:`AmbientConfig`,
+random distributed load on the deck standing for wind and micro-tremor), ``seed`` and
+``redraw_per_pass`` (new roughness/traffic/ambient draws for each ``pass_index``).
+Unknown keys are rejected; every error names the key and the value.
 """
 from __future__ import annotations
 
@@ -31,7 +32,62 @@ SCENARIO_DIR = Path(__file__).resolve().parent / 'scenarios'
 
 _KEYS = ('name', 'description', 'bridge', 'vehicle', 'speed_m_s', 'speed_variation',
          'speed_variation_cycles', 'approach_m', 'exit_m', 'dt_s', 'gravity_m_s2',
-         'roughness', 'traffic', 'seed', 'redraw_per_pass')
+         'roughness', 'traffic', 'ambient', 'seed', 'redraw_per_pass')
+
+
+@dataclass(frozen=True)
+class AmbientConfig:
+    """Ambient excitation: a random vertical load on the deck (off when the PSD is 0).
+
+    The load is spatially uncorrelated with one-sided PSD ``psd_n2_per_m_hz``
+    (N^2 / (m Hz)), flat over ``band_hz`` (Hz); it is lumped to the nodes (node i gets
+    a force of PSD ``psd * h_i`` with ``h_i`` its tributary length), so modal forces do
+    not depend on the mesh. Mode k (mass-normalised, damping ratio zeta_k) then
+    vibrates with variance ``psd / (8 m zeta_k w_k^3)`` and the deck's acceleration rms
+    near its peak is about ``sqrt(w_1 psd / (4 zeta_1 m^2 L))`` for a simply supported
+    span (e.g. 1e-3 m/s^2 for psd = 0.1 on the paper's bridge at 2 % damping). The
+    bridge is driven for ``spinup_s`` before the run starts (vehicles held at their
+    start positions) so that the vibration is stationary when the run begins. Give the
+    bridge damping: without it the response grows without bound.
+    """
+
+    psd_n2_per_m_hz: float = 0.0
+    band_hz: tuple = (0.5, 50.0)
+    spinup_s: float = 20.0
+
+    def __post_init__(self):
+        object.__setattr__(self, 'psd_n2_per_m_hz', check_number(
+            'ambient.psd_n2_per_m_hz', self.psd_n2_per_m_hz, low=0.0))
+        band = self.band_hz
+        if not isinstance(band, (list, tuple)) or len(band) != 2:
+            msg = f'ambient.band_hz={band!r} must be a pair (low, high) in Hz'
+            raise ConfigError(msg)
+        lo = check_number('ambient.band_hz[0]', band[0], low=0.0)
+        hi = check_number('ambient.band_hz[1]', band[1], low=lo, low_open=True)
+        object.__setattr__(self, 'band_hz', (lo, hi))
+        object.__setattr__(self, 'spinup_s', check_number('ambient.spinup_s', self.spinup_s,
+                                                          low=0.0, high=1e4))
+
+    @property
+    def enabled(self):
+        """Return True when the load is non-zero."""
+        return self.psd_n2_per_m_hz > 0.0
+
+    @classmethod
+    def from_dict(cls, d):
+        """Build from a mapping with keys ``psd_n2_per_m_hz``, ``band_hz``, ``spinup_s``."""
+        if d is None:
+            return cls()
+        check_keys('ambient', d, ('psd_n2_per_m_hz', 'band_hz', 'spinup_s'))
+        d = dict(d)
+        if isinstance(d.get('band_hz'), list):
+            d['band_hz'] = tuple(d['band_hz'])
+        return cls(**d)
+
+    def to_dict(self):
+        """Return a plain mapping (YAML-safe)."""
+        return {'psd_n2_per_m_hz': self.psd_n2_per_m_hz, 'band_hz': list(self.band_hz),
+                'spinup_s': self.spinup_s}
 
 
 @dataclass(frozen=True)
@@ -50,6 +106,7 @@ class Scenario:
     gravity_m_s2: float = 9.81
     roughness: RoughnessConfig = field(default_factory=RoughnessConfig)
     traffic: TrafficConfig = field(default_factory=TrafficConfig)
+    ambient: AmbientConfig = field(default_factory=AmbientConfig)
     seed: int = 0
     redraw_per_pass: bool = False
     description: str = ''
@@ -62,7 +119,8 @@ class Scenario:
             msg = f'description={self.description!r} must be a string'
             raise ConfigError(msg)
         for key, kind in (('bridge', BeamConfig), ('vehicle', VehicleTrain),
-                          ('roughness', RoughnessConfig), ('traffic', TrafficConfig)):
+                          ('roughness', RoughnessConfig), ('traffic', TrafficConfig),
+                          ('ambient', AmbientConfig)):
             if not isinstance(getattr(self, key), kind):
                 msg = f'{key}={getattr(self, key)!r} must be a {kind.__name__}'
                 raise ConfigError(msg)
@@ -94,10 +152,12 @@ class Scenario:
             d['roughness'] = RoughnessConfig.from_dict(d['roughness'])
         if 'traffic' in d:
             d['traffic'] = TrafficConfig.from_dict(d['traffic'])
+        if 'ambient' in d:
+            d['ambient'] = AmbientConfig.from_dict(d['ambient'])
         return cls(**d)
 
     def to_dict(self):
-        """Return a plain, YAML-safe mapping; ``from_dict(to_dict())`` equals ``self``."""
+        """Return a plain, YAML-safe mapping that :meth:`from_dict` turns back into self."""
         return {
             'name': self.name,
             'description': self.description,
@@ -112,6 +172,7 @@ class Scenario:
             'gravity_m_s2': self.gravity_m_s2,
             'roughness': self.roughness.to_dict(),
             'traffic': self.traffic.to_dict(),
+            'ambient': self.ambient.to_dict(),
             'seed': self.seed,
             'redraw_per_pass': self.redraw_per_pass,
         }
@@ -158,6 +219,12 @@ def _apply_overrides(sc, overrides):
                 changes['traffic'] = TrafficConfig.from_dict(value)
             else:
                 changes['traffic'] = replace(changes.get('traffic', sc.traffic), enabled=value)
+        elif key == 'ambient':
+            if isinstance(value, dict):
+                changes['ambient'] = AmbientConfig.from_dict(value)
+            else:
+                changes['ambient'] = replace(changes.get('ambient', sc.ambient),
+                                             psd_n2_per_m_hz=0.0 if value is None else value)
         elif key in ('damping_ratio', 'bridge_damping_ratio'):
             bridge = changes.get('bridge', sc.bridge)
             if value is None or value == 0:
@@ -174,7 +241,8 @@ def _apply_overrides(sc, overrides):
         elif key == 'bridge':
             changes['bridge'] = BeamConfig.from_dict(value)
         else:
-            allowed = direct + ('roughness', 'roughness_class', 'traffic', 'damping_ratio',
+            allowed = direct + ('roughness', 'roughness_class', 'traffic', 'ambient',
+                                'damping_ratio',
                                 'bridge_damping_ratio', 'n_elements', 'vehicle', 'bridge')
             msg = (f'unknown scenario override {key}={value!r}; allowed: '
                    f'{", ".join(allowed)}')
@@ -188,7 +256,8 @@ def load_scenario(name_or_path, **overrides):
     Overrides: any top-level scalar (``speed_m_s``, ``dt_s``, ``approach_m``, ``exit_m``,
     ``speed_variation``, ``speed_variation_cycles``, ``gravity_m_s2``, ``seed``,
     ``redraw_per_pass``, ``name``, ``description``); ``roughness`` (class ``'none'``,
-    ``'A'``..``'H'`` or a mapping); ``traffic`` (bool or mapping); ``damping_ratio``
+    ``'A'``..``'H'`` or a mapping); ``traffic`` (bool or mapping); ``ambient`` (load PSD
+    in N^2 / (m Hz), 0 or None = off, or a mapping); ``damping_ratio``
     (bridge Rayleigh damping, the same ratio at both fitted modes; 0 or None = undamped);
     ``n_elements``; ``vehicle`` / ``bridge`` (mappings).
     """

@@ -198,7 +198,7 @@ def simulate_drive(scenario, sensor, *, passes=1, odom_rate_hz=100.0, clock_rate
 
 def write_drive(path, drive, scenario_yaml, sensor, *, storage='mcap', truth=True,
                 clock=False, overwrite=False, custom_data=None):
-    """Write :class:`DriveArrays` to a bag with :class:`vehicle_sensor.drive_bag.DriveBagWriter`."""
+    """Write :class:`DriveArrays` to a bag with ``vehicle_sensor.drive_bag.DriveBagWriter``."""
     imu_t = drive_bag.imu_template(frame_id=sensor.imu_frame_id,
                                    noise_var=drive.imu_noise_var)
     odom_t = drive_bag.odometry_template(frame_id=sensor.odom_frame_id,

@@ -3,7 +3,7 @@
 Equations (vertical displacements positive up; ``N_j`` the Hermite shape-function row of
 wheel j at its chainage, zero off the bridge; ``r_j`` road elevation under wheel j):
 
-    M u'' + C u' + K u = sum_j N_j f_j
+    M u'' + C u' + K u = sum_j N_j f_j + f_ext(t)
     m_j q_j'' + c_j (q_j' - N_j u' - r_j') + k_j (q_j - N_j u - r_j) = 0
     f_j = -m_j g + k_j (q_j - N_j u - r_j) + c_j (q_j' - N_j u' - r_j')
 
@@ -11,6 +11,8 @@ wheel j at its chainage, zero off the bridge; ``r_j`` road elevation under wheel
 equilibrium on a rigid, smooth road. The damper acts on the bridge velocity under the
 wheel (the convective term ``v du/dx`` is neglected; it vanishes for undamped vehicles).
 The wheels are massless and never lose contact (``contact_force_n`` may turn negative).
+``f_ext`` holds optional nodal forces, e.g. the ambient deck load of
+:func:`ambient_forces`.
 
 Each step solves the full coupled system at ``t_{n+1}`` with Newmark's average
 acceleration rule (gamma = 1/2, beta = 1/4). The fast path (numba) condenses each
@@ -21,10 +23,12 @@ the same equations with dense matrices assembled at every step (slow; for tests)
 """
 from __future__ import annotations
 
+import functools
 import math
 from typing import NamedTuple
 
 import numpy as np
+import scipy.fft
 import scipy.linalg
 import scipy.optimize
 
@@ -34,16 +38,24 @@ from bridge_sim.roughness import RoadProfile
 from bridge_sim.traffic import draw_traffic
 
 try:  # numba is a hard requirement of the package; the fallback keeps imports working.
-    from numba import njit
+    import numba
 except ImportError:  # pragma: no cover
-    def njit(*args, **kwargs):
-        """Return the function unchanged (numba missing)."""
-        if args and callable(args[0]):
-            return args[0]
-        return lambda f: f
+    numba = None
+
+
+def _jit(fn):
+    """Compile ``fn`` with numba, cached on disk when the cache directory is writable."""
+    if numba is None:  # pragma: no cover
+        return fn
+    try:
+        return numba.njit(cache=True)(fn)
+    except RuntimeError:  # pragma: no cover - no writable cache location
+        return numba.njit(fn)
+
 
 ROUGHNESS_STREAM = 1
 TRAFFIC_STREAM = 2
+AMBIENT_STREAM = 3
 
 
 class CoupledState(NamedTuple):
@@ -105,7 +117,7 @@ def _cholesky_rows(cb):
     return fwd, bwd, 1.0 / cb[0]
 
 
-@njit(cache=True)
+@_jit
 def _band_matvec2(mrows, xp, krows, hp, use_k, out):
     # out = M x + K h for row-banded M, K; xp, hp padded by 3 zeros on both sides.
     n = out.size
@@ -119,7 +131,7 @@ def _band_matvec2(mrows, xp, krows, hp, use_k, out):
         out[i] = s
 
 
-@njit(cache=True)
+@_jit
 def _band_solve(fwd, bwd, dinv, b, yp, xb):
     # Solve L L^T x = b. Work vector yp (n + 3) has yp[:3] = 0; the solution goes to
     # xb[:n] with xb[n:n + 3] = 0 (padding, never written).
@@ -134,7 +146,7 @@ def _band_solve(fwd, bwd, dinv, b, yp, xb):
         xb[i] = s * dinv[i]
 
 
-@njit(cache=True)
+@_jit
 def _small_solve(s, rhs, w):
     # Gaussian elimination with partial pivoting on the leading w x w block (in place).
     for c in range(w):
@@ -162,10 +174,10 @@ def _small_solve(s, rhs, w):
         rhs[c] = t / s[c, c]
 
 
-@njit(cache=True)
+@_jit
 def _newmark_kernel(mrows, krows, fwd, bwd, dinv, ainv, alpha, beta, dofs, shp, mass, stiff,
-                    damp, road, road_v, g, dt, u, v, a, q, qd, qdd, rec, out_q, out_qd,
-                    out_qdd, out_c, out_f, out_b):
+                    damp, road, road_v, g, dt, fext, fidx, u, v, a, q, qd, qdd, rec, out_q,
+                    out_qd, out_qdd, out_c, out_f, out_b):
     n_steps = dofs.shape[0]
     nw = mass.size
     n = u.size
@@ -203,6 +215,9 @@ def _newmark_kernel(mrows, krows, fwd, bwd, dinv, ainv, alpha, beta, dofs, shp, 
                 xp[m + 3] = c0 * u[m] + c2 * v[m] + a[m] + alpha * h
                 hp[m + 3] = beta * h
             _band_matvec2(mrows, xp, krows, hp, use_k, rb)
+            if fext.shape[0] == n_steps:
+                for r in range(fidx.size):
+                    rb[fidx[r]] += fext[i, r]
             nact = 0
             for j in range(nw):
                 nth = 0.0
@@ -340,7 +355,7 @@ def _dense_load(nmat, mass, stiff, damp, road, road_v, g):
 
 
 def _reference_integrate(model, rows, vals, mass, stiff, damp, road, road_v, g, dt, state,
-                         rec):
+                         rec, fext, fidx):
     """Dense Newmark solve of the assembled coupled system at every step (slow)."""
     n = model.n_free
     n_steps, nw = road.shape
@@ -354,6 +369,8 @@ def _reference_integrate(model, rows, vals, mass, stiff, damp, road, road_v, g, 
         big_m, big_c, big_k, nmat = _dense_matrices(model, rows[i], vals[i], mass, stiff, damp)
         if i > 0:
             f = _dense_load(nmat, mass, stiff, damp, road[i], road_v[i], g)
+            if fext.shape[0] == n_steps:
+                f[fidx] += fext[i]
             rhs = f + big_m @ (c0 * x + c2 * xv + xa) + big_c @ (c1 * x + xv)
             xn = np.linalg.solve(big_k + c1 * big_c + c0 * big_m, rhs)
             an = c0 * (xn - x) - c2 * xv - xa
@@ -373,7 +390,7 @@ def _reference_integrate(model, rows, vals, mass, stiff, damp, road, road_v, g, 
 
 
 def static_state(model, mass_kg, chainage_m, road_m, road_vel_m_s, *, gravity_m_s2=9.81):
-    """Static equilibrium of bridge and wheels under gravity at the given wheel chainages.
+    """Return the static equilibrium of bridge and wheels under gravity at ``chainage_m``.
 
     Bridge velocity zero; each sprung mass moves with its road (``qd = road_vel``) so
     that no damper force acts; all accelerations zero.
@@ -392,11 +409,12 @@ def static_state(model, mass_kg, chainage_m, road_m, road_vel_m_s, *, gravity_m_
                         np.zeros(mass.size))
 
 
-def _complete_state(model, rows, vals, mass, stiff, damp, road, road_v, g, state):
+def _complete_state(model, rows, vals, mass, stiff, damp, road, road_v, g, state, f_ext):
     if state.a is not None and state.qdd is not None:
         return state
     big_m, big_c, big_k, nmat = _dense_matrices(model, rows, vals, mass, stiff, damp)
     f = _dense_load(nmat, mass, stiff, damp, road, road_v, g)
+    f[:model.n_free] += f_ext
     x = np.concatenate([state.u, state.q])
     xv = np.concatenate([state.v, state.qd])
     acc = np.linalg.solve(big_m, f - big_c @ xv - big_k @ x)
@@ -425,8 +443,8 @@ def _effective_factors(model, dt):
 
 
 def integrate(model, mass_kg, stiffness_n_m, damping_n_s_m, chainage_m, road_m=None,
-              road_vel_m_s=None, *, dt_s, gravity_m_s2=9.81, record_bridge=False,
-              initial=None, reference=False):
+              road_vel_m_s=None, *, dt_s, gravity_m_s2=9.81, bridge_force_n=None,
+              record_bridge=False, initial=None, reference=False):
     """Integrate bridge and wheels over prescribed wheel chainage histories.
 
     Parameters
@@ -442,6 +460,11 @@ def integrate(model, mass_kg, stiffness_n_m, damping_n_s_m, chainage_m, road_m=N
         Road elevation under each wheel and its time derivative (default smooth).
     dt_s : float
         Time step (s); step i is at ``i * dt_s`` from the initial state.
+    gravity_m_s2 : float
+        Gravitational acceleration (m/s^2) acting on the sprung masses.
+    bridge_force_n : array_like (N, n_nodes), optional
+        External vertical force (N, up) at each node and step (e.g. ambient excitation);
+        forces at restrained nodes are ignored.
     record_bridge : bool
         Record nodal vertical displacements (N, n_nodes).
     initial : CoupledState, optional
@@ -475,15 +498,31 @@ def integrate(model, mass_kg, stiffness_n_m, damping_n_s_m, chainage_m, road_m=N
         msg = f'road arrays {road.shape}, {road_v.shape} must match chainage_m {x.shape}'
         raise SimulationError(msg)
     rows, vals = _wheel_rows(model, x)
+    n_nodes = model.nodes_x_m.size
+    if bridge_force_n is None:
+        fext, fidx = np.zeros((0, 0)), np.zeros(0, np.int64)
+    else:
+        fext = np.asarray(bridge_force_n, float)
+        if fext.shape != (n_steps, n_nodes):
+            msg = f'bridge_force_n has shape {fext.shape}; expected {(n_steps, n_nodes)}'
+            raise SimulationError(msg)
+        free_w = model.free_index[0::2]
+        keep = free_w >= 0
+        fext = np.ascontiguousarray(fext[:, keep])
+        fidx = free_w[keep].astype(np.int64)
     g = float(gravity_m_s2)
     if initial is None:
         initial = static_state(model, mass, x[0], road[0], road_v[0], gravity_m_s2=g)
+    f0 = np.zeros(model.n_free)
+    if fext.shape[0] == n_steps:
+        f0[fidx] = fext[0]
     initial = _complete_state(model, rows[0], vals[0], mass, stiff, damp, road[0], road_v[0],
-                              g, initial)
+                              g, initial, f0)
     rec = model.free_index[0::2].astype(np.int64)
     if reference:
         out, out_b, final = _reference_integrate(model, rows, vals, mass, stiff, damp, road,
-                                                 road_v, g, float(dt_s), initial, rec)
+                                                 road_v, g, float(dt_s), initial, rec, fext,
+                                                 fidx)
         return CoupledResponse(out[0], out[1], out[2], out[3], out[4],
                                out_b if record_bridge else None, final)
     fwd, bwd, dinv, ainv = _effective_factors(model, float(dt_s))
@@ -495,7 +534,7 @@ def integrate(model, mass_kg, stiffness_n_m, damping_n_s_m, chainage_m, road_m=N
     _newmark_kernel(mrows, krows, fwd, bwd, dinv, ainv, float(model.rayleigh_alpha),
                     float(model.rayleigh_beta), rows, vals, mass, stiff, damp,
                     np.ascontiguousarray(road), np.ascontiguousarray(road_v), g, float(dt_s),
-                    *state, rec, *outs, out_b)
+                    fext, fidx, *state, rec, *outs, out_b)
     return CoupledResponse(*outs, out_b if record_bridge else None, CoupledState(*state))
 
 
@@ -608,6 +647,39 @@ def lead_axle_motion(*, speed_m_s, start_m, distance_m, dt_s, variation=0.0, cyc
                       float(time_at(bridge_length_m)))
 
 
+def ambient_forces(model, psd_n2_per_m_hz, band_hz, n_steps, dt_s, rng):
+    """Random nodal forces (N, shape (n_steps, n_nodes)) of a spatially white deck load.
+
+    Node i gets an independent sum of cosines at the FFT frequencies ``k / (n dt)``
+    inside ``band_hz`` with amplitudes ``sqrt(2 psd h_i df)`` and random phases, i.e. a
+    one-sided PSD ``psd * h_i`` (``h_i`` the node's tributary length); the series
+    repeats after ``n_fft * dt_s`` (``n_fft >= n_steps``, a fast FFT length). See
+    :class:`bridge_sim.scenario.AmbientConfig`.
+    """
+    x = model.nodes_x_m
+    trib = np.zeros(x.size)
+    h = np.diff(x)
+    trib[:-1] += 0.5 * h
+    trib[1:] += 0.5 * h
+    n = scipy.fft.next_fast_len(int(n_steps), real=True)
+    df = 1.0 / (n * dt_s)
+    k = np.arange(n // 2 + 1)
+    f = k * df
+    sel = (f >= band_hz[0]) & (f <= band_hz[1]) & (k > 0) & (2 * k < n)
+    rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+    phases = rng.uniform(0.0, 2.0 * np.pi, (x.size, int(np.sum(sel))))
+    c = np.zeros((x.size, k.size), complex)
+    amp = np.sqrt(2.0 * psd_n2_per_m_hz * trib * df)[:, None]
+    c[:, sel] = 0.5 * n * amp * np.exp(1j * phases)
+    return np.ascontiguousarray(np.fft.irfft(c, n=n, axis=1)[:, :int(n_steps)].T)
+
+
+@functools.lru_cache(maxsize=8)
+def _beam_model(config):
+    """Return a (shared, read-only by convention) BeamModel of a frozen BeamConfig."""
+    return BeamModel(config)
+
+
 def _rng(scenario, stream, pass_index):
     p = int(pass_index) if scenario.redraw_per_pass else 0
     return np.random.default_rng(np.random.SeedSequence([int(scenario.seed), stream, p]))
@@ -636,7 +708,7 @@ def simulate(scenario, *, record_bridge=False, pass_index=0, reference=False):
     from bridge_sim.scenario import load_scenario, Scenario
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
-    model = BeamModel(scenario.bridge)
+    model = _beam_model(scenario.bridge)
     train = scenario.vehicle
     offsets = np.asarray(train.offsets_m)
     length = scenario.bridge.length_m
@@ -660,10 +732,29 @@ def simulate(scenario, *, record_bridge=False, pass_index=0, reference=False):
                           min_length_m=float(np.max(x_all) - start) + 1.0,
                           ramp_start_m=start, ramp_m=min(rough.ramp_m, scenario.approach_m))
     road, slope = profile.evaluate(x_all)
-    resp = integrate(model, [w.mass_kg for w in wheels], [w.stiffness_n_m for w in wheels],
-                     [w.damping_n_s_m for w in wheels], x_all, road, slope * speeds,
+    wheel_args = ([w.mass_kg for w in wheels], [w.stiffness_n_m for w in wheels],
+                  [w.damping_n_s_m for w in wheels])
+    n_steps = kin.time_s.size
+    amb = scenario.ambient
+    force, initial = None, None
+    if amb.enabled:
+        n_spin = int(math.ceil(amb.spinup_s / scenario.dt_s))
+        series = ambient_forces(model, amb.psd_n2_per_m_hz, amb.band_hz, n_spin + n_steps,
+                                scenario.dt_s, _rng(scenario, AMBIENT_STREAM, pass_index))
+        force = series[n_spin:]
+        if n_spin > 0:
+            # Drive the bridge with the vehicles held at their start positions; the run
+            # continues from that state (its step 0 is the spin-up's last step).
+            hold = np.repeat(x_all[:1], n_spin + 1, axis=0)
+            spin = integrate(model, *wheel_args, hold, np.repeat(road[:1], n_spin + 1, axis=0),
+                             np.zeros_like(hold),
+                             dt_s=scenario.dt_s, gravity_m_s2=scenario.gravity_m_s2,
+                             bridge_force_n=series[:n_spin + 1], reference=reference)
+            initial = spin.final
+    resp = integrate(model, *wheel_args, x_all, road, slope * speeds,
                      dt_s=scenario.dt_s, gravity_m_s2=scenario.gravity_m_s2,
-                     record_bridge=record_bridge, reference=reference)
+                     bridge_force_n=force, record_bridge=record_bridge, initial=initial,
+                     reference=reference)
     a = offsets.size
     return SimulationResult(
         time_s=kin.time_s, chainage_m=x_test, speed_m_s=kin.speed_m_s,

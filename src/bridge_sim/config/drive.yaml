@@ -9,6 +9,9 @@
 /vehicle_sensor_node:
   ros__parameters:
     use_sim_time: true
+    qos_depth: 5000             # publisher history = 5 s at 1 kHz: a busy subscriber catches up
 /modeshape_estimator_node:
   ros__parameters:
     use_sim_time: true
+    bridge_length_m: 30.0
+    reference: scenario:paper_2ms   # MAC against the FE modes of the simulated bridge

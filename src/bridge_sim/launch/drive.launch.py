@@ -1,4 +1,5 @@
-"""Launch the simulated drive: bridge_sim_node, vehicle_sensor_node, modeshape_estimator_node.
+"""
+Launch the simulated drive: bridge_sim_node, vehicle_sensor_node, modeshape_estimator_node.
 
 Each node first loads its package's defaults (``share/<pkg>/config/<node>.yaml``), then
 ``params_file`` (one YAML with a section per node, nav2 pattern; default

@@ -1,11 +1,12 @@
-"""Launch modeshape_estimator_node alone, e.g. on a real instrumented vehicle.
+"""
+Launch modeshape_estimator_node alone, e.g. on a real instrumented vehicle.
 
 The estimator subscribes to ``imu_topic`` (``sensor_msgs/Imu``, specific force, z up) and
 ``odom_topic`` (``nav_msgs/Odometry`` in frame ``bridge``: chainage and speed); remap them
 to your IMU driver and position source:
 
-    ros2 launch modeshape_estimator estimator.launch.py \\
-        imu_topic:=/imu/data odom_topic:=/bridge/odom params_file:=/path/to/bridge.yaml
+    ros2 launch modeshape_estimator estimator.launch.py imu_topic:=/imu/data
+        odom_topic:=/bridge/odom params_file:=/path/to/bridge.yaml   (one line)
 
 ``params_file`` defaults to ``share/modeshape_estimator/config/estimator.yaml``.
 """

@@ -9,10 +9,10 @@ simply supported span ``s = A sin(n pi v t / L)``: two lines at ``f_n +/- n v / 
 (Hz). The crossing lasts ``T = L / v`` only, so ``s`` is also truncated at entry and exit,
 which spreads its spectrum around each line: the spectrum of ``sin(n pi t / T)`` on
 ``[0, T]`` has a main lobe ``1 / T = v / L`` wide on each side of the lines and tails
-falling as ``1 / df^2``; the energy outside ``+/- (n / 2 + d) v / L`` is about
-``n^2 / (100 d^3)`` of the total (``1.9e-4``, ``5.6e-4``, ``1.0e-3`` for n = 1, 2, 3 at
-``d = 4``). What is cut away is the sharp onset at the supports, so a narrower band rounds
-the shape off near the ends.
+falling as ``1 / df^2``; the energy outside ``+/- (n / 2 + d) v / L`` is
+``1.9e-4 / 5.6e-4 / 1.0e-3`` of the total for n = 1 / 2 / 3 at ``d = 4`` and
+``6e-5 / 2.0e-4 / 3.8e-4`` at ``d = 6`` (it falls as ``n^2 / d^3``). What is cut away is
+the sharp onset at the supports, so a narrower band rounds the shape off near the ends.
 
 Pass-band rule (:func:`pass_band`)
 ----------------------------------
@@ -20,9 +20,11 @@ Half-width ``B_n = c * n v / (2 L) + d * v / L`` with
 
 * ``c = 1``: the band is centred on ``f_n`` and must reach the two shifted lines at
   ``+/- n v / (2 L)``; ``c < 1`` would cut them, ``c > 1`` only adds noise.
-* ``d = 4`` (default): four main-lobe widths beyond the lines keep >= 99.9 % of the
-  component's energy for the first three modes (numbers above) and bound the end rounding
-  of the shape to a paper-MAC loss below 1e-3.
+* ``d = 6`` (default): six main-lobe widths beyond the lines keep >= 99.96 % of the
+  component's energy for the first three modes (numbers above); on a pure
+  ``sin(n pi x / L)`` envelope this bounds the paper-MAC loss from the end rounding to
+  ``1e-4 / 2.5e-4 / 5e-4`` for n = 1 / 2 / 3. A larger ``d`` sharpens the ends but lets in
+  noise in proportion to ``sqrt(B)``.
 
 then clipped: at most ``neighbour_fraction`` (0.5) of the distance to the nearest other
 peak (vehicle frequency, other modes), so each neighbour stays outside the band (a
@@ -39,17 +41,27 @@ given is the long one (bridge part plus margins). Where the margins are shorter 
 filter's settling time ``settle_cycles / B`` the record is extended with zeros (the bridge
 component is zero outside the bridge, and a vehicle at rest gives zero after removing the
 mean); the result is cut back to the record. :func:`analytic_signal` calls
-``scipy.signal.hilbert`` on the filtered record zero-padded to twice its length, so the
-FFT's circular wrap cannot bend the envelope at the record ends.
+``scipy.signal.hilbert`` on the filtered record zero-padded by a quarter of its length, so
+the FFT's circular wrap cannot bend the envelope at the record ends.
 
 Signs (:func:`signed_component`)
 --------------------------------
 ``|z(t)|`` (instantaneous amplitude) is ``|phi_n|``. The sign comes from the phase: across a
 node the envelope has a minimum and the phase jumps by pi. Both are captured at once by
-demodulating with the refined carrier (see ``identification.refine_carrier``):
-``Re(z(t) exp(-i (2 pi f t + phi)))`` is the signed component (``s(t)``); it passes smoothly
-through zero at nodes. It also drops the quadrature part that the paper's factor ``R_m``
-(Eq. 37) adds to ``|z|`` near nodes.
+demodulating with the fitted carrier phase ``theta(t)`` (``identification.fit_carrier``):
+``Re(z(t) exp(-i theta(t)))`` is the signed component ``s(t)``; it passes smoothly through
+zero at nodes. It also drops the quadrature part that the paper's factor ``R_m`` (Eq. 37)
+adds to ``|z|`` near nodes.
+
+Ends (:func:`mirror_extension`)
+-------------------------------
+The band-pass of a component switched on at entry (and off at exit) rounds the shape off
+near the supports over about ``1 / B``. With ``end_mirror`` (default) the estimator makes
+a second pass: it adds to the record, outside the bridge part, the odd mirror image of the
+first pass's signed component (carried by the fitted carrier), so that the component
+passes smoothly through zero at each support as the mode shape of a supported deck does,
+and filters again. Measured on the paper's case this lifts the end nodes from errors of
+~0.05-0.1 to ~0.01 and the paper-MAC from ~0.9990-0.9995 to >= 0.9999.
 
 Normalisation (:func:`normalise_shape`)
 ---------------------------------------
@@ -65,11 +77,11 @@ from scipy import signal
 
 from .errors import ConfigError
 
-__all__ = ['PassBand', 'analytic_signal', 'band_component', 'normalise_shape', 'pass_band',
-           'sample_at_chainage', 'signed_component']
+__all__ = ['PassBand', 'analytic_signal', 'band_component', 'mirror_extension',
+           'normalise_shape', 'pass_band', 'sample_at_chainage', 'signed_component']
 
 SHIFT_FACTOR = 1.0
-ENVELOPE_FACTOR = 4.0
+ENVELOPE_FACTOR = 6.0
 NEIGHBOUR_FRACTION = 0.5
 
 
@@ -179,17 +191,56 @@ def band_component(x, fs_hz, band, *, order=4, settle_cycles=2.5, margins=(None,
     return y[pad0:pad0 + x.size], pad0, pad1
 
 
-def analytic_signal(y):
-    """Analytic signal ``y + i H(y)`` via ``scipy.signal.hilbert``, zero-padded x2."""
+def analytic_signal(y, *, pad_fraction=0.25):
+    """Analytic signal ``y + i H(y)`` via ``scipy.signal.hilbert``.
+
+    The record is zero-padded by ``pad_fraction`` of its length (to a fast FFT length) so
+    the circular wrap of the FFT cannot couple its two ends; the estimator's records end in
+    settled margins or zeros, where the filtered signal is already small.
+    """
     n = y.size
-    z = signal.hilbert(y, N=sp_fft.next_fast_len(2 * n))
+    z = signal.hilbert(y, N=sp_fft.next_fast_len(int(n * (1.0 + pad_fraction)) + 1))
     return z[:n]
 
 
-def signed_component(z, fs_hz, f_hz, phi_rad, i0=0):
-    """Signed component ``Re(z exp(-i (2 pi f (t - t0) + phi)))``, ``t0`` = sample ``i0``."""
-    k = np.arange(z.size) - i0
-    return np.real(z * np.exp(-1j * (2.0 * np.pi * f_hz / fs_hz * k + phi_rad)))
+def signed_component(z, theta_rad):
+    """Signed component ``Re(z exp(-i theta))`` for the carrier phase ``theta`` (rad)."""
+    return np.real(z * np.exp(-1j * np.asarray(theta_rad)))
+
+
+def mirror_extension(signed, theta_rad, entry_pos, exit_pos, reach):
+    """Odd mirror of the component about entry and exit, outside the bridge part.
+
+    Returns an array (record length) that is zero on the bridge and, within ``reach``
+    samples before entry / after exit, ``-s(2 t_e - t) cos(theta(t))`` (``t_e`` the
+    fractional entry / exit position in samples, ``s`` the signed component, ``theta`` the
+    carrier phase, which runs on linearly outside the bridge). Its outer half is tapered to
+    zero (half cosine), far from the supports, so the extension adds no edge of its own.
+
+    Added to the record before band-pass filtering, it makes the bridge component an odd,
+    smooth function through each support instead of one switched on with a kink: the
+    band-pass then no longer rounds the shape off near the supports. Valid where the shape
+    passes through zero at chainage 0 and L (supported ends; exact to all orders for a
+    pinned end of a uniform beam, whose even derivatives vanish there).
+    """
+    s = np.asarray(signed, dtype=np.float64)
+    n = s.size
+    out = np.zeros(n)
+    reach = int(reach)
+    if reach < 2:
+        return out
+    idx = np.arange(n, dtype=np.float64)
+
+    def taper(u):
+        return np.where(u < 0.5, 1.0, 0.5 * (1.0 + np.cos(np.pi * (2.0 * u - 1.0))))
+
+    jb = np.arange(max(0, int(np.floor(entry_pos)) - reach), int(np.ceil(entry_pos)))
+    jb = jb[jb < entry_pos]
+    out[jb] = -np.interp(2.0 * entry_pos - jb, idx, s) * taper((entry_pos - jb) / reach)
+    ja = np.arange(int(np.floor(exit_pos)) + 1, min(n, int(np.floor(exit_pos)) + reach))
+    ja = ja[ja > exit_pos]
+    out[ja] = -np.interp(2.0 * exit_pos - ja, idx, s) * taper((ja - exit_pos) / reach)
+    return out * np.cos(np.asarray(theta_rad))
 
 
 def sample_at_chainage(values, chainage_m, positions_m, i0, i1):

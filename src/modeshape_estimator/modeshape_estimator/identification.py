@@ -13,31 +13,44 @@ Gaussian lobe and within a few per cent of a bin for Hann).
 
 Peak picking
 ------------
-:func:`pick_bridge_peaks` takes local maxima of the spectrum whose *local SNR* (peak over
-the median of the spectrum within +/- 20 % of its frequency) is at least ``min_snr``,
-removes those inside excluded bands (the vehicle frequency, below ``min_hz``), merges maxima
-closer than ``merge_hz`` (the two shifted lines ``f_n +/- n v / (2 L)`` of one mode, which
-for even modes replace the centre line) keeping the stronger, and returns the ``n_modes``
-with the largest local SNR, sorted by frequency. The local SNR is scale-free, so the tiny
-third-mode peak (micro-g) counts as much as the first mode's when both stand out of their
-surroundings equally. Optional search bands force one peak per band.
+:func:`pick_bridge_peaks` keeps local maxima of the spectrum that
+
+* are the largest value within ``+/- max(20 % of their frequency, merge_hz)`` (the lobe
+  of one mode, ``merge_hz``, holds its two shifted lines ``f_n +/- n v / (2 L)``, which for
+  even modes replace the centre line, and the window's main lobe; their side lobes and
+  ripples are not peaks of their own);
+* stand at least ``min_snr`` (20) times above their *floor*, the median of the spectrum
+  within ``+/- max(20 % f, 3 merge_hz)`` with their own lobe left out (scale-free: a
+  micro-g third mode in a quiet region counts as much as the first mode);
+* are at least ``min_relative_amplitude`` (1e-4, 80 dB, about the dynamic range of a good
+  vibration sensor) of the strongest maximum (this drops numerical or road-periodic lines
+  far below the bridge response);
+* lie outside the excluded bands (the vehicle frequency) and above ``min_hz``;
+
+and returns the first ``n_modes`` of them in ascending frequency (the *first* bridge
+modes). Optional search bands instead take the strongest maximum inside each band.
 
 Vehicle frequency
 -----------------
-:func:`vehicle_frequency` uses, in this order, a given value, the dominant peak of the
+:func:`vehicle_frequency` uses, in this order, a given value, the dominant tone of the
 off-bridge margins (only the vehicle responds there: it has left the bridge or not reached
-it), or, without margins, the dominant peak of the passage below the bridge peaks. The
-source is reported.
+it; a least-squares sinusoid fit refines it, also on a record of one or two cycles), or,
+without margins, the strongest peak of the passage (a guess, reported with a warning and
+not excluded). The source is reported.
 
 Carrier refinement
 ------------------
 The spectrum peak of an even mode is one of its two shifted lines, off by ``n v / (2 L)``
-(1.7 % for mode 2 at 8 m/s on a 30 m bridge). :func:`refine_carrier` removes that bias: the
-band-passed component is ``s(t) cos(w t + phi)`` with a signed, slowly varying ``s`` (the
-mode shape under the moving sensor), so the square of its analytic signal,
-``s(t)^2 exp(2 i (w t + phi))``, has a line at exactly ``2 w`` whatever the signs of ``s``
-(its weight ``mean(s^2)`` is the largest line of ``s^2``). The line is located with a
-zoom FFT and parabolic interpolation; its phase gives ``phi`` (modulo pi) for sign recovery.
+(1.7 % for mode 2 at 8 m/s on a 30 m bridge), and the test vehicle itself raises the
+frequency of a mode while it sits where the mode's shape is large (1.3 % for mode 1 of
+the paper's case at mid-span). :func:`fit_carrier` handles both: the band-passed component
+is ``s(t) cos(theta(t))`` with a signed, slowly varying ``s`` (the mode shape under the
+moving sensor), so the square of its analytic signal, ``s^2 exp(2 i theta)``, has no sign
+flips; the model ``theta' / 2 pi = f0 + f2 s^2 / max(s^2)`` is fitted by maximising the
+coherent sum of ``z^2 exp(-2 i theta)``. It gives the mean frequency during the crossing
+(``loaded_frequency_hz``, reported as the mode's frequency), its extrapolation to the
+vehicle at a node (``f0``, reported as ``unloaded_frequency_hz``; less robust on short
+passages) and the phase track used to recover the signs.
 """
 from typing import NamedTuple, Optional
 
@@ -47,8 +60,8 @@ from scipy import signal
 
 from .errors import IdentificationError
 
-__all__ = ['PeakPick', 'Spectrum', 'amplitude_spectrum', 'pick_bridge_peaks',
-           'refine_carrier', 'refine_peak', 'vehicle_frequency']
+__all__ = ['CarrierFit', 'PeakPick', 'Spectrum', 'amplitude_spectrum', 'fit_carrier',
+           'pick_bridge_peaks', 'refine_peak', 'vehicle_frequency', 'weight_integral']
 
 
 class Spectrum(NamedTuple):
@@ -115,13 +128,28 @@ def refine_peak(freq_hz, amplitude, k):
     return float(freq_hz[k] + p * df), float(np.exp(b - 0.25 * (a - c) * p))
 
 
-def _local_floor(spec, k, rel=0.2):
-    f = spec.freq_hz[k]
-    lo = np.searchsorted(spec.freq_hz, f * (1 - rel))
-    hi = np.searchsorted(spec.freq_hz, f * (1 + rel))
-    seg = spec.amplitude[lo:max(hi, lo + 3)]
-    floor = float(np.median(seg))
-    return max(floor, 1e-300)
+def _floor_and_dominance(spec, k, merge_hz, rel=0.2):
+    """(noise floor, is-dominant) of the maximum at bin ``k``.
+
+    Floor: median amplitude over ``+/- max(rel f, 3 merge_hz)`` around the peak, the peak's
+    own lobe (``+/- merge_hz``) left out. Dominant: the largest value within
+    ``+/- max(rel f, merge_hz)``.
+    """
+    f = spec.freq_hz
+    a = spec.amplitude
+    fk = f[k]
+    w_dom = max(rel * fk, merge_hz)
+    lo = np.searchsorted(f, fk - w_dom)
+    hi = np.searchsorted(f, fk + w_dom, side='right')
+    dominant = a[k] >= np.max(a[lo:hi])
+    w = max(rel * fk, 3.0 * merge_hz)
+    l0 = np.searchsorted(f, fk - w)
+    l1 = np.searchsorted(f, fk - merge_hz)
+    r0 = np.searchsorted(f, fk + merge_hz, side='right')
+    r1 = np.searchsorted(f, fk + w, side='right')
+    seg = np.concatenate([a[l0:l1], a[r0:r1]])
+    floor = float(np.median(seg)) if seg.size else float(np.median(a))
+    return max(floor, 1e-300), bool(dominant)
 
 
 def _maxima(spec, lo_hz, hi_hz):
@@ -140,8 +168,8 @@ def _excluded(f, exclude):
 
 
 def pick_bridge_peaks(spec, n_modes, *, min_hz, max_hz, merge_hz, exclude=(),
-                      search_bands=None, min_snr=3.0):
-    """Pick ``n_modes`` bridge peaks in ``spec`` (see the module notes).
+                      search_bands=None, min_snr=20.0, min_relative_amplitude=1e-4):
+    """Pick the first ``n_modes`` bridge peaks in ``spec`` (see the module notes).
 
     Parameters
     ----------
@@ -152,14 +180,17 @@ def pick_bridge_peaks(spec, n_modes, *, min_hz, max_hz, merge_hz, exclude=(),
     min_hz, max_hz : float
         Search range, Hz.
     merge_hz : float
-        Maxima closer than this belong to one mode (the stronger is kept), Hz.
+        Width of one mode's lobe (its shifted lines and the window's main lobe), Hz.
     exclude : sequence of (lo_hz, hi_hz)
         Bands that hold no bridge peak (the vehicle frequency).
     search_bands : sequence of (lo_hz, hi_hz), optional
         One band per mode: the strongest maximum inside each band is taken, whatever its
         SNR (a warning is returned when it is below ``min_snr``).
     min_snr : float
-        Smallest local SNR (amplitude ratio) of a peak.
+        Smallest local SNR (peak over the floor around it) of a peak.
+    min_relative_amplitude : float
+        Smallest amplitude of a peak relative to the strongest one in the search range
+        (1e-4 = 80 dB, about the dynamic range of a good vibration sensor).
 
     Returns
     -------
@@ -182,7 +213,7 @@ def pick_bridge_peaks(spec, n_modes, *, min_hz, max_hz, merge_hz, exclude=(),
                 raise IdentificationError(msg)
             k = max(ks, key=lambda j: spec.amplitude[j])
             f, a = refine_peak(spec.freq_hz, spec.amplitude, k)
-            snr = a / _local_floor(spec, k)
+            snr = a / _floor_and_dominance(spec, k, merge_hz)[0]
             if snr < min_snr:
                 warnings.append(f'mode {i + 1}: the peak at {f:.4g} Hz stands only {snr:.2g} '
                                 f'times above its surroundings (min_snr={min_snr:g})')
@@ -190,68 +221,95 @@ def pick_bridge_peaks(spec, n_modes, *, min_hz, max_hz, merge_hz, exclude=(),
         out.sort()
         return PeakPick(tuple(o[0] for o in out), tuple(o[1] for o in out),
                         tuple(o[2] for o in out), tuple(warnings))
+    ks = [k for k in _maxima(spec, min_hz, max_hz) if not _excluded(spec.freq_hz[k], exclude)]
+    top = max((spec.amplitude[k] for k in ks), default=0.0)
     cands = []
-    for k in _maxima(spec, min_hz, max_hz):
-        f = spec.freq_hz[k]
-        if _excluded(f, exclude):
+    for k in ks:
+        if spec.amplitude[k] < min_relative_amplitude * top:
             continue
-        snr = spec.amplitude[k] / _local_floor(spec, k)
-        if snr >= min_snr:
-            cands.append((float(snr), int(k)))
-    # merge maxima of one mode: keep the stronger (amplitude) within merge_hz
-    cands.sort(key=lambda c: -spec.amplitude[c[1]])
-    kept = []
-    for snr, k in cands:
-        f = spec.freq_hz[k]
-        if all(abs(f - spec.freq_hz[j]) > merge_hz for _, j in kept):
-            kept.append((snr, k))
-    if not kept:
+        floor, dominant = _floor_and_dominance(spec, k, merge_hz)
+        snr = spec.amplitude[k] / floor
+        if dominant and snr >= min_snr:
+            cands.append((int(k), float(snr)))
+    if not cands:
         msg = (f'no spectral peak with local SNR >= {min_snr:g} between {min_hz:.3g} and '
                f'{max_hz:.3g} Hz outside the excluded bands {list(exclude)}')
         raise IdentificationError(msg)
-    kept.sort(key=lambda c: -c[0])
-    chosen = kept[:n_modes]
+    chosen = cands[:n_modes]
     if len(chosen) < n_modes:
         warnings.append(f'only {len(chosen)} of {n_modes} bridge peaks found (local SNR >= '
-                        f'{min_snr:g})')
+                        f'{min_snr:g}, amplitude >= {min_relative_amplitude:g} of the '
+                        f'strongest)')
     out = []
-    for snr, k in chosen:
+    for k, snr in chosen:
         f, a = refine_peak(spec.freq_hz, spec.amplitude, k)
         out.append((f, a, snr))
-    out.sort()
     return PeakPick(tuple(o[0] for o in out), tuple(o[1] for o in out),
                     tuple(o[2] for o in out), tuple(warnings))
 
 
+def _ls_power(x, fs_hz, freqs):
+    """Energy of ``x`` explained by a least-squares fit of [cos, sin, 1] at each frequency."""
+    n = x.size
+    t = np.arange(n) / fs_hz
+    xm = x - np.mean(x)
+    out = np.empty(freqs.size)
+    for j0 in range(0, freqs.size, 256):
+        f = freqs[j0:j0 + 256]
+        ph = 2.0 * np.pi * t[:, None] * f[None, :]
+        c = np.cos(ph)
+        s = np.sin(ph)
+        c -= c.mean(axis=0)          # the constant term: project it out
+        s -= s.mean(axis=0)
+        cc = np.sum(c * c, axis=0)
+        ss = np.sum(s * s, axis=0)
+        cs = np.sum(c * s, axis=0)
+        xc = xm @ c
+        xs = xm @ s
+        det = cc * ss - cs ** 2
+        det = np.where(det > 1e-12 * np.maximum(cc * ss, 1e-300), det, np.inf)
+        out[j0:j0 + 256] = (ss * xc ** 2 - 2 * cs * xc * xs + cc * xs ** 2) / det
+    return out
+
+
 def vehicle_frequency(accel_m_s2, fs_hz, entry_index, exit_index, *, given_hz=None,
-                      min_hz, max_hz, min_off_bridge_s=2.0):
+                      min_hz, max_hz, min_off_bridge_cycles=1.0):
     """Return (vehicle frequency in Hz or None, source) for a passage record.
 
-    Sources: 'given' (``given_hz``), 'off_bridge' (dominant peak of the margins before entry
-    and after exit, each at least ``min_off_bridge_s`` long and not silent), 'passage'
-    (dominant peak of the bridge part; a guess, the caller should warn) or None.
+    Sources, in order: 'given' (``given_hz``); 'off_bridge': the dominant tone of the
+    margins before entry and after exit (only the vehicle responds there), found as the
+    maximum of the summed periodograms and refined by a least-squares sinusoid fit (exact
+    for a free vibration, also on records of one or two cycles); each margin must hold at
+    least 16 samples and not be silent, and the longer one must hold at least
+    ``min_off_bridge_cycles`` periods of the tone found; 'passage': the
+    dominant peak of the bridge part (a guess: the caller should warn); or None.
     """
     if given_hz is not None:
         return float(given_hz), 'given'
     x = np.asarray(accel_m_s2, dtype=np.float64)
-    n_min = int(min_off_bridge_s * fs_hz)
-    parts = [p for p in (x[:entry_index], x[exit_index:]) if p.size >= max(n_min, 8)]
-    power = None
-    grid = None
-    for p in parts:
-        if not np.any(p - np.mean(p)):
-            continue
-        s = amplitude_spectrum(p, fs_hz)
-        if grid is None:
-            grid = np.arange(0.0, fs_hz / 2, min(s.bin_hz, 0.01))
-            power = np.zeros(grid.size)
-        power += np.interp(grid, s.freq_hz, s.amplitude ** 2)
-    if power is not None:
-        sel = (grid >= min_hz) & (grid <= max_hz)
-        if np.any(sel) and np.max(power[sel]) > 0:
-            k = np.flatnonzero(sel)[int(np.argmax(power[sel]))]
-            f, _ = refine_peak(grid, np.sqrt(power), k)
-            return f, 'off_bridge'
+    parts = [p - np.mean(p) for p in (x[:entry_index], x[exit_index:]) if p.size >= 16]
+    parts = [p for p in parts if np.any(p)]
+    hi_hz = min(max_hz, 0.45 * fs_hz)
+    if parts:
+        nfft = sp_fft.next_fast_len(max(4 * max(p.size for p in parts), int(8 * fs_hz / max(
+            min_hz, 1e-3))), real=True)
+        freq = np.arange(nfft // 2 + 1) * fs_hz / nfft
+        power = sum(np.abs(sp_fft.rfft(p, nfft)) ** 2 for p in parts)
+        sel = np.flatnonzero((freq >= min_hz) & (freq <= hi_hz))
+        if sel.size and np.max(power[sel]) > 0:
+            f_c = freq[sel[int(np.argmax(power[sel]))]]
+            dur = max(p.size for p in parts) / fs_hz
+            grid = np.linspace(max(min_hz, f_c - 2.0 / dur), min(hi_hz, f_c + 2.0 / dur), 201)
+            step = max(1, int(fs_hz / (10.0 * grid[-1])))    # block means: >= 10 per period
+            ls = 0.0
+            for p in parts:
+                m = (min(p.size, 4096 * step) // step) * step
+                ls = ls + _ls_power(p[p.size - m:].reshape(-1, step).mean(axis=1),
+                                    fs_hz / step, grid)
+            k = int(np.argmax(ls))
+            f, _ = refine_peak(grid, np.sqrt(np.maximum(ls, 0.0)), k)
+            if dur * f >= min_off_bridge_cycles:
+                return float(f), 'off_bridge'
     seg = x[entry_index:exit_index]
     if seg.size >= 8:
         s = amplitude_spectrum(seg, fs_hz)
@@ -263,47 +321,144 @@ def vehicle_frequency(accel_m_s2, fs_hz, entry_index, exit_index, *, given_hz=No
     return None, None
 
 
-def refine_carrier(z, fs_hz, f_hz, search_hz, *, points=400):
-    """Refine the carrier of a band-passed component from its analytic signal.
+class CarrierFit(NamedTuple):
+    """Carrier of one mode component over the bridge part (see :func:`fit_carrier`)."""
+
+    frequency_hz: float        # f0: the bridge alone (shape under the sensor -> 0)
+    shift_hz: float            # f2: frequency rise where the shape is at its maximum
+    loaded_frequency_hz: float  # f0 + f2 * mean(s^2): mean frequency during the crossing
+    phase_rad: float           # phi at the first bridge sample (modulo pi)
+    found: bool                # False: no line inside the search range (coarse kept)
+
+    def phase_track(self, weight_integral_s, fs_hz, i0):
+        """Carrier phase (rad) at every record sample.
+
+        ``weight_integral_s`` is ``G`` (s) at every record sample (see :func:`fit_carrier`);
+        sample ``i0`` is t = 0.
+        """
+        t = (np.arange(weight_integral_s.size) - i0) / fs_hz
+        return (2.0 * np.pi * (self.frequency_hz * t + self.shift_hz * weight_integral_s)
+                + self.phase_rad)
+
+
+def weight_integral(z, fs_hz, i0, i1):
+    """``G(t) = int_0^t s^2 / max(s^2) dt`` (s) over the record, ``s = |z|`` on the bridge.
+
+    Constant before entry (0) and after exit; the carrier model's frequency rises by
+    ``shift_hz`` times ``s^2 / max(s^2)``.
+    """
+    w = np.abs(z[i0:i1]) ** 2
+    peak = float(np.max(w)) if w.size else 0.0
+    w = w / peak if peak > 0 else np.zeros_like(w)
+    g = np.zeros(z.size)
+    g[i0:i1] = np.cumsum(w) / fs_hz
+    g[i1:] = g[i1 - 1] if i1 > i0 else 0.0
+    return g
+
+
+def _coherent(yd, gd, shifts, pad, fs_d, search_hz):
+    """|sum y exp(-2 i 2 pi (df t + f2 G))| over df (FFT bins) and the f2 rows."""
+    rows = yd[None, :] * np.exp(-4j * np.pi * shifts[:, None] * gd[None, :])
+    mag = np.abs(sp_fft.fft(rows, pad, axis=1))
+    freq = sp_fft.fftfreq(pad, 1.0 / fs_d) / 2.0       # offset of f0 from f_hz (Hz)
+    allowed = np.abs(freq) <= search_hz
+    mag[:, ~allowed] = 0.0
+    return mag, freq, allowed
+
+
+def fit_carrier(z, fs_hz, f_hz, search_hz, i0, i1, *, max_shift=0.05, weights=None):
+    """Fit the carrier of a band-passed component: frequency, its drift with the shape, phase.
+
+    Model: the component is ``s(t) cos(theta(t))`` with a signed, slowly varying ``s`` and
+    ``theta' / 2 pi = f0 + f2 s^2 / max(s^2)``. The drift term is the test vehicle's own
+    effect: a sprung mass at a point where the mode's shape is ``phi`` shifts the coupled
+    frequency by an amount proportional to ``phi^2`` (first-order perturbation of the
+    mode; upward when the vehicle's frequency is below the bridge's). ``f0`` is therefore
+    the frequency of the bridge alone.
+
+    The square of the analytic signal, ``s^2 exp(2 i theta)``, loses the signs of ``s``;
+    ``(f0, f2)`` maximise the coherent sum ``|sum z^2 exp(-2 i theta)|`` (a zoom FFT in
+    ``f0`` for each ``f2`` on a grid over ``+/- max_shift f``, on the baseband ``z^2``
+    decimated to ~10 samples per pass-band width), refined by parabolic interpolation in
+    both directions; the phase of the sum gives ``phi`` (modulo pi).
 
     Parameters
     ----------
     z : ndarray (complex)
-        Analytic signal of the component over the bridge part (sample 0 is t = 0).
+        Analytic signal of the component over the whole record.
     fs_hz : float
         Sample rate, Hz.
     f_hz : float
-        Coarse carrier, Hz.
+        Coarse carrier (spectrum peak), Hz.
     search_hz : float
-        Search half-width around ``f_hz``, Hz.
-    points : int
-        Zoom-FFT points over ``2 f_hz +/- 2 search_hz``.
+        Half-width of the pass band (search range for ``f0``), Hz.
+    i0, i1 : int
+        Bridge part of the record.
+    max_shift : float
+        Largest drift searched, as a fraction of ``f_hz``.
+    weights : ndarray, optional
+        ``G`` of :func:`weight_integral` (computed if None).
 
     Returns
     -------
-    (float, float, bool)
-        Carrier frequency (Hz), phase ``phi`` (rad, modulo pi, at sample 0) so that
-        ``Re(z exp(-i (2 pi f t + phi)))`` is the signed component, and whether the line was
-        found inside the search range (False: coarse value returned).
+    CarrierFit
 
     """
-    y = np.asarray(z) ** 2
-    f0 = 2.0 * f_hz - 2.0 * search_hz
-    f1 = 2.0 * f_hz + 2.0 * search_hz
-    m = int(points)
-    spec = signal.zoom_fft(y, [f0, f1], m=m, fs=fs_hz, endpoint=True)
-    mag = np.abs(spec)
-    k = int(np.argmax(mag))
-    grid = np.linspace(f0, f1, m)
-    found = 0 < k < m - 1
+    if weights is None:
+        weights = weight_integral(z, fs_hz, i0, i1)
+    n = i1 - i0
+    zb = np.asarray(z[i0:i1])
+    t = np.arange(n) / fs_hz
+    y = zb ** 2 * np.exp(-4j * np.pi * f_hz * t)
+    step = max(1, int(fs_hz / (10.0 * 2.0 * search_hz)))
+    yd = y[::step]
+    gd = weights[i0:i1][::step]
+    g_max = float(gd[-1]) if gd.size else 0.0
+    duration = n / fs_hz
+    fs_d = fs_hz / step
+    # f2 grid: 1/8 cycle of phase change over the crossing between fine grid points;
+    # a coarse pass (4x the step, 4x zero padding) then a fine one around its best.
+    if g_max > 0 and max_shift > 0:
+        d2 = 0.125 / (2.0 * g_max)
+        m2 = int(min(64, np.ceil(max_shift * f_hz / (4 * d2))))
+        coarse = np.arange(-m2, m2 + 1) * (max_shift * f_hz / max(m2, 1))
+    else:
+        d2 = 0.0
+        coarse = np.zeros(1)
+    base = max(yd.size, int(np.ceil(2 * 2 * search_hz * duration)))
+    mag, freq, allowed = _coherent(yd, gd, coarse, sp_fft.next_fast_len(4 * base), fs_d,
+                                   search_hz)
+    i, k = np.unravel_index(int(np.argmax(mag)), mag.shape)
+    if d2 > 0:
+        fine = coarse[i] + np.arange(-4, 5) * (coarse[1] - coarse[0]) / 8.0
+    else:
+        fine = coarse
+    pad = sp_fft.next_fast_len(8 * base)
+    mag, freq, allowed = _coherent(yd, gd, fine, pad, fs_d, search_hz)
+    i, k = np.unravel_index(int(np.argmax(mag)), mag.shape)
+    found = bool(allowed[(k - 1) % pad] and allowed[(k + 1) % pad])
     if not found:
-        k0 = int(np.argmin(np.abs(grid - 2 * f_hz)))
-        return float(f_hz), 0.5 * float(np.angle(spec[k0])), False
-    f2, _ = refine_peak(grid, mag, k)
-    # phase of the line at the refined frequency (direct DTFT at one frequency)
-    n = np.arange(y.size)
-    line = np.dot(y, np.exp(-2j * np.pi * f2 / fs_hz * n))
-    return 0.5 * f2, 0.5 * float(np.angle(line)), True
+        line = np.sum(y)
+        return CarrierFit(float(f_hz), 0.0, float(f_hz), 0.5 * float(np.angle(line)), False)
+
+    def vertex(a, b, c):
+        den = a - 2.0 * b + c
+        return 0.0 if den >= 0 else float(np.clip(0.5 * (a - c) / den, -0.5, 0.5))
+
+    lm = np.log(np.maximum(mag, 1e-300))
+    pk = vertex(lm[i, (k - 1) % pad], lm[i, k], lm[i, (k + 1) % pad])
+    f_off = freq[k] + pk * (freq[1] - freq[0])
+    if 0 < i < fine.size - 1:
+        pi_ = vertex(lm[i - 1, k], lm[i, k], lm[i + 1, k])
+        shift = fine[i] + pi_ * (fine[1] - fine[0])
+    else:
+        shift = fine[i]
+    f0 = f_hz + f_off
+    theta = 2.0 * np.pi * (f_off * t + shift * weights[i0:i1])
+    line = np.sum(y * np.exp(-2j * theta))
+    phi = 0.5 * float(np.angle(line))
+    mean_w = g_max / duration if duration > 0 else 0.0
+    return CarrierFit(float(f0), float(shift), float(f0 + shift * mean_w), phi, True)
 
 
 def exclusion_band(f_hz, half_width_hz):

@@ -1,4 +1,5 @@
-"""modeshape_estimator_node: live mode-shape estimation from one vehicle accelerometer.
+"""
+modeshape_estimator_node: live mode-shape estimation from one vehicle accelerometer.
 
 Subscribes ``/vehicle/imu`` (``sensor_msgs/Imu``: vertical specific force) and
 ``/vehicle/odom`` (``nav_msgs/Odometry`` in frame ``bridge``: chainage, speed) - remap them
@@ -52,9 +53,11 @@ from sensor_msgs.msg import Imu
 from std_msgs.msg import ColorRGBA, String
 from visualization_msgs.msg import Marker, MarkerArray
 
+from bridge_sim.errors import BridgeSimError
 from modeshape_estimator.errors import ConfigError, EstimatorError
 from modeshape_estimator.passage import PassageBuffer
-from modeshape_estimator.pipeline import EstimatorConfig, estimate
+from modeshape_estimator.pipeline import EstimatorConfig, estimate, make_passage_buffer
+from modeshape_estimator.reference import fe_reference, simply_supported_reference
 from vehicle_sensor import drive_bag
 from vehicle_sensor.ros_convert import imu_sample, odom_sample
 from vehicle_sensor.ros_params import check_fields, declare_config, param, watch_config
@@ -68,6 +71,9 @@ MODE_COLOURS = ((0.12, 0.47, 0.71), (1.0, 0.5, 0.05), (0.17, 0.63, 0.17), (0.84,
 class EstimatorNodeConfig:
     """Parameters of the node itself (the estimator's own are ``EstimatorConfig``)."""
 
+    reference: str = param(
+        'simply_supported', 'Reference shapes for MAC: none, simply_supported (sin n pi x / L) '
+        'or scenario:<name or YAML path> (FE modes of a bridge_sim scenario)')
     output_dir: str = param('', 'Folder for per-passage outputs (input bag, result.json, '
                             'shapes.png, spectrum.png); empty = write nothing')
     qos_depth: int = param(2000, 'History depth of the RELIABLE, KEEP_LAST subscriptions',
@@ -89,6 +95,26 @@ class EstimatorNodeConfig:
 
     def __post_init__(self):
         check_fields(self, ConfigError)
+        kind = self.reference.split(':', 1)[0]
+        if kind not in ('none', 'simply_supported', 'scenario') or (
+                kind == 'scenario' and not self.reference[len('scenario:'):]):
+            msg = (f'reference={self.reference!r} must be none, simply_supported or '
+                   'scenario:<name or YAML path>')
+            raise ConfigError(msg)
+
+
+def build_reference(spec: str, estimator_config):
+    """Return the ``reference`` argument of ``estimate`` for a ``reference`` parameter."""
+    if spec == 'none':
+        return None
+    if spec == 'simply_supported':
+        return simply_supported_reference(estimator_config.bridge_length_m,
+                                          estimator_config.modes)
+    try:
+        return fe_reference(spec[len('scenario:'):], estimator_config.modes)
+    except BridgeSimError as exc:
+        msg = f'reference={spec!r}: {exc}'
+        raise ConfigError(msg) from exc
 
 
 def drive_qos(depth: int) -> QoSProfile:
@@ -151,7 +177,8 @@ class _RawLog:
 
 
 class ModeShapeEstimatorNode(Node):
-    """Thin adapter: messages -> PassageBuffer -> estimate() -> result topics and files.
+    """
+    Thin adapter: messages -> PassageBuffer -> estimate() -> result topics and files.
 
     Construct, then call :meth:`start` with the QoS of the drive topics; stop with
     :meth:`close`. ``done`` turns True after ``max_passages`` complete passages.
@@ -163,6 +190,7 @@ class ModeShapeEstimatorNode(Node):
         self.config = declare_config(self, EstimatorNodeConfig, error_cls=ConfigError)
         watch_config(self, EstimatorConfig, self._on_estimator_config, error_cls=ConfigError)
         watch_config(self, EstimatorNodeConfig, self._on_node_config, error_cls=ConfigError)
+        self.reference = build_reference(self.config.reference, self.estimator_config)
         self.done = False
         self._lock = threading.Lock()
         self._buffer = self._new_buffer()
@@ -186,9 +214,7 @@ class ModeShapeEstimatorNode(Node):
     # --- set-up ---
 
     def _new_buffer(self) -> PassageBuffer:
-        cfg = self.estimator_config
-        return PassageBuffer(bridge_length_m=cfg.bridge_length_m,
-                             config=getattr(cfg, 'passage', None), source='live')
+        return make_passage_buffer(self.estimator_config, source='live')
 
     def start(self, qos: QoSProfile) -> None:
         """Create publishers, subscriptions (raw, to record them as received) and timers."""
@@ -231,12 +257,15 @@ class ModeShapeEstimatorNode(Node):
     def _on_estimator_config(self, config) -> None:
         with self._lock:
             old, self.estimator_config = self.estimator_config, config
-            if config.bridge_length_m != old.bridge_length_m:
+            if config.bridge_length_m != old.bridge_length_m or config.passage != old.passage:
                 self._buffer = self._new_buffer()
-                self.get_logger().info('bridge_length_m changed; passage buffer restarted')
+                self.get_logger().info('passage settings changed; passage buffer restarted')
+            self.reference = build_reference(self.config.reference, config)
 
     def _on_node_config(self, config: EstimatorNodeConfig) -> None:
         old, self.config = self.config, config
+        if config.reference != old.reference:
+            self.reference = build_reference(config.reference, self.estimator_config)
         if config.output_dir != old.output_dir:
             self._check_output_dir()
 
@@ -318,7 +347,7 @@ class ModeShapeEstimatorNode(Node):
         self.get_logger().info(
             f'passage {passage.index}: {passage.samples} samples on the bridge at '
             f'{passage.fs_hz:g} Hz, speed {passage.speed_mean_m_s:.3f} m/s; estimating')
-        self._jobs.put((passage, raw, self.estimator_config, self.config))
+        self._jobs.put((passage, raw, self.estimator_config, self.config, self.reference))
 
     # --- estimating (worker thread) ---
 
@@ -327,9 +356,9 @@ class ModeShapeEstimatorNode(Node):
             job = self._jobs.get()
             if job is None:
                 return
-            passage, raw, est_cfg, node_cfg = job
+            passage, raw, est_cfg, node_cfg, reference = job
             try:
-                self._process(passage, raw, est_cfg, node_cfg)
+                self._process(passage, raw, est_cfg, node_cfg, reference)
             except EstimatorError as exc:
                 self._error(f'passage {passage.index}: estimation failed: {exc}')
             except Exception as exc:  # noqa: B902 - a bug: report it loudly, keep receiving
@@ -360,14 +389,14 @@ class ModeShapeEstimatorNode(Node):
             self._output_error = f'{what} not written: {exc}'
             self.get_logger().error(self._output_error)
 
-    def _process(self, passage, raw, est_cfg, node_cfg) -> None:
+    def _process(self, passage, raw, est_cfg, node_cfg, reference) -> None:
         folder = self._passage_dir(node_cfg, passage)
         if folder is not None and raw is not None:
             self._write('input bag', lambda: drive_bag.record_passage(
                 folder / 'input_bag', raw[0], raw[1], imu_topic=self._imu_sub.topic_name,
                 odom_topic=self._odom_sub.topic_name, storage=node_cfg.bag_storage,
                 overwrite=True))
-        result = estimate(passage, est_cfg)
+        result = estimate(passage, est_cfg, reference)
         text = result.to_json()
         self._result_pub.publish(String(data=text))
         self._marker_pub.publish(shape_markers(result, frame_id=node_cfg.marker_frame_id,
@@ -433,8 +462,9 @@ class ModeShapeEstimatorNode(Node):
         """Stop the worker thread (after the job in hand) and flush the latched topics."""
         self._jobs.put(None)
         self._worker.join(timeout=timeout_s)
-        for pub in (self._result_pub, self._marker_pub):
-            pub.wait_for_all_acked(Duration(seconds=timeout_s))
+        if self.context.ok():       # after Ctrl-C the context is already shut down
+            for pub in (self._result_pub, self._marker_pub):
+                pub.wait_for_all_acked(Duration(seconds=timeout_s))
 
 
 def main(args=None) -> int:

@@ -280,6 +280,8 @@ class _Crossing(NamedTuple):
     end_ns: int          # last stamp the cut needs IMU data up to (before the margin)
     problem: str
     reason: str
+    start_limit_ns: Optional[int] = None   # first odometry stamp of this approach
+    end_limit_ns: Optional[int] = None     # last odometry stamp before the next reset
 
 
 def _cross_time(tp, xp, t, x, level):
@@ -302,9 +304,23 @@ class _CrossingTracker:
         self.start_ns = None        # first stamp of a partial crossing
         self.x_max = -math.inf
         self.slow_since = None
+        self.approach_since = None  # stamp of the chainage reset that began this approach
+        self.on_reset = None        # callback(last stamp before the reset)
 
     def feed(self, t_ns, x_m, v_m_s):
         """Process one odometry sample; return a _Crossing or None."""
+        event = self._feed(t_ns, x_m, v_m_s)
+        if event is not None and self.approach_since is not None:
+            event = event._replace(start_limit_ns=self.approach_since)
+        return event
+
+    def _reset(self, t_prev, t_ns):
+        self.state = 'approach'
+        self.approach_since = t_ns
+        if self.on_reset is not None:
+            self.on_reset(t_prev)
+
+    def _feed(self, t_ns, x_m, v_m_s):
         L = self.length_m
         cfg = self.cfg
         prev = self.last
@@ -365,11 +381,11 @@ class _CrossingTracker:
                 reason = 'recording started with the vehicle on the bridge (entry not seen)'
                 return _Crossing(None, exit_ns, exit_ns, 'partial_entry', reason)
             if x_m < 0.0:
-                self.state = 'approach'
+                self._reset(tp, t_ns)
             return None
         # 'after' or 'rejected': wait for a new approach (chainage reset) or the far side.
         if x_m < 0.0:
-            self.state = 'approach'
+            self._reset(tp, t_ns)
         elif x_m > L:
             self.state = 'after'
         return None
@@ -489,15 +505,28 @@ def _uniform_clock(t_ns, f, cfg):
     rel_ns = (t_ns - t0).astype(np.float64)
     d = np.diff(rel_ns)
     dt0 = float(np.median(d))
-    span = rel_ns[-1]
-    n_int = max(int(round(span / dt0)), 1)
-    dt = span / n_int
+    # nominal clock: least-squares line through (sample number, stamp), robust to jitter
+    # sample numbers from the intervals (each one period, or several across a gap), so a
+    # jitter below half a period never miscounts; then a least-squares line through them
+    k = np.concatenate([[0.0], np.cumsum(np.maximum(np.round(d / dt0), 1.0))])
+    km = k.mean()
+    dk = k - km
+    dt = float(np.sum(dk * (rel_ns - rel_ns.mean())) / max(np.sum(dk ** 2), 1e-300))
+    b = float(rel_ns.mean() - dt * km)
+    n_int = int(k[-1])
     gap_idx = np.flatnonzero(d > cfg.gap_factor * dt)
     gaps = tuple(Gap(int(t_ns[i]), float(d[i] / _NS)) for i in gap_idx)
-    jitter = float(np.max(np.abs(rel_ns - np.round(rel_ns / dt) * dt)) / dt)
+    jitter = float(np.max(np.abs(rel_ns - (b + k * dt))) / dt)
     if not gaps and t_ns.size == n_int + 1 and jitter <= cfg.jitter_tolerance:
         return t0, _NS / dt, f.astype(np.float64), gaps, duplicates, False, jitter
-    grid = np.arange(n_int + 1) * dt
+    # uniform grid inside the recorded span
+    k_first = int(np.ceil(-b / dt - 1e-9))
+    k_last = int(np.floor((rel_ns[-1] - b) / dt + 1e-9))
+    grid = b + np.arange(k_first, k_last + 1) * dt
+    t0_grid = t0 + int(round(grid[0]))
+    grid = grid - (t0_grid - t0)
+    rel_ns = rel_ns - (t0_grid - t0)
+    t0 = t0_grid
     rel_s = rel_ns / _NS
     grid_s = grid / _NS
     if t_ns.size >= 4:
@@ -535,6 +564,10 @@ def _cut(index, crossing, imu_t, imu_f, odom_t, odom_x, odom_v, length_m, cfg, s
         margin = cfg.max_margin_s
         w0 = int(imu_t[0]) if imu_t.size else hi_ns
     w1 = hi_ns + int(margin * _NS) if crossing.exit_ns is not None else hi_ns
+    if crossing.start_limit_ns is not None:     # not before this approach began
+        w0 = max(w0, crossing.start_limit_ns)
+    if crossing.end_limit_ns is not None:       # not into the next approach
+        w1 = min(w1, max(crossing.end_limit_ns, hi_ns))
     i0 = int(np.searchsorted(imu_t, w0, side='left'))
     i1 = int(np.searchsorted(imu_t, w1, side='right'))
     t = imu_t[i0:i1]
@@ -556,12 +589,12 @@ def _cut(index, crossing, imu_t, imu_f, odom_t, odom_x, odom_v, length_m, cfg, s
         chain = np.full(n, np.nan)
         speed = np.full(n, np.nan)
     if lo_ns is not None:
-        entry_index = int(np.ceil((lo_ns - t0) / _NS * fs - 1e-9))
+        entry_index = int(np.ceil((lo_ns - t0) / _NS * fs - 1e-6))
     else:
         entry_index = 0
     entry_index = min(max(entry_index, 0), n)
     if crossing.exit_ns is not None:
-        exit_index = int(np.floor((crossing.exit_ns - t0) / _NS * fs + 1e-9)) + 1
+        exit_index = int(np.floor((crossing.exit_ns - t0) / _NS * fs + 1e-6)) + 1
     else:
         exit_index = n
     exit_index = min(max(exit_index, entry_index), n)
@@ -635,6 +668,7 @@ class PassageBuffer:
         self._imu = _Store(1)
         self._odom = _Store(2)
         self._tracker = _CrossingTracker(self.length_m, self.config)
+        self._tracker.on_reset = self._on_reset
         self._pending = []
         self._count = 0
         self._imu_last = None
@@ -701,6 +735,11 @@ class PassageBuffer:
             self._pending.append(event)
         return self._process(final=True)
 
+    def _on_reset(self, t_prev_ns):
+        """Chainage reset: no pending crossing's record may reach past ``t_prev_ns``."""
+        self._pending = [c if c.end_limit_ns is not None else c._replace(end_limit_ns=t_prev_ns)
+                         for c in self._pending]
+
     def _ready(self, c):
         if c.exit_ns is None or c.problem in ('reversed', 'stopped', 'too_long'):
             return True
@@ -709,7 +748,12 @@ class PassageBuffer:
         else:
             margin = self.config.margin_s(
                 (c.exit_ns - c.entry_ns) / _NS if c.entry_ns is not None else 0.0)
-            lag_ok = self._imu_last >= c.exit_ns + int(margin * _NS)
+            w1 = c.exit_ns + int(margin * _NS)
+            if c.end_limit_ns is not None:
+                lag_ok = self._imu_last >= min(w1, c.end_limit_ns)
+            else:
+                lag_ok = (self._imu_last >= w1 and self._odom_last is not None
+                          and self._odom_last >= w1)
         timed_out = (self._bounded and self._odom_last is not None and self._odom_last
                      >= c.exit_ns + int((self.config.max_margin_s
                                          + self.config.imu_timeout_s) * _NS))

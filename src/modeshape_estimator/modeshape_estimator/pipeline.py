@@ -62,14 +62,17 @@ class EstimatorConfig:
     max_frequency_hz: float = param(
         0.0, 'Highest frequency searched, Hz; 0 = 0.4 x sample rate', lo=0.0, hi=100000.0)
     min_snr: float = param(
-        3.0, 'Smallest local SNR (peak over the median within +/-20 %) of a bridge peak',
-        lo=1.0, hi=1e9)
+        20.0, 'Smallest local SNR of a bridge peak (peak over the median spectrum around '
+        'it, its own lobe left out)', lo=1.0, hi=1e12)
+    min_relative_amplitude: float = param(
+        1e-4, 'Smallest bridge peak relative to the strongest one (1e-4 = 80 dB)', lo=0.0,
+        hi=1.0)
     filter_order: int = param(4, 'Butterworth order of the band-pass prototype', lo=1, hi=12)
     shift_factor: float = param(
         1.0, 'c in the half-width c n v/(2L) + d v/L: reach of the shifted lines', lo=0.0,
         hi=10.0)
     envelope_factor: float = param(
-        4.0, 'd in the half-width c n v/(2L) + d v/L: envelope bandwidth in units of v/L',
+        6.0, 'd in the half-width c n v/(2L) + d v/L: envelope bandwidth in units of v/L',
         lo=0.25, hi=100.0)
     neighbour_fraction: float = param(
         0.5, 'Half-width at most this fraction of the distance to the nearest other peak',
@@ -79,6 +82,12 @@ class EstimatorConfig:
         'shorter)', lo=0.0, hi=100.0)
     refine_carrier: bool = param(
         True, 'Refine each frequency from the squared analytic signal of its component')
+    end_mirror: bool = param(
+        True, 'Second pass with the odd mirror image of the component outside the bridge '
+        '(shape through zero at supported ends); false for free or elastic ends')
+    max_frequency_shift: float = param(
+        0.05, 'Largest frequency drift with the vehicle position searched (fraction of the '
+        'frequency); 0 = constant carrier', lo=0.0, hi=0.3)
     passage: PassageConfig = nested(PassageConfig, 'Passage cutter options')
 
     def __post_init__(self):
@@ -227,7 +236,8 @@ def estimate(passage, config=None, reference=None, *, positions_m=None):
     picks = ident.pick_bridge_peaks(
         spec, cfg.modes, min_hz=min_hz, max_hz=max_hz,
         merge_hz=ident.merge_distance_hz(cfg.modes, speed, length, spec.resolution_hz),
-        exclude=exclude, search_bands=cfg.search_bands, min_snr=cfg.min_snr)
+        exclude=exclude, search_bands=cfg.search_bands, min_snr=cfg.min_snr,
+        min_relative_amplitude=cfg.min_relative_amplitude)
     warnings.extend(picks.warnings)
     ref_rows, ref_freq = _reference_rows(reference, positions, cfg.modes)
     vehicle = [fv] if fv is not None and fv_src != 'passage' else []
@@ -243,31 +253,60 @@ def estimate(passage, config=None, reference=None, *, positions_m=None):
                                  neighbour_fraction=cfg.neighbour_fraction)
 
         band = band_at(f_c)
-        z, pad0, pad1 = _component(x, fs, band, cfg, i0, i1)
-        f_n = f_c
-        phi = None
+        # extend the record with zeros where the margins are shorter than the filter's
+        # settling time plus the reach of the end mirror
+        settle = int(np.ceil(cfg.settle_cycles / band.half_width_hz * fs))
+        reach = int(min(0.5 * (i1 - i0), 3.0 / band.half_width_hz * fs)) if cfg.end_mirror else 0
+        pad0 = max(0, settle + reach - i0)
+        pad1 = max(0, settle + reach - (x.size - i1))
+        xe = np.concatenate([np.zeros(pad0), x, np.zeros(pad1)])
+        a0, a1 = i0 + pad0, i1 + pad0
+        z = _component(xe, fs, band, cfg, a0, a1)[0]
+        fit = None
         if cfg.refine_carrier:
-            f_r, phi, found = ident.refine_carrier(z[i0:i1], fs, f_c, band.half_width_hz)
-            if not found:
+            fit = ident.fit_carrier(z, fs, f_c, band.half_width_hz, a0, a1,
+                                    max_shift=cfg.max_frequency_shift)
+            if not fit.found:
                 warnings.append(f'mode {k}: carrier refinement found no line within '
                                 f'{band.half_width_hz:.3g} Hz of {f_c:.4g} Hz; spectrum peak '
                                 f'kept')
-            elif abs(f_r - f_c) > 0.02 * band.half_width_hz:
-                f_n = f_r
-                band = band_at(f_n)
-                z, pad0, pad1 = _component(x, fs, band, cfg, i0, i1)
-                _, phi, _ = ident.refine_carrier(z[i0:i1], fs, f_n, band.half_width_hz)
-            else:
-                f_n = f_r
-        if phi is None:
-            seg = z[i0:i1] * np.exp(-2j * np.pi * f_n / fs * np.arange(i1 - i0))
-            phi = 0.5 * float(np.angle(np.sum(seg ** 2)))
-        padded = [max(padded[0], pad0), max(padded[1], pad1)]
+                fit = None
+        if fit is None:
+            fit = ident.fit_carrier(z, fs, f_c, band.half_width_hz, a0, a1, max_shift=0.0)
+            fit = fit._replace(frequency_hz=float(f_c), loaded_frequency_hz=float(f_c))
+        theta = fit.phase_track(ident.weight_integral(z, fs, a0, a1), fs, a0)
+        moved = abs(fit.loaded_frequency_hz - f_c) > 0.1 * band.half_width_hz
+        if moved:
+            band = band_at(fit.loaded_frequency_hz)
+            if cfg.end_mirror:     # the mirror is built from a component centred in its band
+                z = _component(xe, fs, band, cfg, a0, a1)[0]
+                refit = ident.fit_carrier(z, fs, fit.loaded_frequency_hz, band.half_width_hz,
+                                          a0, a1, max_shift=cfg.max_frequency_shift)
+                if refit.found:
+                    fit = refit
+                theta = fit.phase_track(ident.weight_integral(z, fs, a0, a1), fs, a0)
+        if cfg.end_mirror or moved:
+            extra = 0.0
+            if cfg.end_mirror:
+                signed = env.signed_component(z, theta)
+                entry_pos = (passage.entry_ns - passage.t0_ns) / 1e9 * fs + pad0
+                exit_pos = (passage.exit_ns - passage.t0_ns) / 1e9 * fs + pad0
+                extra = env.mirror_extension(signed, theta, entry_pos, exit_pos, reach)
+            z = _component(xe + extra, fs, band, cfg, a0, a1)[0]
+            if cfg.refine_carrier and fit.found:
+                refit = ident.fit_carrier(z, fs, fit.loaded_frequency_hz, band.half_width_hz,
+                                          a0, a1, max_shift=cfg.max_frequency_shift)
+                if refit.found:
+                    fit = refit
+            theta = fit.phase_track(ident.weight_integral(z, fs, a0, a1), fs, a0)
+        f_n = fit.loaded_frequency_hz
+        padded = [max(padded[0], settle - i0), max(padded[1], settle - (x.size - i1))]
         if band.limited_by:
             warnings.append(f'mode {k}: pass band +/-{band.half_width_hz:.3g} Hz clipped from '
                             f'+/-{band.wanted_half_width_hz:.3g} Hz by the {band.limited_by}; '
                             f'the shape near the supports is less accurate')
-        signed = env.signed_component(z, fs, f_n, phi, i0)
+        signed = env.signed_component(z, theta)[pad0:pad0 + x.size]
+        z = z[pad0:pad0 + x.size]
         raw, _ = env.sample_at_chainage(signed, passage.chainage_m, positions, i0, i1)
         envelope, _ = env.sample_at_chainage(np.abs(z), passage.chainage_m, positions, i0, i1)
         shape, _ = env.normalise_shape(raw)
@@ -279,6 +318,8 @@ def estimate(passage, config=None, reference=None, *, positions_m=None):
         m = dict(mode=k, frequency_hz=float(f_n), positions_m=tuple(positions.tolist()),
                  shape=tuple(shape.tolist()), envelope=tuple(envelope.tolist()),
                  peak_frequency_hz=float(f_c), band_hz=(band.lo_hz, band.hi_hz),
+                 unloaded_frequency_hz=float(fit.frequency_hz),
+                 frequency_shift_hz=float(fit.shift_hz),
                  snr=float(snr), amplitude_m_s2=float(np.max(np.abs(signed[i0:i1]))),
                  reference_frequency_hz=ref_freq(k))
         if ref_rows is not None and k <= ref_rows.shape[0]:

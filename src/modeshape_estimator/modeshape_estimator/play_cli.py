@@ -25,6 +25,14 @@ from vehicle_sensor import drive_bag
 
 #: Depth of every publisher's history (the subscribers' should be at least this).
 QOS_DEPTH = 1000
+#: Total message rate that Python subscribers here take without loss (bridge_sim_node's).
+LOSSLESS_MSG_S = 3000.0
+
+
+def _message_rate(topics, duration_ns):
+    """Return the recorded messages per second of bag time."""
+    total = sum(t.message_count for t in topics)
+    return total / max(duration_ns * 1e-9, 1e-3)
 
 
 def _message_class(msgtype):
@@ -56,7 +64,7 @@ def build_parser():
                         help='sleep S seconds after creating the publishers')
     parser.add_argument('--linger', type=float, default=1.0, metavar='S',
                         help='keep publishers alive S seconds after the last message so '
-                        'reliable subscribers receive everything (default 1)')
+                        'reliable subscribers acknowledge everything (default 1)')
     parser.add_argument('--max-lag', type=float, default=0.05, metavar='S',
                         help='largest lag behind schedule that is caught up (default 0.05)')
     parser.add_argument('--quiet', action='store_true', help='no progress on stderr')
@@ -72,28 +80,33 @@ def _validate(args):
             raise drive_bag.DriveBagError(msg)
 
 
-class BagPlayer(Node):
-    """Node that owns one publisher per topic of the bag."""
+def drive_qos(depth=QOS_DEPTH):
+    """QoS of the played topics: RELIABLE, KEEP_LAST ``depth`` (as the drive's nodes)."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
+                      reliability=ReliabilityPolicy.RELIABLE)
 
-    def __init__(self, topics, *, clock=True):
+
+def latched_qos():
+    """QoS of the scenario topic: RELIABLE, TRANSIENT_LOCAL, depth 1."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+class BagPlayer(Node):
+    """Node that owns one publisher per played topic (QoS chosen by the caller)."""
+
+    def __init__(self, topics, qos, *, latched=None, clock=True):
         super().__init__('drive_player')
         self._pubs = {}
         for topic in topics:
-            qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=QOS_DEPTH,
-                             reliability=ReliabilityPolicy.RELIABLE)
-            if topic.name == drive_bag.SCENARIO_TOPIC:
-                qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                                 reliability=ReliabilityPolicy.RELIABLE,
-                                 durability=DurabilityPolicy.TRANSIENT_LOCAL)
+            use = latched if topic.name == drive_bag.SCENARIO_TOPIC and latched else qos
             self._pubs[topic.name] = self.create_publisher(
-                _message_class(topic.msgtype), topic.name, qos)
+                _message_class(topic.msgtype), topic.name, use)
         self._clock = None
         if clock:
             from rosgraph_msgs.msg import Clock
-            self._clock = self.create_publisher(
-                Clock, drive_bag.CLOCK_TOPIC,
-                QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=QOS_DEPTH,
-                           reliability=ReliabilityPolicy.RELIABLE))
+            self._clock = self.create_publisher(Clock, drive_bag.CLOCK_TOPIC, qos)
 
     def publish_raw(self, topic, data):
         """Publish stored CDR bytes on ``topic``."""
@@ -104,57 +117,93 @@ class BagPlayer(Node):
         if self._clock is not None:
             self._clock.publish(drive_bag.encode_clock([t_ns])[0])
 
+    def wait_for_acks(self, timeout_s):
+        """Wait up to ``timeout_s`` until reliable subscribers acknowledged everything."""
+        from rclpy.duration import Duration
+        deadline = time.monotonic() + timeout_s
+        pubs = list(self._pubs.values()) + ([self._clock] if self._clock else [])
+        for pub in pubs:
+            left = max(deadline - time.monotonic(), 0.0)
+            pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))
+
     def unsubscribed(self):
         """Topics that have no subscriber yet."""
         return [t for t, p in self._pubs.items() if p.get_subscription_count() == 0]
 
 
-def play(node, messages, *, rate=1.0, clock_hz=100.0, max_lag_s=0.05, progress=None):
+class Schedule:
+    """
+    Wall-clock schedule of bag time ``t_ns``: due at ``start + (t_ns - t0) / rate``.
+
+    A message that is late by at most ``max_lag_s`` is sent at once (catching up), but never
+    more than ``max_burst`` in a row; a longer lag or burst shifts the schedule instead, so
+    the player slows down rather than flood its subscribers.
+    """
+
+    def __init__(self, rate, *, max_lag_s=0.05, max_burst=QOS_DEPTH // 4):
+        self.rate = float(rate)
+        self.max_lag_s = float(max_lag_s)
+        self.max_burst = int(max_burst)
+        self.start_wall = None
+        self.t0_ns = None
+        self.burst = 0
+        self.shifts = 0
+
+    def wait(self, t_ns):
+        """Sleep until bag time ``t_ns`` is due."""
+        now = time.monotonic()
+        if self.t0_ns is None:
+            self.t0_ns, self.start_wall = t_ns, now
+        due = self.start_wall + (t_ns - self.t0_ns) * 1e-9 / self.rate
+        if due > now:
+            time.sleep(due - now)
+            self.burst = 0
+            return
+        self.burst += 1
+        if now - due > self.max_lag_s or self.burst > self.max_burst:
+            self.start_wall += now - due
+            self.burst = 0
+            self.shifts += 1
+
+
+def play(node, messages, *, rate=1.0, clock_hz=100.0, max_lag_s=0.05,
+         max_burst=QOS_DEPTH // 4, progress=None):
     """
     Publish ``messages`` ((topic, log_t_ns, data) in time order) paced on the wall clock.
 
-    Returns the number of messages published.
+    ``/clock`` is published every ``1 / clock_hz`` s of bag time (none when 0). Returns the
+    :class:`Schedule` after the last message (``count`` published, ``shifts`` slow-downs).
     """
-    clock_step_ns = int(1e9 / clock_hz) if clock_hz > 0 else 0
-    start_wall = None
-    t0 = None
+    clock_step_ns = int(round(1e9 / clock_hz)) if clock_hz > 0 else 0
+    schedule = Schedule(rate, max_lag_s=max_lag_s, max_burst=max_burst)
     next_clock = None
     count = 0
     for topic, t_ns, data in messages:
-        if t0 is None:
-            t0, start_wall = t_ns, time.monotonic()
+        if next_clock is None:
             next_clock = t_ns
         if clock_step_ns:
             while next_clock <= t_ns:
-                start_wall = _wait(start_wall, (next_clock - t0) * 1e-9 / rate, max_lag_s)
+                schedule.wait(next_clock)
                 node.publish_clock(next_clock)
                 next_clock += clock_step_ns
-        start_wall = _wait(start_wall, (t_ns - t0) * 1e-9 / rate, max_lag_s)
+        schedule.wait(t_ns)
         node.publish_raw(topic, data)
         count += 1
         if progress is not None:
-            progress(count, t_ns - t0)
-    return count
-
-
-def _wait(start_wall, offset_s, max_lag_s):
-    """Sleep until ``start_wall + offset_s``; shift the schedule when lagging too far."""
-    now = time.monotonic()
-    due = start_wall + offset_s
-    if due > now:
-        time.sleep(due - now)
-        return start_wall
-    if now - due > max_lag_s:
-        return start_wall + (now - due)
-    return start_wall
+            progress(count, t_ns - schedule.t0_ns)
+    schedule.count = count
+    return schedule
 
 
 def main(argv=None):
-    """Entry point of ``play``."""
-    args = build_parser().parse_args(argv)
+    """Entry point of ``play``; ROS arguments (``--ros-args ...``) go to rclpy."""
+    from rclpy.utilities import remove_ros_args
+    full = list(sys.argv) if argv is None else ['play', *argv]
+    args = build_parser().parse_args(remove_ros_args(full)[1:])
     try:
         _validate(args)
-        topics = drive_bag.bag_topics(args.bag)
+        info = drive_bag.bag_info(args.bag)
+        topics = info.topics
         if args.topics:
             missing = sorted(set(args.topics) - {t.name for t in topics})
             if missing:
@@ -170,35 +219,45 @@ def main(argv=None):
     except drive_bag.DriveBagError as exc:
         print(f'play: error: {exc}', file=sys.stderr)
         return 2
-    rclpy.init(args=None)
+    rclpy.init(args=full)
     node = None
     try:
-        node = BagPlayer(selected, clock=generate_clock)
+        node = BagPlayer(selected, drive_qos(), latched=latched_qos(), clock=generate_clock)
         deadline = time.monotonic() + args.wait_for_subscribers
         while node.unsubscribed() and time.monotonic() < deadline:
             time.sleep(0.05)
+        lonely = node.unsubscribed()
+        if args.wait_for_subscribers and lonely and not args.quiet:
+            print(f'play: warning: no subscriber on {", ".join(lonely)} after '
+                  f'{args.wait_for_subscribers:g} s; playing anyway', file=sys.stderr)
         if args.delay:
             time.sleep(args.delay)
         names = {t.name for t in selected}
         stream = ((topic, t_ns, data) for topic, _, t_ns, data
                   in drive_bag.iter_messages(args.bag, topics=names))
         total = sum(t.message_count for t in selected)
-        last = [0.0]
+        last = [time.monotonic()]
 
         def progress(count, elapsed_ns):
             now = time.monotonic()
-            if not args.quiet and (now - last[0] > 1.0 or count == total):
+            if not args.quiet and now - last[0] > 2.0:
                 last[0] = now
-                print(f'\rplay: {count}/{total} messages, bag time {elapsed_ns * 1e-9:.2f} s',
-                      end='', file=sys.stderr, flush=True)
+                print(f'play: {count}/{total} messages, bag time {elapsed_ns * 1e-9:.2f} s',
+                      file=sys.stderr, flush=True)
 
-        count = play(node, stream, rate=args.rate, clock_hz=args.clock_hz,
-                     max_lag_s=args.max_lag, progress=progress)
+        rate_msg_s = _message_rate(selected, info.duration_ns) * args.rate
+        if rate_msg_s > LOSSLESS_MSG_S and not args.quiet:
+            print(f'play: warning: --rate {args.rate:g} gives about {rate_msg_s:.0f} msg/s, '
+                  f'more than the {LOSSLESS_MSG_S:.0f} msg/s Python subscribers take here '
+                  'without loss', file=sys.stderr)
+        done = play(node, stream, rate=args.rate, clock_hz=args.clock_hz,
+                    max_lag_s=args.max_lag, progress=progress)
         if not args.quiet:
-            print(f'\nplay: published {count} messages', file=sys.stderr)
-        time.sleep(args.linger)
+            slow = f', slowed down {done.shifts} time(s)' if done.shifts else ''
+            print(f'play: published {done.count} messages{slow}', file=sys.stderr)
+        node.wait_for_acks(args.linger)
     except drive_bag.DriveBagError as exc:
-        print(f'\nplay: error: {exc}', file=sys.stderr)
+        print(f'play: error: {exc}', file=sys.stderr)
         return 2
     except (KeyboardInterrupt, ExternalShutdownException):
         return 130

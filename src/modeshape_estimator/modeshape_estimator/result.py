@@ -12,7 +12,8 @@ Document layout (keys in this order; ``null`` where a value is unknown)::
       "modes": [{"mode", "frequency_hz", "positions_m": [], "shape": [], "envelope": [],
                  "mac", "paper_mac",
                  "peak_frequency_hz", "band_hz": [lo, hi], "snr", "amplitude_m_s2",
-                 "reference_frequency_hz", "reference_shape": []}],
+                 "reference_frequency_hz", "reference_shape": [],
+                 "unloaded_frequency_hz", "frequency_shift_hz"}],
       "warnings": []
     }
 
@@ -155,6 +156,8 @@ class ModeResult:
     amplitude_m_s2: Optional[float] = None         # max |signed component| on the bridge
     reference_frequency_hz: Optional[float] = None
     reference_shape: Optional[tuple] = None        # normalised like ``shape``
+    unloaded_frequency_hz: Optional[float] = None  # extrapolated to the vehicle at a node
+    frequency_shift_hz: Optional[float] = None     # rise where the shape peaks (vehicle)
 
     def to_dict(self):
         """Return the JSON object."""
@@ -167,7 +170,9 @@ class ModeResult:
                 'snr': _f(self.snr), 'amplitude_m_s2': _f(self.amplitude_m_s2),
                 'reference_frequency_hz': _f(self.reference_frequency_hz),
                 'reference_shape': (None if self.reference_shape is None
-                                    else _floats(self.reference_shape))}
+                                    else _floats(self.reference_shape)),
+                'unloaded_frequency_hz': _f(self.unloaded_frequency_hz),
+                'frequency_shift_hz': _f(self.frequency_shift_hz)}
 
     @classmethod
     def from_dict(cls, d):
@@ -186,7 +191,9 @@ class ModeResult:
                    band_hz=tup(d.get('band_hz')), snr=_opt_float(d.get('snr')),
                    amplitude_m_s2=_opt_float(d.get('amplitude_m_s2')),
                    reference_frequency_hz=_opt_float(d.get('reference_frequency_hz')),
-                   reference_shape=tup(d.get('reference_shape')))
+                   reference_shape=tup(d.get('reference_shape')),
+                   unloaded_frequency_hz=_opt_float(d.get('unloaded_frequency_hz')),
+                   frequency_shift_hz=_opt_float(d.get('frequency_shift_hz')))
 
 
 @dataclass(frozen=True)

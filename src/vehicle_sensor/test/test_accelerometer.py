@@ -89,6 +89,16 @@ def test_anti_alias_filter_suppresses_tone_above_output_nyquist():
     assert no_filter == pytest.approx(1.0, rel=1e-6)       # plain decimation would alias
 
 
+def test_filter_is_scipy_sosfilt_bit_for_bit():
+    rng = np.random.default_rng(8)
+    x = G + rng.standard_normal(5000)
+    acc = Accelerometer(AccelerometerConfig(ideal=True, output_rate_hz=500.0), 1000.0)
+    y = np.concatenate([acc._lowpass(c) for c in np.array_split(x, 37)])
+    sos = signal.butter(8, 0.25 * 500.0, output='sos', fs=1000.0)
+    expected, _ = signal.sosfilt(sos, x, zi=signal.sosfilt_zi(sos) * x[0])
+    assert np.array_equal(y, expected)
+
+
 def test_ideal_equal_rates_is_identity():
     rng = np.random.default_rng(1)
     t = stamps(500, 1000.0, t0_ns=123)

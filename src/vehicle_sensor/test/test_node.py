@@ -51,6 +51,7 @@ OVERRIDES = {
     'accelerometer.dropout_burst_samples': 3,
     'position.latency_s': 0.02,
     'position.rate_hz': 40.0,
+    'use_sim_time': True,                 # stamps are the sample instants: no clock needed
 }
 
 
@@ -182,6 +183,14 @@ def test_node_warns_on_gaps_and_drops_stale_stamps(ros_context):
         graph.imu_pub.publish(imu_msg(int(t[-1]) + 500_000, 9.81))
         graph.spin_until(lambda: graph.node._last_imu_ns == int(t[-1]) + 500_000)
         assert graph.node._accel._inputs == n_before + 1
+        # run-time reconfiguration is checked against the measured input rate
+        from rclpy.parameter import Parameter
+        bad = graph.node.set_parameters([Parameter('accelerometer.output_rate_hz',
+                                                   value=1500.0)])[0]
+        assert not bad.successful and '2000 Hz / output rate 1500 Hz' in bad.reason
+        ok = graph.node.set_parameters([Parameter('accelerometer.output_rate_hz',
+                                                  value=500.0)])[0]
+        assert ok.successful and graph.node._accel.decimation == 4
     finally:
         graph.close()
 

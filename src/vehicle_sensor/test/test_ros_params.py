@@ -96,6 +96,13 @@ def test_markdown_table_lists_every_parameter():
         param_specs(AccelerometerConfig))
 
 
+def test_command_line_prints_the_tables(capsys):
+    from vehicle_sensor.ros_params import main
+
+    assert main(['vehicle_sensor.accelerometer:AccelerometerConfig', '--prefix', 'acc']) == 0
+    assert capsys.readouterr().out == markdown_table(AccelerometerConfig, 'acc')
+
+
 def test_core_modules_import_without_rclpy():
     code = ('import sys\n'
             'for name in ("rclpy", "rcl_interfaces", "sensor_msgs", "nav_msgs"):\n'

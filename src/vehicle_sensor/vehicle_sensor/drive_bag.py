@@ -28,6 +28,7 @@ import tempfile
 from typing import NamedTuple
 
 import numpy as np
+import yaml
 
 from vehicle_sensor.errors import DriveBagError
 
@@ -225,30 +226,44 @@ def _struct_view(buf, count, length, doubles_offset, n_doubles):
     return np.frombuffer(buf, dtype=dtype, count=count)
 
 
-def _decode_vectorised(msgtype, datas):
-    """Decode equal-layout messages at once; return (t_ns, doubles) or None if irregular."""
-    if not datas:
-        return np.zeros(0, np.int64), np.zeros((0, _LAYOUTS[msgtype][1]))
-    first = datas[0]
-    length = len(first)
-    if length < 16 or bytes(first[:2]) != _CDR_LE:
-        return None
+def _decode_rows(msgtype, rows):
+    """Decode an (N, L) uint8 array of equal-length messages; None if their layout differs."""
+    n_rows, length = rows.shape
     layout_of, n_doubles = _LAYOUTS[msgtype]
+    if n_rows == 0:
+        return np.zeros(0, np.int64), np.zeros((0, n_doubles))
+    first = rows[0].tobytes()
+    if length < 16 or first[:2] != _CDR_LE:
+        return None
     len_offsets, doubles_offset, expected = layout_of(first)
     if expected != length:
         return None
-    if any(len(d) != length for d in datas):
-        return None
-    buf = b''.join(datas)
-    rows = np.frombuffer(buf, dtype=np.uint8).reshape(len(datas), length)
     if np.any(rows[:, :2] != rows[0, :2]):
         return None
     for off in len_offsets:
         if np.any(rows[:, off:off + 4] != rows[0, off:off + 4]):
             return None
-    view = _struct_view(buf, len(datas), length, doubles_offset, n_doubles)
+    rows = np.ascontiguousarray(rows)
+    dtype = np.dtype({
+        'names': ['sec', 'nanosec', 'doubles'],
+        'formats': ['<i4', '<u4', ('<f8', (n_doubles,))],
+        'offsets': [4, 8, doubles_offset],
+        'itemsize': length,
+    })
+    view = rows.reshape(-1).view(dtype)
     t_ns = view['sec'].astype(np.int64) * _NS_PER_S + view['nanosec'].astype(np.int64)
     return t_ns, np.array(view['doubles'], dtype=np.float64)
+
+
+def _decode_vectorised(msgtype, datas):
+    """Decode equal-layout messages at once; return (t_ns, doubles) or None if irregular."""
+    if not datas:
+        return np.zeros(0, np.int64), np.zeros((0, _LAYOUTS[msgtype][1]))
+    length = len(datas[0])
+    if any(len(d) != length for d in datas):
+        return None
+    rows = np.frombuffer(b''.join(datas), dtype=np.uint8).reshape(len(datas), length)
+    return _decode_rows(msgtype, rows)
 
 
 def _typestore():
@@ -290,8 +305,9 @@ def decode_messages(msgtype, datas):
     ----------
     msgtype : str
         ``'sensor_msgs/msg/Imu'`` or ``'nav_msgs/msg/Odometry'``.
-    datas : sequence of bytes
-        Serialised messages (with the 4-byte CDR encapsulation header).
+    datas : sequence of bytes, or ndarray of uint8 with shape (N, L)
+        Serialised messages (with the 4-byte CDR encapsulation header); a 2-D array holds
+        N messages of L bytes each.
 
     Returns
     -------
@@ -306,7 +322,12 @@ def decode_messages(msgtype, datas):
     if msgtype not in _LAYOUTS:
         msg = f'{msgtype=} is not decodable; expected {IMU_TYPE} or {ODOM_TYPE}'
         raise MessageTypeError(msg)
-    out = _decode_vectorised(msgtype, datas)
+    if isinstance(datas, np.ndarray):
+        out = _decode_rows(msgtype, datas)
+        if out is None:
+            datas = [row.tobytes() for row in datas]
+    else:
+        out = _decode_vectorised(msgtype, datas)
     if out is None:
         out = _decode_per_message(msgtype, datas)
     return out
@@ -544,9 +565,11 @@ class DriveBagWriter:
         if self.path.exists() and not self.overwrite:
             msg = f'{self.path} exists already; choose another path or pass overwrite'
             raise DriveBagError(msg)
-        if not self.path.parent.is_dir():
-            msg = f'parent directory {self.path.parent} does not exist'
-            raise DriveBagError(msg)
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            msg = f'cannot create the directory of {self.path}: {exc.strerror or exc}'
+            raise DriveBagError(msg) from None
         self._open = True
         return self
 
@@ -657,6 +680,12 @@ class DriveBagWriter:
                 raise DriveBagError(msg)
             old = tmp_bag.parent / (self.path.name + '.old')
             os.replace(self.path, old)
+            try:
+                os.replace(tmp_bag, self.path)
+            except OSError:
+                os.replace(old, self.path)      # put the previous bag back
+                raise
+            return
         os.replace(tmp_bag, self.path)
 
 
@@ -709,11 +738,34 @@ def record_passage(path, imu_msgs_raw, odom_msgs_raw, *, imu_topic=IMU_TOPIC,
 
 
 # --------------------------------------------------------------------------- reader
-def _open_reader(path):
-    """Open a rosbags Reader on a bag directory or a storage file, with typed errors."""
-    from rosbags.rosbag2 import Reader
+class _TopicData(NamedTuple):
+    """Raw messages of one topic: bag times and either equal-length rows or bytes."""
 
-    path = Path(path)
+    log_t_ns: np.ndarray
+    rows: object            # ndarray (N, L) uint8, or None
+    datas: object           # list of bytes, or None
+
+    def payloads(self):
+        """Messages in the form :func:`decode_messages` takes."""
+        return self.rows if self.rows is not None else self.datas
+
+    def first(self):
+        """First message as bytes (None if there is none)."""
+        if self.rows is not None:
+            return self.rows[0].tobytes() if len(self.rows) else None
+        return bytes(self.datas[0]) if self.datas else None
+
+    def __len__(self):
+        return int(self.log_t_ns.size)
+
+
+def _reason(exc):
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__
+
+
+def _locate(path):
+    """Return the rosbags target (directory or storage file); typed errors if none."""
     if not path.exists():
         msg = f'{path}: no such bag'
         raise BagNotFoundError(msg)
@@ -730,12 +782,20 @@ def _open_reader(path):
     if target.is_file() and target.stat().st_size == 0:
         msg = f'{target}: storage file is empty'
         raise EmptyBagError(msg)
+    return target
+
+
+def _open_reader(path):
+    """Open a rosbags Reader on a bag directory or a storage file, with typed errors."""
+    from rosbags.rosbag2 import Reader
+
+    path = Path(path)
+    target = _locate(path)
     try:
         reader = Reader(target)
         reader.open()
     except Exception as exc:  # rosbags, apsw, zstd, struct, yaml all raise their own
-        reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        msg = f'{path}: cannot read bag ({reason})'
+        msg = f'{path}: cannot read bag ({_reason(exc)})'
         raise CorruptBagError(msg) from exc
     return reader
 
@@ -753,9 +813,266 @@ def _storage_of(reader):
     return str(storage)
 
 
+def _collect_rosbags(path, choose):
+    """Read the topics ``choose(found)`` names with rosbags' Reader (any storage)."""
+    reader = _open_reader(path)
+    try:
+        topics = {}
+        for c in reader.connections:
+            ty, count = topics.get(c.topic, (c.msgtype, 0))
+            topics[c.topic] = (ty, count + c.msgcount)
+        found = tuple(BagTopic(t, ty, n) for t, (ty, n) in topics.items())
+        wanted = choose(found)
+        conns = [c for c in reader.connections if c.topic in wanted]
+        stamps = {t: [] for t in wanted}
+        datas = {t: [] for t in wanted}
+        topic_of = {c.id: c.topic for c in conns}
+        if conns:
+            for conn, t_ns, data in reader.messages(connections=conns):
+                topic = topic_of[conn.id]
+                stamps[topic].append(t_ns)
+                datas[topic].append(data)
+        out = {t: _TopicData(np.asarray(stamps[t], np.int64), None, datas[t]) for t in wanted}
+        return _storage_of(reader), found, out
+    except DriveBagError:
+        raise
+    except Exception as exc:  # a damaged chunk surfaces only while iterating
+        msg = f'{path}: cannot read bag ({_reason(exc)})'
+        raise CorruptBagError(msg) from exc
+    finally:
+        try:
+            reader.close()
+        except Exception:  # noqa: B902 - closing a damaged bag must not hide the reason
+            pass
+
+
+class _NoFastPath(Exception):
+    """The MCAP fast path does not apply; rosbags' general reader is used instead."""
+
+
+_MCAP_MAGIC = b'\x89MCAP0\r\n'
+#: Larger MCAP files are read by rosbags chunk by chunk instead of at once.
+_FAST_PATH_MAX_BYTES = 1 << 30
+
+
+def _mcap_string(buf, pos):
+    n = int.from_bytes(buf[pos:pos + 4], 'little')
+    return bytes(buf[pos + 4:pos + 4 + n]).decode('utf-8'), pos + 4 + n
+
+
+def _gather(arr, starts, width):
+    """Bytes ``arr[s:s + width]`` for every start, as an (N, width) uint8 array."""
+    if starts.size == 0:
+        return np.zeros((0, width), np.uint8)
+    windows = np.lib.stride_tricks.sliding_window_view(arr, width)
+    return windows[starts]
+
+
+def _mcap_summary(buf):
+    """Parse an indexed MCAP file's summary: (channels, schemas, chunk indexes, counts)."""
+    import struct
+    size = len(buf)
+    if size < 2 * len(_MCAP_MAGIC) + 29 or buf[:8] != _MCAP_MAGIC or buf[-8:] != _MCAP_MAGIC:
+        raise _NoFastPath('no MCAP magic at both ends')
+    footer = size - 8 - 29
+    op, length, summary_start, summary_offset_start = struct.unpack_from('<BQQQ', buf, footer)
+    if op != 0x02 or length != 20 or summary_start == 0:
+        raise _NoFastPath('no MCAP summary')
+    end = summary_offset_start or footer
+    channels, schemas, chunks, counts = {}, {}, [], None
+    pos = summary_start
+    while pos < end:
+        op, length = struct.unpack_from('<BQ', buf, pos)
+        body = pos + 9
+        if op == 0x03:      # schema
+            (sid,) = struct.unpack_from('<H', buf, body)
+            name, _ = _mcap_string(buf, body + 2)
+            schemas[sid] = name
+        elif op == 0x04:    # channel
+            cid, sid = struct.unpack_from('<HH', buf, body)
+            topic, q = _mcap_string(buf, body + 4)
+            encoding, _ = _mcap_string(buf, q)
+            channels[cid] = (topic, sid, encoding)
+        elif op == 0x08:    # chunk index
+            start_t, end_t, chunk_start, chunk_len, map_len = struct.unpack_from(
+                '<QQQQI', buf, body)
+            q = body + 36
+            index_offsets = {}
+            for k in range(map_len // 10):
+                cid, off = struct.unpack_from('<HQ', buf, q + 10 * k)
+                index_offsets[cid] = off
+            q += map_len + 8
+            compression, q = _mcap_string(buf, q)
+            chunks.append((start_t, chunk_start, index_offsets, compression))
+        elif op == 0x0B:    # statistics
+            q = body + 8 + 2 + 4 + 4 + 4 + 4 + 8 + 8
+            (map_len,) = struct.unpack_from('<I', buf, q)
+            counts = {}
+            for k in range(map_len // 10):
+                cid, n = struct.unpack_from('<HQ', buf, q + 4 + 10 * k)
+                counts[cid] = n
+        pos = body + length
+    return channels, schemas, sorted(chunks, key=lambda c: c[0]), counts
+
+
+def _mcap_chunk_messages(buf, chunk, cids):
+    """Messages of channels ``cids`` in one chunk: {cid: (log_t_ns, payload starts, ends, buf)}."""
+    import struct
+    from rosbags.rosbag2.storage_mcap import decompress
+    _, chunk_start, index_offsets, _ = chunk
+    op, _length = struct.unpack_from('<BQ', buf, chunk_start)
+    if op != 0x06:
+        raise _NoFastPath('chunk index does not point at a chunk')
+    body = chunk_start + 9
+    _, _, uncompressed_size, crc = struct.unpack_from('<QQQI', buf, body)
+    compression, q = _mcap_string(buf, body + 28)
+    (records_len,) = struct.unpack_from('<Q', buf, q)
+    records = bytes(buf[q + 8:q + 8 + records_len])
+    if compression:
+        records = decompress(records, compression, uncompressed_size, crc)
+    arr = np.frombuffer(records, np.uint8)
+    out = {}
+    for cid in cids:
+        if cid not in index_offsets:
+            continue
+        pos = index_offsets[cid]
+        op, _length, index_cid, pairs_len = struct.unpack_from('<BQHI', buf, pos)
+        if op != 0x07 or index_cid != cid:
+            raise _NoFastPath('bad MCAP message index')
+        pairs = np.frombuffer(buf, '<u8', count=pairs_len // 8, offset=pos + 15).reshape(-1, 2)
+        offsets = pairs[:, 1].astype(np.int64)
+        if offsets.size == 0:
+            continue
+        if offsets.max() + 31 > arr.size:
+            raise _NoFastPath('message index points past its chunk')
+        head = _gather(arr, offsets, 31)
+        if np.any(head[:, 0] != 0x05):
+            raise _NoFastPath('message index does not point at messages')
+        rec_len = head[:, 1:9].copy().view('<u8').ravel().astype(np.int64)
+        channel = head[:, 9:11].copy().view('<u2').ravel()
+        log_t = head[:, 15:23].copy().view('<u8').ravel().astype(np.int64)
+        if np.any(channel != cid) or np.any(rec_len < 22):
+            raise _NoFastPath('message index does not match its messages')
+        starts = offsets + 31
+        ends = offsets + 9 + rec_len
+        if ends.max() > arr.size:
+            raise _NoFastPath('message runs past its chunk')
+        out[cid] = (log_t, starts, ends, arr)
+    return out
+
+
+def _collect_mcap(path, target, choose):
+    """Read the chosen topics straight from an indexed MCAP file (vectorised gathers)."""
+    storage_file = target
+    meta_topics = None
+    if target.is_dir():
+        try:
+            loader = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
+            meta = yaml.load((target / 'metadata.yaml').read_text(), Loader=loader)
+            info = meta['rosbag2_bagfile_information']
+            files = info['relative_file_paths']
+            if (info.get('storage_identifier') != 'mcap' or len(files) != 1
+                    or int(info.get('version', 0)) > 9
+                    or (info.get('compression_mode') or '').lower() not in ('', 'none')):
+                raise _NoFastPath('not a single uncompressed-container MCAP bag')
+            meta_topics = [(t['topic_metadata']['name'], t['topic_metadata']['type'],
+                            int(t['message_count'])) for t in info['topics_with_message_count']]
+            if any(t['topic_metadata'].get('serialization_format', 'cdr') != 'cdr'
+                   for t in info['topics_with_message_count']):
+                raise _NoFastPath('non-CDR topics')
+        except _NoFastPath:
+            raise
+        except Exception as exc:  # noqa: B902 - let rosbags report a damaged metadata file
+            raise _NoFastPath(f'metadata: {exc}') from None
+        storage_file = target / Path(files[0]).name
+        if not storage_file.is_file():
+            raise _NoFastPath('storage file missing')
+    elif target.suffix != '.mcap':
+        raise _NoFastPath('not an MCAP file')
+    try:
+        if storage_file.stat().st_size > _FAST_PATH_MAX_BYTES:
+            raise _NoFastPath('large file: read chunk by chunk with rosbags')
+        buf = storage_file.read_bytes()
+    except OSError as exc:
+        raise _NoFastPath(str(exc)) from None
+    return _collect_mcap_buffer(buf, meta_topics, choose)
+
+
+def _collect_mcap_buffer(buf, meta_topics, choose):
+    import struct
+    try:
+        channels, schemas, chunks, counts = _mcap_summary(buf)
+    except (struct.error, UnicodeDecodeError, IndexError) as exc:
+        raise _NoFastPath(f'summary: {exc}') from None
+    if any(enc != 'cdr' for _, _, enc in channels.values()):
+        raise _NoFastPath('non-CDR channels')
+    if meta_topics is None:
+        if counts is None:
+            raise _NoFastPath('no statistics')
+        merged = {}
+        for cid, (topic, sid, _) in channels.items():
+            ty, n = merged.get(topic, (schemas.get(sid, ''), 0))
+            merged[topic] = (ty, n + counts.get(cid, 0))
+        meta_topics = [(t, ty, n) for t, (ty, n) in merged.items()]
+    found = tuple(BagTopic(t, ty, n) for t, ty, n in meta_topics)
+    wanted = choose(found)
+    types = {t.name: t.msgtype for t in found}
+    cids = {cid: topic for cid, (topic, sid, _) in channels.items()
+            if topic in wanted and schemas.get(sid) == types.get(topic)}
+    parts = {t: [] for t in wanted}
+    try:
+        for chunk in chunks:
+            got = _mcap_chunk_messages(buf, chunk, [c for c in cids if c in chunk[2]])
+            for cid, part in got.items():
+                parts[cids[cid]].append(part)
+    except (struct.error, ValueError, IndexError) as exc:
+        raise _NoFastPath(f'chunks: {exc}') from None
+    out = {}
+    for topic in wanted:
+        out[topic] = _assemble(parts[topic])
+        expected = next((t.message_count for t in found if t.name == topic), None)
+        if expected is not None and len(out[topic]) != expected:
+            raise _NoFastPath(f'{topic}: {len(out[topic])} indexed messages, '
+                              f'metadata says {expected}')
+    return 'mcap', found, out
+
+
+def _assemble(parts):
+    """Join per-chunk (log_t, starts, ends, arr) parts into a time-ordered _TopicData."""
+    if not parts:
+        return _TopicData(np.zeros(0, np.int64), np.zeros((0, 0), np.uint8), None)
+    log_t = np.concatenate([p[0] for p in parts])
+    lengths = np.concatenate([p[2] - p[1] for p in parts])
+    order = np.argsort(log_t, kind='stable')
+    sorted_already = bool(np.all(order == np.arange(order.size)))
+    if lengths.size and np.all(lengths == lengths[0]):
+        width = int(lengths[0])
+        rows = np.concatenate([_gather(p[3], p[1], width) for p in parts])
+        if not sorted_already:
+            rows = rows[order]
+        return _TopicData(log_t[order], rows, None)
+    datas = [p[3][s:e].tobytes() for p in parts for s, e in zip(p[1].tolist(), p[2].tolist())]
+    if not sorted_already:
+        datas = [datas[i] for i in order.tolist()]
+    return _TopicData(log_t[order], None, datas)
+
+
+def _collect(path, choose):
+    """Topics of the bag and the raw messages of the topics ``choose(found)`` returns."""
+    target = _locate(path)
+    try:
+        return _collect_mcap(path, target, choose)
+    except _NoFastPath:
+        return _collect_rosbags(path, choose)
+
+
 def read_drive(path, *, imu_topic=IMU_TOPIC, odom_topic=ODOM_TOPIC, require_odometry=True):
     """
     Read a recorded drive into numpy arrays.
+
+    Indexed MCAP bags (what rosbags and ``ros2 bag record`` write) are read straight from
+    their chunks with vectorised gathers; anything else (sqlite3, unindexed or otherwise
+    unusual files) goes through rosbags' general reader. Both give the same record.
 
     Parameters
     ----------
@@ -781,29 +1098,23 @@ def read_drive(path, *, imu_topic=IMU_TOPIC, odom_topic=ODOM_TOPIC, require_odom
 
     """
     path = Path(path)
-    reader = _open_reader(path)
+
+    def choose(found):
+        return _choose_topics(path, found, imu_topic, odom_topic, require_odometry)
+
+    storage, found, data = _collect(path, choose)
     try:
-        return _read_open(reader, path, imu_topic, odom_topic, require_odometry)
+        return _record(path, storage, found, data, imu_topic, odom_topic)
     except DriveBagError:
         raise
-    except Exception as exc:  # a damaged chunk surfaces only while iterating
-        reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        msg = f'{path}: cannot read bag ({reason})'
+    except Exception as exc:  # noqa: B902 - malformed message contents
+        msg = f'{path}: cannot decode messages ({_reason(exc)})'
         raise CorruptBagError(msg) from exc
-    finally:
-        try:
-            reader.close()
-        except Exception:  # noqa: B902 - closing a damaged bag must not hide the reason
-            pass
 
 
-def _read_open(reader, path, imu_topic, odom_topic, require_odometry):
-    conns = reader.connections
-    topics = {}
-    for c in conns:
-        name, count = topics.get(c.topic, (c.msgtype, 0))
-        topics[c.topic] = (name, count + c.msgcount)
-    found = tuple(BagTopic(t, ty, n) for t, (ty, n) in topics.items())
+def _choose_topics(path, found, imu_topic, odom_topic, require_odometry):
+    """Check the bag's topics (typed errors) and return the set of topics to read."""
+    topics = {t.name: (t.msgtype, t.message_count) for t in found}
     if sum(t.message_count for t in found) == 0:
         msg = f'{path}: bag holds no messages'
         raise EmptyBagError(msg)
@@ -814,46 +1125,50 @@ def _read_open(reader, path, imu_topic, odom_topic, require_odometry):
     if topics[imu_topic][0] != IMU_TYPE:
         msg = f'{path}: {imu_topic} holds {topics[imu_topic][0]}, expected {IMU_TYPE}'
         raise MessageTypeError(msg)
-    has_odom = odom_topic in topics and topics[odom_topic][1] > 0
+    if topics[imu_topic][1] == 0:
+        msg = f'{path}: {imu_topic} holds no messages'
+        raise MissingTopicError(msg)
     if odom_topic in topics and topics[odom_topic][0] != ODOM_TYPE:
         msg = f'{path}: {odom_topic} holds {topics[odom_topic][0]}, expected {ODOM_TYPE}'
         raise MessageTypeError(msg)
+    has_odom = odom_topic in topics and topics[odom_topic][1] > 0
     if require_odometry and not has_odom:
         msg = (f'{path}: no odometry on {odom_topic} (topics: {names}); chainage is needed '
                'to map samples to the deck')
         raise NoOdometryError(msg)
-    scen_ok = topics.get(SCENARIO_TOPIC, ('', 0))[0] == STRING_TYPE
-    wanted = [c for c in conns if c.topic in (imu_topic, odom_topic)
-              or (scen_ok and c.topic == SCENARIO_TOPIC)]
-    ids = {c.id: c.topic for c in wanted}
-    imu_t, imu_d, odom_t, odom_d, scen = [], [], [], [], []
-    put = {}
-    for cid, topic in ids.items():
-        put[cid] = ((imu_t, imu_d) if topic == imu_topic else
-                    (odom_t, odom_d) if topic == odom_topic else (None, scen))
-    for conn, t_ns, data in reader.messages(connections=wanted):
-        ts, ds = put[conn.id]
-        if ts is not None:
-            ts.append(t_ns)
-        ds.append(data)
-    if not imu_d:
+    wanted = {imu_topic}
+    if has_odom:
+        wanted.add(odom_topic)
+    if topics.get(SCENARIO_TOPIC, ('', 0))[0] == STRING_TYPE:
+        wanted.add(SCENARIO_TOPIC)
+    return wanted
+
+
+def _record(path, storage, found, data, imu_topic, odom_topic):
+    imu = data[imu_topic]
+    empty = _TopicData(np.zeros(0, np.int64), None, [])
+    odom = data.get(odom_topic, empty)
+    scen = data.get(SCENARIO_TOPIC, empty)
+    if len(imu) == 0:
         msg = f'{path}: {imu_topic} holds no messages'
         raise MissingTopicError(msg)
     warnings = []
-    imu_stamp, imu_dbl = decode_messages(IMU_TYPE, imu_d)
-    odom_stamp, odom_dbl = decode_messages(ODOM_TYPE, odom_d)
-    imu_log = np.asarray(imu_t, np.int64)
-    odom_log = np.asarray(odom_t, np.int64)
+    imu_stamp, imu_dbl = decode_messages(IMU_TYPE, imu.payloads())
+    odom_stamp, odom_dbl = decode_messages(ODOM_TYPE, odom.payloads() if len(odom) else [])
     if imu_stamp.size and not np.any(imu_stamp):
         warnings.append(f'{imu_topic} header stamps are all zero; using bag receive times.')
-        imu_stamp = imu_log.copy()
+        imu_stamp = imu.log_t_ns.copy()
     if odom_stamp.size and not np.any(odom_stamp):
         warnings.append(f'{odom_topic} header stamps are all zero; using bag receive times.')
-        odom_stamp = odom_log.copy()
-    scenario_yaml = decode_string(scen[-1]) if scen else None
+        odom_stamp = odom.log_t_ns.copy()
+    scenario_yaml = None
+    if len(scen):
+        last = scen.rows[-1].tobytes() if scen.rows is not None else scen.datas[-1]
+        scenario_yaml = decode_string(last)
+    imu_first, odom_first = imu.first(), odom.first() if len(odom) else None
     return DriveRecord(
         path=path,
-        storage=_storage_of(reader),
+        storage=storage,
         imu_topic=imu_topic,
         odom_topic=odom_topic,
         imu_t_ns=_frozen(imu_stamp),
@@ -863,10 +1178,10 @@ def _read_open(reader, path, imu_topic, odom_topic, require_odometry):
         odom_v_m_s=_frozen(odom_dbl[:, _ODOM_VEL]),
         scenario_yaml=scenario_yaml,
         topics=found,
-        imu_log_t_ns=_frozen(imu_log),
-        odom_log_t_ns=_frozen(odom_log),
-        imu_frame_id=_frame_id(imu_d[0]) if bytes(imu_d[0][:2]) == _CDR_LE else '',
-        odom_frame_id=(_frame_id(odom_d[0]) if odom_d and bytes(odom_d[0][:2]) == _CDR_LE
+        imu_log_t_ns=_frozen(imu.log_t_ns),
+        odom_log_t_ns=_frozen(odom.log_t_ns),
+        imu_frame_id=_frame_id(imu_first) if imu_first[:2] == _CDR_LE else '',
+        odom_frame_id=(_frame_id(odom_first) if odom_first and odom_first[:2] == _CDR_LE
                        else ''),
         warnings=tuple(warnings),
     )
@@ -893,23 +1208,51 @@ def iter_messages(path, *, topics=None):
             pass
 
 
-def bag_topics(path):
-    """Return the topics of a bag as a tuple of :class:`BagTopic`."""
-    reader = _open_reader(Path(path))
+class BagInfo(NamedTuple):
+    """Summary of a bag: topics, time span (bag time, ns) and storage."""
+
+    topics: tuple
+    start_ns: int
+    end_ns: int
+    message_count: int
+    storage: str
+
+    @property
+    def duration_ns(self):
+        """Span between the first and the last message, ns."""
+        return max(0, self.end_ns - self.start_ns)
+
+
+def bag_info(path):
+    """Return the :class:`BagInfo` of a bag (typed errors as :func:`read_drive`)."""
+    path = Path(path)
+    reader = _open_reader(path)
     try:
         out = {}
         for c in reader.connections:
             ty, n = out.get(c.topic, (c.msgtype, 0))
             out[c.topic] = (ty, n + c.msgcount)
-        return tuple(BagTopic(t, ty, n) for t, (ty, n) in out.items())
+        topics = tuple(BagTopic(t, ty, n) for t, (ty, n) in out.items())
+        count = reader.message_count
+        start = reader.start_time if count else 0
+        end = reader.end_time - 1 if count else 0
+        return BagInfo(topics, int(start), int(end), int(count), _storage_of(reader))
     finally:
-        reader.close()
+        try:
+            reader.close()
+        except Exception:  # noqa: B902
+            pass
+
+
+def bag_topics(path):
+    """Return the topics of a bag as a tuple of :class:`BagTopic`."""
+    return bag_info(path).topics
 
 
 __all__ = [
-    'BagNotFoundError', 'BagTopic', 'CorruptBagError', 'DriveBagError', 'DriveBagWriter',
-    'DriveRecord', 'EmptyBagError', 'MessageTypeError', 'MissingTopicError',
-    'NoOdometryError', 'bag_topics', 'decode_messages', 'encode_clock', 'encode_imu',
-    'encode_odometry', 'encode_string', 'imu_template', 'iter_messages', 'odometry_template',
-    'read_drive', 'record_passage',
+    'BagInfo', 'BagNotFoundError', 'BagTopic', 'CorruptBagError', 'DriveBagError',
+    'DriveBagWriter', 'DriveRecord', 'EmptyBagError', 'MessageTypeError', 'MissingTopicError',
+    'NoOdometryError', 'bag_info', 'bag_topics', 'decode_messages', 'decode_string',
+    'encode_clock', 'encode_imu', 'encode_odometry', 'encode_string', 'imu_template',
+    'iter_messages', 'odometry_template', 'read_drive', 'record_passage',
 ]

@@ -34,7 +34,8 @@ Without ROS (importable without rclpy: tests, documentation, YAML loading)
 - :func:`config_from_dict` / :func:`config_to_dict` -- nested dict round trip that rejects
   unknown keys (what ``from_dict`` / ``to_dict`` of a config class should call).
 - :func:`check_fields` -- call from ``__post_init__``.
-- :func:`markdown_table` -- the README table (name, type, default, range, description).
+- :func:`markdown_table` -- the README table (name, type, default, range, description);
+  from a shell: ``python -m vehicle_sensor.ros_params package.module:ConfigClass``.
 
 With ROS (these functions import rclpy lazily)
 ---------------------------------------------
@@ -399,6 +400,29 @@ def markdown_table(config_cls: type, prefix: str = '') -> str:
     return '\n'.join(lines) + '\n'
 
 
+def load_class(path: str) -> type:
+    """Return the class named by ``'package.module:ClassName'``."""
+    import importlib
+
+    module_name, _, class_name = path.partition(':')
+    if not class_name:
+        msg = f'{path!r} must look like package.module:ClassName'
+        raise ValueError(msg)
+    return getattr(importlib.import_module(module_name), class_name)
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """Print the Markdown parameter table of each ``module:Class`` given."""
+    import argparse
+
+    parser = argparse.ArgumentParser(description=main.__doc__)
+    parser.add_argument('classes', nargs='+', metavar='module:Class')
+    parser.add_argument('--prefix', default='', help='parameter name prefix')
+    args = parser.parse_args(argv)
+    print('\n'.join(markdown_table(load_class(c), args.prefix) for c in args.classes), end='')
+    return 0
+
+
 # --- ROS side: rclpy is imported inside the functions below only. ---
 
 def _descriptor(spec: ParamSpec):
@@ -513,3 +537,7 @@ def watch_config(node, config_cls: type, on_change: Callable[[Any], None], prefi
     node.add_on_set_parameters_callback(validate)
     node.add_post_set_parameters_callback(apply)
     return validate, apply
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

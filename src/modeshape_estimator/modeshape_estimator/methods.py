@@ -1,0 +1,1061 @@
+"""Estimation methods beyond the seed paper: options of one pipeline, the paper's kept as baseline.
+
+Every method turns one passage (arrays on a uniform clock, see :class:`PassageArrays`) and
+coarse bridge frequencies into signed mode shapes at given chainages. They differ in the
+signal they demodulate, in how they demodulate it and in the corrections applied after.
+
+Signals
+-------
+``body``
+    The measured vertical acceleration ``a`` of the sprung mass (the paper).
+``contact``
+    The acceleration of the contact point, recovered from ``a`` with the known vehicle:
+    ``m a + c (q' - u_c') + k (q - u_c) = 0`` gives, in the frequency domain,
+    ``U_c'' = A (1 - m w^2 / (k + i w c))`` (undamped: ``A (1 - (w / w_v)^2)``).
+    :func:`contact_acceleration` applies it in the time domain,
+    ``u_c'' = a + (m / k) L[a'']`` with ``L = 1 / (1 + (c / k) s)`` (identity when
+    ``c = 0``), ``a''`` by central differences. The vehicle's own frequency drops out of the
+    spectrum (it is a zero of the transfer), the bridge lines are no longer weighted by the
+    vehicle's response ``w_v^2 / (w_v^2 - w^2)`` that varies across a pass band, and the
+    pass bands need not avoid the vehicle frequency.
+``residual``
+    Two sprung masses at a known spacing ``d`` on the same wheel path (two connected
+    vehicles, or two axles): the second one's contact acceleration is read at the instant
+    it stood where the first one is (chainage domain, measured positions) and subtracted.
+    The road's contribution, a function of chainage only, cancels; the bridge part
+    ``phi(x) (q(t) - q(t + tau))`` with ``tau = d / v`` keeps the shape times the known
+    factor ``1 - exp(i w tau)`` (magnitude ``2 |sin(w d / (2 v))|``, :func:`spacing_factor`),
+    which is divided out (complex) sample by sample. Choose ``d`` so that no mode sits on a
+    zero of the factor (:func:`recommend_spacing`).
+
+Demodulation
+------------
+``envelope`` (paper)
+    Band-pass and Hilbert envelope (``envelope.band_component``, ``envelope.analytic_signal``)
+    with the baseline's pass-band rule, signed by the refined carrier
+    (``identification.refine_carrier``, ``envelope.signed_component``).
+``regression``
+    Least squares in the chainage domain: over the bridge part only, the signal is fitted by
+    ``sum_n Re(c_n(x(t)) exp(i 2 pi f_n t)) + b(x(t))`` where ``c_n`` (complex) and ``b``
+    (the quasi-static part) are cubic B-splines in the measured chainage ``x(t)``. Nothing is
+    filtered, so there are no filter transients at entry and exit and no margins are needed;
+    all modes are fitted jointly, so neighbouring lines do not leak into one another. The
+    carrier ``f_n`` is refined so that ``c_n`` keeps a fixed phase (the line of
+    ``c_n(t)^2`` at zero frequency, as ``identification.refine_carrier`` does on ``z^2``), and
+    the signed shape is the in-phase part ``Re(c_n exp(-i psi_n))``. The quadrature part
+    (``2 v phi' / w``, the term behind the paper's amplification factor ``R_m``) is left
+    out by construction, so nodes are zeros crossed with a sign change: signed shapes
+    without judgment, for any number of nodal points.
+
+Corrections (paper Sec. 4)
+--------------------------
+``speed``
+    Eq. 35: ``R_A = alpha (1 - S_n^2) / (1 - alpha^2 S_n^2)`` with ``alpha = v(t) / v_ref``
+    from the measured speed; the envelope is divided by ``R_A``.
+``amplification``
+    Eqs. 36-38: ``R_m = sqrt(1 + 16 S_n^2 / ((1 - S_n^2)^2 sin^2(n pi x / L)))`` (simply
+    supported span); the envelope is divided by ``R_m``.
+
+Fusion of passages
+------------------
+:func:`fuse_shapes` averages signed shapes of several passages (e.g. different speeds, so
+that the roughness wavelengths that fall into a pass band differ) on the common chainage
+grid, after aligning their signs and scales, and reports the spread as an uncertainty band.
+
+Which works when (measured; see ``tests/test_beyond_paper.py`` and ``make reproduce``)
+------------------------------------------------------------------------------------
+* Smooth road: ``contact_ls`` (contact signal + regression) reaches paper-MAC >= 0.999 for
+  modes 1-3 at 2-8 m/s on passage-only records; the paper's envelope loses accuracy at the
+  ends (filter transients) and near nodes (quadrature term).
+* Rough road, one sensor: nothing separates the road from the bridge inside a pass band;
+  fusion of passages at several speeds averages the road part down as ``1 / sqrt(n)``.
+* Rough road, two sprung masses: ``residual_ls`` cancels the road; limited by the accuracy
+  of the vehicle parameters (the contact recovery) and by the bridge vibration the road
+  itself excites.
+* Speed varying +/- 20 %: the free vibration amplitude of the bridge does not follow the
+  instantaneous speed, so the paper's ``R_A`` correction is not needed by ``regression``
+  (the chainage-domain fit maps positions from the measured chainage).
+* Bridge damping: the free vibration set off at entry decays along the crossing; see
+  :func:`study_accuracy_table` for what speed and sensor a given accuracy needs.
+
+Nothing here imports rclpy; :func:`study_accuracy_table` imports ``bridge_sim`` and
+``vehicle_sensor`` (simulated drives) when called.
+"""
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+from scipy import interpolate, signal, sparse
+
+from .envelope import analytic_signal, band_component, pass_band, signed_component
+from .errors import ConfigError, EstimatorError
+from . import identification as _ident
+
+__all__ = ['FusedShape', 'METHODS', 'MethodSpec', 'ModeShapes', 'PassageArrays',
+           'VehicleParams', 'amplification_factor', 'as_vehicle', 'contact_acceleration',
+           'contact_transfer', 'correct_amplification', 'correct_speed', 'estimate_shapes',
+           'format_table', 'fuse_shapes', 'paper_mac', 'passage_from_simulation',
+           'postprocess', 'preprocess', 'recommend_spacing', 'regression_components',
+           'residual_signal', 'spacing_factor', 'speed_parameter', 'speed_ratio_factor',
+           'study_accuracy_table', 'study_roughness']
+
+
+# ---------------------------------------------------------------------------------------
+# inputs
+
+class VehicleParams(NamedTuple):
+    """Sprung mass of the instrumented vehicle (SI units)."""
+
+    mass_kg: float
+    stiffness_n_m: float
+    damping_n_s_m: float = 0.0
+
+
+def as_vehicle(vehicle):
+    """Return :class:`VehicleParams` from a ``SprungMass``-like object, mapping or tuple."""
+    if isinstance(vehicle, VehicleParams):
+        v = vehicle
+    elif isinstance(vehicle, dict):
+        v = VehicleParams(float(vehicle['mass_kg']), float(vehicle['stiffness_n_m']),
+                          float(vehicle.get('damping_n_s_m', 0.0)))
+    elif hasattr(vehicle, 'mass_kg') and hasattr(vehicle, 'stiffness_n_m'):
+        v = VehicleParams(float(vehicle.mass_kg), float(vehicle.stiffness_n_m),
+                          float(getattr(vehicle, 'damping_n_s_m', 0.0)))
+    else:
+        v = VehicleParams(*(float(a) for a in vehicle))
+    if not (v.mass_kg > 0 and v.stiffness_n_m > 0 and v.damping_n_s_m >= 0):
+        msg = (f'vehicle mass_kg={v.mass_kg} and stiffness_n_m={v.stiffness_n_m} must be '
+               f'> 0 and damping_n_s_m={v.damping_n_s_m} >= 0')
+        raise ConfigError(msg)
+    return v
+
+
+class PassageArrays(NamedTuple):
+    """One passage on a uniform clock (``passage.Passage`` has the same field names).
+
+    ``accel_m_s2`` and ``chainage_m`` are (N,) for the sensor's sprung mass, or (N, a) for
+    ``a`` sprung masses on one wheel path (column 0 first on the bridge) for ``residual``.
+    ``accel_m_s2`` is acceleration (any constant offset such as gravity is harmless).
+    ``accel_m_s2[entry_index:exit_index]`` is column 0's part between entry and exit.
+    """
+
+    fs_hz: float
+    accel_m_s2: np.ndarray
+    chainage_m: np.ndarray
+    speed_m_s: np.ndarray
+    entry_index: int
+    exit_index: int
+    bridge_length_m: float
+
+
+def passage_from_simulation(sim, *, accel_m_s2=None, margin_s=None):
+    """Cut a :class:`PassageArrays` from a ``bridge_sim`` ``SimulationResult``-like record.
+
+    Parameters
+    ----------
+    sim : SimulationResult
+        Uses ``time_s``, ``chainage_m`` (N, a), ``speed_m_s``, ``body_acc_m_s2`` (N, a) and
+        ``scenario.bridge.length_m``.
+    accel_m_s2 : ndarray, optional
+        Replaces the body accelerations (e.g. a sensor model's output), (N,) or (N, a).
+    margin_s : float, optional
+        Keep this much before entry and after exit (None: the whole run).
+
+    """
+    t = np.asarray(sim.time_s, dtype=np.float64)
+    x = np.asarray(sim.chainage_m, dtype=np.float64)
+    acc = np.asarray(sim.body_acc_m_s2 if accel_m_s2 is None else accel_m_s2,
+                     dtype=np.float64)
+    length = float(sim.scenario.bridge.length_m)
+    fs = 1.0 / float(np.median(np.diff(t)))
+    x0 = x[:, 0] if x.ndim == 2 else x
+    entry = int(np.searchsorted(x0, 0.0))
+    exit_ = int(np.searchsorted(x0, length, side='right'))
+    lo, hi = 0, t.size
+    if margin_s is not None:
+        m = int(round(margin_s * fs))
+        lo, hi = max(0, entry - m), min(t.size, exit_ + m)
+    if acc.ndim == 2 and acc.shape[1] == 1:
+        acc, x = acc[:, 0], x[:, 0]
+    elif x.ndim == 2 and acc.ndim == 1:
+        x = x[:, 0]
+    return PassageArrays(fs, acc[lo:hi], x[lo:hi], np.asarray(sim.speed_m_s)[lo:hi],
+                         entry - lo, exit_ - lo, length)
+
+
+def _check_passage(p):
+    n = np.asarray(p.accel_m_s2).shape[0]
+    if not (0 <= p.entry_index < p.exit_index <= n) or p.exit_index - p.entry_index < 16:
+        msg = (f'passage entry_index={p.entry_index}, exit_index={p.exit_index} must satisfy '
+               f'0 <= entry < exit <= {n} with >= 16 samples between')
+        raise EstimatorError(msg)
+    if not (p.fs_hz > 0 and p.bridge_length_m > 0):
+        msg = f'fs_hz={p.fs_hz} and bridge_length_m={p.bridge_length_m} must be > 0'
+        raise ConfigError(msg)
+
+
+# ---------------------------------------------------------------------------------------
+# contact-point response
+
+def contact_transfer(freq_hz, vehicle, *, damped=True):
+    """Return ``U_c'' / A = 1 - m w^2 / (k + i w c)`` at ``freq_hz`` (complex array)."""
+    v = as_vehicle(vehicle)
+    w = 2.0 * np.pi * np.asarray(freq_hz, dtype=np.float64)
+    c = v.damping_n_s_m if damped else 0.0
+    return 1.0 - v.mass_kg * w ** 2 / (v.stiffness_n_m + 1j * w * c)
+
+
+def _second_difference(a, fs_hz):
+    d2 = np.empty_like(a)
+    d2[1:-1] = (a[2:] - 2.0 * a[1:-1] + a[:-2]) * fs_hz ** 2
+    d2[0] = d2[1]
+    d2[-1] = d2[-2]
+    return d2
+
+
+def contact_acceleration(accel_m_s2, fs_hz, vehicle, *, damped=True):
+    """Contact-point acceleration from the sprung mass's acceleration (module notes).
+
+    Parameters
+    ----------
+    accel_m_s2 : array_like (N,) or (N, a)
+        Acceleration of the sprung mass (columns: one vehicle each, all ``vehicle``).
+    fs_hz : float
+        Sample rate, Hz.
+    vehicle : VehicleParams or SprungMass-like
+        Mass, stiffness and damping of the sprung mass.
+    damped : bool
+        Use the damper (``False``: the undamped form ``A (1 - (w / w_v)^2)``).
+
+    Returns
+    -------
+    ndarray
+        ``u_c''`` on the same clock; its transfer from ``a`` is :func:`contact_transfer`
+        up to the central difference (relative error ``(w / fs)^2 / 12``).
+
+    """
+    v = as_vehicle(vehicle)
+    a = np.asarray(accel_m_s2, dtype=np.float64)
+    if a.ndim == 2:
+        return np.stack([contact_acceleration(a[:, j], fs_hz, v, damped=damped)
+                         for j in range(a.shape[1])], axis=1)
+    if not fs_hz > 0:
+        msg = f'fs_hz={fs_hz} must be positive'
+        raise ConfigError(msg)
+    d2 = _second_difference(a, fs_hz)
+    c = v.damping_n_s_m if damped else 0.0
+    if c > 0.0:
+        tau = c / v.stiffness_n_m
+        b, den = signal.bilinear([1.0], [tau, 1.0], fs=fs_hz)
+        zi = signal.lfilter_zi(b, den) * d2[0]
+        d2, _ = signal.lfilter(b, den, d2, zi=zi)
+    return a + v.mass_kg / v.stiffness_n_m * d2
+
+
+# ---------------------------------------------------------------------------------------
+# two sprung masses: residual
+
+def spacing_factor(f_hz, spacing_m, speed_m_s):
+    """Return ``2 |sin(pi f d / v)|``, the bridge part's gain in the residual of two masses."""
+    return 2.0 * np.abs(np.sin(np.pi * np.asarray(f_hz) * spacing_m / speed_m_s))
+
+
+def recommend_spacing(frequencies_hz, speed_m_s, *, min_m=0.5, max_m=6.0,
+                      frequency_uncertainty=0.02, step_m=0.005):
+    """Spacing in ``[min_m, max_m]`` whose worst :func:`spacing_factor` over the modes is best.
+
+    Each mode's factor is taken at its worst over ``f (1 +/- frequency_uncertainty)``
+    (speed errors act the same way), so that no mode lands near a zero of the factor.
+    Returns (spacing_m, worst factor).
+    """
+    d = np.arange(min_m, max_m + 0.5 * step_m, step_m)
+    worst = np.full(d.shape, np.inf)
+    for f in np.atleast_1d(frequencies_hz):
+        for r in np.linspace(-frequency_uncertainty, frequency_uncertainty, 9):
+            worst = np.minimum(worst, spacing_factor(f * (1 + r), d, speed_m_s))
+    k = int(np.argmax(worst))
+    return float(d[k]), float(worst[k])
+
+
+def residual_signal(signals, chainage_m, fs_hz):
+    """Residual of two sprung masses on one wheel path, in the first one's clock.
+
+    Parameters
+    ----------
+    signals : ndarray (N, 2)
+        Contact accelerations (or any signal that is a function of chainage plus a bridge
+        part) of the leading (column 0) and trailing (column 1) mass.
+    chainage_m : ndarray (N, 2)
+        Their measured chainages.
+    fs_hz : float
+        Sample rate, Hz.
+
+    Returns
+    -------
+    (ndarray, ndarray, ndarray)
+        ``r(t) = s0(t) - s1(t1(x0(t)))``; the delay ``tau(t) = t1(x0(t)) - t`` (s); and a
+        mask of the samples where the trailing mass's record covers ``x0(t)``.
+
+    """
+    s = np.asarray(signals, dtype=np.float64)
+    x = np.asarray(chainage_m, dtype=np.float64)
+    if s.ndim != 2 or s.shape[1] < 2 or x.shape != s.shape:
+        msg = f'residual needs signals and chainages of shape (N, 2), got {s.shape}, {x.shape}'
+        raise ConfigError(msg)
+    n = s.shape[0]
+    idx = np.arange(n, dtype=np.float64)
+    x1 = np.maximum.accumulate(x[:, 1])
+    x1 = x1 + idx * 1e-12 * max(1.0, float(np.ptp(x1)))
+    ok = (x[:, 0] >= x1[0]) & (x[:, 0] <= x1[-1])
+    at = np.interp(x[:, 0], x1, idx)
+    spline = interpolate.CubicSpline(idx, s[:, 1])
+    r = s[:, 0] - spline(at)
+    tau = (at - idx) / fs_hz
+    return r, tau, ok
+
+
+# ---------------------------------------------------------------------------------------
+# paper Sec. 4 corrections
+
+def speed_parameter(mode, speed_m_s, length_m, f_hz):
+    """Speed parameter ``S_n = n pi v / (L w_n)`` (paper Eq. 19)."""
+    return mode * np.asarray(speed_m_s) / (2.0 * length_m * f_hz)
+
+
+def speed_ratio_factor(alpha, s_n):
+    """Paper Eq. 35: ``R_A = alpha (1 - S_n^2) / (1 - alpha^2 S_n^2)``."""
+    alpha = np.asarray(alpha, dtype=np.float64)
+    return alpha * (1.0 - s_n ** 2) / (1.0 - alpha ** 2 * s_n ** 2)
+
+
+def correct_speed(envelope, speed_m_s, mode, length_m, f_hz, *, reference_speed_m_s=None):
+    """Divide an envelope by ``R_A`` of its measured speed history (paper Eqs. 34-35)."""
+    v = np.asarray(speed_m_s, dtype=np.float64)
+    vref = float(np.mean(v)) if reference_speed_m_s is None else float(reference_speed_m_s)
+    s_n = float(speed_parameter(mode, vref, length_m, f_hz))
+    return np.asarray(envelope) / speed_ratio_factor(v / vref, s_n)
+
+
+def amplification_factor(x_m, mode, s_n, length_m, *, min_sin=0.05):
+    """Paper Eq. 38: ``R_m`` at chainages ``x_m`` (``|sin|`` floored at ``min_sin``)."""
+    sn = np.maximum(np.abs(np.sin(mode * np.pi * np.asarray(x_m) / length_m)), min_sin)
+    return np.sqrt(1.0 + 16.0 * s_n ** 2 / ((1.0 - s_n ** 2) ** 2 * sn ** 2))
+
+
+def correct_amplification(envelope, x_m, mode, speed_m_s, length_m, f_hz):
+    """Divide an envelope by the paper's amplification factor ``R_m`` (Eqs. 36-38)."""
+    s_n = float(speed_parameter(mode, speed_m_s, length_m, f_hz))
+    return np.asarray(envelope) / amplification_factor(x_m, mode, s_n, length_m)
+
+
+# ---------------------------------------------------------------------------------------
+# regression demodulation in the chainage domain
+
+def _knots(length_m, n_intervals):
+    inner = np.linspace(0.0, length_m, int(n_intervals) + 1)
+    return np.concatenate([[0.0] * 3, inner, [length_m] * 3])
+
+
+def _basis_sparse(x_m, knots):
+    lo, hi = knots[0], knots[-1]
+    xc = np.clip(np.asarray(x_m, dtype=np.float64), lo, hi)
+    return interpolate.BSpline.design_matrix(xc, knots, 3).tocsr()
+
+
+def _basis(x_m, knots):
+    return _basis_sparse(x_m, knots).toarray()
+
+
+class Component(NamedTuple):
+    """Complex amplitude ``c(x)`` of one mode: B-spline coefficients over ``knots``."""
+
+    frequency_hz: float
+    coef: np.ndarray        # complex (n_basis,)
+    knots: np.ndarray
+    phase_rad: float        # psi: signed shape = Re(c exp(-i psi))
+
+    def complex_at(self, x_m):
+        """Complex amplitude at chainages ``x_m``."""
+        return _basis(x_m, self.knots) @ self.coef
+
+    def signed_at(self, x_m):
+        """In-phase (signed) part at ``x_m``."""
+        return np.real(self.complex_at(x_m) * np.exp(-1j * self.phase_rad))
+
+
+def _intervals(k, freqs, speed_m_s, length_m):
+    f = freqs[k]
+    gap = min([f] + [abs(f - g) for j, g in enumerate(freqs) if j != k])
+    cap = int(2.0 * length_m * 0.4 * gap / speed_m_s)
+    return int(np.clip(cap, 4, 4 * (k + 3)))
+
+
+def _in_phase_angle(c):
+    return 0.5 * float(np.angle(np.sum(c ** 2)))
+
+
+def regression_components(sig, fs_hz, x_m, freqs_hz, length_m, *, speed_m_s=None,
+                          intervals=None, low_intervals=None, refine_hz=None, iterations=2,
+                          weights=None):
+    """Fit ``sum_n Re(c_n(x) exp(i 2 pi f_n t)) + b(x)`` to one passage (module notes).
+
+    Parameters
+    ----------
+    sig : ndarray (N,)
+        Signal over the bridge part only (sample 0 is t = 0).
+    fs_hz : float
+        Sample rate, Hz.
+    x_m : ndarray (N,)
+        Measured chainage of each sample (monotonic up to noise).
+    freqs_hz : sequence of float
+        Coarse carrier of each mode, Hz.
+    length_m : float
+        Bridge length.
+    speed_m_s : float, optional
+        Mean speed (for the default refinement range).
+    intervals : sequence of int, optional
+        B-spline intervals over the bridge for each mode's ``c_n``. Default: ``4 (k + 3)``
+        for the k-th given frequency (k = 0, 1, ...), but no more than keep the band the
+        spline spans in time (``v / (2 h)`` for knot spacing ``h``) within 0.4 times the
+        distance to the nearest other line (0 Hz or another mode).
+    low_intervals : int, optional
+        Intervals of the quasi-static part ``b(x)`` (default 4-8 by the same rule).
+    refine_hz : float, optional
+        Half-width of the carrier search (default ``max(2 / T, 0.01 f)``).
+    iterations : int
+        Fit-and-refine rounds (the last fit uses the refined carriers).
+    weights : ndarray (N,), optional
+        Complex per-sample factor ``g(t)`` multiplying each mode's term (residual method:
+        ``1 - exp(i w tau(t))``); given as a callable ``g(f_hz) -> (N,)``.
+
+    Returns
+    -------
+    list of Component
+
+    """
+    sig = np.asarray(sig, dtype=np.float64)
+    x = np.asarray(x_m, dtype=np.float64)
+    freqs = np.array(freqs_hz, dtype=np.float64)
+    m = freqs.size
+    dur = sig.size / fs_hz
+    v = float(speed_m_s) if speed_m_s is not None else float(np.ptp(x)) / dur
+    # decimate (zero-phase FIR) to >= 5 samples per period of the highest carrier
+    q = int(max(1, min(8, fs_hz // (5.0 * float(np.max(freqs))))))
+    if q > 1 and sig.size > 64 * q:
+        sig = signal.decimate(sig - np.mean(sig), q, ftype='fir', zero_phase=True)
+        x = x[::q][:sig.size]
+        wts = (lambda f: weights(f)[::q][:sig.size]) if weights is not None else None
+    else:
+        q = 1
+        wts = weights
+    fs = fs_hz / q
+    t = np.arange(sig.size) / fs
+    if intervals is None:
+        intervals = [_intervals(k, freqs, v, length_m) for k in range(m)]
+    if low_intervals is None:
+        low_intervals = int(np.clip(2.0 * length_m * 0.4 * float(np.min(freqs)) / v, 4, 8))
+    knots = [_knots(length_m, k) for k in intervals]
+    bases = [_basis_sparse(x, k) for k in knots]
+    low = _basis_sparse(x, _knots(length_m, low_intervals))
+    y = sig - np.mean(sig)
+    lo_f = freqs * (1 - 0.1)
+    hi_f = freqs * (1 + 0.1)
+    half = refine_hz if refine_hz is not None else 2.0 / dur
+    sub = max(1, int(fs / 50.0))
+    for it in range(iterations + 1):
+        cols = [low]
+        for f, b in zip(freqs, bases):
+            e = np.exp(2j * np.pi * f * t)
+            if wts is not None:
+                e = e * wts(f)
+            cols.append(b.multiply(e.real[:, None]))
+            cols.append(b.multiply(-e.imag[:, None]))
+        a = sparse.hstack(cols, format='csr')
+        at = a.T.tocsr()
+        g = (at @ a).toarray()
+        g[np.diag_indices_from(g)] += 1e-10 * np.trace(g) / g.shape[0]
+        coef = np.linalg.solve(g, at @ y)
+        comps = []
+        k0 = low.shape[1]
+        for f, b, kn in zip(freqs, bases, knots):
+            nb = b.shape[1]
+            c = coef[k0:k0 + nb] + 1j * coef[k0 + nb:k0 + 2 * nb]
+            k0 += 2 * nb
+            comps.append([f, c, kn, b])
+        if it == iterations:
+            break
+        # refine: keep c_n(t) at a fixed phase (the line of c^2 at zero frequency)
+        for i, (f, c, kn, b) in enumerate(comps):
+            cc = (b[::sub] @ c) ** 2
+            ts = t[::sub]
+            span = max(half, 0.002 * f)
+            grid = np.linspace(-span, span, 161)
+            val = np.abs(np.exp(-4j * np.pi * np.outer(grid, ts)) @ cc)
+            j = int(np.argmax(val))
+            if 0 < j < grid.size - 1:
+                la, lb, lc = np.log(val[j - 1:j + 2] + 1e-300)
+                den = la - 2 * lb + lc
+                p = 0.0 if den >= 0 else float(np.clip(0.5 * (la - lc) / den, -0.5, 0.5))
+                shift = grid[j] + p * (grid[1] - grid[0])
+            else:
+                shift = grid[j]
+            freqs[i] = float(np.clip(f + shift, lo_f[i], hi_f[i]))
+    out = []
+    for f, c, kn, b in comps:
+        psi = _in_phase_angle(b[::sub] @ c)
+        out.append(Component(float(f), c, kn, psi))
+    return out
+
+
+# ---------------------------------------------------------------------------------------
+# registry and entry points
+
+class MethodSpec(NamedTuple):
+    """One estimation method: the signal, the demodulation and the corrections."""
+
+    name: str
+    signal: str             # 'body' | 'contact' | 'residual'
+    demodulation: str       # 'envelope' | 'regression'
+    corrections: tuple      # of 'speed', 'amplification'
+    description: str
+
+
+METHODS = {
+    'paper': MethodSpec('paper', 'body', 'envelope', (),
+                        'seed paper: band-pass + Hilbert envelope of the body acceleration'),
+    'speed': MethodSpec('speed', 'body', 'envelope', ('speed',),
+                        'paper + speed correction R_A (Eq. 35) with the measured speed'),
+    'amplification': MethodSpec('amplification', 'body', 'envelope', ('amplification',),
+                                'paper + amplification correction R_m (Eqs. 36-38)'),
+    'contact': MethodSpec('contact', 'contact', 'envelope', (),
+                          'contact-point acceleration, band-pass + Hilbert envelope'),
+    'contact_ls': MethodSpec('contact_ls', 'contact', 'regression', (),
+                             'contact-point acceleration, chainage-domain regression'),
+    'residual_ls': MethodSpec('residual_ls', 'residual', 'regression', (),
+                              'residual of two sprung masses (road cancels), regression'),
+    'contact_fm': MethodSpec('contact_fm', 'contact', 'force_model', (),
+                             'contact-point acceleration, modal force model of the wheels'),
+    'residual_fm': MethodSpec('residual_fm', 'residual', 'force_model', (),
+                              'residual of two sprung masses, modal force model'),
+}
+
+
+def _spec(method):
+    if isinstance(method, MethodSpec):
+        return method
+    try:
+        return METHODS[method]
+    except KeyError:
+        msg = f'method={method!r} is not one of {", ".join(METHODS)}'
+        raise ConfigError(msg) from None
+
+
+class Preprocessed(NamedTuple):
+    """Signal to demodulate, on the passage clock, with the residual's complex gain."""
+
+    signal: np.ndarray              # (N,)
+    gain: object                    # None or callable f_hz -> complex (N,) (residual)
+    valid: np.ndarray               # bool (N,): samples where the signal is defined
+
+
+def preprocess(method, passage, vehicle):
+    """Return the :class:`Preprocessed` signal of ``method`` for ``passage``.
+
+    ``body``: column 0 of ``passage.accel_m_s2``; ``contact``: :func:`contact_acceleration`
+    of it; ``residual``: :func:`residual_signal` of the contact accelerations of columns 0
+    and 1, with ``gain(f) = 1 - exp(i 2 pi f tau(t))``.
+    """
+    spec = _spec(method)
+    acc = np.asarray(passage.accel_m_s2, dtype=np.float64)
+    a0 = acc[:, 0] if acc.ndim == 2 else acc
+    if spec.signal == 'body':
+        return Preprocessed(a0 - np.mean(a0), None, np.ones(a0.size, bool))
+    if spec.signal == 'contact':
+        u = contact_acceleration(a0, passage.fs_hz, vehicle)
+        return Preprocessed(u - np.mean(u), None, np.ones(a0.size, bool))
+    x = np.asarray(passage.chainage_m, dtype=np.float64)
+    if acc.ndim != 2 or acc.shape[1] < 2 or x.ndim != 2:
+        msg = (f'method {spec.name!r} needs two sprung masses: accel_m_s2 and chainage_m of '
+               f'shape (N, 2), got {acc.shape} and {x.shape}')
+        raise ConfigError(msg)
+    u = contact_acceleration(acc[:, :2], passage.fs_hz, vehicle)
+    r, tau, ok = residual_signal(u, x[:, :2], passage.fs_hz)
+
+    def gain(f_hz):
+        return 1.0 - np.exp(2j * np.pi * f_hz * tau)
+    r = np.where(ok, r - (np.mean(r[ok]) if np.any(ok) else 0.0), 0.0)
+    return Preprocessed(r, gain, ok)
+
+
+def postprocess(method, envelope, *, speed_m_s, chainage_m, mode, frequency_hz, length_m):
+    """Apply ``method``'s corrections (speed ``R_A``, amplification ``R_m``) to an envelope."""
+    spec = _spec(method)
+    e = np.asarray(envelope, dtype=np.float64)
+    if 'speed' in spec.corrections:
+        e = correct_speed(e, speed_m_s, mode, length_m, frequency_hz)
+    if 'amplification' in spec.corrections:
+        e = correct_amplification(e, chainage_m, mode, float(np.mean(speed_m_s)), length_m,
+                                  frequency_hz)
+    return e
+
+
+class ModeShapes(NamedTuple):
+    """Signed shapes (rows: modes) at ``positions_m``, ``max |value| = 1``."""
+
+    method: str
+    positions_m: np.ndarray
+    frequencies_hz: np.ndarray
+    shapes: np.ndarray          # (M, P), signed, normalised
+    amplitudes: np.ndarray      # (M, P), raw |component| (m/s^2 of the demodulated signal)
+
+
+def _signed(z, fs, f, search, i0, i1):
+    # carrier of the baseline (identification.fit_carrier / refine_carrier), signed component
+    if hasattr(_ident, 'fit_carrier'):
+        w = _ident.weight_integral(z, fs, i0, i1)
+        fit = _ident.fit_carrier(z, fs, f, search, i0, i1, weights=w)
+        phase = fit.phase_track(w, fs, i0)
+        return np.real(z * np.exp(-1j * phase)), float(fit.loaded_frequency_hz)
+    fc, phi, _ = _ident.refine_carrier(z[i0:i1], fs, f, search)
+    return signed_component(z, fs, fc, phi, i0=i0), float(fc)
+
+
+def _sample_at(values, chainage, positions, i0, i1):
+    from .envelope import sample_at_chainage
+    return sample_at_chainage(values, chainage, positions, i0, i1)[0]
+
+
+FM_BAND_FRACTION = 0.1
+
+
+def _force_model(spec, pre, passage, vehicle, comps, k, modes, v_mean, fs, length, zeta,
+                 f_given):
+    c = comps[k]
+    others = [o.frequency_hz for j, o in enumerate(comps) if j != k]
+    band = pass_band(c.frequency_hz, modes[k], v_mean, length, neighbours_hz=others, fs_hz=fs)
+    # the model explains the whole mode (quasi-static part included): a wider band helps
+    half = max(band.half_width_hz, min([FM_BAND_FRACTION * c.frequency_hz]
+                                       + [0.3 * abs(c.frequency_hz - g) for g in others]))
+    band = band._replace(lo_hz=c.frequency_hz - half, hi_hz=c.frequency_hz + half,
+                         half_width_hz=half)
+    init = c.signed_at(np.linspace(0.0, length, 201))
+    scale = float(np.max(np.abs(init))) or 1.0
+
+    def start(xq):
+        return np.interp(xq, np.linspace(0.0, length, 201), init / scale)
+    acc = np.asarray(passage.accel_m_s2, dtype=np.float64)
+    x = np.asarray(passage.chainage_m, dtype=np.float64)
+    fit = force_model_shape(pre.signal, x, acc, fs, f_given,
+                            (band.lo_hz, band.hi_hz), length, vehicle, init_shape=start,
+                            intervals=int(c.knots.size - 7), zeta=zeta,
+                            residual=spec.signal == 'residual')
+    return Component(fit.frequency_hz, fit.coef.astype(complex), fit.knots, 0.0)
+
+
+def estimate_shapes(method, passage, vehicle, frequencies_hz, positions_m, *,
+                    mode_numbers=None, zeta=None):
+    """Estimate signed mode shapes of one passage with ``method`` (see :data:`METHODS`).
+
+    Parameters
+    ----------
+    method : str or MethodSpec
+        Key of :data:`METHODS`.
+    passage : PassageArrays or passage.Passage
+        The passage (margins optional; ``residual`` needs two columns).
+    vehicle : VehicleParams or SprungMass-like
+        The instrumented sprung mass (both masses of ``residual`` alike).
+    frequencies_hz : sequence of float
+        Coarse bridge frequencies (identified), one per mode, ascending.
+    positions_m : array_like
+        Chainages at which to return the shapes.
+    mode_numbers : sequence of int, optional
+        Half-waves of each mode over the crossing (pass-band rule, ``S_n``); default 1..M.
+    zeta : float, optional
+        Bridge damping ratio for the force-model methods (None: fitted per mode).
+
+    Returns
+    -------
+    ModeShapes
+
+    """
+    from .envelope import normalise_shape
+    spec = _spec(method)
+    _check_passage(passage)
+    v = as_vehicle(vehicle)
+    pos = np.asarray(positions_m, dtype=np.float64)
+    freqs = [float(f) for f in frequencies_hz]
+    if not freqs or any(not f > 0 for f in freqs):
+        msg = f'frequencies_hz={frequencies_hz!r} must hold positive values'
+        raise ConfigError(msg)
+    modes = list(mode_numbers) if mode_numbers is not None else list(range(1, len(freqs) + 1))
+    fs = float(passage.fs_hz)
+    i0, i1 = int(passage.entry_index), int(passage.exit_index)
+    length = float(passage.bridge_length_m)
+    x_all = np.asarray(passage.chainage_m, dtype=np.float64)
+    x0 = x_all[:, 0] if x_all.ndim == 2 else x_all
+    speed = np.asarray(passage.speed_m_s, dtype=np.float64)
+    v_mean = float(np.mean(speed[i0:i1]))
+    pre = preprocess(spec, passage, v)
+    shapes, amps, f_out = [], [], []
+    if spec.demodulation in ('regression', 'force_model'):
+        sel = slice(i0, i1)
+        ok = pre.valid[sel]
+        if not np.all(ok):
+            msg = (f'{np.count_nonzero(~ok)} bridge samples of the leading mass are not '
+                   'covered by the trailing one (record too short after exit)')
+            raise EstimatorError(msg)
+        gain = None
+        if pre.gain is not None:
+            def gain(f):
+                return pre.gain(f)[sel]
+        comps = regression_components(pre.signal[sel], fs, x0[sel], freqs, length,
+                                      speed_m_s=v_mean, weights=gain)
+        for k, c in enumerate(comps):
+            if spec.demodulation == 'force_model':
+                c = _force_model(spec, pre, passage, v, comps, k, modes, v_mean, fs, length,
+                                 zeta, freqs[k])
+            s = c.signed_at(pos)
+            shapes.append(s)
+            amps.append(np.abs(c.complex_at(pos)))
+            f_out.append(c.frequency_hz)
+    else:
+        f_v = math.sqrt(v.stiffness_n_m / v.mass_kg) / (2.0 * math.pi)
+        dur = (i1 - i0) / fs
+        for k, (f, n) in enumerate(zip(freqs, modes)):
+            neigh = [g for j, g in enumerate(freqs) if j != k]
+            if spec.signal == 'body':
+                neigh.append(f_v)
+            band = pass_band(f, n, v_mean, length, neighbours_hz=neigh, fs_hz=fs)
+            y, _, _ = band_component(pre.signal, fs, band,
+                                     margins=(i0, pre.signal.size - i1))
+            z = analytic_signal(y)
+            search = min(band.half_width_hz, n * v_mean / (2.0 * length) + 1.0 / dur)
+            signed, fc = _signed(z, fs, f, search, i0, i1)
+            env = postprocess(spec, np.abs(z), speed_m_s=speed, chainage_m=x0, mode=n,
+                              frequency_hz=fc, length_m=length)
+            e = _sample_at(env, x0, pos, i0, i1)
+            sg = _sample_at(signed, x0, pos, i0, i1)
+            shapes.append(np.where(sg < 0, -e, e))
+            amps.append(e)
+            f_out.append(fc)
+    norm = np.array([normalise_shape(s)[0] for s in shapes])
+    return ModeShapes(spec.name, pos, np.array(f_out), norm, np.array(amps))
+
+
+# ---------------------------------------------------------------------------------------
+# fusion and accuracy
+
+def paper_mac(a, b):
+    """Paper Eq. 39: ``|a . b| / (|a| |b|)`` (the square root of the standard MAC)."""
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    den = float(np.linalg.norm(a) * np.linalg.norm(b))
+    return abs(float(a @ b)) / den if den > 0 else 0.0
+
+
+class FusedShape(NamedTuple):
+    """Chainage-domain average of several passages' shapes with its spread."""
+
+    mean: np.ndarray        # (P,) max |value| = 1
+    std: np.ndarray         # (P,) spread of the passages about the mean (same scale)
+    stderr: np.ndarray      # (P,) std / sqrt(n): uncertainty of the mean
+    n: int
+
+
+def fuse_shapes(shapes, weights=None):
+    """Fuse signed shapes of one mode from several passages (same positions).
+
+    Each shape is scaled to ``max |value| = 1``, its sign aligned with the first, then a
+    (weighted) mean is taken and rescaled; ``std`` is the spread of the aligned shapes
+    about it, ``stderr`` the uncertainty band of the mean.
+    """
+    from .envelope import normalise_shape
+    s = np.array([normalise_shape(np.asarray(v, dtype=np.float64))[0] for v in shapes])
+    if s.ndim != 2 or s.shape[0] < 1:
+        msg = f'fuse_shapes needs a non-empty list of equal-length shapes, got {s.shape}'
+        raise ConfigError(msg)
+    for i in range(1, s.shape[0]):
+        if s[i] @ s[0] < 0:
+            s[i] = -s[i]
+    w = np.ones(s.shape[0]) if weights is None else np.asarray(weights, dtype=np.float64)
+    mean = (w[:, None] * s).sum(0) / w.sum()
+    peak = float(np.max(np.abs(mean))) or 1.0
+    mean = mean / peak
+    s = s / peak
+    std = s.std(axis=0, ddof=1) if s.shape[0] > 1 else np.zeros(s.shape[1])
+    return FusedShape(mean, std, std / math.sqrt(s.shape[0]), int(s.shape[0]))
+
+
+# ---------------------------------------------------------------------------------------
+# force model: the bridge's modal response driven by the measured wheel forces
+
+class ForceModelFit(NamedTuple):
+    """Result of :func:`force_model_shape` for one mode (shape zero at both ends)."""
+
+    frequency_hz: float     # bare-bridge frequency of the modal oscillator
+    damping_ratio: float
+    coef: np.ndarray        # real B-spline coefficients of the shape
+    knots: np.ndarray
+    residual: float         # relative misfit in the band (0 = perfect)
+
+    def shape_at(self, x_m):
+        """Shape (unnormalised) at chainages ``x_m``."""
+        return _basis(x_m, self.knots) @ self.coef
+
+
+def _oscillator(force, fs_hz, f_hz, zeta):
+    """Displacement of ``q'' + 2 zeta w q' + w^2 q = force`` from rest (first-order hold)."""
+    w = 2.0 * np.pi * f_hz
+    num, den, _ = signal.cont2discrete(([1.0], [1.0, 2.0 * zeta * w, w * w]), 1.0 / fs_hz,
+                                       method='foh')
+    return signal.lfilter(np.ravel(num), den, force, axis=0)
+
+
+class _FMData(NamedTuple):
+    fs: float
+    x: np.ndarray           # (n, a) chainages on the decimated clock
+    force: np.ndarray       # (n, a) downward wheel forces m (g + a)
+    bins: np.ndarray        # FFT bins of the band
+    w2: np.ndarray          # -(2 pi f_bin)^2
+    y: np.ndarray           # band bins of the data
+    shift: object           # None or sparse (n, n) interpolation onto the leading clock
+    nfft: int
+
+
+def _shift_matrix(x, fs):
+    """Sparse 4-point (cubic Lagrange) interpolation of column 1's clock onto column 0's chainage."""
+    n = x.shape[0]
+    idx = np.arange(n, dtype=np.float64)
+    x1 = np.maximum.accumulate(x[:, 1]) + idx * 1e-12
+    at = np.clip(np.interp(x[:, 0], x1, idx), 1.0, n - 3.0)
+    i = np.floor(at).astype(int)
+    u = at - i
+    w = np.stack([-u * (u - 1) * (u - 2) / 6, (u + 1) * (u - 1) * (u - 2) / 2,
+                  -(u + 1) * u * (u - 2) / 2, (u + 1) * u * (u - 1) / 6], 1)
+    rows = np.repeat(np.arange(n), 4)
+    cols = (i[:, None] + np.arange(-1, 3)[None, :]).ravel()
+    return sparse.csr_matrix((w.ravel(), (rows, cols)), shape=(n, n))
+
+
+def _inner_basis(x_m, knots):
+    """B-splines of ``knots`` without the two that are non-zero at the ends (phi = 0 there)."""
+    return _basis_sparse(x_m, knots)[:, 1:-1]
+
+
+def _fm_observe(d, gains, h):
+    """Band bins of ``d^2/dt^2 [gain_j(t) h(t)]`` (pair: mass 0 minus mass 1 shifted).
+
+    ``gains[j]`` (n, K) and ``h`` (n,) or (n, K); returns (n_bins, K).
+    """
+    h2 = h if h.ndim == 2 else h[:, None]
+    if d.shift is None:
+        spec = np.fft.rfft(gains[0] * h2, d.nfft, axis=0)
+        return spec[d.bins] * d.w2[:, None]
+    w2 = -(2.0 * np.pi * np.fft.rfftfreq(d.nfft, 1.0 / d.fs)) ** 2
+    n = d.x.shape[0]
+    acc = [np.fft.irfft(np.fft.rfft(gains[j] * h2, d.nfft, axis=0) * w2[:, None], d.nfft,
+                        axis=0)[:n] for j in range(2)]
+    return np.fft.rfft(acc[0] - d.shift @ acc[1], d.nfft, axis=0)[d.bins]
+
+
+class _FMBasis(NamedTuple):
+    gain: list      # per mass: (n, K) dense inner B-splines, zero off the bridge
+    load: np.ndarray  # (n, K) modal load of each basis function: -sum_j B_k(x_j) f_j
+
+
+def _fm_basis(d, knots):
+    na = d.x.shape[1]
+    gain = []
+    load = 0.0
+    for j in range(na):
+        on = (d.x[:, j] >= knots[0]) & (d.x[:, j] <= knots[-1])
+        b = _inner_basis(d.x[:, j], knots).toarray() * on[:, None]
+        gain.append(b)
+        load = load - b * d.force[:, j:j + 1]
+    return _FMBasis(gain, load)
+
+
+def _fm_columns(d, fb, a_coef, f_hz, zeta, *, jacobian=False):
+    """Band bins of the model's columns: P (gain basis x h(a)) and, optionally, Q."""
+    hk = _oscillator(fb.load, d.fs, f_hz, zeta)
+    h = hk @ a_coef
+    p = _fm_observe(d, fb.gain, h)
+    if not jacobian:
+        return p, None
+    ga = [g @ a_coef for g in fb.gain]
+    q = _fm_observe(d, [gj[:, None] * np.ones((1, hk.shape[1])) for gj in ga], hk)
+    return p, q
+
+
+def _stack(c):
+    return np.vstack([c.real, c.imag])
+
+
+def _fm_solve(d, fb, a_coef, f_hz, zeta):
+    """Gain coefficients ``b`` best for force weights ``a`` (linear), and the misfit."""
+    g, _ = _fm_columns(d, fb, a_coef, f_hz, zeta)
+    a = _stack(g)
+    y = np.concatenate([d.y.real, d.y.imag])
+    gram = a.T @ a
+    gram[np.diag_indices_from(gram)] += 1e-9 * np.trace(gram) / gram.shape[0] + 1e-300
+    b = np.linalg.solve(gram, a.T @ y)
+    mis = float(np.linalg.norm(a @ b - y) / max(np.linalg.norm(y), 1e-300))
+    return b, mis
+
+
+def _fm_gauss_newton(d, fb, a_coef, f_hz, zeta, steps=6):
+    """Fit ``y ~ P(a) a`` (gain and force weights the same shape) by damped Gauss-Newton."""
+    y = np.concatenate([d.y.real, d.y.imag])
+    ny = max(np.linalg.norm(y), 1e-300)
+    p, _ = _fm_columns(d, fb, a_coef, f_hz, zeta)
+    m = _stack(p) @ a_coef
+    mm = float(m @ m)
+    if mm > 0 and float(m @ y) > 0:
+        a_coef = a_coef * math.sqrt(float(m @ y) / mm)
+    lam = 1e-3
+    p, q = _fm_columns(d, fb, a_coef, f_hz, zeta, jacobian=True)
+    r = y - _stack(p) @ a_coef
+    mis = float(np.linalg.norm(r)) / ny
+    for _ in range(steps):
+        jac = _stack(p) + _stack(q)
+        jtj = jac.T @ jac
+        dg = np.diag(jtj).copy() + 1e-300
+        step = np.linalg.solve(jtj + lam * np.diag(dg), jac.T @ r)
+        trial = a_coef + step
+        p2, q2 = _fm_columns(d, fb, trial, f_hz, zeta, jacobian=True)
+        r2 = y - _stack(p2) @ trial
+        mis2 = float(np.linalg.norm(r2)) / ny
+        if mis2 < mis:
+            a_coef, p, q, r, mis = trial, p2, q2, r2, mis2
+            lam = max(lam / 10.0, 1e-9)
+        else:
+            lam *= 10.0
+            if lam > 1e6:
+                break
+    return a_coef, mis
+
+
+def _line_min(fun, lo, hi, tol):
+    from scipy.optimize import minimize_scalar
+    r = minimize_scalar(fun, bounds=(lo, hi), method='bounded', options={'xatol': tol})
+    return float(r.x)
+
+
+def _parabolic_min(xs, ys):
+    k = int(np.argmin(ys))
+    if 0 < k < len(xs) - 1:
+        x0, x1, x2 = xs[k - 1:k + 2]
+        y0, y1, y2 = ys[k - 1:k + 2]
+        den = (x0 - x1) * (x0 - x2) * (x1 - x2)
+        aa = (x2 * (y1 - y0) + x1 * (y0 - y2) + x0 * (y2 - y1)) / den
+        bb = (x2 * x2 * (y0 - y1) + x1 * x1 * (y2 - y0) + x0 * x0 * (y1 - y2)) / den
+        if aa > 0:
+            return float(np.clip(-bb / (2 * aa), x0, x2))
+    return float(xs[k])
+
+
+def force_model_shape(y, x_m, accel_m_s2, fs_hz, f_hz, band_hz, length_m, vehicle, *,
+                      init_shape=None, intervals=12, zeta=None, gravity_m_s2=9.81,
+                      residual=False, iterations=2, search=3.0):
+    """Shape of one mode from its band of ``y`` with the modal force of the measured wheels.
+
+    Model: the bridge mode ``q'' + 2 zeta w q' + w^2 q = -sum_j phi(x_j) m (g + a_j)``
+    (bare-bridge frequency ``w``, rest at the start of the record) seen by the sensor as
+    ``d^2/dt^2 [phi(x_0(t)) q(t)]`` (``residual``: minus the same for mass 1 read where it
+    stood at ``x_0(t)``). ``phi`` (a cubic B-spline) enters twice: as the sensor's gain and
+    as the weight of the wheel forces; it is found by alternating least squares in the pass
+    band of the record (FFT bins), with ``w`` (and ``zeta`` if None) fitted by a line
+    search. The bridge vibration that the road roughness pumps in along the crossing, and
+    its decay with damping, are thereby part of the model instead of distorting the shape.
+
+    Parameters
+    ----------
+    y : ndarray (N,)
+        Contact acceleration of mass 0, or the residual (whole record, margins included).
+    x_m, accel_m_s2 : ndarray (N, a)
+        Chainage and acceleration of every sprung mass of the test vehicle.
+    fs_hz, f_hz : float
+        Sample rate; loaded (identified) frequency of the mode.
+    band_hz : (float, float)
+        Pass band (lo, hi).
+    length_m : float
+        Bridge length.
+    vehicle : VehicleParams-like
+        Mass of each sprung mass (all alike).
+    init_shape : callable, optional
+        ``x -> shape`` to start from (default ``sin(pi x / L)``).
+    intervals : int
+        B-spline intervals of the shape.
+    zeta : float, optional
+        Bridge damping ratio of the mode; None: fitted in [0, 0.08].
+    residual : bool
+        ``y`` is the residual of masses 0 and 1.
+    iterations : int
+        Rounds of line search (frequency, damping) and Gauss-Newton.
+    search : float
+        Half-width of the first frequency scan around ``f_hz``, in units of ``1 / T``.
+
+    Returns
+    -------
+    ForceModelFit
+
+    """
+    v = as_vehicle(vehicle)
+    x = np.atleast_2d(np.asarray(x_m, dtype=np.float64).T).T
+    acc = np.atleast_2d(np.asarray(accel_m_s2, dtype=np.float64).T).T
+    yd = np.asarray(y, dtype=np.float64)
+    # keep the crossing of all masses plus 1 s (the bridge is at rest before the first)
+    vmax = max(float(np.max(np.abs(np.diff(x[:, 0])))) * fs_hz, 1e-6)
+    keep = np.flatnonzero((x[:, 0] >= -vmax) & (x[:, -1] <= length_m + vmax))
+    if keep.size > 16:
+        sl = slice(int(keep[0]), int(keep[-1]) + 1)
+        x, acc, yd = x[sl], acc[sl], yd[sl]
+    q = int(max(1, min(8, fs_hz // ((10.0 if residual else 5.0) * band_hz[1]))))
+    force = v.mass_kg * (gravity_m_s2 + acc)
+    if q > 1:
+        yd = signal.decimate(yd, q, ftype='fir', zero_phase=True)
+        force = signal.decimate(force, q, ftype='fir', zero_phase=True, axis=0)
+        x = x[::q][:yd.size]
+    fs = fs_hz / q
+    n = yd.size
+    nfft = int(2 ** math.ceil(math.log2(n)))
+    freq = np.fft.rfftfreq(nfft, 1.0 / fs)
+    bins = np.flatnonzero((freq >= band_hz[0]) & (freq <= band_hz[1]))
+    w2 = -(2.0 * np.pi * freq[bins]) ** 2
+    ybins = np.fft.rfft(yd, nfft)[bins]
+    shift = _shift_matrix(x, fs) if residual else None
+    d = _FMData(fs, x, force, bins, w2, ybins, shift, nfft)
+    knots = _knots(length_m, intervals)
+    fb = _fm_basis(d, knots)
+    xg = np.linspace(0.0, length_m, 8 * intervals + 1)
+    bg = _inner_basis(xg, knots).toarray()
+    s0 = init_shape(xg) if init_shape is not None else np.sin(np.pi * xg / length_m)
+    a_coef = np.linalg.lstsq(bg, s0, rcond=None)[0]
+    a_coef /= max(np.max(np.abs(bg @ a_coef)), 1e-300)
+    dur = n / fs
+    f_fit = float(f_hz)
+    z_fit = 0.0 if zeta is None else float(zeta)
+
+    def mis_at(f, z):
+        return _fm_solve(d, fb, a_coef, f, z)[1]
+    mis = np.inf
+    for it in range(iterations):
+        if it == 0:
+            grid = f_fit + np.arange(-search / dur, search / dur + 1e-12, 0.25 / dur)
+            f_fit = float(grid[int(np.argmin([mis_at(g, z_fit) for g in grid]))])
+        f_fit = _line_min(lambda g: mis_at(g, z_fit), f_fit - 0.3 / dur, f_fit + 0.3 / dur,
+                          0.002 / dur)
+        if zeta is None:
+            z_fit = _line_min(lambda g: mis_at(f_fit, g), 0.0, 0.1, 1e-4)
+        if it == 0:
+            b, mis = _fm_solve(d, fb, a_coef, f_fit, z_fit)
+            peak = float(np.max(np.abs(bg @ b)))
+            if not peak > 0:
+                break
+            a_coef = b / peak
+        a_coef, mis = _fm_gauss_newton(d, fb, a_coef, f_fit, z_fit)
+    a_coef = a_coef / max(float(np.max(np.abs(bg @ a_coef))), 1e-300)
+    full = np.concatenate([[0.0], a_coef, [0.0]])
+    return ForceModelFit(f_fit, z_fit, full, knots, mis)

@@ -1,0 +1,231 @@
+"""Passage cutting: entry/exit, margins, stamps (jitter, gaps, duplicates, order), streaming."""
+import numpy as np
+import pytest
+
+from modeshape_estimator.errors import (PartialPassageError, TimeOrderError,
+                                        VehicleMotionError)
+from modeshape_estimator.passage import extract_passages, PassageBuffer, PassageConfig
+
+NS = 1_000_000_000
+L = 30.0
+
+
+def drive(v=5.0, approach=10.0, exit_=10.0, fs=200.0, odom_hz=50.0, t0_ns=1_700_000_000 * NS):
+    """One constant-speed crossing; IMU value = chainage (a known function to check)."""
+    dur = (approach + L + exit_) / v
+    n = int(round(dur * fs)) + 1
+    t_imu = t0_ns + np.round(np.arange(n) / fs * NS).astype(np.int64)
+    m = int(round(dur * odom_hz)) + 1
+    t_odom = t0_ns + np.round(np.arange(m) / odom_hz * NS).astype(np.int64)
+    x_odom = -approach + v * (t_odom - t0_ns) / NS
+    return t_imu, t_odom, x_odom, np.full(m, v)
+
+
+def signal_of(t_ns, t0_ns, approach, v):
+    """IMU test signal: 9.81 + a smooth function of time (to check resampling)."""
+    t = (t_ns - t0_ns) / NS
+    return 9.81 + 0.1 * np.sin(2 * np.pi * 0.7 * t) + 0.01 * t
+
+
+def test_single_crossing_entry_exit_and_margins():
+    v, fs = 5.0, 200.0
+    t_imu, t_odom, x, sp = drive(v=v, fs=fs)
+    t0 = t_imu[0]
+    f = signal_of(t_imu, t0, 10.0, v)
+    (p,) = extract_passages(t_imu, f, t_odom, x, sp, bridge_length_m=L)
+    assert p.ok and p.status == 'complete'
+    # entry at chainage 0 (t = 2 s), exit at L (t = 8 s), crossing time 6 s
+    assert p.entry_ns == t0 + 2 * NS
+    assert p.exit_ns == t0 + 8 * NS
+    assert p.samples == int(6 * fs) + 1
+    # margin = 0.5 x 6 s = 3 s each side, inside the 2 s recorded before entry -> 2 s
+    assert p.margin_before_s == pytest.approx(2.0, abs=1 / fs)
+    assert p.margin_after_s == pytest.approx(2.0, abs=1.5 / fs)
+    # chainage of the samples is interpolated odometry: 0 at entry, L at the last sample
+    assert p.chainage_m[p.entry_index] == pytest.approx(0.0, abs=1e-9)
+    assert p.chainage_m[p.exit_index - 1] == pytest.approx(L, abs=1e-9)
+    assert np.all(p.chainage_m[p.on_bridge] >= 0) and np.all(p.chainage_m[p.on_bridge] <= L)
+    # gravity and mean removed, values otherwise untouched (uniform stamps: no resampling)
+    assert not p.resampled and not p.gaps and p.duplicates == 0
+    assert abs(np.mean(p.accel_m_s2)) < 1e-12
+    ref = f[np.searchsorted(t_imu, p.t0_ns):][:p.accel_m_s2.size]
+    assert np.allclose(p.accel_m_s2, ref - ref.mean(), atol=1e-12)
+    assert p.speed_mean_m_s == pytest.approx(v) and p.speed_std_m_s == pytest.approx(0.0)
+
+
+def test_jittered_stamps_are_resampled_onto_a_uniform_clock():
+    rng = np.random.default_rng(1)
+    fs = 200.0
+    t_imu, t_odom, x, sp = drive(fs=fs)
+    t0 = t_imu[0]
+    jit = t_imu + np.round(rng.uniform(-0.2, 0.2, t_imu.size) / fs * NS).astype(np.int64)
+    jit[0] = t_imu[0]
+    jit[-1] = t_imu[-1]
+    f = signal_of(jit, t0, 10.0, 5.0)
+    (p,) = extract_passages(jit, f, t_odom, x, sp, bridge_length_m=L)
+    assert p.resampled
+    assert p.fs_hz == pytest.approx(fs, rel=1e-6)
+    assert any('resampled' in w for w in p.warnings)
+    # the resampled values follow the true function at the uniform stamps
+    tt = np.array([p.stamp_ns(i) for i in range(p.accel_m_s2.size)])
+    truth = signal_of(tt, t0, 10.0, 5.0)
+    err = p.accel_m_s2 - (truth - truth.mean())
+    assert np.max(np.abs(err - err.mean())) < 1e-5
+
+
+def test_gaps_are_reported_and_duplicates_dropped():
+    fs = 200.0
+    t_imu, t_odom, x, sp = drive(fs=fs)
+    f = signal_of(t_imu, t_imu[0], 10.0, 5.0)
+    keep = np.ones(t_imu.size, bool)
+    keep[1000:1040] = False              # 0.2 s gap on the bridge (t = 5 s)
+    t_g, f_g = t_imu[keep], f[keep]
+    dup = np.insert(t_g, 500, t_g[499])   # one repeated stamp
+    f_d = np.insert(f_g, 500, 123.0)      # whose (wrong) value must be dropped
+    (p,) = extract_passages(dup, f_d, t_odom, x, sp, bridge_length_m=L)
+    assert p.duplicates == 1
+    assert len(p.gaps) == 1
+    g = p.gaps[0]
+    assert g.start_stamp_ns == t_imu[999]
+    assert g.duration_s == pytest.approx(41 / fs)
+    assert any('gap' in w for w in p.warnings) and any('repeated' in w for w in p.warnings)
+    assert np.max(p.accel_m_s2) < 1.0          # the 123.0 sample is not in
+    assert p.fs_hz == pytest.approx(fs, rel=1e-6)
+
+
+def test_non_monotonic_time_raises_and_leaves_the_buffer_usable():
+    t_imu, t_odom, x, sp = drive()
+    f = np.full(t_imu.size, 9.81)
+    bad = t_imu.copy()
+    bad[300], bad[301] = bad[301], bad[300]
+    with pytest.raises(TimeOrderError, match='older'):
+        extract_passages(bad, f, t_odom, x, sp, bridge_length_m=L)
+    buf = PassageBuffer(bridge_length_m=L)
+    buf.add_imu(t_imu[:100], f[:100])
+    with pytest.raises(TimeOrderError):
+        buf.add_imu(t_imu[50:60], f[50:60])
+    assert buf.buffered_samples == 100
+    buf.add_imu(t_imu[100:], f[100:])
+    out = buf.add_odom(t_odom, x, sp) + buf.finish()
+    assert [p.status for p in out] == ['complete']
+
+
+def two_crossings():
+    """Two crossings (chainage resets to -10 m in between); IMU value marks the crossing."""
+    fs, v = 200.0, 5.0
+    t_imu, t_odom, x, sp = drive(v=v, fs=fs)
+    t0 = t_imu[0]
+    span = t_imu[-1] - t0 + NS // fs
+    t_imu2 = np.concatenate([t_imu, t_imu + span])
+    f2 = np.concatenate([np.full(t_imu.size, 1.0), np.full(t_imu.size, 2.0)])
+    t_odom2 = np.concatenate([t_odom, t_odom + span])
+    return t_imu2, f2, t_odom2, np.concatenate([x, x]), np.concatenate([sp, sp])
+
+
+def test_several_crossings_are_never_mixed():
+    t_imu, f, t_odom, x, sp = two_crossings()
+    ps = extract_passages(t_imu, f, t_odom, x, sp, bridge_length_m=L)
+    assert [p.status for p in ps] == ['complete', 'complete']
+    assert [p.index for p in ps] == [0, 1]
+    for p in ps:
+        # each record holds its own crossing only: a constant value, so zero after the mean
+        assert np.max(np.abs(p.accel_m_s2)) < 1e-12
+        assert p.samples == 6 * 200 + 1
+    assert ps[1].entry_ns - ps[0].entry_ns == (t_imu[t_imu.size // 2] - t_imu[0])
+
+
+@pytest.mark.parametrize('seed', [0, 1, 2])
+def test_streaming_in_random_chunks_equals_offline(seed):
+    rng = np.random.default_rng(seed)
+    t_imu, f, t_odom, x, sp = two_crossings()
+    f = f + 0.01 * rng.standard_normal(f.size)
+    offline = extract_passages(t_imu, f, t_odom, x, sp, bridge_length_m=L)
+    buf = PassageBuffer(bridge_length_m=L, source='')
+    out = []
+    i = j = 0
+    while i < t_imu.size or j < t_odom.size:
+        if i < t_imu.size and (j >= t_odom.size or rng.random() < 0.8):
+            k = int(rng.integers(1, 40))
+            out += buf.add_imu(t_imu[i:i + k], f[i:i + k])
+            i += k
+        else:
+            k = int(rng.integers(1, 10))
+            out += buf.add_odom(t_odom[j:j + k], x[j:j + k], sp[j:j + k])
+            j += k
+    out += buf.finish()
+    assert len(out) == len(offline) == 2
+    for a, b in zip(out, offline):
+        assert (a.entry_ns, a.exit_ns, a.t0_ns, a.status) == (b.entry_ns, b.exit_ns, b.t0_ns,
+                                                             b.status)
+        assert np.array_equal(a.accel_m_s2, b.accel_m_s2)
+        assert np.array_equal(a.chainage_m, b.chainage_m)
+
+
+def test_memory_stays_bounded_off_the_bridge():
+    cfg = PassageConfig(max_margin_s=5.0)
+    buf = PassageBuffer(bridge_length_m=L, config=cfg)
+    fs = 100.0
+    for k in range(200):                       # 200 s parked before the bridge
+        t = (k * 100 + np.arange(100)) * (NS // 100)
+        buf.add_imu(t, np.full(100, 9.81))
+        buf.add_odom(t[::10], np.full(10, -50.0), np.zeros(10))
+        assert buf.buffered_samples <= (cfg.max_margin_s + 1.5) * fs
+    assert buf.state == 'approach'
+
+
+def test_partial_passage_at_start_is_never_estimated_as_whole():
+    from modeshape_estimator.pipeline import estimate
+    t_imu, t_odom, x, sp = drive()
+    start = np.searchsorted(x, 12.0)           # recording starts on the bridge
+    k0 = np.searchsorted(t_imu, t_odom[start])
+    ps = extract_passages(t_imu[k0:], np.full(t_imu.size - k0, 9.81), t_odom[start:],
+                          x[start:], sp[start:], bridge_length_m=L)
+    assert [p.status for p in ps] == ['partial']
+    assert ps[0].problem == 'partial_entry' and ps[0].entry_ns is None
+    with pytest.raises(PartialPassageError):
+        estimate(ps[0])
+
+
+def test_partial_passage_at_end_is_reported_by_finish():
+    t_imu, t_odom, x, sp = drive()
+    stop = np.searchsorted(x, 20.0)
+    k1 = np.searchsorted(t_imu, t_odom[stop])
+    buf = PassageBuffer(bridge_length_m=L)
+    assert buf.add_odom(t_odom[:stop], x[:stop], sp[:stop]) == []
+    assert buf.add_imu(t_imu[:k1], np.full(k1, 9.81)) == []
+    assert buf.progress() == pytest.approx(x[stop - 1] / L)
+    (p,) = buf.finish()
+    assert p.status == 'partial' and p.problem == 'partial_exit'
+
+
+def test_stop_and_reverse_on_the_bridge_are_rejected_with_a_typed_error():
+    from modeshape_estimator.pipeline import estimate
+    t_imu, t_odom, x, sp = drive()
+    f = np.full(t_imu.size, 9.81)
+    # stop: speed 0 for 2 s at mid-span, position held
+    xs, vs = x.copy(), sp.copy()
+    mid = np.searchsorted(x, 15.0)
+    vs[mid:mid + 100] = 0.0
+    xs[mid:mid + 100] = xs[mid]
+    xs[mid + 100:] -= xs[mid + 100] - xs[mid]
+    (p,) = [q for q in extract_passages(t_imu, f, t_odom, xs, vs, bridge_length_m=L)]
+    assert p.status == 'rejected' and p.problem == 'stopped'
+    with pytest.raises(VehicleMotionError, match='stopped'):
+        estimate(p)
+    # reverse: chainage goes back 3 m at mid-span
+    xr = x.copy()
+    xr[mid:] = xr[mid] - 3.0 * np.minimum(np.arange(xr.size - mid) / 50.0, 1.0)
+    ps = extract_passages(t_imu, f, t_odom, xr, sp, bridge_length_m=L)
+    assert ps[0].status == 'rejected' and ps[0].problem == 'reversed'
+    with pytest.raises(VehicleMotionError, match='reversed'):
+        estimate(ps[0])
+
+
+def test_position_noise_at_the_entry_is_not_a_reversal():
+    rng = np.random.default_rng(3)
+    t_imu, t_odom, x, sp = drive()
+    xn = x + rng.normal(0.0, 0.05, x.size)
+    ps = extract_passages(t_imu, np.full(t_imu.size, 9.81), t_odom, xn, sp, bridge_length_m=L)
+    assert [p.status for p in ps] == ['complete']
+    # entry found within a few noise/speed times of the true 2 s
+    assert abs(ps[0].entry_ns - t_imu[0] - 2 * NS) < 0.1 * NS

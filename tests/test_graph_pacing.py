@@ -1,0 +1,104 @@
+"""bridge_sim_node's pacing and stream preparation, without ROS communication."""
+from types import SimpleNamespace
+
+from hypothesis import given, settings, strategies as st
+import numpy as np
+import pytest
+
+DT_NS = 1_000_000
+
+
+def _stamps(n, t0_ns=1_000_000_000):
+    return t0_ns + DT_NS * np.arange(n, dtype=np.int64)
+
+
+@settings(max_examples=60, deadline=None)
+@given(n=st.integers(2, 3000), rtf=st.floats(0.05, 20.0), max_batch=st.integers(1, 500),
+       ticks=st.lists(st.floats(0.0, 0.2), min_size=1, max_size=200))
+def test_every_sample_released_once_in_order_within_the_batch_cap(n, rtf, max_batch, ticks):
+    from bridge_sim.node import Pacer
+    pacer = Pacer(_stamps(n), rtf, max_batch)
+    now, released = 0.0, []
+    for dt in ticks + [1e4] * (n // max_batch + 2):     # then enough time to finish
+        now += dt
+        batch = pacer.due(now)
+        assert batch.stop - batch.start <= max_batch
+        released.extend(range(batch.start, batch.stop))
+    assert released == list(range(n))
+    assert pacer.done
+
+
+def test_sim_time_follows_the_wall_clock_times_rtf():
+    from bridge_sim.node import Pacer
+    t = _stamps(20001)
+    pacer = Pacer(t, 4.0, max_batch=10_000)
+    pacer.due(100.0)                       # anchors: sample 0 at wall 100 s
+    for wall_s in (0.5, 1.0, 2.25, 3.0):
+        batch = pacer.due(100.0 + wall_s)
+        last_ns = t[batch.stop - 1] - t[0]
+        # everything up to rtf * wall is out, nothing beyond
+        assert last_ns == pytest.approx(4.0 * wall_s * 1e9, abs=DT_NS)
+        assert pacer.next_index == int(np.searchsorted(t - t[0], 4.0 * wall_s * 1e9,
+                                                       side='right'))
+
+
+def test_a_capped_stream_slows_down_instead_of_bursting():
+    from bridge_sim.node import Pacer
+    t = _stamps(10_000)
+    pacer = Pacer(t, 10.0, max_batch=50)
+    pacer.due(0.0)
+    b = pacer.due(1.0)                     # 10 s of sim time due, only 50 samples go
+    assert b.stop - b.start == 50 and pacer.behind
+    b = pacer.due(1.001)                   # re-anchored: no backlog burst afterwards
+    assert b.stop - b.start <= 11
+
+
+def test_changing_rtf_keeps_sim_time_continuous():
+    from bridge_sim.node import Pacer
+    t = _stamps(100_000)
+    pacer = Pacer(t, 1.0, max_batch=100_000)
+    pacer.due(0.0)
+    pacer.due(2.0)                         # 2 s of sim time out
+    at_change = pacer.next_index
+    pacer.set_rtf(5.0, 2.0)
+    b = pacer.due(3.0)                     # 1 s later at 5x: 5 s more
+    assert b.start == at_change
+    assert (t[b.stop - 1] - t[at_change - 1]) == pytest.approx(5e9, abs=2 * DT_NS)
+
+
+def test_pass_stream_stamps_rates_and_message_budget():
+    from bridge_sim.node import messages_per_sim_second, pass_stream
+    n = 5001
+    time_s = np.arange(n) * 1e-3
+    result = SimpleNamespace(time_s=time_s, chainage_m=(2.0 * time_s - 5.0)[:, None],
+                             speed_m_s=np.full(n, 2.0),
+                             specific_force_m_s2=9.81 + np.sin(time_s))
+    s = pass_stream(result, t0_ns=3_000_000_000, odom_rate_hz=100.0, clock_rate_hz=50.0,
+                    length_m=30.0)
+    np.testing.assert_array_equal(s.t_ns, 3_000_000_000 + DT_NS * np.arange(n))
+    np.testing.assert_array_equal(s.specific_force_m_s2, result.specific_force_m_s2)
+    np.testing.assert_array_equal(s.chainage_m, result.chainage_m[:, 0])
+    assert (s.odom_every, s.clock_every) == (10, 20)
+    assert messages_per_sim_second(s) == pytest.approx(1000 + 100 + 50)
+
+
+def test_node_parameters_map_to_scenario_overrides():
+    from bridge_sim.node import BridgeSimNodeConfig, load_node_scenario, scenario_overrides
+    assert scenario_overrides(BridgeSimNodeConfig()) == {}
+    cfg = BridgeSimNodeConfig(speed_m_s=4.0, roughness='A', traffic='paper', seed=7,
+                              redraw_per_pass=True)
+    assert scenario_overrides(cfg) == {'speed_m_s': 4.0, 'roughness': 'A', 'traffic': True,
+                                       'seed': 7, 'redraw_per_pass': True}
+    sc = load_node_scenario(cfg)
+    assert sc.speed_m_s == 4.0 and sc.seed == 7 and sc.redraw_per_pass
+    assert sc.roughness.road_class == 'A' and sc.traffic.enabled
+    assert load_node_scenario(BridgeSimNodeConfig(traffic='none')).traffic.enabled is False
+
+
+def test_node_config_rejects_bad_values_with_their_name():
+    from bridge_sim.errors import ConfigError
+    from bridge_sim.node import BridgeSimNodeConfig
+    with pytest.raises(ConfigError, match='real_time_factor.*0.0'):
+        BridgeSimNodeConfig(real_time_factor=0.0)
+    with pytest.raises(ConfigError, match='roughness'):
+        BridgeSimNodeConfig(roughness='Q')
