@@ -180,7 +180,6 @@ def test_played_bag_feeds_the_live_estimator_like_replay(graph, ros_probe, tmp_p
     from bridge_sim import simulate_cli
     from bridge_sim.local_graph import config_file
     from bridge_sim.scenario import load_scenario
-    from modeshape_estimator import replay_cli
     from std_msgs.msg import String
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
@@ -189,13 +188,15 @@ def test_played_bag_feeds_the_live_estimator_like_replay(graph, ros_probe, tmp_p
     bag = simulate_cli.write_drive(tmp_path / 'drive', simulate_cli.simulate_drive(
         scenario, sensor), scenario.to_yaml(), sensor)
     params_file = config_file('modeshape_estimator', 'estimator.yaml')
-    with open(os.devnull, 'w') as devnull:
-        code = replay_cli.main([str(bag), '--reference', 'simply_supported', '--config',
-                                str(params_file), '--json', str(tmp_path / 'replay.json')],
-                               stdout=devnull)
-    assert code == 0
+    replay = PLAY.parent / 'replay'       # a fresh process, as the node is
+    proc = subprocess.run([sys.executable, str(replay), str(bag), '--reference',
+                           'simply_supported', '--config', str(params_file), '--json',
+                           str(tmp_path / 'replay.json')], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 0, proc.stderr
     offline = json.loads((tmp_path / 'replay.json').read_text())
 
+    out = tmp_path / 'out'
     results = []
     latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -204,7 +205,7 @@ def test_played_bag_feeds_the_live_estimator_like_replay(graph, ros_probe, tmp_p
     graph.start('modeshape_estimator', 'modeshape_estimator_node',
                 name='modeshape_estimator_node',
                 params_files=[params_file],
-                params={'max_passages': 1, 'use_sim_time': True,
+                params={'max_passages': 1, 'use_sim_time': True, 'output_dir': str(out),
                         'reference': 'simply_supported', 'idle_flush_s': 2.0})
     graph.start('modeshape_estimator', 'play', name='play',
                 args=[str(bag), '--rate', '2', '--topics', '/vehicle/imu', '/vehicle/odom',
@@ -213,9 +214,20 @@ def test_played_bag_feeds_the_live_estimator_like_replay(graph, ros_probe, tmp_p
                          alive=['modeshape_estimator_node'])
     live = json.loads(results[-1])
     assert graph.wait('play', timeout_s=30) == 0
+    # the node recorded the messages as it received them: each arrived, unchanged
+    got = db.read_drive(out / 'passage_000' / 'input_bag')
+    src = db.read_drive(bag)
+    window = (src.imu_t_ns >= got.imu_t_ns[0]) & (src.imu_t_ns <= got.imu_t_ns[-1])
+    np.testing.assert_array_equal(got.imu_t_ns, src.imu_t_ns[window])
+    np.testing.assert_array_equal(got.imu_f, src.imu_f[window])
+    window = (src.odom_t_ns >= got.odom_t_ns[0]) & (src.odom_t_ns <= got.odom_t_ns[-1])
+    np.testing.assert_array_equal(got.odom_t_ns, src.odom_t_ns[window])
+    np.testing.assert_array_equal(got.odom_x_m, src.odom_x_m[window])
     # every sample arrived: the live passage is the replayed one
-    for key in ('samples', 'sample_rate_hz', 'start_stamp_ns', 'end_stamp_ns', 'gaps'):
-        assert live['passage'][key] == offline['passage'][key], key
+    for key in ('samples', 'sample_rate_hz', 'start_stamp_ns', 'end_stamp_ns', 'gaps',
+                'margin_before_s', 'margin_after_s', 'resampled', 'duplicates'):
+        assert live['passage'][key] == offline['passage'][key], (key, live['passage'],
+                                                                 offline['passage'])
     assert [m['mode'] for m in live['modes']] == [m['mode'] for m in offline['modes']]
     for a, b in zip(live['modes'], offline['modes']):
         assert a['frequency_hz'] == pytest.approx(b['frequency_hz'], rel=1e-9)

@@ -220,3 +220,20 @@ def test_executable_lists_scenarios_and_has_help():
 def load_scenario_names():
     from bridge_sim.scenario import list_scenarios
     return list_scenarios()
+
+
+def test_redraw_per_pass_gives_new_roughness_each_crossing(tmp_path):
+    scen = tmp_path / 'rough.yaml'
+    scen.write_text(load_scenario('paper_rough_a', approach_m=12.0, exit_m=1.0,
+                                  speed_m_s=8.0, name='rough_short').to_yaml())
+    for flag, same in (([], True), (['--redraw-per-pass'], False)):
+        out = tmp_path / f'bag{len(flag)}'
+        code, _, err = _run(['--scenario', scen, '--passes', 2, '--sensor', 'ideal',
+                             '--no-truth', '--out', out, *flag])
+        assert code == 0, err
+        rec = db.read_drive(out)
+        half = rec.imu_z.size // 2
+        assert np.array_equal(rec.imu_z[:half], rec.imu_z[half:]) == same
+        second = load_scenario(scen, redraw_per_pass=not same)
+        np.testing.assert_array_equal(
+            rec.imu_z[half:], simulate(second, pass_index=0 if same else 1).specific_force_m_s2)

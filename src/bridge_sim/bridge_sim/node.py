@@ -14,20 +14,26 @@ and then published at ``real_time_factor`` times real time:
 Stamps are simulation time (``start_time_s`` + time within the drive; passes follow each
 other without overlap). This node is the clock source, so it never uses sim time itself.
 
-Pacing and QoS: publishers are RELIABLE, KEEP_LAST ``qos_depth``; a subscriber with the
-same QoS loses nothing as long as it keeps up. The node publishes in batches every
-``publish_period_s`` of wall time and never more than ``qos_depth / 4`` messages per batch;
-if it falls behind it slows down (it logs that once) instead of bursting. On the paper's
-case (1 kHz steps) one simulated second is 1000 Imu + 100 Odometry + 100 Clock messages, so
-``real_time_factor`` 2.5 is about 3000 msg/s, the most a Python subscriber chain
-(vehicle_sensor_node, an estimator) takes here without loss; :data:`MAX_LOSSLESS_MSG_S`.
-Higher factors are accepted up to :data:`MAX_RTF` with a warning.
+Pacing and QoS: publishers are RELIABLE, KEEP_LAST ``qos_depth`` (default 10000: 10 s of
+the paper's 1 kHz stream; a RELIABLE writer drops what a reader has not acknowledged once
+its history is full, so the depth is how far a subscriber may lag); subscribers should use
+the same QoS (:func:`drive_qos`) with a depth of a few seconds of data. The node publishes in
+batches every ``publish_period_s`` of wall time, never more than ``min(qos_depth / 4, 500)``
+messages per batch; if it falls behind it slows down (it logs that once) instead of
+bursting.
+
+Lossless rate: on the paper's case (1 kHz steps) one simulated second is 1000 Imu + 100
+Odometry + 100 Clock messages, so ``real_time_factor`` 2.5 is about 3000 msg/s
+(:data:`MAX_LOSSLESS_MSG_S`), the most the Python chain behind it (vehicle_sensor_node, the
+estimator, a test probe on 2 cores) takes here without loss; the tests and the demo use
+2.0. Higher factors are accepted up to :data:`MAX_RTF`, with a warning.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
 import sys
 import time
+
 from nav_msgs.msg import Odometry
 import numpy as np
 import rclpy
@@ -51,6 +57,8 @@ MAX_LOSSLESS_MSG_S = 3000.0
 """Total message rate (all three topics) that Python subscribers here take without loss."""
 MAX_RTF = 50.0
 """Largest accepted ``real_time_factor``."""
+MAX_BATCH = 500
+"""Most messages of a topic published in one batch (a catch-up after a stall)."""
 
 
 @dataclass(frozen=True)
@@ -85,9 +93,10 @@ class BridgeSimNodeConfig:
                                 read_only=True)
     publish_period_s: float = param(0.01, 'Wall-clock period of the publishing batches in s',
                                     lo=0.001, hi=1.0, read_only=True)
-    qos_depth: int = param(2000, 'History depth of the RELIABLE, KEEP_LAST publishers; at '
-                           'most a quarter of it is published per batch', lo=8,
-                           hi=1_000_000, read_only=True)
+    qos_depth: int = param(10000, 'History depth of the RELIABLE, KEEP_LAST publishers (how '
+                           'far a subscriber may lag without loss); at most a quarter of it, '
+                           'and at most 500, is published per batch', lo=8, hi=1_000_000,
+                           read_only=True)
     wait_for_subscribers: int = param(0, 'Before publishing, wait until /bridge_sim/imu has '
                                       'this many subscribers (0 = start at once)', lo=0,
                                       hi=1000, read_only=True)
@@ -270,7 +279,7 @@ class BridgeSimNode(Node):
         self._imu_pub = self.create_publisher(Imu, '/bridge_sim/imu', qos)
         self._odom_pub = self.create_publisher(Odometry, '/bridge_sim/odom', qos)
         self._clock_pub = self.create_publisher(Clock, '/clock', qos)
-        self._max_batch = max(1, qos.depth // 4)
+        self._max_batch = max(1, min(qos.depth // 4, MAX_BATCH))
         self._prepare_pass(0)
         rate = messages_per_sim_second(self._stream) * cfg.real_time_factor
         self.get_logger().info(
@@ -390,7 +399,8 @@ class BridgeSimNode(Node):
 
     def _end_pass(self) -> None:
         s = self._stream
-        self._clock_pub.publish(clock_msg(s.end_ns))
+        if (s.t_ns.size - 1) % s.clock_every:      # the end of each pass is on /clock too
+            self._clock_pub.publish(clock_msg(s.end_ns))
         self._log_progress()
         if self._pass_index + 1 < self.config.passes:
             self._prepare_pass(self._pass_index + 1)

@@ -10,9 +10,11 @@ travels inside recorded bags so that replay can rebuild the bridge). Top-level k
 chainage ``-approach_m`` for the first axle to ``L + exit_m`` for the last; default 5 m
 each), ``dt_s``, ``gravity_m_s2``, ``roughness``
 (:class:`~bridge_sim.roughness.RoughnessConfig`), ``traffic``
-(:class:`~bridge_sim.traffic.TrafficConfig`), ``ambient`` (:class:`AmbientConfig`,
-random distributed load on the deck standing for wind and micro-tremor), ``seed`` and
-``redraw_per_pass`` (new roughness/traffic/ambient draws for each ``pass_index``).
+(:class:`~bridge_sim.traffic.TrafficConfig`, the paper's accompanying vehicles),
+``traffic_stream`` (:class:`~bridge_sim.traffic.TrafficStreamConfig`, Poisson traffic in
+both directions), ``ambient`` (:class:`AmbientConfig`, random distributed load on the
+deck standing for wind and micro-tremor), ``seed`` and ``redraw_per_pass`` (new
+roughness/traffic/ambient draws for each ``pass_index``: independent random streams).
 Unknown keys are rejected; every error names the key and the value.
 """
 from __future__ import annotations
@@ -25,14 +27,14 @@ import yaml
 from bridge_sim.beam import BeamConfig, RayleighDamping
 from bridge_sim.errors import check_keys, check_number, ConfigError, ScenarioError
 from bridge_sim.roughness import RoughnessConfig
-from bridge_sim.traffic import TrafficConfig
+from bridge_sim.traffic import TrafficConfig, TrafficStreamConfig
 from bridge_sim.vehicle import VehicleTrain
 
 SCENARIO_DIR = Path(__file__).resolve().parent / 'scenarios'
 
 _KEYS = ('name', 'description', 'bridge', 'vehicle', 'speed_m_s', 'speed_variation',
          'speed_variation_cycles', 'approach_m', 'exit_m', 'dt_s', 'gravity_m_s2',
-         'roughness', 'traffic', 'ambient', 'seed', 'redraw_per_pass')
+         'roughness', 'traffic', 'traffic_stream', 'ambient', 'seed', 'redraw_per_pass')
 
 
 @dataclass(frozen=True)
@@ -106,6 +108,7 @@ class Scenario:
     gravity_m_s2: float = 9.81
     roughness: RoughnessConfig = field(default_factory=RoughnessConfig)
     traffic: TrafficConfig = field(default_factory=TrafficConfig)
+    traffic_stream: TrafficStreamConfig = field(default_factory=TrafficStreamConfig)
     ambient: AmbientConfig = field(default_factory=AmbientConfig)
     seed: int = 0
     redraw_per_pass: bool = False
@@ -120,6 +123,7 @@ class Scenario:
             raise ConfigError(msg)
         for key, kind in (('bridge', BeamConfig), ('vehicle', VehicleTrain),
                           ('roughness', RoughnessConfig), ('traffic', TrafficConfig),
+                          ('traffic_stream', TrafficStreamConfig),
                           ('ambient', AmbientConfig)):
             if not isinstance(getattr(self, key), kind):
                 msg = f'{key}={getattr(self, key)!r} must be a {kind.__name__}'
@@ -152,6 +156,8 @@ class Scenario:
             d['roughness'] = RoughnessConfig.from_dict(d['roughness'])
         if 'traffic' in d:
             d['traffic'] = TrafficConfig.from_dict(d['traffic'])
+        if 'traffic_stream' in d:
+            d['traffic_stream'] = TrafficStreamConfig.from_dict(d['traffic_stream'])
         if 'ambient' in d:
             d['ambient'] = AmbientConfig.from_dict(d['ambient'])
         return cls(**d)
@@ -172,6 +178,7 @@ class Scenario:
             'gravity_m_s2': self.gravity_m_s2,
             'roughness': self.roughness.to_dict(),
             'traffic': self.traffic.to_dict(),
+            'traffic_stream': self.traffic_stream.to_dict(),
             'ambient': self.ambient.to_dict(),
             'seed': self.seed,
             'redraw_per_pass': self.redraw_per_pass,
@@ -219,6 +226,13 @@ def _apply_overrides(sc, overrides):
                 changes['traffic'] = TrafficConfig.from_dict(value)
             else:
                 changes['traffic'] = replace(changes.get('traffic', sc.traffic), enabled=value)
+        elif key == 'traffic_stream':
+            if isinstance(value, dict):
+                changes['traffic_stream'] = TrafficStreamConfig.from_dict(value)
+            else:
+                changes['traffic_stream'] = replace(
+                    changes.get('traffic_stream', sc.traffic_stream),
+                    rate_per_lane_hz=0.0 if value is None else value)
         elif key == 'ambient':
             if isinstance(value, dict):
                 changes['ambient'] = AmbientConfig.from_dict(value)
@@ -241,7 +255,8 @@ def _apply_overrides(sc, overrides):
         elif key == 'bridge':
             changes['bridge'] = BeamConfig.from_dict(value)
         else:
-            allowed = direct + ('roughness', 'roughness_class', 'traffic', 'ambient',
+            allowed = direct + ('roughness', 'roughness_class', 'traffic', 'traffic_stream',
+                                'ambient',
                                 'damping_ratio',
                                 'bridge_damping_ratio', 'n_elements', 'vehicle', 'bridge')
             msg = (f'unknown scenario override {key}={value!r}; allowed: '
@@ -256,7 +271,8 @@ def load_scenario(name_or_path, **overrides):
     Overrides: any top-level scalar (``speed_m_s``, ``dt_s``, ``approach_m``, ``exit_m``,
     ``speed_variation``, ``speed_variation_cycles``, ``gravity_m_s2``, ``seed``,
     ``redraw_per_pass``, ``name``, ``description``); ``roughness`` (class ``'none'``,
-    ``'A'``..``'H'`` or a mapping); ``traffic`` (bool or mapping); ``ambient`` (load PSD
+    ``'A'``..``'H'`` or a mapping); ``traffic`` (bool or mapping); ``traffic_stream``
+    (arrival rate per lane in 1/s, 0 or None = off, or a mapping); ``ambient`` (load PSD
     in N^2 / (m Hz), 0 or None = off, or a mapping); ``damping_ratio``
     (bridge Rayleigh damping, the same ratio at both fitted modes; 0 or None = undamped);
     ``n_elements``; ``vehicle`` / ``bridge`` (mappings).

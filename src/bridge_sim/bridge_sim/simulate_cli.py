@@ -141,8 +141,10 @@ def simulate_drive(scenario, sensor, *, passes=1, odom_rate_hz=100.0, clock_rate
     """
     Run ``passes`` crossings of ``scenario`` through the physics core and the sensor models.
 
-    Pass ``k`` starts one time step after pass ``k - 1`` ended (``pass_index=k``, so
-    roughness and traffic are redrawn when the scenario says ``redraw_per_pass``).
+    Pass ``k`` starts one time step after pass ``k - 1`` ended. With the scenario's
+    ``redraw_per_pass`` each pass is simulated with ``pass_index=k`` (new roughness,
+    traffic and ambient draws); otherwise every pass repeats the first, as
+    ``bridge_sim_node`` does.
     Returns :class:`DriveArrays`.
     """
     from bridge_sim.simulation import simulate
@@ -159,9 +161,11 @@ def simulate_drive(scenario, sensor, *, passes=1, odom_rate_hz=100.0, clock_rate
     clock_every = _every(clock_rate_hz, dt_s)
     parts = {name: [] for name in DriveArrays.__dataclass_fields__ if 'var' not in name}
     t0_ns = int(round(start_time_s * 1e9))
+    result = None
     for index in range(passes):
         started = time.perf_counter()
-        result = simulate(scenario, pass_index=index)
+        if result is None or scenario.redraw_per_pass:   # as bridge_sim_node: else repeat
+            result = simulate(scenario, pass_index=index)
         time_s = np.asarray(result.time_s, np.float64)
         t_ns = t0_ns + np.round(time_s * 1e9).astype(np.int64)
         f = np.asarray(result.specific_force_m_s2, np.float64)
@@ -255,6 +259,9 @@ def build_parser():
                         "node's defaults")
     parser.add_argument('--passes', type=int, default=1, metavar='N',
                         help='number of crossings, back to back (default 1)')
+    parser.add_argument('--redraw-per-pass', action='store_true',
+                        help='new roughness / traffic / ambient draws for every pass '
+                        '(otherwise every pass repeats the first)')
     parser.add_argument('--odom-rate', type=float, default=100.0, metavar='HZ',
                         help='rate of the truth odometry fed to the position sensor '
                         '(bridge_sim_node odom_rate_hz, default 100)')
@@ -286,6 +293,8 @@ def _scenario_from_args(args):
         overrides['damping_ratio'] = args.damping
     if args.seed is not None:
         overrides['seed'] = args.seed
+    if args.redraw_per_pass:
+        overrides['redraw_per_pass'] = True
     return load_scenario(args.scenario, **overrides)
 
 

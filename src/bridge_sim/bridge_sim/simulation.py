@@ -35,7 +35,7 @@ import scipy.optimize
 from bridge_sim.beam import BeamModel
 from bridge_sim.errors import SimulationError
 from bridge_sim.roughness import RoadProfile
-from bridge_sim.traffic import draw_traffic
+from bridge_sim.traffic import draw_stream, draw_traffic
 
 try:  # numba is a hard requirement of the package; the fallback keeps imports working.
     import numba
@@ -56,6 +56,7 @@ def _jit(fn):
 ROUGHNESS_STREAM = 1
 TRAFFIC_STREAM = 2
 AMBIENT_STREAM = 3
+STREAM_STREAM = 4
 
 
 class CoupledState(NamedTuple):
@@ -563,9 +564,10 @@ class SimulationResult(NamedTuple):
     nodes_x_m : (n_nodes,)
         Node chainages of the bridge mesh.
     traffic_chainage_m, traffic_contact_force_n : (N, t)
-        Accompanying vehicles (empty second axis without traffic).
+        Other vehicles: the Table-2 traffic first, then the traffic stream (empty second
+        axis without traffic).
     traffic_speed_m_s : (t,)
-        Their drawn speeds.
+        Their drawn speeds, negative for stream vehicles in the reverse lane.
     entry_time_s, exit_time_s : float
         Times at which the first axle reaches chainage 0 and L.
     gravity_m_s2 : float
@@ -695,8 +697,9 @@ def simulate(scenario, *, record_bridge=False, pass_index=0, reference=False):
     record_bridge : bool
         Also return nodal bridge displacements.
     pass_index : int
-        Index of the passage; changes the roughness and traffic draws only when the
-        scenario sets ``redraw_per_pass``.
+        Index of the passage; changes the roughness, traffic, stream and ambient draws
+        (independent random streams per index) only when the scenario sets
+        ``redraw_per_pass``.
     reference : bool
         Use the dense reference solver (slow; for tests).
 
@@ -712,20 +715,42 @@ def simulate(scenario, *, record_bridge=False, pass_index=0, reference=False):
     train = scenario.vehicle
     offsets = np.asarray(train.offsets_m)
     length = scenario.bridge.length_m
+    dt = scenario.dt_s
     start = -scenario.approach_m
     distance = scenario.approach_m + length + scenario.exit_m + train.length_m
     kin = lead_axle_motion(speed_m_s=scenario.speed_m_s, start_m=start, distance_m=distance,
-                           dt_s=scenario.dt_s, variation=scenario.speed_variation,
+                           dt_s=dt, variation=scenario.speed_variation,
                            cycles=scenario.speed_variation_cycles, bridge_length_m=length)
+    n_steps = kin.time_s.size
+    amb = scenario.ambient
+    stream_cfg = scenario.traffic_stream
+    spinup_s = max(amb.spinup_s if amb.enabled else 0.0,
+                   stream_cfg.spinup_s if stream_cfg.enabled else 0.0)
+    # Spin-up: steps [0, n_spin) precede the run; the test vehicle and the Table-2 traffic
+    # are held at their start positions, the stream drives and the ambient load acts. The
+    # run's step 0 is the spin-up's last held state.
+    n_spin = int(math.ceil(spinup_s / dt - 1e-9)) if spinup_s > 0 else 0
+    t_ext = (np.arange(n_spin + n_steps) - n_spin) * dt
     x_test = kin.chainage_m[:, None] - offsets[None, :]
     traffic = draw_traffic(scenario.traffic, _rng(scenario, TRAFFIC_STREAM, pass_index))
     x_traffic = np.stack([tv.chainage_m(kin.time_s, kin.entry_time_s) for tv in traffic],
-                         axis=1) if traffic else np.zeros((kin.time_s.size, 0))
-    x_all = np.concatenate([x_test, x_traffic], axis=1)
-    wheels = list(train.axles) + [tv.vehicle for tv in traffic]
-    speeds = np.concatenate([np.repeat(kin.speed_m_s[:, None], offsets.size, axis=1),
-                             np.array([tv.speed_m_s for tv in traffic])[None, :]
-                             * np.ones((kin.time_s.size, 1))], axis=1)
+                         axis=1) if traffic else np.zeros((n_steps, 0))
+    x_fixed = np.concatenate([x_test, x_traffic], axis=1)
+    v_fixed = np.concatenate([np.repeat(kin.speed_m_s[:, None], offsets.size, axis=1),
+                              np.array([tv.speed_m_s for tv in traffic])[None, :]
+                              * np.ones((n_steps, 1))], axis=1)
+    if n_spin:
+        x_fixed = np.concatenate([np.repeat(x_fixed[:1], n_spin, axis=0), x_fixed])
+        v_fixed = np.concatenate([np.zeros((n_spin, v_fixed.shape[1])), v_fixed])
+    stream = draw_stream(stream_cfg, _rng(scenario, STREAM_STREAM, pass_index),
+                         t_end_s=float(kin.time_s[-1]), length_m=length)
+    x_stream = np.zeros((t_ext.size, len(stream)))
+    v_stream = np.zeros_like(x_stream)
+    for j, sv in enumerate(stream):
+        x_stream[:, j], v_stream[:, j] = sv.motion(t_ext, length, stream_cfg.lead_m)
+    x_all = np.concatenate([x_fixed, x_stream], axis=1)
+    speeds = np.concatenate([v_fixed, v_stream], axis=1)
+    wheels = list(train.axles) + [tv.vehicle for tv in traffic] + [sv.vehicle for sv in stream]
     rough = scenario.roughness
     profile = RoadProfile(rough.road_class, seed=_rng(scenario, ROUGHNESS_STREAM, pass_index),
                           band_cycles_m=rough.band_cycles_m, start_m=start,
@@ -734,34 +759,26 @@ def simulate(scenario, *, record_bridge=False, pass_index=0, reference=False):
     road, slope = profile.evaluate(x_all)
     wheel_args = ([w.mass_kg for w in wheels], [w.stiffness_n_m for w in wheels],
                   [w.damping_n_s_m for w in wheels])
-    n_steps = kin.time_s.size
-    amb = scenario.ambient
-    force, initial = None, None
+    force = None
     if amb.enabled:
-        n_spin = int(math.ceil(amb.spinup_s / scenario.dt_s))
-        series = ambient_forces(model, amb.psd_n2_per_m_hz, amb.band_hz, n_spin + n_steps,
-                                scenario.dt_s, _rng(scenario, AMBIENT_STREAM, pass_index))
-        force = series[n_spin:]
-        if n_spin > 0:
-            # Drive the bridge with the vehicles held at their start positions; the run
-            # continues from that state (its step 0 is the spin-up's last step).
-            hold = np.repeat(x_all[:1], n_spin + 1, axis=0)
-            spin = integrate(model, *wheel_args, hold, np.repeat(road[:1], n_spin + 1, axis=0),
-                             np.zeros_like(hold),
-                             dt_s=scenario.dt_s, gravity_m_s2=scenario.gravity_m_s2,
-                             bridge_force_n=series[:n_spin + 1], reference=reference)
-            initial = spin.final
+        force = ambient_forces(model, amb.psd_n2_per_m_hz, amb.band_hz, n_spin + n_steps, dt,
+                               _rng(scenario, AMBIENT_STREAM, pass_index))
     resp = integrate(model, *wheel_args, x_all, road, slope * speeds,
-                     dt_s=scenario.dt_s, gravity_m_s2=scenario.gravity_m_s2,
-                     bridge_force_n=force, record_bridge=record_bridge, initial=initial,
-                     reference=reference)
+                     dt_s=dt, gravity_m_s2=scenario.gravity_m_s2,
+                     bridge_force_n=force, record_bridge=record_bridge, reference=reference)
     a = offsets.size
+    run = slice(n_spin, None)
+    bridge = resp.bridge_disp_m[run] if record_bridge else None
+    other = slice(a, None)
     return SimulationResult(
         time_s=kin.time_s, chainage_m=x_test, speed_m_s=kin.speed_m_s,
-        body_disp_m=resp.q[:, :a], body_vel_m_s=resp.qd[:, :a], body_acc_m_s2=resp.qdd[:, :a],
-        contact_disp_m=resp.contact_disp_m[:, :a], contact_force_n=resp.contact_force_n[:, :a],
-        road_m=road[:, :a], bridge_disp_m=resp.bridge_disp_m, nodes_x_m=model.nodes_x_m,
-        traffic_chainage_m=x_traffic, traffic_contact_force_n=resp.contact_force_n[:, a:],
-        traffic_speed_m_s=np.array([tv.speed_m_s for tv in traffic]),
+        body_disp_m=resp.q[run, :a], body_vel_m_s=resp.qd[run, :a],
+        body_acc_m_s2=resp.qdd[run, :a], contact_disp_m=resp.contact_disp_m[run, :a],
+        contact_force_n=resp.contact_force_n[run, :a], road_m=road[run, :a],
+        bridge_disp_m=bridge, nodes_x_m=model.nodes_x_m,
+        traffic_chainage_m=x_all[run, other],
+        traffic_contact_force_n=resp.contact_force_n[run, other],
+        traffic_speed_m_s=np.concatenate([[tv.speed_m_s for tv in traffic],
+                                          [sv.direction * sv.speed_m_s for sv in stream]]),
         entry_time_s=kin.entry_time_s, exit_time_s=kin.exit_time_s,
         gravity_m_s2=scenario.gravity_m_s2, pass_index=int(pass_index), scenario=scenario)

@@ -14,7 +14,7 @@
     clock_rate_hz: 100.0
     start_time_s: 1.0
     publish_period_s: 0.01
-    qos_depth: 2000
+    qos_depth: 10000            # how far a subscriber may lag without loss (10 s at 1 kHz)
     wait_for_subscribers: 0
     wait_timeout_s: 30.0
     settle_s: 0.5

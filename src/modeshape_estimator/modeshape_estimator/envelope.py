@@ -1,4 +1,5 @@
-"""Mode components: pass-band rule, zero-phase band-pass, Hilbert envelope, signed shape.
+"""
+Mode components: pass-band rule, zero-phase band-pass, Hilbert envelope, signed shape.
 
 Physics of the component (seed paper Eqs. 22-33)
 ------------------------------------------------
@@ -38,9 +39,10 @@ Filter and envelope
 :func:`band_component` filters with ``scipy.signal.butter(order, [lo, hi], 'bandpass',
 output='sos')`` and ``sosfiltfilt`` (zero phase: the envelope is not delayed). The record
 given is the long one (bridge part plus margins). Where the margins are shorter than the
-filter's settling time ``settle_cycles / B`` the record is extended with zeros (the bridge
-component is zero outside the bridge, and a vehicle at rest gives zero after removing the
-mean); the result is cut back to the record. :func:`analytic_signal` calls
+filter's settling time ``settle_cycles / B`` (plus the reach of the end mirror) the record
+is extended by :func:`extend_record` (odd reflection under a long fade-out; the bridge
+component is zero outside the bridge, so only the vehicle's response is continued); the
+result is cut back to the record. :func:`analytic_signal` calls
 ``scipy.signal.hilbert`` on the filtered record zero-padded by a quarter of its length, so
 the FFT's circular wrap cannot bend the envelope at the record ends.
 
@@ -77,7 +79,8 @@ from scipy import signal
 
 from .errors import ConfigError
 
-__all__ = ['PassBand', 'analytic_signal', 'band_component', 'mirror_extension',
+__all__ = ['PassBand', 'analytic_signal', 'band_component', 'extend_record', 'margin_taper',
+           'mirror_extension',
            'normalise_shape', 'pass_band', 'sample_at_chainage', 'signed_component']
 
 SHIFT_FACTOR = 1.0
@@ -103,7 +106,8 @@ class PassBand(NamedTuple):
 def pass_band(f_hz, mode, speed_m_s, length_m, *, neighbours_hz=(), fs_hz,
               shift_factor=SHIFT_FACTOR, envelope_factor=ENVELOPE_FACTOR,
               neighbour_fraction=NEIGHBOUR_FRACTION):
-    """Pass band around ``f_hz`` for mode number ``mode`` (rule in the module notes).
+    """
+    Pass band around ``f_hz`` for mode number ``mode`` (rule in the module notes).
 
     Parameters
     ----------
@@ -151,7 +155,8 @@ def pass_band(f_hz, mode, speed_m_s, length_m, *, neighbours_hz=(), fs_hz,
 
 
 def band_component(x, fs_hz, band, *, order=4, settle_cycles=2.5, margins=(None, None)):
-    """Zero-phase Butterworth band-pass of the long record ``x``.
+    """
+    Zero-phase Butterworth band-pass of the long record ``x``.
 
     Parameters
     ----------
@@ -192,7 +197,8 @@ def band_component(x, fs_hz, band, *, order=4, settle_cycles=2.5, margins=(None,
 
 
 def analytic_signal(y, *, pad_fraction=0.25):
-    """Analytic signal ``y + i H(y)`` via ``scipy.signal.hilbert``.
+    """
+    Analytic signal ``y + i H(y)`` via ``scipy.signal.hilbert``.
 
     The record is zero-padded by ``pad_fraction`` of its length (to a fast FFT length) so
     the circular wrap of the FFT cannot couple its two ends; the estimator's records end in
@@ -208,8 +214,81 @@ def signed_component(z, theta_rad):
     return np.real(z * np.exp(-1j * np.asarray(theta_rad)))
 
 
+def _tone_continuation(seg, fs_hz, tone_hz, n_ext):
+    """
+    Least-squares tone [cos, sin, 1] of ``seg`` continued for ``n_ext`` samples after it.
+
+    The mismatch at the junction (``seg``'s last value minus the fit's) decays over a
+    quarter period so the continuation starts at the recorded value.
+    """
+    m = seg.size
+    t = np.arange(m) / fs_hz
+    a = np.column_stack([np.cos(2 * np.pi * tone_hz * t), np.sin(2 * np.pi * tone_hz * t),
+                         np.ones(m)])
+    coef, *_ = np.linalg.lstsq(a, seg, rcond=None)
+    te = (m + np.arange(n_ext)) / fs_hz
+    fit_end = a[-1] @ coef
+    ext = (coef[0] * np.cos(2 * np.pi * tone_hz * te) + coef[1] * np.sin(2 * np.pi * tone_hz * te)
+           + coef[2])
+    tau = 0.25 / tone_hz * fs_hz
+    return ext + (seg[-1] - fit_end) * np.exp(-(np.arange(n_ext) + 1) / tau)
+
+
+def extend_record(x, before, after, *, fs_hz=None, tone_hz=None):
+    """
+    Extend ``x`` by ``before`` / ``after`` samples that fade out smoothly.
+
+    The record of a passage starts and ends in the middle of the vehicle's response; cut
+    off and padded with zeros, its ends would be steps that the band-pass turns into
+    transients in every band. The extension continues the vehicle's response: with
+    ``tone_hz`` (the vehicle frequency) a least-squares sinusoid fitted to the last up to
+    four periods of the record is continued; otherwise the record is reflected (odd, about
+    its end sample: continuous in value and slope). A half-cosine fades the continuation
+    from 1 at the record to 0 at the outer end; the fade is as long as the extension, so
+    its spectral spreading (~1 / length) stays narrow, and the recorded samples are
+    untouched. (A reflection repeated over a margin much shorter than the extension would
+    be periodic in the margin's length and put lines near the vehicle frequency: hence
+    the tone.) The bridge component is zero outside the bridge, so only the vehicle's
+    response is continued.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    if before <= 0 and after <= 0:
+        return x.copy()
+    xe = np.pad(x, (before, after), mode='reflect', reflect_type='odd')
+    if tone_hz and fs_hz and x.size >= 8:
+        m = int(min(x.size, max(8, 4.0 / tone_hz * fs_hz)))
+        if after > 0:
+            xe[before + x.size:] = _tone_continuation(x[-m:], fs_hz, tone_hz, after)
+        if before > 0:
+            xe[:before] = _tone_continuation(x[:m][::-1], fs_hz, tone_hz, before)[::-1]
+    if before > 0:
+        xe[:before] *= 0.5 * (1.0 - np.cos(np.pi * (np.arange(before) + 0.5) / before))
+    if after > 0:
+        xe[before + x.size:] *= 0.5 * (1.0 + np.cos(np.pi * (np.arange(after) + 0.5) / after))
+    return xe
+
+
+def margin_taper(n, i0, i1):
+    """
+    Window that is 1 on the bridge part ``[i0, i1)`` and falls to 0 across each margin.
+
+    A half-cosine from the record end to the support. The record of a passage starts and
+    ends in the middle of the vehicle's response; cut off there and extended with zeros,
+    its ends would be steps that the band-pass turns into transients in every band. The
+    bridge component is zero in the margins, so tapering them changes nothing of it.
+    """
+    w = np.ones(n)
+    if i0 > 0:
+        w[:i0] = 0.5 * (1.0 - np.cos(np.pi * (np.arange(i0) + 0.5) / i0))
+    m = n - i1
+    if m > 0:
+        w[i1:] = 0.5 * (1.0 + np.cos(np.pi * (np.arange(m) + 0.5) / m))
+    return w
+
+
 def mirror_extension(signed, theta_rad, entry_pos, exit_pos, reach):
-    """Odd mirror of the component about entry and exit, outside the bridge part.
+    """
+    Odd mirror of the component about entry and exit, outside the bridge part.
 
     Returns an array (record length) that is zero on the bridge and, within ``reach``
     samples before entry / after exit, ``-s(2 t_e - t) cos(theta(t))`` (``t_e`` the
@@ -244,7 +323,8 @@ def mirror_extension(signed, theta_rad, entry_pos, exit_pos, reach):
 
 
 def sample_at_chainage(values, chainage_m, positions_m, i0, i1):
-    """Sample ``values`` (per record sample) where the chainage equals ``positions_m``.
+    """
+    Sample ``values`` (per record sample) where the chainage equals ``positions_m``.
 
     Uses the measured chainage of samples ``i0:i1`` (the bridge part), made non-decreasing
     (position noise), and interpolates linearly in sample index - never ``x = v t``.
@@ -266,7 +346,8 @@ def sample_at_chainage(values, chainage_m, positions_m, i0, i1):
 
 
 def normalise_shape(shape, *, lobe_level=0.5):
-    """Scale to ``max |value| = 1``, first value with ``|value| >= lobe_level`` positive.
+    """
+    Scale to ``max |value| = 1``, first value with ``|value| >= lobe_level`` positive.
 
     Returns (normalised copy, scale) with ``normalised = shape / scale``; a zero shape is
     returned unchanged with scale 0.

@@ -1,4 +1,5 @@
-"""Errors raised by the mode-shape estimator core.
+"""
+Errors raised by the mode-shape estimator core.
 
 Every error derives from :class:`EstimatorError`, so a caller (the ROS node, the ``replay``
 command) can catch the one base class and report the message. Messages name the bad value

@@ -1,4 +1,5 @@
-"""Frequencies of a passage: spectrum, vehicle frequency, bridge peaks, carrier refinement.
+"""
+Frequencies of a passage: spectrum, vehicle frequency, bridge peaks, carrier refinement.
 
 Spectrum
 --------
@@ -21,7 +22,9 @@ Peak picking
   ripples are not peaks of their own);
 * stand at least ``min_snr`` (20) times above their *floor*, the median of the spectrum
   within ``+/- max(20 % f, 3 merge_hz)`` with their own lobe left out (scale-free: a
-  micro-g third mode in a quiet region counts as much as the first mode);
+  micro-g third mode in a quiet region counts as much as the first mode); when fewer than
+  ``n_modes`` do, the clearest maxima above ``WEAK_SNR`` (5; noise alone exceeds it with
+  probability 3e-8 per bin) fill the missing modes, with a warning;
 * are at least ``min_relative_amplitude`` (1e-4, 80 dB, about the dynamic range of a good
   vibration sensor) of the strongest maximum (this drops numerical or road-periodic lines
   far below the bridge response);
@@ -56,9 +59,14 @@ from typing import NamedTuple, Optional
 
 import numpy as np
 from scipy import fft as sp_fft
+from scipy import optimize
 from scipy import signal
 
 from .errors import IdentificationError
+
+#: Local SNR below which a maximum is not taken even to fill a missing mode: for noise
+#: alone (Rayleigh amplitudes) P(A > 5 x median) = 2^-25 ~ 3e-8 per bin.
+WEAK_SNR = 5.0
 
 __all__ = ['CarrierFit', 'PeakPick', 'Spectrum', 'amplitude_spectrum', 'fit_carrier',
            'pick_bridge_peaks', 'refine_peak', 'vehicle_frequency', 'weight_integral']
@@ -84,7 +92,8 @@ class PeakPick(NamedTuple):
 
 
 def amplitude_spectrum(x, fs_hz, *, pad_factor=8):
-    """Hann-windowed, zero-padded amplitude spectrum of ``x`` (see the module notes).
+    """
+    Hann-windowed, zero-padded amplitude spectrum of ``x`` (see the module notes).
 
     Parameters
     ----------
@@ -129,7 +138,8 @@ def refine_peak(freq_hz, amplitude, k):
 
 
 def _floor_and_dominance(spec, k, merge_hz, rel=0.2):
-    """(noise floor, is-dominant) of the maximum at bin ``k``.
+    """
+    (noise floor, is-dominant) of the maximum at bin ``k``.
 
     Floor: median amplitude over ``+/- max(rel f, 3 merge_hz)`` around the peak, the peak's
     own lobe (``+/- merge_hz``) left out. Dominant: the largest value within
@@ -169,7 +179,8 @@ def _excluded(f, exclude):
 
 def pick_bridge_peaks(spec, n_modes, *, min_hz, max_hz, merge_hz, exclude=(),
                       search_bands=None, min_snr=20.0, min_relative_amplitude=1e-4):
-    """Pick the first ``n_modes`` bridge peaks in ``spec`` (see the module notes).
+    """
+    Pick the first ``n_modes`` bridge peaks in ``spec`` (see the module notes).
 
     Parameters
     ----------
@@ -221,24 +232,37 @@ def pick_bridge_peaks(spec, n_modes, *, min_hz, max_hz, merge_hz, exclude=(),
         out.sort()
         return PeakPick(tuple(o[0] for o in out), tuple(o[1] for o in out),
                         tuple(o[2] for o in out), tuple(warnings))
-    ks = [k for k in _maxima(spec, min_hz, max_hz) if not _excluded(spec.freq_hz[k], exclude)]
-    top = max((spec.amplitude[k] for k in ks), default=0.0)
-    cands = []
-    for k in ks:
-        if spec.amplitude[k] < min_relative_amplitude * top:
-            continue
+    ks = _maxima(spec, min_hz, max_hz)
+    keep = np.ones(ks.size, bool)
+    for lo, hi in exclude:
+        keep &= ~((spec.freq_hz[ks] >= lo) & (spec.freq_hz[ks] <= hi))
+    ks = ks[keep]
+    top = float(np.max(spec.amplitude[ks])) if ks.size else 0.0
+    ks = ks[spec.amplitude[ks] >= min_relative_amplitude * top]
+    strong, weak = [], []
+    for k in ks.tolist():
         floor, dominant = _floor_and_dominance(spec, k, merge_hz)
         snr = spec.amplitude[k] / floor
         if dominant and snr >= min_snr:
-            cands.append((int(k), float(snr)))
-    if not cands:
-        msg = (f'no spectral peak with local SNR >= {min_snr:g} between {min_hz:.3g} and '
+            strong.append((int(k), float(snr)))
+        elif dominant and snr >= WEAK_SNR:
+            weak.append((int(k), float(snr)))
+    chosen = strong[:n_modes]
+    if len(chosen) < n_modes and weak:
+        # fill the missing modes with the clearest weak peaks (not the lowest: a weak line
+        # below a strong mode is more likely a spurious one than a bridge mode)
+        extra = sorted(weak, key=lambda c: -c[1])[:n_modes - len(chosen)]
+        for k, snr in extra:
+            warnings.append(f'weak bridge peak at {spec.freq_hz[k]:.4g} Hz (local SNR '
+                            f'{snr:.2g}, below min_snr={min_snr:g}) taken as a mode')
+        chosen = sorted(chosen + extra)
+    if not chosen:
+        msg = (f'no spectral peak with local SNR >= {WEAK_SNR:g} between {min_hz:.3g} and '
                f'{max_hz:.3g} Hz outside the excluded bands {list(exclude)}')
         raise IdentificationError(msg)
-    chosen = cands[:n_modes]
     if len(chosen) < n_modes:
         warnings.append(f'only {len(chosen)} of {n_modes} bridge peaks found (local SNR >= '
-                        f'{min_snr:g}, amplitude >= {min_relative_amplitude:g} of the '
+                        f'{WEAK_SNR:g}, amplitude >= {min_relative_amplitude:g} of the '
                         f'strongest)')
     out = []
     for k, snr in chosen:
@@ -274,7 +298,8 @@ def _ls_power(x, fs_hz, freqs):
 
 def vehicle_frequency(accel_m_s2, fs_hz, entry_index, exit_index, *, given_hz=None,
                       min_hz, max_hz, min_off_bridge_cycles=1.0):
-    """Return (vehicle frequency in Hz or None, source) for a passage record.
+    """
+    Return (vehicle frequency in Hz or None, source) for a passage record.
 
     Sources, in order: 'given' (``given_hz``); 'off_bridge': the dominant tone of the
     margins before entry and after exit (only the vehicle responds there), found as the
@@ -296,7 +321,9 @@ def vehicle_frequency(accel_m_s2, fs_hz, entry_index, exit_index, *, given_hz=No
         freq = np.arange(nfft // 2 + 1) * fs_hz / nfft
         power = sum(np.abs(sp_fft.rfft(p, nfft)) ** 2 for p in parts)
         sel = np.flatnonzero((freq >= min_hz) & (freq <= hi_hz))
-        if sel.size and np.max(power[sel]) > 0:
+        # a tone must stand out of the margins' spectrum (noise alone: power max / median
+        # over ~1e4 bins is ~14; 25 = (WEAK_SNR)^2)
+        if sel.size and np.max(power[sel]) > WEAK_SNR ** 2 * np.median(power[sel]):
             f_c = freq[sel[int(np.argmax(power[sel]))]]
             dur = max(p.size for p in parts) / fs_hz
             grid = np.linspace(max(min_hz, f_c - 2.0 / dur), min(hi_hz, f_c + 2.0 / dur), 201)
@@ -331,7 +358,8 @@ class CarrierFit(NamedTuple):
     found: bool                # False: no line inside the search range (coarse kept)
 
     def phase_track(self, weight_integral_s, fs_hz, i0):
-        """Carrier phase (rad) at every record sample.
+        """
+        Carrier phase (rad) at every record sample.
 
         ``weight_integral_s`` is ``G`` (s) at every record sample (see :func:`fit_carrier`);
         sample ``i0`` is t = 0.
@@ -342,7 +370,8 @@ class CarrierFit(NamedTuple):
 
 
 def weight_integral(z, fs_hz, i0, i1):
-    """``G(t) = int_0^t s^2 / max(s^2) dt`` (s) over the record, ``s = |z|`` on the bridge.
+    """
+    ``G(t) = int_0^t s^2 / max(s^2) dt`` (s) over the record, ``s = |z|`` on the bridge.
 
     Constant before entry (0) and after exit; the carrier model's frequency rises by
     ``shift_hz`` times ``s^2 / max(s^2)``.
@@ -366,8 +395,10 @@ def _coherent(yd, gd, shifts, pad, fs_d, search_hz):
     return mag, freq, allowed
 
 
-def fit_carrier(z, fs_hz, f_hz, search_hz, i0, i1, *, max_shift=0.05, weights=None):
-    """Fit the carrier of a band-passed component: frequency, its drift with the shape, phase.
+def fit_carrier(z, fs_hz, f_hz, search_hz, i0, i1, *, max_shift=0.05, weights=None,
+                polish=True):
+    """
+    Fit the carrier of a band-passed component: frequency, its drift with the shape, phase.
 
     Model: the component is ``s(t) cos(theta(t))`` with a signed, slowly varying ``s`` and
     ``theta' / 2 pi = f0 + f2 s^2 / max(s^2)``. The drift term is the test vehicle's own
@@ -398,6 +429,9 @@ def fit_carrier(z, fs_hz, f_hz, search_hz, i0, i1, *, max_shift=0.05, weights=No
         Largest drift searched, as a fraction of ``f_hz``.
     weights : ndarray, optional
         ``G`` of :func:`weight_integral` (computed if None).
+    polish : bool
+        Refine the grid maximum with Nelder-Mead on the exact sum (else parabolic
+        interpolation on the grid only, biased by up to a few per cent of a cell).
 
     Returns
     -------
@@ -413,6 +447,7 @@ def fit_carrier(z, fs_hz, f_hz, search_hz, i0, i1, *, max_shift=0.05, weights=No
     step = max(1, int(fs_hz / (10.0 * 2.0 * search_hz)))
     yd = y[::step]
     gd = weights[i0:i1][::step]
+    td = t[::step]
     g_max = float(gd[-1]) if gd.size else 0.0
     duration = n / fs_hz
     fs_d = fs_hz / step
@@ -441,18 +476,41 @@ def fit_carrier(z, fs_hz, f_hz, search_hz, i0, i1, *, max_shift=0.05, weights=No
         line = np.sum(y)
         return CarrierFit(float(f_hz), 0.0, float(f_hz), 0.5 * float(np.angle(line)), False)
 
-    def vertex(a, b, c):
-        den = a - 2.0 * b + c
-        return 0.0 if den >= 0 else float(np.clip(0.5 * (a - c) / den, -0.5, 0.5))
+    # polish the grid maximum: Nelder-Mead on the exact coherent sum (decimated samples),
+    # variables scaled to about one resolution cell (1 / T in f0, 1 / G_max in f2)
+    u_f = 1.0 / duration
+    u_s = 1.0 / g_max if g_max > 0 and max_shift > 0 else 0.0
 
-    lm = np.log(np.maximum(mag, 1e-300))
-    pk = vertex(lm[i, (k - 1) % pad], lm[i, k], lm[i, (k + 1) % pad])
-    f_off = freq[k] + pk * (freq[1] - freq[0])
-    if 0 < i < fine.size - 1:
-        pi_ = vertex(lm[i - 1, k], lm[i, k], lm[i + 1, k])
-        shift = fine[i] + pi_ * (fine[1] - fine[0])
-    else:
+    def neg(p):
+        ph = 4j * np.pi * (p[0] * u_f * td + p[1] * u_s * gd)
+        return -abs(np.sum(yd * np.exp(-ph)))
+
+    x0 = np.array([freq[k] / u_f, fine[i] / u_s if u_s else 0.0])
+    if not polish:
+        lm = np.log(np.maximum(mag, 1e-300))
+
+        def vertex(a, b, c):
+            den = a - 2.0 * b + c
+            return 0.0 if den >= 0 else float(np.clip(0.5 * (a - c) / den, -0.5, 0.5))
+
+        f_off = freq[k] + vertex(lm[i, (k - 1) % pad], lm[i, k], lm[i, (k + 1) % pad]) * (
+            freq[1] - freq[0])
         shift = fine[i]
+        if 0 < i < fine.size - 1:
+            shift += vertex(lm[i - 1, k], lm[i, k], lm[i + 1, k]) * (fine[1] - fine[0])
+    elif u_s:
+        res = optimize.minimize(neg, x0, method='Nelder-Mead',
+                                options={'xatol': 1e-3, 'fatol': 1e-12, 'maxiter': 200,
+                                         'initial_simplex': x0 + np.array([[0, 0], [0.05, 0],
+                                                                           [0, 0.05]])})
+        f_off, shift = float(res.x[0] * u_f), float(res.x[1] * u_s)
+    else:
+        res = optimize.minimize_scalar(lambda q: neg([q, 0.0]), method='bounded',
+                                       bounds=(x0[0] - 0.25, x0[0] + 0.25),
+                                       options={'xatol': 1e-4})
+        f_off, shift = float(res.x * u_f), 0.0
+    if abs(f_off) > search_hz or abs(shift) > max(max_shift * f_hz, 0.0) * 1.05:
+        f_off, shift = float(freq[k]), float(fine[i])
     f0 = f_hz + f_off
     theta = 2.0 * np.pi * (f_off * t + shift * weights[i0:i1])
     line = np.sum(y * np.exp(-2j * theta))
@@ -467,7 +525,8 @@ def exclusion_band(f_hz, half_width_hz):
 
 
 def merge_distance_hz(n_modes, speed_m_s, length_m, resolution_hz):
-    """Merge distance of maxima of one mode: its shifted lines plus the Hann main lobe.
+    """
+    Merge distance of maxima of one mode: its shifted lines plus the Hann main lobe.
 
     The shifted lines of mode ``n`` sit ``n v / L`` apart; with ``n <= n_modes`` and the
     Hann lobe half-width ``2 / T`` on either side this is ``n_modes v / L + 2 / T``.

@@ -96,10 +96,10 @@ from . import identification as _ident
 __all__ = ['FusedShape', 'METHODS', 'MethodSpec', 'ModeShapes', 'PassageArrays',
            'VehicleParams', 'amplification_factor', 'as_vehicle', 'contact_acceleration',
            'contact_transfer', 'correct_amplification', 'correct_speed', 'estimate_shapes',
-           'format_table', 'fuse_shapes', 'paper_mac', 'passage_from_simulation',
-           'postprocess', 'preprocess', 'recommend_spacing', 'regression_components',
-           'residual_signal', 'spacing_factor', 'speed_parameter', 'speed_ratio_factor',
-           'study_accuracy_table', 'study_roughness']
+           'force_model_shape', 'format_table', 'fuse_shapes', 'paper_mac',
+           'passage_from_simulation', 'postprocess', 'preprocess', 'recommend_spacing',
+           'regression_components', 'residual_signal', 'spacing_factor', 'speed_parameter',
+           'speed_ratio_factor', 'study_accuracy_table', 'study_roughness']
 
 
 # ---------------------------------------------------------------------------------------
@@ -215,7 +215,7 @@ def _second_difference(a, fs_hz):
     return d2
 
 
-def contact_acceleration(accel_m_s2, fs_hz, vehicle, *, damped=True):
+def contact_acceleration(accel_m_s2, fs_hz, vehicle, *, damped=True, lowpass_hz=None):
     """Contact-point acceleration from the sprung mass's acceleration (module notes).
 
     Parameters
@@ -228,6 +228,10 @@ def contact_acceleration(accel_m_s2, fs_hz, vehicle, *, damped=True):
         Mass, stiffness and damping of the sprung mass.
     damped : bool
         Use the damper (``False``: the undamped form ``A (1 - (w / w_v)^2)``).
+    lowpass_hz : float, optional
+        Zero-phase low-pass (Butterworth, order 8) of ``a`` before differentiating: the
+        transfer grows as ``w^2``, so sensor noise far above the bridge modes would
+        otherwise dominate the record.
 
     Returns
     -------
@@ -239,11 +243,15 @@ def contact_acceleration(accel_m_s2, fs_hz, vehicle, *, damped=True):
     v = as_vehicle(vehicle)
     a = np.asarray(accel_m_s2, dtype=np.float64)
     if a.ndim == 2:
-        return np.stack([contact_acceleration(a[:, j], fs_hz, v, damped=damped)
+        return np.stack([contact_acceleration(a[:, j], fs_hz, v, damped=damped,
+                                              lowpass_hz=lowpass_hz)
                          for j in range(a.shape[1])], axis=1)
     if not fs_hz > 0:
         msg = f'fs_hz={fs_hz} must be positive'
         raise ConfigError(msg)
+    if lowpass_hz is not None and lowpass_hz < 0.45 * fs_hz:
+        sos = signal.butter(8, lowpass_hz, fs=fs_hz, output='sos')
+        a = a[0] + signal.sosfiltfilt(sos, a - a[0])
     d2 = _second_difference(a, fs_hz)
     c = v.damping_n_s_m if damped else 0.0
     if c > 0.0:
@@ -392,6 +400,14 @@ def _intervals(k, freqs, speed_m_s, length_m):
     return int(np.clip(cap, 4, 4 * (k + 3)))
 
 
+def _decimate(x, q):
+    """Decimate by ``q`` along axis 0 after a zero-phase order-8 Butterworth low-pass at 0.8 x
+    the new Nyquist (odd extension at the ends: no edge step; steep enough for the
+    ``w^2``-amplified noise of a contact acceleration)."""
+    sos = signal.butter(8, 0.8 / q, output='sos')
+    return signal.sosfiltfilt(sos, x, axis=0)[::q]
+
+
 def _in_phase_angle(c):
     return 0.5 * float(np.angle(np.sum(c ** 2)))
 
@@ -444,7 +460,7 @@ def regression_components(sig, fs_hz, x_m, freqs_hz, length_m, *, speed_m_s=None
     # decimate (zero-phase FIR) to >= 5 samples per period of the highest carrier
     q = int(max(1, min(8, fs_hz // (5.0 * float(np.max(freqs))))))
     if q > 1 and sig.size > 64 * q:
-        sig = signal.decimate(sig - np.mean(sig), q, ftype='fir', zero_phase=True)
+        sig = _decimate(sig - np.mean(sig), q)
         x = x[::q][:sig.size]
         wts = (lambda f: weights(f)[::q][:sig.size]) if weights is not None else None
     else:
@@ -560,27 +576,29 @@ class Preprocessed(NamedTuple):
     valid: np.ndarray               # bool (N,): samples where the signal is defined
 
 
-def preprocess(method, passage, vehicle):
+def preprocess(method, passage, vehicle, *, max_hz=None):
     """Return the :class:`Preprocessed` signal of ``method`` for ``passage``.
 
     ``body``: column 0 of ``passage.accel_m_s2``; ``contact``: :func:`contact_acceleration`
-    of it; ``residual``: :func:`residual_signal` of the contact accelerations of columns 0
-    and 1, with ``gain(f) = 1 - exp(i 2 pi f tau(t))``.
+    of it (low-passed at ``max_hz``, default ``0.2 fs``); ``residual``:
+    :func:`residual_signal` of the contact accelerations of columns 0 and 1, with
+    ``gain(f) = 1 - exp(i 2 pi f tau(t))``.
     """
+    lp = float(max_hz) if max_hz is not None else 0.2 * float(passage.fs_hz)
     spec = _spec(method)
     acc = np.asarray(passage.accel_m_s2, dtype=np.float64)
     a0 = acc[:, 0] if acc.ndim == 2 else acc
     if spec.signal == 'body':
         return Preprocessed(a0 - np.mean(a0), None, np.ones(a0.size, bool))
     if spec.signal == 'contact':
-        u = contact_acceleration(a0, passage.fs_hz, vehicle)
+        u = contact_acceleration(a0, passage.fs_hz, vehicle, lowpass_hz=lp)
         return Preprocessed(u - np.mean(u), None, np.ones(a0.size, bool))
     x = np.asarray(passage.chainage_m, dtype=np.float64)
     if acc.ndim != 2 or acc.shape[1] < 2 or x.ndim != 2:
         msg = (f'method {spec.name!r} needs two sprung masses: accel_m_s2 and chainage_m of '
                f'shape (N, 2), got {acc.shape} and {x.shape}')
         raise ConfigError(msg)
-    u = contact_acceleration(acc[:, :2], passage.fs_hz, vehicle)
+    u = contact_acceleration(acc[:, :2], passage.fs_hz, vehicle, lowpass_hz=lp)
     r, tau, ok = residual_signal(u, x[:, :2], passage.fs_hz)
 
     def gain(f_hz):
@@ -628,6 +646,44 @@ def _sample_at(values, chainage, positions, i0, i1):
 
 
 FM_BAND_FRACTION = 0.1
+STEADY_RATIO = 1.5
+GOOD_FIT = 0.05
+FIT_LIMIT = 0.3
+SCAN_FRACTION = 0.02
+
+
+REGRESSION_BAND_FACTOR = 2.0
+
+
+def _banded_regression(sig, fs, x0, freqs, modes, length, v_mean, gain, i0, i1, *,
+                       sensor_noise=True):
+    """Regression of each mode on its own band of ``sig`` (margins used by the filter).
+
+    The contact and residual signals carry sensor noise weighted by ``w^2``: fitted on the
+    whole record, the noise far above a mode (orders of magnitude stronger than the mode)
+    leaks into its columns through the ends of the record. Each mode is therefore fitted
+    on its band (the pass-band rule's half-width times ``REGRESSION_BAND_FACTOR``, clipped
+    at half the distance to the other modes), one mode at a time; the quasi-static part is
+    filtered out with the rest.
+    """
+    sel = slice(i0, i1)
+    out = []
+    for k, (f, n) in enumerate(zip(freqs, modes)):
+        others = [g for j, g in enumerate(freqs) if j != k]
+        band = pass_band(f, n, v_mean, length, neighbours_hz=others, fs_hz=fs,
+                         envelope_factor=4.0 * REGRESSION_BAND_FACTOR)
+        y, _, _ = band_component(sig, fs, band, margins=(i0, sig.size - i1))
+        ints = [_intervals(k, np.asarray(freqs, dtype=float), v_mean, length)]
+        comp = regression_components(y[sel], fs, x0[sel], [f], length, speed_m_s=v_mean,
+                                     weights=gain, intervals=ints)[0]
+        out.append(comp)
+    return out
+
+
+def _sliced(fn, sel):
+    def part(f_hz):
+        return fn(f_hz)[sel]
+    return part
 
 
 def _force_model(spec, pre, passage, vehicle, comps, k, modes, v_mean, fs, length, zeta,
@@ -645,13 +701,27 @@ def _force_model(spec, pre, passage, vehicle, comps, k, modes, v_mean, fs, lengt
 
     def start(xq):
         return np.interp(xq, np.linspace(0.0, length, 201), init / scale)
+
+    def sine(xq):
+        return np.sin(modes[k] * np.pi * np.asarray(xq) / length)
     acc = np.asarray(passage.accel_m_s2, dtype=np.float64)
     x = np.asarray(passage.chainage_m, dtype=np.float64)
-    fit = force_model_shape(pre.signal, x, acc, fs, f_given,
-                            (band.lo_hz, band.hi_hz), length, vehicle, init_shape=start,
-                            intervals=int(c.knots.size - 7), zeta=zeta,
-                            residual=spec.signal == 'residual')
-    return Component(fit.frequency_hz, fit.coef.astype(complex), fit.knots, 0.0)
+    best = None
+    for guess in (start, sine):
+        fit = force_model_shape(pre.signal, x, acc, fs, f_given,
+                                (band.lo_hz, band.hi_hz), length, vehicle, init_shape=guess,
+                                intervals=int(c.knots.size - 7), zeta=zeta,
+                                residual=spec.signal == 'residual')
+        if best is None or fit.residual < best.residual:
+            best = fit
+        if best.residual < GOOD_FIT:
+            break
+    if best.amplitude_ratio < STEADY_RATIO or best.residual > FIT_LIMIT:
+        # the bridge vibrates with a steady amplitude (a free vibration set off at entry):
+        # the regression's model holds and is the better-conditioned estimate; or the force
+        # model does not explain the band (traffic, unknown forces): keep the regression
+        return c
+    return Component(best.frequency_hz, best.coef.astype(complex), best.knots, 0.0)
 
 
 def estimate_shapes(method, passage, vehicle, frequencies_hz, positions_m, *,
@@ -697,7 +767,7 @@ def estimate_shapes(method, passage, vehicle, frequencies_hz, positions_m, *,
     x0 = x_all[:, 0] if x_all.ndim == 2 else x_all
     speed = np.asarray(passage.speed_m_s, dtype=np.float64)
     v_mean = float(np.mean(speed[i0:i1]))
-    pre = preprocess(spec, passage, v)
+    pre = preprocess(spec, passage, v, max_hz=min(0.4 * fs, 2.5 * max(freqs)))
     shapes, amps, f_out = [], [], []
     if spec.demodulation in ('regression', 'force_model'):
         sel = slice(i0, i1)
@@ -706,12 +776,9 @@ def estimate_shapes(method, passage, vehicle, frequencies_hz, positions_m, *,
             msg = (f'{np.count_nonzero(~ok)} bridge samples of the leading mass are not '
                    'covered by the trailing one (record too short after exit)')
             raise EstimatorError(msg)
-        gain = None
-        if pre.gain is not None:
-            def gain(f):
-                return pre.gain(f)[sel]
-        comps = regression_components(pre.signal[sel], fs, x0[sel], freqs, length,
-                                      speed_m_s=v_mean, weights=gain)
+        gain = _sliced(pre.gain, sel) if pre.gain is not None else None
+        comps = _banded_regression(pre.signal, fs, x0, freqs, modes, length, v_mean, gain,
+                                   i0, i1, sensor_noise=spec.signal != 'body')
         for k, c in enumerate(comps):
             if spec.demodulation == 'force_model':
                 c = _force_model(spec, pre, passage, v, comps, k, modes, v_mean, fs, length,
@@ -799,6 +866,7 @@ class ForceModelFit(NamedTuple):
     coef: np.ndarray        # real B-spline coefficients of the shape
     knots: np.ndarray
     residual: float         # relative misfit in the band (0 = perfect)
+    amplitude_ratio: float  # max / min of the modal amplitude over the central 80 %
 
     def shape_at(self, x_m):
         """Shape (unnormalised) at chainages ``x_m``."""
@@ -825,7 +893,7 @@ class _FMData(NamedTuple):
 
 
 def _shift_matrix(x, fs):
-    """Sparse 4-point (cubic Lagrange) interpolation of column 1's clock onto column 0's chainage."""
+    """Sparse 4-point (cubic Lagrange) interpolation of mass 1's clock onto mass 0's chainage."""
     n = x.shape[0]
     idx = np.arange(n, dtype=np.float64)
     x1 = np.maximum.accumulate(x[:, 1]) + idx * 1e-12
@@ -879,11 +947,12 @@ def _fm_basis(d, knots):
 
 def _fm_columns(d, fb, a_coef, f_hz, zeta, *, jacobian=False):
     """Band bins of the model's columns: P (gain basis x h(a)) and, optionally, Q."""
+    if not jacobian:
+        h = _oscillator(fb.load @ a_coef, d.fs, f_hz, zeta)
+        return _fm_observe(d, fb.gain, h), None
     hk = _oscillator(fb.load, d.fs, f_hz, zeta)
     h = hk @ a_coef
     p = _fm_observe(d, fb.gain, h)
-    if not jacobian:
-        return p, None
     ga = [g @ a_coef for g in fb.gain]
     q = _fm_observe(d, [gj[:, None] * np.ones((1, hk.shape[1])) for gj in ga], hk)
     return p, q
@@ -995,7 +1064,8 @@ def force_model_shape(y, x_m, accel_m_s2, fs_hz, f_hz, band_hz, length_m, vehicl
     iterations : int
         Rounds of line search (frequency, damping) and Gauss-Newton.
     search : float
-        Half-width of the first frequency scan around ``f_hz``, in units of ``1 / T``.
+        Half-width of the first frequency scan around ``f_hz`` in units of ``1 / T``, at
+        most ``SCAN_FRACTION`` (2 %) of ``f_hz`` (but at least ``1 / T``).
 
     Returns
     -------
@@ -1012,11 +1082,11 @@ def force_model_shape(y, x_m, accel_m_s2, fs_hz, f_hz, band_hz, length_m, vehicl
     if keep.size > 16:
         sl = slice(int(keep[0]), int(keep[-1]) + 1)
         x, acc, yd = x[sl], acc[sl], yd[sl]
-    q = int(max(1, min(8, fs_hz // ((10.0 if residual else 5.0) * band_hz[1]))))
+    q = int(max(1, min(8, fs_hz // ((10.0 if residual else 6.0) * band_hz[1]))))
     force = v.mass_kg * (gravity_m_s2 + acc)
     if q > 1:
-        yd = signal.decimate(yd, q, ftype='fir', zero_phase=True)
-        force = signal.decimate(force, q, ftype='fir', zero_phase=True, axis=0)
+        yd = _decimate(yd, q)
+        force = _decimate(force, q)
         x = x[::q][:yd.size]
     fs = fs_hz / q
     n = yd.size
@@ -1043,8 +1113,20 @@ def force_model_shape(y, x_m, accel_m_s2, fs_hz, f_hz, band_hz, length_m, vehicl
     mis = np.inf
     for it in range(iterations):
         if it == 0:
-            grid = f_fit + np.arange(-search / dur, search / dur + 1e-12, 0.25 / dur)
-            f_fit = float(grid[int(np.argmin([mis_at(g, z_fit) for g in grid]))])
+            # coarse scan; each point scored after one alternating step (robust to a poor
+            # starting shape)
+            half = min(search / dur, max(SCAN_FRACTION * f_fit, 1.0 / dur))
+            grid = f_fit + np.arange(-half, half + 1e-12, min(0.4 / dur, half / 4))
+            best = (np.inf, f_fit, a_coef)
+            for g in grid:
+                b, _ = _fm_solve(d, fb, a_coef, g, z_fit)
+                pk = float(np.max(np.abs(bg @ b)))
+                if not pk > 0:
+                    continue
+                b2, m2 = _fm_solve(d, fb, b / pk, g, z_fit)
+                if m2 < best[0]:
+                    best = (m2, float(g), b / pk)
+            _, f_fit, a_coef = best
         f_fit = _line_min(lambda g: mis_at(g, z_fit), f_fit - 0.3 / dur, f_fit + 0.3 / dur,
                           0.002 / dur)
         if zeta is None:
@@ -1058,4 +1140,153 @@ def force_model_shape(y, x_m, accel_m_s2, fs_hz, f_hz, band_hz, length_m, vehicl
         a_coef, mis = _fm_gauss_newton(d, fb, a_coef, f_fit, z_fit)
     a_coef = a_coef / max(float(np.max(np.abs(bg @ a_coef))), 1e-300)
     full = np.concatenate([[0.0], a_coef, [0.0]])
-    return ForceModelFit(f_fit, z_fit, full, knots, mis)
+    # how steady is the bridge's modal amplitude along the crossing? (band-limited h)
+    h = _oscillator(fb.load @ a_coef, fs, f_fit, z_fit)
+    spec_h = np.fft.fft(h, nfft)
+    keep_bins = np.zeros(nfft, bool)
+    keep_bins[bins] = True
+    env_h = np.abs(np.fft.ifft(np.where(keep_bins, 2.0 * spec_h, 0.0))[:n])
+    mid = (x[:, 0] >= 0.1 * length_m) & (x[:, 0] <= 0.9 * length_m)
+    ratio = (float(np.max(env_h[mid]) / max(np.min(env_h[mid]), 1e-300))
+             if np.any(mid) else np.inf)
+    return ForceModelFit(f_fit, z_fit, full, knots, mis, ratio)
+
+
+# ---------------------------------------------------------------------------------------
+# studies on simulated drives (``make reproduce``)
+
+def _sim_modules():
+    from bridge_sim.beam import BeamModel
+    from bridge_sim.scenario import load_scenario
+    from bridge_sim.simulation import simulate
+    return BeamModel, load_scenario, simulate
+
+
+def _reference(scenario, n_modes, positions):
+    beam_model, _, _ = _sim_modules()
+    modes = beam_model(scenario.bridge).modes(n_modes)
+    return modes.frequencies_hz, modes.shapes_at(positions).T
+
+
+def _noisy(sim, noise_ug_rthz, seed):
+    """Body acceleration seen through ``vehicle_sensor``'s accelerometer (noise only)."""
+    from vehicle_sensor.accelerometer import Accelerometer, AccelerometerConfig
+    fs = 1.0 / float(np.median(np.diff(sim.time_s)))
+    cfg = AccelerometerConfig(noise_density_ug_rthz=float(noise_ug_rthz), bias_ug=0.0,
+                              bias_walk_ug_rts=0.0, scale_factor_error=0.0, resolution_bits=0,
+                              range_g=100.0, output_rate_hz=fs)
+    out = []
+    acc = np.atleast_2d(np.asarray(sim.body_acc_m_s2).T).T
+    for j in range(acc.shape[1]):
+        sensor = Accelerometer(cfg, input_rate_hz=fs, seed=int(seed) * 7919 + j)
+        _, f = sensor.process(sim.t_ns, acc[:, j] + sim.gravity_m_s2)
+        out.append(np.asarray(f) - sim.gravity_m_s2)
+    return np.stack(out, axis=1)
+
+
+def _summary(rows, key, macs):
+    m = np.array(macs)
+    for i in range(m.shape[1]):
+        rows.append(dict(key, mode=i + 1, median=float(np.median(m[:, i])),
+                         worst=float(np.min(m[:, i])), n=int(m.shape[0])))
+
+
+def study_accuracy_table(*, speeds_m_s=(2.0, 4.0, 8.0, 16.0), noise_ug_rthz=(1.0, 10.0, 100.0),
+                         damping_ratio=0.02, speed_variation=0.2,
+                         methods=('paper', 'contact', 'contact_ls'), seeds=(0, 1, 2),
+                         scenario='paper_2ms', n_modes=3, grid_points=21):
+    """Paper-MAC per mode for each method, speed and accelerometer noise density.
+
+    Each drive is simulated once per speed (``bridge_sim``; bridge damping
+    ``damping_ratio``, speed varying sinusoidally by ``+/- speed_variation`` over the run,
+    smooth road), then seen through ``vehicle_sensor``'s accelerometer with white noise of
+    each density (one draw per seed). Coarse frequencies are those of the FE model (each
+    method refines them). Returns rows (dicts) with ``method, speed_m_s, noise_ug_rthz,
+    mode, median, worst, n``; :func:`format_table` prints them.
+    """
+    _, load_scenario, simulate = _sim_modules()
+    rows = []
+    for v in speeds_m_s:
+        sc = load_scenario(scenario, speed_m_s=float(v), damping_ratio=damping_ratio,
+                           speed_variation=speed_variation)
+        sim = simulate(sc)
+        length = sc.bridge.length_m
+        pos = np.linspace(0.0, length, grid_points)
+        freqs, ref = _reference(sc, n_modes, pos)
+        veh = sc.vehicle.axles[0]
+        for nd in noise_ug_rthz:
+            macs = {m: [] for m in methods}
+            for seed in seeds:
+                acc = _noisy(sim, nd, seed)
+                p = passage_from_simulation(sim, accel_m_s2=acc)
+                for m in methods:
+                    try:
+                        out = estimate_shapes(m, p, veh, freqs, pos)
+                        macs[m].append([paper_mac(out.shapes[i], ref[i])
+                                        for i in range(n_modes)])
+                    except EstimatorError:
+                        macs[m].append([0.0] * n_modes)
+            for m in methods:
+                _summary(rows, dict(method=m, speed_m_s=float(v), noise_ug_rthz=float(nd)),
+                         macs[m])
+    return rows
+
+
+def study_roughness(*, seeds=range(10), speed_m_s=2.0, road_class='A', spacing_m=None,
+                    methods=('paper', 'contact_ls', 'fusion', 'residual_ls', 'residual_fm'),
+                    fusion_speeds_m_s=(2.0, 2.5, 3.0), scenario='paper_rough_a', n_modes=3,
+                    grid_points=21):
+    """Paper-MAC per mode on rough roads (one road per seed), ideal sensor.
+
+    The test vehicle is two equal sprung masses ``spacing_m`` apart (default
+    :func:`recommend_spacing` for the FE frequencies); single-sensor methods use the first.
+    ``fusion`` fuses ``contact_ls`` shapes of passages at ``fusion_speeds_m_s`` over the same
+    road. Returns rows with ``method, spacing_m, mode, median, worst, n``.
+    """
+    _, load_scenario, simulate = _sim_modules()
+    base = load_scenario(scenario, roughness=road_class)
+    length = base.bridge.length_m
+    pos = np.linspace(0.0, length, grid_points)
+    freqs, ref = _reference(base, n_modes, pos)
+    if spacing_m is None:
+        spacing_m, _ = recommend_spacing(freqs, speed_m_s, min_m=0.5, max_m=4.0)
+    axle = base.vehicle.axles[0]
+    ax = axle.to_dict() if hasattr(axle, 'to_dict') else dict(as_vehicle(axle)._asdict())
+    two = {'axles': [ax, ax], 'offsets_m': [0.0, float(spacing_m)]}
+    macs = {m: [] for m in methods}
+    for seed in seeds:
+        sc = load_scenario(base, seed=int(seed), speed_m_s=float(speed_m_s), vehicle=two)
+        p2 = passage_from_simulation(simulate(sc))
+        p1 = p2._replace(accel_m_s2=p2.accel_m_s2[:, 0], chainage_m=p2.chainage_m[:, 0])
+        for m in methods:
+            if m == 'fusion':
+                shapes = []
+                for v in fusion_speeds_m_s:
+                    pv = passage_from_simulation(simulate(
+                        load_scenario(base, seed=int(seed), speed_m_s=float(v))))
+                    shapes.append(estimate_shapes('contact_ls', pv, axle, freqs, pos).shapes)
+                fused = [fuse_shapes([s[i] for s in shapes]).mean for i in range(n_modes)]
+                macs[m].append([paper_mac(fused[i], ref[i]) for i in range(n_modes)])
+                continue
+            out = estimate_shapes(m, p2 if METHODS[m].signal == 'residual' else p1, axle,
+                                  freqs, pos)
+            macs[m].append([paper_mac(out.shapes[i], ref[i]) for i in range(n_modes)])
+    rows = []
+    for m in methods:
+        _summary(rows, dict(method=m, spacing_m=float(spacing_m)), macs[m])
+    return rows
+
+
+def format_table(rows, keys=None):
+    """Plain-text table of study rows (one line per row; MAC to 4 decimals)."""
+    if not rows:
+        return ''
+    keys = keys or [k for k in rows[0] if k not in ('median', 'worst', 'n')]
+    head = keys + ['median', 'worst', 'n']
+    cells = [[(f'{r[k]:.4f}' if k in ('median', 'worst') else
+               (f'{r[k]:g}' if isinstance(r[k], float) else str(r[k]))) for k in head]
+             for r in rows]
+    width = [max(len(h), *(len(c[i]) for c in cells)) for i, h in enumerate(head)]
+    lines = ['  '.join(h.rjust(w) for h, w in zip(head, width))]
+    lines += ['  '.join(c.rjust(w) for c, w in zip(row, width)) for row in cells]
+    return '\n'.join(lines)

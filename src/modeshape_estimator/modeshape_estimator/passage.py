@@ -1,4 +1,5 @@
-"""Cut bridge passages out of a drive: the sensor's entry (chainage 0) to exit (chainage L).
+"""
+Cut bridge passages out of a drive: the sensor's entry (chainage 0) to exit (chainage L).
 
 Inputs are what a recorded drive or the live topics give (stamps in integer nanoseconds):
 
@@ -133,7 +134,8 @@ class Gap(NamedTuple):
 
 @dataclass(frozen=True, eq=False)
 class Passage:
-    """One crossing of the bridge, on a uniform clock, margins included.
+    """
+    One crossing of the bridge, on a uniform clock, margins included.
 
     Arrays cover the whole cut record (margins + bridge part); ``on_bridge`` slices the
     samples between entry and exit. Times in seconds are relative to ``t0_ns``, the stamp
@@ -200,7 +202,7 @@ class Passage:
 
     @property
     def ok(self):
-        """True for a complete passage that may be estimated."""
+        """Return True for a complete passage that may be estimated."""
         return self.status == STATUS_COMPLETE
 
     @property
@@ -210,7 +212,7 @@ class Passage:
 
     @property
     def samples(self):
-        """Number of samples between entry and exit."""
+        """Return the number of samples between entry and exit."""
         return max(0, self.exit_index - self.entry_index)
 
     @property
@@ -240,18 +242,18 @@ class Passage:
 
     @property
     def speed_std_m_s(self):
-        """Standard deviation of the speed between entry and exit, m/s."""
+        """Return the standard deviation of the speed between entry and exit, m/s."""
         v = self.speed_m_s[self.on_bridge]
         return float(np.std(v)) if v.size else float('nan')
 
     @property
     def margin_before_s(self):
-        """Recorded time before entry kept in the record, s."""
+        """Return the recorded time kept before entry, s."""
         return self.entry_index / self.fs_hz if self.fs_hz > 0 else 0.0
 
     @property
     def margin_after_s(self):
-        """Recorded time after exit kept in the record, s."""
+        """Return the recorded time kept after exit, s."""
         if self.fs_hz <= 0:
             return 0.0
         return (self.accel_m_s2.size - self.exit_index) / self.fs_hz
@@ -490,7 +492,8 @@ def _check_order(t, name, last=None):
 
 
 def _uniform_clock(t_ns, f, cfg):
-    """Drop duplicates, find gaps, resample onto a uniform clock.
+    """
+    Drop duplicates, find gaps, resample onto a uniform clock.
 
     Returns (t0_ns, fs_hz, values, gaps, duplicates, resampled, jitter_rel).
     """
@@ -634,7 +637,8 @@ def _cut(index, crossing, imu_t, imu_f, odom_t, odom_x, odom_v, length_m, cfg, s
 
 
 class PassageBuffer:
-    """Streaming passage cutter for a node: feed samples, get completed passages.
+    """
+    Streaming passage cutter for a node: feed samples, get completed passages.
 
     Parameters
     ----------
@@ -798,7 +802,8 @@ class PassageBuffer:
 
 def extract_passages(imu_t_ns, imu_f, odom_t_ns, odom_x_m, odom_v_m_s, *, bridge_length_m,
                      config=None, source=''):
-    """Cut every crossing of a recorded drive (same implementation as PassageBuffer).
+    """
+    Cut every crossing of a recorded drive (same implementation as PassageBuffer).
 
     Parameters
     ----------

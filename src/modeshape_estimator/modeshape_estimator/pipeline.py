@@ -1,4 +1,5 @@
-"""The estimator: one passage in, frequencies and signed mode shapes out.
+"""
+The estimator: one passage in, frequencies and signed mode shapes out.
 
 ``estimate(passage, config=None, reference=None, *, positions_m=None) -> EstimationResult``
 
@@ -8,10 +9,15 @@ Steps (details in the modules named):
 2. Spectrum of the bridge part and peak picking of ``config.modes`` bridge frequencies,
    the vehicle frequency kept out (given, or identified from the off-bridge margins)
    (:mod:`.identification`).
-3. Per mode: pass band from the physics rule, zero-phase Butterworth band-pass of the long
-   record (margins included), analytic signal, carrier refinement from the squared
-   analytic signal (removes the ``n v / 2L`` bias of the spectrum peak), band-pass again
-   around the refined frequency, signed component by demodulation (:mod:`.envelope`).
+3. Per mode (at a reduced sample rate, >= 10 samples per period of the band edge): pass
+   band from the physics rule, zero-phase Butterworth band-pass of the long record
+   (margins included; continued with the vehicle's response faded out where they are
+   short), analytic signal, carrier fit from the squared analytic signal (removes the
+   ``n v / 2L`` bias of the spectrum peak and follows the frequency drift the test vehicle
+   itself causes), band-pass again around the fitted frequency, then once more with the
+   odd mirror image of the component added outside the bridge (``end_mirror``: the shape
+   of a supported deck passes through zero at the supports), signed component by
+   demodulation with the fitted carrier phase (:mod:`.envelope`).
 4. Time to chainage with the measured (interpolated) chainage of each sample; shape and raw
    envelope sampled at ``positions_m`` (default ``config.grid_points`` nodes from 0 to L);
    shape normalised (max |value| = 1, first lobe positive).
@@ -20,15 +26,22 @@ Steps (details in the modules named):
    ``positions_m``, one row per mode), when given.
 
 The crossing speed used by the rules is ``L / (exit - entry)`` from the passage's crossing
-stamps (the mean speed over the bridge).
+stamps (the mean speed over the bridge). ``ModeResult.frequency_hz`` is the mean frequency
+during the crossing (the paper's identified frequency); ``unloaded_frequency_hz`` the fit's
+extrapolation to the vehicle standing at a node (the bridge alone; less robust on short
+passages); ``frequency_shift_hz`` the rise where the shape peaks.
+
+Cost: ~30 ms of CPU for a 15,000-sample passage with 3 modes (``make bench``).
 
 :class:`EstimatorConfig` fields are ROS parameters (``vehicle_sensor.ros_params.param``:
 description and range); the passage cutter's options are nested under ``passage.``.
 """
 from dataclasses import dataclass
+import functools
 import math
 
 import numpy as np
+from scipy import signal
 from vehicle_sensor.ros_params import (check_fields, config_from_dict, config_to_dict, nested,
                                        param)
 
@@ -88,6 +101,9 @@ class EstimatorConfig:
     max_frequency_shift: float = param(
         0.05, 'Largest frequency drift with the vehicle position searched (fraction of the '
         'frequency); 0 = constant carrier', lo=0.0, hi=0.3)
+    decimate: bool = param(
+        True, 'Process each mode at a reduced sample rate (>= 10 samples per period of the '
+        'band edge; zero-phase anti-aliasing)')
     passage: PassageConfig = nested(PassageConfig, 'Passage cutter options')
 
     def __post_init__(self):
@@ -168,6 +184,102 @@ def _reference_rows(reference, positions, n_modes):
     return rows, (lambda k: None)
 
 
+class _Record:
+    """A passage record at some sample rate: samples, chainage, bridge part, crossings."""
+
+    def __init__(self, x, chainage_m, i0, i1, entry_pos, exit_pos, fs):
+        self.x = x
+        self.chainage_m = chainage_m
+        self.i0, self.i1 = int(i0), int(i1)
+        self.entry_pos, self.exit_pos = float(entry_pos), float(exit_pos)
+        self.fs = float(fs)
+
+    def decimated(self, q):
+        """Zero-phase anti-aliased decimation by ``q`` (stages of at most 10)."""
+        y = self.x
+        left = q
+        while left > 1:
+            r = next(d for d in range(min(left, 10), 1, -1) if left % d == 0)
+            y = signal.sosfiltfilt(_decimation_sos(r), y)[::r]
+            left //= r
+        i0 = -(-self.i0 // q)
+        i1 = -(-self.i1 // q)
+        return _Record(y, self.chainage_m[::q][:y.size], i0, i1, self.entry_pos / q,
+                       self.exit_pos / q, self.fs / q)
+
+
+@functools.lru_cache(maxsize=16)
+def _decimation_sos(r):
+    """Anti-aliasing filter of ``scipy.signal.decimate`` (Chebyshev I, order 8, 0.8 Nyquist)."""
+    return signal.cheby1(8, 0.05, 0.8 / r, output='sos')
+
+
+def _decimation(fs, f_top):
+    """Largest factor (products of 2..10) keeping >= 10 samples per period of ``f_top``."""
+    q_max = int(fs / (10.0 * f_top))
+    best = 1
+    for q in range(max(q_max, 1), 0, -1):
+        left = q
+        for d in range(10, 1, -1):
+            while left % d == 0:
+                left //= d
+        if left == 1:
+            best = q
+            break
+    return best
+
+
+def _mode_component(rec, band, f_c, cfg, band_at, vehicle_hz):
+    """Band-pass, carrier fit, end mirror for one mode on record ``rec``.
+
+    Returns (z, theta, fit, band, (pad before s, pad after s), carrier found), with ``z``
+    and ``theta`` over the record's own samples.
+    """
+    fs, x, i0, i1 = rec.fs, rec.x, rec.i0, rec.i1
+    settle = int(np.ceil(cfg.settle_cycles / band.half_width_hz * fs))
+    reach = int(min(1.0 * (i1 - i0), 3.0 / band.half_width_hz * fs)) if cfg.end_mirror else 0
+    pad0 = max(0, settle + reach - i0)
+    pad1 = max(0, settle + reach - (x.size - i1))
+    xe = env.extend_record(x, pad0, pad1, fs_hz=fs, tone_hz=vehicle_hz)
+    a0, a1 = i0 + pad0, i1 + pad0
+    shift = cfg.max_frequency_shift
+
+    def fit_at(z, f, b, polish=False):
+        return ident.fit_carrier(z, fs, f, b.half_width_hz, a0, a1, max_shift=shift,
+                                 polish=polish)
+
+    def track(z, fit):
+        return fit.phase_track(ident.weight_integral(z, fs, a0, a1), fs, a0)
+
+    # pass 1: band around the spectrum peak
+    z = _component(xe, fs, band, cfg, a0, a1)[0]
+    fit = fit_at(z, f_c, band, polish=not cfg.end_mirror) if cfg.refine_carrier else None
+    found = fit is not None and fit.found
+    if not found:
+        fit = ident.fit_carrier(z, fs, f_c, band.half_width_hz, a0, a1, max_shift=0.0)
+        fit = fit._replace(frequency_hz=float(f_c), loaded_frequency_hz=float(f_c),
+                           shift_hz=0.0)
+    theta = track(z, fit)
+    # pass 2 (if the carrier moved by > 10 % of the half-width): band re-centred
+    if found and abs(fit.loaded_frequency_hz - f_c) > 0.1 * band.half_width_hz:
+        band = band_at(fit.loaded_frequency_hz)
+        z = _component(xe, fs, band, cfg, a0, a1)[0]
+        refit = fit_at(z, fit.loaded_frequency_hz, band, polish=not cfg.end_mirror)
+        fit = refit if refit.found else fit
+        theta = track(z, fit)
+    # pass 3 (end_mirror): the odd mirror image of the component added outside the bridge
+    if cfg.end_mirror:
+        extra = env.mirror_extension(env.signed_component(z, theta), theta,
+                                     rec.entry_pos + pad0, rec.exit_pos + pad0, reach)
+        z = _component(xe + extra, fs, band, cfg, a0, a1)[0]
+        if found:
+            refit = fit_at(z, fit.loaded_frequency_hz, band, polish=True)
+            fit = refit if refit.found else fit
+        theta = track(z, fit)
+    pads = (max(0, settle - i0) / fs, max(0, settle - (x.size - i1)) / fs)
+    return z[pad0:pad0 + x.size], theta[pad0:pad0 + x.size], fit, band, pads, found
+
+
 def _component(x, fs, band, cfg, i0, i1):
     y, pad0, pad1 = env.band_component(x, fs, band, order=cfg.filter_order,
                                        settle_cycles=cfg.settle_cycles,
@@ -176,7 +288,8 @@ def _component(x, fs, band, cfg, i0, i1):
 
 
 def estimate(passage, config=None, reference=None, *, positions_m=None):
-    """Estimate frequencies and mode shapes from one complete passage.
+    """
+    Estimate frequencies and mode shapes from one complete passage.
 
     Parameters
     ----------
@@ -241,74 +354,44 @@ def estimate(passage, config=None, reference=None, *, positions_m=None):
     warnings.extend(picks.warnings)
     ref_rows, ref_freq = _reference_rows(reference, positions, cfg.modes)
     vehicle = [fv] if fv is not None and fv_src != 'passage' else []
-    padded = [0, 0]
+    padded = [0.0, 0.0]
     modes = []
+    full = _Record(x, np.asarray(passage.chainage_m, dtype=np.float64), i0, i1,
+                   (passage.entry_ns - passage.t0_ns) / 1e9 * fs,
+                   (passage.exit_ns - passage.t0_ns) / 1e9 * fs, fs)
+    views = {1: full}
     for k, f_c in enumerate(picks.frequencies_hz, start=1):
         others = [f for f in picks.frequencies_hz if f != f_c] + vehicle
 
-        def band_at(f):
-            return env.pass_band(f, k, speed, length, neighbours_hz=others, fs_hz=fs,
+        def band_at(f, fs_view):
+            return env.pass_band(f, k, speed, length, neighbours_hz=others, fs_hz=fs_view,
                                  shift_factor=cfg.shift_factor,
                                  envelope_factor=cfg.envelope_factor,
                                  neighbour_fraction=cfg.neighbour_fraction)
 
-        band = band_at(f_c)
-        # extend the record with zeros where the margins are shorter than the filter's
-        # settling time plus the reach of the end mirror
-        settle = int(np.ceil(cfg.settle_cycles / band.half_width_hz * fs))
-        reach = int(min(0.5 * (i1 - i0), 3.0 / band.half_width_hz * fs)) if cfg.end_mirror else 0
-        pad0 = max(0, settle + reach - i0)
-        pad1 = max(0, settle + reach - (x.size - i1))
-        xe = np.concatenate([np.zeros(pad0), x, np.zeros(pad1)])
-        a0, a1 = i0 + pad0, i1 + pad0
-        z = _component(xe, fs, band, cfg, a0, a1)[0]
-        fit = None
-        if cfg.refine_carrier:
-            fit = ident.fit_carrier(z, fs, f_c, band.half_width_hz, a0, a1,
-                                    max_shift=cfg.max_frequency_shift)
-            if not fit.found:
-                warnings.append(f'mode {k}: carrier refinement found no line within '
-                                f'{band.half_width_hz:.3g} Hz of {f_c:.4g} Hz; spectrum peak '
-                                f'kept')
-                fit = None
-        if fit is None:
-            fit = ident.fit_carrier(z, fs, f_c, band.half_width_hz, a0, a1, max_shift=0.0)
-            fit = fit._replace(frequency_hz=float(f_c), loaded_frequency_hz=float(f_c))
-        theta = fit.phase_track(ident.weight_integral(z, fs, a0, a1), fs, a0)
-        moved = abs(fit.loaded_frequency_hz - f_c) > 0.1 * band.half_width_hz
-        if moved:
-            band = band_at(fit.loaded_frequency_hz)
-            if cfg.end_mirror:     # the mirror is built from a component centred in its band
-                z = _component(xe, fs, band, cfg, a0, a1)[0]
-                refit = ident.fit_carrier(z, fs, fit.loaded_frequency_hz, band.half_width_hz,
-                                          a0, a1, max_shift=cfg.max_frequency_shift)
-                if refit.found:
-                    fit = refit
-                theta = fit.phase_track(ident.weight_integral(z, fs, a0, a1), fs, a0)
-        if cfg.end_mirror or moved:
-            extra = 0.0
-            if cfg.end_mirror:
-                signed = env.signed_component(z, theta)
-                entry_pos = (passage.entry_ns - passage.t0_ns) / 1e9 * fs + pad0
-                exit_pos = (passage.exit_ns - passage.t0_ns) / 1e9 * fs + pad0
-                extra = env.mirror_extension(signed, theta, entry_pos, exit_pos, reach)
-            z = _component(xe + extra, fs, band, cfg, a0, a1)[0]
-            if cfg.refine_carrier and fit.found:
-                refit = ident.fit_carrier(z, fs, fit.loaded_frequency_hz, band.half_width_hz,
-                                          a0, a1, max_shift=cfg.max_frequency_shift)
-                if refit.found:
-                    fit = refit
-            theta = fit.phase_track(ident.weight_integral(z, fs, a0, a1), fs, a0)
+        band = band_at(f_c, fs)
+        q = _decimation(fs, band.hi_hz + band.half_width_hz) if cfg.decimate else 1
+        if q not in views:
+            views[q] = full.decimated(q)
+        rec = views[q]
+        band = band_at(f_c, rec.fs)
+        z, theta, fit, band, pads, found = _mode_component(
+            rec, band, f_c, cfg, lambda f: band_at(f, rec.fs),
+            fv if vehicle else None)
+        if not found:
+            warnings.append(f'mode {k}: carrier refinement found no line within '
+                            f'{band.half_width_hz:.3g} Hz of {f_c:.4g} Hz; spectrum peak kept')
         f_n = fit.loaded_frequency_hz
-        padded = [max(padded[0], settle - i0), max(padded[1], settle - (x.size - i1))]
+        padded = [max(padded[0], pads[0]), max(padded[1], pads[1])]
         if band.limited_by:
             warnings.append(f'mode {k}: pass band +/-{band.half_width_hz:.3g} Hz clipped from '
                             f'+/-{band.wanted_half_width_hz:.3g} Hz by the {band.limited_by}; '
                             f'the shape near the supports is less accurate')
-        signed = env.signed_component(z, theta)[pad0:pad0 + x.size]
-        z = z[pad0:pad0 + x.size]
-        raw, _ = env.sample_at_chainage(signed, passage.chainage_m, positions, i0, i1)
-        envelope, _ = env.sample_at_chainage(np.abs(z), passage.chainage_m, positions, i0, i1)
+        signed = env.signed_component(z, theta)
+        raw, _ = env.sample_at_chainage(signed, rec.chainage_m, positions, rec.i0, rec.i1)
+        envelope, _ = env.sample_at_chainage(np.abs(z), rec.chainage_m, positions, rec.i0,
+                                             rec.i1)
+        i0v, i1v = rec.i0, rec.i1
         shape, _ = env.normalise_shape(raw)
         snr = picks.snr[k - 1]
         if snr < 2.0 * cfg.min_snr:
@@ -320,16 +403,16 @@ def estimate(passage, config=None, reference=None, *, positions_m=None):
                  peak_frequency_hz=float(f_c), band_hz=(band.lo_hz, band.hi_hz),
                  unloaded_frequency_hz=float(fit.frequency_hz),
                  frequency_shift_hz=float(fit.shift_hz),
-                 snr=float(snr), amplitude_m_s2=float(np.max(np.abs(signed[i0:i1]))),
+                 snr=float(snr), amplitude_m_s2=float(np.max(np.abs(signed[i0v:i1v]))),
                  reference_frequency_hz=ref_freq(k))
         if ref_rows is not None and k <= ref_rows.shape[0]:
             m.update(mac=mac(shape, ref_rows[k - 1]), paper_mac=paper_mac(shape, ref_rows[k - 1]),
                      reference_shape=tuple(ref_rows[k - 1].tolist()))
         modes.append(ModeResult(**m))
-    if padded[0] or padded[1]:
-        warnings.append(f'margins shorter than the filter settling time: record extended '
-                        f'with zeros ({padded[0] / fs:.3g} s before, {padded[1] / fs:.3g} s '
-                        f'after); assumes a quiet vehicle outside the record')
+    if padded[0] > 0 or padded[1] > 0:
+        warnings.append(f'margins shorter than the filter settling time: record continued '
+                        f'({padded[0]:.3g} s before, {padded[1]:.3g} s after) with the '
+                        f'vehicle response faded out; assumes no bridge response outside it')
     if not modes:
         msg = 'no bridge mode identified'
         raise IdentificationError(msg)

@@ -81,13 +81,13 @@ def _validate(args):
 
 
 def drive_qos(depth=QOS_DEPTH):
-    """QoS of the played topics: RELIABLE, KEEP_LAST ``depth`` (as the drive's nodes)."""
+    """Return the QoS of the played topics: RELIABLE, KEEP_LAST ``depth``."""
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
                       reliability=ReliabilityPolicy.RELIABLE)
 
 
 def latched_qos():
-    """QoS of the scenario topic: RELIABLE, TRANSIENT_LOCAL, depth 1."""
+    """Return the QoS of the scenario topic: RELIABLE, TRANSIENT_LOCAL, depth 1."""
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL)

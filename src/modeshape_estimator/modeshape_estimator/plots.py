@@ -1,4 +1,5 @@
-"""PNG plots of an estimation result (matplotlib Agg canvas; no display, no pyplot state).
+"""
+PNG plots of an estimation result (matplotlib Agg canvas; no display, no pyplot state).
 
 * ``plot_shapes(result, path)`` - ``shapes.png``: one panel per mode, the estimated signed
   shape (markers at the grid) against the reference shape when the result carries one,

@@ -1,4 +1,5 @@
-"""Reference mode shapes and the modal assurance criterion.
+"""
+Reference mode shapes and the modal assurance criterion.
 
 * :func:`simply_supported` - ``sin(n pi x / L)`` for n = 1..n_modes (closed form; taken
   from ``bridge_sim.closed_form`` when that module provides it).
@@ -82,7 +83,7 @@ class ReferenceModes:
         return np.stack([normalise_shape(row)[0] for row in raw])
 
     def frequency_hz(self, mode):
-        """Reference frequency of mode number ``mode`` (1-based), or None."""
+        """Return the reference frequency of mode number ``mode`` (1-based), or None."""
         if self.frequencies_hz is None or not 1 <= mode <= len(self.frequencies_hz):
             return None
         return float(self.frequencies_hz[mode - 1])

@@ -158,6 +158,9 @@ def replay_bag(path, args, config):
                          f'not estimated: {exc}'))
             continue
         results.append(result)
+        notes.append(f'{path}: passage {p.index}: {p.samples} samples on the bridge at '
+                     f'{p.fs_hz:.6g} Hz, speed {p.speed_mean_m_s:.3f} +/- '
+                     f'{p.speed_std_m_s:.3f} m/s')
         for m in result.modes:
             rows.append((str(path), p.index, m.mode, m.frequency_hz, m.reference_frequency_hz,
                          m.mac, m.paper_mac, ''))

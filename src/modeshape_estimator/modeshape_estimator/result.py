@@ -1,4 +1,5 @@
-"""Estimation results: frozen dataclasses and the JSON schema ``modeshape_estimator/result/v1``.
+"""
+Estimation results: frozen dataclasses and the JSON schema ``modeshape_estimator/result/v1``.
 
 Document layout (keys in this order; ``null`` where a value is unknown)::
 
@@ -198,7 +199,8 @@ class ModeResult:
 
 @dataclass(frozen=True)
 class EstimationResult:
-    """Result of one passage (see the module notes for the JSON layout).
+    """
+    Result of one passage (see the module notes for the JSON layout).
 
     ``spectrum`` (an ``identification.Spectrum`` of the bridge part, for ``plots``) is kept in
     memory only: it is not serialised and ignored by ``==``.

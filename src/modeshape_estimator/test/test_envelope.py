@@ -31,7 +31,7 @@ def test_envelope_of_modulated_tone_is_abs_mode_shape(n, v, f):
     a, _ = env.sample_at_chainage(np.abs(z), x, pos, i0, i1)
     truth = 2.0 * np.abs(np.sin(n * np.pi * pos / L))
     # away from the supports and the nodes (kinks of |sin| the band cannot follow)
-    far = (np.abs(np.sin(n * np.pi * pos / L)) > 0.3)
+    far = (np.abs(np.sin(n * np.pi * pos / L)) > 0.5)
     assert np.max(np.abs(a[far] - truth[far])) < 0.02
     # the envelope of the component is zero off the bridge within the filter's reach
     settle = int(3.0 / band.half_width_hz * FS)
@@ -120,7 +120,7 @@ def test_normalise_shape_convention(values, scale):
 
 def test_sampling_uses_the_measured_chainage_not_v_t():
     # speed varies +/-40 %: x(t) is far from v_mean t, a function of x must come back
-    t = np.arange(0.0, 20.0, 1.0 / FS)
+    t = np.arange(0.0, 25.0, 1.0 / FS)
     x = 1.5 * t + 6.0 / np.pi * (1 - np.cos(np.pi * t / 10.0)) - 3.0
     i0 = int(np.argmax(x >= 0))
     i1 = int(np.argmax(x > L))

@@ -155,8 +155,8 @@ def test_streaming_in_random_chunks_equals_offline(seed):
     out += buf.finish()
     assert len(out) == len(offline) == 2
     for a, b in zip(out, offline):
-        assert (a.entry_ns, a.exit_ns, a.t0_ns, a.status) == (b.entry_ns, b.exit_ns, b.t0_ns,
-                                                             b.status)
+        assert (a.entry_ns, a.exit_ns, a.t0_ns, a.status) == (
+            b.entry_ns, b.exit_ns, b.t0_ns, b.status)
         assert np.array_equal(a.accel_m_s2, b.accel_m_s2)
         assert np.array_equal(a.chainage_m, b.chainage_m)
 

@@ -13,7 +13,11 @@ Reading (:func:`read_drive`) is vectorised: Imu and Odometry messages with a
 constant ``frame_id`` have a constant CDR length, so all messages of a topic are
 decoded at once with one structured numpy view over their concatenated payloads.
 Irregular messages (varying frame ids, big-endian CDR) fall back to a
-per-message rosbags deserialisation.
+per-message rosbags deserialisation. Indexed MCAP files (what rosbags and
+``ros2 bag record`` write) are read straight from their chunks: the message
+indexes give every message's offset, so a topic's payloads are gathered into one
+(N, L) array without a Python loop over messages; any other bag (sqlite3,
+unindexed or unusual MCAP) goes through rosbags' ``Reader``, with the same result.
 
 Time stamps are integer nanoseconds (``t_ns``, int64). This module imports no
 rclpy and no ``*_msgs`` package.
@@ -104,7 +108,7 @@ def _frozen(array):
     return array
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class DriveRecord:
     """
     A recorded drive as numpy arrays (read-only), as returned by :func:`read_drive`.
@@ -1062,7 +1066,9 @@ def _collect(path, choose):
     target = _locate(path)
     try:
         return _collect_mcap(path, target, choose)
-    except _NoFastPath:
+    except DriveBagError:
+        raise
+    except Exception:  # noqa: B902 - _NoFastPath or anything odd: rosbags reads it (or says why)
         return _collect_rosbags(path, choose)
 
 

@@ -1,0 +1,530 @@
+"""
+Many-passage mode shapes of a bridge kept vibrating by random excitation (traffic, wind).
+
+Why several passages
+--------------------
+On a damped bridge in service the bridge-frequency part of the test vehicle's response is
+not the free vibration of the paper (set off at entry, decayed by ``exp(-zeta w t)``), but
+the bridge's stationary random vibration under traffic: mode ``n`` contributes
+``phi_n(x(t)) A_n(t) exp(i w_n t)`` to the analytic signal of the band-passed response,
+where ``A_n`` is a slowly varying random complex amplitude with correlation time
+``1 / (zeta_n w_n)`` (2 s for mode 1 of the paper's bridge at 2 % damping, 0.5 s for
+mode 2). One passage therefore gives ``|phi_n|`` times a random modulation. Over many
+passages with independent traffic, ``E |A_n|^2`` is the same at every time, so the RMS
+of the component across passages at a chainage follows ``|phi_n|``.
+
+Algorithm (:func:`combine_passages`)
+------------------------------------
+1. Frequencies: given (``MultiPassConfig.frequencies_hz``) or picked in the passage-averaged
+   power spectrum of the bridge parts (``identification.pick_bridge_peaks``), with the
+   vehicle frequency (given or from the off-bridge margins,
+   ``identification.vehicle_frequency``, median over passages) kept out.
+2. Per passage and mode: the pass band of the paper's rule (``envelope.pass_band``), the
+   zero-phase band-pass of the long record and its analytic signal
+   (``envelope.band_component``, ``envelope.analytic_signal``), demodulated with the mode's
+   carrier, ``W_p(t) = z_p(t) exp(-i w t)``, and sampled at chainage bins ``x_k``
+   (``bin_m`` apart, by the measured chainage: ``envelope.sample_at_chainage``).
+3. The chainage cross-spectral matrix ``G_kl = mean_p conj(W_pk) W_pl``; a residual
+   carrier offset is removed from the phase of the lag-one terms. Then
+   ``G = D R D``, ``D = diag(phi(x_k))`` and ``R`` the correlation of ``A`` between the
+   times the sensor passes ``x_k`` and ``x_l``: positive, falling with the lag.
+4. Magnitude: ``|phi(x_k)| ~ sqrt(G_kk)`` (the RMS across passages).
+   Signs: the leading eigenvector of ``Re G`` restricted to the lags where the components
+   stay coherent (``coherence >= min_coherence``, at most ``max_lag_m``). For
+   ``S |D| R |D| S`` (``S`` the signs) with a non-negative ``R``, Perron-Frobenius makes
+   that vector ``S`` times a positive vector: its signs are those of the shape. Neighbouring
+   chainages vote through their co-spectrum; a node (a sign change) is bridged by the
+   lags longer than one bin.
+5. Uncertainty: ``bootstrap`` resamples of the passages (with replacement); per grid
+   point the 2.5-97.5 % band and the standard deviation of the normalised shape, and the
+   spread of the paper's accuracy measure (against the reference, or against the estimate
+   itself when no reference is given).
+6. Convergence: the same estimate from the first ``N`` passages, ``N = 1..P``, and its
+   accuracy (paper Eq. 39, ``|a.b| / (|a||b|)``, and MAC) against the reference, and against
+   the all-passage estimate.
+
+Assumptions: the passages cross the same bridge the same way (entry at chainage 0) at
+similar speeds, and the excitation is stationary over the passages (traffic of the same
+kind). The shapes are normalised as the single-passage estimator's
+(``envelope.normalise_shape``: max |value| = 1, first lobe positive).
+"""
+from dataclasses import dataclass
+import math
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+from scipy import fft as sp_fft
+from scipy import signal
+from vehicle_sensor.ros_params import check_fields, config_from_dict, config_to_dict, param
+
+from . import envelope as env
+from . import identification as ident
+from .errors import ConfigError, IdentificationError, InsufficientDataError
+from .reference import mac, paper_mac, ReferenceModes
+
+__all__ = ['MultiPassConfig', 'MultiPassMode', 'MultiPassResult', 'StudyResult',
+           'combine_passages', 'passages_from_simulations', 'plot_convergence',
+           'study_damped_traffic']
+
+
+@dataclass(frozen=True)
+class MultiPassConfig:
+    """Configuration of the many-passage estimator (frozen, validated once)."""
+
+    modes: int = param(3, 'Number of bridge modes', lo=1, hi=20)
+    grid_points: int = param(21, 'Chainage grid points from 0 to L for the shapes', lo=2,
+                             hi=100001)
+    bin_m: float = param(0.5, 'Spacing of the chainage bins of the cross-spectral matrix, m',
+                         lo=1e-3, hi=1000.0)
+    frequencies_hz: tuple[float, ...] = param(
+        (0.0,), 'Bridge frequencies, Hz, one per mode; [0.0] = pick them in the '
+        'passage-averaged spectrum', lo=0.0, hi=100000.0)
+    vehicle_frequency_hz: float = param(
+        0.0, 'Vehicle frequency kept out of the bridge peaks, Hz; 0 = from the off-bridge '
+        'margins', lo=0.0, hi=10000.0)
+    min_frequency_hz: float = param(0.5, 'Lowest frequency searched, Hz', lo=0.0, hi=10000.0)
+    max_frequency_hz: float = param(0.0, 'Highest frequency searched, Hz; 0 = 0.4 x sample '
+                                    'rate', lo=0.0, hi=100000.0)
+    min_snr: float = param(3.0, 'Smallest local SNR of a peak in the averaged spectrum',
+                           lo=1.0, hi=1e12)
+    min_relative_amplitude: float = param(1e-5, 'Smallest peak relative to the strongest',
+                                          lo=0.0, hi=1.0)
+    filter_order: int = param(4, 'Butterworth order of the band-pass prototype', lo=1, hi=12)
+    shift_factor: float = param(1.0, 'c of the pass-band rule (see envelope.pass_band)',
+                                lo=0.0, hi=10.0)
+    envelope_factor: float = param(6.0, 'd of the pass-band rule (see envelope.pass_band)',
+                                   lo=0.25, hi=100.0)
+    neighbour_fraction: float = param(0.5, 'Pass band at most this fraction of the distance '
+                                      'to the nearest other peak', lo=0.05, hi=0.95)
+    settle_cycles: float = param(2.5, 'Filter settling time in units of 1/half-width', lo=0.0,
+                                 hi=100.0)
+    min_coherence: float = param(0.3, 'Lags of the sign vote: coherence of the components at '
+                                 'least this', lo=0.0, hi=1.0)
+    max_lag_m: float = param(5.0, 'Longest chainage lag of the sign vote, m', lo=0.0,
+                             hi=100000.0)
+    track_s: float = param(1.0, 'Window of the slow phase track of each component, s (0 = '
+                           'fixed carrier)', lo=0.0, hi=1000.0)
+    normalise_passages: bool = param(False, 'Scale each passage to unit RMS over the bridge '
+                                     'before combining (equal votes)')
+    bootstrap: int = param(200, 'Bootstrap resamples of the passages (0 = none)', lo=0,
+                           hi=100000)
+    seed: int = param(0, 'Seed of the bootstrap resampling', lo=0)
+
+    def __post_init__(self):
+        check_fields(self, ConfigError)
+        f = self.given_frequencies
+        if f is not None and len(f) != self.modes:
+            msg = (f'frequencies_hz={list(self.frequencies_hz)} gives {len(f)} value(s) but '
+                   f'modes={self.modes}; give one per mode or [0.0]')
+            raise ConfigError(msg)
+
+    @property
+    def given_frequencies(self):
+        """Given frequencies as a tuple, or None to identify them."""
+        v = self.frequencies_hz
+        if all(x == 0 for x in v):
+            return None
+        return tuple(float(x) for x in v)
+
+    @classmethod
+    def from_dict(cls, d):
+        """Build from a mapping; unknown keys are rejected."""
+        return config_from_dict(cls, d, error_cls=ConfigError)
+
+    def to_dict(self):
+        """Return a dict of plain values."""
+        return config_to_dict(self)
+
+
+@dataclass(frozen=True)
+class MultiPassMode:
+    """
+    Many-passage estimate of one mode.
+
+    ``shape`` signed, max |value| = 1, at ``positions_m``; ``rms_m_s2`` the RMS of the
+    band-passed component across passages (m/s^2) there; ``band_lo`` / ``band_hi`` the
+    2.5 / 97.5 % bootstrap band and ``std`` the bootstrap standard deviation of the
+    normalised shape; ``convergence_n`` the numbers of passages with the accuracy of the
+    estimate from the first N: ``paper_mac_vs_n`` / ``mac_vs_n`` against the reference
+    (None without one) and ``self_paper_mac_vs_n`` against the all-passage estimate;
+    ``bootstrap_paper_mac`` the (2.5, 50, 97.5) % points of the paper measure of the
+    bootstrap shapes (against the reference, else against ``shape``).
+    """
+
+    mode: int
+    frequency_hz: float
+    positions_m: tuple
+    shape: tuple
+    rms_m_s2: tuple
+    band_lo: tuple
+    band_hi: tuple
+    std: tuple
+    coherent_lag_m: float
+    n_passages: int
+    convergence_n: tuple
+    self_paper_mac_vs_n: tuple
+    bootstrap_paper_mac: tuple
+    mac: Optional[float] = None
+    paper_mac: Optional[float] = None
+    paper_mac_vs_n: Optional[tuple] = None
+    mac_vs_n: Optional[tuple] = None
+    reference_shape: Optional[tuple] = None
+
+    def to_dict(self):
+        """Return a JSON-safe mapping."""
+        return {k: (list(v) if isinstance(v, tuple) else v)
+                for k, v in self.__dict__.items()}
+
+
+@dataclass(frozen=True)
+class MultiPassResult:
+    """Many-passage result: one :class:`MultiPassMode` per mode, plus what was combined."""
+
+    n_passages: int
+    vehicle_frequency_hz: Optional[float]
+    modes: tuple
+    warnings: tuple = ()
+    passage_ids: tuple = ()
+
+    def mode(self, n):
+        """Return the :class:`MultiPassMode` of mode number ``n`` (1-based)."""
+        for m in self.modes:
+            if m.mode == n:
+                return m
+        msg = f'mode {n} not in the result (modes {[m.mode for m in self.modes]})'
+        raise KeyError(msg)
+
+    def to_dict(self):
+        """Return a JSON-safe mapping (schema ``modeshape_estimator/multipass/v1``)."""
+        return {'schema': 'modeshape_estimator/multipass/v1', 'n_passages': self.n_passages,
+                'vehicle_frequency_hz': self.vehicle_frequency_hz,
+                'modes': [m.to_dict() for m in self.modes], 'warnings': list(self.warnings),
+                'passage_ids': list(self.passage_ids)}
+
+
+# ---------------------------------------------------------------------------------------
+# identification over passages
+
+def _bridge_part(p):
+    return np.asarray(p.accel_m_s2, dtype=np.float64)[p.entry_index:p.exit_index]
+
+
+def averaged_spectrum(passages):
+    """
+    Return the passage-averaged amplitude spectrum of the bridge parts (a ``Spectrum``).
+
+    Each bridge part is Hann-windowed and zero-padded to one common FFT length (8 x the
+    longest); the powers are averaged and the square root taken, so a steady tone of
+    amplitude A in every passage shows A (as ``identification.amplitude_spectrum``).
+    """
+    parts = [_bridge_part(p) for p in passages]
+    fs = float(passages[0].fs_hz)
+    n_max = max(x.size for x in parts)
+    n_min = min(x.size for x in parts)
+    nfft = sp_fft.next_fast_len(8 * n_max, real=True)
+    power = np.zeros(nfft // 2 + 1)
+    for x in parts:
+        w = signal.windows.hann(x.size, sym=False)
+        power += (2.0 * np.abs(sp_fft.rfft((x - x.mean()) * w, nfft)) / np.sum(w)) ** 2
+    amp = np.sqrt(power / len(parts))
+    return ident.Spectrum(np.arange(amp.size) * fs / nfft, amp, fs / n_min, fs / nfft,
+                          n_min / fs)
+
+
+def _speed(p):
+    return float(p.bridge_length_m) / ((p.exit_ns - p.entry_ns) / 1e9)
+
+
+def _frequencies(passages, cfg, warnings):
+    fs = float(passages[0].fs_hz)
+    length = float(passages[0].bridge_length_m)
+    max_hz = cfg.max_frequency_hz or 0.4 * fs
+    found = []
+    for p in passages:
+        fv, src = ident.vehicle_frequency(p.accel_m_s2, fs, p.entry_index, p.exit_index,
+                                          given_hz=cfg.vehicle_frequency_hz or None,
+                                          min_hz=cfg.min_frequency_hz, max_hz=max_hz)
+        if fv is not None and src != 'passage':
+            found.append(fv)
+        if cfg.vehicle_frequency_hz:
+            break
+    fv = float(np.median(found)) if found else None
+    if fv is None:
+        warnings.append('vehicle frequency unknown (no vehicle_frequency_hz, quiet margins):'
+                        ' not kept out of the bridge peaks')
+    given = cfg.given_frequencies
+    if given is not None:
+        return list(given), fv
+    spec = averaged_spectrum(passages)
+    speed = float(np.median([_speed(p) for p in passages]))
+    rate = speed / length
+    exclude = [] if fv is None else [ident.exclusion_band(fv, 2.0 * spec.resolution_hz + rate)]
+    picks = ident.pick_bridge_peaks(
+        spec, cfg.modes, min_hz=max(cfg.min_frequency_hz, (cfg.modes + 2) * rate),
+        max_hz=max_hz, merge_hz=ident.merge_distance_hz(cfg.modes, speed, length,
+                                                        spec.resolution_hz),
+        exclude=exclude, min_snr=cfg.min_snr,
+        min_relative_amplitude=cfg.min_relative_amplitude)
+    warnings.extend(picks.warnings)
+    if not picks.frequencies_hz:
+        msg = 'no bridge mode found in the passage-averaged spectrum'
+        raise IdentificationError(msg)
+    return list(picks.frequencies_hz), fv
+
+
+# ---------------------------------------------------------------------------------------
+# chainage-domain components
+
+def _demodulated(p, f_hz, k, others, cfg, bins_m):
+    """Complex component of mode ``k`` demodulated at ``f_hz``, at chainage ``bins_m``."""
+    fs = float(p.fs_hz)
+    x = np.asarray(p.accel_m_s2, dtype=np.float64)
+    length = float(p.bridge_length_m)
+    band = env.pass_band(f_hz, k, _speed(p), length, neighbours_hz=others, fs_hz=fs,
+                         shift_factor=cfg.shift_factor, envelope_factor=cfg.envelope_factor,
+                         neighbour_fraction=cfg.neighbour_fraction)
+    y, _, _ = env.band_component(x, fs, band, order=cfg.filter_order,
+                                 settle_cycles=cfg.settle_cycles,
+                                 margins=(p.entry_index, x.size - p.exit_index))
+    z = env.analytic_signal(y)
+    t = (np.arange(x.size) - p.entry_index) / fs
+    theta = 2.0 * np.pi * f_hz * t
+    if cfg.track_s > 0:
+        theta = theta + _phase_track(z * np.exp(-1j * theta), fs, cfg.track_s, p.entry_index,
+                                     p.exit_index)
+    w = z * np.exp(-1j * theta)
+    if cfg.normalise_passages:
+        r = float(np.sqrt(np.mean(np.abs(w[p.entry_index:p.exit_index]) ** 2)))
+        w = w / r if r > 0 else w
+    re, at = env.sample_at_chainage(w.real, p.chainage_m, bins_m, p.entry_index, p.exit_index)
+    im, _ = env.sample_at_chainage(w.imag, p.chainage_m, bins_m, p.entry_index, p.exit_index)
+    return re + 1j * im, (at - p.entry_index) / fs, band
+
+
+def _phase_track(w, fs_hz, track_s, i0, i1):
+    """
+    Slow phase (rad) of a demodulated component from its square (no sign flips).
+
+    ``w^2`` carries twice the phase of the random modal amplitude and none of the signs of
+    the shape; the phase increments of ``w^2`` between samples, averaged over ``track_s``
+    (weighted by ``|w|^4``) and halved, integrate to a smooth phase track that follows the
+    carrier's drift (traffic mass on the deck, the vehicle's own loading) and the slow
+    wander of the random amplitude. Constant outside the bridge part.
+    """
+    q = w[i0:i1] ** 2
+    out = np.zeros(w.size)
+    if q.size < 3:
+        return out
+    inc = q[1:] * np.conj(q[:-1])
+    n_win = max(1, int(round(track_s * fs_hz)))
+    kernel = np.ones(n_win)
+    sm = signal.fftconvolve(inc, kernel, mode='same')
+    dphi = 0.5 * np.angle(sm)
+    out[i0 + 1:i1] = np.cumsum(dphi)
+    out[i1:] = out[i1 - 1]
+    return out
+
+
+def _lag_bins(g, cfg, bin_m):
+    """Largest lag (bins) with coherence >= min_coherence, contiguous from lag 1."""
+    d = np.sqrt(np.maximum(np.real(np.diag(g)), 0.0))
+    max_lag = max(1, int(math.floor(cfg.max_lag_m / bin_m + 1e-9)))
+    lag = 0
+    for m in range(1, min(max_lag, g.shape[0] - 1) + 1):
+        num = abs(np.sum(np.diagonal(g, m)))
+        den = float(np.sum(d[:-m] * d[m:]))
+        if den <= 0 or num / den < cfg.min_coherence:
+            break
+        lag = m
+    return lag
+
+
+def _shape_from_g(g, lag):
+    """Signed shape on the bins from the cross-spectral matrix (RMS and Perron signs)."""
+    rms = np.sqrt(np.maximum(np.real(np.diag(g)), 0.0))
+    h = np.real(g).copy()
+    k = np.arange(h.shape[0])
+    h[np.abs(k[:, None] - k[None, :]) > max(lag, 1)] = 0.0
+    vals, vecs = np.linalg.eigh(h)
+    v = vecs[:, -1]
+    sign = np.where(v >= 0, 1.0, -1.0)
+    return sign * rms
+
+
+def _carrier_correction(w, t):
+    """Remove a residual carrier offset: rotate so the lag-one co-spectrum is real."""
+    dt = np.diff(t, axis=1)
+    for _ in range(2):
+        c = np.sum(w[:, 1:] * np.conj(w[:, :-1]))
+        if not np.abs(c) > 0:
+            break
+        mean_dt = float(np.mean(dt))
+        if not mean_dt > 0:
+            break
+        dw = float(np.angle(c)) / mean_dt
+        w = w * np.exp(-1j * dw * t)
+    return w
+
+
+def _to_grid(bins_m, values, positions):
+    return np.interp(positions, bins_m, values)
+
+
+def combine_passages(passages, config=None, reference=None, *, positions_m=None):
+    """
+    Combine passages under random excitation into signed mode shapes (module notes).
+
+    Parameters
+    ----------
+    passages : sequence of Passage
+        Complete passages of one bridge (``passage.extract_passages``; several drives may
+        be concatenated). Incomplete ones are skipped with a warning.
+    config : MultiPassConfig, optional
+        Defaults if None.
+    reference : ReferenceModes or array_like, optional
+        Reference shapes for the accuracy figures (array: (n_modes, len(positions_m))).
+    positions_m : array_like, optional
+        Chainages of the output (default ``config.grid_points`` from 0 to L).
+
+    Returns
+    -------
+    MultiPassResult
+
+    """
+    cfg = config if config is not None else MultiPassConfig()
+    warnings = []
+    ok = []
+    for i, p in enumerate(passages):
+        if getattr(p, 'ok', True) and p.entry_ns is not None and p.exit_ns is not None:
+            ok.append(p)
+        else:
+            warnings.append(f'passage {i} skipped: {getattr(p, "reason", "incomplete")}')
+    if not ok:
+        msg = 'combine_passages needs at least one complete passage'
+        raise InsufficientDataError(msg)
+    length = float(ok[0].bridge_length_m)
+    fs = float(ok[0].fs_hz)
+    for p in ok:
+        if not math.isclose(float(p.bridge_length_m), length, rel_tol=1e-6) or not \
+                math.isclose(float(p.fs_hz), fs, rel_tol=1e-6):
+            msg = (f'passages differ: bridge_length_m {p.bridge_length_m} vs {length}, '
+                   f'fs_hz {p.fs_hz} vs {fs}; combine passages of one bridge and rate')
+            raise ConfigError(msg)
+    positions = (np.linspace(0.0, length, cfg.grid_points) if positions_m is None
+                 else np.asarray(positions_m, dtype=np.float64))
+    n_bins = max(3, int(round(length / cfg.bin_m)) + 1)
+    bins = np.linspace(0.0, length, n_bins)
+    bin_m = bins[1] - bins[0]
+    freqs, fv = _frequencies(ok, cfg, warnings)
+    ref_rows = None
+    if reference is not None:
+        if isinstance(reference, ReferenceModes):
+            ref_rows = reference.shapes_at(positions)
+        else:
+            arr = np.atleast_2d(np.asarray(reference, dtype=np.float64))
+            ref_rows = np.stack([env.normalise_shape(r)[0] for r in arr])
+    rng = np.random.default_rng(cfg.seed)
+    n_p = len(ok)
+    boot_idx = rng.integers(0, n_p, (cfg.bootstrap, n_p)) if cfg.bootstrap else None
+    modes = []
+    for k, f_k in enumerate(freqs, start=1):
+        others = [f for f in freqs if f != f_k] + ([fv] if fv is not None else [])
+        rows, times = [], []
+        band = None
+        for p in ok:
+            w, t, band = _demodulated(p, f_k, k, others, cfg, bins)
+            rows.append(w)
+            times.append(t)
+        w = _carrier_correction(np.array(rows), np.array(times))
+        if band is not None and band.limited_by:
+            warnings.append(f'mode {k}: pass band clipped by the {band.limited_by}')
+
+        def estimate(sel, lag=None):
+            ws = w[sel]
+            g = ws.conj().T @ ws / max(len(ws), 1)
+            lg = _lag_bins(g, cfg, bin_m) if lag is None else lag
+            raw = _shape_from_g(g, lg)
+            rms = np.sqrt(np.maximum(np.real(np.diag(g)), 0.0))
+            return raw, rms, lg
+
+        raw, rms, lag = estimate(np.arange(n_p))
+        if lag == 0:
+            warnings.append(f'mode {k}: components not coherent even one bin ({bin_m:.3g} m)'
+                            f' apart: signs unreliable')
+        shape, scale = env.normalise_shape(_to_grid(bins, raw, positions))
+        rms_grid = _to_grid(bins, rms, positions)
+        ref = ref_rows[k - 1] if ref_rows is not None and k <= ref_rows.shape[0] else None
+        # convergence with the number of passages (the first N)
+        conv_n, self_vs_n, ref_vs_n, ref_mac_vs_n = [], [], [], []
+        for n in range(1, n_p + 1):
+            s_n = env.normalise_shape(_to_grid(bins, estimate(np.arange(n))[0], positions))[0]
+            conv_n.append(n)
+            self_vs_n.append(paper_mac(s_n, shape) if np.any(s_n) else 0.0)
+            if ref is not None:
+                ref_vs_n.append(paper_mac(s_n, ref) if np.any(s_n) else 0.0)
+                ref_mac_vs_n.append(mac(s_n, ref) if np.any(s_n) else 0.0)
+        # bootstrap
+        if boot_idx is not None:
+            boots = []
+            for sel in boot_idx:
+                s_b = env.normalise_shape(_to_grid(bins, estimate(sel)[0], positions))[0]
+                if np.dot(s_b, shape) < 0:
+                    s_b = -s_b
+                boots.append(s_b)
+            boots = np.array(boots)
+            lo, hi = np.percentile(boots, [2.5, 97.5], axis=0)
+            std = np.std(boots, axis=0)
+            target = ref if ref is not None else shape
+            pm = [paper_mac(b, target) if np.any(b) else 0.0 for b in boots]
+            boot_pm = tuple(float(v) for v in np.percentile(pm, [2.5, 50.0, 97.5]))
+        else:
+            lo = hi = shape
+            std = np.zeros_like(shape)
+            boot_pm = (float('nan'),) * 3
+        m = dict(mode=k, frequency_hz=float(f_k), positions_m=tuple(positions.tolist()),
+                 shape=tuple(shape.tolist()), rms_m_s2=tuple(rms_grid.tolist()),
+                 band_lo=tuple(lo.tolist()), band_hi=tuple(hi.tolist()),
+                 std=tuple(std.tolist()), coherent_lag_m=float(lag * bin_m), n_passages=n_p,
+                 convergence_n=tuple(conv_n), self_paper_mac_vs_n=tuple(self_vs_n),
+                 bootstrap_paper_mac=boot_pm)
+        if ref is not None:
+            m.update(mac=mac(shape, ref), paper_mac=paper_mac(shape, ref),
+                     paper_mac_vs_n=tuple(ref_vs_n), mac_vs_n=tuple(ref_mac_vs_n),
+                     reference_shape=tuple(ref.tolist()))
+        modes.append(MultiPassMode(**m))
+    return MultiPassResult(n_passages=n_p, vehicle_frequency_hz=fv, modes=tuple(modes),
+                           warnings=tuple(warnings),
+                           passage_ids=tuple(f'{p.source}#{p.index}' for p in ok))
+
+
+# ---------------------------------------------------------------------------------------
+# simulated drives and the study
+
+def passage_from_simulation(sim, *, config=None):
+    """
+    Cut the passage of a ``bridge_sim`` run as an ideal sensor and odometer would record it.
+
+    The IMU is the ideal specific force of the sensor's sprung mass at the simulation
+    rate; the odometry is the true chainage and speed at the same stamps. Returns the one
+    complete :class:`~modeshape_estimator.passage.Passage` (``extract_passages``).
+    """
+    from .passage import extract_passages
+    t_ns = sim.t_ns
+    sc = sim.scenario
+    source = f'{sc.name}:seed={sc.seed}:pass={sim.pass_index}'
+    found = [p for p in extract_passages(t_ns, sim.specific_force_m_s2, t_ns,
+                                         sim.chainage_m[:, 0], sim.speed_m_s,
+                                         bridge_length_m=sc.bridge.length_m, config=config,
+                                         source=source) if p.ok]
+    if len(found) != 1:
+        msg = f'simulated run {source} gives {len(found)} complete passages, expected 1'
+        raise InsufficientDataError(msg)
+    return found[0]
+
+
+def passages_from_simulations(scenario, n_passes, *, first_pass=0, config=None):
+    """Simulate passes ``first_pass ..`` of ``scenario`` (independent draws) and cut them."""
+    from bridge_sim.simulation import simulate
+    return [passage_from_simulation(simulate(scenario, pass_index=i), config=config)
+            for i in range(first_pass, first_pass + int(n_passes))]

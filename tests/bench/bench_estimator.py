@@ -1,0 +1,84 @@
+"""
+Benchmark of the estimator core (``make bench``; prints figures and ratios, asserts nothing).
+
+- ``estimate`` on one 15,001-sample passage (paper case, 2 m/s over 30 m at 1 kHz, 2.5 s
+  margins each side, 3 modes), best and median of several runs, against the 50 ms goal;
+  wall-clock and the process's CPU time (the latter does not count other jobs' load).
+- "Exit event to result" as the node sees it: the simulated drive streamed through a
+  ``PassageBuffer`` in 10 ms chunks; the time of the call that completes the passage plus
+  ``estimate`` on it.
+- The same passage with ``end_mirror`` off and with a constant carrier (what the options
+  cost).
+"""
+import time
+
+GOAL_S = 0.050
+
+
+def _times(fn, repeat, clock=time.perf_counter):
+    out = []
+    for _ in range(repeat):
+        t0 = clock()
+        fn()
+        out.append(clock() - t0)
+    return sorted(out)
+
+
+def main():
+    """Run the benchmark and print the figures."""
+    import numpy as np
+
+    from bridge_sim.scenario import load_scenario
+    from bridge_sim.simulation import simulate
+    from modeshape_estimator.passage import extract_passages, PassageBuffer
+    from modeshape_estimator.pipeline import estimate, EstimatorConfig
+
+    sim = simulate(load_scenario('paper_2ms'))
+    t_ns = np.round(sim.time_s * 1e9).astype(np.int64)
+    f = sim.body_acc_m_s2[:, 0] + sim.gravity_m_s2
+    x = sim.chainage_m[:, 0]
+    (p,) = extract_passages(t_ns, f, t_ns, x, sim.speed_m_s, bridge_length_m=30.0)
+    cfg = EstimatorConfig()
+    estimate(p, cfg)                      # warm-up (imports, caches)
+    ts = _times(lambda: estimate(p, cfg), 15)
+    best, med = ts[0], ts[len(ts) // 2]
+    cpu = _times(lambda: estimate(p, cfg), 15, time.process_time)
+    print(f'estimate: passage of {p.samples} samples on the bridge '
+          f'({p.accel_m_s2.size} with margins), {len(estimate(p, cfg).modes)} modes')
+    print(f'  best {best * 1e3:7.2f} ms   median {med * 1e3:7.2f} ms   goal <= 50 ms   '
+          f'ratio best/goal {best / GOAL_S:.2f}  median/goal {med / GOAL_S:.2f}')
+    print(f'  CPU time of the process (insensitive to other load on the 2 cores): best '
+          f'{cpu[0] * 1e3:7.2f} ms   median {cpu[len(cpu) // 2] * 1e3:7.2f} ms   ratio '
+          f'median/goal {cpu[len(cpu) // 2] / GOAL_S:.2f}')
+
+    def stream():
+        # the drive ends 2.5 s after exit, before the 7.5 s exit margin is covered: the
+        # passage completes at finish() (the node calls it when the IMU goes quiet)
+        buf = PassageBuffer(bridge_length_m=30.0, config=cfg.passage)
+        step = 10
+        for i in range(0, t_ns.size, step):
+            sl = slice(i, i + step)
+            t0 = time.perf_counter()
+            done = buf.add_odom(t_ns[sl], x[sl], sim.speed_m_s[sl])
+            done += buf.add_imu(t_ns[sl], f[sl])
+            if done:
+                break
+        else:
+            t0 = time.perf_counter()
+            done = buf.finish()
+        estimate(done[0], cfg)
+        return time.perf_counter() - t0
+
+    ts = sorted(stream() for _ in range(5))
+    print(f'exit event to result (streamed in 10 ms chunks, cut + estimate): '
+          f'best {ts[0] * 1e3:7.2f} ms   median {ts[2] * 1e3:7.2f} ms   '
+          f'ratio median/goal {ts[2] / GOAL_S:.2f}')
+    for label, c in (('end_mirror off', EstimatorConfig(end_mirror=False)),
+                     ('constant carrier', EstimatorConfig(max_frequency_shift=0.0))):
+        t = _times(lambda: estimate(p, c), 7)
+        print(f'  {label:17s}: best {t[0] * 1e3:7.2f} ms   median {t[3] * 1e3:7.2f} ms')
+    return 0
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,115 @@
+"""
+Whole-system accuracy on simulated passages of the seed paper's case (Sec. 5, Tables 1-2).
+
+The paper's bridge and vehicle (``bridge_sim`` scenarios ``paper_2ms``, ``paper_4ms``,
+``paper_8ms``, ``paper_traffic``), smooth road, ideal sensor: the specific force
+``body_acc_m_s2[:, 0] + g`` and the true chainage go through the estimator's own passage
+cutter and :func:`modeshape_estimator.pipeline.estimate`, unchanged. Shapes are compared at
+the 21 nodes of the paper's 20-element mesh with the FE modes of the same bridge
+(``bridge_sim.beam.BeamModel``) and with ``sin(n pi x / L)``, in the paper's Eq. 39 measure
+``|a.b| / (|a| |b|)``.
+"""
+import numpy as np
+import pytest
+
+from modeshape_estimator.passage import extract_passages
+from modeshape_estimator.pipeline import estimate, EstimatorConfig
+from modeshape_estimator.reference import fe_reference, paper_mac, simply_supported
+
+# Table 1 of the seed paper (its Eq. 39 measure), modes 1-3
+TABLE_1 = {2.0: (0.9984, 0.9999, 0.9981), 4.0: (0.9998, 0.9955, 0.8858),
+           8.0: (0.9997, 0.9790, 0.6824)}
+GOAL = 0.999            # the issue's goal for all nine
+REACHED = 0.9999        # what this estimator reaches on every one of the nine (>= 0.99995)
+SPEED_SCENARIOS = {2.0: 'paper_2ms', 4.0: 'paper_4ms', 8.0: 'paper_8ms'}
+
+
+def run(name):
+    from bridge_sim.scenario import load_scenario
+    from bridge_sim.simulation import simulate
+    scenario = load_scenario(name)
+    sim = simulate(scenario)
+    t_ns = np.round(sim.time_s * 1e9).astype(np.int64)
+    f = sim.body_acc_m_s2[:, 0] + sim.gravity_m_s2            # ideal accelerometer
+    passages = extract_passages(t_ns, f, t_ns, sim.chainage_m[:, 0], sim.speed_m_s,
+                                bridge_length_m=scenario.bridge.length_m, source=name)
+    assert [p.status for p in passages] == ['complete']
+    ref = fe_reference(scenario, 3)
+    return scenario, passages[0], ref, estimate(passages[0], EstimatorConfig(), ref)
+
+
+@pytest.fixture(scope='module')
+def results():
+    return {v: run(name) for v, name in SPEED_SCENARIOS.items()}
+
+
+@pytest.mark.parametrize('speed', sorted(SPEED_SCENARIOS))
+def test_shapes_beat_table_1_and_reach_the_goal(results, speed):
+    scenario, passage, ref, r = results[speed]
+    length = scenario.bridge.length_m
+    nodes = np.linspace(0.0, length, 21)
+    assert passage.samples == pytest.approx(length / speed * 1000.0, abs=2)
+    assert [m.mode for m in r.modes] == [1, 2, 3]
+    for m, paper in zip(r.modes, TABLE_1[speed]):
+        assert np.allclose(m.positions_m, nodes)
+        assert m.paper_mac >= paper
+        assert m.paper_mac >= GOAL
+        assert m.paper_mac >= REACHED
+        assert m.mac == pytest.approx(m.paper_mac ** 2)
+        # the paper's "theoretical" shapes, sin(n pi x / L)
+        sine = simply_supported(length, 3, nodes)[m.mode - 1]
+        assert paper_mac(m.shape, sine) >= REACHED
+
+
+@pytest.mark.parametrize('speed', sorted(SPEED_SCENARIOS))
+def test_frequencies_within_one_percent_of_fe(results, speed):
+    _, _, ref, r = results[speed]
+    for m in r.modes:
+        fe = ref.frequency_hz(m.mode)
+        assert m.reference_frequency_hz == fe
+        assert abs(m.frequency_hz / fe - 1.0) < 0.01
+        assert abs(m.unloaded_frequency_hz / fe - 1.0) < 0.015
+    assert r.vehicle_frequency_source == 'off_bridge'
+    fv = np.sqrt(170e3 / 1000.0) / (2 * np.pi)
+    assert r.vehicle_frequency_hz == pytest.approx(fv, rel=2e-3)
+
+
+@pytest.mark.parametrize('speed', sorted(SPEED_SCENARIOS))
+def test_signs_right_away_from_the_nodes(results, speed):
+    _, _, ref, r = results[speed]
+    for m in r.modes:
+        truth = np.array(m.reference_shape)
+        est = np.array(m.shape)
+        away = np.abs(truth) >= 0.1           # a tenth of the peak from any node
+        assert np.all(np.sign(est[away]) == np.sign(truth[away]))
+        assert np.max(np.abs(est - truth)) < 0.03
+
+
+@pytest.fixture(scope='module')
+def traffic():
+    return run('paper_traffic')
+
+
+def test_traffic_frequencies_follow_the_mass_loading(traffic):
+    # Three accompanying sprung masses (Table 2) on the deck raise mode 1 (vehicle
+    # frequency below the bridge's): first-order bound with all four at mid-span,
+    # df / f <= 4 (m_v / M_1) w_v^2 / (w_1^2 - w_v^2) / 2, M_1 = m L / 2.
+    scenario, _, ref, r = traffic
+    m_v, k_v = 1000.0, 170e3
+    modal_mass = scenario.bridge.mass_per_length_kg_m * scenario.bridge.length_m / 2
+    for m in r.modes:
+        fe = ref.frequency_hz(m.mode)
+        wv2, wb2 = k_v / m_v, (2 * np.pi * fe) ** 2
+        bound = 4 * (m_v / modal_mass) * wv2 / (wb2 - wv2) / 2
+        assert -0.005 <= m.frequency_hz / fe - 1.0 <= bound + 0.005
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    'paper_traffic: MAC ~0.985 / 0.948 / 0.710 (seed 0; 0.61-0.997 over seeds 0-5) against '
+    "the paper's 0.9990 / 0.999 / 0.9994. The accompanying vehicles start on the deck and "
+    'leave it during the test passage; each exit changes the amplitude and phase of the '
+    "bridge's free vibration, so its envelope is not the mode shape there. Not solved."))
+def test_traffic_shapes_reach_the_paper(traffic):
+    _, _, _, r = traffic
+    for m in r.modes:
+        assert m.paper_mac >= 0.999
