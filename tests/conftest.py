@@ -1,4 +1,5 @@
-"""Fixtures for the whole-system tests: local process graphs and an rclpy probe node.
+"""
+Fixtures for the whole-system tests: local process graphs and an rclpy probe node.
 
 ``graph`` starts the installed executables as separate processes on a private ROS domain
 (:class:`bridge_sim.local_graph.LocalGraph`) and always stops them and removes their Fast DDS
@@ -21,7 +22,7 @@ def pytest_runtest_makereport(item, call):
 
 @pytest.fixture
 def graph(tmp_path, request):
-    """A :class:`~bridge_sim.local_graph.LocalGraph` on a private domain; stopped at the end."""
+    """Yield a :class:`~bridge_sim.local_graph.LocalGraph` on a private domain; stop it after."""
     from bridge_sim.local_graph import LocalGraph
     g = LocalGraph(log_dir=tmp_path / 'graph')
     try:
@@ -40,11 +41,11 @@ class RosProbe:
 
     def __init__(self, domain_id, name='graph_test_probe'):
         import rclpy
-        from rclpy.executors import SingleThreadedExecutor
+        from modeshape_estimator.node import make_executor
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain_id)
         self.node = rclpy.create_node(name, context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor = make_executor(self.context)
         self.executor.add_node(self.node)
 
     def spin_for(self, seconds):
@@ -54,7 +55,8 @@ class RosProbe:
             self.executor.spin_once(timeout_sec=0.02)
 
     def spin_until(self, predicate, timeout_s, what, *, graph=None, alive=()):
-        """Spin until ``predicate()`` is true; fail after ``timeout_s`` saying ``what``.
+        """
+        Spin until ``predicate()`` is true; fail after ``timeout_s`` saying ``what``.
 
         With ``graph`` and ``alive`` (process names), fail early if one of them exits.
         """
@@ -105,7 +107,7 @@ class RosProbe:
 
 @pytest.fixture
 def ros_probe(graph):
-    """A :class:`RosProbe` on the graph's domain (closed after the test)."""
+    """Yield a :class:`RosProbe` on the graph's domain (closed after the test)."""
     probe = RosProbe(graph.domain_id)
     try:
         yield probe

@@ -24,10 +24,10 @@ REACHED = 0.9999        # what this estimator reaches on every one of the nine (
 SPEED_SCENARIOS = {2.0: 'paper_2ms', 4.0: 'paper_4ms', 8.0: 'paper_8ms'}
 
 
-def run(name):
+def run(name, **overrides):
     from bridge_sim.scenario import load_scenario
     from bridge_sim.simulation import simulate
-    scenario = load_scenario(name)
+    scenario = load_scenario(name, **overrides)
     sim = simulate(scenario)
     t_ns = np.round(sim.time_s * 1e9).astype(np.int64)
     f = sim.body_acc_m_s2[:, 0] + sim.gravity_m_s2            # ideal accelerometer
@@ -83,6 +83,16 @@ def test_signs_right_away_from_the_nodes(results, speed):
         away = np.abs(truth) >= 0.1           # a tenth of the peak from any node
         assert np.all(np.sign(est[away]) == np.sign(truth[away]))
         assert np.max(np.abs(est - truth)) < 0.03
+
+
+def test_slower_than_the_paper_1_m_s(results):
+    # beyond Table 1: 30 s on the bridge; the FE deck's element-passing excitation (v / 1.5 m
+    # and harmonics) puts lines below mode 1 that do not vanish at the supports
+    _, _, ref, r = run('paper_2ms', speed_m_s=1.0)
+    assert [m.mode for m in r.modes] == [1, 2, 3]
+    for m in r.modes:
+        assert m.paper_mac >= REACHED
+        assert abs(m.frequency_hz / ref.frequency_hz(m.mode) - 1.0) < 0.01
 
 
 @pytest.fixture(scope='module')

@@ -46,14 +46,14 @@ def test_smooth_road_contact_regression_reaches_0999(smooth_drives, speed):
 
 
 def test_smooth_road_16_m_s(smooth_drives):
-    # S_n and the crossing's few carrier cycles limit it; what is reached, and above the paper
+    # reported: S_n and the crossing's few carrier cycles limit both methods (the baseline
+    # is as good here); the level contact_ls reaches
     sc, sim = smooth_drives[16.0]
     p = M.passage_from_simulation(sim)
     ours = macs('contact_ls', p, sc)
     paper = macs('paper', p, sc)
     print(f'\n16 m/s  paper {np.round(paper, 5)}  contact_ls {np.round(ours, 5)}')
     assert np.all(ours >= 0.998)
-    assert np.all(ours > paper)
 
 
 def test_passage_only_record_needs_no_margins(smooth_drives):
@@ -149,3 +149,15 @@ def test_accuracy_table_function():
     # (about 3e-5 m/s^2 at this speed) in noise
     assert good[1] > 0.999
     assert bad[3] < good[3]
+
+
+def test_methods_take_the_pipelines_passage(smooth_drives):
+    # the estimator's own passage cutter (uniform clock, specific force with gravity, margins)
+    from modeshape_estimator.passage import extract_passages
+    sc, sim = smooth_drives[4.0]
+    found = [p for p in extract_passages(sim.t_ns, sim.specific_force_m_s2, sim.t_ns,
+                                         sim.chainage_m[:, 0], sim.speed_m_s,
+                                         bridge_length_m=sc.bridge.length_m) if p.ok]
+    assert len(found) == 1
+    ours = macs('contact_ls', found[0], sc)
+    assert np.all(ours >= 0.999)

@@ -1,4 +1,5 @@
-"""The simulated drive over real DDS: bridge_sim_node -> vehicle_sensor_node -> this test.
+"""
+The simulated drive over real DDS: bridge_sim_node -> vehicle_sensor_node -> this test.
 
 Both nodes run as separate OS processes on a private ROS domain (LocalGraph), started with
 the YAML files the launch file uses. One passage of the paper's case must arrive complete
@@ -8,9 +9,14 @@ plus the vehicle_sensor models (``bridge_sim.simulate_cli.simulate_drive``).
 """
 import numpy as np
 import pytest
+from rclpy.event_handler import SubscriptionEventCallbacks
 
-RTF = 2.0
-"""Real-time factor of the test: 2400 msg/s into vehicle_sensor_node, below the 3000 limit."""
+RTF = 1.0
+"""Real-time factor of the whole-chain test: 1200 msg/s into vehicle_sensor_node, which
+takes about 2.5 times that on an idle machine; the slack absorbs other load on 2 cores."""
+SETTLE_S = 2.0
+"""bridge_sim_node's pause between seeing its subscriber and publishing (lets every
+reader in the graph match its writer)."""
 
 
 class Collector:
@@ -22,8 +28,14 @@ class Collector:
         self.msg_type = msg_type
         self.extract = extract
         # raw: the callback only stores bytes, so the probe keeps up on 2 busy cores
+        self.matched = 0
+        events = SubscriptionEventCallbacks(matched=self._on_matched)
         self.sub = probe.node.create_subscription(
-            msg_type, topic, self.raw.append, drive_qos(depth), raw=True)
+            msg_type, topic, self.raw.append, drive_qos(depth), raw=True,
+            event_callbacks=events)
+
+    def _on_matched(self, info):
+        self.matched = info.current_count
 
     @property
     def count(self):
@@ -52,24 +64,27 @@ def test_paper_passage_arrives_complete_and_matches_offline(graph, ros_probe):
     sensor_yaml = config_file('vehicle_sensor', 'vehicle_sensor.yaml')
     sim_yaml = config_file('bridge_sim', 'bridge_sim.yaml')
     drive_yaml = config_file('bridge_sim', 'drive.yaml')
-    imu = Collector(ros_probe, Imu, '/vehicle/imu', imu_sample, 4000)
-    odom = Collector(ros_probe, Odometry, '/vehicle/odom', odom_sample, 4000)
-    truth_odom = Collector(ros_probe, Odometry, '/bridge_sim/odom', odom_sample, 4000)
-
-    graph.start('vehicle_sensor', 'vehicle_sensor_node', name='vehicle_sensor_node',
-                params_files=[sensor_yaml, drive_yaml])
-    ros_probe.spin_until(lambda: ros_probe.node.count_publishers('/vehicle/imu') >= 1, 30.0,
-                         'vehicle_sensor_node on /vehicle/imu', graph=graph,
-                         alive=['vehicle_sensor_node'])
-    ros_probe.spin_for(0.5)
-    # drive.yaml makes bridge_sim wait for one subscriber (vehicle_sensor_node) on its imu
-    graph.start('bridge_sim', 'bridge_sim_node', name='bridge_sim_node',
-                params_files=[sim_yaml, drive_yaml],
-                params={'real_time_factor': RTF})
-
+    # the offline truth first (not while the graph competes for the 2 cores)
     scenario = load_scenario('paper_2ms')
     drive = simulate_drive(scenario, load_sensor(str(sensor_yaml)), passes=1)
     n_imu = drive.imu_t_ns.size
+    imu = Collector(ros_probe, Imu, '/vehicle/imu', imu_sample, 20000)
+    odom = Collector(ros_probe, Odometry, '/vehicle/odom', odom_sample, 20000)
+    truth_odom = Collector(ros_probe, Odometry, '/bridge_sim/odom', odom_sample, 20000)
+
+    # the simulator first: it waits for its subscriber (drive.yaml), so the probe can match
+    # its odometry writer before anything is published
+    graph.start('bridge_sim', 'bridge_sim_node', name='bridge_sim_node',
+                params_files=[sim_yaml, drive_yaml],
+                params={'real_time_factor': RTF, 'settle_s': SETTLE_S})
+    ros_probe.spin_until(lambda: truth_odom.matched >= 1, 60.0,
+                         'the probe to match /bridge_sim/odom', graph=graph,
+                         alive=['bridge_sim_node'])
+    graph.start('vehicle_sensor', 'vehicle_sensor_node', name='vehicle_sensor_node',
+                params_files=[sensor_yaml, drive_yaml])
+    ros_probe.spin_until(lambda: imu.matched >= 1 and odom.matched >= 1, 60.0,
+                         'the probe to match /vehicle/imu and /vehicle/odom', graph=graph,
+                         alive=['vehicle_sensor_node', 'bridge_sim_node'])
 
     ros_probe.spin_until(lambda: graph.processes['bridge_sim_node'].returncode is not None,
                          120.0, 'bridge_sim_node to publish the passage and exit',
@@ -112,19 +127,20 @@ def test_passes_follow_each_other_and_redraw_the_road_when_asked(graph, ros_prob
     from sensor_msgs.msg import Imu
     from vehicle_sensor.ros_convert import imu_sample, odom_sample, stamp_to_ns
 
-    imu = Collector(ros_probe, Imu, '/bridge_sim/imu', imu_sample, 4000)
-    odom = Collector(ros_probe, Odometry, '/bridge_sim/odom', odom_sample, 4000)
+    imu = Collector(ros_probe, Imu, '/bridge_sim/imu', imu_sample, 20000)
+    odom = Collector(ros_probe, Odometry, '/bridge_sim/odom', odom_sample, 20000)
     clock = []
     ros_probe.node.create_subscription(Clock, '/clock',
                                        lambda m: clock.append(stamp_to_ns(m.clock)),
                                        drive_qos(4000))
-    graph.start('bridge_sim', 'bridge_sim_node', name='bridge_sim_node',
-                params_files=[config_file('bridge_sim', 'bridge_sim.yaml')],
-                params={'passes': 2, 'redraw_per_pass': True, 'roughness': 'A', 'seed': 3,
-                        'real_time_factor': 2.5, 'wait_for_subscribers': 1})
     scenario = load_scenario('paper_2ms', roughness='A', seed=3, redraw_per_pass=True)
     runs = [simulate(scenario, pass_index=k) for k in range(2)]
     n = [r.time_s.size for r in runs]
+    graph.start('bridge_sim', 'bridge_sim_node', name='bridge_sim_node',
+                params_files=[config_file('bridge_sim', 'bridge_sim.yaml')],
+                params={'passes': 2, 'redraw_per_pass': True, 'roughness': 'A', 'seed': 3,
+                        'real_time_factor': 2.5, 'wait_for_subscribers': 1,
+                        'settle_s': SETTLE_S})
     ros_probe.spin_until(lambda: graph.processes['bridge_sim_node'].returncode is not None,
                          120.0, 'bridge_sim_node to publish two passes', graph=graph,
                          alive=['bridge_sim_node'])

@@ -1,4 +1,5 @@
-"""The whole graph over real DDS: simulator, sensor and estimator as separate processes.
+"""
+The whole graph over real DDS: simulator, sensor and estimator as separate processes.
 
 With an ideal sensor on the paper's case (30 m, 2 m/s, smooth road) the estimator's
 ``~/result`` must give the FE frequencies of the bridge within 1 % and mode 1 with
@@ -11,7 +12,9 @@ import json
 import numpy as np
 import pytest
 
-RTF = 2.0
+RTF = 1.0
+"""Real-time factor: the chain takes about 2.5 on an idle machine; the slack absorbs load."""
+SETTLE_S = 2.0
 ESTIMATOR = 'modeshape_estimator_node'
 
 
@@ -24,12 +27,15 @@ def test_full_graph_identifies_paper_modes(graph, ros_probe, tmp_path):
     from modeshape_estimator.node import latched_qos
     from std_msgs.msg import String
     from vehicle_sensor.drive_bag import read_drive
+    from visualization_msgs.msg import Marker, MarkerArray
 
     drive_yaml = config_file('bridge_sim', 'drive.yaml')
     out = tmp_path / 'out'
-    results, diagnostics = [], []
+    results, diagnostics, markers = [], [], []
     ros_probe.node.create_subscription(String, f'/{ESTIMATOR}/result',
                                        lambda m: results.append(m.data), latched_qos())
+    ros_probe.node.create_subscription(MarkerArray, f'/{ESTIMATOR}/mode_shapes',
+                                       markers.append, latched_qos())
     ros_probe.node.create_subscription(DiagnosticArray, '/diagnostics',
                                        diagnostics.append, 10)
 
@@ -59,7 +65,7 @@ def test_full_graph_identifies_paper_modes(graph, ros_probe, tmp_path):
 
     graph.start('bridge_sim', 'bridge_sim_node', name='bridge_sim_node',
                 params_files=[config_file('bridge_sim', 'bridge_sim.yaml'), drive_yaml],
-                params={'real_time_factor': RTF})
+                params={'real_time_factor': RTF, 'settle_s': SETTLE_S})
     ros_probe.spin_until(lambda: node.count_publishers('/clock') >= 1, 30.0,
                          'bridge_sim_node', graph=graph, alive=['bridge_sim_node'])
     bad = ros_probe.set_parameter('bridge_sim_node', 'real_time_factor', 0.0)
@@ -83,6 +89,17 @@ def test_full_graph_identifies_paper_modes(graph, ros_probe, tmp_path):
     assert len(modes[1]['positions_m']) == 21
     assert modes[1]['positions_m'][0] == pytest.approx(0.0)
     assert modes[1]['positions_m'][-1] == pytest.approx(30.0)
+
+    # one line strip per mode in frame bridge: x = chainage, z = shape_scale_m (set to 2.0
+    # at run time above) x shape
+    ros_probe.spin_until(lambda: markers, 10.0, 'a MarkerArray on ~/mode_shapes')
+    strips = [m for m in markers[-1].markers if m.type == Marker.LINE_STRIP]
+    assert sorted(m.id for m in strips) == [1, 2, 3]
+    for m in strips:
+        assert m.header.frame_id == 'bridge'
+        np.testing.assert_allclose([p.x for p in m.points], modes[m.id]['positions_m'])
+        np.testing.assert_allclose([p.z for p in m.points],
+                                   2.0 * np.asarray(modes[m.id]['shape']), rtol=1e-12)
 
     # the estimator stops by itself after max_passages=1, with exit code 0
     assert graph.wait(ESTIMATOR, timeout_s=30.0) == 0

@@ -1,4 +1,5 @@
-"""Launch files and parameter YAMLs, checked without a ROS install (no ``launch`` here).
+"""
+Launch files and parameter YAMLs, checked without a ROS install (no ``launch`` here).
 
 The launch files are compiled and run against small stand-ins of ``launch`` /
 ``launch_ros`` that record what they are asked to start; every YAML they reference must

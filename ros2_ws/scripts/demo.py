@@ -1,4 +1,5 @@
-"""``make demo``: one simulated drive through the whole ROS 2 graph, then the modes table.
+"""
+``make demo``: one simulated drive through the whole ROS 2 graph, then the modes table.
 
 Starts bridge_sim_node, vehicle_sensor_node and modeshape_estimator_node as separate
 processes over Fast DDS on a private domain (``bridge_sim.local_graph``, the same YAML files
@@ -10,17 +11,18 @@ Eq. 39 measure and the paper's own value for that case), and leaves in ``--out``
 as received) and ``logs/``. Exit code 0, or 1 with a one-line reason.
 
 Options (an empty string means the default): ``--speed`` m/s, ``--roughness`` none|A..H,
-``--traffic`` 1 (the paper's Table 2 traffic), ``--rtf`` real-time factor (default 2.0,
-lossless; see bridge_sim.node).
+``--traffic`` 1 (the paper's Table 2 traffic), ``--rtf`` real-time factor (default 1.5,
+lossless with slack for other load; see bridge_sim.node).
 """
 import argparse
 import json
+import math
 from pathlib import Path
 import shutil
 import sys
 import time
 
-DEFAULT_RTF = 2.0
+DEFAULT_RTF = 1.5
 ESTIMATOR = 'modeshape_estimator_node'
 ROUGHNESS = ('none', 'A', 'B', 'C', 'D', 'E', 'F', 'G', 'H')
 # The seed paper's MAC values (its Eq. 39), modes 1-3: Table 1 (smooth road, speed in m/s),
@@ -137,6 +139,8 @@ def run(opts):
         fe_hz = [float(f) for f in BeamModel(scenario.bridge).modes(3).frequencies_hz]
     except BridgeSimError as exc:
         raise DemoError(str(exc)) from None
+    axle = scenario.vehicle.axles[0]       # the test vehicle's suspension, known to the user
+    vehicle_hz = round(math.sqrt(axle.stiffness_n_m / axle.mass_kg) / (2.0 * math.pi), 4)
     crossing_s = (scenario.approach_m + scenario.bridge.length_m + scenario.exit_m) / opts.speed
     print(f'demo: scenario {name}: {scenario.bridge.length_m:g} m bridge, '
           f'{opts.speed:g} m/s, road {opts.roughness}, traffic '
@@ -171,7 +175,8 @@ def run(opts):
                         params_files=[config_file('modeshape_estimator', 'estimator.yaml'),
                                       drive],
                         params={'max_passages': 1, 'output_dir': str(out.resolve()),
-                                'reference': f'scenario:{name}'})
+                                'reference': f'scenario:{name}',
+                                'vehicle_frequency_hz': vehicle_hz})
             graph.start('vehicle_sensor', 'vehicle_sensor_node', name='vehicle_sensor_node',
                         params_files=[config_file('vehicle_sensor', 'vehicle_sensor.yaml'),
                                       drive])
@@ -179,7 +184,7 @@ def run(opts):
                                 and node.count_subscribers('/bridge_sim/imu') >= 1),
                        60.0, 'the estimator and the sensor node to subscribe',
                        (ESTIMATOR, 'vehicle_sensor_node'))
-            sim_params['real_time_factor'] = opts.rtf
+            sim_params.update(real_time_factor=opts.rtf, settle_s=1.0)
             graph.start('bridge_sim', 'bridge_sim_node', name='bridge_sim_node',
                         params_files=[config_file('bridge_sim', 'bridge_sim.yaml'), drive],
                         params=sim_params)

@@ -24,9 +24,13 @@ bursting.
 
 Lossless rate: on the paper's case (1 kHz steps) one simulated second is 1000 Imu + 100
 Odometry + 100 Clock messages, so ``real_time_factor`` 2.5 is about 3000 msg/s
-(:data:`MAX_LOSSLESS_MSG_S`), the most the Python chain behind it (vehicle_sensor_node, the
-estimator, a test probe on 2 cores) takes here without loss; the tests and the demo use
-2.0. Higher factors are accepted up to :data:`MAX_RTF`, with a warning.
+(:data:`MAX_LOSSLESS_MSG_S`), the most the Python chain behind it takes on an idle 2-core
+machine: measured, vehicle_sensor_node needs about 40 % of a core at factor 1 (one model
+call per message) and saturates near 2.5; the estimator (EventsExecutor) about 16 %, this
+node about 15 %. Other load on the machine lowers the limit, so the tests run at 1.0 and the
+demo at 1.5. Higher factors are accepted up to :data:`MAX_RTF`, with a warning; a
+subscriber that falls behind by more than its queue depth loses samples (the estimator
+reports them as gaps).
 """
 from __future__ import annotations
 

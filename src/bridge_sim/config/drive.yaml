@@ -14,4 +14,5 @@
   ros__parameters:
     use_sim_time: true
     bridge_length_m: 30.0
+    vehicle_frequency_hz: 2.0751    # the test vehicle: sqrt(170 kN/m / 1000 kg) / (2 pi)
     reference: scenario:paper_2ms   # MAC against the FE modes of the simulated bridge

@@ -1,4 +1,5 @@
-"""Estimation methods beyond the seed paper: options of one pipeline, the paper's kept as baseline.
+"""
+Estimation methods beyond the seed paper: options of one pipeline, the paper's kept as baseline.
 
 Every method turns one passage (arrays on a uniform clock, see :class:`PassageArrays`) and
 coarse bridge frequencies into signed mode shapes at given chainages. They differ in the
@@ -32,20 +33,33 @@ Demodulation
 ------------
 ``envelope`` (paper)
     Band-pass and Hilbert envelope (``envelope.band_component``, ``envelope.analytic_signal``)
-    with the baseline's pass-band rule, signed by the refined carrier
-    (``identification.refine_carrier``, ``envelope.signed_component``).
+    with the baseline's pass-band rule; signs from the baseline's carrier fit
+    (``identification.fit_carrier``), the shape's magnitude is the envelope.
 ``regression``
-    Least squares in the chainage domain: over the bridge part only, the signal is fitted by
-    ``sum_n Re(c_n(x(t)) exp(i 2 pi f_n t)) + b(x(t))`` where ``c_n`` (complex) and ``b``
-    (the quasi-static part) are cubic B-splines in the measured chainage ``x(t)``. Nothing is
-    filtered, so there are no filter transients at entry and exit and no margins are needed;
-    all modes are fitted jointly, so neighbouring lines do not leak into one another. The
-    carrier ``f_n`` is refined so that ``c_n`` keeps a fixed phase (the line of
-    ``c_n(t)^2`` at zero frequency, as ``identification.refine_carrier`` does on ``z^2``), and
-    the signed shape is the in-phase part ``Re(c_n exp(-i psi_n))``. The quadrature part
-    (``2 v phi' / w``, the term behind the paper's amplification factor ``R_m``) is left
-    out by construction, so nodes are zeros crossed with a sign change: signed shapes
-    without judgment, for any number of nodal points.
+    Least squares in the chainage domain, one mode at a time on its band (the pass-band
+    rule, narrowed where the contact transfer would more than double the sensor noise,
+    filtered over the long record): over the bridge part the
+    component is fitted by ``Re(c_n(x(t)) exp(i theta_n(t)))`` where ``c_n`` (complex) is a
+    cubic B-spline in the measured chainage ``x(t)`` and ``theta_n`` the baseline's carrier
+    phase (with its drift while the vehicle loads the mode); the residual method uses a fixed
+    carrier ``f_n`` refined so that ``c_n`` keeps a fixed phase (line of ``c_n^2`` at zero
+    frequency). The signed shape is the in-phase part ``Re(c_n exp(-i psi_n))``; the
+    quadrature part (``2 v phi' / w``, behind the paper's amplification factor ``R_m``) is
+    left out by construction, so nodes are zeros crossed with a sign change: signed shapes
+    without judgment, for any number of nodal points. The spline has no filter transient at
+    entry and exit, so passage-only records (no margins) keep their ends.
+``force_model``
+    The bridge mode as a modal oscillator driven by the measured wheel forces
+    ``m (g + a_j)`` at the wheels' measured chainages, weighted by the unknown shape itself
+    (:func:`force_model_shape`): ``q'' + 2 zeta w q' + w^2 q = -sum_j phi(x_j) m (g + a_j)``,
+    observed as ``d^2/dt^2 [phi(x_0) q]`` (pair: minus mass 1 at the same chainage). ``phi``
+    (zero at both ends), ``w`` and ``zeta`` are fitted in the band's FFT bins (frequency scan,
+    Brent line searches, Gauss-Newton on the quadratic model). It explains what the other
+    methods cannot: bridge vibration that the road pumps in along the crossing (amplitude
+    growing 10-30x on ISO class A), and the decay of a damped bridge's free vibration. Where
+    the fitted modal amplitude is steady (ratio < ``STEADY_RATIO``) or the model misfits
+    (> ``FIT_LIMIT``), the regression's shape is kept. Needs the vehicle's masses, no
+    unmeasured traffic, the bridge at rest before the first wheel enters.
 
 Corrections (paper Sec. 4)
 --------------------------
@@ -62,21 +76,27 @@ Fusion of passages
 that the roughness wavelengths that fall into a pass band differ) on the common chainage
 grid, after aligning their signs and scales, and reports the spread as an uncertainty band.
 
-Which works when (measured; see ``tests/test_beyond_paper.py`` and ``make reproduce``)
-------------------------------------------------------------------------------------
-* Smooth road: ``contact_ls`` (contact signal + regression) reaches paper-MAC >= 0.999 for
-  modes 1-3 at 2-8 m/s on passage-only records; the paper's envelope loses accuracy at the
-  ends (filter transients) and near nodes (quadrature term).
-* Rough road, one sensor: nothing separates the road from the bridge inside a pass band;
-  fusion of passages at several speeds averages the road part down as ``1 / sqrt(n)``.
-* Rough road, two sprung masses: ``residual_ls`` cancels the road; limited by the accuracy
-  of the vehicle parameters (the contact recovery) and by the bridge vibration the road
-  itself excites.
-* Speed varying +/- 20 %: the free vibration amplitude of the bridge does not follow the
-  instantaneous speed, so the paper's ``R_A`` correction is not needed by ``regression``
-  (the chainage-domain fit maps positions from the measured chainage).
-* Bridge damping: the free vibration set off at entry decays along the crossing; see
-  :func:`study_accuracy_table` for what speed and sensor a given accuracy needs.
+Which works when (measured; ``tests/test_beyond_paper.py``, :func:`study_roughness`,
+:func:`study_accuracy_table`; paper's bridge and vehicle, FE reference, paper's Eq. 39)
+-----------------------------------------------------------------------------------------
+* Smooth road, ideal sensor: ``contact_ls`` >= 0.999 for modes 1-3 at 2, 4, 8 m/s (also
+  with margins cut away, where the paper's band-pass loses mode 3: 0.87 at 8 m/s) and
+  >= 0.998 at 16 m/s; also +/- 20 % speed and a two-span bridge (4 signed modes).
+* Speed varying +/- 20 %: the bridge's free vibration keeps the amplitude it got at entry;
+  the paper's ``R_A`` (Eq. 35) then *distorts* the envelope (0.9999 -> 0.99): do not use
+  it; mapping with the measured chainage is enough.
+* Higher speeds: ``R_m`` (Eq. 38) improves the paper's envelope at 16 m/s slightly; the
+  in-phase part of ``regression`` removes the same quadrature term for any shape.
+* Rough road (ISO A), one sensor: the road dominates the bands of modes 1-2 and the
+  bridge vibration it pumps in is not a shape; fusion of passages at 2-3 m/s helps mode 3
+  only (roughness band ends below it). Use two sprung masses.
+* Rough road, two sprung masses: ``residual_fm`` (road cancelled, pumping modelled),
+  10 roads: median 1.000 / 0.9999 / 0.999, paper 0.30 / 0.16 / 0.05 on the same roads.
+  ``residual_ls`` alone: 0.89 / 0.60 / 0.999 (mode 3 is not pumped).
+* Bridge damping 2 %: the free vibration set off at entry decays by exp(-zeta w L / v)
+  over the crossing (mode 1 at 2 m/s: 7e-4); nothing single-passage recovers the far half;
+  faster crossings help, ``contact_fm`` models the decay (mode 1, 8 m/s: 0.9997 vs 0.957).
+  :func:`study_accuracy_table` lists what speed and sensor noise give what accuracy.
 
 Nothing here imports rclpy; :func:`study_accuracy_table` imports ``bridge_sim`` and
 ``vehicle_sensor`` (simulated drives) when called.
@@ -87,7 +107,7 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from scipy import interpolate, signal, sparse
+from scipy import fft as sp_fft, interpolate, signal, sparse
 
 from .envelope import analytic_signal, band_component, pass_band, signed_component
 from .errors import ConfigError, EstimatorError
@@ -133,7 +153,8 @@ def as_vehicle(vehicle):
 
 
 class PassageArrays(NamedTuple):
-    """One passage on a uniform clock (``passage.Passage`` has the same field names).
+    """
+    One passage on a uniform clock (``passage.Passage`` has the same field names).
 
     ``accel_m_s2`` and ``chainage_m`` are (N,) for the sensor's sprung mass, or (N, a) for
     ``a`` sprung masses on one wheel path (column 0 first on the bridge) for ``residual``.
@@ -151,7 +172,8 @@ class PassageArrays(NamedTuple):
 
 
 def passage_from_simulation(sim, *, accel_m_s2=None, margin_s=None):
-    """Cut a :class:`PassageArrays` from a ``bridge_sim`` ``SimulationResult``-like record.
+    """
+    Cut a :class:`PassageArrays` from a ``bridge_sim`` ``SimulationResult``-like record.
 
     Parameters
     ----------
@@ -216,7 +238,8 @@ def _second_difference(a, fs_hz):
 
 
 def contact_acceleration(accel_m_s2, fs_hz, vehicle, *, damped=True, lowpass_hz=None):
-    """Contact-point acceleration from the sprung mass's acceleration (module notes).
+    """
+    Contact-point acceleration from the sprung mass's acceleration (module notes).
 
     Parameters
     ----------
@@ -272,7 +295,8 @@ def spacing_factor(f_hz, spacing_m, speed_m_s):
 
 def recommend_spacing(frequencies_hz, speed_m_s, *, min_m=0.5, max_m=6.0,
                       frequency_uncertainty=0.02, step_m=0.005):
-    """Spacing in ``[min_m, max_m]`` whose worst :func:`spacing_factor` over the modes is best.
+    """
+    Spacing in ``[min_m, max_m]`` whose worst :func:`spacing_factor` over the modes is best.
 
     Each mode's factor is taken at its worst over ``f (1 +/- frequency_uncertainty)``
     (speed errors act the same way), so that no mode lands near a zero of the factor.
@@ -288,7 +312,8 @@ def recommend_spacing(frequencies_hz, speed_m_s, *, min_m=0.5, max_m=6.0,
 
 
 def residual_signal(signals, chainage_m, fs_hz):
-    """Residual of two sprung masses on one wheel path, in the first one's clock.
+    """
+    Residual of two sprung masses on one wheel path, in the first one's clock.
 
     Parameters
     ----------
@@ -401,9 +426,13 @@ def _intervals(k, freqs, speed_m_s, length_m):
 
 
 def _decimate(x, q):
-    """Decimate by ``q`` along axis 0 after a zero-phase order-8 Butterworth low-pass at 0.8 x
-    the new Nyquist (odd extension at the ends: no edge step; steep enough for the
-    ``w^2``-amplified noise of a contact acceleration)."""
+    """
+    Decimate by ``q`` along axis 0 after a zero-phase low-pass.
+
+    Order-8 Butterworth at 0.8 x the new Nyquist, run forward and backward with odd
+    extension at the ends (no edge step); steep enough for the ``w^2``-amplified noise of a
+    contact acceleration.
+    """
     sos = signal.butter(8, 0.8 / q, output='sos')
     return signal.sosfiltfilt(sos, x, axis=0)[::q]
 
@@ -415,7 +444,8 @@ def _in_phase_angle(c):
 def regression_components(sig, fs_hz, x_m, freqs_hz, length_m, *, speed_m_s=None,
                           intervals=None, low_intervals=None, refine_hz=None, iterations=2,
                           weights=None):
-    """Fit ``sum_n Re(c_n(x) exp(i 2 pi f_n t)) + b(x)`` to one passage (module notes).
+    """
+    Fit ``sum_n Re(c_n(x) exp(i 2 pi f_n t)) + b(x)`` to one passage (module notes).
 
     Parameters
     ----------
@@ -577,7 +607,8 @@ class Preprocessed(NamedTuple):
 
 
 def preprocess(method, passage, vehicle, *, max_hz=None):
-    """Return the :class:`Preprocessed` signal of ``method`` for ``passage``.
+    """
+    Return the :class:`Preprocessed` signal of ``method`` for ``passage``.
 
     ``body``: column 0 of ``passage.accel_m_s2``; ``contact``: :func:`contact_acceleration`
     of it (low-passed at ``max_hz``, default ``0.2 fs``); ``residual``:
@@ -647,17 +678,19 @@ def _sample_at(values, chainage, positions, i0, i1):
 
 FM_BAND_FRACTION = 0.1
 STEADY_RATIO = 1.5
-GOOD_FIT = 0.05
+SCAN_STARTS = 2
 FIT_LIMIT = 0.3
 SCAN_FRACTION = 0.02
 
 
 REGRESSION_BAND_FACTOR = 2.0
+NOISE_GAIN_LIMIT = 2.0
 
 
 def _banded_regression(sig, fs, x0, freqs, modes, length, v_mean, gain, i0, i1, *,
-                       sensor_noise=True):
-    """Regression of each mode on its own band of ``sig`` (margins used by the filter).
+                       use_track=True, vehicle=None, band_factor=None):
+    """
+    Regression of each mode on its own band of ``sig`` (margins used by the filter).
 
     The contact and residual signals carry sensor noise weighted by ``w^2``: fitted on the
     whole record, the noise far above a mode (orders of magnitude stronger than the mode)
@@ -671,13 +704,58 @@ def _banded_regression(sig, fs, x0, freqs, modes, length, v_mean, gain, i0, i1, 
     for k, (f, n) in enumerate(zip(freqs, modes)):
         others = [g for j, g in enumerate(freqs) if j != k]
         band = pass_band(f, n, v_mean, length, neighbours_hz=others, fs_hz=fs,
-                         envelope_factor=4.0 * REGRESSION_BAND_FACTOR)
+                         envelope_factor=4.0 * (band_factor or REGRESSION_BAND_FACTOR))
+        if vehicle is not None and band_factor is not None and band_factor <= 1.0:
+            band = _noise_clip(band, f, vehicle)
         y, _, _ = band_component(sig, fs, band, margins=(i0, sig.size - i1))
         ints = [_intervals(k, np.asarray(freqs, dtype=float), v_mean, length)]
-        comp = regression_components(y[sel], fs, x0[sel], [f], length, speed_m_s=v_mean,
-                                     weights=gain, intervals=ints)[0]
+        track = _carrier_track(y, fs, f, band.half_width_hz, i0, i1) if use_track else None
+        if track is None:
+            comp = regression_components(y[sel], fs, x0[sel], [f], length, speed_m_s=v_mean,
+                                         weights=gain, intervals=ints)[0]
+        else:
+            f_c, dphase = track
+            t_b = np.arange(i1 - i0) / fs
+
+            def wts(g, dphase=dphase, f_c=f_c, t_b=t_b):
+                e = np.exp(1j * (dphase[sel] - 2.0 * np.pi * (g - f_c) * t_b))
+                return e * gain(g) if gain is not None else e
+            comp = regression_components(y[sel], fs, x0[sel], [f_c], length,
+                                         speed_m_s=v_mean, weights=wts, intervals=ints,
+                                         iterations=0)[0]
         out.append(comp)
     return out
+
+
+def _noise_clip(band, f, vehicle):
+    """
+    Narrow a contact-signal band where the contact transfer amplifies the sensor's noise.
+
+    The noise of ``U_c''`` grows as ``|1 - m w^2 / (k + i w c)|``: the band is kept where
+    that gain is at most ``NOISE_GAIN_LIMIT`` times its value at the carrier.
+    """
+    g0 = abs(contact_transfer(f, vehicle))
+    half = band.half_width_hz
+    while half > 1e-3 and abs(contact_transfer(f + half, vehicle)) > NOISE_GAIN_LIMIT * g0:
+        half *= 0.9
+    if half == band.half_width_hz:
+        return band
+    return band._replace(lo_hz=f - half, hi_hz=f + half, half_width_hz=half,
+                         limited_by='contact-transfer noise gain')
+
+
+def _carrier_track(y, fs, f, search_hz, i0, i1):
+    """Baseline carrier model (``identification.fit_carrier``): (f_mean, phase - 2 pi f t)."""
+    if not hasattr(_ident, 'fit_carrier'):
+        return None
+    z = analytic_signal(y)
+    w = _ident.weight_integral(z, fs, i0, i1)
+    fit = _ident.fit_carrier(z, fs, f, search_hz, i0, i1, weights=w)
+    if not fit.found:
+        return None
+    f_c = float(fit.loaded_frequency_hz)
+    t = (np.arange(y.size) - i0) / fs
+    return f_c, fit.phase_track(w, fs, i0) - 2.0 * np.pi * f_c * t
 
 
 def _sliced(fn, sel):
@@ -714,8 +792,6 @@ def _force_model(spec, pre, passage, vehicle, comps, k, modes, v_mean, fs, lengt
                                 residual=spec.signal == 'residual')
         if best is None or fit.residual < best.residual:
             best = fit
-        if best.residual < GOOD_FIT:
-            break
     if best.amplitude_ratio < STEADY_RATIO or best.residual > FIT_LIMIT:
         # the bridge vibrates with a steady amplitude (a free vibration set off at entry):
         # the regression's model holds and is the better-conditioned estimate; or the force
@@ -725,8 +801,9 @@ def _force_model(spec, pre, passage, vehicle, comps, k, modes, v_mean, fs, lengt
 
 
 def estimate_shapes(method, passage, vehicle, frequencies_hz, positions_m, *,
-                    mode_numbers=None, zeta=None):
-    """Estimate signed mode shapes of one passage with ``method`` (see :data:`METHODS`).
+                    mode_numbers=None, zeta=None, band_factor=None):
+    """
+    Estimate signed mode shapes of one passage with ``method`` (see :data:`METHODS`).
 
     Parameters
     ----------
@@ -744,6 +821,12 @@ def estimate_shapes(method, passage, vehicle, frequencies_hz, positions_m, *,
         Half-waves of each mode over the crossing (pass-band rule, ``S_n``); default 1..M.
     zeta : float, optional
         Bridge damping ratio for the force-model methods (None: fitted per mode).
+    band_factor : float, optional
+        Regression band width in units of the pass-band rule's (default
+        ``REGRESSION_BAND_FACTOR`` = 2: the shape's ends on a clean record). ``<= 1``: the
+        setting for a noisy sensor, which halves the noise taken in and also narrows a
+        contact-signal band where the contact transfer would more than double the noise
+        (at some cost at the ends).
 
     Returns
     -------
@@ -778,7 +861,9 @@ def estimate_shapes(method, passage, vehicle, frequencies_hz, positions_m, *,
             raise EstimatorError(msg)
         gain = _sliced(pre.gain, sel) if pre.gain is not None else None
         comps = _banded_regression(pre.signal, fs, x0, freqs, modes, length, v_mean, gain,
-                                   i0, i1, sensor_noise=spec.signal != 'body')
+                                   i0, i1, use_track=spec.signal != 'residual',
+                                   vehicle=v if spec.signal != 'body' else None,
+                                   band_factor=band_factor)
         for k, c in enumerate(comps):
             if spec.demodulation == 'force_model':
                 c = _force_model(spec, pre, passage, v, comps, k, modes, v_mean, fs, length,
@@ -832,7 +917,8 @@ class FusedShape(NamedTuple):
 
 
 def fuse_shapes(shapes, weights=None):
-    """Fuse signed shapes of one mode from several passages (same positions).
+    """
+    Fuse signed shapes of one mode from several passages (same positions).
 
     Each shape is scaled to ``max |value| = 1``, its sign aligned with the first, then a
     (weighted) mean is taken and rescaled; ``std`` is the spread of the aligned shapes
@@ -874,11 +960,18 @@ class ForceModelFit(NamedTuple):
 
 
 def _oscillator(force, fs_hz, f_hz, zeta):
-    """Displacement of ``q'' + 2 zeta w q' + w^2 q = force`` from rest (first-order hold)."""
+    """
+    Displacement of ``q'' + 2 zeta w q' + w^2 q = force`` from rest, along axis 0.
+
+    Bilinear (Tustin) discretisation prewarped at ``w``: the resonance sits exactly at
+    ``f_hz`` at any sample rate; closed-form coefficients (no matrix exponential per call).
+    """
     w = 2.0 * np.pi * f_hz
-    num, den, _ = signal.cont2discrete(([1.0], [1.0, 2.0 * zeta * w, w * w]), 1.0 / fs_hz,
-                                       method='foh')
-    return signal.lfilter(np.ravel(num), den, force, axis=0)
+    k = w / math.tan(w / (2.0 * fs_hz))
+    a0 = k * k + 2.0 * zeta * w * k + w * w
+    b = np.array([1.0, 2.0, 1.0]) / a0
+    a = np.array([1.0, 2.0 * (w * w - k * k) / a0, (k * k - 2.0 * zeta * w * k + w * w) / a0])
+    return signal.lfilter(b, a, force, axis=0)
 
 
 class _FMData(NamedTuple):
@@ -913,18 +1006,25 @@ def _inner_basis(x_m, knots):
 
 
 def _fm_observe(d, gains, h):
-    """Band bins of ``d^2/dt^2 [gain_j(t) h(t)]`` (pair: mass 0 minus mass 1 shifted).
+    """
+    Band bins of ``d^2/dt^2 [gain_j(t) h(t)]`` (pair: mass 0 minus mass 1 shifted).
 
-    ``gains[j]`` (n, K) and ``h`` (n,) or (n, K); returns (n_bins, K).
+    ``gains[j]`` (n, K) and ``h`` (n,) or (n, K); returns (n_bins, K). Single mass: the
+    derivative is exact (``-w^2`` on the FFT bins). Pair: central second differences on the
+    decimated clock (their gain ``1 - (w dt)^2 / 12`` is the same for both masses and
+    nearly constant over a band, so it only scales the shape) before reading mass 1 where
+    it stood at mass 0's chainage.
     """
     h2 = h if h.ndim == 2 else h[:, None]
     if d.shift is None:
         spec = np.fft.rfft(gains[0] * h2, d.nfft, axis=0)
         return spec[d.bins] * d.w2[:, None]
-    w2 = -(2.0 * np.pi * np.fft.rfftfreq(d.nfft, 1.0 / d.fs)) ** 2
-    n = d.x.shape[0]
-    acc = [np.fft.irfft(np.fft.rfft(gains[j] * h2, d.nfft, axis=0) * w2[:, None], d.nfft,
-                        axis=0)[:n] for j in range(2)]
+    acc = []
+    for j in range(2):
+        p = gains[j] * h2
+        dd = np.zeros_like(p)
+        dd[1:-1] = (p[2:] - 2.0 * p[1:-1] + p[:-2]) * d.fs ** 2
+        acc.append(dd)
     return np.fft.rfft(acc[0] - d.shift @ acc[1], d.nfft, axis=0)[d.bins]
 
 
@@ -1025,10 +1125,41 @@ def _parabolic_min(xs, ys):
     return float(xs[k])
 
 
+def _fm_refine(d, fb, bg, a_coef, f_fit, z_fit, zeta, dur, iterations):
+    """
+    Refine one start of the force-model fit.
+
+    Frequency line search, one alternating step and Gauss-Newton at the start's damping;
+    then (``zeta`` None) damping and frequency again from the better shape, kept only if
+    the misfit drops.
+    """
+    def mis_at(a, f, z):
+        return _fm_solve(d, fb, a, f, z)[1]
+    f_fit = _line_min(lambda g: mis_at(a_coef, g, z_fit), f_fit - 0.3 / dur,
+                      f_fit + 0.3 / dur, 0.002 / dur)
+    b, mis = _fm_solve(d, fb, a_coef, f_fit, z_fit)
+    peak = float(np.max(np.abs(bg @ b)))
+    if not peak > 0:
+        return a_coef, f_fit, z_fit, np.inf
+    a_coef, mis = _fm_gauss_newton(d, fb, b / peak, f_fit, z_fit)
+    for _ in range(1, iterations):
+        a_n = a_coef / max(float(np.max(np.abs(bg @ a_coef))), 1e-300)
+        z_new = z_fit
+        if zeta is None:
+            z_new = _line_min(lambda g: mis_at(a_n, f_fit, g), 0.0, 0.1, 1e-4)
+        f_new = _line_min(lambda g: mis_at(a_n, g, z_new), f_fit - 0.1 / dur,
+                          f_fit + 0.1 / dur, 0.002 / dur)
+        a_new, mis_new = _fm_gauss_newton(d, fb, a_coef, f_new, z_new)
+        if mis_new < mis:
+            a_coef, f_fit, z_fit, mis = a_new, f_new, z_new, mis_new
+    return a_coef, f_fit, z_fit, mis
+
+
 def force_model_shape(y, x_m, accel_m_s2, fs_hz, f_hz, band_hz, length_m, vehicle, *,
                       init_shape=None, intervals=12, zeta=None, gravity_m_s2=9.81,
                       residual=False, iterations=2, search=3.0):
-    """Shape of one mode from its band of ``y`` with the modal force of the measured wheels.
+    """
+    Shape of one mode from its band of ``y`` with the modal force of the measured wheels.
 
     Model: the bridge mode ``q'' + 2 zeta w q' + w^2 q = -sum_j phi(x_j) m (g + a_j)``
     (bare-bridge frequency ``w``, rest at the start of the record) seen by the sensor as
@@ -1059,6 +1190,8 @@ def force_model_shape(y, x_m, accel_m_s2, fs_hz, f_hz, band_hz, length_m, vehicl
         B-spline intervals of the shape.
     zeta : float, optional
         Bridge damping ratio of the mode; None: fitted in [0, 0.08].
+    gravity_m_s2 : float
+        Gravity: the wheel force is ``m (g + a)``.
     residual : bool
         ``y`` is the residual of masses 0 and 1.
     iterations : int
@@ -1090,7 +1223,7 @@ def force_model_shape(y, x_m, accel_m_s2, fs_hz, f_hz, band_hz, length_m, vehicl
         x = x[::q][:yd.size]
     fs = fs_hz / q
     n = yd.size
-    nfft = int(2 ** math.ceil(math.log2(n)))
+    nfft = sp_fft.next_fast_len(n, real=True)
     freq = np.fft.rfftfreq(nfft, 1.0 / fs)
     bins = np.flatnonzero((freq >= band_hz[0]) & (freq <= band_hz[1]))
     w2 = -(2.0 * np.pi * freq[bins]) ** 2
@@ -1108,36 +1241,33 @@ def force_model_shape(y, x_m, accel_m_s2, fs_hz, f_hz, band_hz, length_m, vehicl
     f_fit = float(f_hz)
     z_fit = 0.0 if zeta is None else float(zeta)
 
-    def mis_at(f, z):
-        return _fm_solve(d, fb, a_coef, f, z)[1]
-    mis = np.inf
-    for it in range(iterations):
-        if it == 0:
-            # coarse scan; each point scored after one alternating step (robust to a poor
-            # starting shape)
-            half = min(search / dur, max(SCAN_FRACTION * f_fit, 1.0 / dur))
-            grid = f_fit + np.arange(-half, half + 1e-12, min(0.4 / dur, half / 4))
-            best = (np.inf, f_fit, a_coef)
-            for g in grid:
-                b, _ = _fm_solve(d, fb, a_coef, g, z_fit)
-                pk = float(np.max(np.abs(bg @ b)))
-                if not pk > 0:
-                    continue
-                b2, m2 = _fm_solve(d, fb, b / pk, g, z_fit)
-                if m2 < best[0]:
-                    best = (m2, float(g), b / pk)
-            _, f_fit, a_coef = best
-        f_fit = _line_min(lambda g: mis_at(g, z_fit), f_fit - 0.3 / dur, f_fit + 0.3 / dur,
-                          0.002 / dur)
-        if zeta is None:
-            z_fit = _line_min(lambda g: mis_at(f_fit, g), 0.0, 0.1, 1e-4)
-        if it == 0:
-            b, mis = _fm_solve(d, fb, a_coef, f_fit, z_fit)
-            peak = float(np.max(np.abs(bg @ b)))
-            if not peak > 0:
-                break
-            a_coef = b / peak
-        a_coef, mis = _fm_gauss_newton(d, fb, a_coef, f_fit, z_fit)
+    # coarse scan; each point scored after one alternating step (robust to a poor start)
+    half = min(search / dur, max(SCAN_FRACTION * f_fit, 1.0 / dur))
+    grid = f_fit + np.arange(-half, half + 1e-12, min(0.4 / dur, half / 4))
+    scored = []
+    for g in grid:
+        b, _ = _fm_solve(d, fb, a_coef, g, z_fit)
+        pk = float(np.max(np.abs(bg @ b)))
+        if pk > 0:
+            b2, m2 = _fm_solve(d, fb, b / pk, g, z_fit)
+            scored.append((m2, float(g), b / pk))
+    # refine from the best local minima of the scan; keep the best fit
+    order = sorted(range(len(scored)), key=lambda k: scored[k][0])
+    starts = []
+    for k in order:
+        if all(abs(k - j) > 1 for j in starts):
+            starts.append(k)
+        if len(starts) == SCAN_STARTS:
+            break
+    best = None
+    for k in starts:
+        _, f0, a0 = scored[k]
+        fit = _fm_refine(d, fb, bg, a0, f0, z_fit, zeta, dur, iterations)
+        if best is None or fit[3] < best[3]:
+            best = fit
+    if best is None:
+        best = (a_coef, f_fit, z_fit, np.inf)
+    a_coef, f_fit, z_fit, mis = best
     a_coef = a_coef / max(float(np.max(np.abs(bg @ a_coef))), 1e-300)
     full = np.concatenate([[0.0], a_coef, [0.0]])
     # how steady is the bridge's modal amplitude along the crossing? (band-limited h)
@@ -1193,15 +1323,17 @@ def _summary(rows, key, macs):
 
 def study_accuracy_table(*, speeds_m_s=(2.0, 4.0, 8.0, 16.0), noise_ug_rthz=(1.0, 10.0, 100.0),
                          damping_ratio=0.02, speed_variation=0.2,
-                         methods=('paper', 'contact', 'contact_ls'), seeds=(0, 1, 2),
-                         scenario='paper_2ms', n_modes=3, grid_points=21):
-    """Paper-MAC per mode for each method, speed and accelerometer noise density.
+                         methods=('paper', 'contact_ls', 'contact_fm'), seeds=(0, 1, 2),
+                         scenario='paper_2ms', n_modes=3, grid_points=21, band_factor=1.0):
+    """
+    Paper-MAC per mode for each method, speed and accelerometer noise density.
 
     Each drive is simulated once per speed (``bridge_sim``; bridge damping
     ``damping_ratio``, speed varying sinusoidally by ``+/- speed_variation`` over the run,
     smooth road), then seen through ``vehicle_sensor``'s accelerometer with white noise of
     each density (one draw per seed). Coarse frequencies are those of the FE model (each
-    method refines them). Returns rows (dicts) with ``method, speed_m_s, noise_ug_rthz,
+    method refines them); ``band_factor`` is passed to :func:`estimate_shapes` (default 1,
+    the setting for noisy sensors). Returns rows (dicts) with ``method, speed_m_s, noise_ug_rthz,
     mode, median, worst, n``; :func:`format_table` prints them.
     """
     _, load_scenario, simulate = _sim_modules()
@@ -1221,7 +1353,7 @@ def study_accuracy_table(*, speeds_m_s=(2.0, 4.0, 8.0, 16.0), noise_ug_rthz=(1.0
                 p = passage_from_simulation(sim, accel_m_s2=acc)
                 for m in methods:
                     try:
-                        out = estimate_shapes(m, p, veh, freqs, pos)
+                        out = estimate_shapes(m, p, veh, freqs, pos, band_factor=band_factor)
                         macs[m].append([paper_mac(out.shapes[i], ref[i])
                                         for i in range(n_modes)])
                     except EstimatorError:
@@ -1236,7 +1368,8 @@ def study_roughness(*, seeds=range(10), speed_m_s=2.0, road_class='A', spacing_m
                     methods=('paper', 'contact_ls', 'fusion', 'residual_ls', 'residual_fm'),
                     fusion_speeds_m_s=(2.0, 2.5, 3.0), scenario='paper_rough_a', n_modes=3,
                     grid_points=21):
-    """Paper-MAC per mode on rough roads (one road per seed), ideal sensor.
+    """
+    Paper-MAC per mode on rough roads (one road per seed), ideal sensor.
 
     The test vehicle is two equal sprung masses ``spacing_m`` apart (default
     :func:`recommend_spacing` for the FE frequencies); single-sensor methods use the first.

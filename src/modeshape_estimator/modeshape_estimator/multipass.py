@@ -80,6 +80,10 @@ class MultiPassConfig:
     frequencies_hz: tuple[float, ...] = param(
         (0.0,), 'Bridge frequencies, Hz, one per mode; [0.0] = pick them in the '
         'passage-averaged spectrum', lo=0.0, hi=100000.0)
+    search_bands_hz: tuple[float, ...] = param(
+        (0.0,), 'Optional search band per mode, flat [lo1, hi1, lo2, hi2, ...] Hz (the '
+        'strongest maximum of the averaged spectrum in each); [0.0] = automatic', lo=0.0,
+        hi=100000.0)
     vehicle_frequency_hz: float = param(
         0.0, 'Vehicle frequency kept out of the bridge peaks, Hz; 0 = from the off-bridge '
         'margins', lo=0.0, hi=10000.0)
@@ -93,7 +97,8 @@ class MultiPassConfig:
     filter_order: int = param(4, 'Butterworth order of the band-pass prototype', lo=1, hi=12)
     shift_factor: float = param(1.0, 'c of the pass-band rule (see envelope.pass_band)',
                                 lo=0.0, hi=10.0)
-    envelope_factor: float = param(6.0, 'd of the pass-band rule (see envelope.pass_band)',
+    envelope_factor: float = param(9.0, 'd of the pass-band rule (see envelope.pass_band); '
+                                   'wider than a single passage needs (random amplitude)',
                                    lo=0.25, hi=100.0)
     neighbour_fraction: float = param(0.5, 'Pass band at most this fraction of the distance '
                                       'to the nearest other peak', lo=0.05, hi=0.95)
@@ -118,6 +123,22 @@ class MultiPassConfig:
             msg = (f'frequencies_hz={list(self.frequencies_hz)} gives {len(f)} value(s) but '
                    f'modes={self.modes}; give one per mode or [0.0]')
             raise ConfigError(msg)
+        b = self.search_bands
+        if b is not None and (len(b) != self.modes or any(lo >= hi for lo, hi in b)):
+            msg = (f'search_bands_hz={list(self.search_bands_hz)} must hold one (lo, hi) '
+                   f'pair with lo < hi per mode (modes={self.modes})')
+            raise ConfigError(msg)
+
+    @property
+    def search_bands(self):
+        """Search bands as ((lo, hi), ...) or None for automatic picking."""
+        v = self.search_bands_hz
+        if all(x == 0 for x in v):
+            return None
+        if len(v) % 2:
+            msg = f'search_bands_hz={list(v)} must hold (lo, hi) pairs (even length)'
+            raise ConfigError(msg)
+        return tuple((float(v[i]), float(v[i + 1])) for i in range(0, len(v), 2))
 
     @property
     def given_frequencies(self):
@@ -264,7 +285,7 @@ def _frequencies(passages, cfg, warnings):
         spec, cfg.modes, min_hz=max(cfg.min_frequency_hz, (cfg.modes + 2) * rate),
         max_hz=max_hz, merge_hz=ident.merge_distance_hz(cfg.modes, speed, length,
                                                         spec.resolution_hz),
-        exclude=exclude, min_snr=cfg.min_snr,
+        exclude=exclude, min_snr=cfg.min_snr, search_bands=cfg.search_bands,
         min_relative_amplitude=cfg.min_relative_amplitude)
     warnings.extend(picks.warnings)
     if not picks.frequencies_hz:
@@ -528,3 +549,170 @@ def passages_from_simulations(scenario, n_passes, *, first_pass=0, config=None):
     from bridge_sim.simulation import simulate
     return [passage_from_simulation(simulate(scenario, pass_index=i), config=config)
             for i in range(first_pass, first_pass + int(n_passes))]
+
+
+@dataclass(frozen=True)
+class StudyResult:
+    """
+    Output of :func:`study_damped_traffic` (arrays over seeds, passages and modes).
+
+    ``paper_mac_vs_n[s, m, n - 1]``: accuracy (paper Eq. 39) of the many-passage estimate
+    of mode ``m + 1`` from the first ``n`` passages of seed ``seeds[s]``;
+    ``single_paper_mac[s, m, p]``: the single-passage paper method (``pipeline.estimate``)
+    on passage ``p`` (nan where it found no such mode); ``passes_to_target[s, m]``: the
+    smallest N from which the estimate stays >= ``target`` (nan if never).
+    """
+
+    scenario: str
+    seeds: tuple
+    passes: int
+    target: float
+    paper_mac_vs_n: np.ndarray
+    single_paper_mac: np.ndarray
+    passes_to_target: np.ndarray
+    bootstrap_paper_mac: np.ndarray
+
+    def table(self):
+        """Return the printed summary (median and worst over seeds) as text."""
+        n_modes = self.paper_mac_vs_n.shape[1]
+        lines = [f'{self.scenario}: {len(self.seeds)} seeds x {self.passes} passages; '
+                 f'paper measure |a.b|/(|a||b|) against the FE modes at the 21 nodes',
+                 'mode | many-passage N=%d: median  worst | N to >= %.2f: median  worst | '
+                 'single passage: median  worst  (median over seeds of per-seed median / '
+                 'worst passage)' % (self.passes, self.target)]
+        for m in range(n_modes):
+            final = self.paper_mac_vs_n[:, m, -1]
+            need = self.passes_to_target[:, m]
+            single = self.single_paper_mac[:, m, :]
+            with np.errstate(all='ignore'):
+                s_med = np.nanmedian(np.nanmedian(single, axis=1))
+                s_worst = np.nanmin(single)
+            need_med = np.nanmedian(need) if np.any(np.isfinite(need)) else float('nan')
+            need_worst = np.max(need) if np.all(np.isfinite(need)) else float('nan')
+            lines.append(f'  {m + 1}  |      {np.median(final):.4f}  {np.min(final):.4f}    |'
+                         f'      {need_med:5.1f}  {need_worst:5.1f}      |'
+                         f'      {s_med:.4f}  {s_worst:.4f}')
+        lines.append('N to target = nan: not reached within the passages (worst: some seed '
+                     'did not reach it).')
+        return '\n'.join(lines)
+
+    def to_dict(self):
+        """Return a JSON-safe mapping."""
+        def clean(a):
+            return [None if not np.isfinite(v) else float(v) for v in np.ravel(a)]
+        return {'scenario': self.scenario, 'seeds': list(self.seeds), 'passes': self.passes,
+                'target': self.target, 'shape_paper_mac_vs_n': list(self.paper_mac_vs_n.shape),
+                'paper_mac_vs_n': clean(self.paper_mac_vs_n),
+                'single_paper_mac': clean(self.single_paper_mac),
+                'passes_to_target': clean(self.passes_to_target),
+                'bootstrap_paper_mac': clean(self.bootstrap_paper_mac)}
+
+
+def _passes_to_target(curve, target):
+    above = np.asarray(curve) >= target
+    if not above[-1]:
+        return float('nan')
+    bad = np.flatnonzero(~above)
+    return float(bad[-1] + 2) if bad.size else 1.0
+
+
+def plot_convergence(study, path):
+    """
+    Write a PNG of accuracy against the number of passages (one panel per mode).
+
+    Median and worst over seeds of the many-passage estimate, each seed thin, and the
+    single-passage paper method (median and worst passage) as horizontal lines.
+    """
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    curves = study.paper_mac_vs_n
+    n_modes = curves.shape[1]
+    n = np.arange(1, curves.shape[2] + 1)
+    fig, axes = plt.subplots(1, n_modes, figsize=(4.2 * n_modes, 3.6), squeeze=False)
+    for m, ax in enumerate(axes[0]):
+        for c in curves[:, m]:
+            ax.plot(n, c, color='0.8', lw=0.7)
+        ax.plot(n, np.median(curves[:, m], axis=0), 'C0', lw=2, label='many-passage, median')
+        ax.plot(n, np.min(curves[:, m], axis=0), 'C0--', lw=1.2, label='many-passage, worst')
+        single = study.single_paper_mac[:, m, :]
+        if np.any(np.isfinite(single)):
+            ax.axhline(np.nanmedian(single), color='C3', lw=1.5, label='single passage, median')
+            ax.axhline(np.nanmin(single), color='C3', ls='--', lw=1, label='single, worst')
+        ax.axhline(study.target, color='k', ls=':', lw=1)
+        ax.set_ylim(max(0.0, min(0.8, float(np.nanmin(curves[:, m, -1])) - 0.05)), 1.001)
+        ax.set_xlabel('number of passages N')
+        ax.set_title(f'mode {m + 1}')
+        ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel('|a.b| / (|a||b|)  (paper Eq. 39)')
+    axes[0][0].legend(fontsize=7, loc='lower right')
+    fig.suptitle(f'{study.scenario}: accuracy against number of passages '
+                 f'({len(study.seeds)} seeds)')
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def study_damped_traffic(*, seeds=tuple(range(10)), passes=50, scenario='paper_damped_traffic',
+                         config=None, target=0.99, single=True, out_dir=None, verbose=True):
+    """
+    Many passages over the damped paper bridge under traffic, against one passage.
+
+    For each seed: ``passes`` simulated passages with independent traffic
+    (``pass_index`` 0..passes-1, ideal sensor and odometer), combined with
+    :func:`combine_passages` (accuracy against the FE modes at the 21 nodes as a function of
+    N), and the single-passage paper method (``pipeline.estimate``) on every passage.
+    Prints :meth:`StudyResult.table`; with ``out_dir`` writes ``multipass_convergence.png``
+    and ``multipass_study.json`` there. Returns the :class:`StudyResult`.
+    """
+    import json
+    from bridge_sim.scenario import load_scenario
+    from .errors import EstimatorError
+    from .pipeline import estimate, EstimatorConfig
+    from .reference import fe_reference
+    seeds = tuple(int(s) for s in seeds)
+    if config is None:
+        # frequencies searched within +/-12 % of the FE model's (model-guided picking)
+        ref0 = fe_reference(load_scenario(scenario), 3)
+        bands = [v for f in ref0.frequencies_hz for v in (0.88 * f, 1.12 * f)]
+        config = MultiPassConfig(bootstrap=100, search_bands_hz=tuple(bands))
+    cfg = config
+    curves = np.full((len(seeds), cfg.modes, passes), np.nan)
+    singles = np.full((len(seeds), cfg.modes, passes), np.nan)
+    boot = np.full((len(seeds), cfg.modes, 3), np.nan)
+    for i, seed in enumerate(seeds):
+        sc = load_scenario(scenario, seed=seed)
+        ref = fe_reference(sc, cfg.modes)
+        ps = passages_from_simulations(sc, passes)
+        res = combine_passages(ps, cfg, ref)
+        for m in res.modes:
+            curves[i, m.mode - 1] = m.paper_mac_vs_n
+            boot[i, m.mode - 1] = m.bootstrap_paper_mac
+        if single:
+            ecfg = EstimatorConfig(bridge_length_m=sc.bridge.length_m, modes=cfg.modes)
+            for j, p in enumerate(ps):
+                try:
+                    one = estimate(p, ecfg, ref)
+                except EstimatorError:
+                    continue
+                for m in one.modes:
+                    if m.paper_mac is not None and m.mode <= cfg.modes:
+                        singles[i, m.mode - 1, j] = m.paper_mac
+        if verbose:
+            print(f'seed {seed}: N={passes} ' + '  '.join(
+                f'mode {m.mode} {m.paper_mac:.4f}' for m in res.modes), flush=True)
+    need = np.array([[_passes_to_target(curves[i, m], target) if np.all(np.isfinite(
+        curves[i, m])) else np.nan for m in range(cfg.modes)] for i in range(len(seeds))])
+    study = StudyResult(scenario, seeds, int(passes), float(target), curves, singles, need,
+                        boot)
+    if verbose:
+        print(study.table(), flush=True)
+    if out_dir is not None:
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        plot_convergence(study, out / 'multipass_convergence.png')
+        (out / 'multipass_study.json').write_text(json.dumps(study.to_dict()))
+    return study

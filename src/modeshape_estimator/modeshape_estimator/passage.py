@@ -42,7 +42,10 @@ What the cutter does (:class:`PassageConfig` holds the options):
    clock at the nominal rate (cubic spline; linear across gaps). Uniform stamps are copied
    unchanged.
 4. Chainage and speed are interpolated at the IMU stamps (linear in time) - the estimator
-   maps time to chainage with these measured positions, never with x = v t.
+   maps time to chainage with these measured positions, never with x = v t. A known delay
+   of the accelerometer data behind its stamps (``imu_delay_s``: the group delay of its
+   anti-alias filter, driver latency) is taken off the IMU stamps first; uncorrected, it
+   shifts the shapes by ``v x delay``.
 5. The mean over the cut record is removed (it holds gravity, +9.81 m/s^2, and the sensor
    bias).
 
@@ -102,6 +105,9 @@ class PassageConfig:
         'this much beyond the margin, s', lo=0.0, hi=600.0)
     min_samples: int = param(32, 'Fewest IMU samples on the bridge for a complete passage',
                              lo=4, hi=10**9)
+    imu_delay_s: float = param(
+        0.0, 'Delay of the accelerometer data behind its stamps (anti-alias filter group '
+        'delay, driver latency), s; subtracted from the IMU stamps', lo=-1.0, hi=1.0)
 
     def __post_init__(self):
         check_fields(self, ConfigError)
@@ -199,6 +205,14 @@ class Passage:
     reason: str = ''
     warnings: tuple = ()
     source: str = ''
+
+    def __post_init__(self):
+        for name in ('accel_m_s2', 'chainage_m', 'speed_m_s'):
+            a = np.asarray(getattr(self, name), dtype=np.float64)
+            if a.flags.writeable:       # own, read-only copy: a passage is immutable
+                a = a.copy()
+                a.flags.writeable = False
+            object.__setattr__(self, name, a)
 
     @property
     def ok(self):
@@ -329,7 +343,7 @@ class _CrossingTracker:
         self.last = (t_ns, x_m)
         st = self.state
         if st == 'unknown':
-            if x_m < 0.0:
+            if x_m <= 0.0:      # a record that starts exactly at the entry has seen it
                 self.state = 'approach'
             elif x_m <= L:
                 self.state = 'partial'
@@ -345,7 +359,7 @@ class _CrossingTracker:
                 self.state = 'after'
             return None
         if st == 'on':
-            if x_m > L:
+            if x_m >= L:
                 self.state = 'after'
                 exit_ns = _cross_time(tp, xp, t_ns, x_m, L)
                 return _Crossing(self.entry_ns, exit_ns, exit_ns, '', '')
@@ -697,7 +711,7 @@ class PassageBuffer:
 
     def add_imu(self, t_ns, f_m_s2):
         """Add IMU samples (stamps ns, specific force m/s^2); return completed passages."""
-        t = _as_stamps(t_ns, 'imu_t_ns')
+        t = _as_stamps(t_ns, 'imu_t_ns') - int(round(self.config.imu_delay_s * _NS))
         f = np.atleast_1d(np.asarray(f_m_s2, dtype=np.float64))
         if f.shape != t.shape:
             msg = f'imu_f has shape {f.shape}, stamps have {t.shape}'

@@ -18,6 +18,12 @@ Steps (details in the modules named):
    odd mirror image of the component added outside the bridge (``end_mirror``: the shape
    of a supported deck passes through zero at the supports), signed component by
    demodulation with the fitted carrier phase (:mod:`.envelope`).
+   A mode's component must vanish at the supports (``support_check``): a peak whose
+   component does not (level > ``SUPPORT_LEVEL_MAX`` of its maximum before the mirror) is
+   a forced line (road, vehicle, an FE deck's element passing) and is replaced by the
+   next peak, with a warning. A component whose two halves carry very different energy
+   (``half_energy_ratio`` outside [0.5, 2]) is reported: the bridge vibration decayed
+   (damping) or changed (traffic) during the passage.
 4. Time to chainage with the measured (interpolated) chainage of each sample; shape and raw
    envelope sampled at ``positions_m`` (default ``config.grid_points`` nodes from 0 to L);
    shape normalised (max |value| = 1, first lobe positive).
@@ -39,6 +45,7 @@ description and range); the passage cutter's options are nested under ``passage.
 from dataclasses import dataclass
 import functools
 import math
+from typing import NamedTuple, Optional
 
 import numpy as np
 from scipy import signal
@@ -52,7 +59,14 @@ from .passage import PassageBuffer, PassageConfig
 from .reference import mac, paper_mac, ReferenceModes
 from .result import EstimationResult, ModeResult, PassageInfo
 
-__all__ = ['EstimatorConfig', 'estimate', 'make_passage_buffer']
+__all__ = ['EstimatorConfig', 'estimate', 'make_passage_buffer', 'SUPPORT_LEVEL_MAX']
+
+#: A bridge mode's component vanishes at the supports of a supported deck: before the end
+#: mirror its level there is only the band-limit smear (<= ~0.16 of its maximum measured on
+#: the paper's case, noise included); a line that is there all along the passage (road,
+#: vehicle, or switched on at entry) shows ~0.4-0.5 (half a smoothed step), 1 if it runs on
+#: off the bridge.
+SUPPORT_LEVEL_MAX = 0.3
 
 
 @dataclass(frozen=True)
@@ -101,6 +115,9 @@ class EstimatorConfig:
     max_frequency_shift: float = param(
         0.05, 'Largest frequency drift with the vehicle position searched (fraction of the '
         'frequency); 0 = constant carrier', lo=0.0, hi=0.3)
+    support_check: bool = param(
+        True, 'Reject spectral peaks whose component does not vanish at the supports '
+        '(forced lines) and pick the next one')
     decimate: bool = param(
         True, 'Process each mode at a reduced sample rate (>= 10 samples per period of the '
         'band edge; zero-phase anti-aliasing)')
@@ -168,6 +185,30 @@ def make_passage_buffer(config, *, source='live'):
                          source=source)
 
 
+def _mode_numbers(freqs_hz, reference):
+    """
+    Mode number of each picked frequency (ascending).
+
+    1, 2, ... in order; with a reference that has frequencies, each pick takes the number
+    of the nearest reference frequency (in ratio) not yet taken by a lower pick, so a
+    missed weak mode does not shift the numbering of the ones above it.
+    """
+    ref_f = None
+    if isinstance(reference, ReferenceModes) and reference.frequencies_hz is not None:
+        ref_f = np.asarray(reference.frequencies_hz, dtype=np.float64)
+    if ref_f is None or ref_f.size < len(freqs_hz) or np.any(ref_f <= 0):
+        return list(range(1, len(freqs_hz) + 1))
+    out = []
+    lowest = 0
+    for i, f in enumerate(freqs_hz):
+        left = len(freqs_hz) - i - 1           # keep numbers for the picks above
+        cand = np.arange(lowest, ref_f.size - left)
+        j = int(cand[np.argmin(np.abs(np.log(ref_f[cand] / f)))])
+        out.append(j + 1)
+        lowest = j + 1
+    return out
+
+
 def _reference_rows(reference, positions, n_modes):
     """(rows of normalised reference shapes or None, frequency function)."""
     if reference is None:
@@ -187,8 +228,9 @@ def _reference_rows(reference, positions, n_modes):
 class _Record:
     """A passage record at some sample rate: samples, chainage, bridge part, crossings."""
 
-    def __init__(self, x, chainage_m, i0, i1, entry_pos, exit_pos, fs):
+    def __init__(self, x, chainage_m, i0, i1, entry_pos, exit_pos, fs, length_m):
         self.x = x
+        self.length_m = float(length_m)
         self.chainage_m = chainage_m
         self.i0, self.i1 = int(i0), int(i1)
         self.entry_pos, self.exit_pos = float(entry_pos), float(exit_pos)
@@ -205,7 +247,7 @@ class _Record:
         i0 = -(-self.i0 // q)
         i1 = -(-self.i1 // q)
         return _Record(y, self.chainage_m[::q][:y.size], i0, i1, self.entry_pos / q,
-                       self.exit_pos / q, self.fs / q)
+                       self.exit_pos / q, self.fs / q, self.length_m)
 
 
 @functools.lru_cache(maxsize=16)
@@ -230,7 +272,8 @@ def _decimation(fs, f_top):
 
 
 def _mode_component(rec, band, f_c, cfg, band_at, vehicle_hz):
-    """Band-pass, carrier fit, end mirror for one mode on record ``rec``.
+    """
+    Band-pass, carrier fit, end mirror for one mode on record ``rec``.
 
     Returns (z, theta, fit, band, (pad before s, pad after s), carrier found), with ``z``
     and ``theta`` over the record's own samples.
@@ -267,6 +310,11 @@ def _mode_component(rec, band, f_c, cfg, band_at, vehicle_hz):
         refit = fit_at(z, fit.loaded_frequency_hz, band, polish=not cfg.end_mirror)
         fit = refit if refit.found else fit
         theta = track(z, fit)
+    # level at the supports before the mirror (a bridge mode vanishes there)
+    s1 = env.signed_component(z, theta)[pad0:pad0 + x.size]
+    at, _ = env.sample_at_chainage(s1, rec.chainage_m, [0.0, rec.length_m], i0, i1)
+    peak = float(np.max(np.abs(s1[i0:i1]))) if i1 > i0 else 0.0
+    support = float(np.mean(np.abs(at)) / peak) if peak > 0 else 1.0
     # pass 3 (end_mirror): the odd mirror image of the component added outside the bridge
     if cfg.end_mirror:
         extra = env.mirror_extension(env.signed_component(z, theta), theta,
@@ -277,7 +325,7 @@ def _mode_component(rec, band, f_c, cfg, band_at, vehicle_hz):
             fit = refit if refit.found else fit
         theta = track(z, fit)
     pads = (max(0, settle - i0) / fs, max(0, settle - (x.size - i1)) / fs)
-    return z[pad0:pad0 + x.size], theta[pad0:pad0 + x.size], fit, band, pads, found
+    return z[pad0:pad0 + x.size], theta[pad0:pad0 + x.size], fit, band, pads, found, support
 
 
 def _component(x, fs, band, cfg, i0, i1):
@@ -285,6 +333,84 @@ def _component(x, fs, band, cfg, i0, i1):
                                        settle_cycles=cfg.settle_cycles,
                                        margins=(i0, x.size - i1))
     return env.analytic_signal(y), pad0, pad1
+
+
+class _Context(NamedTuple):
+    cfg: 'EstimatorConfig'
+    speed: float
+    length: float
+    fs: float
+    views: dict
+    vehicle_hz: Optional[float]
+    positions: np.ndarray
+    ref_rows: Optional[np.ndarray]
+    ref_freq: object
+
+
+def _one_mode(ctx, k, f_c, snr, others):
+    """
+    Estimate mode number ``k`` around the spectrum peak ``f_c``.
+
+    Returns (ModeResult, notes for the warnings, (margin padding before, after) in s).
+    """
+    cfg, fs, length = ctx.cfg, ctx.fs, ctx.length
+
+    def band_at(f, fs_view):
+        return env.pass_band(f, k, ctx.speed, length, neighbours_hz=others, fs_hz=fs_view,
+                             shift_factor=cfg.shift_factor,
+                             envelope_factor=cfg.envelope_factor,
+                             neighbour_fraction=cfg.neighbour_fraction)
+
+    band = band_at(f_c, fs)
+    q = _decimation(fs, band.hi_hz + band.half_width_hz) if cfg.decimate else 1
+    if q not in ctx.views:
+        ctx.views[q] = ctx.views[1].decimated(q)
+    rec = ctx.views[q]
+    band = band_at(f_c, rec.fs)
+    z, theta, fit, band, pads, found, support = _mode_component(
+        rec, band, f_c, cfg, lambda f: band_at(f, rec.fs), ctx.vehicle_hz)
+    notes = []
+    if not found:
+        notes.append(f'mode {k}: carrier refinement found no line within '
+                     f'{band.half_width_hz:.3g} Hz of {f_c:.4g} Hz; spectrum peak kept')
+    f_n = fit.loaded_frequency_hz
+    if band.limited_by:
+        notes.append(f'mode {k}: pass band +/-{band.half_width_hz:.3g} Hz clipped from '
+                     f'+/-{band.wanted_half_width_hz:.3g} Hz by the {band.limited_by}; the '
+                     f'shape near the supports is less accurate')
+    i0, i1 = rec.i0, rec.i1
+    signed = env.signed_component(z, theta)
+    raw, _ = env.sample_at_chainage(signed, rec.chainage_m, ctx.positions, i0, i1)
+    envelope, _ = env.sample_at_chainage(np.abs(z), rec.chainage_m, ctx.positions, i0, i1)
+    shape, _ = env.normalise_shape(raw)
+    # symmetry check: a symmetric span's |shape| has equal energy in both halves; a
+    # decaying (damped) or traffic-driven bridge vibration does not
+    half = rec.chainage_m[i0:i1] < 0.5 * length
+    e1 = float(np.sum(signed[i0:i1][half] ** 2))
+    e2 = float(np.sum(signed[i0:i1][~half] ** 2))
+    ratio = e2 / e1 if e1 > 0 else float('inf')
+    if not 0.5 <= ratio <= 2.0:
+        notes.append(f'mode {k}: the component carries {ratio:.2g} times the energy in the '
+                     f'second half of the bridge as in the first; unless the bridge is '
+                     f'asymmetric, its vibration decayed (damping) or was changed by other '
+                     f'traffic during the passage, and the envelope does not follow the mode '
+                     f'shape')
+    if snr < 2.0 * cfg.min_snr:
+        notes.append(f'mode {k} at {f_n:.4g} Hz stands only {snr:.2g} times above the '
+                     f'spectrum around it: too little bridge response to trust its shape')
+    m = dict(mode=k, frequency_hz=float(f_n), positions_m=tuple(ctx.positions.tolist()),
+             shape=tuple(shape.tolist()), envelope=tuple(envelope.tolist()),
+             peak_frequency_hz=float(f_c), band_hz=(band.lo_hz, band.hi_hz),
+             unloaded_frequency_hz=float(fit.frequency_hz),
+             frequency_shift_hz=float(fit.shift_hz), snr=float(snr),
+             amplitude_m_s2=float(np.max(np.abs(signed[i0:i1]))),
+             half_energy_ratio=float(ratio), support_level=float(support),
+             reference_frequency_hz=ctx.ref_freq(k))
+    if ctx.ref_rows is not None and k <= ctx.ref_rows.shape[0]:
+        row = ctx.ref_rows[k - 1]
+        m.update(mac=mac(shape, row), paper_mac=paper_mac(shape, row),
+                 reference_shape=tuple(row.tolist()))
+    return ModeResult(**m), notes, pads
 
 
 def estimate(passage, config=None, reference=None, *, positions_m=None):
@@ -346,69 +472,51 @@ def estimate(passage, config=None, reference=None, *, positions_m=None):
                         f'margins): {fv:.4g} Hz, the strongest peak on the bridge, is only a '
                         f'guess and is not kept out of the bridge peaks')
     min_hz = max(cfg.min_frequency_hz, (cfg.modes + 2) * rate)
-    picks = ident.pick_bridge_peaks(
-        spec, cfg.modes, min_hz=min_hz, max_hz=max_hz,
-        merge_hz=ident.merge_distance_hz(cfg.modes, speed, length, spec.resolution_hz),
-        exclude=exclude, search_bands=cfg.search_bands, min_snr=cfg.min_snr,
-        min_relative_amplitude=cfg.min_relative_amplitude)
-    warnings.extend(picks.warnings)
+    merge_hz = ident.merge_distance_hz(cfg.modes, speed, length, spec.resolution_hz)
     ref_rows, ref_freq = _reference_rows(reference, positions, cfg.modes)
     vehicle = [fv] if fv is not None and fv_src != 'passage' else []
-    padded = [0.0, 0.0]
-    modes = []
     full = _Record(x, np.asarray(passage.chainage_m, dtype=np.float64), i0, i1,
                    (passage.entry_ns - passage.t0_ns) / 1e9 * fs,
-                   (passage.exit_ns - passage.t0_ns) / 1e9 * fs, fs)
-    views = {1: full}
-    for k, f_c in enumerate(picks.frequencies_hz, start=1):
-        others = [f for f in picks.frequencies_hz if f != f_c] + vehicle
+                   (passage.exit_ns - passage.t0_ns) / 1e9 * fs, fs, length)
+    ctx = _Context(cfg, speed, length, fs, {1: full}, fv if vehicle else None, positions,
+                   ref_rows, ref_freq)
 
-        def band_at(f, fs_view):
-            return env.pass_band(f, k, speed, length, neighbours_hz=others, fs_hz=fs_view,
-                                 shift_factor=cfg.shift_factor,
-                                 envelope_factor=cfg.envelope_factor,
-                                 neighbour_fraction=cfg.neighbour_fraction)
+    def process(picks):
+        modes, notes, padded, bad = [], [], [0.0, 0.0], []
+        numbers = _mode_numbers(picks.frequencies_hz, reference)
+        for k, f_c, snr in zip(numbers, picks.frequencies_hz, picks.snr):
+            others = [f for f in picks.frequencies_hz if f != f_c] + vehicle
+            mode, mode_notes, pads = _one_mode(ctx, k, f_c, snr, others)
+            modes.append(mode)
+            notes += mode_notes
+            padded = [max(padded[0], pads[0]), max(padded[1], pads[1])]
+            if mode.support_level > SUPPORT_LEVEL_MAX:
+                bad.append((f_c, mode.support_level))
+        return modes, notes, padded, bad
 
-        band = band_at(f_c, fs)
-        q = _decimation(fs, band.hi_hz + band.half_width_hz) if cfg.decimate else 1
-        if q not in views:
-            views[q] = full.decimated(q)
-        rec = views[q]
-        band = band_at(f_c, rec.fs)
-        z, theta, fit, band, pads, found = _mode_component(
-            rec, band, f_c, cfg, lambda f: band_at(f, rec.fs),
-            fv if vehicle else None)
-        if not found:
-            warnings.append(f'mode {k}: carrier refinement found no line within '
-                            f'{band.half_width_hz:.3g} Hz of {f_c:.4g} Hz; spectrum peak kept')
-        f_n = fit.loaded_frequency_hz
-        padded = [max(padded[0], pads[0]), max(padded[1], pads[1])]
-        if band.limited_by:
-            warnings.append(f'mode {k}: pass band +/-{band.half_width_hz:.3g} Hz clipped from '
-                            f'+/-{band.wanted_half_width_hz:.3g} Hz by the {band.limited_by}; '
-                            f'the shape near the supports is less accurate')
-        signed = env.signed_component(z, theta)
-        raw, _ = env.sample_at_chainage(signed, rec.chainage_m, positions, rec.i0, rec.i1)
-        envelope, _ = env.sample_at_chainage(np.abs(z), rec.chainage_m, positions, rec.i0,
-                                             rec.i1)
-        i0v, i1v = rec.i0, rec.i1
-        shape, _ = env.normalise_shape(raw)
-        snr = picks.snr[k - 1]
-        if snr < 2.0 * cfg.min_snr:
-            warnings.append(f'mode {k} at {f_n:.4g} Hz stands only {snr:.2g} times above the '
-                            f'spectrum around it: too little bridge response to trust its '
-                            f'shape')
-        m = dict(mode=k, frequency_hz=float(f_n), positions_m=tuple(positions.tolist()),
-                 shape=tuple(shape.tolist()), envelope=tuple(envelope.tolist()),
-                 peak_frequency_hz=float(f_c), band_hz=(band.lo_hz, band.hi_hz),
-                 unloaded_frequency_hz=float(fit.frequency_hz),
-                 frequency_shift_hz=float(fit.shift_hz),
-                 snr=float(snr), amplitude_m_s2=float(np.max(np.abs(signed[i0v:i1v]))),
-                 reference_frequency_hz=ref_freq(k))
-        if ref_rows is not None and k <= ref_rows.shape[0]:
-            m.update(mac=mac(shape, ref_rows[k - 1]), paper_mac=paper_mac(shape, ref_rows[k - 1]),
-                     reference_shape=tuple(ref_rows[k - 1].tolist()))
-        modes.append(ModeResult(**m))
+    rejected = []
+    for _ in range(4):
+        picks = ident.pick_bridge_peaks(
+            spec, cfg.modes, min_hz=min_hz, max_hz=max_hz, merge_hz=merge_hz,
+            exclude=exclude + [(f - 2 * spec.resolution_hz, f + 2 * spec.resolution_hz)
+                               for f, _ in rejected],
+            search_bands=cfg.search_bands, min_snr=cfg.min_snr,
+            min_relative_amplitude=cfg.min_relative_amplitude)
+        modes, notes, padded, bad = process(picks)
+        if not bad or not cfg.support_check or cfg.search_bands is not None:
+            break
+        rejected += bad
+    for f, level in rejected:
+        warnings.append(f'spectral peak at {f:.4g} Hz rejected: its component does not vanish '
+                        f'at the supports (level {level:.2g} of its maximum), so it is a '
+                        f'forced line (road, vehicle, ...) rather than a bridge mode')
+    warnings.extend(picks.warnings)
+    warnings.extend(notes)
+    for m in modes:
+        if m.support_level > SUPPORT_LEVEL_MAX:
+            warnings.append(f'mode {m.mode} at {m.frequency_hz:.4g} Hz does not vanish at the '
+                            f'supports (level {m.support_level:.2g}): probably not a bridge '
+                            f'mode')
     if padded[0] > 0 or padded[1] > 0:
         warnings.append(f'margins shorter than the filter settling time: record continued '
                         f'({padded[0]:.3g} s before, {padded[1]:.3g} s after) with the '

@@ -14,7 +14,8 @@ Document layout (keys in this order; ``null`` where a value is unknown)::
                  "mac", "paper_mac",
                  "peak_frequency_hz", "band_hz": [lo, hi], "snr", "amplitude_m_s2",
                  "reference_frequency_hz", "reference_shape": [],
-                 "unloaded_frequency_hz", "frequency_shift_hz"}],
+                 "unloaded_frequency_hz", "frequency_shift_hz", "half_energy_ratio",
+                 "support_level"}],
       "warnings": []
     }
 
@@ -159,6 +160,8 @@ class ModeResult:
     reference_shape: Optional[tuple] = None        # normalised like ``shape``
     unloaded_frequency_hz: Optional[float] = None  # extrapolated to the vehicle at a node
     frequency_shift_hz: Optional[float] = None     # rise where the shape peaks (vehicle)
+    half_energy_ratio: Optional[float] = None      # energy 2nd half / 1st half of the span
+    support_level: Optional[float] = None          # |component| at the supports / its max
 
     def to_dict(self):
         """Return the JSON object."""
@@ -173,7 +176,9 @@ class ModeResult:
                 'reference_shape': (None if self.reference_shape is None
                                     else _floats(self.reference_shape)),
                 'unloaded_frequency_hz': _f(self.unloaded_frequency_hz),
-                'frequency_shift_hz': _f(self.frequency_shift_hz)}
+                'frequency_shift_hz': _f(self.frequency_shift_hz),
+                'half_energy_ratio': _f(self.half_energy_ratio),
+                'support_level': _f(self.support_level)}
 
     @classmethod
     def from_dict(cls, d):
@@ -194,7 +199,9 @@ class ModeResult:
                    reference_frequency_hz=_opt_float(d.get('reference_frequency_hz')),
                    reference_shape=tup(d.get('reference_shape')),
                    unloaded_frequency_hz=_opt_float(d.get('unloaded_frequency_hz')),
-                   frequency_shift_hz=_opt_float(d.get('frequency_shift_hz')))
+                   frequency_shift_hz=_opt_float(d.get('frequency_shift_hz')),
+                   half_energy_ratio=_opt_float(d.get('half_energy_ratio')),
+                   support_level=_opt_float(d.get('support_level')))
 
 
 @dataclass(frozen=True)

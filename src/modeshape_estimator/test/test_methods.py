@@ -12,7 +12,8 @@ VEH_D = M.VehicleParams(1000.0, 170e3, 2.0e3)
 
 
 def steady_body_accel(t, f_hz, vehicle, amp_m=1e-3):
-    """Steady-state body acceleration of a sprung mass whose wheel follows A sin(w t).
+    """
+    Steady-state body acceleration of a sprung mass whose wheel follows A sin(w t).
 
     Closed form of m q'' + c (q' - u') + k (q - u) = 0: Q = U (k + i w c) / (k + i w c - m w^2).
     """
@@ -54,7 +55,7 @@ def test_contact_acceleration_removes_vehicle_free_vibration():
 
 
 def road(x):
-    """Smooth, broadband test road (m)."""
+    """Return a smooth, broadband test road elevation (m)."""
     return 1e-3 * (np.sin(2.1 * x) + 0.5 * np.sin(7.3 * x + 1.0) + 0.2 * np.sin(31.0 * x))
 
 

@@ -229,3 +229,29 @@ def test_position_noise_at_the_entry_is_not_a_reversal():
     assert [p.status for p in ps] == ['complete']
     # entry found within a few noise/speed times of the true 2 s
     assert abs(ps[0].entry_ns - t_imu[0] - 2 * NS) < 0.1 * NS
+
+
+def test_a_record_starting_and_ending_exactly_at_the_supports_is_complete():
+    t_imu, t_odom, x, sp = drive(approach=0.0, exit_=0.0)
+    assert x[0] == 0.0 and x[-1] == pytest.approx(L)
+    (p,) = extract_passages(t_imu, np.full(t_imu.size, 9.81), t_odom, x, sp,
+                            bridge_length_m=L)
+    assert p.status == 'complete'
+    assert p.entry_ns == t_imu[0] and p.margin_before_s == 0.0
+    assert not p.accel_m_s2.flags.writeable          # a passage is immutable
+
+
+def test_a_known_imu_delay_is_taken_off_the_stamps():
+    # each IMU value was measured 0.1 s before its stamp (a sensor's filter delay); with
+    # imu_delay_s the passage's clock is the true time of the values again
+    delay = 0.1
+    t_imu, t_odom, x, sp = drive()
+    t_true = (t_imu - t_imu[0]) / NS - delay
+    f = 9.81 + np.sin(2 * np.pi * 0.5 * t_true)
+    for d, should_match in ((0.0, False), (delay, True)):
+        (p,) = extract_passages(t_imu, f, t_odom, x, sp, bridge_length_m=L,
+                                config=PassageConfig(imu_delay_s=d))
+        tt = (np.array([p.stamp_ns(i) for i in range(p.accel_m_s2.size)]) - t_imu[0]) / NS
+        truth = np.sin(2 * np.pi * 0.5 * tt)
+        err = np.max(np.abs(p.accel_m_s2 - (truth - truth.mean())))
+        assert (err < 1e-6) == should_match

@@ -1,4 +1,6 @@
 """The estimator end to end on closed-form passages; configuration; plots."""
+import re
+
 import numpy as np
 import pytest
 
@@ -13,7 +15,8 @@ FREQS = (3.83, 15.3, 34.4)
 AMPS = (2.3e-3, 5e-5, 7e-6)      # the paper's case at 2 m/s (DESIGN.md)
 
 
-def closed_form_drive(v, *, fs=1000.0, margin_m=5.0, vehicle_hz=2.075, seed=0):
+def closed_form_drive(v, *, fs=1000.0, margin_m=5.0, vehicle_hz=2.075, seed=0,
+                      zeta=0.0):
     """
     Vehicle record of the closed-form model: sum_n A_n sin(n pi x / L) sin(w_n t + p_n).
 
@@ -25,7 +28,8 @@ def closed_form_drive(v, *, fs=1000.0, margin_m=5.0, vehicle_hz=2.075, seed=0):
     on = (x >= 0) & (x <= L)
     f = 9.81 + 4e-3 * np.sin(2 * np.pi * vehicle_hz * t + 0.3)
     for n, (fn, an) in enumerate(zip(FREQS, AMPS), start=1):
-        f = f + an * np.where(on, np.sin(n * np.pi * x / L), 0.0) * np.sin(
+        decay = np.exp(-zeta * 2 * np.pi * fn * np.maximum(t, 0.0))   # free vibration
+        f = f + an * decay * np.where(on, np.sin(n * np.pi * x / L), 0.0) * np.sin(
             2 * np.pi * fn * t + rng.uniform(0, 2 * np.pi))
     t_ns = 5 * NS + np.round((t - t[0]) * NS).astype(np.int64)
     k = np.arange(0, t.size, int(fs / 50))
@@ -114,3 +118,49 @@ def test_plots_are_written(tmp_path):
         img = imread(path)
         assert img.shape[1] == w and abs(img.shape[0] - h) <= 1
         assert img[..., :3].std() > 0.05          # not a blank canvas
+
+
+def test_mode_numbers_follow_the_reference_frequencies_when_a_mode_is_missed():
+    p = closed_form_drive(2.0)
+    # search bands that skip mode 2: the picks are modes 1 and 3 of the reference
+    cfg = EstimatorConfig(modes=2, search_bands_hz=(3.0, 5.0, 30.0, 40.0))
+    r = estimate(p, cfg, simply_supported_reference(L, 3, FREQS))
+    assert [m.mode for m in r.modes] == [1, 3]
+    assert r.modes[1].paper_mac > 0.9999
+    assert [m.mode for m in estimate(p, cfg).modes] == [1, 2]     # no reference: in order
+
+
+def test_a_decaying_bridge_vibration_is_reported():
+    # 2 % damping: the free vibration set off at entry decays along the crossing, so the
+    # envelope stops following the shape (DESIGN.md); the estimator must say so
+    r = estimate(closed_form_drive(2.0, zeta=0.02), None, simply_supported_reference(L, 3))
+    ratios = [m.half_energy_ratio for m in r.modes]
+    assert all(q < 0.5 for q in ratios[1:])
+    assert sum('energy in the second half' in w for w in r.warnings) >= 2
+    # undamped: both halves alike, no such warning
+    r0 = estimate(closed_form_drive(2.0), None, simply_supported_reference(L, 3))
+    assert all(0.9 < m.half_energy_ratio < 1.1 for m in r0.modes)
+    assert not any('energy in the second half' in w for w in r0.warnings)
+
+
+def test_a_line_that_does_not_vanish_at_the_supports_is_not_a_mode():
+    # a steady line switched on at entry (as the element-passing excitation of an FE deck,
+    # or a road-periodic one) below mode 1: picked first by frequency, rejected by the
+    # support check, and mode 1 found instead
+    p = closed_form_drive(2.0)
+    t = p.t_s
+    line = np.zeros(t.size)
+    on = p.on_bridge
+    line[on] = 2e-5 * np.sin(2 * np.pi * 1.333 * t[on])
+    from modeshape_estimator.passage import Passage
+    import dataclasses
+    q = dataclasses.replace(p, accel_m_s2=p.accel_m_s2 + line)
+    assert isinstance(q, Passage)
+    r = estimate(q, None, simply_supported_reference(L, 3))
+    assert [round(m.frequency_hz, 1) for m in r.modes] == [3.8, 15.3, 34.4]
+    assert any(re.search(r'peak at 1\.33\d* Hz rejected', w) for w in r.warnings)
+    assert all(m.support_level < 0.2 for m in r.modes)
+    r2 = estimate(q, EstimatorConfig(support_check=False), simply_supported_reference(L, 3))
+    assert r2.modes[0].peak_frequency_hz == pytest.approx(1.333, abs=0.05)
+    assert r2.modes[0].support_level > 0.3
+    assert any('does not vanish at the supports' in w for w in r2.warnings)

@@ -1,6 +1,6 @@
 # Seed paper bridge (Sec. 5) made realistic: 2 % damping, excited by random traffic (issue 9).
 name: paper_damped_traffic
-description: Paper bridge with 2 % Rayleigh damping (modes 1-2) kept vibrating by Poisson traffic in both directions (0.1 vehicles/s per lane, 800-2000 kg, 8-15 m/s, 30 s spin-up); 2 m/s test vehicle, smooth road; a new independent traffic draw for every pass_index.
+description: Paper bridge with 2 % Rayleigh damping (modes 1-2) kept vibrating by Poisson traffic in both directions (0.3 vehicles/s per lane, 800-2000 kg, 8-15 m/s, 30 s spin-up); 2 m/s test vehicle, smooth road; a new independent traffic draw for every pass_index.
 bridge:
   length_m: 30.0
   youngs_modulus_pa: 27.5e+9
@@ -25,7 +25,7 @@ gravity_m_s2: 9.81
 roughness: {road_class: none}
 traffic: {enabled: false}
 traffic_stream:
-  rate_per_lane_hz: 0.1
+  rate_per_lane_hz: 0.3
   lanes: [forward, reverse]
   mass_range_kg: [800.0, 2000.0]
   frequency_range_hz: [1.5, 3.0]
