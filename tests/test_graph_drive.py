@@ -5,7 +5,9 @@ Both nodes run as separate OS processes on a private ROS domain (LocalGraph), st
 the YAML files the launch file uses. One passage of the paper's case must arrive complete
 (every 1 kHz stamp, no gap; chainage from before 0 to beyond L) and equal, sample for
 sample, what the offline core gives for the same seeds: ``bridge_sim.simulation.simulate``
-plus the vehicle_sensor models (``bridge_sim.simulate_cli.simulate_drive``).
+plus the vehicle_sensor models (``bridge_sim.simulate_cli.simulate_drive``). An estimator set
+up to fail on the same drive must still have written the passage's raw input to a bag.
+A second test publishes two passes back to back with a new road draw for each.
 """
 import numpy as np
 import pytest
@@ -53,12 +55,13 @@ class Collector:
 
 
 @pytest.mark.dds
-def test_paper_passage_arrives_complete_and_matches_offline(graph, ros_probe):
+def test_paper_passage_arrives_complete_and_matches_offline(graph, ros_probe, tmp_path):
     from bridge_sim.local_graph import config_file
     from bridge_sim.scenario import load_scenario
     from bridge_sim.simulate_cli import load_sensor, simulate_drive
     from nav_msgs.msg import Odometry
     from sensor_msgs.msg import Imu
+    from vehicle_sensor.drive_bag import read_drive
     from vehicle_sensor.ros_convert import imu_sample, odom_sample
 
     sensor_yaml = config_file('vehicle_sensor', 'vehicle_sensor.yaml')
@@ -80,6 +83,14 @@ def test_paper_passage_arrives_complete_and_matches_offline(graph, ros_probe):
     ros_probe.spin_until(lambda: truth_odom.matched >= 1, 60.0,
                          'the probe to match /bridge_sim/odom', graph=graph,
                          alive=['bridge_sim_node'])
+    # an estimator set up to fail (a vehicle frequency above Nyquist): it must still keep
+    # the passage's raw input, written before estimating
+    graph.start('modeshape_estimator', 'modeshape_estimator_node',
+                name='modeshape_estimator_node',
+                params_files=[config_file('modeshape_estimator', 'estimator.yaml'),
+                              drive_yaml],
+                params={'output_dir': str(tmp_path / 'out'), 'max_passages': 1,
+                        'vehicle_frequency_hz': 600.0})
     graph.start('vehicle_sensor', 'vehicle_sensor_node', name='vehicle_sensor_node',
                 params_files=[sensor_yaml, drive_yaml])
     ros_probe.spin_until(lambda: imu.matched >= 1 and odom.matched >= 1, 60.0,
@@ -106,6 +117,21 @@ def test_paper_passage_arrives_complete_and_matches_offline(graph, ros_probe):
     np.testing.assert_array_equal(t_odom, drive.odom_t_ns)
     np.testing.assert_allclose(x_odom, drive.odom_x_m, rtol=0.0, atol=1e-12)
     np.testing.assert_allclose(v_odom, drive.odom_v_m_s, rtol=0.0, atol=1e-12)
+
+    # the failing estimator: error reported, no result, but the raw input is on disk
+    assert graph.wait('modeshape_estimator_node', timeout_s=30.0) == 0
+    log = graph.processes['modeshape_estimator_node'].output()
+    assert 'estimation failed' in log and 'vehicle_frequency_hz=600' in log, log
+    folder = tmp_path / 'out' / 'passage_000'
+    assert not (folder / 'result.json').exists()
+    record = read_drive(folder / 'input_bag')
+    start = int(np.searchsorted(drive.imu_t_ns, record.imu_t_ns[0]))
+    np.testing.assert_array_equal(record.imu_t_ns,
+                                  drive.imu_t_ns[start:start + record.imu_t_ns.size])
+    np.testing.assert_array_equal(record.imu_z,
+                                  drive.imu_f_m_s2[start:start + record.imu_t_ns.size])
+    entry_s = (record.odom_t_ns[np.argmax(record.odom_x_m >= 0.0)] - record.imu_t_ns[0]) / 1e9
+    assert entry_s > 0.0 and record.odom_x_m[-1] > scenario.bridge.length_m
 
     # the truth covers the whole crossing: from the approach to beyond the exit support
     t_true, x_true, v_true = truth_odom.arrays()

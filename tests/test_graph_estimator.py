@@ -60,6 +60,8 @@ def test_full_graph_identifies_paper_modes(graph, ros_probe, tmp_path):
     assert not bad.successful and 'modes' in bad.reason and '0' in bad.reason
     bad = ros_probe.set_parameter(ESTIMATOR, 'passage.min_margin_s', 100.0)
     assert not bad.successful and 'min_margin_s' in bad.reason
+    bad = ros_probe.set_parameter(ESTIMATOR, 'reference', 'scenario:no_such_bridge')
+    assert not bad.successful and 'no_such_bridge' in bad.reason
     good = ros_probe.set_parameter(ESTIMATOR, 'shape_scale_m', 2.0)
     assert good.successful, good.reason
 

@@ -264,6 +264,8 @@ class BridgeSimNode(Node):
             raise ConfigError(msg)
         self.done = False
         self.scenario = load_node_scenario(self.config)
+        self._result = None
+        self._warned_behind = False
         self._stream = None
         self._pacer = None
         self._pass_index = 0
@@ -314,8 +316,6 @@ class BridgeSimNode(Node):
         self._pass_index = index
         self._pacer = Pacer(self._stream.t_ns, self.config.real_time_factor, self._max_batch)
 
-    _result = None
-
     def _check_rate(self, rtf: float) -> None:
         rate = messages_per_sim_second(self._stream) * rtf
         if rate > MAX_LOSSLESS_MSG_S:
@@ -348,7 +348,7 @@ class BridgeSimNode(Node):
         self._publish(batch)
         if self._pacer.behind:
             self._pacer.behind = False
-            if not getattr(self, '_warned_behind', False):
+            if not self._warned_behind:
                 self._warned_behind = True
                 self.get_logger().warning(
                     f'cannot keep real_time_factor {cfg.real_time_factor:g}: more than '

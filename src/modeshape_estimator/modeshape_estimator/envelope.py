@@ -72,6 +72,7 @@ Normalisation (:func:`normalise_shape`)
 positive ("first lobe positive", as ``sin(n pi x / L)``). The same function normalises the
 reference shapes, so estimate and reference share the convention.
 """
+import functools
 from typing import NamedTuple
 
 import numpy as np
@@ -155,6 +156,11 @@ def pass_band(f_hz, mode, speed_m_s, length_m, *, neighbours_hz=(), fs_hz,
     return PassBand(f_hz - half, f_hz + half, half, wanted, limited)
 
 
+@functools.lru_cache(maxsize=64)
+def _bandpass_sos(order, lo_hz, hi_hz, fs_hz):
+    return signal.butter(order, [lo_hz, hi_hz], btype='bandpass', fs=fs_hz, output='sos')
+
+
 def band_component(x, fs_hz, band, *, order=4, settle_cycles=2.5, margins=(None, None)):
     """
     Zero-phase Butterworth band-pass of the long record ``x``.
@@ -182,8 +188,7 @@ def band_component(x, fs_hz, band, *, order=4, settle_cycles=2.5, margins=(None,
         Filtered record (same length as ``x``) and the zeros added before / after.
 
     """
-    sos = signal.butter(order, [band.lo_hz, band.hi_hz], btype='bandpass', fs=fs_hz,
-                        output='sos')
+    sos = _bandpass_sos(int(order), float(band.lo_hz), float(band.hi_hz), float(fs_hz)).copy()
     settle = int(np.ceil(settle_cycles / band.half_width_hz * fs_hz))
     before = margins[0] if margins[0] is not None else 0
     after = margins[1] if margins[1] is not None else 0

@@ -455,7 +455,7 @@ def fit_carrier(z, fs_hz, f_hz, search_hz, i0, i1, *, max_shift=0.05, weights=No
     # a coarse pass (4x the step, 4x zero padding) then a fine one around its best.
     if g_max > 0 and max_shift > 0:
         d2 = 0.125 / (2.0 * g_max)
-        m2 = int(min(64, np.ceil(max_shift * f_hz / (4 * d2))))
+        m2 = int(min(32, np.ceil(max_shift * f_hz / (4 * d2))))
         coarse = np.arange(-m2, m2 + 1) * (max_shift * f_hz / max(m2, 1))
     else:
         d2 = 0.0
@@ -500,7 +500,7 @@ def fit_carrier(z, fs_hz, f_hz, search_hz, i0, i1, *, max_shift=0.05, weights=No
             shift += vertex(lm[i - 1, k], lm[i, k], lm[i + 1, k]) * (fine[1] - fine[0])
     elif u_s:
         res = optimize.minimize(neg, x0, method='Nelder-Mead',
-                                options={'xatol': 1e-3, 'fatol': 1e-12, 'maxiter': 200,
+                                options={'xatol': 5e-3, 'fatol': 1e-12, 'maxiter': 120,
                                          'initial_simplex': x0 + np.array([[0, 0], [0.05, 0],
                                                                            [0, 0.05]])})
         f_off, shift = float(res.x[0] * u_f), float(res.x[1] * u_s)

@@ -95,7 +95,10 @@ Which works when (measured; ``tests/test_beyond_paper.py``, :func:`study_roughne
   ``residual_ls`` alone: 0.89 / 0.60 / 0.999 (mode 3 is not pumped).
 * Bridge damping 2 %: the free vibration set off at entry decays by exp(-zeta w L / v)
   over the crossing (mode 1 at 2 m/s: 7e-4); nothing single-passage recovers the far half;
-  faster crossings help, ``contact_fm`` models the decay (mode 1, 8 m/s: 0.9997 vs 0.957).
+  faster crossings help. With a 1 ug/rtHz sensor ``contact_fm`` models the decay of mode 1
+  (0.993 / 0.996 / 0.999 at 4 / 8 / 16 m/s, paper 0.857 / 0.956 / 0.984); from
+  10 ug/rtHz on, the band's noise hides the decay and it falls back to ``contact_ls``.
+  Modes 2-3 of a 2 %-damped bridge are not resolved by any method here (< 0.81).
   :func:`study_accuracy_table` lists what speed and sensor noise give what accuracy.
 
 Nothing here imports rclpy; :func:`study_accuracy_table` imports ``bridge_sim`` and
@@ -712,7 +715,7 @@ def _banded_regression(sig, fs, x0, freqs, modes, length, v_mean, gain, i0, i1, 
         track = _carrier_track(y, fs, f, band.half_width_hz, i0, i1) if use_track else None
         if track is None:
             comp = regression_components(y[sel], fs, x0[sel], [f], length, speed_m_s=v_mean,
-                                         weights=gain, intervals=ints)[0]
+                                         weights=gain, intervals=ints, iterations=1)[0]
         else:
             f_c, dphase = track
             t_b = np.arange(i1 - i0) / fs

@@ -112,6 +112,8 @@ class MultiPassConfig:
                            'fixed carrier)', lo=0.0, hi=1000.0)
     normalise_passages: bool = param(False, 'Scale each passage to unit RMS over the bridge '
                                      'before combining (equal votes)')
+    remove_repeated: bool = param(True, 'Subtract the mean component over passages (aligned '
+                                  'at entry): what the test vehicle itself repeats')
     bootstrap: int = param(200, 'Bootstrap resamples of the passages (0 = none)', lo=0,
                            hi=100000)
     seed: int = param(0, 'Seed of the bootstrap resampling', lo=0)
@@ -297,19 +299,46 @@ def _frequencies(passages, cfg, warnings):
 # ---------------------------------------------------------------------------------------
 # chainage-domain components
 
-def _demodulated(p, f_hz, k, others, cfg, bins_m):
-    """Complex component of mode ``k`` demodulated at ``f_hz``, at chainage ``bins_m``."""
+def _band_passed(p, f_hz, k, others, cfg):
+    """Band-passed record of mode ``k`` around ``f_hz`` and its pass band."""
     fs = float(p.fs_hz)
     x = np.asarray(p.accel_m_s2, dtype=np.float64)
-    length = float(p.bridge_length_m)
-    band = env.pass_band(f_hz, k, _speed(p), length, neighbours_hz=others, fs_hz=fs,
-                         shift_factor=cfg.shift_factor, envelope_factor=cfg.envelope_factor,
+    band = env.pass_band(f_hz, k, _speed(p), float(p.bridge_length_m), neighbours_hz=others,
+                         fs_hz=fs, shift_factor=cfg.shift_factor,
+                         envelope_factor=cfg.envelope_factor,
                          neighbour_fraction=cfg.neighbour_fraction)
     y, _, _ = env.band_component(x, fs, band, order=cfg.filter_order,
                                  settle_cycles=cfg.settle_cycles,
                                  margins=(p.entry_index, x.size - p.exit_index))
+    return y, band
+
+
+def _remove_repeated(ys, passages):
+    """
+    Subtract the part of the components that every passage repeats (mean over passages).
+
+    Aligned at the entry sample: the test vehicle's own response (its free vibration set off
+    at entry, the transients at the supports) recurs with the same timing in passages at
+    one speed, while the response to random traffic has a random phase and averages out.
+    """
+    before = min(p.entry_index for p in passages)
+    after = min(y.size - p.entry_index for y, p in zip(ys, passages))
+    seg = np.array([y[p.entry_index - before:p.entry_index + after]
+                    for y, p in zip(ys, passages)])
+    mean = seg.mean(axis=0)
+    out = []
+    for y, p in zip(ys, passages):
+        y = y.copy()
+        y[p.entry_index - before:p.entry_index + after] -= mean
+        out.append(y)
+    return out
+
+
+def _demodulated(p, y, f_hz, cfg, bins_m):
+    """Complex component (from band-passed ``y``) demodulated, at chainage ``bins_m``."""
+    fs = float(p.fs_hz)
     z = env.analytic_signal(y)
-    t = (np.arange(x.size) - p.entry_index) / fs
+    t = (np.arange(y.size) - p.entry_index) / fs
     theta = 2.0 * np.pi * f_hz * t
     if cfg.track_s > 0:
         theta = theta + _phase_track(z * np.exp(-1j * theta), fs, cfg.track_s, p.entry_index,
@@ -320,7 +349,7 @@ def _demodulated(p, f_hz, k, others, cfg, bins_m):
         w = w / r if r > 0 else w
     re, at = env.sample_at_chainage(w.real, p.chainage_m, bins_m, p.entry_index, p.exit_index)
     im, _ = env.sample_at_chainage(w.imag, p.chainage_m, bins_m, p.entry_index, p.exit_index)
-    return re + 1j * im, (at - p.entry_index) / fs, band
+    return re + 1j * im, (at - p.entry_index) / fs
 
 
 def _phase_track(w, fs_hz, track_s, i0, i1):
@@ -452,9 +481,14 @@ def combine_passages(passages, config=None, reference=None, *, positions_m=None)
     for k, f_k in enumerate(freqs, start=1):
         others = [f for f in freqs if f != f_k] + ([fv] if fv is not None else [])
         rows, times = [], []
-        band = None
+        ys, band = [], None
         for p in ok:
-            w, t, band = _demodulated(p, f_k, k, others, cfg, bins)
+            y, band = _band_passed(p, f_k, k, others, cfg)
+            ys.append(y)
+        if cfg.remove_repeated and n_p >= 3:
+            ys = _remove_repeated(ys, ok)
+        for p, y in zip(ok, ys):
+            w, t = _demodulated(p, y, f_k, cfg, bins)
             rows.append(w)
             times.append(t)
         w = _carrier_correction(np.array(rows), np.array(times))

@@ -188,8 +188,11 @@ class ModeShapeEstimatorNode(Node):
         super().__init__(NODE_NAME, **kwargs)
         self.estimator_config = declare_config(self, EstimatorConfig, error_cls=ConfigError)
         self.config = declare_config(self, EstimatorNodeConfig, error_cls=ConfigError)
-        watch_config(self, EstimatorConfig, self._on_estimator_config, error_cls=ConfigError)
-        watch_config(self, EstimatorNodeConfig, self._on_node_config, error_cls=ConfigError)
+        # a change is refused (with the reason) when its reference cannot be built
+        watch_config(self, EstimatorConfig, self._on_estimator_config, error_cls=ConfigError,
+                     check=lambda c: build_reference(self.config.reference, c))
+        watch_config(self, EstimatorNodeConfig, self._on_node_config, error_cls=ConfigError,
+                     check=lambda c: build_reference(c.reference, self.estimator_config))
         self.reference = build_reference(self.config.reference, self.estimator_config)
         self.done = False
         self._lock = threading.Lock()

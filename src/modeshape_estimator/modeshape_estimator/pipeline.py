@@ -37,7 +37,7 @@ during the crossing (the paper's identified frequency); ``unloaded_frequency_hz`
 extrapolation to the vehicle standing at a node (the bridge alone; less robust on short
 passages); ``frequency_shift_hz`` the rise where the shape peaks.
 
-Cost: ~30 ms of CPU for a 15,000-sample passage with 3 modes (``make bench``).
+Cost: ~26 ms of CPU for a 15,000-sample passage with 3 modes (``make bench``).
 
 :class:`EstimatorConfig` fields are ROS parameters (``vehicle_sensor.ros_params.param``:
 description and range); the passage cutter's options are nested under ``passage.``.
