@@ -46,14 +46,15 @@ def test_smooth_road_contact_regression_reaches_0999(smooth_drives, speed):
 
 
 def test_smooth_road_16_m_s(smooth_drives):
-    # reported: S_n and the crossing's few carrier cycles limit both methods (the baseline
-    # is as good here); the level contact_ls reaches
+    # S_n = 0.07 for mode 1 and under two seconds on the bridge: the paper's envelope drops,
+    # the in-phase regression with the shape pinned at the abutments holds
     sc, sim = smooth_drives[16.0]
     p = M.passage_from_simulation(sim)
     ours = macs('contact_ls', p, sc)
     paper = macs('paper', p, sc)
     print(f'\n16 m/s  paper {np.round(paper, 5)}  contact_ls {np.round(ours, 5)}')
-    assert np.all(ours >= 0.998)
+    assert np.all(ours >= 0.999)
+    assert np.all(ours > paper)
 
 
 def test_passage_only_record_needs_no_margins(smooth_drives):
@@ -161,3 +162,41 @@ def test_methods_take_the_pipelines_passage(smooth_drives):
     assert len(found) == 1
     ours = macs('contact_ls', found[0], sc)
     assert np.all(ours >= 0.999)
+
+
+def test_apply_method_on_the_pipelines_result(smooth_drives):
+    # hook for pipeline.estimate: baseline frequencies in, the method's shapes out
+    from modeshape_estimator.passage import extract_passages
+    from modeshape_estimator.pipeline import estimate
+    from modeshape_estimator.reference import fe_reference
+    sc, sim = smooth_drives[8.0]
+    p = [q for q in extract_passages(sim.t_ns, sim.specific_force_m_s2, sim.t_ns,
+                                     sim.chainage_m[:, 0], sim.speed_m_s,
+                                     bridge_length_m=sc.bridge.length_m) if q.ok][0]
+    base = estimate(p, reference=fe_reference(sc, 3))
+    out = M.apply_method(base, 'contact_ls', p, sc.vehicle.axles[0])
+    assert [m.mode for m in out.modes] == [m.mode for m in base.modes]
+    assert any('contact_ls' in w for w in out.warnings)
+    for m, b in zip(out.modes, base.modes):
+        assert m.paper_mac >= 0.999
+        assert m.positions_m == b.positions_m
+        assert abs(m.frequency_hz - b.frequency_hz) < 0.02 * b.frequency_hz
+    assert M.apply_method(base, 'paper', p, sc.vehicle.axles[0]) is base
+
+
+def test_rough_two_span_force_model_with_model_starting_shapes():
+    # a bridge whose shapes are not sin(n pi x / L): the force model's fit is only as good
+    # as its starting basin; FE modes as starting shapes (the fit itself is from the data)
+    sc = load_scenario('two_span', seed=1, roughness='A', approach_m=20.0,
+                       vehicle={'axles': [AXLE, AXLE], 'offsets_m': [0.0, 0.725]})
+    pos = np.linspace(0.0, 60.0, 41)
+    modes = BeamModel(sc.bridge).modes(4)
+    starts = [lambda q, i=i: modes.shapes_at(np.clip(q, 0.0, 60.0))[..., i] for i in range(4)]
+    p2 = M.passage_from_simulation(simulate(sc))
+    kw = dict(n_modes=4, positions=pos, mode_numbers=[2, 2, 4, 4])
+    res_ls = macs('residual_ls', p2, sc, **kw)
+    res_fm = macs('residual_fm', p2, sc, start_shapes=starts, **kw)
+    print(f'\ntwo-span ISO A: residual_ls {np.round(res_ls, 4)}  '
+          f'residual_fm (FE starts) {np.round(res_fm, 4)}')
+    assert np.all(res_fm >= 0.99)
+    assert np.all(res_fm > res_ls)

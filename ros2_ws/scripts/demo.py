@@ -109,7 +109,8 @@ def _progress_printer():
         if name == 'bridge_sim_node' and 'chainage' in line:
             text = line.split(']: ', 1)[-1]
             print(f'  vehicle  {text}', flush=True)
-        elif name == ESTIMATOR and ('passage 0' in line or 'drive ended' in line):
+        elif name == ESTIMATOR and '[INFO]' in line and ('passage 0' in line
+                                                         or 'drive ended' in line):
             text = line.split(']: ', 1)[-1]
             if text != state['last']:
                 state['last'] = text
@@ -188,8 +189,17 @@ def run(opts):
             graph.start('bridge_sim', 'bridge_sim_node', name='bridge_sim_node',
                         params_files=[config_file('bridge_sim', 'bridge_sim.yaml'), drive],
                         params=sim_params)
-            spin_until(lambda: results, crossing_s / opts.rtf + 90.0,
-                       'the estimator\'s result', ('vehicle_sensor_node',))
+            estimator = graph.processes[ESTIMATOR]
+            spin_until(lambda: results or estimator.returncode is not None,
+                       crossing_s / opts.rtf + 90.0, 'the estimator\'s result',
+                       ('vehicle_sensor_node',))
+            executor.spin_once(timeout_sec=0.5)
+            if not results:
+                errors = [line.split(']: ', 1)[-1] for line in estimator.output().splitlines()
+                          if '[ERROR]' in line or '[FATAL]' in line]
+                msg = ('the estimator gave no result: '
+                       + (errors[-1] if errors else f'exit code {estimator.returncode}'))
+                raise DemoError(msg)
             if graph.wait(ESTIMATOR, timeout_s=30.0) != 0:
                 msg = f'{ESTIMATOR} exited with code {graph.processes[ESTIMATOR].returncode}'
                 raise DemoError(msg)

@@ -172,10 +172,10 @@ def _shape_figure(out, name, title, cases):
                 continue
             m = c.result.modes[k]
             ax[k, 0].plot(m.positions_m, m.shape, 'o--', ms=3.5, lw=0.8, color=f'C{j}',
-                          label=f'{label}: Eq. 39 = {m.paper_mac:.4f}')
+                          label=f'{label}: Eq. 39 = {m.paper_mac:.5f}')
         ax[k, 0].set_ylabel(f'mode {k + 1} (-)')
         ax[k, 0].axhline(0, color='0.7', lw=0.6)
-        ax[k, 0].legend(fontsize=7, loc='lower left')
+        ax[k, 0].legend(fontsize=7, loc='best')
     ax[-1, 0].set_xlabel('chainage x (m)')
     fig.suptitle(title, fontsize=10)
     _save(fig, out, name)

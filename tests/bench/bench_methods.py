@@ -10,7 +10,7 @@ import time
 import numpy as np
 
 TARGET_S = 0.100
-REPEATS = 3
+REPEATS = 5
 
 
 def _drives():

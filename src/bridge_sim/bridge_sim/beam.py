@@ -1,4 +1,5 @@
-"""Euler-Bernoulli beam finite elements: Hermite cubic elements with consistent mass.
+"""
+Euler-Bernoulli beam finite elements: Hermite cubic elements with consistent mass.
 
 Degrees of freedom are ordered per node ``[w_0, theta_0, w_1, theta_1, ...]`` with the
 vertical displacement ``w`` (m, positive up) and the rotation ``theta = dw/dx`` (rad).
@@ -21,7 +22,8 @@ SUPPORT_KINDS = ('pinned', 'fixed', 'spring')
 
 @dataclass(frozen=True)
 class Support:
-    """A support of the beam at chainage ``x_m``.
+    """
+    A support of the beam at chainage ``x_m``.
 
     ``kind`` is ``'pinned'`` (vertical displacement fixed, rotation free; also a roller),
     ``'fixed'`` (displacement and rotation fixed) or ``'spring'`` (vertical spring of
@@ -62,7 +64,8 @@ class Support:
 
 @dataclass(frozen=True)
 class RayleighDamping:
-    """Rayleigh damping ``C = alpha M + beta K`` fitted to two modal damping ratios.
+    """
+    Rayleigh damping ``C = alpha M + beta K`` fitted to two modal damping ratios.
 
     ``ratios`` (dimensionless, e.g. 0.02) hold at the (1-based) ``modes`` of the undamped
     bridge; between them the ratio is lower, outside higher.
@@ -106,7 +109,8 @@ class RayleighDamping:
 
 @dataclass(frozen=True)
 class BeamConfig:
-    """Uniform Euler-Bernoulli beam of ``length_m`` from chainage 0 (entry) to L (exit).
+    """
+    Uniform Euler-Bernoulli beam of ``length_m`` from chainage 0 (entry) to L (exit).
 
     ``supports`` default to pinned supports at both ends (a simply supported span).
     ``n_elements`` is the total number of elements; they are shared among the segments
@@ -195,7 +199,8 @@ def element_matrices(length_m, ei_n_m2, mass_per_length_kg_m):
 
 
 def shape_functions(nodes_x_m, x_m):
-    """Hermite cubic shape functions of a mesh at chainages ``x_m``.
+    """
+    Hermite cubic shape functions of a mesh at chainages ``x_m``.
 
     Parameters
     ----------
@@ -251,7 +256,8 @@ def mesh_nodes(config):
 
 
 class Modes(NamedTuple):
-    """Undamped modes of a beam model.
+    """
+    Undamped modes of a beam model.
 
     ``frequencies_hz`` (n,), ``omega_rad_s`` (n,), ``shapes`` (n_dof, n) mass-normalised
     (``shapes.T @ M @ shapes = I``) over all DOFs (zeros at constrained ones), signed so
@@ -275,7 +281,8 @@ class Modes(NamedTuple):
 
 
 class BeamModel:
-    """Finite element model of a :class:`BeamConfig`.
+    """
+    Finite element model of a :class:`BeamConfig`.
 
     Attributes
     ----------

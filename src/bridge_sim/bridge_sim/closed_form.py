@@ -1,4 +1,5 @@
-"""Independent analytical solutions used as references (no finite elements).
+"""
+Independent analytical solutions used as references (no finite elements).
 
 - Simply supported uniform beam: ``f_n = (n pi / L)^2 sqrt(EI / m) / (2 pi)`` and
   shapes ``sin(n pi x / L)``.
@@ -39,7 +40,8 @@ def ss_frequencies_hz(n_modes, length_m, ei_n_m2, mass_per_length_kg_m):
 
 
 def ss_mode_shapes(x_m, n_modes, length_m, *, mass_normalised=False, mass_per_length_kg_m=1.0):
-    """Return ``sin(n pi x / L)`` for n = 1..n_modes, shape x.shape + (n_modes,).
+    """
+    Return ``sin(n pi x / L)`` for n = 1..n_modes, shape x.shape + (n_modes,).
 
     With ``mass_normalised`` the shapes are scaled by ``sqrt(2 / (m L))``.
     """
@@ -58,7 +60,8 @@ def simply_supported_shapes(length_m, n_modes, x_m):
 
 def moving_force_deflection(x_m, t_s, *, force_n, speed_m_s, length_m, ei_n_m2,
                             mass_per_length_kg_m, n_modes=50):
-    """Deflection (m) of a simply supported beam under a constant moving force.
+    """
+    Deflection (m) of a simply supported beam under a constant moving force.
 
     The force ``force_n`` (N, positive up) enters at ``x = 0`` at ``t = 0`` and moves at
     ``speed_m_s``; the beam is undamped and at rest at ``t = 0``. For ``t > L / v`` the
@@ -89,7 +92,8 @@ def moving_force_deflection(x_m, t_s, *, force_n, speed_m_s, length_m, ei_n_m2,
 
 
 class PaperTerms(NamedTuple):
-    """Five-term vehicle response of the paper's Eqs. 10-21 (one row per mode).
+    """
+    Five-term vehicle response of the paper's Eqs. 10-21 (one row per mode).
 
     ``frequencies_rad_s`` and ``displacement_m`` have shape (n_modes, 5), columns in the
     order of Eq. 10: left-shifted driving, right-shifted driving, vehicle, left-shifted
@@ -138,7 +142,8 @@ def paper_terms(*, speed_m_s, length_m, ei_n_m2, mass_per_length_kg_m, vehicle_m
 
 
 def paper_vehicle_acceleration(t_s, **kwargs):
-    """Vehicle acceleration (m/s^2) of Eq. 20 at times ``t_s`` (0 at bridge entry).
+    """
+    Vehicle acceleration (m/s^2) of Eq. 20 at times ``t_s`` (0 at bridge entry).
 
     Keyword arguments are those of :func:`paper_terms`. Valid while the vehicle is on
     the bridge, ``0 <= t <= L / v``.

@@ -22,7 +22,8 @@ class SimulationError(BridgeSimError):
 
 
 def check_keys(where, data, allowed, required=()):
-    """Raise :class:`ConfigError` unless ``data`` is a mapping with only ``allowed`` keys.
+    """
+    Raise :class:`ConfigError` unless ``data`` is a mapping with only ``allowed`` keys.
 
     Parameters
     ----------
@@ -51,7 +52,8 @@ def check_keys(where, data, allowed, required=()):
 
 def check_number(name, value, *, low=None, high=None, low_open=False, high_open=False,
                  integer=False):
-    """Return ``value`` as float (or int) after checking type, finiteness and range.
+    """
+    Return ``value`` as float (or int) after checking type, finiteness and range.
 
     The message names ``name``, the value and the allowed range.
     """

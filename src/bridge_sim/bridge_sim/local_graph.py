@@ -32,6 +32,25 @@ VALID_DOMAIN_IDS = tuple(range(1, 102)) + tuple(range(215, 233))
 """Domain ids whose Fast DDS ports fit below 65535 on Linux (0 is left to the user)."""
 
 
+def _die_with_parent():
+    """Return a ``preexec_fn`` that makes the child get SIGTERM when its parent dies (Linux).
+
+    Without it a test run that is killed (timeout, SIGKILL) would leave nodes running on
+    the domain. The ctypes function is looked up here, before the fork, so the child only
+    makes one system call before ``exec``.
+    """
+    try:
+        import ctypes
+        prctl = ctypes.CDLL(None, use_errno=True).prctl
+    except (OSError, AttributeError):
+        return None
+    pr_set_pdeathsig = 1
+
+    def preexec():
+        prctl(pr_set_pdeathsig, int(signal.SIGTERM))
+    return preexec
+
+
 class GraphError(BridgeSimError):
     """A graph process could not be started, died, or did not finish in time."""
 
@@ -317,6 +336,8 @@ class LocalGraph:
         Start ``package``'s ``executable`` with ROS arguments; return its handle.
 
         ``name`` is both the handle's key and, when given, the node name (``__node:=``).
+        The process gets SIGTERM if the thread that started it exits (Linux
+        ``PR_SET_PDEATHSIG``): start graphs from the main thread.
         """
         key = name or executable
         if key in self.processes:
@@ -329,7 +350,8 @@ class LocalGraph:
         log_path = self.log_dir / f'{key}.log'
         popen = subprocess.Popen(
             argv, env=self.env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT, start_new_session=True, text=True, bufsize=1)
+            stderr=subprocess.STDOUT, start_new_session=True, text=True, bufsize=1,
+            preexec_fn=_die_with_parent())
         proc = GraphProcess(key, argv, popen, log_path)
         proc._reader = threading.Thread(target=self._pump, args=(proc,), daemon=True,
                                         name=f'graph-output-{key}')

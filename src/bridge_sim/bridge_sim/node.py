@@ -250,9 +250,10 @@ class BridgeSimNode(Node):
     """
     Publish the passes of a scenario paced on the wall clock.
 
-    Construct, then call :meth:`start` with the QoS profile chosen by the caller; the node
-    calls ``on_done()`` once the last pass was published and acknowledged. Keyword
-    arguments go to ``rclpy.node.Node`` (``context``, ``parameter_overrides``, ...).
+    Construct (parameters are declared and checked, the scenario is loaded), then call
+    :meth:`start` with the QoS profile chosen by the caller and spin; ``done`` turns True
+    once the last pass was published and acknowledged. Keyword arguments go to
+    ``rclpy.node.Node`` (``context``, ``parameter_overrides``, ...).
     """
 
     def __init__(self, **kwargs):

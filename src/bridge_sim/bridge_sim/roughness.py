@@ -1,4 +1,5 @@
-"""Road roughness per ISO 8608, synthesised as a seeded sum of cosines.
+"""
+Road roughness per ISO 8608, synthesised as a seeded sum of cosines.
 
 The displacement PSD (one-sided, in spatial frequency ``n`` cycles/m) of class k
 (A = 0, B = 1, ..., H = 7) is ``G_d(n) = G_d(n0) (n / n0)^-w`` with
@@ -64,7 +65,8 @@ def normalise_class(road_class):
 
 @dataclass(frozen=True)
 class RoughnessConfig:
-    """Road roughness of a scenario: ISO class, spatial band and fade-in length.
+    """
+    Road roughness of a scenario: ISO class, spatial band and fade-in length.
 
     ``band_cycles_m`` is ``(n_min, n_max)`` in cycles/m. ``ramp_m`` (m) is the length over
     which the roughness fades in from the start of the run (clipped to the approach).
@@ -105,7 +107,8 @@ class RoughnessConfig:
 
 
 class RoadProfile:
-    """A seeded ISO 8608 road profile, the same function of chainage for every wheel.
+    """
+    A seeded ISO 8608 road profile, the same function of chainage for every wheel.
 
     Parameters
     ----------

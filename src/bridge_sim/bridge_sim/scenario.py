@@ -1,4 +1,5 @@
-"""Scenarios: bridge, test vehicle, road, traffic and run settings in one frozen record.
+"""
+Scenarios: bridge, test vehicle, road, traffic and run settings in one frozen record.
 
 A scenario is stored as YAML (the named ones in ``bridge_sim/scenarios/*.yaml``; a copy
 travels inside recorded bags so that replay can rebuild the bridge). Top-level keys:
@@ -39,7 +40,8 @@ _KEYS = ('name', 'description', 'bridge', 'vehicle', 'speed_m_s', 'speed_variati
 
 @dataclass(frozen=True)
 class AmbientConfig:
-    """Ambient excitation: a random vertical load on the deck (off when the PSD is 0).
+    """
+    Ambient excitation: a random vertical load on the deck (off when the PSD is 0).
 
     The load is spatially uncorrelated with one-sided PSD ``psd_n2_per_m_hz``
     (N^2 / (m Hz)), flat over ``band_hz`` (Hz); it is lumped to the nodes (node i gets
@@ -266,7 +268,8 @@ def _apply_overrides(sc, overrides):
 
 
 def load_scenario(name_or_path, **overrides):
-    """Load a named scenario (see :func:`list_scenarios`) or a YAML file, then override.
+    """
+    Load a named scenario (see :func:`list_scenarios`) or a YAML file, then override.
 
     Overrides: any top-level scalar (``speed_m_s``, ``dt_s``, ``approach_m``, ``exit_m``,
     ``speed_variation``, ``speed_variation_cycles``, ``gravity_m_s2``, ``seed``,

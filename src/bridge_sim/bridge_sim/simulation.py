@@ -1,4 +1,5 @@
-"""Coupled vehicle-bridge time integration (Newmark average acceleration).
+"""
+Coupled vehicle-bridge time integration (Newmark average acceleration).
 
 Equations (vertical displacements positive up; ``N_j`` the Hermite shape-function row of
 wheel j at its chainage, zero off the bridge; ``r_j`` road elevation under wheel j):
@@ -60,7 +61,8 @@ STREAM_STREAM = 4
 
 
 class CoupledState(NamedTuple):
-    """State of the coupled system: bridge free DOFs ``u, v, a``; wheels ``q, qd, qdd``.
+    """
+    State of the coupled system: bridge free DOFs ``u, v, a``; wheels ``q, qd, qdd``.
 
     Accelerations may be ``None`` in an initial state; they are then computed from the
     equations of motion.
@@ -75,7 +77,8 @@ class CoupledState(NamedTuple):
 
 
 class CoupledResponse(NamedTuple):
-    """Histories (N steps, w wheels) returned by :func:`integrate`.
+    """
+    Histories (N steps, w wheels) returned by :func:`integrate`.
 
     ``q, qd, qdd`` sprung-mass motion; ``contact_disp_m`` road + bridge under each wheel;
     ``contact_force_n`` force of each wheel on the deck, positive downward (compression,
@@ -104,7 +107,8 @@ def _band_rows(sb):
 
 
 def _cholesky_rows(cb):
-    """Forward/backward substitution coefficients from a lower Cholesky band (4, n).
+    """
+    Forward/backward substitution coefficients from a lower Cholesky band (4, n).
 
     ``fwd[i, k] = L[i, i - k]`` and ``bwd[i, k] = L[i + k, i]`` (k = 1..3, zero outside),
     ``inv_diag[i] = 1 / L[i, i]``.
@@ -391,7 +395,8 @@ def _reference_integrate(model, rows, vals, mass, stiff, damp, road, road_v, g, 
 
 
 def static_state(model, mass_kg, chainage_m, road_m, road_vel_m_s, *, gravity_m_s2=9.81):
-    """Return the static equilibrium of bridge and wheels under gravity at ``chainage_m``.
+    """
+    Return the static equilibrium of bridge and wheels under gravity at ``chainage_m``.
 
     Bridge velocity zero; each sprung mass moves with its road (``qd = road_vel``) so
     that no damper force acts; all accelerations zero.
@@ -446,7 +451,8 @@ def _effective_factors(model, dt):
 def integrate(model, mass_kg, stiffness_n_m, damping_n_s_m, chainage_m, road_m=None,
               road_vel_m_s=None, *, dt_s, gravity_m_s2=9.81, bridge_force_n=None,
               record_bridge=False, initial=None, reference=False):
-    """Integrate bridge and wheels over prescribed wheel chainage histories.
+    """
+    Integrate bridge and wheels over prescribed wheel chainage histories.
 
     Parameters
     ----------
@@ -540,7 +546,8 @@ def integrate(model, mass_kg, stiffness_n_m, damping_n_s_m, chainage_m, road_m=N
 
 
 class SimulationResult(NamedTuple):
-    """Output of :func:`simulate` (N steps, ``a`` test-vehicle axles, ``t`` traffic cars).
+    """
+    Output of :func:`simulate` (N steps, ``a`` test-vehicle axles, ``t`` traffic cars).
 
     Attributes
     ----------
@@ -619,7 +626,8 @@ class Kinematics(NamedTuple):
 
 def lead_axle_motion(*, speed_m_s, start_m, distance_m, dt_s, variation=0.0, cycles=1.0,
                      bridge_length_m):
-    """Time, chainage and speed of the first axle over ``distance_m`` from ``start_m``.
+    """
+    Time, chainage and speed of the first axle over ``distance_m`` from ``start_m``.
 
     Speed ``v(t) = v0 (1 + variation sin(2 pi cycles t / T0))`` with ``T0 = distance/v0``;
     chainage is its integral. The run ends at the first step at or after the time the
@@ -650,7 +658,8 @@ def lead_axle_motion(*, speed_m_s, start_m, distance_m, dt_s, variation=0.0, cyc
 
 
 def ambient_forces(model, psd_n2_per_m_hz, band_hz, n_steps, dt_s, rng):
-    """Random nodal forces (N, shape (n_steps, n_nodes)) of a spatially white deck load.
+    """
+    Random nodal forces (N, shape (n_steps, n_nodes)) of a spatially white deck load.
 
     Node i gets an independent sum of cosines at the FFT frequencies ``k / (n dt)``
     inside ``band_hz`` with amplitudes ``sqrt(2 psd h_i df)`` and random phases, i.e. a
@@ -688,7 +697,8 @@ def _rng(scenario, stream, pass_index):
 
 
 def simulate(scenario, *, record_bridge=False, pass_index=0, reference=False):
-    """Simulate one passage of the scenario's test vehicle (with its traffic and road).
+    """
+    Simulate one passage of the scenario's test vehicle (with its traffic and road).
 
     Parameters
     ----------

@@ -142,7 +142,8 @@ class TrafficVehicle:
 
 
 def draw_traffic(config, rng):
-    """Return the accompanying vehicles of ``config`` with speeds drawn from ``rng``.
+    """
+    Return the accompanying vehicles of ``config`` with speeds drawn from ``rng``.
 
     One uniform draw is taken per vehicle (also for vehicles with a fixed speed), so the
     draws of the others do not depend on which speeds are fixed. Returns ``()`` when
@@ -193,7 +194,8 @@ class TrafficStreamConfig:
         lanes = self.lanes
         if isinstance(lanes, str) or not isinstance(lanes, (list, tuple)) or not lanes or any(
                 lane not in LANES for lane in lanes):
-            msg = (f'traffic_stream.lanes={lanes!r} must be a non-empty list of '
+            shown = list(lanes) if isinstance(lanes, (list, tuple)) else lanes
+            msg = (f'traffic_stream.lanes={shown!r} must be a non-empty list of '
                    f'{", ".join(LANES)}')
             raise ConfigError(msg)
         object.__setattr__(self, 'lanes', tuple(lanes))
@@ -288,7 +290,6 @@ def draw_stream(config, rng, *, t_end_s, length_m):
     rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
     t0 = -config.spinup_s
     span = float(t_end_s) - t0
-    # The earliest vehicles reach the entry at t0; the lead distance is driven before.
     out = []
     zeta = config.damping_ratio
     for lane in config.lanes:

@@ -1,4 +1,5 @@
-"""Vehicles: the paper's sprung mass and a train of sprung masses at fixed spacings.
+"""
+Vehicles: the paper's sprung mass and a train of sprung masses at fixed spacings.
 
 Each sprung mass (an axle) is a point mass on a linear spring and optional viscous
 damper whose lower end (the massless wheel) follows the contact point: road elevation
@@ -60,7 +61,8 @@ class SprungMass:
 
 @dataclass(frozen=True)
 class VehicleTrain:
-    """Sprung masses travelling together; ``offsets_m[i]`` is axle i's distance behind axle 0.
+    """
+    Sprung masses travelling together; ``offsets_m[i]`` is axle i's distance behind axle 0.
 
     ``offsets_m`` starts at 0 and does not decrease. A single sprung mass is
     ``VehicleTrain((SprungMass(...),), (0.0,))`` (see :meth:`single`).
@@ -104,7 +106,8 @@ class VehicleTrain:
 
     @classmethod
     def from_dict(cls, d):
-        """Build from ``{'axles': [{mass_kg, stiffness_n_m, damping_n_s_m}, ...], 'offsets_m'}``.
+        """
+        Build from ``{'axles': [{mass_kg, stiffness_n_m, damping_n_s_m}, ...], 'offsets_m'}``.
 
         A mapping with the keys of :class:`SprungMass` is accepted as a single axle.
         """

@@ -17,7 +17,8 @@ def paper_model():
 
 @pytest.mark.parametrize('speed', [2.0, 15.0])
 def test_moving_constant_force_midspan_history(paper_model, speed):
-    """Mid-span deflection under a moving weight vs the Fryba series (50 modes), <= 1 % peak.
+    """
+    Mid-span deflection under a moving weight vs the Fryba series (50 modes), <= 1 % peak.
 
     A wheel with zero stiffness and damping loads the deck with exactly m g. Expected
     error: Newmark period error (w dt)^2 / 12 ~ 5e-5 of mode 1 and the FE/series
@@ -42,7 +43,8 @@ def test_moving_constant_force_midspan_history(paper_model, speed):
 
 
 def test_paper_vehicle_acceleration_small_mass(paper_model):
-    """Vehicle acceleration (FE, m_v = 1 kg, k_v = 170 N/m) vs Eqs. 10-21, <= 1 % of peak.
+    """
+    Vehicle acceleration (FE, m_v = 1 kg, k_v = 170 N/m) vs Eqs. 10-21, <= 1 % of peak.
 
     The closed form assumes the bridge carries only the weight; with m_v / (m L) = 3e-5
     the dynamic part of the contact force (m_v q'') and the frequency shift are below

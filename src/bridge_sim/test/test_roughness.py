@@ -18,7 +18,8 @@ def test_class_levels_follow_iso_8608():
 
 @pytest.mark.parametrize('road_class, seed', [('A', 7), ('C', 8)])
 def test_welch_psd_matches_iso_curve(road_class, seed):
-    """Welch PSD of the profile against G_d(n) = G_d(n0) (n / n0)^-2.
+    """
+    Welch PSD of the profile against G_d(n) = G_d(n0) (n / n0)^-2.
 
     One period (1638 m, 2^20 samples) in 63 half-overlapping Hann segments of 51 m
     (0.02 cycles/m resolution). The mean over each octave from 0.1 to 6.4 cycles/m

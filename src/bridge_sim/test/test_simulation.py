@@ -104,7 +104,8 @@ def test_energy_decays_with_damping():
 
 
 def test_time_step_convergence_is_second_order(paper_model):
-    """Vehicle displacement converges as dt^2 (vs dt = 62.5 us); its velocity nearly so.
+    """
+    Vehicle displacement converges as dt^2 (vs dt = 62.5 us); its velocity nearly so.
 
     The vehicle starts 1 m before the bridge at 8 m/s. Accelerations and nodal bridge
     values converge more slowly (order ~1.5): a moving load on Hermite elements is only
@@ -235,7 +236,8 @@ def test_bad_inputs_are_named(paper_model):
 
 
 def test_ambient_load_gives_the_theoretical_modal_variance():
-    """Stationary mid-span variance under the random deck load vs modal theory (25 %).
+    """
+    Stationary mid-span variance under the random deck load vs modal theory (25 %).
 
     Mode 1 (mass-normalised, zeta = 2 %) driven by a flat one-sided force PSD G_1 has
     variance G_1 / (8 zeta w^3); G_1 = sum_i phi_1(x_i)^2 psd h_i. Mode 2 has a node at

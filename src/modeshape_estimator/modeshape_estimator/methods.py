@@ -46,8 +46,9 @@ Demodulation
     frequency). The signed shape is the in-phase part ``Re(c_n exp(-i psi_n))``; the
     quadrature part (``2 v phi' / w``, behind the paper's amplification factor ``R_m``) is
     left out by construction, so nodes are zeros crossed with a sign change: signed shapes
-    without judgment, for any number of nodal points. The spline has no filter transient at
-    entry and exit, so passage-only records (no margins) keep their ends.
+    without judgment, for any number of nodal points. The shape is pinned to zero at both
+    ends (``ZERO_ENDS``: the deck rests on abutments; interior supports are not assumed),
+    which keeps entry/exit transients out of the end coefficients.
 ``force_model``
     The bridge mode as a modal oscillator driven by the measured wheel forces
     ``m (g + a_j)`` at the wheels' measured chainages, weighted by the unknown shape itself
@@ -79,20 +80,23 @@ grid, after aligning their signs and scales, and reports the spread as an uncert
 Which works when (measured; ``tests/test_beyond_paper.py``, :func:`study_roughness`,
 :func:`study_accuracy_table`; paper's bridge and vehicle, FE reference, paper's Eq. 39)
 -----------------------------------------------------------------------------------------
-* Smooth road, ideal sensor: ``contact_ls`` >= 0.999 for modes 1-3 at 2, 4, 8 m/s (also
+* Smooth road, ideal sensor: ``contact_ls`` >= 0.9999 for modes 1-3 at 2, 4, 8 m/s (also
   with margins cut away, where the paper's band-pass loses mode 3: 0.87 at 8 m/s) and
-  >= 0.998 at 16 m/s; also +/- 20 % speed and a two-span bridge (4 signed modes).
+  0.9995 / 0.9999 / 0.99998 at 16 m/s (paper 0.998 / 0.9993 / 0.9992); also +/- 20 % speed
+  and a two-span bridge (4 signed modes >= 0.9999).
 * Speed varying +/- 20 %: the bridge's free vibration keeps the amplitude it got at entry;
   the paper's ``R_A`` (Eq. 35) then *distorts* the envelope (0.9999 -> 0.99): do not use
   it; mapping with the measured chainage is enough.
 * Higher speeds: ``R_m`` (Eq. 38) improves the paper's envelope at 16 m/s slightly; the
   in-phase part of ``regression`` removes the same quadrature term for any shape.
-* Rough road (ISO A), one sensor: the road dominates the bands of modes 1-2 and the
-  bridge vibration it pumps in is not a shape; fusion of passages at 2-3 m/s helps mode 3
-  only (roughness band ends below it). Use two sprung masses.
-* Rough road, two sprung masses: ``residual_fm`` (road cancelled, pumping modelled),
-  10 roads: median 1.000 / 0.9999 / 0.999, paper 0.30 / 0.16 / 0.05 on the same roads.
-  ``residual_ls`` alone: 0.89 / 0.60 / 0.999 (mode 3 is not pumped).
+* Rough road (ISO A, 2 m/s), one sensor: the road dominates the bands of modes 1-2 and
+  the bridge vibration it pumps in is not a shape (``contact_ls`` 0.23 / 0.30 / 0.9996);
+  fusing passages at 2, 2.5, 3 m/s only firms up mode 3 (worst of 10 roads 0.9978 ->
+  0.9999: the roughness band, 0.01-10 cycles/m, ends below it). Use two sprung masses.
+* Rough road, two sprung masses 0.725 m apart (:func:`recommend_spacing`):
+  ``residual_fm`` (road cancelled, pumping modelled), 10 roads: median 1.0000 / 0.9999 /
+  1.0000, worst 0.9999 / 0.9997 / 0.9999; the paper on the same roads 0.30 / 0.16 / 0.05.
+  ``residual_ls`` alone: 0.89 / 0.75 / 1.0000 (mode 3 is not pumped).
 * Bridge damping 2 %: the free vibration set off at entry decays by exp(-zeta w L / v)
   over the crossing (mode 1 at 2 m/s: 7e-4); nothing single-passage recovers the far half;
   faster crossings help. With a 1 ug/rtHz sensor ``contact_fm`` models the decay of mode 1
@@ -114,15 +118,17 @@ from scipy import fft as sp_fft, interpolate, signal, sparse
 
 from .envelope import analytic_signal, band_component, pass_band, signed_component
 from .errors import ConfigError, EstimatorError
+from .reference import mac, paper_mac
 from . import identification as _ident
 
 __all__ = ['FusedShape', 'METHODS', 'MethodSpec', 'ModeShapes', 'PassageArrays',
            'VehicleParams', 'amplification_factor', 'as_vehicle', 'contact_acceleration',
            'contact_transfer', 'correct_amplification', 'correct_speed', 'estimate_shapes',
-           'force_model_shape', 'format_table', 'fuse_shapes', 'paper_mac',
+           'apply_method', 'force_model_shape', 'format_table', 'fuse_shapes', 'paper_mac',
            'passage_from_simulation', 'postprocess', 'preprocess', 'recommend_spacing',
            'regression_components', 'residual_signal', 'spacing_factor', 'speed_parameter',
-           'speed_ratio_factor', 'study_accuracy_table', 'study_roughness']
+           'reproduce_studies', 'speed_ratio_factor', 'study_accuracy_table',
+           'study_roughness', 'study_smooth']
 
 
 # ---------------------------------------------------------------------------------------
@@ -446,7 +452,7 @@ def _in_phase_angle(c):
 
 def regression_components(sig, fs_hz, x_m, freqs_hz, length_m, *, speed_m_s=None,
                           intervals=None, low_intervals=None, refine_hz=None, iterations=2,
-                          weights=None):
+                          weights=None, zero_ends=False):
     """
     Fit ``sum_n Re(c_n(x) exp(i 2 pi f_n t)) + b(x)`` to one passage (module notes).
 
@@ -470,7 +476,8 @@ def regression_components(sig, fs_hz, x_m, freqs_hz, length_m, *, speed_m_s=None
         spline spans in time (``v / (2 h)`` for knot spacing ``h``) within 0.4 times the
         distance to the nearest other line (0 Hz or another mode).
     low_intervals : int, optional
-        Intervals of the quasi-static part ``b(x)`` (default 4-8 by the same rule).
+        Intervals of the quasi-static part ``b(x)`` (default 4-8 by the same rule; 0: no
+        quasi-static part, for a band-passed signal).
     refine_hz : float, optional
         Half-width of the carrier search (default ``max(2 / T, 0.01 f)``).
     iterations : int
@@ -478,6 +485,9 @@ def regression_components(sig, fs_hz, x_m, freqs_hz, length_m, *, speed_m_s=None
     weights : ndarray (N,), optional
         Complex per-sample factor ``g(t)`` multiplying each mode's term (residual method:
         ``1 - exp(i w tau(t))``); given as a callable ``g(f_hz) -> (N,)``.
+    zero_ends : bool
+        Shapes vanish at both ends (the deck rests on abutments there): the two end
+        B-splines are left out.
 
     Returns
     -------
@@ -506,8 +516,10 @@ def regression_components(sig, fs_hz, x_m, freqs_hz, length_m, *, speed_m_s=None
     if low_intervals is None:
         low_intervals = int(np.clip(2.0 * length_m * 0.4 * float(np.min(freqs)) / v, 4, 8))
     knots = [_knots(length_m, k) for k in intervals]
-    bases = [_basis_sparse(x, k) for k in knots]
-    low = _basis_sparse(x, _knots(length_m, low_intervals))
+    bases = [(_basis_sparse(x, k)[:, 1:-1].tocsr() if zero_ends else _basis_sparse(x, k))
+             for k in knots]
+    low = (_basis_sparse(x, _knots(length_m, low_intervals)) if low_intervals > 0
+           else sparse.csr_matrix((x.size, 0)))
     y = sig - np.mean(sig)
     lo_f = freqs * (1 - 0.1)
     hi_f = freqs * (1 + 0.1)
@@ -554,6 +566,8 @@ def regression_components(sig, fs_hz, x_m, freqs_hz, length_m, *, speed_m_s=None
     out = []
     for f, c, kn, b in comps:
         psi = _in_phase_angle(b[::sub] @ c)
+        if zero_ends:
+            c = np.concatenate([[0.0], c, [0.0]])
         out.append(Component(float(f), c, kn, psi))
     return out
 
@@ -682,11 +696,14 @@ def _sample_at(values, chainage, positions, i0, i1):
 FM_BAND_FRACTION = 0.1
 STEADY_RATIO = 1.5
 SCAN_STARTS = 2
+FM_GUESSES = ('sine', 'regression')   # starting shapes of the force model, best kept
+GOOD_FIT = 0.01                       # misfit below which no further start is tried
 FIT_LIMIT = 0.3
 SCAN_FRACTION = 0.02
 
 
 REGRESSION_BAND_FACTOR = 2.0
+ZERO_ENDS = True
 NOISE_GAIN_LIMIT = 2.0
 
 
@@ -712,10 +729,13 @@ def _banded_regression(sig, fs, x0, freqs, modes, length, v_mean, gain, i0, i1, 
             band = _noise_clip(band, f, vehicle)
         y, _, _ = band_component(sig, fs, band, margins=(i0, sig.size - i1))
         ints = [_intervals(k, np.asarray(freqs, dtype=float), v_mean, length)]
+        # a quasi-static part only where the band reaches down towards 0 Hz
+        low = 0 if band.lo_hz > 0.5 * f else None
         track = _carrier_track(y, fs, f, band.half_width_hz, i0, i1) if use_track else None
         if track is None:
             comp = regression_components(y[sel], fs, x0[sel], [f], length, speed_m_s=v_mean,
-                                         weights=gain, intervals=ints, iterations=1)[0]
+                                         weights=gain, intervals=ints, iterations=1,
+                                         low_intervals=low, zero_ends=ZERO_ENDS)[0]
         else:
             f_c, dphase = track
             t_b = np.arange(i1 - i0) / fs
@@ -725,7 +745,8 @@ def _banded_regression(sig, fs, x0, freqs, modes, length, v_mean, gain, i0, i1, 
                 return e * gain(g) if gain is not None else e
             comp = regression_components(y[sel], fs, x0[sel], [f_c], length,
                                          speed_m_s=v_mean, weights=wts, intervals=ints,
-                                         iterations=0)[0]
+                                         iterations=0, low_intervals=low,
+                                         zero_ends=ZERO_ENDS)[0]
         out.append(comp)
     return out
 
@@ -768,7 +789,7 @@ def _sliced(fn, sel):
 
 
 def _force_model(spec, pre, passage, vehicle, comps, k, modes, v_mean, fs, length, zeta,
-                 f_given):
+                 f_given, start_shape=None):
     c = comps[k]
     others = [o.frequency_hz for j, o in enumerate(comps) if j != k]
     band = pass_band(c.frequency_hz, modes[k], v_mean, length, neighbours_hz=others, fs_hz=fs)
@@ -788,13 +809,19 @@ def _force_model(spec, pre, passage, vehicle, comps, k, modes, v_mean, fs, lengt
     acc = np.asarray(passage.accel_m_s2, dtype=np.float64)
     x = np.asarray(passage.chainage_m, dtype=np.float64)
     best = None
-    for guess in (start, sine):
+    guesses = {'regression': start, 'sine': sine}
+    tried = [guesses[g] for g in FM_GUESSES]
+    if start_shape is not None:
+        tried.insert(0, start_shape)
+    for guess in tried:
         fit = force_model_shape(pre.signal, x, acc, fs, f_given,
                                 (band.lo_hz, band.hi_hz), length, vehicle, init_shape=guess,
                                 intervals=int(c.knots.size - 7), zeta=zeta,
                                 residual=spec.signal == 'residual')
         if best is None or fit.residual < best.residual:
             best = fit
+        if best.residual < GOOD_FIT:
+            break
     if best.amplitude_ratio < STEADY_RATIO or best.residual > FIT_LIMIT:
         # the bridge vibrates with a steady amplitude (a free vibration set off at entry):
         # the regression's model holds and is the better-conditioned estimate; or the force
@@ -804,7 +831,7 @@ def _force_model(spec, pre, passage, vehicle, comps, k, modes, v_mean, fs, lengt
 
 
 def estimate_shapes(method, passage, vehicle, frequencies_hz, positions_m, *,
-                    mode_numbers=None, zeta=None, band_factor=None):
+                    mode_numbers=None, zeta=None, band_factor=None, start_shapes=None):
     """
     Estimate signed mode shapes of one passage with ``method`` (see :data:`METHODS`).
 
@@ -830,6 +857,11 @@ def estimate_shapes(method, passage, vehicle, frequencies_hz, positions_m, *,
         setting for a noisy sensor, which halves the noise taken in and also narrows a
         contact-signal band where the contact transfer would more than double the noise
         (at some cost at the ends).
+    start_shapes : sequence of callable, optional
+        Force-model methods: an extra starting shape per mode, ``x_m -> shape`` (e.g. the
+        modes of an FE model of the bridge); the fit with the smallest misfit is kept. By
+        default the starts are the regression's shape and ``sin(n pi x / L)`` with
+        ``n`` from ``mode_numbers``.
 
     Returns
     -------
@@ -870,7 +902,8 @@ def estimate_shapes(method, passage, vehicle, frequencies_hz, positions_m, *,
         for k, c in enumerate(comps):
             if spec.demodulation == 'force_model':
                 c = _force_model(spec, pre, passage, v, comps, k, modes, v_mean, fs, length,
-                                 zeta, freqs[k])
+                                 zeta, freqs[k],
+                                 None if start_shapes is None else start_shapes[k])
             s = c.signed_at(pos)
             shapes.append(s)
             amps.append(np.abs(c.complex_at(pos)))
@@ -899,16 +932,43 @@ def estimate_shapes(method, passage, vehicle, frequencies_hz, positions_m, *,
     return ModeShapes(spec.name, pos, np.array(f_out), norm, np.array(amps))
 
 
+def apply_method(result, method, passage, vehicle, *, mode_numbers=None, zeta=None,
+                 band_factor=None):
+    """
+    Replace the shapes of a baseline ``EstimationResult`` by those of ``method``.
+
+    The hook for ``pipeline.estimate``: the baseline identifies and refines the
+    frequencies; ``method`` (a key of :data:`METHODS`) recomputes every mode's shape at the
+    result's positions from the same passage, starting from those frequencies. Frequencies
+    become the method's, ``envelope`` its raw amplitude, ``mac`` / ``paper_mac`` are
+    recomputed against each mode's ``reference_shape``; a warning names the method. For
+    ``'paper'`` the result is returned unchanged.
+    """
+    import dataclasses
+    spec = _spec(method)
+    if spec.name == 'paper' or not result.modes:
+        return result
+    pos = np.asarray(result.modes[0].positions_m, dtype=np.float64)
+    freqs = [m.frequency_hz for m in result.modes]
+    ms = estimate_shapes(spec, passage, vehicle, freqs, pos, zeta=zeta,
+                         mode_numbers=mode_numbers, band_factor=band_factor)
+    modes = []
+    for k, m in enumerate(result.modes):
+        shape = ms.shapes[k]
+        upd = dict(shape=tuple(float(v) for v in shape),
+                   envelope=tuple(float(v) for v in ms.amplitudes[k]),
+                   frequency_hz=float(ms.frequencies_hz[k]))
+        if m.reference_shape is not None:
+            ref = np.asarray(m.reference_shape, dtype=np.float64)
+            upd.update(mac=mac(shape, ref), paper_mac=paper_mac(shape, ref))
+        modes.append(dataclasses.replace(m, **upd))
+    note = f'shapes by method {spec.name!r}: {spec.description}'
+    return dataclasses.replace(result, modes=tuple(modes),
+                               warnings=tuple(result.warnings) + (note,))
+
+
 # ---------------------------------------------------------------------------------------
 # fusion and accuracy
-
-def paper_mac(a, b):
-    """Paper Eq. 39: ``|a . b| / (|a| |b|)`` (the square root of the standard MAC)."""
-    a = np.asarray(a, dtype=np.float64)
-    b = np.asarray(b, dtype=np.float64)
-    den = float(np.linalg.norm(a) * np.linalg.norm(b))
-    return abs(float(a @ b)) / den if den > 0 else 0.0
-
 
 class FusedShape(NamedTuple):
     """Chainage-domain average of several passages' shapes with its spread."""
@@ -1113,19 +1173,6 @@ def _line_min(fun, lo, hi, tol):
     from scipy.optimize import minimize_scalar
     r = minimize_scalar(fun, bounds=(lo, hi), method='bounded', options={'xatol': tol})
     return float(r.x)
-
-
-def _parabolic_min(xs, ys):
-    k = int(np.argmin(ys))
-    if 0 < k < len(xs) - 1:
-        x0, x1, x2 = xs[k - 1:k + 2]
-        y0, y1, y2 = ys[k - 1:k + 2]
-        den = (x0 - x1) * (x0 - x2) * (x1 - x2)
-        aa = (x2 * (y1 - y0) + x1 * (y0 - y2) + x0 * (y2 - y1)) / den
-        bb = (x2 * x2 * (y0 - y1) + x1 * x1 * (y2 - y0) + x0 * x0 * (y1 - y2)) / den
-        if aa > 0:
-            return float(np.clip(-bb / (2 * aa), x0, x2))
-    return float(xs[k])
 
 
 def _fm_refine(d, fb, bg, a_coef, f_fit, z_fit, zeta, dur, iterations):
@@ -1411,6 +1458,53 @@ def study_roughness(*, seeds=range(10), speed_m_s=2.0, road_class='A', spacing_m
     for m in methods:
         _summary(rows, dict(method=m, spacing_m=float(spacing_m)), macs[m])
     return rows
+
+
+def study_smooth(*, speeds_m_s=(2.0, 4.0, 8.0, 16.0), speed_variations=(0.0, 0.2),
+                 methods=('paper', 'speed', 'amplification', 'contact', 'contact_ls'),
+                 scenario='paper_2ms', n_modes=3, grid_points=21):
+    """
+    Paper-MAC per mode on a smooth road with an ideal sensor, per speed and speed variation.
+
+    Rows: ``method, speed_m_s, speed_variation, mode, median, worst, n`` (one drive each, so
+    median = worst).
+    """
+    _, load_scenario, simulate = _sim_modules()
+    rows = []
+    for var in speed_variations:
+        for v in speeds_m_s:
+            sc = load_scenario(scenario, speed_m_s=float(v), speed_variation=float(var))
+            pos = np.linspace(0.0, sc.bridge.length_m, grid_points)
+            freqs, ref = _reference(sc, n_modes, pos)
+            p = passage_from_simulation(simulate(sc))
+            for m in methods:
+                out = estimate_shapes(m, p, sc.vehicle.axles[0], freqs, pos)
+                _summary(rows, dict(method=m, speed_m_s=float(v), speed_variation=float(var)),
+                         [[paper_mac(out.shapes[i], ref[i]) for i in range(n_modes)]])
+    return rows
+
+
+def reproduce_studies(out=None):
+    """
+    Print (and write to ``out/methods_*.txt``) the studies of the methods beyond the paper.
+
+    Called by ``make reproduce`` (``ros2_ws/scripts/reproduce.py``): smooth road per speed
+    (and +/- 20 % speed), ISO class A with two sprung masses over 10 roads (the paper's
+    method beside ours), and the damping / speed / sensor-noise table.
+    """
+    from pathlib import Path
+    studies = [
+        ('smooth', 'Smooth road, ideal sensor (paper-MAC, FE reference)', study_smooth),
+        ('rough', 'ISO 8608 class A, 2 m/s, 10 roads, two sprung masses', study_roughness),
+        ('accuracy', 'Bridge damping 2 %, speed +/- 20 %, accelerometer noise (ug/rtHz)',
+         study_accuracy_table),
+    ]
+    for key, title, fn in studies:
+        text = f'== methods: {title} ==\n{format_table(fn())}\n'
+        print(text, flush=True)
+        if out is not None:
+            Path(out).mkdir(parents=True, exist_ok=True)
+            (Path(out) / f'methods_{key}.txt').write_text(text)
 
 
 def format_table(rows, keys=None):

@@ -108,10 +108,13 @@ class MultiPassConfig:
                                  'least this', lo=0.0, hi=1.0)
     max_lag_m: float = param(5.0, 'Longest chainage lag of the sign vote, m', lo=0.0,
                              hi=100000.0)
-    track_s: float = param(1.0, 'Window of the slow phase track of each component, s (0 = '
+    track_s: float = param(0.0, 'Window of the slow phase track of each component, s (0 = '
                            'fixed carrier)', lo=0.0, hi=1000.0)
     normalise_passages: bool = param(False, 'Scale each passage to unit RMS over the bridge '
                                      'before combining (equal votes)')
+    sign_vote: str = param('coherence', 'Matrix whose leading eigenvector gives the signs: '
+                           'covariance (votes weighted by amplitude) or coherence (equal)',
+                           choices=('covariance', 'coherence'))
     remove_repeated: bool = param(True, 'Subtract the mean component over passages (aligned '
                                   'at entry): what the test vehicle itself repeats')
     bootstrap: int = param(200, 'Bootstrap resamples of the passages (0 = none)', lo=0,
@@ -165,11 +168,11 @@ class MultiPassMode:
     """
     Many-passage estimate of one mode.
 
-    ``shape`` signed, max |value| = 1, at ``positions_m``; ``rms_m_s2`` the RMS of the
-    band-passed component across passages (m/s^2) there; ``band_lo`` / ``band_hi`` the
-    2.5 / 97.5 % bootstrap band and ``std`` the bootstrap standard deviation of the
-    normalised shape; ``convergence_n`` the numbers of passages with the accuracy of the
-    estimate from the first N: ``paper_mac_vs_n`` / ``mac_vs_n`` against the reference
+    ``shape`` signed, max |value| = 1, at ``positions_m``; ``rms_m_s2`` the RMS across
+    passages of the component's envelope (instantaneous amplitude, m/s^2) there;
+    ``band_lo`` / ``band_hi`` the 2.5 / 97.5 % bootstrap band and ``std`` the bootstrap
+    standard deviation of the normalised shape; ``convergence_n`` the numbers of
+    passages with the accuracy of the estimate from the first N: ``paper_mac_vs_n`` / ``mac_vs_n`` against the reference
     (None without one) and ``self_paper_mac_vs_n`` against the all-passage estimate;
     ``bootstrap_paper_mac`` the (2.5, 50, 97.5) % points of the paper measure of the
     bootstrap shapes (against the reference, else against ``shape``).
@@ -390,10 +393,13 @@ def _lag_bins(g, cfg, bin_m):
     return lag
 
 
-def _shape_from_g(g, lag):
+def _shape_from_g(g, lag, normalised=False):
     """Signed shape on the bins from the cross-spectral matrix (RMS and Perron signs)."""
     rms = np.sqrt(np.maximum(np.real(np.diag(g)), 0.0))
     h = np.real(g).copy()
+    if normalised:
+        d = np.where(rms > 0, rms, 1.0)
+        h = h / np.outer(d, d)
     k = np.arange(h.shape[0])
     h[np.abs(k[:, None] - k[None, :]) > max(lag, 1)] = 0.0
     vals, vecs = np.linalg.eigh(h)
@@ -499,7 +505,7 @@ def combine_passages(passages, config=None, reference=None, *, positions_m=None)
             ws = w[sel]
             g = ws.conj().T @ ws / max(len(ws), 1)
             lg = _lag_bins(g, cfg, bin_m) if lag is None else lag
-            raw = _shape_from_g(g, lg)
+            raw = _shape_from_g(g, lg, cfg.sign_vote == 'coherence')
             rms = np.sqrt(np.maximum(np.real(np.diag(g)), 0.0))
             return raw, rms, lg
 

@@ -296,18 +296,21 @@ class ModeShapeEstimatorNode(Node):
         passages = []
         with self._lock:
             buffer = self._buffer
-            try:
-                if odom:
-                    o = np.array(odom, dtype=np.float64)
-                    t = np.array([s[0] for s in odom], dtype=np.int64)
+            if odom:
+                o = np.array(odom, dtype=np.float64)
+                t = np.array([s[0] for s in odom], dtype=np.int64)
+                try:
                     passages += buffer.add_odom(t, o[:, 1], o[:, 2])
-                if imu:
-                    t = np.array([s[0] for s in imu], dtype=np.int64)
-                    f = np.array([s[1] for s in imu], dtype=np.float64)
+                except EstimatorError as exc:       # e.g. stamps going backwards
+                    self._error(f'{len(odom)} odometry sample(s) rejected: {exc}')
+            if imu:
+                t = np.array([s[0] for s in imu], dtype=np.int64)
+                f = np.array([s[1] for s in imu], dtype=np.float64)
+                try:
                     passages += buffer.add_imu(t, f)
                     self._samples_in += len(imu)
-            except EstimatorError as exc:
-                self._error(f'input rejected: {exc}')
+                except EstimatorError as exc:
+                    self._error(f'{len(imu)} IMU sample(s) rejected: {exc}')
             idle = (self._last_imu_wall is not None
                     and time.monotonic() - self._last_imu_wall > self.config.idle_flush_s)
             if idle and buffer.state in ('on', 'after', 'partial'):

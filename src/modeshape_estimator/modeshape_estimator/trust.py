@@ -25,13 +25,13 @@ things on the passage itself and returns a :class:`Trust`:
    is flagged and many passages are needed (:mod:`.multipass`).
 3. **Decay against the decay expected from damping** (``decay``, ``expected_decay``). A
    free vibration set off at entry decays as ``exp(-zeta w t)``. ``decay`` is measured:
-   the ratio of the component's RMS over the last and the first third of the crossing,
-   extrapolated to the whole crossing (``(E_last / E_first)^(3/4)``; for a shape whose
-   ``|phi|`` is symmetric about mid-span, as on a simply supported or symmetric
-   continuous bridge, this is ``exp(-zeta w T)``). ``expected_decay = exp(-zeta w T)`` for
-   the ``damping_ratio`` given. A decay to 0.6 alone costs up to 0.01 of the paper's
-   measure on modes 1-3 (an envelope ``|sin(n pi x / L)| 0.6^(x / L)``); below
-   ``min_decay`` (0.6) the envelope follows the decay, not the shape, and the mode is
+   the envelope's log-ratio between mirrored instants ``t`` and ``T - t`` of the crossing,
+   fitted as ``-a (T - 2 t)`` and reported as ``exp(-a T)``; for a shape whose ``|phi|``
+   is symmetric about mid-span (a simply supported or symmetric continuous bridge) the
+   shape cancels and this is ``exp(-zeta w T)`` for a free vibration.
+   ``expected_decay = exp(-zeta w T)`` for the ``damping_ratio`` given. A decay to 0.6
+   alone costs up to 0.01 of the paper's measure on modes 1-3 (an envelope
+   ``|sin(n pi x / L)| 0.6^(x / L)``); below ``min_decay`` (0.6) the envelope follows the decay, not the shape, and the mode is
    flagged. When the damping given predicts a decay below ``min_decay`` that the passage
    does not show, the component is kept up by other excitation than the entry (traffic,
    wind, roughness): one passage then gives the shape times a random amplitude, and the
@@ -98,6 +98,29 @@ def _band_powers(x, fs_hz, lo_hz, hi_hz):
     p_band = float(np.sum(pxx[inband]) * df)
     floor = float(np.median(pxx[flank])) if np.any(flank) else 0.0
     return p_band, floor, width
+
+
+def _measured_decay(amp, fs_hz, crossing_s):
+    """
+    Amplitude factor over the crossing from mirrored sample pairs (symmetric ``|phi|``).
+
+    For ``|z(t)| = |phi(x(t))| exp(-a t)`` with ``|phi|`` symmetric about mid-span, the
+    pair ``t``, ``T - t`` gives ``ln(|z(T - t)| / |z(t)|) = -a (T - 2 t)`` whatever the
+    shape; ``a`` is the least-squares fit over the pairs of the first half, weighted by
+    ``|z(t)| |z(T - t)|``. Returns ``exp(-a T)``.
+    """
+    n = amp.size
+    half = n // 2
+    first = amp[:half]
+    last = amp[::-1][:half]
+    lever = (n - 1 - 2 * np.arange(half)) / fs_hz          # T - 2 t, s
+    w = first * last
+    ok = (w > 0) & (lever > 0)
+    if not np.any(ok):
+        return 0.0 if np.sum(amp[half:]) < np.sum(amp[:half]) else 1.0
+    r = np.log(last[ok] / first[ok])
+    rate = -float(np.sum(w[ok] * r * lever[ok]) / np.sum(w[ok] * lever[ok] ** 2))
+    return float(math.exp(max(min(-rate * crossing_s, 700.0), -700.0)))
 
 
 def mode_trust(signal_m_s2, fs_hz, band_hz, *, frequency_hz=None, entry_index=0,
@@ -171,17 +194,17 @@ def mode_trust(signal_m_s2, fs_hz, band_hz, *, frequency_hz=None, entry_index=0,
     total = float(np.sum(amp))
     unit = np.exp(2j * np.angle(zb) - 2j * theta)
     coherence = float(np.abs(np.sum(amp * unit))) / total if total > 0 else 0.0
-    third = max(1, zb.size // 3)
-    e_first = float(np.mean(np.abs(zb[:third]) ** 2))
-    e_last = float(np.mean(np.abs(zb[-third:]) ** 2))
-    decay = (e_last / e_first) ** 0.75 if e_first > 0 else 0.0
     crossing_s = (i1 - i0) / fs_hz
+    decay = _measured_decay(np.abs(zb), fs_hz, crossing_s)
     f_mode = fit.loaded_frequency_hz if fit.found else f_c
     expected = math.exp(-damping_ratio * 2.0 * math.pi * f_mode * crossing_s)
     trusted = False
     if not snr_db >= min_snr_db:
         reason = (f'in-band energy only {snr_db:.1f} dB above the noise floor next to the '
                   f'band (threshold {min_snr_db:g} dB): too little bridge response')
+        if coherence < min_coherence:
+            reason += (f', or a random response (carrier coherence {coherence:.2f}) whose '
+                       f'skirts raise the floor: combine several passages')
     elif coherence < min_coherence:
         reason = (f'carrier coherence {coherence:.2f} < {min_coherence:g}: the response is '
                   f'sustained by random excitation (traffic, wind), so one passage gives '

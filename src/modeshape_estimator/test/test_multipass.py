@@ -1,0 +1,150 @@
+"""
+Many-passage estimation on synthetic passages with a known shape and random excitation.
+
+Each synthetic passage is what a sensor crossing a randomly excited bridge records: for
+each mode ``Re(phi_n(x(t)) A_p(t) exp(i 2 pi f_n t))`` with ``phi_n = sin(n pi x / L)``
+and ``A_p`` a stationary complex Ornstein-Uhlenbeck amplitude (correlation time
+``tau``), independent per passage, plus white noise. The truth is the sine.
+"""
+import json
+
+import numpy as np
+import pytest
+
+from modeshape_estimator.errors import ConfigError, InsufficientDataError
+from modeshape_estimator.multipass import (_passes_to_target, combine_passages,
+                                           MultiPassConfig, plot_convergence, StudyResult)
+from modeshape_estimator.passage import Passage
+from modeshape_estimator.reference import paper_mac, simply_supported_reference
+
+L, V, FS = 30.0, 2.0, 200.0
+FREQS = (5.0, 12.0)
+
+
+def ou_amplitude(rng, n, dt, tau):
+    """Stationary complex OU process of unit mean power."""
+    a = np.exp(-dt / tau)
+    xi = (rng.standard_normal(n) + 1j * rng.standard_normal(n)) * np.sqrt((1 - a * a) / 2)
+    out = np.empty(n, complex)
+    out[0] = (rng.standard_normal() + 1j * rng.standard_normal()) / np.sqrt(2)
+    for k in range(1, n):
+        out[k] = a * out[k - 1] + xi[k]
+    return out
+
+
+def synthetic_passage(rng, index, *, tau=1.0, noise=1e-3, repeated=0.0, margin_s=3.0):
+    n0 = int(margin_s * FS)
+    n_br = int(L / V * FS)
+    n = n_br + 2 * n0
+    t = (np.arange(n) - n0) / FS
+    x = V * t
+    on = (x >= 0) & (x <= L)
+    acc = noise * rng.standard_normal(n)
+    for k, f in enumerate(FREQS, start=1):
+        phi = np.where(on, np.sin(k * np.pi * x / L), 0.0)
+        amp = ou_amplitude(rng, n, 1.0 / FS, tau)
+        acc += np.real(phi * amp * np.exp(2j * np.pi * f * t))
+        if repeated:
+            # what the test vehicle repeats at every passage: a decaying free vibration
+            # set off at entry, on the bridge only
+            free = repeated * np.exp(-0.3 * t) * np.cos(2 * np.pi * f * t + 0.3)
+            acc += np.where(on, free, 0.0)
+    entry_ns = int(round(n0 / FS * 1e9))
+    exit_ns = int(round((n0 + L / V * FS) / FS * 1e9))
+    return Passage(index=index, t0_ns=0, fs_hz=FS, accel_m_s2=acc - acc.mean(), chainage_m=x,
+                   speed_m_s=np.full(n, V), entry_index=n0,
+                   exit_index=int(np.searchsorted(x, L, side='right')), entry_ns=entry_ns,
+                   exit_ns=exit_ns, bridge_length_m=L, source='synthetic')
+
+
+@pytest.fixture(scope='module')
+def passages():
+    rng = np.random.default_rng(11)
+    return [synthetic_passage(rng, i) for i in range(40)]
+
+
+@pytest.fixture(scope='module')
+def reference():
+    return simply_supported_reference(L, 2, FREQS)
+
+
+def config(**kw):
+    base = dict(modes=2, frequencies_hz=FREQS, vehicle_frequency_hz=2.0, bootstrap=100,
+                seed=1)
+    base.update(kw)
+    return MultiPassConfig(**base)
+
+
+def test_rms_and_signs_follow_the_shape_and_converge(passages, reference):
+    """N = 40: paper measure >= 0.99 for both modes, mode 2's node found, gain over N = 1."""
+    res = combine_passages(passages, config(), reference)
+    truth = reference.shapes_at(np.linspace(0, L, 21))
+    for m in res.modes:
+        assert m.paper_mac >= 0.99, m.mode
+        assert m.paper_mac == pytest.approx(paper_mac(m.shape, truth[m.mode - 1]))
+        curve = np.array(m.paper_mac_vs_n)
+        assert curve.size == 40 and m.convergence_n[-1] == 40
+        # one passage carries the random amplitude; many average it out
+        assert np.mean(curve[:3]) < curve[-1] - 0.01
+        assert m.self_paper_mac_vs_n[-1] == pytest.approx(1.0)
+    s2 = np.array(res.mode(2).shape)
+    assert s2[5] > 0.5 and s2[15] < -0.5          # 7.5 m and 22.5 m: opposite lobes
+    # the bootstrap band holds the truth at most interior points (95 % pointwise bands)
+    for m in res.modes:
+        lo, hi, tr = np.array(m.band_lo), np.array(m.band_hi), truth[m.mode - 1]
+        inside = (tr[1:-1] >= lo[1:-1] - 0.02) & (tr[1:-1] <= hi[1:-1] + 0.02)
+        assert inside.mean() >= 0.7, m.mode
+        assert 0.9 <= m.bootstrap_paper_mac[1] <= 1.0
+    # RMS of the envelope across passages: |phi| sqrt(E|A|^2) = 1 at mid-span (25 %)
+    rms = np.array(res.mode(1).rms_m_s2)
+    assert rms[10] == pytest.approx(1.0, rel=0.25)
+
+
+def test_repeated_component_is_removed(reference):
+    """A free vibration repeated at every entry biases the RMS unless it is subtracted."""
+    rng = np.random.default_rng(5)
+    ps = [synthetic_passage(rng, i, repeated=1.5) for i in range(30)]
+    on = combine_passages(ps, config(bootstrap=0), reference)
+    off = combine_passages(ps, config(bootstrap=0, remove_repeated=False), reference)
+    for k in (1, 2):
+        assert on.mode(k).paper_mac >= 0.98
+        assert on.mode(k).paper_mac > off.mode(k).paper_mac + 0.005
+
+
+def test_frequencies_identified_from_the_averaged_spectrum(passages):
+    res = combine_passages(passages[:10], config(frequencies_hz=(0.0,), bootstrap=0))
+    found = [m.frequency_hz for m in res.modes]
+    np.testing.assert_allclose(found, FREQS, atol=0.1)
+
+
+def test_result_serialises_and_bad_inputs_are_named(passages, reference):
+    res = combine_passages(passages[:3], config(bootstrap=5), reference)
+    d = json.loads(json.dumps(res.to_dict()))
+    assert d['schema'] == 'modeshape_estimator/multipass/v1' and d['n_passages'] == 3
+    assert len(d['modes'][0]['shape']) == 21
+    with pytest.raises(ConfigError, match='frequencies_hz'):
+        MultiPassConfig(modes=3, frequencies_hz=(1.0, 2.0))
+    with pytest.raises(ConfigError, match='bin_m'):
+        MultiPassConfig(bin_m=-1.0)
+    with pytest.raises(ConfigError, match='nonsense'):
+        MultiPassConfig.from_dict({'nonsense': 1})
+    assert MultiPassConfig.from_dict(config().to_dict()) == config()
+    partial = passages[0].__class__(**{**passages[0].__dict__, 'status': 'partial',
+                                       'reason': 'cut'})
+    with pytest.raises(InsufficientDataError):
+        combine_passages([partial], config())
+    res = combine_passages([partial] + passages[:3], config(bootstrap=0))
+    assert res.n_passages == 3 and any('skipped' in w for w in res.warnings)
+
+
+def test_passes_to_target_and_plot(tmp_path):
+    assert _passes_to_target([0.5, 0.995, 0.98, 0.995, 0.999], 0.99) == 4
+    assert _passes_to_target([0.999, 0.999], 0.99) == 1
+    assert np.isnan(_passes_to_target([0.999, 0.98], 0.99))
+    curves = np.array([[[0.5, 0.9, 0.995]], [[0.6, 0.99, 0.992]]])
+    study = StudyResult('synthetic', (0, 1), 3, 0.99, curves, np.full((2, 1, 3), 0.7),
+                        np.array([[3.0], [2.0]]), np.zeros((2, 1, 3)))
+    png = plot_convergence(study, tmp_path / 'c.png')
+    assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+    text = study.table()
+    assert '0.9935' in text       # median over the two seeds at N = 3
