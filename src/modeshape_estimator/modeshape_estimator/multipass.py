@@ -168,14 +168,14 @@ class MultiPassMode:
     """
     Many-passage estimate of one mode.
 
-    ``shape`` signed, max |value| = 1, at ``positions_m``; ``rms_m_s2`` the RMS across
-    passages of the component's envelope (instantaneous amplitude, m/s^2) there;
-    ``band_lo`` / ``band_hi`` the 2.5 / 97.5 % bootstrap band and ``std`` the bootstrap
-    standard deviation of the normalised shape; ``convergence_n`` the numbers of
-    passages with the accuracy of the estimate from the first N: ``paper_mac_vs_n`` / ``mac_vs_n`` against the reference
-    (None without one) and ``self_paper_mac_vs_n`` against the all-passage estimate;
-    ``bootstrap_paper_mac`` the (2.5, 50, 97.5) % points of the paper measure of the
-    bootstrap shapes (against the reference, else against ``shape``).
+    ``shape`` signed, max |value| = 1, at ``positions_m``; ``rms_m_s2`` the RMS across passages of
+    the component's envelope (instantaneous amplitude, m/s^2) there; ``band_lo`` / ``band_hi`` the
+    2.5 / 97.5 % bootstrap band and ``std`` the bootstrap standard deviation of the normalised
+    shape; ``convergence_n`` the numbers of passages with the accuracy of the estimate from the
+    first N: ``paper_mac_vs_n`` / ``mac_vs_n`` against the reference (None without one) and
+    ``self_paper_mac_vs_n`` against the all-passage estimate; ``bootstrap_paper_mac`` the (2.5, 50,
+    97.5) % points of the paper measure of the bootstrap shapes (against the reference, else
+    against ``shape``).
     """
 
     mode: int

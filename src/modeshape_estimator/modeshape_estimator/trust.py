@@ -24,19 +24,18 @@ things on the passage itself and returns a :class:`Trust`:
    envelope is the shape times a random amplitude; below ``min_coherence`` (0.9) the mode
    is flagged and many passages are needed (:mod:`.multipass`).
 3. **Decay against the decay expected from damping** (``decay``, ``expected_decay``). A
-   free vibration set off at entry decays as ``exp(-zeta w t)``. ``decay`` is measured:
-   the envelope's log-ratio between mirrored instants ``t`` and ``T - t`` of the crossing,
-   fitted as ``-a (T - 2 t)`` and reported as ``exp(-a T)``; for a shape whose ``|phi|``
-   is symmetric about mid-span (a simply supported or symmetric continuous bridge) the
-   shape cancels and this is ``exp(-zeta w T)`` for a free vibration.
-   ``expected_decay = exp(-zeta w T)`` for the ``damping_ratio`` given. A decay to 0.6
-   alone costs up to 0.01 of the paper's measure on modes 1-3 (an envelope
-   ``|sin(n pi x / L)| 0.6^(x / L)``); below ``min_decay`` (0.6) the envelope follows the decay, not the shape, and the mode is
-   flagged. When the damping given predicts a decay below ``min_decay`` that the passage
-   does not show, the component is kept up by other excitation than the entry (traffic,
-   wind, roughness): one passage then gives the shape times a random amplitude, and the
-   mode is flagged too (give ``damping_ratio=0`` for an undamped model such as the
-   paper's, whose free vibration does not decay).
+   free vibration set off at entry decays as ``exp(-zeta w t)``. ``decay`` is measured: the
+   envelope's log-ratio between mirrored instants ``t`` and ``T - t`` of the crossing, fitted as
+   ``-a (T - 2 t)`` and reported as ``exp(-a T)``; for a shape whose ``|phi|`` is symmetric about
+   mid-span (a simply supported or symmetric continuous bridge) the shape cancels and this is
+   ``exp(-zeta w T)`` for a free vibration. ``expected_decay = exp(-zeta w T)`` for the
+   ``damping_ratio`` given. A decay to 0.6 alone costs up to 0.01 of the paper's measure on modes
+   1-3 (an envelope ``|sin(n pi x / L)| 0.6^(x / L)``); below ``min_decay`` (0.6) the envelope
+   follows the decay, not the shape, and the mode is flagged. When the damping given predicts a
+   decay below ``min_decay`` that the passage does not show, the component is kept up by other
+   excitation than the entry (traffic, wind, roughness): one passage then gives the shape times a
+   random amplitude, and the mode is flagged too (give ``damping_ratio=0`` for an undamped model
+   such as the paper's, whose free vibration does not decay).
 
 ``trusted`` is True only when all three pass; ``reason`` is one plain sentence.
 """
