@@ -1186,7 +1186,7 @@ def _fm_refine(d, fb, bg, a_coef, f_fit, z_fit, zeta, dur, iterations):
     def mis_at(a, f, z):
         return _fm_solve(d, fb, a, f, z)[1]
     f_fit = _line_min(lambda g: mis_at(a_coef, g, z_fit), f_fit - 0.3 / dur,
-                      f_fit + 0.3 / dur, 0.002 / dur)
+                      f_fit + 0.3 / dur, 0.01 / dur)
     b, mis = _fm_solve(d, fb, a_coef, f_fit, z_fit)
     peak = float(np.max(np.abs(bg @ b)))
     if not peak > 0:
@@ -1198,7 +1198,7 @@ def _fm_refine(d, fb, bg, a_coef, f_fit, z_fit, zeta, dur, iterations):
         if zeta is None:
             z_new = _line_min(lambda g: mis_at(a_n, f_fit, g), 0.0, 0.1, 1e-4)
         f_new = _line_min(lambda g: mis_at(a_n, g, z_new), f_fit - 0.1 / dur,
-                          f_fit + 0.1 / dur, 0.002 / dur)
+                          f_fit + 0.1 / dur, 0.01 / dur)
         a_new, mis_new = _fm_gauss_newton(d, fb, a_coef, f_new, z_new)
         if mis_new < mis:
             a_coef, f_fit, z_fit, mis = a_new, f_new, z_new, mis_new
