@@ -77,13 +77,15 @@ from typing import NamedTuple
 
 import numpy as np
 from scipy import fft as sp_fft
+from scipy import ndimage
 from scipy import signal
 
 from .errors import ConfigError
 
 __all__ = ['PassBand', 'analytic_signal', 'band_component', 'extend_record', 'margin_taper',
            'mirror_extension',
-           'normalise_shape', 'pass_band', 'sample_at_chainage', 'signed_component']
+           'normalise_shape', 'pass_band', 'sample_at_chainage', 'signed_component',
+           'tracked_phase']
 
 SHIFT_FACTOR = 1.0
 ENVELOPE_FACTOR = 6.0
@@ -218,6 +220,45 @@ def analytic_signal(y, *, pad_fraction=0.25):
 def signed_component(z, theta_rad):
     """Signed component ``Re(z exp(-i theta))`` for the carrier phase ``theta`` (rad)."""
     return np.real(z * np.exp(-1j * np.asarray(theta_rad)))
+
+
+def tracked_phase(z, theta_rad, fs_hz, half_width_hz, i0, i1):
+    """
+    Carrier phase ``theta`` corrected by the measured phase of the component on the bridge.
+
+    The component is ``phi(x(t)) Q(t) exp(i theta(t))`` with a real shape ``phi``: the phase
+    of the demodulated ``w = z exp(-i theta)`` is ``arg Q`` modulo pi. The carrier model
+    (:func:`~modeshape_estimator.identification.fit_carrier`: the bridge's frequency and
+    the test vehicle's own mass loading) makes ``arg Q`` constant; other vehicles on the
+    deck load it too (they raise or lower the frequency while they cross) and each one
+    entering or leaving adds free vibration of its own phase, so ``arg Q`` drifts and
+    jumps. The correction ``delta(t) = arg(<w^2>) / 2`` follows it: ``w^2`` has no sign
+    flips at the nodes (``phi^2 >= 0``), and ``<.>`` is a Gaussian average over
+    ``sigma = 1 / (4 B)`` (``B`` the pass band's half-width; the band-limited ``w`` cannot
+    change faster), which weights each sample by ``|w|^2`` so that the noisy samples near
+    a node take the phase of their neighbours. ``delta`` is unwrapped along the bridge
+    part ``[i0, i1)`` and held at its end values outside it (where the component is zero,
+    the carrier runs on). With a constant ``arg Q`` (one vehicle on the deck) ``delta`` is
+    the constant fit residual and ``Re(z exp(-i (theta + delta)))`` the same shape.
+
+    Returns ``theta + delta`` (rad), same length as ``z``.
+    """
+    theta = np.asarray(theta_rad, dtype=np.float64)
+    w = np.asarray(z) * np.exp(-1j * theta)
+    i0, i1 = max(0, int(i0)), min(w.size, int(i1))
+    if i1 - i0 < 2:
+        return theta.copy()
+    w2 = w[i0:i1] ** 2
+    sigma = 0.25 / float(half_width_hz) * float(fs_hz)
+    if sigma >= 0.5:
+        w2 = (ndimage.gaussian_filter1d(w2.real, sigma, mode='nearest')
+              + 1j * ndimage.gaussian_filter1d(w2.imag, sigma, mode='nearest'))
+    delta = 0.5 * np.unwrap(np.angle(w2))
+    full = np.empty(w.size)
+    full[:i0] = delta[0]
+    full[i0:i1] = delta
+    full[i1:] = delta[-1]
+    return theta + full
 
 
 def _tone_continuation(seg, fs_hz, tone_hz, n_ext):

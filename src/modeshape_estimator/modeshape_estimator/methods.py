@@ -36,13 +36,13 @@ Demodulation
     with the baseline's pass-band rule; signs from the baseline's carrier fit
     (``identification.fit_carrier``), the shape's magnitude is the envelope.
 ``regression``
-    Least squares in the chainage domain, one mode at a time on its band (the pass-band
-    rule, narrowed where the contact transfer would more than double the sensor noise,
-    filtered over the long record): over the bridge part the
-    component is fitted by ``Re(c_n(x(t)) exp(i theta_n(t)))`` where ``c_n`` (complex) is a
+    Least squares in the chainage domain, one mode at a time on its band (twice the
+    pass-band rule's width; with ``band_factor <= 1``, for noisy sensors, the rule's width,
+    narrowed where the contact transfer would more than double the noise), filtered over
+    the long record. Over the bridge part the component is fitted by ``Re(c_n(x(t)) exp(i theta_n(t)))`` where ``c_n`` (complex) is a
     cubic B-spline in the measured chainage ``x(t)`` and ``theta_n`` the baseline's carrier
-    phase (with its drift while the vehicle loads the mode); the residual method uses a fixed
-    carrier ``f_n`` refined so that ``c_n`` keeps a fixed phase (line of ``c_n^2`` at zero
+    phase (with its drift while the vehicle loads the mode; without a carrier fit, a fixed
+    carrier refined so that ``c_n`` keeps a fixed phase: the line of ``c_n^2`` at zero
     frequency). The signed shape is the in-phase part ``Re(c_n exp(-i psi_n))``; the
     quadrature part (``2 v phi' / w``, behind the paper's amplification factor ``R_m``) is
     left out by construction, so nodes are zeros crossed with a sign change: signed shapes
@@ -60,7 +60,10 @@ Demodulation
     growing 10-30x on ISO class A), and the decay of a damped bridge's free vibration. Where
     the fitted modal amplitude is steady (ratio < ``STEADY_RATIO``) or the model misfits
     (> ``FIT_LIMIT``), the regression's shape is kept. Needs the vehicle's masses, no
-    unmeasured traffic, the bridge at rest before the first wheel enters.
+    unmeasured traffic, the bridge at rest before the first wheel enters. The fit is only as
+    good as its starting basin: starts are ``sin(n pi x / L)`` (``n`` from ``mode_numbers``),
+    the regression's shape and optional ``start_shapes`` (e.g. FE modes); on a two-span
+    rough road the default starts miss modes 2 and 4, FE starts reach >= 0.997.
 
 Corrections (paper Sec. 4)
 --------------------------
@@ -96,7 +99,7 @@ Which works when (measured; ``tests/test_beyond_paper.py``, :func:`study_roughne
 * Rough road, two sprung masses 0.725 m apart (:func:`recommend_spacing`):
   ``residual_fm`` (road cancelled, pumping modelled), 10 roads: median 1.0000 / 0.9999 /
   1.0000, worst 0.9999 / 0.9997 / 0.9999; the paper on the same roads 0.30 / 0.16 / 0.05.
-  ``residual_ls`` alone: 0.89 / 0.75 / 1.0000 (mode 3 is not pumped).
+  ``residual_ls`` alone: 0.89 / 0.82 / 1.0000 (mode 3 is not pumped).
 * Bridge damping 2 %: the free vibration set off at entry decays by exp(-zeta w L / v)
   over the crossing (mode 1 at 2 m/s: 7e-4); nothing single-passage recovers the far half;
   faster crossings help. With a 1 ug/rtHz sensor ``contact_fm`` models the decay of mode 1
@@ -695,7 +698,7 @@ def _sample_at(values, chainage, positions, i0, i1):
 
 FM_BAND_FRACTION = 0.1
 STEADY_RATIO = 1.5
-SCAN_STARTS = 2
+SCAN_STARTS = 1
 FM_GUESSES = ('sine', 'regression')   # starting shapes of the force model, best kept
 GOOD_FIT = 0.01                       # misfit below which no further start is tried
 FIT_LIMIT = 0.3
@@ -896,7 +899,7 @@ def estimate_shapes(method, passage, vehicle, frequencies_hz, positions_m, *,
             raise EstimatorError(msg)
         gain = _sliced(pre.gain, sel) if pre.gain is not None else None
         comps = _banded_regression(pre.signal, fs, x0, freqs, modes, length, v_mean, gain,
-                                   i0, i1, use_track=spec.signal != 'residual',
+                                   i0, i1, use_track=True,
                                    vehicle=v if spec.signal != 'body' else None,
                                    band_factor=band_factor)
         for k, c in enumerate(comps):
@@ -1137,7 +1140,7 @@ def _fm_solve(d, fb, a_coef, f_hz, zeta):
     return b, mis
 
 
-def _fm_gauss_newton(d, fb, a_coef, f_hz, zeta, steps=6):
+def _fm_gauss_newton(d, fb, a_coef, f_hz, zeta, steps=4):
     """Fit ``y ~ P(a) a`` (gain and force weights the same shape) by damped Gauss-Newton."""
     y = np.concatenate([d.y.real, d.y.imag])
     ny = max(np.linalg.norm(y), 1e-300)

@@ -64,7 +64,8 @@ from .errors import ConfigError, IdentificationError, InsufficientDataError
 from .reference import mac, paper_mac, ReferenceModes
 
 __all__ = ['MultiPassConfig', 'MultiPassMode', 'MultiPassResult', 'StudyResult',
-           'combine_passages', 'passages_from_simulations', 'plot_convergence',
+           'averaged_spectrum', 'combine_passages', 'passage_from_simulation',
+           'passages_from_simulations', 'plot_convergence', 'reproduce_studies',
            'study_damped_traffic']
 
 
@@ -115,6 +116,8 @@ class MultiPassConfig:
     sign_vote: str = param('coherence', 'Matrix whose leading eigenvector gives the signs: '
                            'covariance (votes weighted by amplitude) or coherence (equal)',
                            choices=('covariance', 'coherence'))
+    taper_margins: bool = param(True, 'Taper the record to zero over the margins outside the '
+                                'bridge before filtering (no step at the record ends)')
     remove_repeated: bool = param(True, 'Subtract the mean component over passages (aligned '
                                   'at entry): what the test vehicle itself repeats')
     bootstrap: int = param(200, 'Bootstrap resamples of the passages (0 = none)', lo=0,
@@ -302,10 +305,29 @@ def _frequencies(passages, cfg, warnings):
 # ---------------------------------------------------------------------------------------
 # chainage-domain components
 
+def _margin_taper(n, i0, i1):
+    """
+    Window that is 1 on the bridge part and falls to 0 (half cosine) over each margin.
+
+    The vehicle's own bounce after exit (large, out of band) would otherwise stop dead at
+    the end of the record (or at the zeros the filter pads it with): that step rings in
+    every pass band and lands on the ends of the shape.
+    """
+    w = np.ones(n)
+    if i0 > 0:
+        w[:i0] = 0.5 * (1.0 - np.cos(np.pi * np.arange(i0) / i0))
+    m = n - i1
+    if m > 0:
+        w[i1:] = 0.5 * (1.0 + np.cos(np.pi * (np.arange(m) + 1) / m))
+    return w
+
+
 def _band_passed(p, f_hz, k, others, cfg):
     """Band-passed record of mode ``k`` around ``f_hz`` and its pass band."""
     fs = float(p.fs_hz)
     x = np.asarray(p.accel_m_s2, dtype=np.float64)
+    if cfg.taper_margins:
+        x = x * _margin_taper(x.size, p.entry_index, p.exit_index)
     band = env.pass_band(f_hz, k, _speed(p), float(p.bridge_length_m), neighbours_hz=others,
                          fs_hz=fs, shift_factor=cfg.shift_factor,
                          envelope_factor=cfg.envelope_factor,
@@ -393,8 +415,16 @@ def _lag_bins(g, cfg, bin_m):
     return lag
 
 
-def _shape_from_g(g, lag, normalised=False):
-    """Signed shape on the bins from the cross-spectral matrix (RMS and Perron signs)."""
+def _shape_from_g(g, lag, normalised=True):
+    """
+    Signed shape on the bins from the cross-spectral matrix (RMS and Perron signs).
+
+    ``G_kl = phi_k phi_l R_kl``, ``R`` the correlation of the random amplitude between the
+    instants the sensor passes ``x_k`` and ``x_l``; the vote matrix is ``Re G`` (or the
+    coherence ``Re G_kl / sqrt(G_kk G_ll)``, equal votes) kept for ``|k - l| <= lag``,
+    the lags over which ``R`` stays positive (band-limited, it swings negative about
+    ``1 / (2 B)`` away, B the pass band's half-width; ``_lag_bins`` stops before).
+    """
     rms = np.sqrt(np.maximum(np.real(np.diag(g)), 0.0))
     h = np.real(g).copy()
     if normalised:
@@ -756,3 +786,14 @@ def study_damped_traffic(*, seeds=tuple(range(10)), passes=50, scenario='paper_d
         plot_convergence(study, out / 'multipass_convergence.png')
         (out / 'multipass_study.json').write_text(json.dumps(study.to_dict()))
     return study
+
+
+def reproduce_studies(out):
+    """
+    ``make reproduce`` hook: the damped-traffic study (10 seeds x 50 passages).
+
+    Writes ``multipass_convergence.png`` and ``multipass_study.json`` into ``out`` and
+    prints the table (many passages beside the single-passage paper method).
+    """
+    print('\n== Damped bridge under traffic: many passages vs one (issue 9) ==', flush=True)
+    return study_damped_traffic(seeds=tuple(range(10)), passes=50, out_dir=out)

@@ -45,7 +45,7 @@ import numpy as np
 import rclpy
 from rclpy.clock import Clock as RosClock, ClockType
 from rclpy.duration import Duration
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
@@ -60,6 +60,7 @@ from modeshape_estimator.pipeline import EstimatorConfig, estimate, make_passage
 from modeshape_estimator.reference import fe_reference, simply_supported_reference
 from vehicle_sensor import drive_bag
 from vehicle_sensor.ros_convert import imu_sample, odom_sample
+from vehicle_sensor.ros_exec import make_executor
 from vehicle_sensor.ros_params import check_fields, declare_config, param, watch_config
 
 NODE_NAME = 'modeshape_estimator_node'
@@ -471,21 +472,6 @@ class ModeShapeEstimatorNode(Node):
         if self.context.ok():       # after Ctrl-C the context is already shut down
             for pub in (self._result_pub, self._marker_pub):
                 pub.wait_for_all_acked(Duration(seconds=timeout_s))
-
-
-def make_executor(context=None):
-    """
-    Return the executor for a node that takes thousands of messages per second.
-
-    rclpy's ``EventsExecutor`` (experimental in Jazzy) dispatches callbacks from C++ and
-    takes several times the message rate of ``SingleThreadedExecutor`` (measured here: all
-    of 5,700 Imu msg/s against about 2,500); the single-threaded one is the fallback.
-    """
-    try:
-        from rclpy.experimental import EventsExecutor
-    except ImportError:
-        return SingleThreadedExecutor(context=context)
-    return EventsExecutor(context=context)
 
 
 def main(args=None) -> int:

@@ -115,6 +115,10 @@ class EstimatorConfig:
     max_frequency_shift: float = param(
         0.05, 'Largest frequency drift with the vehicle position searched (fraction of the '
         'frequency); 0 = constant carrier', lo=0.0, hi=0.3)
+    track_phase: bool = param(
+        True, 'Follow the measured phase of each component along the bridge (other traffic '
+        'shifts the frequency and the phase of the free vibration); false = carrier model '
+        'only')
     support_check: bool = param(
         True, 'Reject spectral peaks whose component does not vanish at the supports '
         '(forced lines) and pick the next one')
@@ -310,6 +314,8 @@ def _mode_component(rec, band, f_c, cfg, band_at, vehicle_hz):
         refit = fit_at(z, fit.loaded_frequency_hz, band, polish=not cfg.end_mirror)
         fit = refit if refit.found else fit
         theta = track(z, fit)
+    if cfg.track_phase:
+        theta = env.tracked_phase(z, theta, fs, band.half_width_hz, a0, a1)
     # level at the supports before the mirror (a bridge mode vanishes there)
     s1 = env.signed_component(z, theta)[pad0:pad0 + x.size]
     at, _ = env.sample_at_chainage(s1, rec.chainage_m, [0.0, rec.length_m], i0, i1)
@@ -324,6 +330,8 @@ def _mode_component(rec, band, f_c, cfg, band_at, vehicle_hz):
             refit = fit_at(z, fit.loaded_frequency_hz, band, polish=True)
             fit = refit if refit.found else fit
         theta = track(z, fit)
+        if cfg.track_phase:
+            theta = env.tracked_phase(z, theta, fs, band.half_width_hz, a0, a1)
     pads = (max(0, settle - i0) / fs, max(0, settle - (x.size - i1)) / fs)
     return z[pad0:pad0 + x.size], theta[pad0:pad0 + x.size], fit, band, pads, found, support
 

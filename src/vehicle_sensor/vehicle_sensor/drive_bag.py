@@ -66,6 +66,10 @@ _IMU_ACC = 25               # linear_acceleration.x
 _ODOM_DOUBLES = 85          # pose 3+4, cov 36, twist 3+3, cov 36
 _ODOM_POS = 0               # pose.pose.position.x
 _ODOM_VEL = 43              # twist.twist.linear.x
+#: Columns of the float64 block returned by :func:`decode_messages` (public names).
+IMU_ACCEL_COLUMNS = slice(_IMU_ACC, _IMU_ACC + 3)     # linear_acceleration x, y, z
+ODOM_CHAINAGE_COLUMN = _ODOM_POS                     # pose.pose.position.x
+ODOM_SPEED_COLUMN = _ODOM_VEL                        # twist.twist.linear.x
 
 
 # --------------------------------------------------------------------------- errors
@@ -1257,7 +1261,8 @@ def bag_topics(path):
 
 __all__ = [
     'BagInfo', 'BagNotFoundError', 'BagTopic', 'CorruptBagError', 'DriveBagError',
-    'DriveBagWriter', 'DriveRecord', 'EmptyBagError', 'MessageTypeError', 'MissingTopicError',
+    'DriveBagWriter', 'DriveRecord', 'EmptyBagError', 'IMU_ACCEL_COLUMNS', 'MessageTypeError',
+    'MissingTopicError', 'ODOM_CHAINAGE_COLUMN', 'ODOM_SPEED_COLUMN',
     'NoOdometryError', 'bag_info', 'bag_topics', 'decode_messages', 'decode_string',
     'encode_clock', 'encode_imu', 'encode_odometry', 'encode_string', 'imu_template',
     'iter_messages', 'odometry_template', 'read_drive', 'record_passage',
