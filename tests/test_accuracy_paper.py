@@ -114,11 +114,52 @@ def test_traffic_frequencies_follow_the_mass_loading(traffic):
         assert -0.005 <= m.frequency_hz / fe - 1.0 <= bound + 0.005
 
 
+TRAFFIC_SEEDS = range(6)
+
+
+@pytest.fixture(scope='module')
+def traffic_seeds():
+    """Seeds 0-5 of ``paper_traffic``: paper measure per mode, phase tracked and not."""
+    import dataclasses
+    out = []
+    for seed in TRAFFIC_SEEDS:
+        _, passage, ref, r = run('paper_traffic', seed=seed)
+        plain = estimate(passage, dataclasses.replace(EstimatorConfig(), track_phase=False), ref)
+        out.append(([m.paper_mac for m in r.modes], [m.paper_mac for m in plain.modes]))
+    return np.array([o[0] for o in out]), np.array([o[1] for o in out])
+
+
+def test_traffic_shapes_with_the_tracked_phase(traffic_seeds):
+    """
+    Table 2 traffic, seeds 0-5: what a single passage reaches, and what tracking the phase adds.
+
+    The other vehicles load the deck while they cross (mode 1's frequency rises by up to
+    ~1.4 % per vehicle at mid-span: its phase drifts by radians against the carrier model),
+    and each one leaving the deck adds free vibration of its own amplitude and phase. The
+    tracked phase (``EstimatorConfig.track_phase``, ``envelope.tracked_phase``) follows the
+    drift; the amplitude steps at the exits remain and limit the shape. Measured (paper
+    measure, 18 = 6 seeds x 3 modes): with the tracked phase median 0.981, worst 0.62, best
+    0.9994, 1 of 18 >= 0.999 (seed 2 mode 1: 0.819 -> 0.9994); carrier model only median
+    0.976, worst 0.61. The paper's 0.999 is not reached (the strict xfail below).
+    """
+    tracked, plain = traffic_seeds
+    assert tracked.shape == (len(TRAFFIC_SEEDS), 3)
+    # never worse than the carrier model alone (beyond the noise of the end values)
+    assert np.all(tracked >= plain - 2e-3)
+    assert np.median(tracked) >= np.median(plain) + 0.003
+    assert np.median(tracked) >= 0.975
+    assert np.min(tracked) >= 0.6
+    # the drift-dominated case: mode 1 of seed 2 (two vehicles leave; its phase drifted by
+    # ~3.5 rad in the first half) is recovered to the paper's level
+    assert tracked[2, 0] >= 0.999 > plain[2, 0] + 0.1
+
+
 @pytest.mark.xfail(strict=True, reason=(
-    'paper_traffic: MAC ~0.985 / 0.948 / 0.710 (seed 0; 0.61-0.997 over seeds 0-5) against '
-    "the paper's 0.9990 / 0.999 / 0.9994. The accompanying vehicles start on the deck and "
-    'leave it during the test passage; each exit changes the amplitude and phase of the '
-    "bridge's free vibration, so its envelope is not the mode shape there. Not solved."))
+    'paper_traffic (seeds 0-5): paper measure median 0.981, worst 0.62 (1 of 18 >= 0.999) '
+    "against the paper's 0.9990 / 0.999 / 0.9994. The accompanying vehicles leave the deck "
+    'during the test passage; each exit changes the amplitude of the bridge\'s free '
+    'vibration (by up to ~6x for mode 3), so |z| is the shape times a piecewise-constant '
+    'amplitude. The phase drift is tracked; the amplitude steps are not corrected.'))
 def test_traffic_shapes_reach_the_paper(traffic):
     _, _, _, r = traffic
     for m in r.modes:

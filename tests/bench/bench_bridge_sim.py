@@ -6,7 +6,8 @@
 - The dense-solve reference on the same passage (assembled coupled matrices, one
   ``numpy.linalg.solve`` per step) and the speed-up of the fast path over it.
 - Cost per step against element count (20, 80, 320 elements): should grow linearly.
-- Traffic (paper Table 2) and class A roughness runs, and peak memory of a passage.
+- Traffic (paper Table 2), class A roughness, ambient and Poisson-traffic (damped bridge,
+  30 s spin-up) runs, and peak memory of a passage.
 """
 import time
 import tracemalloc
@@ -58,13 +59,17 @@ def main():
               f'{t / steps * 1e9:7.0f} ns/step  (time / elements relative to 20: '
               f'{t / n_el / base:.2f})')
 
-    for name in ('paper_traffic', 'paper_rough_a', 'paper_ambient', 'two_span'):
+    for name in ('paper_traffic', 'paper_rough_a', 'paper_ambient', 'two_span',
+                 'paper_damped_traffic'):
         sc = load_scenario(name)
         simulate(sc)
         t = _best(lambda: simulate(sc), 3)
         r = simulate(sc)
         print(f'{name:14s}: {r.time_s.size} steps, {t * 1e3:7.2f} ms, '
-              f'{r.time_s[-1] / t:6.0f} x real time')
+              f'{r.time_s[-1] / t:6.0f} x real time'
+              + (f' (incl. {sc.traffic_stream.spinup_s:g} s spin-up, '
+                 f'{r.traffic_speed_m_s.size} stream vehicles)'
+                 if sc.traffic_stream.enabled else ''))
 
     tracemalloc.start()
     simulate(paper)

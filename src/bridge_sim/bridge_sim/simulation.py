@@ -700,6 +700,12 @@ def simulate(scenario, *, record_bridge=False, pass_index=0, reference=False):
     """
     Simulate one passage of the scenario's test vehicle (with its traffic and road).
 
+    With an ambient load or a traffic stream, the run is preceded by a spin-up of
+    ``max(ambient.spinup_s, traffic_stream.spinup_s)`` (of those enabled) in the same
+    integration: the test vehicle and the Table-2 traffic wait at their start positions,
+    the stream drives and the load acts; only the run is returned (its step 0 is the
+    spin-up's last step), so the bridge starts in its stationary random state.
+
     Parameters
     ----------
     scenario : Scenario or str

@@ -233,10 +233,10 @@ def tracked_phase(z, theta_rad, fs_hz, half_width_hz, i0, i1):
     deck load it too (they raise or lower the frequency while they cross) and each one
     entering or leaving adds free vibration of its own phase, so ``arg Q`` drifts and
     jumps. The correction ``delta(t) = arg(<w^2>) / 2`` follows it: ``w^2`` has no sign
-    flips at the nodes (``phi^2 >= 0``), and ``<.>`` is a Gaussian average over
-    ``sigma = 1 / (4 B)`` (``B`` the pass band's half-width; the band-limited ``w`` cannot
-    change faster), which weights each sample by ``|w|^2`` so that the noisy samples near
-    a node take the phase of their neighbours. ``delta`` is unwrapped along the bridge
+    flips at the nodes (``phi^2 >= 0``), and ``<.>`` is a triangular average over
+    ``1 / B`` (a running mean over ``1 / (2 B)``, twice; ``B`` the pass band's half-width:
+    the band-limited ``w`` cannot change much faster), which weights each sample by
+    ``|w|^2`` so that the noisy samples near a node take the phase of their neighbours. ``delta`` is unwrapped along the bridge
     part ``[i0, i1)`` and held at its end values outside it (where the component is zero,
     the carrier runs on). With a constant ``arg Q`` (one vehicle on the deck) ``delta`` is
     the constant fit residual and ``Re(z exp(-i (theta + delta)))`` the same shape.
@@ -249,10 +249,13 @@ def tracked_phase(z, theta_rad, fs_hz, half_width_hz, i0, i1):
     if i1 - i0 < 2:
         return theta.copy()
     w2 = w[i0:i1] ** 2
-    sigma = 0.25 / float(half_width_hz) * float(fs_hz)
-    if sigma >= 0.5:
-        w2 = (ndimage.gaussian_filter1d(w2.real, sigma, mode='nearest')
-              + 1j * ndimage.gaussian_filter1d(w2.imag, sigma, mode='nearest'))
+    size = int(round(0.5 / float(half_width_hz) * float(fs_hz)))
+    if size >= 2:
+        re, im = w2.real, w2.imag
+        for _ in range(2):
+            re = ndimage.uniform_filter1d(re, size, mode='nearest')
+            im = ndimage.uniform_filter1d(im, size, mode='nearest')
+        w2 = re + 1j * im
     delta = 0.5 * np.unwrap(np.angle(w2))
     full = np.empty(w.size)
     full[:i0] = delta[0]

@@ -19,22 +19,35 @@ Algorithm (:func:`combine_passages`)
    power spectrum of the bridge parts (``identification.pick_bridge_peaks``), with the
    vehicle frequency (given or from the off-bridge margins,
    ``identification.vehicle_frequency``, median over passages) kept out.
-2. Per passage and mode: the pass band of the paper's rule (``envelope.pass_band``), the
-   zero-phase band-pass of the long record and its analytic signal
-   (``envelope.band_component``, ``envelope.analytic_signal``), demodulated with the mode's
-   carrier, ``W_p(t) = z_p(t) exp(-i w t)``, and sampled at chainage bins ``x_k``
+2. Per passage and mode: the record, tapered to zero over the margins outside the bridge
+   (half cosine; the vehicle's own bounce after exit would otherwise stop dead at the end
+   of the record and ring in every band), is band-passed with the paper's pass-band rule
+   (``envelope.pass_band``, ``envelope.band_component``; ``envelope_factor`` 9 instead of
+   6: the random amplitude widens the component). The part every passage repeats - the
+   test vehicle's own free vibration set off at entry and its transients, the same at
+   every passage at one speed - is the mean over the passages aligned at entry and is
+   subtracted (``remove_repeated``); the traffic-driven part has a random phase and
+   averages out. Then the analytic signal (``envelope.analytic_signal``), demodulated with
+   the mode's carrier, ``W_p(t) = z_p(t) exp(-i w t)``, sampled at chainage bins ``x_k``
    (``bin_m`` apart, by the measured chainage: ``envelope.sample_at_chainage``).
 3. The chainage cross-spectral matrix ``G_kl = mean_p conj(W_pk) W_pl``; a residual
    carrier offset is removed from the phase of the lag-one terms. Then
    ``G = D R D``, ``D = diag(phi(x_k))`` and ``R`` the correlation of ``A`` between the
-   times the sensor passes ``x_k`` and ``x_l``: positive, falling with the lag.
-4. Magnitude: ``|phi(x_k)| ~ sqrt(G_kk)`` (the RMS across passages).
-   Signs: the leading eigenvector of ``Re G`` restricted to the lags where the components
-   stay coherent (``coherence >= min_coherence``, at most ``max_lag_m``). For
-   ``S |D| R |D| S`` (``S`` the signs) with a non-negative ``R``, Perron-Frobenius makes
-   that vector ``S`` times a positive vector: its signs are those of the shape. Neighbouring
-   chainages vote through their co-spectrum; a node (a sign change) is bridged by the
-   lags longer than one bin.
+   times the sensor passes ``x_k`` and ``x_l``: positive at short lags, falling with the
+   lag (and, band-limited, swinging negative about ``1 / (2 B)`` away).
+4. Magnitude: ``|phi(x_k)| ~ sqrt(G_kk)`` (the RMS of the envelope across passages).
+   Signs: the leading eigenvector of the coherence ``Re G_kl / sqrt(G_kk G_ll)`` (equal
+   votes; ``sign_vote='covariance'`` weights them by amplitude) restricted to the lags
+   where the components stay coherent (``|mean coherence| >= min_coherence``, contiguous
+   from one bin, at most ``max_lag_m``). For ``S |D| R |D| S`` (``S`` the signs) with a
+   non-negative ``R``, Perron-Frobenius makes that vector ``S`` times a positive vector:
+   its signs are those of the shape. Neighbouring chainages vote through their
+   co-spectrum; a node (a sign change) is bridged by the lags longer than one bin. This
+   works for modes 1 and 2 of the paper's bridge under traffic; for mode 3 (modal
+   correlation time ``1 / (zeta_3 w_3)`` ~ 0.12 s, i.e. 0.25 m at 2 m/s, shorter than the
+   band-pass smears) the nodes are not resolved and its signs are unreliable.
+   Optionally (``track_s > 0``) each component's slow phase drift is tracked from its
+   square before demodulation (no gain measured on the paper's bridge; off by default).
 5. Uncertainty: ``bootstrap`` resamples of the passages (with replacement); per grid
    point the 2.5-97.5 % band and the standard deviation of the normalised shape, and the
    spread of the paper's accuracy measure (against the reference, or against the estimate
@@ -199,6 +212,7 @@ class MultiPassMode:
     paper_mac_vs_n: Optional[tuple] = None
     mac_vs_n: Optional[tuple] = None
     reference_shape: Optional[tuple] = None
+    magnitude_paper_mac: Optional[float] = None
 
     def to_dict(self):
         """Return a JSON-safe mapping."""
@@ -581,6 +595,7 @@ def combine_passages(passages, config=None, reference=None, *, positions_m=None)
                  bootstrap_paper_mac=boot_pm)
         if ref is not None:
             m.update(mac=mac(shape, ref), paper_mac=paper_mac(shape, ref),
+                     magnitude_paper_mac=paper_mac(np.abs(shape), np.abs(ref)),
                      paper_mac_vs_n=tuple(ref_vs_n), mac_vs_n=tuple(ref_mac_vs_n),
                      reference_shape=tuple(ref.tolist()))
         modes.append(MultiPassMode(**m))
@@ -641,6 +656,7 @@ class StudyResult:
     single_paper_mac: np.ndarray
     passes_to_target: np.ndarray
     bootstrap_paper_mac: np.ndarray
+    magnitude_paper_mac: Optional[np.ndarray] = None
 
     def table(self):
         """Return the printed summary (median and worst over seeds) as text."""
@@ -648,8 +664,10 @@ class StudyResult:
         lines = [f'{self.scenario}: {len(self.seeds)} seeds x {self.passes} passages; '
                  f'paper measure |a.b|/(|a||b|) against the FE modes at the 21 nodes',
                  'mode | many-passage N=%d: median  worst | N to >= %.2f: median  worst | '
-                 'single passage: median  worst  (median over seeds of per-seed median / '
-                 'worst passage)' % (self.passes, self.target)]
+                 'single passage: median  worst | |shape| only, N=%d: median' % (
+                     self.passes, self.target, self.passes),
+                 '       (single passage: median over seeds of the per-seed median; worst '
+                 'passage of all)']
         for m in range(n_modes):
             final = self.paper_mac_vs_n[:, m, -1]
             need = self.passes_to_target[:, m]
@@ -659,9 +677,11 @@ class StudyResult:
                 s_worst = np.nanmin(single)
             need_med = np.nanmedian(need) if np.any(np.isfinite(need)) else float('nan')
             need_worst = np.max(need) if np.all(np.isfinite(need)) else float('nan')
+            mag = (float(np.median(self.magnitude_paper_mac[:, m]))
+                   if self.magnitude_paper_mac is not None else float('nan'))
             lines.append(f'  {m + 1}  |      {np.median(final):.4f}  {np.min(final):.4f}    |'
                          f'      {need_med:5.1f}  {need_worst:5.1f}      |'
-                         f'      {s_med:.4f}  {s_worst:.4f}')
+                         f'      {s_med:.4f}  {s_worst:.4f}  |     {mag:.4f}')
         lines.append('N to target = nan: not reached within the passages (worst: some seed '
                      'did not reach it).')
         return '\n'.join(lines)
@@ -675,7 +695,9 @@ class StudyResult:
                 'paper_mac_vs_n': clean(self.paper_mac_vs_n),
                 'single_paper_mac': clean(self.single_paper_mac),
                 'passes_to_target': clean(self.passes_to_target),
-                'bootstrap_paper_mac': clean(self.bootstrap_paper_mac)}
+                'bootstrap_paper_mac': clean(self.bootstrap_paper_mac),
+                'magnitude_paper_mac': (None if self.magnitude_paper_mac is None
+                                        else clean(self.magnitude_paper_mac))}
 
 
 def _passes_to_target(curve, target):
@@ -709,6 +731,9 @@ def plot_convergence(study, path):
         if np.any(np.isfinite(single)):
             ax.axhline(np.nanmedian(single), color='C3', lw=1.5, label='single passage, median')
             ax.axhline(np.nanmin(single), color='C3', ls='--', lw=1, label='single, worst')
+            ax.text(0.98, 0.04, f'single passage: median {np.nanmedian(single):.2f}, '
+                    f'worst {np.nanmin(single):.2f}', transform=ax.transAxes, ha='right',
+                    fontsize=7, color='C3')
         ax.axhline(study.target, color='k', ls=':', lw=1)
         ax.set_ylim(max(0.0, min(0.8, float(np.nanmin(curves[:, m, -1])) - 0.05)), 1.001)
         ax.set_xlabel('number of passages N')
@@ -753,6 +778,7 @@ def study_damped_traffic(*, seeds=tuple(range(10)), passes=50, scenario='paper_d
     curves = np.full((len(seeds), cfg.modes, passes), np.nan)
     singles = np.full((len(seeds), cfg.modes, passes), np.nan)
     boot = np.full((len(seeds), cfg.modes, 3), np.nan)
+    mags = np.full((len(seeds), cfg.modes), np.nan)
     for i, seed in enumerate(seeds):
         sc = load_scenario(scenario, seed=seed)
         ref = fe_reference(sc, cfg.modes)
@@ -761,6 +787,7 @@ def study_damped_traffic(*, seeds=tuple(range(10)), passes=50, scenario='paper_d
         for m in res.modes:
             curves[i, m.mode - 1] = m.paper_mac_vs_n
             boot[i, m.mode - 1] = m.bootstrap_paper_mac
+            mags[i, m.mode - 1] = m.magnitude_paper_mac
         if single:
             ecfg = EstimatorConfig(bridge_length_m=sc.bridge.length_m, modes=cfg.modes)
             for j, p in enumerate(ps):
@@ -777,7 +804,7 @@ def study_damped_traffic(*, seeds=tuple(range(10)), passes=50, scenario='paper_d
     need = np.array([[_passes_to_target(curves[i, m], target) if np.all(np.isfinite(
         curves[i, m])) else np.nan for m in range(cfg.modes)] for i in range(len(seeds))])
     study = StudyResult(scenario, seeds, int(passes), float(target), curves, singles, need,
-                        boot)
+                        boot, mags)
     if verbose:
         print(study.table(), flush=True)
     if out_dir is not None:

@@ -17,7 +17,9 @@ Steps (details in the modules named):
    itself causes), band-pass again around the fitted frequency, then once more with the
    odd mirror image of the component added outside the bridge (``end_mirror``: the shape
    of a supported deck passes through zero at the supports), signed component by
-   demodulation with the fitted carrier phase (:mod:`.envelope`).
+   demodulation with the fitted carrier phase, corrected by the measured phase of the
+   component along the bridge (``track_phase``: other vehicles on the deck shift the
+   frequency and the phase of the free vibration; :func:`.envelope.tracked_phase`).
    A mode's component must vanish at the supports (``support_check``): a peak whose
    component does not (level > ``SUPPORT_LEVEL_MAX`` of its maximum before the mirror) is
    a forced line (road, vehicle, an FE deck's element passing) and is replaced by the
@@ -37,22 +39,26 @@ during the crossing (the paper's identified frequency); ``unloaded_frequency_hz`
 extrapolation to the vehicle standing at a node (the bridge alone; less robust on short
 passages); ``frequency_shift_hz`` the rise where the shape peaks.
 
-Cost: ~26 ms of CPU for a 15,000-sample passage with 3 modes (``make bench``).
+Cost: ~30 ms of CPU for a 15,000-sample passage with 3 modes (``make bench``; the
+tracked phase adds ~3 ms).
 
 :class:`EstimatorConfig` fields are ROS parameters (``vehicle_sensor.ros_params.param``:
 description and range); the passage cutter's options are nested under ``passage.``.
 """
+import dataclasses
 from dataclasses import dataclass
 import functools
 import math
 from typing import NamedTuple, Optional
 
 import numpy as np
+from scipy import fft as sp_fft
 from scipy import signal
 from vehicle_sensor.ros_params import (check_fields, config_from_dict, config_to_dict, nested,
                                        param)
 
 from . import envelope as env
+from . import events as ev
 from . import identification as ident
 from .errors import ConfigError, IdentificationError
 from .passage import PassageBuffer, PassageConfig
@@ -119,6 +125,9 @@ class EstimatorConfig:
         True, 'Follow the measured phase of each component along the bridge (other traffic '
         'shifts the frequency and the phase of the free vibration); false = carrier model '
         'only')
+    amplitude_steps: bool = param(
+        True, 'Fit each shape with a piecewise-constant modal amplitude when the free '
+        'vibration steps during the passage (other vehicles entering or leaving the deck)')
     support_check: bool = param(
         True, 'Reject spectral peaks whose component does not vanish at the supports '
         '(forced lines) and pick the next one')
@@ -353,6 +362,7 @@ class _Context(NamedTuple):
     positions: np.ndarray
     ref_rows: Optional[np.ndarray]
     ref_freq: object
+    components: dict
 
 
 def _one_mode(ctx, k, f_c, snr, others):
@@ -377,6 +387,7 @@ def _one_mode(ctx, k, f_c, snr, others):
     band = band_at(f_c, rec.fs)
     z, theta, fit, band, pads, found, support = _mode_component(
         rec, band, f_c, cfg, lambda f: band_at(f, rec.fs), ctx.vehicle_hz)
+    ctx.components[k] = (rec, theta, fit, band, others)
     notes = []
     if not found:
         notes.append(f'mode {k}: carrier refinement found no line within '
@@ -419,6 +430,91 @@ def _one_mode(ctx, k, f_c, snr, others):
         m.update(mac=mac(shape, row), paper_mac=paper_mac(shape, row),
                  reference_shape=tuple(row.tolist()))
     return ModeResult(**m), notes, pads
+
+
+#: Wide band of the step fit: this many times the shape's half-width (at most the
+#: neighbour clip): the steps are smeared over ~1 / B_w, the shape resolved at ~v / B.
+STEP_BAND_FACTOR = 3.0
+
+
+def _amplitude_steps(ctx, modes):
+    """
+    Refit the shapes with a piecewise-constant modal amplitude (:mod:`.events`).
+
+    Returns (modes, notes): the modes unchanged when no step is found.
+    """
+    cfg, length, speed = ctx.cfg, ctx.length, ctx.speed
+    full = ctx.views[1]
+    inputs, used = [], []
+    for m in modes:
+        got = ctx.components.get(m.mode)
+        if got is None:
+            continue
+        rec, theta, fit, band, others = got
+        f = float(fit.loaded_frequency_hz)
+        dist = [abs(g - f) for g in others if g is not None and abs(g - f) > 1e-12]
+        bw = STEP_BAND_FACTOR * band.half_width_hz
+        if dist:
+            bw = min(bw, cfg.neighbour_fraction * min(dist))
+        bw = min(bw, 0.9 * f)
+        q = _decimation(full.fs, f + 2.0 * bw) if cfg.decimate else 1
+        if q not in ctx.views:
+            ctx.views[q] = full.decimated(q)
+        view = ctx.views[q]
+        if f + bw >= 0.45 * view.fs or bw < band.half_width_hz:
+            continue
+        wide = env.PassBand(f - bw, f + bw, bw, bw, '')
+        settle = int(np.ceil(cfg.settle_cycles / bw * view.fs))
+        pad0 = max(0, settle - view.i0)
+        pad1 = max(0, settle - (view.x.size - view.i1))
+        xe = env.extend_record(view.x, pad0, pad1, fs_hz=view.fs, tone_hz=ctx.vehicle_hz)
+        z = _component(xe, view.fs, wide, cfg, view.i0 + pad0, view.i1 + pad0)[0]
+        z = z[pad0:pad0 + view.x.size]
+        t_view = np.arange(view.x.size) / view.fs
+        th = np.interp(t_view, np.arange(theta.size) / rec.fs, theta)
+        w = z * np.exp(-1j * th)
+        step = max(1, int(view.fs / (10.0 * bw)))
+        fs_b = view.fs / step
+        i0b, i1b = -(-view.i0 // step), -(-view.i1 // step)
+        wb = w[::step]
+        nfft = sp_fft.next_fast_len(2 * wb.size)
+        sos = env._bandpass_sos(int(cfg.filter_order), float(wide.lo_hz), float(wide.hi_hz),
+                                float(view.fs))
+        nu = sp_fft.fftfreq(nfft, 1.0 / fs_b)
+        gain = np.abs(signal.sosfreqz(sos, worN=f + nu, fs=view.fs)[1]) ** 2
+        reach = int(np.ceil(cfg.settle_cycles / bw * fs_b))
+        inputs.append(dict(w=wb, x_m=view.chainage_m[::step][:wb.size],
+                           t_s=t_view[::step], i0=i0b, i1=i1b, gain=gain, length_m=length,
+                           knot_spacing_m=speed / band.half_width_hz,
+                           window=(max(0, i0b - reach), i1b + reach),
+                           supported_ends=cfg.end_mirror, drift_terms=3, fs_b_hz=fs_b,
+                           half_width_hz=bw))
+        used.append((m, band.half_width_hz, bw))
+    if not inputs:
+        return modes, []
+    b_min = min(u[1] for u in used)
+    t_in, t_out = full.entry_pos / full.fs, full.exit_pos / full.fs
+    dt = min(1.0 / d['fs_b_hz'] for d in inputs)
+    cand = np.arange(t_in + 0.5 / b_min, t_out - 0.5 / b_min, dt)
+    if cand.size == 0:
+        return modes, []
+    steps, fits = ev.fit_steps(inputs, candidates_s=cand,
+                               min_separation_s=max(0.5 / u[2] for u in used))
+    if not steps:
+        return modes, []
+    out = list(modes)
+    for (m, _, _), (mm, fit) in zip(used, fits):
+        shape, _ = env.normalise_shape(mm.shape_at(fit, ctx.positions))
+        upd = dict(shape=tuple(shape.tolist()))
+        if ctx.ref_rows is not None and m.mode <= ctx.ref_rows.shape[0]:
+            row = ctx.ref_rows[m.mode - 1]
+            upd.update(mac=mac(shape, row), paper_mac=paper_mac(shape, row))
+        out[modes.index(m)] = dataclasses.replace(m, **upd)
+    times = ', '.join(f'{t - t_in:.3g}' for t in steps)
+    note = (f'the free vibration of the bridge changed during the passage (other vehicles '
+            f'entering or leaving the deck) at {times} s after entry: shapes fitted with a '
+            f'piecewise-constant modal amplitude')
+    return out, [note]
 
 
 def estimate(passage, config=None, reference=None, *, positions_m=None):
@@ -487,7 +583,7 @@ def estimate(passage, config=None, reference=None, *, positions_m=None):
                    (passage.entry_ns - passage.t0_ns) / 1e9 * fs,
                    (passage.exit_ns - passage.t0_ns) / 1e9 * fs, fs, length)
     ctx = _Context(cfg, speed, length, fs, {1: full}, fv if vehicle else None, positions,
-                   ref_rows, ref_freq)
+                   ref_rows, ref_freq, {})
 
     def process(picks):
         modes, notes, padded, bad = [], [], [0.0, 0.0], []
@@ -518,6 +614,9 @@ def estimate(passage, config=None, reference=None, *, positions_m=None):
         warnings.append(f'spectral peak at {f:.4g} Hz rejected: its component does not vanish '
                         f'at the supports (level {level:.2g} of its maximum), so it is a '
                         f'forced line (road, vehicle, ...) rather than a bridge mode')
+    if cfg.amplitude_steps and modes:
+        modes, step_notes = _amplitude_steps(ctx, modes)
+        notes += step_notes
     warnings.extend(picks.warnings)
     warnings.extend(notes)
     for m in modes:

@@ -5,6 +5,7 @@ import pytest
 
 from modeshape_estimator import envelope as env
 from modeshape_estimator import identification as ident
+from modeshape_estimator.reference import paper_mac
 
 FS = 1000.0
 L = 30.0
@@ -131,3 +132,57 @@ def test_sampling_uses_the_measured_chainage_not_v_t():
     v_mean = L / ((i1 - i0) / FS)
     naive = np.interp(i0 / FS + pos / v_mean, t, g)
     assert np.max(np.abs(naive - (np.sin(2 * np.pi * pos / L) + 0.1 * pos))) > 0.1
+
+
+def drifting(n, v, f_hz, drift_rad, margin_s=4.0):
+    """sin(n pi x / L) cos(w t + psi(t)): a free vibration whose phase drifts by psi(t)."""
+    t = np.arange(-margin_s, L / v + margin_s, 1.0 / FS)
+    x = v * t
+    on = (x >= 0) & (x <= L)
+    s = np.where(on, np.sin(n * np.pi * x / L), 0.0)
+    psi = drift_rad * np.clip(v * t / L, 0.0, 1.0) ** 2      # frequency rising linearly
+    i0 = int(np.argmax(on))
+    i1 = int(on.size - np.argmax(on[::-1]))
+    return t, x, s * np.cos(2 * np.pi * f_hz * t + psi), i0, i1
+
+
+@pytest.mark.parametrize('n,v,f,drift', [(1, 2.0, 3.8, 3.0), (2, 2.0, 15.3, -4.0),
+                                         (3, 2.0, 34.5, 2.5)])
+def test_tracked_phase_follows_a_drifting_free_vibration(n, v, f, drift):
+    # Other vehicles load the deck while they cross: the phase of the free vibration drifts
+    # (here psi = drift (t / T)^2, a frequency rising by drift / (pi T) over the crossing).
+    # Demodulated with the constant carrier, Re(w) loses cos(psi); the tracked phase gives
+    # sin(n pi x / L) back, signs across the nodes included.
+    t, x, sig, i0, i1 = drifting(n, v, f, drift)
+    band = env.pass_band(f, n, v, L, fs_hz=FS)
+    y, _, _ = env.band_component(sig, FS, band, margins=(i0, sig.size - i1))
+    z = env.analytic_signal(y)
+    theta = 2 * np.pi * f * t
+    pos = np.linspace(0.0, L, 21)
+    truth = np.sin(n * np.pi * pos / L)
+    plain = env.normalise_shape(env.sample_at_chainage(
+        env.signed_component(z, theta), x, pos, i0, i1)[0])[0]
+    tracked = env.tracked_phase(z, theta, FS, band.half_width_hz, i0, i1)
+    shape = env.normalise_shape(env.sample_at_chainage(
+        env.signed_component(z, tracked), x, pos, i0, i1)[0])[0]
+    assert abs(paper_mac(plain, truth)) < 0.9
+    assert abs(paper_mac(shape, truth)) > 0.999
+    inner = (pos > 3.0) & (pos < L - 3.0)     # the band's end rounding (no mirror here)
+    assert np.max(np.abs(shape[inner] - truth[inner])) < 0.03
+    # outside the bridge the correction is held: the carrier runs on
+    d = tracked - theta
+    assert np.allclose(d[:i0], d[i0], atol=1e-9) and np.allclose(d[i1:], d[i1 - 1], atol=1e-9)
+
+
+def test_tracked_phase_keeps_a_constant_phase_component():
+    # one vehicle, constant modal amplitude: the correction is a constant, the shape unchanged
+    t, x, sig, i0, i1 = modulated(2, 2.0, 15.3, phase=0.7)
+    band = env.pass_band(15.3, 2, 2.0, L, fs_hz=FS)
+    y, _, _ = env.band_component(sig, FS, band, margins=(i0, sig.size - i1))
+    z = env.analytic_signal(y)
+    theta = 2 * np.pi * 15.3 * t
+    d = env.tracked_phase(z, theta, FS, band.half_width_hz, i0, i1) - theta
+    # sin(w t + 0.7) = cos(w t + 0.7 - pi / 2): delta = 0.7 - pi / 2 modulo pi
+    inner = slice(i0 + int(2.0 * FS), i1 - int(2.0 * FS))
+    err = np.angle(np.exp(2j * (d[inner] - (0.7 - np.pi / 2)))) / 2
+    assert np.max(np.abs(err)) < 0.01

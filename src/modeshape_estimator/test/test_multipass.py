@@ -32,7 +32,8 @@ def ou_amplitude(rng, n, dt, tau):
     return out
 
 
-def synthetic_passage(rng, index, *, tau=1.0, noise=1e-3, repeated=0.0, margin_s=3.0):
+def synthetic_passage(rng, index, *, tau=1.0, noise=1e-3, repeated=0.0, margin_s=3.0,
+                      bounce=0.0):
     n0 = int(margin_s * FS)
     n_br = int(L / V * FS)
     n = n_br + 2 * n0
@@ -49,6 +50,9 @@ def synthetic_passage(rng, index, *, tau=1.0, noise=1e-3, repeated=0.0, margin_s
             # set off at entry, on the bridge only
             free = repeated * np.exp(-0.3 * t) * np.cos(2 * np.pi * f * t + 0.3)
             acc += np.where(on, free, 0.0)
+    if bounce:
+        # the vehicle's own bounce (2 Hz, random phase), cut by the record's ends
+        acc += bounce * np.cos(2 * np.pi * 2.0 * t + rng.uniform(0, 6.3))
     entry_ns = int(round(n0 / FS * 1e9))
     exit_ns = int(round((n0 + L / V * FS) / FS * 1e9))
     return Passage(index=index, t0_ns=0, fs_hz=FS, accel_m_s2=acc - acc.mean(), chainage_m=x,
@@ -109,6 +113,19 @@ def test_repeated_component_is_removed(reference):
     for k in (1, 2):
         assert on.mode(k).paper_mac >= 0.98
         assert on.mode(k).paper_mac > off.mode(k).paper_mac + 0.005
+
+
+def test_margin_taper_keeps_the_record_end_out_of_the_shape(reference):
+    """A large out-of-band bounce stopping at the record end rings into the pass band."""
+    rng = np.random.default_rng(8)
+    ps = [synthetic_passage(rng, i, bounce=200.0, margin_s=1.0) for i in range(20)]
+    on = combine_passages(ps, config(bootstrap=0), reference)
+    off = combine_passages(ps, config(bootstrap=0, taper_margins=False), reference)
+    for k in (1, 2):
+        assert abs(on.mode(k).shape[-1]) < 0.25
+        assert abs(off.mode(k).shape[-1]) > abs(on.mode(k).shape[-1]) + 0.3
+        assert on.mode(k).paper_mac >= 0.98
+        assert on.mode(k).paper_mac > off.mode(k).paper_mac + 0.02
 
 
 def test_frequencies_identified_from_the_averaged_spectrum(passages):

@@ -161,6 +161,12 @@ def test_node_output_equals_offline_models(ros_context):
         assert first.header.frame_id == 'vehicle_imu'
         assert first.linear_acceleration_covariance[8] == pytest.approx(
             cfg.accelerometer.measurement_variance_m2_s4)
+        assert first.orientation.w == 1.0 and first.orientation_covariance[0] == -1.0
+        assert first.angular_velocity_covariance[0] == -1.0
+        odom = graph.odom_out[0]
+        assert (odom.header.frame_id, odom.child_frame_id) == ('bridge', 'vehicle')
+        assert odom.pose.covariance[0] == pytest.approx(cfg.position.noise_m ** 2)
+        assert odom.twist.covariance[0] == pytest.approx(cfg.position.speed_noise_m_s ** 2)
         assert graph.node.gaps == 0
     finally:
         graph.close()
@@ -262,3 +268,72 @@ def test_executable_rejects_bad_parameter_with_exit_code_1():
             proc.wait()
     assert proc.returncode == 1
     assert "'accelerometer.range_g'" in out and '-1.0' in out and '[0.01, 10000.0]' in out
+
+
+@pytest.mark.dds
+def test_reconfiguration_applies_to_samples_received_after_it(ros_context):
+    from rclpy.parameter import Parameter
+    from rclpy.serialization import serialize_message
+    from vehicle_sensor.ros_convert import imu_arrays, imu_msg
+
+    rng = np.random.default_rng(3)
+    t, f, x, v = drive(300, rng)
+    graph = Graph(ros_context, {'seed': 5, 'input_rate_hz': FS_IN}, f'vs{os.getpid()}c')
+    try:
+        old_cfg = graph.node.config.accelerometer
+        feed(graph, t[:100], f[:100], x[:100], v[:100])
+        # received but not processed yet when the parameter changes: the old model's
+        for i in range(100, 200):
+            graph.node._imu_raw.append(serialize_message(imu_msg(int(t[i]), float(f[i]))))
+        result = graph.node.set_parameters([Parameter('accelerometer.bias_ug', value=-800.0)])
+        assert result[0].successful
+        new_cfg = graph.node.config.accelerometer
+        feed(graph, t[200:], f[200:], x[200:], v[200:])
+        t_old, f_old = Accelerometer(old_cfg, FS_IN, seed=5).process(t[:200], f[:200])
+        t_new, f_new = Accelerometer(new_cfg, FS_IN, seed=5).process(t[200:], f[200:])
+        t_exp, f_exp = np.concatenate((t_old, t_new)), np.concatenate((f_old, f_new))
+        graph.spin_until(lambda: len(graph.imu_out) == t_exp.size)
+        t_got, f_got = imu_arrays(graph.imu_out)
+        assert np.array_equal(t_got, t_exp) and np.array_equal(f_got, f_exp)
+        # against the old model carried on: the bias change of -1300 micro-g (the last 30
+        # outputs, after the restarted filter's transient; noise of the mean ~1.4e-3)
+        t_all, f_all = Accelerometer(old_cfg, FS_IN, seed=5).process(t, f)
+        assert np.array_equal(t_all, t_got)
+        step = np.mean(f_got[-30:] - f_all[-30:])
+        assert step == pytest.approx(-1300e-6 * 9.80665, abs=5e-3)
+    finally:
+        graph.close()
+
+
+@pytest.mark.dds
+def test_executable_exits_with_code_1_on_rate_mismatch():
+    """The executable's executor passes the RateError of a processing callback on."""
+    import rclpy
+    from sensor_msgs.msg import Imu
+
+    from vehicle_sensor.node import sensor_qos
+    from vehicle_sensor.ros_convert import imu_msg
+
+    proc = start(['--params-file', str(YAML_PATH), '-p', 'input_rate_hz:=4000.0'])
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=int(os.environ.get('ROS_DOMAIN_ID', '0')))
+    node = rclpy.create_node('rate_feeder', context=ctx)
+    try:
+        wait_for_line(proc, 'publishing /vehicle/imu')
+        pub = node.create_publisher(Imu, '/bridge_sim/imu', sensor_qos(1000))
+        deadline = time.monotonic() + 20.0
+        while pub.get_subscription_count() < 1:
+            assert time.monotonic() < deadline, 'the node did not subscribe'
+            time.sleep(0.02)
+        time.sleep(0.5)                           # let the node match this writer too
+        for i in range(50):
+            pub.publish(imu_msg(10**9 + i * 500_000, 9.81))
+        out, _ = proc.communicate(timeout=20)
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 1
+    assert 'input_rate_hz=4000 Hz but /bridge_sim/imu stamps give 2000 Hz' in out

@@ -282,7 +282,10 @@ def main(args=None) -> int:
         node.start(sensor_qos(node.config.qos_depth))
         executor = make_executor()
         executor.add_node(node)
-        executor.spin()
+        while rclpy.ok():
+            # spin_once, not spin: the EventsExecutor's spin() does not pass a callback's
+            # exception (a RateError) on
+            executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except SensorError as exc:
