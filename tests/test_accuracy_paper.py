@@ -119,14 +119,16 @@ TRAFFIC_SEEDS = range(6)
 
 @pytest.fixture(scope='module')
 def traffic_seeds():
-    """Seeds 0-5 of ``paper_traffic``: paper measure per mode, phase tracked and not."""
-    import dataclasses
-    out = []
+    """Seeds 0-5 of ``paper_traffic``: paper measure per mode (seed x mode) per setting."""
+    settings = {'default': EstimatorConfig(),
+                'carrier_only': EstimatorConfig(track_phase=False),
+                'steps': EstimatorConfig(amplitude_steps=True)}
+    out = {k: [] for k in settings}
     for seed in TRAFFIC_SEEDS:
-        _, passage, ref, r = run('paper_traffic', seed=seed)
-        plain = estimate(passage, dataclasses.replace(EstimatorConfig(), track_phase=False), ref)
-        out.append(([m.paper_mac for m in r.modes], [m.paper_mac for m in plain.modes]))
-    return np.array([o[0] for o in out]), np.array([o[1] for o in out])
+        _, passage, ref, _ = run('paper_traffic', seed=seed)
+        for k, cfg in settings.items():
+            out[k].append([m.paper_mac for m in estimate(passage, cfg, ref).modes])
+    return {k: np.array(v) for k, v in out.items()}
 
 
 def test_traffic_shapes_with_the_tracked_phase(traffic_seeds):
@@ -136,13 +138,12 @@ def test_traffic_shapes_with_the_tracked_phase(traffic_seeds):
     The other vehicles load the deck while they cross (mode 1's frequency rises by up to
     ~1.4 % per vehicle at mid-span: its phase drifts by radians against the carrier model),
     and each one leaving the deck adds free vibration of its own amplitude and phase. The
-    tracked phase (``EstimatorConfig.track_phase``, ``envelope.tracked_phase``) follows the
-    drift; the amplitude steps at the exits remain and limit the shape. Measured (paper
-    measure, 18 = 6 seeds x 3 modes): with the tracked phase median 0.981, worst 0.62, best
-    0.9994, 1 of 18 >= 0.999 (seed 2 mode 1: 0.819 -> 0.9994); carrier model only median
-    0.976, worst 0.61. The paper's 0.999 is not reached (the strict xfail below).
+    tracked phase (default, ``envelope.tracked_phase``) follows the drift; the amplitude
+    steps at the exits remain. Measured (paper measure, 18 = 6 seeds x 3 modes): tracked
+    phase median 0.981, worst 0.62, 1 of 18 >= 0.999 (seed 2 mode 1: 0.819 -> 0.9994);
+    carrier model only median 0.976, worst 0.61, none >= 0.999.
     """
-    tracked, plain = traffic_seeds
+    tracked, plain = traffic_seeds['default'], traffic_seeds['carrier_only']
     assert tracked.shape == (len(TRAFFIC_SEEDS), 3)
     # never worse than the carrier model alone (beyond the noise of the end values)
     assert np.all(tracked >= plain - 2e-3)
@@ -154,12 +155,31 @@ def test_traffic_shapes_with_the_tracked_phase(traffic_seeds):
     assert tracked[2, 0] >= 0.999 > plain[2, 0] + 0.1
 
 
+def test_traffic_shapes_with_the_amplitude_steps(traffic_seeds):
+    """
+    The experimental step fit (``amplitude_steps``, :mod:`modeshape_estimator.events`).
+
+    Piecewise-constant modal amplitude with the steps found jointly over the modes: on
+    seeds 0-5 it finds the exits within ~0.05 s (seed 1: none; its three exits fall within
+    1.3 s and one nearly cancels mode 1's vibration, which then looks like a node).
+    Measured: median 0.9985, worst 0.62 (seed 1), 8 of 18 >= 0.999; per mode medians
+    0.9994 / 0.995 / 0.9987. The goal (all >= 0.999) is not reached.
+    """
+    steps, tracked = traffic_seeds['steps'], traffic_seeds['default']
+    assert np.median(steps) >= 0.998
+    assert np.median(steps[:, 0]) >= 0.999          # mode 1 reaches the paper's level
+    assert np.sum(steps >= 0.999) >= 7
+    assert np.median(steps) > np.median(tracked) + 0.01
+    assert np.min(steps) >= 0.6
+
+
 @pytest.mark.xfail(strict=True, reason=(
-    'paper_traffic (seeds 0-5): paper measure median 0.981, worst 0.62 (1 of 18 >= 0.999) '
-    "against the paper's 0.9990 / 0.999 / 0.9994. The accompanying vehicles leave the deck "
-    'during the test passage; each exit changes the amplitude of the bridge\'s free '
-    'vibration (by up to ~6x for mode 3), so |z| is the shape times a piecewise-constant '
-    'amplitude. The phase drift is tracked; the amplitude steps are not corrected.'))
+    'paper_traffic (seeds 0-5): paper measure median 0.981 (0.9985 with the experimental '
+    'amplitude_steps), worst 0.62, against the paper\'s 0.9990 / 0.999 / 0.9994. The '
+    'accompanying vehicles leave the deck during the test passage; each exit changes the '
+    'amplitude of the bridge\'s free vibration (by up to ~6x for mode 3), so |z| is the '
+    'shape times a piecewise-constant amplitude. The phase drift is tracked; the amplitude '
+    'steps are corrected only by the experimental step fit, not for every seed.'))
 def test_traffic_shapes_reach_the_paper(traffic):
     _, _, _, r = traffic
     for m in r.modes:

@@ -27,7 +27,7 @@ import time
 BASELINE_COMMIT = 'c223323'
 """The last commit with the per-message vehicle_sensor_node (SingleThreadedExecutor)."""
 BASELINE_PATH = 'src/vehicle_sensor/vehicle_sensor/node.py'
-RTFS = {'baseline': (1.5, 2.0, 2.5, 3.0, 4.0), 'current': (3.0, 5.0, 8.0, 12.0, 16.0)}
+RTFS = {'baseline': (2.0, 3.0, 4.0, 6.0), 'current': (4.0, 8.0, 16.0)}
 """Factors tried in order for each node; a node's series stops at its first lossy run."""
 REPO = Path(__file__).resolve().parents[2]
 
@@ -157,7 +157,7 @@ def run_once(rtf, baseline_script=None):
     sim_s = (t_ns[-1] - t_ns[0]) * 1e-9 if t_ns.size > 1 else float('nan')
     cpu0 = cpu0 or (0.0, 0.0)
     return {
-        'rtf': rtf, 'n_out': int(t_ns.size), 'first_s': t_ns[0] * 1e-9 if t_ns.size else 0.0, 'n_in': n_in, 'gaps': gaps,
+        'rtf': rtf, 'n_out': int(t_ns.size), 'n_in': n_in, 'gaps': gaps,
         'lossless': n_in > 0 and t_ns.size == n_in and gaps == 0,
         'sensor_cpu': (cpu1[0] - cpu0[0]) / sim_s, 'sim_cpu': (cpu1[1] - cpu0[1]) / sim_s,
         'achieved': sim_s / wall_s,
@@ -166,19 +166,22 @@ def run_once(rtf, baseline_script=None):
 
 def series(label, baseline_script=None):
     """Run ``RTFS[label]`` until the first lossy run; return the highest lossless factor."""
-    best = 0.0
+    import numpy as np
+
+    best, cpu = 0.0, []
     for rtf in RTFS[label]:
         t0 = time.monotonic()
         r = run_once(rtf, baseline_script)
-        print(f'  {label:8s} rtf {rtf:5.1f}: {r["n_out"]:6d} / {r["n_in"]:6d} msgs, '
-              f'{r["gaps"]:4d} gaps (first {r["first_s"]:.3f} s), {"lossless" if r["lossless"] else "LOSSY   "}  '
-              f'core-s per sim-s: vehicle_sensor_node {r["sensor_cpu"]:.3f}, '
-              f'bridge_sim_node {r["sim_cpu"]:.3f}, achieved rtf {r["achieved"]:.2f}'
-              f'  ({time.monotonic() - t0:.0f} s)', flush=True)
+        print(f'  {label:8s} rtf {rtf:4.1f} (achieved {r["achieved"]:5.2f}): '
+              f'{r["n_out"]:6d} / {r["n_in"]:6d} msgs, {r["gaps"]:4d} gaps, '
+              f'{"lossless" if r["lossless"] else "LOSSY   "}  CPU core-s per sim-s: '
+              f'vehicle_sensor_node {r["sensor_cpu"]:.3f}, bridge_sim_node '
+              f'{r["sim_cpu"]:.3f}  ({time.monotonic() - t0:.0f} s)', flush=True)
+        cpu.append(r['sensor_cpu'])
         if not r['lossless']:
             break
         best = rtf
-    return best
+    return best, float(np.median(cpu))
 
 
 def main():
@@ -186,16 +189,18 @@ def main():
     print(f'{__doc__.splitlines()[0]}')
     with tempfile.TemporaryDirectory(prefix='bench_graph_rate_') as folder:
         script = _baseline_script(folder)
-        current = series('current')
+        current, cpu_current = series('current')
         if script is None:
             print(f'  baseline: git show {BASELINE_COMMIT} failed; no ratio')
             print(f'highest lossless real_time_factor: current {current:g}')
             return 0
-        baseline = series('baseline', script)
+        baseline, cpu_baseline = series('baseline', script)
     ratio = current / baseline if baseline else float('inf')
-    print(f'highest lossless real_time_factor: current {current:g}, baseline '
-          f'({BASELINE_COMMIT}) {baseline:g}, ratio {ratio:.2f} (the last factor tried: '
-          f'{RTFS["current"][-1]:g})')
+    print(f'highest lossless real_time_factor tried: current {current:g} (of at most '
+          f'{RTFS["current"][-1]:g}), baseline ({BASELINE_COMMIT}) {baseline:g}: ratio '
+          f'{ratio:.2f}')
+    print(f'vehicle_sensor_node CPU per simulated second (median): current {cpu_current:.3f}, '
+          f'baseline {cpu_baseline:.3f} core-s: {cpu_baseline / cpu_current:.1f} x less')
     return 0
 
 

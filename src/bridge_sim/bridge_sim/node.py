@@ -23,14 +23,16 @@ messages per batch; if it falls behind it slows down (it logs that once) instead
 bursting.
 
 Lossless rate: on the paper's case (1 kHz steps) one simulated second is 1000 Imu + 100
-Odometry + 100 Clock messages, so ``real_time_factor`` 2.5 is about 3000 msg/s
-(:data:`MAX_LOSSLESS_MSG_S`), the most the Python chain behind it takes on an idle 2-core
-machine: measured, vehicle_sensor_node needs about 40 % of a core at factor 1 (one model
-call per message) and saturates near 2.5; the estimator (EventsExecutor) about 16 %, this
-node about 15 %. Other load on the machine lowers the limit, so the tests run at 1.0 and the
-demo at 1.5. Higher factors are accepted up to :data:`MAX_RTF`, with a warning; a
-subscriber that falls behind by more than its queue depth loses samples (the estimator
-reports them as gaps).
+Odometry + 100 Clock messages, so ``real_time_factor`` 5 is about 6000 msg/s
+(:data:`MAX_LOSSLESS_MSG_S`), what the Python chain behind it takes with margin on a 2-core
+machine: measured (``tests/bench/bench_graph_rate.py`` and the whole drive graph with the
+estimator), the paper passage arrives complete at the estimator up to factor 7, where this
+node (about 8 % of a core per simulated second) starts to fall behind; vehicle_sensor_node
+(batched, EventsExecutor) needs about 5 % of a core per simulated second, the one-call-per-
+message node before it 40 % (lossless only up to 2-3). Other load on the machine lowers the
+limit, so the tests run at 1.0 and the demo at 1.5. Higher factors are accepted up to
+:data:`MAX_RTF`, with a warning; a subscriber that falls behind by more than its queue depth
+loses samples (the estimator reports them as gaps).
 """
 from __future__ import annotations
 
@@ -57,7 +59,7 @@ from vehicle_sensor.ros_convert import clock_msg, imu_msg, odom_msg
 from vehicle_sensor.ros_params import check_fields, declare_config, param, watch_config
 
 NODE_NAME = 'bridge_sim_node'
-MAX_LOSSLESS_MSG_S = 3000.0
+MAX_LOSSLESS_MSG_S = 6000.0
 """Total message rate (all three topics) that Python subscribers here take without loss."""
 MAX_RTF = 50.0
 """Largest accepted ``real_time_factor``."""

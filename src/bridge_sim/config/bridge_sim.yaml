@@ -9,7 +9,7 @@
     seed: -1                    # -1 = the scenario's seed
     passes: 1
     redraw_per_pass: false
-    real_time_factor: 1.0       # lossless up to about 2.5 on an idle machine (3000 msg/s)
+    real_time_factor: 1.0       # lossless up to about 5 on a 2-core machine (6000 msg/s)
     odom_rate_hz: 100.0
     clock_rate_hz: 100.0
     start_time_s: 1.0

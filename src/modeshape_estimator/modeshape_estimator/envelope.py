@@ -236,10 +236,11 @@ def tracked_phase(z, theta_rad, fs_hz, half_width_hz, i0, i1):
     flips at the nodes (``phi^2 >= 0``), and ``<.>`` is a triangular average over
     ``1 / B`` (a running mean over ``1 / (2 B)``, twice; ``B`` the pass band's half-width:
     the band-limited ``w`` cannot change much faster), which weights each sample by
-    ``|w|^2`` so that the noisy samples near a node take the phase of their neighbours. ``delta`` is unwrapped along the bridge
-    part ``[i0, i1)`` and held at its end values outside it (where the component is zero,
-    the carrier runs on). With a constant ``arg Q`` (one vehicle on the deck) ``delta`` is
-    the constant fit residual and ``Re(z exp(-i (theta + delta)))`` the same shape.
+    ``|w|^2`` so that the noisy samples near a node take the phase of their neighbours.
+    ``delta`` is unwrapped along the bridge part ``[i0, i1)`` and held at its end values
+    outside it (where the component is zero, the carrier runs on). With a constant
+    ``arg Q`` (one vehicle on the deck) ``delta`` is the constant fit residual and
+    ``Re(z exp(-i (theta + delta)))`` the same shape.
 
     Returns ``theta + delta`` (rad), same length as ``z``.
     """

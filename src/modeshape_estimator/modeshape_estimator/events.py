@@ -29,14 +29,24 @@ criterion improves (``sum_m n_m log(RSS_m / RSS'_m) > (2 M + 1) log(sum n_m)``, 
 the number of independent real samples ``4 B_w T``, ``M`` modes, one shared time and a
 complex step per mode).
 
-Limits (measured on ``paper_traffic``, seeds 0-5): a step whose new amplitude nearly
-cancels the old one looks like a node (seed 1, mode 1), and steps closer than ``1 / B_w``
-are not separated.
+Status: experimental (``EstimatorConfig.amplitude_steps``, off by default). Measured on
+``paper_traffic`` seeds 0-5 (``tests/test_accuracy_paper.py``): the exits are found within
+~0.05 s and the paper measure rises from median 0.981 to 0.9985 (8 of 18 >= 0.999). Known
+limits: a step whose new amplitude nearly cancels the old one looks like a node (seed 1,
+mode 1: 0.62), steps closer than ``1 / B_w`` are not separated, and a sharp step of a
+strong mode spreads into the wide band of a weak one, which the per-mode model does not
+hold: on a closed-form record with one sharp step in all three modes (equal amplitudes)
+mode 3 comes out wrong (0.37, extra steps). The demodulation uses the tracked phase
+(:func:`~modeshape_estimator.envelope.tracked_phase`), which smooths the phase turn of a
+step over the shape's band; a plain linear carrier fits the closed-form step better but
+the simulated traffic worse (median 0.993).
 """
 from typing import NamedTuple
 
 import numpy as np
 from scipy import interpolate
+
+from .envelope import tracked_phase
 
 __all__ = ['StepFit', 'baseband_gain', 'fit_steps', 'spline_basis']
 
@@ -91,7 +101,13 @@ class _Mode:
         self.pd = np.stack([np.polynomial.legendre.Legendre.basis(d)(u)
                             for d in range(1, drift_terms + 1)], axis=1)
         self.n_real = 4.0 * half_width_hz * (t1 - t0)
+        self.fs_b, self.half_width = float(fs_b_hz), float(half_width_hz)
         self.i0, self.i1 = i0, i1
+
+    def step(self, t_s):
+        """Return the unit step at ``t_s`` on the grid (the straddling sample takes its part)."""
+        dt = self.t[1] - self.t[0]
+        return np.clip((self.t - t_s) / dt + 0.5, 0.0, 1.0)
 
     def G(self, cols):
         f = np.fft.fft(cols, self.gain.size, axis=0) * self.gain[:, None]
@@ -100,9 +116,11 @@ class _Mode:
     def solve(self, events, start=None, iters=15):
         """Alternating least squares for given step times (warm start ``start``)."""
         n = self.n
-        h = np.stack([np.ones(n)] + [(self.t >= te).astype(float) for te in events], axis=1)
+        h = np.stack([np.ones(n)] + [self.step(te) for te in events], axis=1)
         if start is None:
-            ref = np.real(self.w * np.exp(-0.5j * np.angle(np.sum(self.w[self.i0:self.i1] ** 2))))
+            # start from the envelope with the measured phase (signs through the nodes)
+            ref = np.real(self.w * np.exp(-1j * tracked_phase(
+                self.w, np.zeros(self.n), self.fs_b, self.half_width, self.i0, self.i1)))
             c = np.linalg.lstsq(self.bm[self.rows], ref[self.rows], rcond=None)[0]
             a = np.zeros(self.pd.shape[1])
         else:
@@ -156,7 +174,7 @@ class _Mode:
         return np.abs(num[idx]) ** 2 / np.maximum(den[idx], 1e-300)
 
     def shape_at(self, fit, x_m):
-        """The fitted shape at chainages ``x_m``."""
+        """Return the fitted shape at chainages ``x_m``."""
         full = np.zeros(self.knots.size - 4)
         full[self.free] = fit.coef
         x = np.clip(np.asarray(x_m, dtype=np.float64), self.knots[0], self.knots[-1])
@@ -203,10 +221,28 @@ def fit_steps(modes, *, candidates_s, min_separation_s, max_steps=8, final_iters
             if f.rss > 0:
                 left = np.maximum(f.rss - m.scores(f, c), 1e-12 * f.rss)
                 gain += m.n_real * np.log(f.rss / left)
-        trial_events = sorted(events + [float(c[int(np.argmax(gain))])])
-        trial = [m.solve(trial_events, start=f) for m, f in zip(ms, fits)]
-        real_gain = sum(m.n_real * np.log(f.rss / max(g.rss, 1e-300))
-                        for m, f, g in zip(ms, fits, trial) if f.rss > 0)
+        best = float(c[int(np.argmax(gain))])
+
+        def joint(tk):
+            tr = [m.solve(sorted(events + [tk]), start=f) for m, f in zip(ms, fits)]
+            return sum(m.n_real * np.log(f.rss / max(g.rss, 1e-300))
+                       for m, f, g in zip(ms, fits, tr) if f.rss > 0), tr
+
+        # refine the time between the candidates (parabola through three trials)
+        h = float(cand[1] - cand[0]) if cand.size > 1 else 0.0
+        g0, trial = joint(best)
+        tk = best
+        if h > 0:
+            gm, _ = joint(best - h)
+            gp, _ = joint(best + h)
+            den = gm - 2.0 * g0 + gp
+            if den < 0:
+                off = float(np.clip(0.5 * (gm - gp) / den, -1.0, 1.0)) * h
+                g1, tr1 = joint(best + off)
+                if g1 > g0:
+                    g0, trial, tk = g1, tr1, best + off
+        trial_events = sorted(events + [tk])
+        real_gain = g0
         if not real_gain > penalty:
             break
         events, fits = trial_events, trial

@@ -70,6 +70,10 @@ STATUS_PARTIAL = 'partial'
 STATUS_REJECTED = 'rejected'
 
 _NS = 1_000_000_000
+#: Consecutive samples flat at the record's extreme that count as a saturated sensor.
+SATURATION_RUN = 8
+#: Larger IMU values (about 1e8 g) are no measurement: dropped like NaN (they would overflow).
+MAX_ABS_M_S2 = 1e9
 
 
 @dataclass(frozen=True)
@@ -108,6 +112,12 @@ class PassageConfig:
     imu_delay_s: float = param(
         0.0, 'Delay of the accelerometer data behind its stamps (anti-alias filter group '
         'delay, driver latency), s; subtracted from the IMU stamps', lo=-1.0, hi=1.0)
+    max_gap_s: float = param(
+        0.5, 'A passage with a gap in the IMU stamps on the bridge longer than this is '
+        'unusable (rejected), s', lo=0.0, hi=3600.0)
+    max_lost_fraction: float = param(
+        0.05, 'A passage that lost more than this fraction of its IMU samples on the bridge '
+        '(gaps, non-finite values) is unusable (rejected)', lo=0.0, hi=1.0)
 
     def __post_init__(self):
         check_fields(self, ConfigError)
@@ -183,6 +193,9 @@ class Passage:
         Plain sentences (gaps, duplicates, resampling, speed spread).
     source : str
         'live' or the bag path.
+    unusable : str
+        '' or why the samples of a complete crossing cannot be estimated ('<kind>: <reason>',
+        kind 'gaps', 'constant' or 'saturated'); :meth:`require_complete` then raises.
 
     """
 
@@ -205,6 +218,7 @@ class Passage:
     reason: str = ''
     warnings: tuple = ()
     source: str = ''
+    unusable: str = ''
 
     def __post_init__(self):
         for name in ('accel_m_s2', 'chainage_m', 'speed_m_s'):
@@ -279,6 +293,9 @@ class Passage:
     def require_complete(self):
         """Raise the typed error that forbids estimating this passage, if any."""
         if self.status == STATUS_COMPLETE:
+            if self.unusable:
+                msg = f'passage {self.index} is unusable: {self.unusable}'
+                raise InsufficientDataError(msg)
             return
         msg = f'passage {self.index} is {self.status}: {self.reason}'
         if self.status == STATUS_PARTIAL:
@@ -556,6 +573,64 @@ def _uniform_clock(t_ns, f, cfg):
     return t0, _NS / dt, values, gaps, duplicates, True, jitter
 
 
+def _longest_run(mask):
+    """Return (length, start) of the longest run of True in ``mask``."""
+    if not mask.any():
+        return 0, 0
+    d = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
+    starts, ends = np.flatnonzero(d == 1), np.flatnonzero(d == -1)
+    k = int(np.argmax(ends - starts))
+    return int(ends[k] - starts[k]), int(starts[k])
+
+
+def _sample_problem(f_on, f_all, on_gaps, samples, fs, cfg):
+    """
+    Check the raw samples of a crossing; return ((problem, reason) or None, units warning).
+
+    ``f_on`` are the (finite) raw samples between entry and exit, ``f_all`` those of the cut
+    record. A constant signal, a run of >= ``SATURATION_RUN`` samples flat at the extreme
+    value entered with steps larger than the quantisation (a clipped sensor), a gap longer
+    than ``max_gap_s`` or more than ``max_lost_fraction`` of the samples lost make the
+    passage unusable. A mean near 1 (not 9.81) suggests the data are in g.
+    """
+    units = ''
+    mean = float(np.mean(f_all)) if f_all.size else 0.0
+    if 0.5 <= abs(mean) <= 2.0:
+        units = (f'mean specific force {mean:.4g} on the record: the acceleration looks like '
+                 f'it is in g, not m/s^2 (expected ~9.81 at rest, z up); frequencies and '
+                 f'normalised shapes hold, envelopes are 9.81 times too small')
+    if on_gaps:
+        longest = max(g.duration_s for g in on_gaps)
+        lost = sum(max(round(g.duration_s * fs) - 1, 0) for g in on_gaps)
+        if longest > cfg.max_gap_s:
+            return ('gaps', f'gap of {longest:.3f} s in the IMU stamps on the bridge, longer '
+                    f'than max_gap_s={cfg.max_gap_s} s'), units
+        if samples > 0 and lost > cfg.max_lost_fraction * samples:
+            return ('gaps', f'{lost} IMU samples lost on the bridge ({lost / samples:.1%}), '
+                    f'more than max_lost_fraction={cfg.max_lost_fraction}'), units
+    if f_on.size < 2:
+        return None, units
+    hi, lo = float(np.max(f_on)), float(np.min(f_on))
+    if hi == lo:
+        return ('constant', f'the IMU signal is constant ({hi:.6g} m/s^2) on the bridge: '
+                'sensor stuck or not connected'), units
+    steps = np.abs(np.diff(f_on))
+    q = float(np.min(steps[steps > 0]))       # quantisation step (or smallest change)
+    for level in (hi, lo):
+        run, start = _longest_run(f_on == level)
+        if run < SATURATION_RUN:
+            continue
+        before = f_on[max(start - 3, 0):start + 1]
+        after = f_on[start + run - 1:start + run + 3]
+        approach = max(float(np.max(np.abs(np.diff(before)), initial=0.0)),
+                       float(np.max(np.abs(np.diff(after)), initial=0.0)))
+        if approach > 2.0 * q:
+            return ('saturated', f'{run} consecutive IMU samples flat at {level:.6g} m/s^2 '
+                    f'on the bridge: the sensor saturated (range limit); the bridge '
+                    f'response is clipped'), units
+    return None, units
+
+
 def _empty_passage(index, crossing, length_m, source, status, problem, reason):
     t0 = crossing.entry_ns if crossing.entry_ns is not None else crossing.end_ns
     z = np.empty(0)
@@ -592,9 +667,22 @@ def _cut(index, crossing, imu_t, imu_f, odom_t, odom_x, odom_v, length_m, cfg, s
     if t.size < 2:
         reason = (f'only {t.size} IMU sample(s) between {w0} ns and {w1} ns '
                   f'(no IMU data over the crossing)')
+        if imu_t.size and (imu_t[-1] < w0 or imu_t[0] > w1):
+            reason += (f'; the IMU stamps span {int(imu_t[0])}..{int(imu_t[-1])} ns, outside '
+                       f'the crossing: are IMU and odometry stamped by different clocks '
+                       f'(e.g. wall time and sim time)?')
         return _empty_passage(index, crossing, length_m, source, STATUS_REJECTED,
                               'insufficient', reason)
     _check_order(t, 'imu_t_ns')
+    finite = np.abs(f) < MAX_ABS_M_S2      # False for NaN/Inf and absurd values
+    non_finite = int(f.size - np.count_nonzero(finite))
+    if non_finite:          # NaN/Inf samples are dropped: they become gaps
+        t, f = t[finite], f[finite]
+        if t.size < 2:
+            reason = (f'all but {t.size} of the IMU samples over the crossing are NaN, Inf '
+                      f'or absurd (|value| >= {MAX_ABS_M_S2:.0e} m/s^2)')
+            return _empty_passage(index, crossing, length_m, source, STATUS_REJECTED,
+                                  'insufficient', reason)
     t0, fs, values, gaps, duplicates, resampled, jitter = _uniform_clock(t, f, cfg)
     n = values.size
     rel_s = np.arange(n) / fs
@@ -631,11 +719,20 @@ def _cut(index, crossing, imu_t, imu_f, odom_t, odom_x, odom_v, length_m, cfg, s
         warnings.append(f'IMU stamps deviate from a uniform clock by up to {jitter:.3g} '
                         f'periods: resampled to {fs:.6g} Hz')
     samples = exit_index - entry_index
+    if non_finite:
+        warnings.append(f'{non_finite} non-finite (NaN/Inf) or absurd (|value| >= '
+                        f'{MAX_ABS_M_S2:.0e} m/s^2) IMU sample(s) dropped')
+    on_lo = crossing.entry_ns if crossing.entry_ns is not None else int(t[0])
+    on = (t >= on_lo) & (t <= hi_ns)
+    bad, units = _sample_problem(f[on], f, on_gaps, samples, fs, cfg)
+    if units:
+        warnings.append(units)
     if status == STATUS_COMPLETE and samples < cfg.min_samples:
         status = STATUS_REJECTED
         problem = 'insufficient'
         reason = (f'{samples} IMU samples on the bridge, fewer than '
                   f'min_samples={cfg.min_samples}')
+    unusable = f'{bad[0]}: {bad[1]}' if status == STATUS_COMPLETE and bad else ''
     v_on = speed[entry_index:exit_index]
     if v_on.size and np.all(np.isfinite(v_on)):
         mean_v = float(np.mean(v_on))
@@ -647,7 +744,8 @@ def _cut(index, crossing, imu_t, imu_f, odom_t, odom_x, odom_v, length_m, cfg, s
                    exit_index=exit_index, entry_ns=crossing.entry_ns,
                    exit_ns=crossing.exit_ns, bridge_length_m=float(length_m), gaps=gaps,
                    duplicates=duplicates, resampled=resampled, status=status,
-                   problem=problem, reason=reason, warnings=tuple(warnings), source=source)
+                   problem=problem, reason=reason, warnings=tuple(warnings), source=source,
+                   unusable=unusable)
 
 
 class PassageBuffer:

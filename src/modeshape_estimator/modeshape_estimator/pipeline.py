@@ -60,7 +60,7 @@ from vehicle_sensor.ros_params import (check_fields, config_from_dict, config_to
 from . import envelope as env
 from . import events as ev
 from . import identification as ident
-from .errors import ConfigError, IdentificationError
+from .errors import ConfigError, IdentificationError, InsufficientDataError
 from .passage import PassageBuffer, PassageConfig
 from .reference import mac, paper_mac, ReferenceModes
 from .result import EstimationResult, ModeResult, PassageInfo
@@ -126,8 +126,9 @@ class EstimatorConfig:
         'shifts the frequency and the phase of the free vibration); false = carrier model '
         'only')
     amplitude_steps: bool = param(
-        True, 'Fit each shape with a piecewise-constant modal amplitude when the free '
-        'vibration steps during the passage (other vehicles entering or leaving the deck)')
+        False, 'Experimental: fit each shape with a piecewise-constant modal amplitude when '
+        'the free vibration steps during the passage (other vehicles entering or leaving '
+        'the deck)')
     support_check: bool = param(
         True, 'Reject spectral peaks whose component does not vanish at the supports '
         '(forced lines) and pick the next one')
@@ -387,7 +388,13 @@ def _one_mode(ctx, k, f_c, snr, others):
     band = band_at(f_c, rec.fs)
     z, theta, fit, band, pads, found, support = _mode_component(
         rec, band, f_c, cfg, lambda f: band_at(f, rec.fs), ctx.vehicle_hz)
-    ctx.components[k] = (rec, theta, fit, band, others)
+    # phase spread of the free vibration against the carrier model (coherence of w^2)
+    carrier = fit.phase_track(ident.weight_integral(z, rec.fs, rec.i0, rec.i1), rec.fs, rec.i0)
+    w = (z * np.exp(-1j * carrier))[rec.i0:rec.i1]
+    energy = float(np.sum(np.abs(w) ** 2))
+    coherence = float(abs(np.sum(w ** 2)) / energy) if energy > 0 else 1.0
+    spread = math.sqrt(max(0.0, 1.0 - coherence) / 2.0)
+    ctx.components[k] = (rec, theta, fit, band, others, spread)
     notes = []
     if not found:
         notes.append(f'mode {k}: carrier refinement found no line within '
@@ -435,6 +442,17 @@ def _one_mode(ctx, k, f_c, snr, others):
 #: Wide band of the step fit: this many times the shape's half-width (at most the
 #: neighbour clip): the steps are smeared over ~1 / B_w, the shape resolved at ~v / B.
 STEP_BAND_FACTOR = 3.0
+#: The step fit runs only when some mode's free vibration turns against the carrier model
+#: by more than this rms phase (rad, from the coherence of ``w^2``: ``sqrt((1 - C) / 2)``):
+#: a step identifies itself by the turn of the phase (its amplitude alone is
+#: indistinguishable from a change of shape), and with one vehicle on the deck the
+#: spread is ~0.002 rad (the carrier model's residual on the paper's cases). A shortcut:
+#: whether a step is kept is decided by the information criterion.
+STEP_PHASE_SPREAD_RAD = 0.01
+#: Baseband rate of the step fit in units of the wide half-width
+STEP_SAMPLES_PER_HZ = 10.0
+#: Legendre terms of the phase drift in the step fit (the mass loading by the vehicles)
+STEP_DRIFT_TERMS = 3
 
 
 def _amplitude_steps(ctx, modes):
@@ -445,12 +463,15 @@ def _amplitude_steps(ctx, modes):
     """
     cfg, length, speed = ctx.cfg, ctx.length, ctx.speed
     full = ctx.views[1]
+    spreads = [ctx.components[m.mode][5] for m in modes if m.mode in ctx.components]
+    if not spreads or max(spreads) < STEP_PHASE_SPREAD_RAD:
+        return modes, []
     inputs, used = [], []
     for m in modes:
         got = ctx.components.get(m.mode)
         if got is None:
             continue
-        rec, theta, fit, band, others = got
+        rec, theta, fit, band, others, _ = got
         f = float(fit.loaded_frequency_hz)
         dist = [abs(g - f) for g in others if g is not None and abs(g - f) > 1e-12]
         bw = STEP_BAND_FACTOR * band.half_width_hz
@@ -473,7 +494,7 @@ def _amplitude_steps(ctx, modes):
         t_view = np.arange(view.x.size) / view.fs
         th = np.interp(t_view, np.arange(theta.size) / rec.fs, theta)
         w = z * np.exp(-1j * th)
-        step = max(1, int(view.fs / (10.0 * bw)))
+        step = max(1, int(view.fs / (STEP_SAMPLES_PER_HZ * bw)))
         fs_b = view.fs / step
         i0b, i1b = -(-view.i0 // step), -(-view.i1 // step)
         wb = w[::step]
@@ -487,8 +508,8 @@ def _amplitude_steps(ctx, modes):
                            t_s=t_view[::step], i0=i0b, i1=i1b, gain=gain, length_m=length,
                            knot_spacing_m=speed / band.half_width_hz,
                            window=(max(0, i0b - reach), i1b + reach),
-                           supported_ends=cfg.end_mirror, drift_terms=3, fs_b_hz=fs_b,
-                           half_width_hz=bw))
+                           supported_ends=cfg.end_mirror, drift_terms=STEP_DRIFT_TERMS,
+                           fs_b_hz=fs_b, half_width_hz=bw))
         used.append((m, band.half_width_hz, bw))
     if not inputs:
         return modes, []
@@ -576,8 +597,20 @@ def estimate(passage, config=None, reference=None, *, positions_m=None):
                         f'margins): {fv:.4g} Hz, the strongest peak on the bridge, is only a '
                         f'guess and is not kept out of the bridge peaks')
     min_hz = max(cfg.min_frequency_hz, (cfg.modes + 2) * rate)
+    if not min_hz < max_hz:
+        msg = (f'passage too short for {cfg.modes} mode(s): crossing {crossing_s:.3g} s '
+               f'(frequency resolution {spec.resolution_hz:.3g} Hz) leaves no band to search '
+               f'(lowest resolvable {min_hz:.3g} Hz = (modes + 2) x v/L is not below '
+               f'{max_hz:.3g} Hz); drive slower or across a longer record')
+        raise InsufficientDataError(msg)
     merge_hz = ident.merge_distance_hz(cfg.modes, speed, length, spec.resolution_hz)
     ref_rows, ref_freq = _reference_rows(reference, positions, cfg.modes)
+    for k in range(1, cfg.modes + 1):
+        f_ref = ref_freq(k)
+        if f_ref is not None and f_ref >= max_hz:
+            warnings.append(f'mode {k} (reference {f_ref:.4g} Hz) cannot be resolved: it lies '
+                            f'above the highest frequency searched, {max_hz:.4g} Hz (sample '
+                            f'rate {fs:.4g} Hz); record at >= {2.5 * f_ref:.4g} Hz')
     vehicle = [fv] if fv is not None and fv_src != 'passage' else []
     full = _Record(x, np.asarray(passage.chainage_m, dtype=np.float64), i0, i1,
                    (passage.entry_ns - passage.t0_ns) / 1e9 * fs,

@@ -164,3 +164,12 @@ def test_a_line_that_does_not_vanish_at_the_supports_is_not_a_mode():
     assert r2.modes[0].peak_frequency_hz == pytest.approx(1.333, abs=0.05)
     assert r2.modes[0].support_level > 0.3
     assert any('does not vanish at the supports' in w for w in r2.warnings)
+
+
+def test_no_step_is_reported_for_a_single_vehicle():
+    # the step fit (experimental, off by default) keeps a constant free vibration alone
+    cfg = EstimatorConfig(amplitude_steps=True)
+    for v in (2.0, 8.0):
+        r = estimate(closed_form_drive(v), cfg, simply_supported_reference(L, 3))
+        assert not any('free vibration of the bridge changed' in w for w in r.warnings)
+        assert all(m.paper_mac > 0.9999 for m in r.modes)

@@ -47,8 +47,10 @@ from vehicle_sensor.ros_params import check_fields, declare_config, nested, para
 NODE_NAME = 'vehicle_sensor_node'
 RATE_TOLERANCE = 0.01
 """Largest relative difference between a given and the measured input rate."""
-PROCESS_PERIOD_S = 0.005
-"""Wall-clock period of the processing of the samples received meanwhile, s."""
+PROCESS_PERIOD_S = 0.02
+"""Wall-clock period of the processing of the samples received meanwhile, s (a model call
+costs about 0.1 ms whatever its size: 20 ms amortise it over 20 samples at 1 kHz and real
+time)."""
 _IMU_Z = _IMU_ACC + 2
 """Column of ``linear_acceleration.z`` in the float64 block of a decoded Imu."""
 
@@ -279,9 +281,9 @@ def main(args=None) -> int:
     code = 0
     try:
         node = VehicleSensorNode()
-        node.start(sensor_qos(node.config.qos_depth))
         executor = make_executor()
         executor.add_node(node)
+        node.start(sensor_qos(node.config.qos_depth))     # logs: the node is up
         while rclpy.ok():
             # spin_once, not spin: the EventsExecutor's spin() does not pass a callback's
             # exception (a RateError) on
