@@ -182,3 +182,23 @@ def test_plots_are_written_per_passage(drive, tmp_path):
     code, _, err = _replay([bag, bag, '--plots', tmp_path / 'two'])
     assert code == 0, err
     assert sorted(p.name for p in (tmp_path / 'two').iterdir()) == ['result_000', 'result_001']
+
+
+def test_combine_equals_the_many_passage_core(tmp_path):
+    """replay --combine = multipass.combine_passages on the passages of the same drive."""
+    from modeshape_estimator.multipass import combine_passages, MultiPassConfig
+    scenario = load_scenario('paper_damped_traffic', speed_m_s=8.0, redraw_per_pass=True)
+    sensor = simulate_cli.load_sensor('ideal')
+    a = simulate_cli.simulate_drive(scenario, sensor, passes=6)
+    bag = simulate_cli.write_drive(tmp_path / 'six', a, scenario.to_yaml(), sensor,
+                                   truth=False)
+    code, out, err = _replay([bag, '--combine', '--modes', 1, '--json', tmp_path / 'c.json'])
+    assert code == 0, err
+    got = json.loads((tmp_path / 'c.json').read_text())
+    passages = extract_passages(a.imu_t_ns, a.imu_f_m_s2, a.odom_t_ns, a.odom_x_m,
+                                a.odom_v_m_s, bridge_length_m=30.0, source=str(bag))
+    assert len(passages) == 6 and all(p.ok for p in passages)
+    want = combine_passages(passages, MultiPassConfig(modes=1),
+                            fe_reference(scenario, 1)).to_dict()
+    assert got == json.loads(json.dumps(want))
+    assert got['n_passages'] == 6 and 'combined 6 passage(s)' in out

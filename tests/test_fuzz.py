@@ -22,7 +22,7 @@ import pytest
 from vehicle_sensor import drive_bag as db
 
 NS = 1_000_000_000
-FUZZ = settings(max_examples=120, derandomize=True, deadline=None, database=None,
+FUZZ = settings(max_examples=300, derandomize=True, deadline=None, database=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 
 floats_any = st.floats(allow_nan=True, allow_infinity=True, width=64)
@@ -58,8 +58,8 @@ def drives(draw):
     odom_t = (imu_t[0] if n else t0) + np.sort(rng.integers(
         -span // 8, span + span // 8, m)).astype(np.int64)
     motion = draw(st.sampled_from(['ramp', 'ramp', 'stop', 'reverse', 'any']))
-    x = np.linspace(-0.3 * length, 1.3 * length, m) + draw(st.sampled_from([0.0, 0.01, 1.0])
-                                                            ) * rng.standard_normal(m)
+    wobble_m = draw(st.sampled_from([0.0, 0.01, 1.0]))
+    x = np.linspace(-0.3 * length, 1.3 * length, m) + wobble_m * rng.standard_normal(m)
     if motion == 'stop' and m > 4:
         x[m // 3:2 * m // 3] = x[m // 3]
     elif motion == 'reverse' and m > 4:
@@ -130,14 +130,15 @@ def test_streaming_buffer_raises_only_our_errors_and_stays_usable(d, chunks):
         for c in chunks * 8:
             if i >= imu_t.size and j >= odom_t.size:
                 break
-            for add, args in ((buf.add_odom, (odom_t[j:j + c // 8 + 1], x[j:j + c // 8 + 1],
-                                               v[j:j + c // 8 + 1])),
-                              (buf.add_imu, (imu_t[i:i + c], f[i:i + c]))):
+            k = c // 8 + 1
+            odom_chunk = (odom_t[j:j + k], x[j:j + k], v[j:j + k])
+            for add, args in ((buf.add_odom, odom_chunk), (buf.add_imu, (imu_t[i:i + c],
+                                                                         f[i:i + c]))):
                 try:
                     passages += add(*args)
                 except EstimatorError:
                     pass              # the chunk is refused; the buffer must stay usable
-            i, j = i + c, j + c // 8 + 1
+            i, j = i + c, j + k
         passages += buf.finish()
         estimate_all(passages, length)
     assert [p.index for p in passages] == list(range(len(passages)))

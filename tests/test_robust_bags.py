@@ -18,7 +18,7 @@ from vehicle_sensor import drive_bag as db
 
 
 def _load_samples_module():
-    """The closed-form drive of ``test_robust_samples`` (tests are not a package)."""
+    """Load the closed-form drive of ``test_robust_samples`` (tests are no package)."""
     path = Path(__file__).with_name('test_robust_samples.py')
     spec = importlib.util.spec_from_file_location('robust_samples_drive', path)
     module = importlib.util.module_from_spec(spec)

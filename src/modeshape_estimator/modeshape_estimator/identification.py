@@ -137,21 +137,26 @@ def refine_peak(freq_hz, amplitude, k):
     return float(freq_hz[k] + p * df), float(np.exp(b - 0.25 * (a - c) * p))
 
 
-def _floor_and_dominance(spec, k, merge_hz, rel=0.2):
-    """
-    (noise floor, is-dominant) of the maximum at bin ``k``.
-
-    Floor: median amplitude over ``+/- max(rel f, 3 merge_hz)`` around the peak, the peak's
-    own lobe (``+/- merge_hz``) left out. Dominant: the largest value within
-    ``+/- max(rel f, merge_hz)``.
-    """
+def _dominant(spec, k, merge_hz, rel=0.2):
+    """Tell whether the maximum at bin ``k`` dominates ``+/- max(rel f, merge_hz)`` around it."""
     f = spec.freq_hz
-    a = spec.amplitude
     fk = f[k]
     w_dom = max(rel * fk, merge_hz)
     lo = np.searchsorted(f, fk - w_dom)
     hi = np.searchsorted(f, fk + w_dom, side='right')
-    dominant = a[k] >= np.max(a[lo:hi])
+    return bool(spec.amplitude[k] >= np.max(spec.amplitude[lo:hi]))
+
+
+def _floor(spec, k, merge_hz, rel=0.2):
+    """
+    Noise floor around the maximum at bin ``k``.
+
+    Median amplitude over ``+/- max(rel f, 3 merge_hz)`` around the peak, the peak's own
+    lobe (``+/- merge_hz``) left out.
+    """
+    f = spec.freq_hz
+    a = spec.amplitude
+    fk = f[k]
     w = max(rel * fk, 3.0 * merge_hz)
     l0 = np.searchsorted(f, fk - w)
     l1 = np.searchsorted(f, fk - merge_hz)
@@ -159,7 +164,7 @@ def _floor_and_dominance(spec, k, merge_hz, rel=0.2):
     r1 = np.searchsorted(f, fk + w, side='right')
     seg = np.concatenate([a[l0:l1], a[r0:r1]])
     floor = float(np.median(seg)) if seg.size else float(np.median(a))
-    return max(floor, 1e-300), bool(dominant)
+    return max(floor, 1e-300)
 
 
 def _maxima(spec, lo_hz, hi_hz):
@@ -224,7 +229,7 @@ def pick_bridge_peaks(spec, n_modes, *, min_hz, max_hz, merge_hz, exclude=(),
                 raise IdentificationError(msg)
             k = max(ks, key=lambda j: spec.amplitude[j])
             f, a = refine_peak(spec.freq_hz, spec.amplitude, k)
-            snr = a / _floor_and_dominance(spec, k, merge_hz)[0]
+            snr = a / _floor(spec, k, merge_hz)
             if snr < min_snr:
                 warnings.append(f'mode {i + 1}: the peak at {f:.4g} Hz stands only {snr:.2g} '
                                 f'times above its surroundings (min_snr={min_snr:g})')
@@ -241,11 +246,12 @@ def pick_bridge_peaks(spec, n_modes, *, min_hz, max_hz, merge_hz, exclude=(),
     ks = ks[spec.amplitude[ks] >= min_relative_amplitude * top]
     strong, weak = [], []
     for k in ks.tolist():
-        floor, dominant = _floor_and_dominance(spec, k, merge_hz)
-        snr = spec.amplitude[k] / floor
-        if dominant and snr >= min_snr:
+        if not _dominant(spec, k, merge_hz):
+            continue        # the floor (a median) is only needed for dominant maxima
+        snr = spec.amplitude[k] / _floor(spec, k, merge_hz)
+        if snr >= min_snr:
             strong.append((int(k), float(snr)))
-        elif dominant and snr >= WEAK_SNR:
+        elif snr >= WEAK_SNR:
             weak.append((int(k), float(snr)))
     chosen = strong[:n_modes]
     if len(chosen) < n_modes and weak:

@@ -39,8 +39,9 @@ Demodulation
     Least squares in the chainage domain, one mode at a time on its band (twice the
     pass-band rule's width; with ``band_factor <= 1``, for noisy sensors, the rule's width,
     narrowed where the contact transfer would more than double the noise), filtered over
-    the long record. Over the bridge part the component is fitted by ``Re(c_n(x(t)) exp(i theta_n(t)))`` where ``c_n`` (complex) is a
-    cubic B-spline in the measured chainage ``x(t)`` and ``theta_n`` the baseline's carrier
+    the long record. Over the bridge part the component is fitted by
+    ``Re(c_n(x(t)) exp(i theta_n(t)))`` where ``c_n`` (complex) is a cubic B-spline in the
+    measured chainage ``x(t)`` and ``theta_n`` the baseline's carrier
     phase (with its drift while the vehicle loads the mode; without a carrier fit, a fixed
     carrier refined so that ``c_n`` keeps a fixed phase: the line of ``c_n^2`` at zero
     frequency). The signed shape is the in-phase part ``Re(c_n exp(-i psi_n))``; the
@@ -103,7 +104,7 @@ Which works when (measured; ``tests/test_beyond_paper.py``, :func:`study_roughne
 * Bridge damping 2 %: the free vibration set off at entry decays by exp(-zeta w L / v)
   over the crossing (mode 1 at 2 m/s: 7e-4); nothing single-passage recovers the far half;
   faster crossings help. With a 1 ug/rtHz sensor ``contact_fm`` models the decay of mode 1
-  (0.993 / 0.996 / 0.999 at 4 / 8 / 16 m/s, paper 0.857 / 0.956 / 0.984); from
+  (0.997 / 0.996 / 0.999 at 4 / 8 / 16 m/s, paper 0.857 / 0.956 / 0.984); from
   10 ug/rtHz on, the band's noise hides the decay and it falls back to ``contact_ls``.
   Modes 2-3 of a 2 %-damped bridge are not resolved by any method here (< 0.81).
   :func:`study_accuracy_table` lists what speed and sensor noise give what accuracy.

@@ -160,6 +160,17 @@ def shape_markers(result, *, frame_id: str = 'bridge', scale_m: float = 1.0,
     return array
 
 
+def _atomic(path: Path, write) -> None:
+    """Call ``write(tmp)`` on a hidden file beside ``path``, then rename it to ``path``."""
+    tmp = path.with_name(f'.{path.stem}.tmp{os.getpid()}{path.suffix}')
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
 class _RawLog:
     """Raw (receive stamp, CDR bytes, sample stamp) messages of one topic, trimmed by stamp."""
 
@@ -378,8 +389,12 @@ class ModeShapeEstimatorNode(Node):
                     self.done = True
 
     def _passage_dir(self, node_cfg, passage) -> Optional[Path]:
-        if not node_cfg.output_dir or self._output_error:
+        if not node_cfg.output_dir:
             return None
+        if self._output_error:      # retry: a full disk may have been cleared meanwhile
+            self._check_output_dir()
+            if self._output_error:
+                return None
         folder = Path(node_cfg.output_dir) / f'passage_{passage.index:03d}'
         try:
             folder.mkdir(parents=True, exist_ok=True)
@@ -416,13 +431,15 @@ class ModeShapeEstimatorNode(Node):
         for w in result.warnings:
             self._last_warning = str(w)
             self.get_logger().warning(f'passage {passage.index}: {w}')
-        if folder is not None:
-            self._write('result.json', lambda: (folder / 'result.json').write_text(
-                result.to_json(indent=2) + '\n'))
+        if folder is not None:      # each file written beside its name, then renamed
+            self._write('result.json', lambda: _atomic(
+                folder / 'result.json',
+                lambda tmp: tmp.write_text(result.to_json(indent=2) + '\n')))
             from modeshape_estimator import plots
-            self._write('shapes.png', lambda: plots.plot_shapes(result, folder / 'shapes.png'))
-            self._write('spectrum.png',
-                        lambda: plots.plot_spectrum(result, folder / 'spectrum.png'))
+            self._write('shapes.png', lambda: _atomic(
+                folder / 'shapes.png', lambda tmp: plots.plot_shapes(result, tmp)))
+            self._write('spectrum.png', lambda: _atomic(
+                folder / 'spectrum.png', lambda tmp: plots.plot_spectrum(result, tmp)))
 
     def _error(self, text: str) -> None:
         self._last_error = text

@@ -833,6 +833,7 @@ class PassageBuffer:
         keep[1:] = np.diff(t) > 0
         if t.size and self._odom_last is not None and t[0] == self._odom_last:
             keep[0] = False
+        keep &= (np.abs(x) < MAX_ABS_M_S2) & (np.abs(v) < MAX_ABS_M_S2)   # NaN/Inf: dropped
         t, x, v = t[keep], x[keep], v[keep]
         if t.size:
             self._odom.append(t, [x, v])

@@ -65,7 +65,11 @@ from .passage import PassageBuffer, PassageConfig
 from .reference import mac, paper_mac, ReferenceModes
 from .result import EstimationResult, ModeResult, PassageInfo
 
-__all__ = ['EstimatorConfig', 'estimate', 'make_passage_buffer', 'SUPPORT_LEVEL_MAX']
+__all__ = ['EstimatorConfig', 'estimate', 'make_passage_buffer', 'METHOD_CHOICES',
+           'SUPPORT_LEVEL_MAX']
+
+# shape methods that run on a single-sensor passage (modeshape_estimator.methods.METHODS)
+METHOD_CHOICES = ('paper', 'speed', 'amplification', 'contact', 'contact_ls', 'contact_fm')
 
 #: A bridge mode's component vanishes at the supports of a supported deck: before the end
 #: mirror its level there is only the band-limit smear (<= ~0.16 of its maximum measured on
@@ -135,6 +139,22 @@ class EstimatorConfig:
     decimate: bool = param(
         True, 'Process each mode at a reduced sample rate (>= 10 samples per period of the '
         'band edge; zero-phase anti-aliasing)')
+    method: str = param(
+        'paper', 'Shape estimation method: paper (band-pass + Hilbert envelope, the seed '
+        'paper), speed (Eq. 35 correction), amplification (Eqs. 36-38 correction), contact '
+        '(contact-point response), contact_ls (contact response, chainage regression), '
+        'contact_fm (contact response, modal force model); residual_* need two sprung masses '
+        'and run offline only (see modeshape_estimator.methods)',
+        choices=METHOD_CHOICES)
+    vehicle_mass_kg: float = param(
+        0.0, 'Sprung mass carrying the sensor, kg (methods other than paper; 0 = unknown)',
+        lo=0.0, hi=1e7)
+    vehicle_stiffness_n_m: float = param(
+        0.0, 'Suspension stiffness of that mass, N/m (methods other than paper)', lo=0.0,
+        hi=1e10)
+    vehicle_damping_n_s_m: float = param(
+        0.0, 'Suspension damping of that mass, N s/m (contact methods, damped form)', lo=0.0,
+        hi=1e9)
     passage: PassageConfig = nested(PassageConfig, 'Passage cutter options')
 
     def __post_init__(self):
@@ -153,6 +173,12 @@ class EstimatorConfig:
         if self.max_frequency_hz and self.max_frequency_hz <= self.min_frequency_hz:
             msg = (f'max_frequency_hz={self.max_frequency_hz} must exceed '
                    f'min_frequency_hz={self.min_frequency_hz} (or be 0 = automatic)')
+            raise ConfigError(msg)
+        if self.method not in ('paper', 'speed', 'amplification') and (
+                self.vehicle_mass_kg <= 0 or self.vehicle_stiffness_n_m <= 0):
+            msg = (f'method={self.method!r} needs the vehicle: vehicle_mass_kg='
+                   f'{self.vehicle_mass_kg} and vehicle_stiffness_n_m='
+                   f'{self.vehicle_stiffness_n_m} must both be > 0')
             raise ConfigError(msg)
 
     @property
@@ -664,7 +690,13 @@ def estimate(passage, config=None, reference=None, *, positions_m=None):
     if not modes:
         msg = 'no bridge mode identified'
         raise IdentificationError(msg)
-    return EstimationResult(passage=PassageInfo.from_passage(passage),
-                            vehicle_frequency_hz=fv, modes=tuple(modes),
-                            warnings=tuple(warnings), vehicle_frequency_source=fv_src,
-                            spectrum=spec)
+    result = EstimationResult(passage=PassageInfo.from_passage(passage),
+                              vehicle_frequency_hz=fv, modes=tuple(modes),
+                              warnings=tuple(warnings), vehicle_frequency_source=fv_src,
+                              spectrum=spec)
+    if cfg.method != 'paper':
+        from . import methods
+        vehicle = methods.VehicleParams(cfg.vehicle_mass_kg, cfg.vehicle_stiffness_n_m,
+                                        cfg.vehicle_damping_n_s_m)
+        result = methods.apply_method(result, cfg.method, passage, vehicle)
+    return result

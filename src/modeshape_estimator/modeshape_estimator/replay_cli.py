@@ -22,6 +22,7 @@ from vehicle_sensor.errors import SensorError
 import yaml
 
 from .errors import EstimatorError
+from .pipeline import METHOD_CHOICES
 
 REFERENCES = ('scenario', 'simply_supported', 'none')
 
@@ -49,6 +50,15 @@ def build_parser():
     parser.add_argument('--config', metavar='FILE.yaml',
                         help='estimator parameters (EstimatorConfig keys, or the '
                         'modeshape_estimator_node parameter file)')
+    parser.add_argument('--method', choices=METHOD_CHOICES,
+                        help="shape estimation method (default paper: the seed paper's "
+                        'band-pass + Hilbert envelope); the contact methods take the '
+                        "vehicle from the bag's scenario or from --config "
+                        '(vehicle_mass_kg, vehicle_stiffness_n_m)')
+    parser.add_argument('--combine', action='store_true',
+                        help='combine all complete passages of all bags into one many-passage '
+                        'estimate (multipass.combine_passages: a damped bridge kept vibrating '
+                        'by traffic) instead of estimating each passage alone')
     parser.add_argument('--json', metavar='FILE',
                         help='write the result document(s) (one passage: the '
                         'modeshape_estimator/result/v1 object; several: a list of them)')
@@ -123,8 +133,12 @@ def _fmt(value, spec):
     return '-' if value is None else format(value, spec)
 
 
-def replay_bag(path, args, config):
-    """Read one bag and estimate every complete passage; return (rows, results, notes)."""
+def replay_bag(path, args, config, *, each=True):
+    """
+    Read one bag and estimate every complete passage (``each``).
+
+    Returns (rows, results, notes, complete passages, reference).
+    """
     from .passage import extract_passages
     from .pipeline import estimate
     rec = drive_bag.read_drive(path, imu_topic=args.imu_topic, odom_topic=args.odom_topic)
@@ -138,6 +152,8 @@ def replay_bag(path, args, config):
         raise ReplayError(msg)
     if length_m != config.bridge_length_m:
         config = _with(config, bridge_length_m=length_m)
+    if args.method is not None and args.method != config.method:
+        config = _with_method(config, args.method, scenario, path)
     reference, ref_name = _reference(args.reference, scenario, length_m, config.modes, path)
     passages = extract_passages(rec.imu_t_ns, rec.imu_z, rec.odom_t_ns, rec.odom_x_m,
                                 rec.odom_v_m_s, bridge_length_m=length_m,
@@ -145,11 +161,14 @@ def replay_bag(path, args, config):
     notes = [f'{path}: {rec.imu_t_ns.size} Imu samples at {rec.imu_rate_hz:.6g} Hz, '
              f'{rec.odom_t_ns.size} odometry, bridge {length_m:g} m, reference: {ref_name}']
     notes += [f'{path}: {w}' for w in rec.warnings]
-    rows, results = [], []
+    rows, results, complete = [], [], []
     for p in passages:
         if not p.ok:
             rows.append((str(path), p.index, None, None, None, None, None,
                          f'{p.status}: {p.reason}'))
+            continue
+        complete.append(p)
+        if not each:
             continue
         try:
             result = estimate(p, config, reference)
@@ -169,7 +188,46 @@ def replay_bag(path, args, config):
     if not passages:
         notes.append(f'{path}: no crossing of the bridge (chainage 0 to {length_m:g} m) in '
                      f'{args.odom_topic}')
-    return rows, results, notes
+    return rows, results, notes, complete, reference
+
+
+def combine(passages, config, reference, stdout):
+    """Many-passage estimate of ``passages``; print its table and return the result."""
+    from .multipass import combine_passages, MultiPassConfig
+    if not passages:
+        msg = 'no complete passage to combine'
+        raise ReplayError(msg)
+    lengths = sorted({p.bridge_length_m for p in passages})
+    if len(lengths) > 1:
+        msg = f'--combine needs one bridge; the bags give lengths {lengths} m'
+        raise ReplayError(msg)
+    mp_config = MultiPassConfig(modes=config.modes, grid_points=config.grid_points)
+    result = combine_passages(passages, mp_config, reference)
+    head = (f'{"mode":>4}  {"frequency_hz":>12}  {"MAC":>7}  {"paper_Eq39":>10}  '
+            f'{"passages":>8}')
+    print(head, file=stdout)
+    print('-' * len(head), file=stdout)
+    for m in result.modes:
+        print(f'{m.mode:>4}  {m.frequency_hz:>12.4f}  {_fmt(m.mac, "7.4f"):>7}  '
+              f'{_fmt(m.paper_mac, "10.4f"):>10}  {m.n_passages:>8}', file=stdout)
+    print(f'combined {result.n_passages} passage(s)', file=stdout)
+    for w in result.warnings:
+        print(f'combined: {w}', file=stdout)
+    return result
+
+
+def _with_method(config, method, scenario, path):
+    changes = {'method': method}
+    if config.vehicle_mass_kg <= 0 and scenario is not None:
+        axle = scenario.vehicle.axles[0]
+        changes.update(vehicle_mass_kg=float(axle.mass_kg),
+                       vehicle_stiffness_n_m=float(axle.stiffness_n_m),
+                       vehicle_damping_n_s_m=float(axle.damping_n_s_m))
+    try:
+        return _with(config, **changes)
+    except EstimatorError as exc:
+        msg = f'{path}: --method {method}: {exc}'
+        raise ReplayError(msg) from None
 
 
 def _with(config, **changes):
@@ -192,15 +250,18 @@ def format_table(rows):
     return '\n'.join(lines)
 
 
+def _write_json(path, doc):
+    try:
+        Path(path).write_text(json.dumps(doc, indent=2, allow_nan=False) + '\n')
+    except (OSError, ValueError) as exc:
+        msg = f'--json {path}: {getattr(exc, "strerror", None) or exc}'
+        raise ReplayError(msg) from None
+
+
 def _write_outputs(args, results):
     if args.json:
         docs = [r.to_dict() for r in results]
-        doc = docs[0] if len(docs) == 1 else docs
-        try:
-            Path(args.json).write_text(json.dumps(doc, indent=2, allow_nan=False) + '\n')
-        except OSError as exc:
-            msg = f'--json {args.json}: {exc.strerror or exc}'
-            raise ReplayError(msg) from None
+        _write_json(args.json, docs[0] if len(docs) == 1 else docs)
     if args.plots:
         from . import plots
         root = Path(args.plots)
@@ -225,12 +286,22 @@ def main(argv=None, *, stdout=None, stderr=None):
             msg = f'--bridge-length={args.bridge_length} must be > 0 (metres)'
             raise ReplayError(msg)
         config = _load_config(args)
-        rows, results, notes = [], [], []
+        rows, results, notes, passages, reference = [], [], [], [], None
         for bag in args.bags:
-            r, res, n = replay_bag(Path(bag), args, config)
+            r, res, n, complete, ref = replay_bag(Path(bag), args, config,
+                                                  each=not args.combine)
             rows += r
             results += res
             notes += n
+            passages += complete
+            reference = ref if reference is None else reference
+        if args.combine:
+            for note in notes:
+                print(note, file=stdout)
+            combined = combine(passages, config, reference, stdout)
+            if args.json:
+                _write_json(args.json, combined.to_dict())
+            return 0
         print(format_table(rows), file=stdout)
         for note in notes:
             print(note, file=stdout)

@@ -1,0 +1,58 @@
+"""The ``method`` option of the pipeline (EstimatorConfig, ROS parameter, ``replay --method``)."""
+import numpy as np
+import pytest
+
+from modeshape_estimator.errors import ConfigError
+from modeshape_estimator.passage import extract_passages
+from modeshape_estimator.pipeline import estimate, EstimatorConfig, METHOD_CHOICES
+from modeshape_estimator.reference import fe_reference
+
+VEHICLE = dict(vehicle_mass_kg=1000.0, vehicle_stiffness_n_m=170e3)
+
+
+@pytest.fixture(scope='module')
+def passage_8ms():
+    from bridge_sim.scenario import load_scenario
+    from bridge_sim.simulation import simulate
+    scenario = load_scenario('paper_8ms')
+    sim = simulate(scenario)
+    passages = extract_passages(sim.t_ns, sim.specific_force_m_s2, sim.t_ns,
+                                sim.chainage_m[:, 0], sim.speed_m_s, bridge_length_m=30.0)
+    return passages[0], fe_reference(scenario, 3)
+
+
+def test_every_online_method_is_a_registered_method():
+    from modeshape_estimator.methods import METHODS
+    assert set(METHOD_CHOICES) <= set(METHODS)
+
+
+def test_contact_methods_need_the_vehicle():
+    with pytest.raises(ConfigError, match='vehicle_mass_kg'):
+        EstimatorConfig(method='contact_ls')
+    with pytest.raises(ConfigError, match='method'):
+        EstimatorConfig(method='no_such_method', **VEHICLE)
+
+
+@pytest.mark.parametrize('method', ['contact_ls', 'contact_fm'])
+def test_method_option_changes_the_shapes_and_keeps_them_right(passage_8ms, method):
+    # 8 m/s, smooth, ideal sensor: the contact-point methods reach >= 0.9999 (paper Eq. 39)
+    # against the FE modes (methods.py, measured 0.99993 / 0.999999 / 0.99999)
+    passage, ref = passage_8ms
+    base = estimate(passage, EstimatorConfig(), ref)
+    r = estimate(passage, EstimatorConfig(method=method, **VEHICLE), ref)
+    assert any(method in w for w in r.warnings)
+    for m, b in zip(r.modes, base.modes):
+        assert m.paper_mac >= 0.9999
+        assert not np.allclose(m.shape, b.shape, atol=1e-9, rtol=0)
+
+
+def test_replay_method_takes_the_vehicle_from_the_bag(tmp_path, capsys):
+    from pathlib import Path
+    from modeshape_estimator.replay_cli import main
+    bag = Path(__file__).resolve().parents[1] / 'bags' / 'paper_2ms_ideal'
+    out = tmp_path / 'r.json'
+    assert main([str(bag), '--method', 'contact_ls', '--json', str(out)]) == 0
+    import json
+    doc = json.loads(out.read_text())
+    assert any('contact_ls' in w for w in doc['warnings'])
+    assert all(m['paper_mac'] >= 0.9999 for m in doc['modes'])

@@ -1,0 +1,247 @@
+"""
+The estimator node under faults: restarts, message loss, bad samples, full disks, bad values.
+
+It reports each on ``/diagnostics`` (ERROR/WARN) and keeps estimating.
+
+The node runs in-process in its own rclpy context; messages are handed to its raw
+subscription callbacks as the CDR bytes DDS would deliver (``drive_bag.encode_*`` is
+byte-identical to rclpy's serialisation, ``test_bags_codec``), its feed timer is called
+directly and what it publishes is captured. Whole-graph runs over DDS are in
+``test_graph_*`` and the soak benchmark ``tests/bench/bench_soak.py``.
+"""
+import errno
+import importlib.util
+import json
+from pathlib import Path
+import time
+
+from diagnostic_msgs.msg import DiagnosticStatus
+from modeshape_estimator import node as node_mod
+from modeshape_estimator.errors import ConfigError
+import numpy as np
+import pytest
+import rclpy
+from rclpy.parameter import Parameter
+from vehicle_sensor import drive_bag as db
+
+
+def _load_samples_module():
+    """Load the closed-form drive of ``test_robust_samples`` (tests are no package)."""
+    path = Path(__file__).with_name('test_robust_samples.py')
+    spec = importlib.util.spec_from_file_location('robust_samples_drive_node', path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+_samples = _load_samples_module()
+FREQS, synthetic_drive = _samples.FREQS, _samples.synthetic_drive
+FAST = [Parameter('passage.max_margin_s', value=2.0), Parameter('idle_flush_s', value=60.0)]
+
+
+class LiveNode:
+    """The estimator node in its own context, publishers captured, fed by hand."""
+
+    def __init__(self, overrides=()):
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = node_mod.ModeShapeEstimatorNode(
+            context=self.context, parameter_overrides=list(FAST) + list(overrides))
+        self.node.start(node_mod.drive_qos(100))
+        self.results, self.diagnostics = [], []
+        self.node._result_pub.publish = lambda m: self.results.append(json.loads(m.data))
+        self.node._marker_pub.publish = lambda m: None
+        self.node._diag_pub.publish = lambda m: self.diagnostics.extend(m.status)
+
+    def send(self, t, f, ot, ox, ov):
+        """Deliver a drive's messages (odometry first, as a bag replay interleaves) and feed."""
+        for data in db.encode_odometry(ot, ox, ov):
+            self.node._on_odom(data)
+        for data in db.encode_imu(t, f):
+            self.node._on_imu(data)
+        self.node._feed()
+
+    def settle(self, estimated, timeout_s=30.0):
+        """Wait for the worker to finish ``estimated`` passages; return the diagnostics."""
+        deadline = time.monotonic() + timeout_s
+        while self.node._estimated < estimated:
+            assert time.monotonic() < deadline, 'estimator worker did not finish'
+            time.sleep(0.01)
+        self.node._publish_diagnostics()
+        return self.diagnostics[-1]
+
+    def close(self):
+        self.node.close(timeout_s=2.0)
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+@pytest.fixture
+def live(request):
+    nodes = []
+
+    def make(overrides=()):
+        nodes.append(LiveNode(overrides))
+        return nodes[-1]
+    yield make
+    for n in nodes:
+        n.close()
+
+
+def shifted(drive, k):
+    """Return the same crossing ``k`` record lengths later (a further passage)."""
+    t, f, ot, ox, ov = drive
+    span = int(t[-1] - t[0]) + 1_000_000
+    return t + k * span, f, ot + k * span, ox, ov
+
+
+def values(status):
+    return {kv.key: kv.value for kv in status.values}
+
+
+def test_restart_mid_passage_is_partial_and_never_mixed(live):
+    drive = synthetic_drive()
+    t, f, ot, ox, ov = drive
+    mid = ot[np.searchsorted(ox, 15.0)]          # the node (re)starts at mid-span
+    n = live()
+    n.send(t[t >= mid], f[t >= mid], ot[ot >= mid], ox[ot >= mid], ov[ot >= mid])
+    status = n.settle(0)
+    assert status.level == DiagnosticStatus.WARN
+    assert 'partial' in status.message and 'entry not seen' in status.message
+    n.send(*shifted(drive, 1))
+    n.settle(1)
+    assert len(n.results) == 1          # the partial passage is never estimated as whole
+    p = n.results[0]['passage']
+    assert p['start_stamp_ns'] > t[-1]     # only the second crossing's samples
+    assert np.allclose([m['frequency_hz'] for m in n.results[0]['modes']], FREQS, rtol=2e-3)
+
+
+def test_message_loss_marks_the_passage_unusable_and_the_next_one_is_estimated(live):
+    drive = synthetic_drive()
+    t, f, ot, ox, ov = drive
+    keep = np.arange(t.size) % 10 != 4            # DDS lost every 10th IMU message
+    n = live()
+    n.send(t[keep], f[keep], ot, ox, ov)
+    status = n.settle(1)
+    assert status.level == DiagnosticStatus.ERROR
+    assert 'unusable' in status.message and 'max_lost_fraction' in status.message
+    assert n.results == []
+    n.send(*shifted(drive, 1))
+    n.settle(2)
+    assert len(n.results) == 1
+    assert n.results[0]['passage']['gaps'] == []
+
+
+@pytest.mark.parametrize('spoil', ['saturated', 'nan'])
+def test_bad_samples_live(live, spoil):
+    t, f, ot, ox, ov = synthetic_drive()
+    f = f.copy()
+    if spoil == 'saturated':
+        f = np.minimum(f, 9.81 + 2e-3)
+    else:
+        f[9000:9004] = np.nan
+    n = live()
+    n.send(t, f, ot, ox, ov)
+    status = n.settle(1)
+    if spoil == 'saturated':
+        assert status.level == DiagnosticStatus.ERROR and 'saturated' in status.message
+        assert n.results == []
+    else:
+        assert len(n.results) == 1
+        assert any('4 non-finite' in w for w in n.results[0]['warnings'])
+        assert status.level == DiagnosticStatus.WARN
+
+
+def test_input_bag_is_written_before_estimation(live, tmp_path, monkeypatch):
+    drive = synthetic_drive()
+    seen, expected = [], []
+    real_estimate = node_mod.estimate
+
+    def checking_estimate(passage, *args, **kwargs):
+        rec = db.read_drive(tmp_path / 'out' / f'passage_{passage.index:03d}' / 'input_bag')
+        seen.append((rec.imu_t_ns.size, int(rec.imu_t_ns[0])))
+        expected.append((passage.accel_m_s2.size, passage.t0_ns))
+        return real_estimate(passage, *args, **kwargs)
+    monkeypatch.setattr(node_mod, 'estimate', checking_estimate)
+    n = live([Parameter('output_dir', value=str(tmp_path / 'out'))])
+    n.send(*drive)
+    status = n.settle(1)
+    # every IMU message of the cut record is in the bag, before estimation started
+    assert len(seen) == 1 and seen == expected and status.level != DiagnosticStatus.ERROR
+    folder = tmp_path / 'out' / 'passage_000'
+    assert json.loads((folder / 'result.json').read_text()) == n.results[0]
+    assert sorted(p.name for p in folder.iterdir()) == ['input_bag', 'result.json',
+                                                        'shapes.png', 'spectrum.png']
+
+
+def test_crash_while_writing_leaves_no_file_under_the_final_name(live, tmp_path, monkeypatch):
+    def crash(result, path):
+        Path(path).write_bytes(b'\x89PNG half')
+        raise OSError(errno.EIO, 'Input/output error')
+    monkeypatch.setattr('modeshape_estimator.plots.plot_shapes', crash)
+    n = live([Parameter('output_dir', value=str(tmp_path / 'out'))])
+    n.send(*synthetic_drive())
+    status = n.settle(1)
+    folder = tmp_path / 'out' / 'passage_000'
+    names = sorted(p.name for p in folder.iterdir())
+    assert names == ['input_bag', 'result.json', 'spectrum.png']     # no half shapes.png
+    assert status.level == DiagnosticStatus.ERROR and 'shapes.png not written' in \
+        status.message
+    assert len(n.results) == 1
+
+
+def test_disk_full_is_reported_and_estimation_goes_on(live, tmp_path, monkeypatch):
+    def full(*args, **kwargs):
+        raise OSError(errno.ENOSPC, 'No space left on device')
+    monkeypatch.setattr(node_mod.drive_bag, 'record_passage', full)
+    out = tmp_path / 'out'
+    n = live([Parameter('output_dir', value=str(out))])
+    drive = synthetic_drive()
+    n.send(*drive)
+    status = n.settle(1)
+    assert status.level == DiagnosticStatus.ERROR
+    assert 'input bag not written' in status.message and 'No space left' in status.message
+    assert len(n.results) == 1        # published all the same
+    # the next passage's folder cannot even be made (a file blocks it): still published
+    (out / 'passage_001').write_text('')
+    n.send(*shifted(drive, 1))
+    status = n.settle(2)
+    assert len(n.results) == 2 and 'passage_001' in values(status)['output_error']
+
+
+@pytest.mark.parametrize('name, value, words', [
+    ('bridge_length_m', 0.0, ['bridge_length_m', '0.0', '0.001']),
+    ('modes', 0, ['modes', '[1, 20]']),
+    ('passage.max_gap_s', -1.0, ['passage.max_gap_s', '-1.0', '3600']),
+])
+def test_out_of_range_parameters_are_rejected_at_start_up_and_at_runtime(live, name, value,
+                                                                         words):
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        with pytest.raises(ConfigError) as err:
+            node_mod.ModeShapeEstimatorNode(context=context,
+                                            parameter_overrides=[Parameter(name, value=value)])
+        assert all(w in str(err.value) for w in words), str(err.value)
+    finally:
+        rclpy.try_shutdown(context=context)
+    n = live()
+    (res,) = n.node.set_parameters([Parameter(name, value=value)])
+    assert not res.successful and name.split('.')[-1] in res.reason
+    assert n.node.get_parameter(name).value != value
+
+
+def test_pass_band_above_nyquist_set_at_runtime_is_reported_per_passage(live):
+    n = live()
+    (res,) = n.node.set_parameters([Parameter('max_frequency_hz', value=600.0)])
+    assert res.successful           # the sample rate is only known from the data
+    drive = synthetic_drive()
+    n.send(*drive)
+    status = n.settle(1)
+    assert status.level == DiagnosticStatus.ERROR
+    assert 'max_frequency_hz=600.0 Hz is not below the Nyquist frequency 500 Hz' in \
+        status.message and 'allowed (0, 500)' in status.message
+    (res,) = n.node.set_parameters([Parameter('max_frequency_hz', value=0.0)])
+    n.send(*shifted(drive, 1))
+    n.settle(2)
+    assert len(n.results) == 1
