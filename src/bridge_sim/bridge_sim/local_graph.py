@@ -33,7 +33,8 @@ VALID_DOMAIN_IDS = tuple(range(1, 102)) + tuple(range(215, 233))
 
 
 def _die_with_parent():
-    """Return a ``preexec_fn`` that makes the child get SIGTERM when its parent dies (Linux).
+    """
+    Return a ``preexec_fn`` that makes the child get SIGTERM when its parent dies (Linux).
 
     Without it a test run that is killed (timeout, SIGKILL) would leave nodes running on
     the domain. The ctypes function is looked up here, before the fork, so the child only

@@ -64,6 +64,7 @@ from .errors import ConfigError, IdentificationError, InsufficientDataError
 from .passage import PassageBuffer, PassageConfig
 from .reference import mac, paper_mac, ReferenceModes
 from .result import EstimationResult, ModeResult, PassageInfo
+from .trust import mode_trust
 
 __all__ = ['EstimatorConfig', 'estimate', 'make_passage_buffer', 'METHOD_CHOICES',
            'SUPPORT_LEVEL_MAX']
@@ -155,6 +156,10 @@ class EstimatorConfig:
     vehicle_damping_n_s_m: float = param(
         0.0, 'Suspension damping of that mass, N s/m (contact methods, damped form)', lo=0.0,
         hi=1e9)
+    damping_ratio: float = param(
+        0.0, 'Bridge damping ratio the trust figure assumes for the free decay over the '
+        'crossing (trust.mode_trust); 0 = none assumed: only the measured decay, carrier '
+        'coherence and noise floor flag a mode', lo=0.0, hi=0.5)
     passage: PassageConfig = nested(PassageConfig, 'Passage cutter options')
 
     def __post_init__(self):
@@ -450,6 +455,11 @@ def _one_mode(ctx, k, f_c, snr, others):
     if snr < 2.0 * cfg.min_snr:
         notes.append(f'mode {k} at {f_n:.4g} Hz stands only {snr:.2g} times above the '
                      f'spectrum around it: too little bridge response to trust its shape')
+    trust = mode_trust(rec.x, rec.fs, (band.lo_hz, band.hi_hz), frequency_hz=f_n,
+                       entry_index=i0, exit_index=i1, damping_ratio=cfg.damping_ratio,
+                       filter_order=cfg.filter_order, component=z)
+    if not trust.trusted:
+        notes.append(f'mode {k}: shape not trusted: {trust.reason}')
     m = dict(mode=k, frequency_hz=float(f_n), positions_m=tuple(ctx.positions.tolist()),
              shape=tuple(shape.tolist()), envelope=tuple(envelope.tolist()),
              peak_frequency_hz=float(f_c), band_hz=(band.lo_hz, band.hi_hz),
@@ -457,7 +467,8 @@ def _one_mode(ctx, k, f_c, snr, others):
              frequency_shift_hz=float(fit.shift_hz), snr=float(snr),
              amplitude_m_s2=float(np.max(np.abs(signed[i0:i1]))),
              half_energy_ratio=float(ratio), support_level=float(support),
-             reference_frequency_hz=ctx.ref_freq(k))
+             reference_frequency_hz=ctx.ref_freq(k), trusted=trust.trusted,
+             trust=trust.to_dict())
     if ctx.ref_rows is not None and k <= ctx.ref_rows.shape[0]:
         row = ctx.ref_rows[k - 1]
         m.update(mac=mac(shape, row), paper_mac=paper_mac(shape, row),

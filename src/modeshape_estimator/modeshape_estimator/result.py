@@ -162,6 +162,8 @@ class ModeResult:
     frequency_shift_hz: Optional[float] = None     # rise where the shape peaks (vehicle)
     half_energy_ratio: Optional[float] = None      # energy 2nd half / 1st half of the span
     support_level: Optional[float] = None          # |component| at the supports / its max
+    trusted: Optional[bool] = None                 # trust.mode_trust verdict
+    trust: Optional[dict] = None                   # trust.Trust.to_dict()
 
     def to_dict(self):
         """Return the JSON object."""
@@ -178,7 +180,8 @@ class ModeResult:
                 'unloaded_frequency_hz': _f(self.unloaded_frequency_hz),
                 'frequency_shift_hz': _f(self.frequency_shift_hz),
                 'half_energy_ratio': _f(self.half_energy_ratio),
-                'support_level': _f(self.support_level)}
+                'support_level': _f(self.support_level),
+                'trusted': self.trusted, 'trust': self.trust}
 
     @classmethod
     def from_dict(cls, d):
@@ -201,7 +204,8 @@ class ModeResult:
                    unloaded_frequency_hz=_opt_float(d.get('unloaded_frequency_hz')),
                    frequency_shift_hz=_opt_float(d.get('frequency_shift_hz')),
                    half_energy_ratio=_opt_float(d.get('half_energy_ratio')),
-                   support_level=_opt_float(d.get('support_level')))
+                   support_level=_opt_float(d.get('support_level')),
+                   trusted=d.get('trusted'), trust=d.get('trust'))
 
 
 @dataclass(frozen=True)
