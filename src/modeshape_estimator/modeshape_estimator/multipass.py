@@ -61,8 +61,10 @@ similar speeds, and the excitation is stationary over the passages (traffic of t
 kind). The shapes are normalised as the single-passage estimator's
 (``envelope.normalise_shape``: max |value| = 1, first lobe positive).
 """
+import concurrent.futures
 from dataclasses import dataclass
 import math
+import os
 from pathlib import Path
 from typing import Optional
 
@@ -751,8 +753,51 @@ def plot_convergence(study, path):
     return path
 
 
+def _study_seed(args):
+    """One seed of :func:`study_damped_traffic` (a process-pool task)."""
+    from bridge_sim.scenario import load_scenario
+    from .errors import EstimatorError
+    from .pipeline import estimate, EstimatorConfig
+    from .reference import fe_reference
+    scenario, seed, passes, cfg, single = args
+    sc = load_scenario(scenario, seed=seed)
+    ref = fe_reference(sc, cfg.modes)
+    ps = passages_from_simulations(sc, passes)
+    res = combine_passages(ps, cfg, ref)
+    curves = np.full((cfg.modes, passes), np.nan)
+    singles = np.full((cfg.modes, passes), np.nan)
+    boot = np.full((cfg.modes, 3), np.nan)
+    mags = np.full(cfg.modes, np.nan)
+    for m in res.modes:
+        curves[m.mode - 1] = m.paper_mac_vs_n
+        boot[m.mode - 1] = m.bootstrap_paper_mac
+        mags[m.mode - 1] = m.magnitude_paper_mac
+    if single:
+        ecfg = EstimatorConfig(bridge_length_m=sc.bridge.length_m, modes=cfg.modes)
+        for j, p in enumerate(ps):
+            try:
+                one = estimate(p, ecfg, ref)
+            except EstimatorError:
+                continue
+            for m in one.modes:
+                if m.paper_mac is not None and m.mode <= cfg.modes:
+                    singles[m.mode - 1, j] = m.paper_mac
+    summary = '  '.join(f'mode {m.mode} {m.paper_mac:.4f}' for m in res.modes)
+    return curves, singles, boot, mags, summary
+
+
+def _report_seeds(seeds, outs, verbose):
+    rows = []
+    for seed, (c, s, b, g, summary) in zip(seeds, outs):
+        if verbose:
+            print(f'seed {seed}: N={c.shape[1]} {summary}', flush=True)
+        rows.append((c, s, b, g))
+    return rows
+
+
 def study_damped_traffic(*, seeds=tuple(range(10)), passes=50, scenario='paper_damped_traffic',
-                         config=None, target=0.99, single=True, out_dir=None, verbose=True):
+                         config=None, target=0.99, single=True, out_dir=None, verbose=True,
+                         jobs=None):
     """
     Many passages over the damped paper bridge under traffic, against one passage.
 
@@ -761,12 +806,11 @@ def study_damped_traffic(*, seeds=tuple(range(10)), passes=50, scenario='paper_d
     :func:`combine_passages` (accuracy against the FE modes at the 21 nodes as a function of
     N), and the single-passage paper method (``pipeline.estimate``) on every passage.
     Prints :meth:`StudyResult.table`; with ``out_dir`` writes ``multipass_convergence.png``
-    and ``multipass_study.json`` there. Returns the :class:`StudyResult`.
+    and ``multipass_study.json`` there. Seeds run in ``jobs`` processes (default: one per
+    core). Returns the :class:`StudyResult`.
     """
     import json
     from bridge_sim.scenario import load_scenario
-    from .errors import EstimatorError
-    from .pipeline import estimate, EstimatorConfig
     from .reference import fe_reference
     seeds = tuple(int(s) for s in seeds)
     if config is None:
@@ -779,28 +823,16 @@ def study_damped_traffic(*, seeds=tuple(range(10)), passes=50, scenario='paper_d
     singles = np.full((len(seeds), cfg.modes, passes), np.nan)
     boot = np.full((len(seeds), cfg.modes, 3), np.nan)
     mags = np.full((len(seeds), cfg.modes), np.nan)
-    for i, seed in enumerate(seeds):
-        sc = load_scenario(scenario, seed=seed)
-        ref = fe_reference(sc, cfg.modes)
-        ps = passages_from_simulations(sc, passes)
-        res = combine_passages(ps, cfg, ref)
-        for m in res.modes:
-            curves[i, m.mode - 1] = m.paper_mac_vs_n
-            boot[i, m.mode - 1] = m.bootstrap_paper_mac
-            mags[i, m.mode - 1] = m.magnitude_paper_mac
-        if single:
-            ecfg = EstimatorConfig(bridge_length_m=sc.bridge.length_m, modes=cfg.modes)
-            for j, p in enumerate(ps):
-                try:
-                    one = estimate(p, ecfg, ref)
-                except EstimatorError:
-                    continue
-                for m in one.modes:
-                    if m.paper_mac is not None and m.mode <= cfg.modes:
-                        singles[i, m.mode - 1, j] = m.paper_mac
-        if verbose:
-            print(f'seed {seed}: N={passes} ' + '  '.join(
-                f'mode {m.mode} {m.paper_mac:.4f}' for m in res.modes), flush=True)
+    workers = max(1, min(len(seeds), os.cpu_count() or 1, int(jobs or os.cpu_count() or 1)))
+    args = [(scenario, seed, int(passes), cfg, bool(single)) for seed in seeds]
+    if workers > 1:
+        with concurrent.futures.ProcessPoolExecutor(max_workers=workers) as pool:
+            outs = pool.map(_study_seed, args)
+            rows = _report_seeds(seeds, outs, verbose)
+    else:
+        rows = _report_seeds(seeds, map(_study_seed, args), verbose)
+    for i, (c, s, b, g) in enumerate(rows):
+        curves[i], singles[i], boot[i], mags[i] = c, s, b, g
     need = np.array([[_passes_to_target(curves[i, m], target) if np.all(np.isfinite(
         curves[i, m])) else np.nan for m in range(cfg.modes)] for i in range(len(seeds))])
     study = StudyResult(scenario, seeds, int(passes), float(target), curves, singles, need,
