@@ -131,6 +131,19 @@ def latched_qos() -> QoSProfile:
                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
+def mode_trust_values(result) -> dict:
+    """Diagnostics key/values of the per-mode trust of a result (``mode<k>_...``)."""
+    values = {}
+    for m in result.modes:
+        trust = m.trust or {}
+        values[f'mode{m.mode}_frequency_hz'] = f'{m.frequency_hz:.4f}'
+        values[f'mode{m.mode}_trusted'] = '' if m.trusted is None else str(bool(m.trusted))
+        snr = trust.get('snr_db')
+        values[f'mode{m.mode}_snr_db'] = '' if snr is None else f'{snr:.1f}'
+        values[f'mode{m.mode}_trust_reason'] = str(trust.get('reason', ''))
+    return values
+
+
 def shape_markers(result, *, frame_id: str = 'bridge', scale_m: float = 1.0,
                   stamp=None) -> MarkerArray:
     """Return one LINE_STRIP marker per mode: x = chainage, z = ``scale_m`` x shape."""
@@ -222,6 +235,7 @@ class ModeShapeEstimatorNode(Node):
         self._estimated = 0
         self._last_error = ''
         self._last_warning = ''
+        self._mode_trust = {}       # diagnostics keys of the last result's per-mode trust
         self._output_error = ''
         self._samples_in = 0
         self._check_output_dir()
@@ -431,6 +445,7 @@ class ModeShapeEstimatorNode(Node):
         for w in result.warnings:
             self._last_warning = str(w)
             self.get_logger().warning(f'passage {passage.index}: {w}')
+        self._mode_trust = mode_trust_values(result)
         if folder is not None:      # each file written beside its name, then renamed
             self._write('result.json', lambda: _atomic(
                 folder / 'result.json',
@@ -476,6 +491,7 @@ class ModeShapeEstimatorNode(Node):
             'output_error': self._output_error,
             'last_warning': self._last_warning,
         }
+        values.update(self._mode_trust)
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
         msg = DiagnosticArray()
         msg.header.stamp = self.get_clock().now().to_msg()
