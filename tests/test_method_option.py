@@ -56,3 +56,19 @@ def test_replay_method_takes_the_vehicle_from_the_bag(tmp_path, capsys):
     doc = json.loads(out.read_text())
     assert any('contact_ls' in w for w in doc['warnings'])
     assert all(m['paper_mac'] >= 0.9999 for m in doc['modes'])
+
+
+def test_replay_takes_a_folder_of_bags(tmp_path):
+    import shutil
+    from pathlib import Path
+    from modeshape_estimator.replay_cli import expand_bags, main
+    bags = Path(__file__).resolve().parents[1] / 'bags'
+    for name in ('paper_2ms_ideal', 'paper_8ms'):
+        shutil.copytree(bags / name, tmp_path / name)
+    assert expand_bags([tmp_path]) == [tmp_path / 'paper_2ms_ideal', tmp_path / 'paper_8ms']
+    assert expand_bags([bags / 'paper_8ms']) == [bags / 'paper_8ms']
+    out = tmp_path / 'r.json'
+    assert main([str(tmp_path), '--json', str(out)]) == 0
+    import json
+    docs = json.loads(out.read_text())
+    assert len(docs) == 2

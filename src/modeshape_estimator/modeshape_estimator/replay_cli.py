@@ -38,7 +38,7 @@ def build_parser():
         description='Estimate bridge frequencies and mode shapes from recorded drives '
         '(rosbag2 bags with sensor_msgs/Imu and nav_msgs/Odometry).')
     parser.add_argument('bags', nargs='+', metavar='BAG',
-                        help='bag directory, .mcap or .db3 file')
+                        help='bag directory, .mcap or .db3 file, or a folder of bags')
     parser.add_argument('--bridge-length', type=float, metavar='M',
                         help="bridge length in m (default: the bag's scenario)")
     parser.add_argument('--reference', choices=REFERENCES,
@@ -216,6 +216,28 @@ def combine(passages, config, reference, stdout):
     return result
 
 
+def expand_bags(paths):
+    """
+    Return the bags named on the command line, a folder of bags expanded (sorted).
+
+    A folder is a bag itself when it holds ``metadata.yaml`` or a ``.mcap`` / ``.db3`` file;
+    otherwise its sub-folders that are bags are taken. A folder with neither is kept, so
+    that reading it reports why it is not a bag.
+    """
+    def is_bag(d):
+        return (d / 'metadata.yaml').is_file() or any(
+            f.suffix in ('.mcap', '.db3') for f in d.iterdir() if f.is_file())
+
+    out = []
+    for p in map(Path, paths):
+        if p.is_dir() and not is_bag(p):
+            subs = sorted(d for d in p.iterdir() if d.is_dir() and is_bag(d))
+            out += subs or [p]
+        else:
+            out.append(p)
+    return out
+
+
 def _with_method(config, method, scenario, path):
     changes = {'method': method}
     if config.vehicle_mass_kg <= 0 and scenario is not None:
@@ -287,8 +309,8 @@ def main(argv=None, *, stdout=None, stderr=None):
             raise ReplayError(msg)
         config = _load_config(args)
         rows, results, notes, passages, reference = [], [], [], [], None
-        for bag in args.bags:
-            r, res, n, complete, ref = replay_bag(Path(bag), args, config,
+        for bag in expand_bags(args.bags):
+            r, res, n, complete, ref = replay_bag(bag, args, config,
                                                   each=not args.combine)
             rows += r
             results += res
