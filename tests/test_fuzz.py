@@ -99,6 +99,7 @@ def estimate_all(passages, length):
     return out
 
 
+@pytest.mark.filterwarnings('ignore::RuntimeWarning')  # inf/nan arithmetic of the data
 @FUZZ
 @given(drives())
 def test_offline_cutter_and_estimator_raise_only_our_errors(d):
@@ -118,6 +119,7 @@ def test_offline_cutter_and_estimator_raise_only_our_errors(d):
                     assert np.all(np.isfinite(s)) and np.max(np.abs(s)) == pytest.approx(1.0)
 
 
+@pytest.mark.filterwarnings('ignore::RuntimeWarning')  # inf/nan arithmetic of the data
 @FUZZ
 @given(drives(), st.lists(st.integers(1, 700), min_size=1, max_size=12))
 def test_streaming_buffer_raises_only_our_errors_and_stays_usable(d, chunks):

@@ -134,8 +134,18 @@ def test_unusable_samples_exit_one_with_the_reason(drive, tmp_path, spoil, words
     one_line(err)
     row = next(line for line in out.splitlines() if 'not estimated' in line)
     assert 'unusable' in row and all(w in row for w in words), row
-    assert not (tmp_path / 'r.json').exists() or json.loads(
-        (tmp_path / 'r.json').read_text()) == []
+    doc = json.loads((tmp_path / 'r.json').read_text())   # the reason is in the JSON too
+    assert doc['modes'] == [] and all(w in doc['error'] for w in words), doc
+    assert doc['schema'] == 'modeshape_estimator/result/v1'
+
+
+def test_unusable_bag_writes_an_error_document(drive, tmp_path):
+    t, f, ot, ox, ov = drive
+    code, _, err = replay(tmp_path / 'missing', '--json', tmp_path / 'r.json')
+    assert code == 2
+    line = one_line(err)
+    doc = json.loads((tmp_path / 'r.json').read_text())
+    assert doc['error'] and doc['error'] in line and doc['modes'] == []
 
 
 def test_wrong_message_type_on_the_topic_fails_in_one_line(drive, tmp_path):

@@ -433,6 +433,7 @@ class ModeShapeEstimatorNode(Node):
                 odom_topic=self._odom_sub.topic_name, storage=node_cfg.bag_storage,
                 overwrite=True))
         result = estimate(passage, est_cfg, reference)
+        self._last_error = ''       # this passage is estimated: an older error is history
         text = result.to_json()
         self._result_pub.publish(String(data=text))
         self._marker_pub.publish(shape_markers(result, frame_id=node_cfg.marker_frame_id,

@@ -280,9 +280,19 @@ def _write_json(path, doc):
         raise ReplayError(msg) from None
 
 
-def _write_outputs(args, results):
+def _error_doc(reason, source, index=None):
+    """Result document of a passage (or a whole run) that could not be estimated."""
+    from .result import SCHEMA
+    return {'schema': SCHEMA, 'passage': {'id': index, 'source': str(source)}, 'modes': [],
+            'warnings': [], 'error': str(reason)}
+
+
+def _write_outputs(args, results, rows=()):
     if args.json:
         docs = [r.to_dict() for r in results]
+        # passages that could not be estimated are in the JSON too, with their reason
+        docs += [_error_doc(note, bag, index) for bag, index, mode, *_, note in rows
+                 if mode is None and note]
         _write_json(args.json, docs[0] if len(docs) == 1 else docs)
     if args.plots:
         from . import plots
@@ -327,12 +337,15 @@ def main(argv=None, *, stdout=None, stderr=None):
         print(format_table(rows), file=stdout)
         for note in notes:
             print(note, file=stdout)
-        _write_outputs(args, results)
-    except (EstimatorError, SensorError) as exc:
+        _write_outputs(args, results, rows)
+    except (EstimatorError, SensorError, ValueError) as exc:
+        # ValueError: a config error of a lower layer not typed as ours
         print(f'replay: error: {exc}', file=stderr)
-        return 2
-    except ValueError as exc:     # a config error of a lower layer not typed as ours
-        print(f'replay: error: {exc}', file=stderr)
+        if args.json:
+            try:
+                _write_json(args.json, _error_doc(exc, ' '.join(args.bags)))
+            except (EstimatorError, OSError):
+                pass            # the one-line reason above is what counts
         return 2
     if not results:
         print('replay: error: no passage could be estimated (see the table)', file=stderr)
