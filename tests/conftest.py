@@ -41,7 +41,7 @@ class RosProbe:
 
     def __init__(self, domain_id, name='graph_test_probe'):
         import rclpy
-        from modeshape_estimator.node import make_executor
+        from vehicle_sensor.ros_exec import make_executor
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain_id)
         self.node = rclpy.create_node(name, context=self.context)

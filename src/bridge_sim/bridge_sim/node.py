@@ -42,10 +42,9 @@ import time
 
 from nav_msgs.msg import Odometry
 import numpy as np
-import rclpy
 from rclpy.clock import Clock as RosClock, ClockType
 from rclpy.duration import Duration
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -56,6 +55,7 @@ from bridge_sim.scenario import load_scenario
 from bridge_sim.simulation import simulate
 from vehicle_sensor.errors import SensorError
 from vehicle_sensor.ros_convert import clock_msg, imu_msg, odom_msg
+from vehicle_sensor.ros_exec import run_node
 from vehicle_sensor.ros_params import check_fields, declare_config, param, watch_config
 
 NODE_NAME = 'bridge_sim_node'
@@ -428,30 +428,10 @@ def drive_qos(depth: int) -> QoSProfile:
 
 def main(args=None) -> int:
     """Run ``bridge_sim_node``; return 0 (done or Ctrl-C), 1 (failure) or 2 (bad config)."""
-    rclpy.init(args=args)
-    node = None
-    code = 0
-    logger = rclpy.logging.get_logger(NODE_NAME)
-    try:
-        node = BridgeSimNode()
-        node.start(drive_qos(node.config.qos_depth))
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        while rclpy.ok() and not node.done:
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ConfigError as exc:
-        logger.fatal(f'invalid configuration: {exc}')
-        code = 2
-    except (BridgeSimError, SensorError) as exc:
-        logger.fatal(f'simulation failed: {exc}')
-        code = 1
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_node(NODE_NAME, BridgeSimNode, lambda node: drive_qos(node.config.qos_depth),
+                    executor_factory=SingleThreadedExecutor, args=args,
+                    errors=((ConfigError, 2, 'invalid configuration: '),
+                            ((BridgeSimError, SensorError), 1, 'simulation failed: ')))
 
 
 if __name__ == '__main__':

@@ -42,10 +42,8 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point
 from nav_msgs.msg import Odometry
 import numpy as np
-import rclpy
 from rclpy.clock import Clock as RosClock, ClockType
 from rclpy.duration import Duration
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
@@ -60,7 +58,7 @@ from modeshape_estimator.pipeline import EstimatorConfig, estimate, make_passage
 from modeshape_estimator.reference import fe_reference, simply_supported_reference
 from vehicle_sensor import drive_bag
 from vehicle_sensor.ros_convert import imu_sample, odom_sample
-from vehicle_sensor.ros_exec import make_executor
+from vehicle_sensor.ros_exec import run_node
 from vehicle_sensor.ros_params import check_fields, declare_config, param, watch_config
 
 NODE_NAME = 'modeshape_estimator_node'
@@ -508,37 +506,23 @@ class ModeShapeEstimatorNode(Node):
                 pub.wait_for_all_acked(Duration(seconds=timeout_s))
 
 
+def _finished(node):
+    node._publish_diagnostics()
+    node.get_logger().info(f'{node.config.max_passages} passage(s) done; exiting')
+
+
+def _close(node):
+    if node._worker.is_alive():
+        node.close()
+
+
 def main(args=None) -> int:
     """Run the node; return 0 (Ctrl-C, or max_passages reached), 1 (failure), 2 (config)."""
-    rclpy.init(args=args)
-    node = None
-    code = 0
-    logger = rclpy.logging.get_logger(NODE_NAME)
-    try:
-        node = ModeShapeEstimatorNode()
-        node.start(drive_qos(node.config.qos_depth))
-        executor = make_executor()
-        executor.add_node(node)
-        while rclpy.ok() and not node.done:
-            executor.spin_once(timeout_sec=0.1)
-        if node.done:
-            node._publish_diagnostics()
-            node.get_logger().info(f'{node.config.max_passages} passage(s) done; exiting')
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ConfigError as exc:
-        logger.fatal(f'invalid configuration: {exc}')
-        code = 2
-    except EstimatorError as exc:
-        logger.fatal(str(exc))
-        code = 1
-    finally:
-        if node is not None:
-            if node._worker.is_alive():
-                node.close()
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_node(NODE_NAME, ModeShapeEstimatorNode,
+                    lambda node: drive_qos(node.config.qos_depth), args=args,
+                    on_done=_finished, on_close=_close,
+                    errors=((ConfigError, 2, 'invalid configuration: '),
+                            (EstimatorError, 1, '')))
 
 
 if __name__ == '__main__':

@@ -28,9 +28,7 @@ import sys
 
 from nav_msgs.msg import Odometry
 import numpy as np
-import rclpy
 from rclpy.clock import Clock as RosClock, ClockType
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu
@@ -41,7 +39,7 @@ from vehicle_sensor.drive_bag import (
     imu_template, ODOM_TYPE, odometry_template)
 from vehicle_sensor.errors import ConfigError, RateError, SensorError
 from vehicle_sensor.position import PositionConfig, PositionSensor
-from vehicle_sensor.ros_exec import make_executor
+from vehicle_sensor.ros_exec import run_node
 from vehicle_sensor.ros_params import check_fields, declare_config, nested, param, watch_config
 
 NODE_NAME = 'vehicle_sensor_node'
@@ -276,29 +274,9 @@ class VehicleSensorNode(Node):
 
 def main(args=None) -> int:
     """Run the node until Ctrl-C or an external shutdown; return the exit code."""
-    rclpy.init(args=args)
-    node = None
-    code = 0
-    try:
-        node = VehicleSensorNode()
-        executor = make_executor()
-        executor.add_node(node)
-        node.start(sensor_qos(node.config.qos_depth))     # logs: the node is up
-        while rclpy.ok():
-            # spin_once, not spin: the EventsExecutor's spin() does not pass a callback's
-            # exception (a RateError) on
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except SensorError as exc:
-        logger = node.get_logger() if node is not None else rclpy.logging.get_logger(NODE_NAME)
-        logger.fatal(str(exc))
-        code = 1
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_node(NODE_NAME, VehicleSensorNode,
+                    lambda node: sensor_qos(node.config.qos_depth), args=args,
+                    errors=((SensorError, 1, ''),))
 
 
 if __name__ == '__main__':
