@@ -281,7 +281,7 @@ def _write_json(path, doc):
 
 
 def _error_doc(reason, source, index=None):
-    """Result document of a passage (or a whole run) that could not be estimated."""
+    """Return the result document of a passage (or a run) that could not be estimated."""
     from .result import SCHEMA
     return {'schema': SCHEMA, 'passage': {'id': index, 'source': str(source)}, 'modes': [],
             'warnings': [], 'error': str(reason)}
