@@ -75,14 +75,6 @@ def test_paper_passage_arrives_complete_and_matches_offline(graph, ros_probe, tm
     odom = Collector(ros_probe, Odometry, '/vehicle/odom', odom_sample, 20000)
     truth_odom = Collector(ros_probe, Odometry, '/bridge_sim/odom', odom_sample, 20000)
 
-    # the simulator first: it waits for its subscriber (drive.yaml), so the probe can match
-    # its odometry writer before anything is published
-    graph.start('bridge_sim', 'bridge_sim_node', name='bridge_sim_node',
-                params_files=[sim_yaml, drive_yaml],
-                params={'real_time_factor': RTF, 'settle_s': SETTLE_S})
-    ros_probe.spin_until(lambda: truth_odom.matched >= 1, 60.0,
-                         'the probe to match /bridge_sim/odom', graph=graph,
-                         alive=['bridge_sim_node'])
     # an estimator set up to fail (a vehicle frequency above Nyquist): it must still keep
     # the passage's raw input, written before estimating
     graph.start('modeshape_estimator', 'modeshape_estimator_node',
@@ -95,8 +87,17 @@ def test_paper_passage_arrives_complete_and_matches_offline(graph, ros_probe, tm
                 params_files=[sensor_yaml, drive_yaml])
     ros_probe.spin_until(lambda: imu.matched >= 1 and odom.matched >= 1, 60.0,
                          'the probe to match /vehicle/imu and /vehicle/odom', graph=graph,
-                         alive=['vehicle_sensor_node', 'bridge_sim_node'])
+                         alive=['vehicle_sensor_node'])
 
+    # the simulator last: the probe has matched the sensor's writers, and the simulator waits
+    # for its subscriber (drive.yaml) and then settle_s, in which the probe matches its
+    # odometry writer, before anything is published
+    graph.start('bridge_sim', 'bridge_sim_node', name='bridge_sim_node',
+                params_files=[sim_yaml, drive_yaml],
+                params={'real_time_factor': RTF, 'settle_s': SETTLE_S})
+    ros_probe.spin_until(lambda: truth_odom.matched >= 1, 60.0,
+                         'the probe to match /bridge_sim/odom', graph=graph,
+                         alive=['bridge_sim_node'])
     ros_probe.spin_until(lambda: graph.processes['bridge_sim_node'].returncode is not None,
                          120.0, 'bridge_sim_node to publish the passage and exit',
                          graph=graph, alive=['vehicle_sensor_node'])
