@@ -71,7 +71,7 @@ from typing import Optional
 import numpy as np
 from scipy import fft as sp_fft
 from scipy import signal
-from vehicle_sensor.ros_params import check_fields, config_from_dict, config_to_dict, param
+from vehicle_sensor.ros_params import check_fields, DictConfig, param
 
 from . import envelope as env
 from . import identification as ident
@@ -85,8 +85,10 @@ __all__ = ['MultiPassConfig', 'MultiPassMode', 'MultiPassResult', 'StudyResult',
 
 
 @dataclass(frozen=True)
-class MultiPassConfig:
+class MultiPassConfig(DictConfig):
     """Configuration of the many-passage estimator (frozen, validated once)."""
+
+    error_cls = ConfigError
 
     modes: int = param(3, 'Number of bridge modes', lo=1, hi=20)
     grid_points: int = param(21, 'Chainage grid points from 0 to L for the shapes', lo=2,
@@ -170,15 +172,6 @@ class MultiPassConfig:
         if all(x == 0 for x in v):
             return None
         return tuple(float(x) for x in v)
-
-    @classmethod
-    def from_dict(cls, d):
-        """Build from a mapping; unknown keys are rejected."""
-        return config_from_dict(cls, d, error_cls=ConfigError)
-
-    def to_dict(self):
-        """Return a dict of plain values."""
-        return config_to_dict(self)
 
 
 @dataclass(frozen=True)

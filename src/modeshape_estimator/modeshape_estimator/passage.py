@@ -58,7 +58,7 @@ from typing import NamedTuple, Optional
 
 import numpy as np
 from scipy.interpolate import CubicSpline
-from vehicle_sensor.ros_params import check_fields, config_from_dict, config_to_dict, param
+from vehicle_sensor.ros_params import check_fields, DictConfig, param
 
 from .errors import (ConfigError, InsufficientDataError, PartialPassageError, PassageError,
                      TimeOrderError, VehicleMotionError)
@@ -77,8 +77,10 @@ MAX_ABS_M_S2 = 1e9
 
 
 @dataclass(frozen=True)
-class PassageConfig:
+class PassageConfig(DictConfig):
     """Options of the passage cutter (validated on construction; ROS parameters)."""
+
+    error_cls = ConfigError
 
     margin_fraction: float = param(
         0.5, 'Record kept before entry and after exit, as a fraction of the crossing time',
@@ -125,15 +127,6 @@ class PassageConfig:
             msg = (f'min_margin_s={self.min_margin_s} must not exceed '
                    f'max_margin_s={self.max_margin_s}')
             raise ConfigError(msg)
-
-    @classmethod
-    def from_dict(cls, d):
-        """Build from a mapping; unknown keys are rejected with their name."""
-        return config_from_dict(cls, d, error_cls=ConfigError)
-
-    def to_dict(self):
-        """Return the options as a plain dict."""
-        return config_to_dict(self)
 
     def margin_s(self, crossing_s):
         """Return the margin wanted each side of a crossing that lasts ``crossing_s``."""

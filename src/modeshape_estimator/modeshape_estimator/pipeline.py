@@ -54,8 +54,7 @@ from typing import NamedTuple, Optional
 import numpy as np
 from scipy import fft as sp_fft
 from scipy import signal
-from vehicle_sensor.ros_params import (check_fields, config_from_dict, config_to_dict, nested,
-                                       param)
+from vehicle_sensor.ros_params import check_fields, DictConfig, nested, param
 
 from . import envelope as env
 from . import events as ev
@@ -81,8 +80,10 @@ SUPPORT_LEVEL_MAX = 0.3
 
 
 @dataclass(frozen=True)
-class EstimatorConfig:
+class EstimatorConfig(DictConfig):
     """Configuration of the estimator (frozen, validated once; fields are ROS parameters)."""
+
+    error_cls = ConfigError
 
     bridge_length_m: float = param(30.0, 'Bridge length along the chainage, m', lo=0.001,
                                    hi=100000.0)
@@ -213,15 +214,6 @@ class EstimatorConfig:
                 msg = (f'{name}={value} Hz is not below the Nyquist frequency {nyq:g} Hz '
                        f'(sample rate {fs_hz:g} Hz); allowed (0, {nyq:g})')
                 raise ConfigError(msg)
-
-    @classmethod
-    def from_dict(cls, d):
-        """Build from a (nested) mapping, e.g. YAML; unknown keys are rejected."""
-        return config_from_dict(cls, d, error_cls=ConfigError)
-
-    def to_dict(self):
-        """Return a nested dict of plain values."""
-        return config_to_dict(self)
 
 
 def make_passage_buffer(config, *, source='live'):

@@ -28,13 +28,13 @@ depend on how the input is split into calls of :meth:`Accelerometer.process`.
 import dataclasses
 from dataclasses import dataclass
 import math
-from typing import Any, Mapping, Tuple
+from typing import Any, Tuple
 
 import numpy as np
 from scipy import signal
 
 from vehicle_sensor.errors import ConfigError, StreamError
-from vehicle_sensor.ros_params import check_fields, config_from_dict, config_to_dict, param
+from vehicle_sensor.ros_params import check_fields, DictConfig, param
 
 try:
     # The compiled kernel behind scipy.signal.sosfilt. Calling it directly saves ~35 us of
@@ -52,13 +52,15 @@ _STREAM_KEY = 0xACC
 
 
 @dataclass(frozen=True)
-class AccelerometerConfig:
+class AccelerometerConfig(DictConfig):
     """
     Accelerometer parameters; defaults describe a good MEMS sensor (ADXL355 class).
 
     Build with keywords, :meth:`from_dict` (YAML) or from ROS parameters
     (``vehicle_sensor.ros_params.declare_config``); validated on construction.
     """
+
+    error_cls = ConfigError
 
     ideal: bool = param(
         False, 'Turn every fault off (noise, bias, scale error, saturation, quantisation, '
@@ -94,15 +96,6 @@ class AccelerometerConfig:
 
     def __post_init__(self):
         check_fields(self, ConfigError)
-
-    @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> 'AccelerometerConfig':
-        """Build from a mapping (YAML); unknown keys raise :class:`ConfigError`."""
-        return config_from_dict(cls, data, error_cls=ConfigError)
-
-    def to_dict(self) -> dict:
-        """Return the fields as a plain dict; ``from_dict`` of it gives an equal config."""
-        return config_to_dict(self)
 
     @property
     def range_m_s2(self) -> float:

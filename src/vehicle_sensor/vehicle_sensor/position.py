@@ -20,21 +20,23 @@ stamps. Output, at about ``rate_hz``:
 how the input is split into calls of :meth:`PositionSensor.process`.
 """
 from dataclasses import dataclass
-from typing import Any, Mapping, Tuple
+from typing import Any, Tuple
 
 import numpy as np
 
 from vehicle_sensor.accelerometer import validate_stream, check_increasing, stream_rngs
 from vehicle_sensor.errors import ConfigError
-from vehicle_sensor.ros_params import check_fields, config_from_dict, config_to_dict, param
+from vehicle_sensor.ros_params import check_fields, DictConfig, param
 
 _STREAM_KEY = 0x905
 """Mixed into the seed so the position streams differ from the accelerometer's."""
 
 
 @dataclass(frozen=True)
-class PositionConfig:
+class PositionConfig(DictConfig):
     """Position sensor parameters (e.g. wheel odometry fused with GNSS); validated."""
+
+    error_cls = ConfigError
 
     ideal: bool = param(False, 'Turn noise and latency off (the rate stays)')
     rate_hz: float = param(50.0, 'Output rate in Hz', lo=0.01, hi=1.0e6)
@@ -48,15 +50,6 @@ class PositionConfig:
 
     def __post_init__(self):
         check_fields(self, ConfigError)
-
-    @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> 'PositionConfig':
-        """Build from a mapping (YAML); unknown keys raise :class:`ConfigError`."""
-        return config_from_dict(cls, data, error_cls=ConfigError)
-
-    def to_dict(self) -> dict:
-        """Return the fields as a plain dict; ``from_dict`` of it gives an equal config."""
-        return config_to_dict(self)
 
 
 class PositionSensor:

@@ -382,6 +382,26 @@ def _default_text(spec: ParamSpec) -> str:
     return repr(spec.default)
 
 
+class DictConfig:
+    """
+    Mixin of the frozen config dataclasses: ``from_dict`` and ``to_dict``.
+
+    A subclass names its package's configuration error in the class attribute
+    ``error_cls`` (not a dataclass field: it has no annotation).
+    """
+
+    error_cls = ValueError
+
+    @classmethod
+    def from_dict(cls, data):
+        """Build from a (nested) mapping, e.g. YAML; unknown keys are rejected by name."""
+        return config_from_dict(cls, data, error_cls=cls.error_cls)
+
+    def to_dict(self):
+        """Return a nested dict of plain values; ``from_dict`` of it gives an equal config."""
+        return config_to_dict(self)
+
+
 def markdown_table(config_cls: type, prefix: str = '') -> str:
     """
     Render the parameters of a config class as a Markdown table.
