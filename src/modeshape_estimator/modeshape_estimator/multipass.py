@@ -77,6 +77,7 @@ from . import envelope as env
 from . import identification as ident
 from .errors import ConfigError, IdentificationError, InsufficientDataError
 from .reference import mac, paper_mac, ReferenceModes
+from .result import find_mode
 
 __all__ = ['MultiPassConfig', 'MultiPassMode', 'MultiPassResult', 'StudyResult',
            'averaged_spectrum', 'combine_passages', 'passage_from_simulation',
@@ -227,11 +228,7 @@ class MultiPassResult:
 
     def mode(self, n):
         """Return the :class:`MultiPassMode` of mode number ``n`` (1-based)."""
-        for m in self.modes:
-            if m.mode == n:
-                return m
-        msg = f'mode {n} not in the result (modes {[m.mode for m in self.modes]})'
-        raise KeyError(msg)
+        return find_mode(self.modes, n)
 
     def to_dict(self):
         """Return a JSON-safe mapping (schema ``modeshape_estimator/multipass/v1``)."""

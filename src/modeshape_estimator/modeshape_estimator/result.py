@@ -32,7 +32,7 @@ from typing import Optional
 
 from .errors import ResultFormatError
 
-__all__ = ['EstimationResult', 'GapInfo', 'ModeResult', 'PassageInfo', 'SCHEMA']
+__all__ = ['EstimationResult', 'find_mode', 'GapInfo', 'ModeResult', 'PassageInfo', 'SCHEMA']
 
 SCHEMA = 'modeshape_estimator/result/v1'
 
@@ -59,6 +59,15 @@ def _req(d, key, where):
 
 def _opt_float(v):
     return None if v is None else float(v)
+
+
+def find_mode(modes, n):
+    """Return the entry of ``modes`` whose ``mode`` is ``n``; KeyError naming the modes held."""
+    for m in modes:
+        if m.mode == n:
+            return m
+    msg = f'mode {n} not in the result (modes {[m.mode for m in modes]})'
+    raise KeyError(msg)
 
 
 @dataclass(frozen=True)
@@ -227,11 +236,7 @@ class EstimationResult:
 
     def mode(self, n):
         """Return the :class:`ModeResult` of mode number ``n``."""
-        for m in self.modes:
-            if m.mode == n:
-                return m
-        msg = f'mode {n} not in the result (modes {[m.mode for m in self.modes]})'
-        raise KeyError(msg)
+        return find_mode(self.modes, n)
 
     def to_dict(self):
         """Return the JSON document as a dict."""
