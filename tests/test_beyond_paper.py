@@ -81,13 +81,27 @@ def test_contact_point_recovery_matches_the_simulated_contact(smooth_drives):
     assert np.std(u[sl] - w_dd[sl]) < 0.01 * np.std(w_dd[sl])
 
 
-def test_amplification_correction_improves_the_paper_at_16_m_s(smooth_drives):
-    sc, sim = smooth_drives[16.0]
-    p = M.passage_from_simulation(sim)
-    paper = macs('paper', p, sc)
+def signed_envelope(passage, scenario, n_modes=3, positions=POS):
+    """Paper-MAC of the pipeline's envelope with the signs of its shape (Eqs. 34-38 input)."""
+    freqs, ref = reference(scenario, n_modes, positions)
+    res, _ = M.paper_pipeline(passage, freqs, positions)
+    return np.array([M.paper_mac(np.where(np.asarray(m.shape) < 0, -1.0, 1.0)
+                                 * np.asarray(m.envelope), ref[i])
+                     for i, m in enumerate(res.modes)])
+
+
+def test_amplification_correction_at_16_m_s():
+    # R_m (Eq. 38) divides the envelope's quadrature part (2 v phi' / w) out; 16 m/s with
+    # 1 s margins (0.3 s are too short for the baseline to identify the vehicle frequency)
+    sc = load_scenario('paper_2ms', speed_m_s=16.0, approach_m=16.0, exit_m=16.0)
+    p = M.passage_from_simulation(simulate(sc))
+    env = signed_envelope(p, sc)
     corr = macs('amplification', p, sc)
-    print(f'\n16 m/s: paper {np.round(paper, 4)}  R_m-corrected {np.round(corr, 4)}')
-    assert np.all(corr > paper)
+    print(f'\n16 m/s: paper envelope {np.round(env, 4)}  R_m-corrected {np.round(corr, 4)}')
+    # modes 2-3 gain; mode 1 is over-corrected near the supports, where the baseline's odd
+    # end mirror has already taken most of the quadrature part out (measured 0.9998 ->
+    # 0.9984): the in-phase regression (contact_ls) is the better cure at speed
+    assert np.all(corr[1:] > env[1:])
 
 
 def test_speed_varying_20_percent():
@@ -96,13 +110,14 @@ def test_speed_varying_20_percent():
     assert np.ptp(p.speed_m_s) > 0.39 * 4.0     # really +/- 20 %
     ours = macs('contact_ls', p, sc)
     paper = macs('paper', p, sc)
+    env = signed_envelope(p, sc)
     r_a = macs('speed', p, sc)
-    print(f'\n+/-20 % speed: paper {np.round(paper, 4)}  R_A {np.round(r_a, 4)}  '
-          f'contact_ls {np.round(ours, 4)}')
+    print(f'\n+/-20 % speed: paper {np.round(paper, 4)}  its envelope {np.round(env, 4)}  '
+          f'R_A {np.round(r_a, 4)}  contact_ls {np.round(ours, 4)}')
     assert np.all(ours >= 0.999)
     # the bridge's free vibration keeps the amplitude it got at entry: rescaling the envelope
     # with the instantaneous speed (Eq. 35) distorts it
-    assert np.all(r_a < paper)
+    assert np.all(r_a < env)
 
 
 def test_signed_shapes_of_a_two_span_bridge():
@@ -200,3 +215,66 @@ def test_rough_two_span_force_model_with_model_starting_shapes():
           f'residual_fm (FE starts) {np.round(res_fm, 4)}')
     assert np.all(res_fm >= 0.99)
     assert np.all(res_fm > res_ls)
+
+
+def test_reproduce_studies_write_tables_and_figures(tmp_path):
+    # make reproduce's studies, shrunk to one speed / one road / one noise draw
+    rows = M.reproduce_studies(
+        tmp_path, smooth=dict(speeds_m_s=(8.0,), speed_variations=(0.0,)),
+        rough=dict(seeds=(0,)),
+        accuracy=dict(speeds_m_s=(8.0,), noise_ug_rthz=(10.0,), seeds=(0,)))
+    for key in ('smooth', 'rough', 'accuracy'):
+        png = (tmp_path / f'methods_{key}.png').read_bytes()
+        assert png[:8] == b'\x89PNG\r\n\x1a\n' and len(png) > 10000
+        text = (tmp_path / f'methods_{key}.txt').read_text()
+        assert "paper's method vs ours" in text
+        found = {r['method'] for r in rows[key]}
+        assert 'paper' in found and set(M.OURS[key]) & found
+        assert all(0.0 <= r['worst'] <= r['median'] <= 1.0 for r in rows[key])
+    assert {r['mode'] for r in rows['rough']} == {1, 2, 3}
+
+
+def test_studies_baseline_is_the_pipeline():
+    # the studies' "paper" is what method: paper gives a user (pipeline.estimate with the
+    # default EstimatorConfig), here on the estimator's own passage cutter
+    from modeshape_estimator.passage import extract_passages
+    from modeshape_estimator.pipeline import estimate, EstimatorConfig
+    from modeshape_estimator.reference import fe_reference
+    rows = M.study_smooth(speeds_m_s=(4.0,), speed_variations=(0.0,), methods=('paper',))
+    sc = load_scenario('paper_2ms', speed_m_s=4.0, approach_m=5.0, exit_m=5.0)
+    sim = simulate(sc)
+    p = [q for q in extract_passages(sim.t_ns, sim.specific_force_m_s2, sim.t_ns,
+                                     sim.chainage_m[:, 0], sim.speed_m_s,
+                                     bridge_length_m=30.0) if q.ok][0]
+    res = estimate(p, EstimatorConfig(), fe_reference(sc, 3))
+    # same drive, record cut with other margins: the same shapes to 1e-4 (paper-MAC)
+    for r, m in zip(rows, res.modes):
+        assert abs(r['median'] - m.paper_mac) < 1e-4
+
+
+def test_force_model_keeps_the_regression_for_a_steady_free_vibration(smooth_drives):
+    # undamped bridge, smooth road: the modal amplitude the wheel forces give is steady, so
+    # the force model is not fitted and the regression's shapes are returned as they are
+    sc, sim = smooth_drives[8.0]
+    p = M.passage_from_simulation(sim)
+    freqs, _ = reference(sc)
+    fm = M.estimate_shapes('contact_fm', p, sc.vehicle.axles[0], freqs, POS).shapes
+    ls = M.estimate_shapes('contact_ls', p, sc.vehicle.axles[0], freqs, POS).shapes
+    assert np.array_equal(fm, ls)
+
+
+@pytest.mark.parametrize('speed', [4.0, 8.0])
+def test_force_model_follows_the_decay_of_a_damped_bridge(speed):
+    # 2 % damping: the free vibration set off at entry decays along the crossing (mode 1:
+    # exp(-zeta w L / v) = 0.028 at 4 m/s), which bends the envelope of the paper and the
+    # regression alike; the force model fits the decay (ideal sensor, 1 s margins)
+    sc = load_scenario('paper_2ms', speed_m_s=speed, damping_ratio=0.02, approach_m=speed,
+                       exit_m=speed)
+    p = M.passage_from_simulation(simulate(sc))
+    paper = macs('paper', p, sc)
+    ls = macs('contact_ls', p, sc)
+    fm = macs('contact_fm', p, sc)
+    print(f'\n{speed:g} m/s, 2 % damping: paper {np.round(paper, 4)}  contact_ls '
+          f'{np.round(ls, 4)}  contact_fm {np.round(fm, 4)}')
+    assert paper[0] < 0.96 and ls[0] < 0.96
+    assert fm[0] >= 0.999

@@ -58,8 +58,10 @@ def test_many_passages_reach_the_paper_accuracy_where_one_passage_fails(drives, 
     res, ref = combined
     m1, m2, m3 = res.modes
     assert m1.paper_mac >= 0.99
-    assert m2.paper_mac >= 0.97
-    assert m3.paper_mac is not None          # reported (not accurate: see the report)
+    assert m2.paper_mac >= 0.98
+    # mode 3: signs from the node rule, support transients removed (was 0.33, signs of
+    # the middle lobe wrong)
+    assert m3.paper_mac >= 0.98
     for m in (m1, m2):
         curve = np.array(m.paper_mac_vs_n)
         assert curve.size == N_PASSES

@@ -72,3 +72,17 @@ def test_replay_takes_a_folder_of_bags(tmp_path):
     import json
     docs = json.loads(out.read_text())
     assert len(docs) == 2
+
+
+@pytest.mark.parametrize('method', ['speed', 'amplification'])
+def test_paper_corrections_need_no_vehicle(passage_8ms, method):
+    # Eq. 35 / Eqs. 36-38 act on the baseline's own envelope: no vehicle parameters, and at
+    # 8 m/s on a smooth road they change the shapes only slightly (R_A = 1 at constant speed
+    # up to the measured speed's ripple; R_m ~ 1 + 8 S_n^2 away from the supports)
+    passage, ref = passage_8ms
+    base = estimate(passage, EstimatorConfig(), ref)
+    r = estimate(passage, EstimatorConfig(method=method), ref)
+    assert any(method in w for w in r.warnings)
+    for m, b in zip(r.modes, base.modes):
+        assert m.paper_mac >= 0.9998
+        assert m.frequency_hz == b.frequency_hz

@@ -255,7 +255,9 @@ def beyond_the_paper(out):
             continue
         study = getattr(mod, func, None)
         if study is not None:
+            t0 = time.monotonic()
             study(out)
+            print(f'  {module}: {time.monotonic() - t0:.0f} s', flush=True)
 
 
 def main(argv=None):

@@ -2,15 +2,20 @@
 
 The passage is the paper's bridge and vehicle at 2 m/s (30 m in 15 s at 1 kHz: 15,000
 samples between entry and exit, 2.5 s margins on either side). ``residual_*`` use a
-two-mass vehicle on an ISO class A road. Prints the best of ``REPEATS`` wall-clock times per
-method and its ratio to the 100 ms target (2 cores, noisy: read ratios, not digits).
+two-mass vehicle on an ISO class A road; ``contact_fm`` is timed on both roads (on the
+smooth one its force model sees a steady free vibration and keeps the regression; on the
+rough one the fit runs). Each method's median of ``REPEATS`` wall-clock times (after one
+warm-up call) is printed beside the median of the paper's method as the pipeline runs it
+(``pipeline.estimate(passage, EstimatorConfig())``: identification included), timed
+alternately with it in the same run, and the ratio of the two; methods over the 100 ms
+target are flagged (2 cores, noisy: read ratios, not digits).
 """
 import time
 
 import numpy as np
 
 TARGET_S = 0.100
-REPEATS = 5
+REPEATS = 7
 
 
 def _drives():
@@ -28,29 +33,49 @@ def _drives():
     return p1, p2, smooth.vehicle.axles[0], freqs
 
 
+def _timed(fn):
+    t0 = time.perf_counter()
+    fn()
+    return time.perf_counter() - t0
+
+
 def main():
-    """Print each method's time for one passage and the ratio to 100 ms; 0 = ran."""
+    """Print each method's median time, the paper's beside it and their ratio; 0 = ran."""
     from modeshape_estimator import methods as M
+    from modeshape_estimator.pipeline import estimate, EstimatorConfig
     p1, p2, vehicle, freqs = _drives()
     pos = np.linspace(0.0, 30.0, 21)
+    baseline = M.as_passage(p1)
+    p2_single = p2._replace(accel_m_s2=p2.accel_m_s2[:, 0], chainage_m=p2.chainage_m[:, 0])
+
+    def paper():
+        estimate(baseline, EstimatorConfig())
     print(f'passage: {p1.exit_index - p1.entry_index} samples on the bridge, '
-          f'{p1.accel_m_s2.size} in the record; target {TARGET_S * 1e3:.0f} ms')
-    print(f'{"method":>14} {"best ms":>9} {"ratio":>7}')
+          f'{p1.accel_m_s2.size} in the record; target {TARGET_S * 1e3:.0f} ms; '
+          f'median of {REPEATS}')
+    print(f'{"method":>20} {"median ms":>10} {"paper ms":>9} {"x paper":>8} {"x target":>9}')
+    cases = [(name, p2 if M.METHODS[name].signal == 'residual' else p1) for name in M.METHODS]
+    cases.append(('contact_fm (rough)', p2_single))
     slow = []
-    for name in M.METHODS:
-        p = p2 if M.METHODS[name].signal == 'residual' else p1
-        repeats = 1 if M.METHODS[name].demodulation == 'force_model' else REPEATS
-        best = np.inf
-        for _ in range(repeats):
-            t0 = time.perf_counter()
+    paper()
+    for label, p in cases:
+        name = label.split()[0]
+
+        def run(name=name, p=p):
             M.estimate_shapes(name, p, vehicle, freqs, pos)
-            best = min(best, time.perf_counter() - t0)
-        ratio = best / TARGET_S
-        if ratio > 1.0:
-            slow.append(name)
-        print(f'{name:>14} {best * 1e3:9.1f} {ratio:7.2f}')
-    if slow:
-        print(f'over the 100 ms target: {", ".join(slow)}')
+        run()
+        t_m, t_p = [], []
+        for _ in range(REPEATS):
+            t_p.append(_timed(paper))
+            t_m.append(_timed(run))
+        m, b = float(np.median(t_m)), float(np.median(t_p))
+        flag = ''
+        if m > TARGET_S:
+            slow.append(label)
+            flag = '  OVER'
+        print(f'{label:>20} {m * 1e3:10.1f} {b * 1e3:9.1f} {m / b:8.2f} {m / TARGET_S:9.2f}{flag}')
+    print(f'over the 100 ms target: {", ".join(slow)}' if slow else
+          'every method under the 100 ms target')
     return 0
 
 

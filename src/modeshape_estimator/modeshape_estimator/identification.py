@@ -302,8 +302,30 @@ def _ls_power(x, fs_hz, freqs):
     return out
 
 
+def _tone_precision_hz(x, fs_hz, f_hz):
+    """
+    Return the standard deviation of the frequency of a sinusoid fitted to ``x`` (CRB).
+
+    ``sigma_f^2 = 12 / ((2 pi)^2 rho N T^2)`` with ``rho = A^2 / (2 sigma^2)`` the
+    signal-to-residual ratio of the least-squares fit of [cos, sin, 1] at ``f_hz``, ``N`` the
+    samples and ``T`` the duration: how well a record this short pins the tone down.
+    """
+    n = x.size
+    if n < 8:
+        return np.inf
+    explained = float(_ls_power(x, fs_hz, np.array([f_hz]))[0])
+    total = float(np.sum((x - np.mean(x)) ** 2))
+    resid_var = max(total - explained, 1e-300 * max(total, 1e-300)) / (n - 3)
+    rho = explained / n / resid_var                # (A^2 / 2) / sigma^2
+    if not np.isfinite(rho) or rho <= 0.0:
+        return np.inf
+    dur = n / fs_hz
+    return float(np.sqrt(12.0 / ((2.0 * np.pi) ** 2 * rho * n * dur ** 2)))
+
+
 def vehicle_frequency(accel_m_s2, fs_hz, entry_index, exit_index, *, given_hz=None,
-                      min_hz, max_hz, min_off_bridge_cycles=1.0):
+                      min_hz, max_hz, min_off_bridge_cycles=1.0, short_cycles=0.25,
+                      short_precision=0.005):
     """
     Return (vehicle frequency in Hz or None, source) for a passage record.
 
@@ -312,7 +334,10 @@ def vehicle_frequency(accel_m_s2, fs_hz, entry_index, exit_index, *, given_hz=No
     maximum of the summed periodograms and refined by a least-squares sinusoid fit (exact
     for a free vibration, also on records of one or two cycles); each margin must hold at
     least 16 samples and not be silent, and the longer one must hold at least
-    ``min_off_bridge_cycles`` periods of the tone found; 'passage': the
+    ``min_off_bridge_cycles`` periods of the tone found, or, at high speed over a short
+    run-in, at least ``short_cycles`` periods with the tone pinned down to
+    ``short_precision`` of its frequency (Cramer-Rao bound of the fit,
+    :func:`_tone_precision_hz`: a clean free vibration, as on a smooth road); 'passage': the
     dominant peak of the bridge part (a guess: the caller should warn); or None.
     """
     if given_hz is not None:
@@ -342,6 +367,12 @@ def vehicle_frequency(accel_m_s2, fs_hz, entry_index, exit_index, *, given_hz=No
             k = int(np.argmax(ls))
             f, _ = refine_peak(grid, np.sqrt(np.maximum(ls, 0.0)), k)
             if dur * f >= min_off_bridge_cycles:
+                return float(f), 'off_bridge'
+            longest = max(parts, key=np.size)
+            m = (longest.size // step) * step
+            if dur * f >= short_cycles and _tone_precision_hz(
+                    longest[longest.size - m:].reshape(-1, step).mean(axis=1), fs_hz / step,
+                    f) <= short_precision * f:
                 return float(f), 'off_bridge'
     seg = x[entry_index:exit_index]
     if seg.size >= 8:

@@ -32,9 +32,13 @@ Signals
 Demodulation
 ------------
 ``envelope`` (paper)
-    Band-pass and Hilbert envelope (``envelope.band_component``, ``envelope.analytic_signal``)
-    with the baseline's pass-band rule; signs from the baseline's carrier fit
-    (``identification.fit_carrier``), the shape's magnitude is the envelope.
+    The pipeline itself (:func:`paper_pipeline`: ``pipeline.estimate`` with the default
+    ``EstimatorConfig``, one code path for the baseline): band-pass, Hilbert envelope,
+    carrier fit, signed component. ``paper`` is its shape as a user gets it (automatic
+    peak picking; search bands around the given frequencies only where that fails);
+    ``speed`` / ``amplification`` divide its envelope by the correction and take the signs
+    of its shape; ``contact`` runs it on the contact acceleration around the given
+    frequencies.
 ``regression``
     Least squares in the chainage domain, one mode at a time on its band (twice the
     pass-band rule's width; with ``band_factor <= 1``, for noisy sensors, the rule's width,
@@ -55,8 +59,14 @@ Demodulation
     ``m (g + a_j)`` at the wheels' measured chainages, weighted by the unknown shape itself
     (:func:`force_model_shape`): ``q'' + 2 zeta w q' + w^2 q = -sum_j phi(x_j) m (g + a_j)``,
     observed as ``d^2/dt^2 [phi(x_0) q]`` (pair: minus mass 1 at the same chainage). ``phi``
-    (zero at both ends), ``w`` and ``zeta`` are fitted in the band's FFT bins (frequency scan,
-    Brent line searches, Gauss-Newton on the quadratic model). It explains what the other
+    (zero at both ends), ``w`` and ``zeta`` are fitted in the band's FFT bins (damping
+    probes, frequency scan, then Levenberg-Marquardt on shape, frequency and damping
+    together), on a record decimated to ``FM_PAIR_SAMPLES`` / ``FM_SINGLE_SAMPLES`` samples
+    per period of the band edge. Before any fit, a mode whose modal amplitude, driven by
+    the measured wheel forces with the starting shape, is predicted steady
+    (< ``STEADY_PREDICT``; no damping probe explains the band better than none) keeps the
+    regression's shape (measured: a free vibration, e.g. mode 3 on ISO class A, predicts
+    1.7-2.4, pumped modes >= 6). It explains what the other
     methods cannot: bridge vibration that the road pumps in along the crossing (amplitude
     growing 10-30x on ISO class A), and the decay of a damped bridge's free vibration. Where
     the fitted modal amplitude is steady (ratio < ``STEADY_RATIO``) or the model misfits
@@ -82,29 +92,39 @@ that the roughness wavelengths that fall into a pass band differ) on the common 
 grid, after aligning their signs and scales, and reports the spread as an uncertainty band.
 
 Which works when (measured; ``tests/test_beyond_paper.py``, :func:`study_roughness`,
-:func:`study_accuracy_table`; paper's bridge and vehicle, FE reference, paper's Eq. 39)
+:func:`study_accuracy_table`; paper's bridge and vehicle, FE reference, paper's Eq. 39;
+"paper" is the pipeline's default, :func:`paper_pipeline`)
 -----------------------------------------------------------------------------------------
-* Smooth road, ideal sensor: ``contact_ls`` >= 0.9999 for modes 1-3 at 2, 4, 8 m/s (also
-  with margins cut away, where the paper's band-pass loses mode 3: 0.87 at 8 m/s) and
-  0.9995 / 0.9999 / 0.99998 at 16 m/s (paper 0.998 / 0.9993 / 0.9992); also +/- 20 % speed
-  and a two-span bridge (4 signed modes >= 0.9999).
+* Smooth road, ideal sensor, 1 s margins: the paper 0.99998+ at 2-8 m/s, 0.9998 / 0.9996 /
+  0.9999 at 16 m/s; ``contact_ls`` >= 0.9999 at 2-8 m/s and 0.9995 / 0.9999 / 1.0000 at
+  16 m/s; with the margins cut away (the paper's band-pass loses accuracy: 0.9956 /
+  0.9998 / 0.9996 at 8 m/s) ``contact_ls`` keeps 0.9999; also +/- 20 % speed and a
+  two-span bridge (4 signed modes >= 0.9999). With margins of 0.3 s (16 m/s, 5 m run-in)
+  the baseline cannot identify the vehicle frequency and takes mode 1 for it (0.008).
 * Speed varying +/- 20 %: the bridge's free vibration keeps the amplitude it got at entry;
-  the paper's ``R_A`` (Eq. 35) then *distorts* the envelope (0.9999 -> 0.99): do not use
+  the paper's ``R_A`` (Eq. 35) then *distorts* the envelope (1.0000 -> 0.99): do not use
   it; mapping with the measured chainage is enough.
-* Higher speeds: ``R_m`` (Eq. 38) improves the paper's envelope at 16 m/s slightly; the
-  in-phase part of ``regression`` removes the same quadrature term for any shape.
+* Higher speeds: ``R_m`` (Eq. 38) on the baseline's envelope at 16 m/s helps modes 2-3
+  (0.9995 / 0.9989 -> 0.9996 / 0.9996) and over-corrects mode 1 (0.9998 -> 0.9984; the
+  baseline's end mirror already removes most of the quadrature part near the supports);
+  the in-phase part of ``regression`` removes that term for any shape.
 * Rough road (ISO A, 2 m/s), one sensor: the road dominates the bands of modes 1-2 and
   the bridge vibration it pumps in is not a shape (``contact_ls`` 0.23 / 0.30 / 0.9996);
   fusing passages at 2, 2.5, 3 m/s only firms up mode 3 (worst of 10 roads 0.9978 ->
   0.9999: the roughness band, 0.01-10 cycles/m, ends below it). Use two sprung masses.
+  The baseline's automatic peak picking fails on all 10 roads (it finds the vehicle only);
+  with search bands it gives 0.19 / 0.18 / 0.94 (median).
 * Rough road, two sprung masses 0.725 m apart (:func:`recommend_spacing`):
   ``residual_fm`` (road cancelled, pumping modelled), 10 roads: median 1.0000 / 0.9999 /
-  1.0000, worst 0.9999 / 0.9997 / 0.9999; the paper on the same roads 0.30 / 0.16 / 0.05.
-  ``residual_ls`` alone: 0.89 / 0.82 / 1.0000 (mode 3 is not pumped).
+  1.0000, worst 1.0000 / 0.9996 / 0.9999; ``residual_ls`` alone: 0.89 / 0.82 / 1.0000
+  (mode 3 is not pumped). Peaks picked automatically on the residual (vehicle band kept
+  out, ``min_snr`` 5) are right on 7 of 10 roads only: the pumped modes 1-2 stand 7-43
+  times above their floor, as do lines at 1.0 and 8.9 Hz on three roads, so the FE (or
+  smooth-road) frequencies are given.
 * Bridge damping 2 %: the free vibration set off at entry decays by exp(-zeta w L / v)
   over the crossing (mode 1 at 2 m/s: 7e-4); nothing single-passage recovers the far half;
   faster crossings help. With a 1 ug/rtHz sensor ``contact_fm`` models the decay of mode 1
-  (0.997 / 0.996 / 0.999 at 4 / 8 / 16 m/s, paper 0.857 / 0.956 / 0.984); from
+  (0.996 / 0.9997 / 0.9997 at 4 / 8 / 16 m/s, paper 0.858 / 0.956 / 0.988); from
   10 ug/rtHz on, the band's noise hides the decay and it falls back to ``contact_ls``.
   Modes 2-3 of a 2 %-damped bridge are not resolved by any method here (< 0.81).
   :func:`study_accuracy_table` lists what speed and sensor noise give what accuracy.
@@ -114,25 +134,27 @@ Nothing here imports rclpy; :func:`study_accuracy_table` imports ``bridge_sim`` 
 """
 from __future__ import annotations
 
+import functools
 import math
 from typing import NamedTuple
 
 import numpy as np
 from scipy import fft as sp_fft, interpolate, signal, sparse
 
-from .envelope import analytic_signal, band_component, pass_band, signed_component
+from .envelope import analytic_signal, band_component, pass_band
 from .errors import ConfigError, EstimatorError
 from .reference import mac, paper_mac
 from . import identification as _ident
 
 __all__ = ['FusedShape', 'METHODS', 'MethodSpec', 'ModeShapes', 'PassageArrays',
-           'VehicleParams', 'amplification_factor', 'as_vehicle', 'contact_acceleration',
-           'contact_transfer', 'correct_amplification', 'correct_speed', 'estimate_shapes',
-           'apply_method', 'force_model_shape', 'format_table', 'fuse_shapes', 'paper_mac',
+           'VehicleParams', 'amplification_factor', 'apply_method', 'as_passage', 'as_vehicle',
+           'compare_table', 'comparison_figure', 'contact_acceleration', 'contact_transfer',
+           'correct_amplification', 'correct_speed', 'estimate_shapes', 'force_model_shape',
+           'format_table', 'fuse_shapes', 'paper_mac', 'paper_pipeline',
            'passage_from_simulation', 'postprocess', 'preprocess', 'recommend_spacing',
-           'regression_components', 'residual_signal', 'spacing_factor', 'speed_parameter',
-           'reproduce_studies', 'speed_ratio_factor', 'study_accuracy_table',
-           'study_roughness', 'study_smooth']
+           'regression_components', 'reproduce_studies', 'residual_signal', 'spacing_factor',
+           'speed_parameter', 'speed_ratio_factor', 'study_accuracy_table', 'study_roughness',
+           'study_smooth']
 
 
 # ---------------------------------------------------------------------------------------
@@ -424,7 +446,7 @@ class Component(NamedTuple):
 
     def complex_at(self, x_m):
         """Complex amplitude at chainages ``x_m``."""
-        return _basis(x_m, self.knots) @ self.coef
+        return _basis_sparse(x_m, self.knots) @ self.coef
 
     def signed_at(self, x_m):
         """In-phase (signed) part at ``x_m``."""
@@ -446,8 +468,12 @@ def _decimate(x, q):
     extension at the ends (no edge step); steep enough for the ``w^2``-amplified noise of a
     contact acceleration.
     """
-    sos = signal.butter(8, 0.8 / q, output='sos')
-    return signal.sosfiltfilt(sos, x, axis=0)[::q]
+    return signal.sosfiltfilt(_lowpass_sos(int(q)), x, axis=0)[::q]
+
+
+@functools.lru_cache(maxsize=64)
+def _lowpass_sos(q):
+    return signal.butter(8, 0.8 / q, output='sos')
 
 
 def _in_phase_angle(c):
@@ -681,29 +707,103 @@ class ModeShapes(NamedTuple):
     amplitudes: np.ndarray      # (M, P), raw |component| (m/s^2 of the demodulated signal)
 
 
-def _signed(z, fs, f, search, i0, i1):
-    # carrier of the baseline (identification.fit_carrier / refine_carrier), signed component
-    if hasattr(_ident, 'fit_carrier'):
-        w = _ident.weight_integral(z, fs, i0, i1)
-        fit = _ident.fit_carrier(z, fs, f, search, i0, i1, weights=w)
-        phase = fit.phase_track(w, fs, i0)
-        return np.real(z * np.exp(-1j * phase)), float(fit.loaded_frequency_hz)
-    fc, phi, _ = _ident.refine_carrier(z[i0:i1], fs, f, search)
-    return signed_component(z, fs, fc, phi, i0=i0), float(fc)
+def as_passage(passage, *, accel_m_s2=None):
+    """
+    Return a complete ``passage.Passage`` for the pipeline from a :class:`PassageArrays`.
+
+    A ``passage.Passage`` is returned as it is (``accel_m_s2``, if given, replaces its
+    samples). Column 0 is the sensor's sprung mass; the crossing stamps are interpolated
+    where its chainage passes 0 and the bridge length.
+    """
+    from dataclasses import replace
+    from .passage import Passage
+    acc = np.asarray(passage.accel_m_s2 if accel_m_s2 is None else accel_m_s2,
+                     dtype=np.float64)
+    acc = acc[:, 0] if acc.ndim == 2 else acc
+    acc = acc - np.mean(acc)
+    if isinstance(passage, Passage):
+        return passage if accel_m_s2 is None else replace(passage, accel_m_s2=acc)
+    x = np.asarray(passage.chainage_m, dtype=np.float64)
+    x = x[:, 0] if x.ndim == 2 else x
+    fs = float(passage.fs_hz)
+    t_ns = np.arange(x.size) * (1e9 / fs)
+    xm = np.maximum.accumulate(x) + np.arange(x.size) * 1e-12
+    length = float(passage.bridge_length_m)
+    cross = [int(round(float(np.interp(c, xm, t_ns)))) for c in (0.0, length)]
+    return Passage(index=0, t0_ns=0, fs_hz=fs, accel_m_s2=acc, chainage_m=x,
+                   speed_m_s=np.asarray(passage.speed_m_s, dtype=np.float64),
+                   entry_index=int(passage.entry_index), exit_index=int(passage.exit_index),
+                   entry_ns=cross[0], exit_ns=cross[1], bridge_length_m=length)
 
 
-def _sample_at(values, chainage, positions, i0, i1):
-    from .envelope import sample_at_chainage
-    return sample_at_chainage(values, chainage, positions, i0, i1)[0]
+#: Search bands of the paper baseline when its automatic peak picking fails: +/- this
+#: fraction around the given frequencies (as ``make reproduce`` does on the rough road)
+PAPER_FALLBACK_BAND = 0.1
+
+
+def paper_pipeline(passage, frequencies_hz, positions_m, *, accel_m_s2=None, auto=True,
+                   max_hz=None):
+    """
+    Run the paper's method as a user gets it: ``estimate(passage, EstimatorConfig())``.
+
+    One mode per given frequency (``modes``), automatic peak picking (``auto``); when that
+    fails (no peak, or fewer modes than asked), or without ``auto``, search bands of
+    +/- ``PAPER_FALLBACK_BAND`` around ``frequencies_hz`` (the same knowledge the other
+    methods start from). ``accel_m_s2`` replaces the passage's samples (e.g. the contact
+    acceleration, low-passed at ``max_hz``: then ``max_frequency_hz``, which also bounds
+    the search for a vehicle line in the margins). Returns ``(EstimationResult, picking)``,
+    ``picking`` 'auto' or 'bands'.
+    """
+    from .errors import IdentificationError
+    from .pipeline import estimate, EstimatorConfig
+    p = as_passage(passage, accel_m_s2=accel_m_s2)
+    freqs = [float(f) for f in frequencies_hz]
+    base = dict(bridge_length_m=float(p.bridge_length_m), modes=len(freqs))
+    if max_hz is not None:
+        base['max_frequency_hz'] = float(max_hz)
+    if auto:
+        try:
+            res = estimate(p, EstimatorConfig(**base), positions_m=positions_m)
+            if len(res.modes) == len(freqs):
+                return res, 'auto'
+        except IdentificationError:
+            pass
+    bands = []
+    for f in freqs:
+        bands += [f * (1.0 - PAPER_FALLBACK_BAND), f * (1.0 + PAPER_FALLBACK_BAND)]
+    res = estimate(p, EstimatorConfig(search_bands_hz=tuple(bands), **base),
+                   positions_m=positions_m)
+    return res, 'bands'
 
 
 FM_BAND_FRACTION = 0.1
 STEADY_RATIO = 1.5
+#: The force-model fit is skipped (regression kept) when the modal amplitude that the
+#: measured wheel forces give the first starting shape is steadier than this (predicted
+#: max / min over the central 80 % of the crossing, before any fit). Measured on 10 ISO
+#: class A roads (two masses, 2 m/s): mode 3 (not pumped) predicts 1.7-2.4 and always ends
+#: below ``STEADY_RATIO`` after the fit; modes 1-2 (pumped) predict >= 6.
+STEADY_PREDICT = 3.0
 SCAN_STARTS = 1
 FM_GUESSES = ('sine', 'regression')   # starting shapes of the force model, best kept
-GOOD_FIT = 0.01                       # misfit below which no further start is tried
+GOOD_FIT = 0.1                        # misfit below which no further start is tried
 FIT_LIMIT = 0.3
+#: Misfit of the frequency scan's best point (one alternating step) above which the fit is
+#: not refined: measured on 10 ISO class A roads, the two-mass residual scans at <= 0.07,
+#: one sensor's contact signal at >= 0.66 and ends above FIT_LIMIT after refinement
+FM_HOPELESS = 2.0 * FIT_LIMIT
 SCAN_FRACTION = 0.02
+FM_MAX_DECIMATION = 32
+FM_SCAN_STEP = 0.4          # frequency scan step, units of 1 / T
+FM_FREQ_TOL = 0.01          # frequency line-search tolerance, units of 1 / T
+FM_LM_STEPS = 6             # Levenberg-Marquardt steps per round (force_model_shape iterations)
+FM_LM_GAIN = 1e-4           # ... ending when a step gains less than this of the misfit
+FM_FREQ_REACH = 1.0         # frequency kept within this many 1 / T of the scan's best
+FM_ZETA_STEP = 1e-4         # damping step of the forward difference
+FM_MAX_ZETA = 0.1
+FM_ZETA_PROBES = (0.0, 0.005, 0.01, 0.02, 0.04)
+FM_PAIR_SAMPLES = 8.0
+FM_SINGLE_SAMPLES = 6.0
 
 
 REGRESSION_BAND_FACTOR = 2.0
@@ -817,11 +917,14 @@ def _force_model(spec, pre, passage, vehicle, comps, k, modes, v_mean, fs, lengt
     tried = [guesses[g] for g in FM_GUESSES]
     if start_shape is not None:
         tried.insert(0, start_shape)
-    for guess in tried:
+    for i, guess in enumerate(tried):
         fit = force_model_shape(pre.signal, x, acc, fs, f_given,
                                 (band.lo_hz, band.hi_hz), length, vehicle, init_shape=guess,
                                 intervals=int(c.knots.size - 7), zeta=zeta,
-                                residual=spec.signal == 'residual')
+                                residual=spec.signal == 'residual',
+                                steady_below=STEADY_PREDICT if i == 0 else None)
+        if not np.isfinite(fit.residual):
+            return c        # a steady free vibration: the regression's model holds
         if best is None or fit.residual < best.residual:
             best = fit
         if best.residual < GOOD_FIT:
@@ -875,7 +978,8 @@ def estimate_shapes(method, passage, vehicle, frequencies_hz, positions_m, *,
     from .envelope import normalise_shape
     spec = _spec(method)
     _check_passage(passage)
-    v = as_vehicle(vehicle)
+    # the body-signal methods (paper and its corrections) do not use the vehicle
+    v = as_vehicle(vehicle) if spec.signal != 'body' or vehicle is not None else None
     pos = np.asarray(positions_m, dtype=np.float64)
     freqs = [float(f) for f in frequencies_hz]
     if not freqs or any(not f > 0 for f in freqs):
@@ -889,7 +993,10 @@ def estimate_shapes(method, passage, vehicle, frequencies_hz, positions_m, *,
     x0 = x_all[:, 0] if x_all.ndim == 2 else x_all
     speed = np.asarray(passage.speed_m_s, dtype=np.float64)
     v_mean = float(np.mean(speed[i0:i1]))
-    pre = preprocess(spec, passage, v, max_hz=min(0.4 * fs, 2.5 * max(freqs)))
+    max_hz = min(0.4 * fs, 2.5 * max(freqs))
+    pre = preprocess(spec, passage, v, max_hz=max_hz)
+    acc_all = np.asarray(passage.accel_m_s2, dtype=np.float64)
+    a_body = acc_all[:, 0] if acc_all.ndim == 2 else acc_all
     shapes, amps, f_out = [], [], []
     if spec.demodulation in ('regression', 'force_model'):
         sel = slice(i0, i1)
@@ -913,27 +1020,40 @@ def estimate_shapes(method, passage, vehicle, frequencies_hz, positions_m, *,
             amps.append(np.abs(c.complex_at(pos)))
             f_out.append(c.frequency_hz)
     else:
-        f_v = math.sqrt(v.stiffness_n_m / v.mass_kg) / (2.0 * math.pi)
-        dur = (i1 - i0) / fs
-        for k, (f, n) in enumerate(zip(freqs, modes)):
-            neigh = [g for j, g in enumerate(freqs) if j != k]
-            if spec.signal == 'body':
-                neigh.append(f_v)
-            band = pass_band(f, n, v_mean, length, neighbours_hz=neigh, fs_hz=fs)
-            y, _, _ = band_component(pre.signal, fs, band,
-                                     margins=(i0, pre.signal.size - i1))
-            z = analytic_signal(y)
-            search = min(band.half_width_hz, n * v_mean / (2.0 * length) + 1.0 / dur)
-            signed, fc = _signed(z, fs, f, search, i0, i1)
-            env = postprocess(spec, np.abs(z), speed_m_s=speed, chainage_m=x0, mode=n,
-                              frequency_hz=fc, length_m=length)
-            e = _sample_at(env, x0, pos, i0, i1)
-            sg = _sample_at(signed, x0, pos, i0, i1)
-            shapes.append(np.where(sg < 0, -e, e))
-            amps.append(e)
-            f_out.append(fc)
+        # the paper's envelope is the pipeline's (one code path): on the body acceleration
+        # ('paper' and its corrections, automatic peak picking as a user gets it) or on the
+        # contact acceleration ('contact', around the given frequencies like the others)
+        body = spec.signal == 'body'
+        res, _ = paper_pipeline(passage, freqs, pos, accel_m_s2=a_body if body else pre.signal,
+                                auto=body, max_hz=None if body else max_hz)
+        shapes, amps, f_out = _corrected(spec, res.modes, pos, passage, modes)
     norm = np.array([normalise_shape(s)[0] for s in shapes])
     return ModeShapes(spec.name, pos, np.array(f_out), norm, np.array(amps))
+
+
+def _corrected(spec, mode_results, positions, passage, mode_numbers):
+    """
+    Shapes, envelopes and frequencies of the pipeline's modes after ``spec``'s corrections.
+
+    The corrections act on the envelope (Eqs. 34-38) and take the signs of the shape;
+    without corrections the pipeline's signed shape is the answer.
+    """
+    i0, i1 = int(passage.entry_index), int(passage.exit_index)
+    x = np.asarray(passage.chainage_m, dtype=np.float64)
+    x0 = x[:, 0] if x.ndim == 2 else x
+    speed = np.asarray(passage.speed_m_s, dtype=np.float64)
+    v_at = np.interp(positions, x0[i0:i1], speed[i0:i1])
+    shapes, amps, f_out = [], [], []
+    for k, m in enumerate(mode_results):
+        n = mode_numbers[k] if mode_numbers is not None else m.mode
+        env = postprocess(spec, m.envelope, speed_m_s=v_at, chainage_m=positions, mode=n,
+                          frequency_hz=m.frequency_hz,
+                          length_m=float(passage.bridge_length_m))
+        shape = np.asarray(m.shape, dtype=np.float64)
+        shapes.append(np.where(shape < 0, -env, env) if spec.corrections else shape)
+        amps.append(env)
+        f_out.append(m.frequency_hz)
+    return shapes, amps, f_out
 
 
 def apply_method(result, method, passage, vehicle, *, mode_numbers=None, zeta=None,
@@ -952,10 +1072,17 @@ def apply_method(result, method, passage, vehicle, *, mode_numbers=None, zeta=No
     spec = _spec(method)
     if spec.name == 'paper' or not result.modes:
         return result
+    from .envelope import normalise_shape
     pos = np.asarray(result.modes[0].positions_m, dtype=np.float64)
     freqs = [m.frequency_hz for m in result.modes]
-    ms = estimate_shapes(spec, passage, vehicle, freqs, pos, zeta=zeta,
-                         mode_numbers=mode_numbers, band_factor=band_factor)
+    if spec.signal == 'body':
+        # the paper's corrections: on the baseline's own envelope, no second estimate
+        shapes, amps, f_out = _corrected(spec, result.modes, pos, passage, mode_numbers)
+        ms = ModeShapes(spec.name, pos, np.array(f_out),
+                        np.array([normalise_shape(s)[0] for s in shapes]), np.array(amps))
+    else:
+        ms = estimate_shapes(spec, passage, vehicle, freqs, pos, zeta=zeta,
+                             mode_numbers=mode_numbers, band_factor=band_factor)
     modes = []
     for k, m in enumerate(result.modes):
         shape = ms.shapes[k]
@@ -1098,6 +1225,8 @@ def _fm_observe(d, gains, h):
 class _FMBasis(NamedTuple):
     gain: list      # per mass: (n, K) dense inner B-splines, zero off the bridge
     load: np.ndarray  # (n, K) modal load of each basis function: -sum_j B_k(x_j) f_j
+    gain_sp: list   # the same, sparse (CSR, <= 4 per row): products with a shape vector
+    load_sp: object  # without BLAS (whose threads cost more than they save at this size)
 
 
 def _fm_basis(d, knots):
@@ -1109,18 +1238,18 @@ def _fm_basis(d, knots):
         b = _inner_basis(d.x[:, j], knots).toarray() * on[:, None]
         gain.append(b)
         load = load - b * d.force[:, j:j + 1]
-    return _FMBasis(gain, load)
+    return _FMBasis(gain, load, [sparse.csr_matrix(g) for g in gain],
+                    sparse.csr_matrix(load))
 
 
 def _fm_columns(d, fb, a_coef, f_hz, zeta, *, jacobian=False):
     """Band bins of the model's columns: P (gain basis x h(a)) and, optionally, Q."""
-    if not jacobian:
-        h = _oscillator(fb.load @ a_coef, d.fs, f_hz, zeta)
-        return _fm_observe(d, fb.gain, h), None
-    hk = _oscillator(fb.load, d.fs, f_hz, zeta)
-    h = hk @ a_coef
+    h = _oscillator(fb.load_sp @ a_coef, d.fs, f_hz, zeta)
     p = _fm_observe(d, fb.gain, h)
-    ga = [g @ a_coef for g in fb.gain]
+    if not jacobian:
+        return p, None
+    hk = _oscillator(fb.load, d.fs, f_hz, zeta)
+    ga = [g @ a_coef for g in fb.gain_sp]
     q = _fm_observe(d, [gj[:, None] * np.ones((1, hk.shape[1])) for gj in ga], hk)
     return p, q
 
@@ -1141,77 +1270,146 @@ def _fm_solve(d, fb, a_coef, f_hz, zeta):
     return b, mis
 
 
-def _fm_gauss_newton(d, fb, a_coef, f_hz, zeta, steps=4):
-    """Fit ``y ~ P(a) a`` (gain and force weights the same shape) by damped Gauss-Newton."""
+def _fm_refine(d, fb, a_coef, f_fit, z_fit, zeta, dur, iterations):
+    """
+    Refine one start of the force-model fit: shape, frequency and damping together.
+
+    Levenberg-Marquardt on the misfit in the band (damping only if ``zeta`` is None): the
+    shape's columns are exact (:func:`_fm_columns` with ``jacobian``), frequency and
+    damping by forward differences; at most ``FM_LM_STEPS * iterations`` steps, ending
+    when a step gains less than ``FM_LM_GAIN`` of the misfit. The damping stays in
+    ``[0, FM_MAX_ZETA]`` and the frequency within ``FM_FREQ_REACH / T`` of the start.
+    """
+    fit_zeta = zeta is None
     y = np.concatenate([d.y.real, d.y.imag])
-    ny = max(np.linalg.norm(y), 1e-300)
-    p, _ = _fm_columns(d, fb, a_coef, f_hz, zeta)
+    ny = max(float(np.linalg.norm(y)), 1e-300)
+    p, _ = _fm_columns(d, fb, a_coef, f_fit, z_fit)
     m = _stack(p) @ a_coef
     mm = float(m @ m)
     if mm > 0 and float(m @ y) > 0:
-        a_coef = a_coef * math.sqrt(float(m @ y) / mm)
-    lam = 1e-3
-    p, q = _fm_columns(d, fb, a_coef, f_hz, zeta, jacobian=True)
-    r = y - _stack(p) @ a_coef
+        a_coef = a_coef * math.sqrt(float(m @ y) / mm)     # the model is quadratic in a
+
+    def state(a, f, z):
+        pc, qc = _fm_columns(d, fb, a, f, z, jacobian=True)
+        pm = _stack(pc)
+        return pm, _stack(qc), y - pm @ a
+
+    pm, qm, r = state(a_coef, f_fit, z_fit)
     mis = float(np.linalg.norm(r)) / ny
-    for _ in range(steps):
-        jac = _stack(p) + _stack(q)
-        jtj = jac.T @ jac
-        dg = np.diag(jtj).copy() + 1e-300
-        step = np.linalg.solve(jtj + lam * np.diag(dg), jac.T @ r)
-        trial = a_coef + step
-        p2, q2 = _fm_columns(d, fb, trial, f_hz, zeta, jacobian=True)
-        r2 = y - _stack(p2) @ trial
+    f_lo, f_hi = f_fit - FM_FREQ_REACH / dur, f_fit + FM_FREQ_REACH / dur
+    df, dz = FM_FREQ_TOL / dur, FM_ZETA_STEP
+    lam, jac = 1e-3, None
+    nk = a_coef.size
+    for _ in range(FM_LM_STEPS * max(int(iterations), 1)):
+        if jac is None:
+            model = y - r
+            cols = [pm + qm]
+            pf, _ = _fm_columns(d, fb, a_coef, f_fit + df, z_fit)
+            cols.append(((_stack(pf) @ a_coef - model) / df)[:, None])
+            if fit_zeta:
+                pz, _ = _fm_columns(d, fb, a_coef, f_fit, z_fit + dz)
+                cols.append(((_stack(pz) @ a_coef - model) / dz)[:, None])
+            jac = np.hstack(cols)
+            jtj = jac.T @ jac
+            grad = jac.T @ r
+            dg = np.diag(jtj).copy() + 1e-300
+        step = np.linalg.solve(jtj + lam * np.diag(dg), grad)
+        a2 = a_coef + step[:nk]
+        f2 = float(np.clip(f_fit + step[nk], f_lo, f_hi))
+        z2 = float(np.clip(z_fit + step[nk + 1], 0.0, FM_MAX_ZETA)) if fit_zeta else z_fit
+        pm2, qm2, r2 = state(a2, f2, z2)
         mis2 = float(np.linalg.norm(r2)) / ny
         if mis2 < mis:
-            a_coef, p, q, r, mis = trial, p2, q2, r2, mis2
-            lam = max(lam / 10.0, 1e-9)
+            gain = (mis - mis2) / max(mis, 1e-300)
+            a_coef, f_fit, z_fit, pm, qm, r, mis = a2, f2, z2, pm2, qm2, r2, mis2
+            lam, jac = max(lam / 10.0, 1e-9), None
+            if gain < FM_LM_GAIN:
+                break
         else:
             lam *= 10.0
             if lam > 1e6:
                 break
-    return a_coef, mis
-
-
-def _line_min(fun, lo, hi, tol):
-    from scipy.optimize import minimize_scalar
-    r = minimize_scalar(fun, bounds=(lo, hi), method='bounded', options={'xatol': tol})
-    return float(r.x)
-
-
-def _fm_refine(d, fb, bg, a_coef, f_fit, z_fit, zeta, dur, iterations):
-    """
-    Refine one start of the force-model fit.
-
-    Frequency line search, one alternating step and Gauss-Newton at the start's damping;
-    then (``zeta`` None) damping and frequency again from the better shape, kept only if
-    the misfit drops.
-    """
-    def mis_at(a, f, z):
-        return _fm_solve(d, fb, a, f, z)[1]
-    f_fit = _line_min(lambda g: mis_at(a_coef, g, z_fit), f_fit - 0.3 / dur,
-                      f_fit + 0.3 / dur, 0.01 / dur)
-    b, mis = _fm_solve(d, fb, a_coef, f_fit, z_fit)
-    peak = float(np.max(np.abs(bg @ b)))
-    if not peak > 0:
-        return a_coef, f_fit, z_fit, np.inf
-    a_coef, mis = _fm_gauss_newton(d, fb, b / peak, f_fit, z_fit)
-    for _ in range(1, iterations):
-        a_n = a_coef / max(float(np.max(np.abs(bg @ a_coef))), 1e-300)
-        z_new = z_fit
-        if zeta is None:
-            z_new = _line_min(lambda g: mis_at(a_n, f_fit, g), 0.0, 0.1, 1e-4)
-        f_new = _line_min(lambda g: mis_at(a_n, g, z_new), f_fit - 0.1 / dur,
-                          f_fit + 0.1 / dur, 0.01 / dur)
-        a_new, mis_new = _fm_gauss_newton(d, fb, a_coef, f_new, z_new)
-        if mis_new < mis:
-            a_coef, f_fit, z_fit, mis = a_new, f_new, z_new, mis_new
     return a_coef, f_fit, z_fit, mis
+
+
+class _FMSetup(NamedTuple):
+    d: _FMData
+    fb: '_FMBasis'
+    bg: np.ndarray          # inner basis on a fine chainage grid (normalisation)
+    a_coef: np.ndarray      # starting shape's coefficients (max |shape| = 1)
+    x: np.ndarray           # (n, a) chainages on the decimated clock
+    knots: np.ndarray
+    n: int
+    length_m: float
+
+
+def _fm_rate(fs_hz, band_hi_hz, residual):
+    """Decimation factor of the force model: >= 10 (pair) or 6 samples per band-edge period."""
+    per = FM_PAIR_SAMPLES if residual else FM_SINGLE_SAMPLES
+    return int(max(1, min(FM_MAX_DECIMATION, fs_hz // (per * band_hi_hz))))
+
+
+def _fm_setup(y, x_m, accel_m_s2, fs_hz, band_hz, length_m, vehicle, intervals,
+              gravity_m_s2, residual, init_shape):
+    """Prepare one force-model fit: the crossing, decimated, its band bins and the bases."""
+    v = as_vehicle(vehicle)
+    x = np.atleast_2d(np.asarray(x_m, dtype=np.float64).T).T
+    acc = np.atleast_2d(np.asarray(accel_m_s2, dtype=np.float64).T).T
+    yd = np.asarray(y, dtype=np.float64)
+    # keep the crossing of all masses plus 1 s (the bridge is at rest before the first)
+    vmax = max(float(np.max(np.abs(np.diff(x[:, 0])))) * fs_hz, 1e-6)
+    keep = np.flatnonzero((x[:, 0] >= -vmax) & (x[:, -1] <= length_m + vmax))
+    if keep.size > 16:
+        sl = slice(int(keep[0]), int(keep[-1]) + 1)
+        x, acc, yd = x[sl], acc[sl], yd[sl]
+    q = _fm_rate(fs_hz, band_hz[1], residual)
+    force = v.mass_kg * (gravity_m_s2 + acc)
+    if q > 1:
+        yd = _decimate(yd, q)
+        force = _decimate(force, q)
+        x = x[::q][:yd.size]
+    fs = fs_hz / q
+    n = yd.size
+    nfft = sp_fft.next_fast_len(n, real=True)
+    freq = np.fft.rfftfreq(nfft, 1.0 / fs)
+    bins = np.flatnonzero((freq >= band_hz[0]) & (freq <= band_hz[1]))
+    w2 = -(2.0 * np.pi * freq[bins]) ** 2
+    ybins = np.fft.rfft(yd, nfft)[bins]
+    shift = _shift_matrix(x, fs) if residual else None
+    d = _FMData(fs, x, force, bins, w2, ybins, shift, nfft)
+    knots = _knots(length_m, intervals)
+    fb = _fm_basis(d, knots)
+    xg = np.linspace(0.0, length_m, 8 * intervals + 1)
+    bg = _inner_basis(xg, knots).toarray()
+    s0 = init_shape(xg) if init_shape is not None else np.sin(np.pi * xg / length_m)
+    a_coef = np.linalg.lstsq(bg, s0, rcond=None)[0]
+    a_coef /= max(np.max(np.abs(bg @ a_coef)), 1e-300)
+    return _FMSetup(d, fb, bg, a_coef, x, knots, n, float(length_m))
+
+
+def _amplitude_ratio(st, a_coef, f_hz, zeta):
+    """
+    Max / min of the modal amplitude (band-limited) over the central 80 % of the crossing.
+
+    The modal response ``h`` of the shape ``a_coef`` driven by the measured wheel forces;
+    near 1 for a free vibration set off at entry, large where the road pumps the mode.
+    """
+    d = st.d
+    h = _oscillator(st.fb.load_sp @ a_coef, d.fs, f_hz, zeta)
+    spec_h = np.fft.fft(h, d.nfft)
+    keep_bins = np.zeros(d.nfft, bool)
+    keep_bins[d.bins] = True
+    env_h = np.abs(np.fft.ifft(np.where(keep_bins, 2.0 * spec_h, 0.0))[:st.n])
+    length = st.length_m
+    mid = (st.x[:, 0] >= 0.1 * length) & (st.x[:, 0] <= 0.9 * length)
+    if not np.any(mid):
+        return np.inf
+    return float(np.max(env_h[mid]) / max(np.min(env_h[mid]), 1e-300))
 
 
 def force_model_shape(y, x_m, accel_m_s2, fs_hz, f_hz, band_hz, length_m, vehicle, *,
                       init_shape=None, intervals=12, zeta=None, gravity_m_s2=9.81,
-                      residual=False, iterations=2, search=3.0):
+                      residual=False, iterations=2, search=3.0, steady_below=None):
     """
     Shape of one mode from its band of ``y`` with the modal force of the measured wheels.
 
@@ -1249,64 +1447,63 @@ def force_model_shape(y, x_m, accel_m_s2, fs_hz, f_hz, band_hz, length_m, vehicl
     residual : bool
         ``y`` is the residual of masses 0 and 1.
     iterations : int
-        Rounds of line search (frequency, damping) and Gauss-Newton.
+        Rounds of ``FM_LM_STEPS`` Levenberg-Marquardt steps (shape, frequency, damping).
     search : float
         Half-width of the first frequency scan around ``f_hz`` in units of ``1 / T``, at
         most ``SCAN_FRACTION`` (2 %) of ``f_hz`` (but at least ``1 / T``).
+    steady_below : float, optional
+        Skip the fit when the modal amplitude that the measured wheel forces give the
+        starting shape at ``f_hz`` is steadier than this (max / min over the central 80 %
+        of the crossing): returned with ``residual`` nan and that predicted ratio.
 
     Returns
     -------
     ForceModelFit
 
     """
-    v = as_vehicle(vehicle)
-    x = np.atleast_2d(np.asarray(x_m, dtype=np.float64).T).T
-    acc = np.atleast_2d(np.asarray(accel_m_s2, dtype=np.float64).T).T
-    yd = np.asarray(y, dtype=np.float64)
-    # keep the crossing of all masses plus 1 s (the bridge is at rest before the first)
-    vmax = max(float(np.max(np.abs(np.diff(x[:, 0])))) * fs_hz, 1e-6)
-    keep = np.flatnonzero((x[:, 0] >= -vmax) & (x[:, -1] <= length_m + vmax))
-    if keep.size > 16:
-        sl = slice(int(keep[0]), int(keep[-1]) + 1)
-        x, acc, yd = x[sl], acc[sl], yd[sl]
-    q = int(max(1, min(8, fs_hz // ((10.0 if residual else 6.0) * band_hz[1]))))
-    force = v.mass_kg * (gravity_m_s2 + acc)
-    if q > 1:
-        yd = _decimate(yd, q)
-        force = _decimate(force, q)
-        x = x[::q][:yd.size]
-    fs = fs_hz / q
-    n = yd.size
-    nfft = sp_fft.next_fast_len(n, real=True)
-    freq = np.fft.rfftfreq(nfft, 1.0 / fs)
-    bins = np.flatnonzero((freq >= band_hz[0]) & (freq <= band_hz[1]))
-    w2 = -(2.0 * np.pi * freq[bins]) ** 2
-    ybins = np.fft.rfft(yd, nfft)[bins]
-    shift = _shift_matrix(x, fs) if residual else None
-    d = _FMData(fs, x, force, bins, w2, ybins, shift, nfft)
-    knots = _knots(length_m, intervals)
-    fb = _fm_basis(d, knots)
-    xg = np.linspace(0.0, length_m, 8 * intervals + 1)
-    bg = _inner_basis(xg, knots).toarray()
-    s0 = init_shape(xg) if init_shape is not None else np.sin(np.pi * xg / length_m)
-    a_coef = np.linalg.lstsq(bg, s0, rcond=None)[0]
-    a_coef /= max(np.max(np.abs(bg @ a_coef)), 1e-300)
-    dur = n / fs
+    st = _fm_setup(y, x_m, accel_m_s2, fs_hz, band_hz, length_m, vehicle, intervals,
+                   gravity_m_s2, residual, init_shape)
+    d, fb, bg, a_coef = st.d, st.fb, st.bg, st.a_coef
+    dur = st.n / d.fs
     f_fit = float(f_hz)
     z_fit = 0.0 if zeta is None else float(zeta)
+    probes = {}
 
-    # coarse scan; each point scored after one alternating step (robust to a poor start)
+    def probe(z):
+        if z not in probes:
+            probes[z] = _fm_solve(d, fb, a_coef, f_fit, z)[1]
+        return probes[z]
+    if steady_below is not None:
+        # a free vibration set off at entry (steady amplitude) is left to the regression:
+        # predicted with the starting shape at the given frequency, without a fit; with
+        # the damping unknown, only if the band is explained better without damping than
+        # with the smallest probe (a damped bridge's free vibration decays: not steady)
+        pred = _amplitude_ratio(st, a_coef, f_fit, z_fit)
+        if pred < steady_below and (zeta is not None
+                                    or probe(0.0) <= probe(FM_ZETA_PROBES[1])):
+            full = np.concatenate([[0.0], a_coef, [0.0]])
+            return ForceModelFit(f_fit, z_fit, full, st.knots, np.nan, pred)
+    if zeta is None:
+        # starting damping: the probe that explains the band best with the starting shape
+        z_fit = min(FM_ZETA_PROBES, key=probe)
+
+    # coarse scan; each point scored by one alternating step (robust to a poor start)
     half = min(search / dur, max(SCAN_FRACTION * f_fit, 1.0 / dur))
-    grid = f_fit + np.arange(-half, half + 1e-12, min(0.4 / dur, half / 4))
+    grid = f_fit + np.arange(-half, half + 1e-12, min(FM_SCAN_STEP / dur, half / 4))
     scored = []
     for g in grid:
-        b, _ = _fm_solve(d, fb, a_coef, g, z_fit)
+        b, m1 = _fm_solve(d, fb, a_coef, g, z_fit)
         pk = float(np.max(np.abs(bg @ b)))
         if pk > 0:
-            b2, m2 = _fm_solve(d, fb, b / pk, g, z_fit)
-            scored.append((m2, float(g), b / pk))
+            scored.append((m1, float(g), b / pk))
     # refine from the best local minima of the scan; keep the best fit
     order = sorted(range(len(scored)), key=lambda k: scored[k][0])
+    if order and scored[order[0]][0] > FM_HOPELESS:
+        # the band is not the bridge answering the measured wheel forces (one sensor on a
+        # rough road: the road's own lines): no refinement can bring it under FIT_LIMIT
+        _, f0, a0 = scored[order[0]]
+        full = np.concatenate([[0.0], a0, [0.0]])
+        return ForceModelFit(f0, z_fit, full, st.knots, float(scored[order[0]][0]), np.nan)
     starts = []
     for k in order:
         if all(abs(k - j) > 1 for j in starts):
@@ -1316,7 +1513,7 @@ def force_model_shape(y, x_m, accel_m_s2, fs_hz, f_hz, band_hz, length_m, vehicl
     best = None
     for k in starts:
         _, f0, a0 = scored[k]
-        fit = _fm_refine(d, fb, bg, a0, f0, z_fit, zeta, dur, iterations)
+        fit = _fm_refine(d, fb, a0, f0, z_fit, zeta, dur, iterations)
         if best is None or fit[3] < best[3]:
             best = fit
     if best is None:
@@ -1324,16 +1521,8 @@ def force_model_shape(y, x_m, accel_m_s2, fs_hz, f_hz, band_hz, length_m, vehicl
     a_coef, f_fit, z_fit, mis = best
     a_coef = a_coef / max(float(np.max(np.abs(bg @ a_coef))), 1e-300)
     full = np.concatenate([[0.0], a_coef, [0.0]])
-    # how steady is the bridge's modal amplitude along the crossing? (band-limited h)
-    h = _oscillator(fb.load @ a_coef, fs, f_fit, z_fit)
-    spec_h = np.fft.fft(h, nfft)
-    keep_bins = np.zeros(nfft, bool)
-    keep_bins[bins] = True
-    env_h = np.abs(np.fft.ifft(np.where(keep_bins, 2.0 * spec_h, 0.0))[:n])
-    mid = (x[:, 0] >= 0.1 * length_m) & (x[:, 0] <= 0.9 * length_m)
-    ratio = (float(np.max(env_h[mid]) / max(np.min(env_h[mid]), 1e-300))
-             if np.any(mid) else np.inf)
-    return ForceModelFit(f_fit, z_fit, full, knots, mis, ratio)
+    ratio = _amplitude_ratio(st, a_coef, f_fit, z_fit)
+    return ForceModelFit(f_fit, z_fit, full, st.knots, mis, ratio)
 
 
 # ---------------------------------------------------------------------------------------
@@ -1378,7 +1567,8 @@ def _summary(rows, key, macs):
 def study_accuracy_table(*, speeds_m_s=(2.0, 4.0, 8.0, 16.0), noise_ug_rthz=(1.0, 10.0, 100.0),
                          damping_ratio=0.02, speed_variation=0.2,
                          methods=('paper', 'contact_ls', 'contact_fm'), seeds=(0, 1, 2),
-                         scenario='paper_2ms', n_modes=3, grid_points=21, band_factor=1.0):
+                         scenario='paper_2ms', n_modes=3, grid_points=21, band_factor=1.0,
+                         margin_s=1.0):
     """
     Paper-MAC per mode for each method, speed and accelerometer noise density.
 
@@ -1387,14 +1577,16 @@ def study_accuracy_table(*, speeds_m_s=(2.0, 4.0, 8.0, 16.0), noise_ug_rthz=(1.0
     smooth road), then seen through ``vehicle_sensor``'s accelerometer with white noise of
     each density (one draw per seed). Coarse frequencies are those of the FE model (each
     method refines them); ``band_factor`` is passed to :func:`estimate_shapes` (default 1,
-    the setting for noisy sensors). Returns rows (dicts) with ``method, speed_m_s, noise_ug_rthz,
-    mode, median, worst, n``; :func:`format_table` prints them.
+    the setting for noisy sensors). The run starts and ends ``max(5 m, margin_s v)`` off
+    the bridge (see :func:`study_smooth`). Returns rows (dicts) with ``method, speed_m_s,
+    noise_ug_rthz, mode, median, worst, n``; :func:`format_table` prints them.
     """
     _, load_scenario, simulate = _sim_modules()
     rows = []
     for v in speeds_m_s:
+        off = max(5.0, float(margin_s) * float(v))
         sc = load_scenario(scenario, speed_m_s=float(v), damping_ratio=damping_ratio,
-                           speed_variation=speed_variation)
+                           speed_variation=speed_variation, approach_m=off, exit_m=off)
         sim = simulate(sc)
         length = sc.bridge.length_m
         pos = np.linspace(0.0, length, grid_points)
@@ -1428,7 +1620,10 @@ def study_roughness(*, seeds=range(10), speed_m_s=2.0, road_class='A', spacing_m
     The test vehicle is two equal sprung masses ``spacing_m`` apart (default
     :func:`recommend_spacing` for the FE frequencies); single-sensor methods use the first.
     ``fusion`` fuses ``contact_ls`` shapes of passages at ``fusion_speeds_m_s`` over the same
-    road. Returns rows with ``method, spacing_m, mode, median, worst, n``.
+    road. ``paper`` is the pipeline's (:func:`paper_pipeline`: automatic peak picking, search
+    bands around the FE frequencies where it fails); the others start from the FE
+    frequencies. Returns rows with ``method, spacing_m, peaks, mode, median, worst, n``
+    (``peaks``: 'auto k/n' = automatic picking worked on k of n roads, or 'given').
     """
     _, load_scenario, simulate = _sim_modules()
     base = load_scenario(scenario, roughness=road_class)
@@ -1441,11 +1636,18 @@ def study_roughness(*, seeds=range(10), speed_m_s=2.0, road_class='A', spacing_m
     ax = axle.to_dict() if hasattr(axle, 'to_dict') else dict(as_vehicle(axle)._asdict())
     two = {'axles': [ax, ax], 'offsets_m': [0.0, float(spacing_m)]}
     macs = {m: [] for m in methods}
+    auto = 0
     for seed in seeds:
         sc = load_scenario(base, seed=int(seed), speed_m_s=float(speed_m_s), vehicle=two)
         p2 = passage_from_simulation(simulate(sc))
         p1 = p2._replace(accel_m_s2=p2.accel_m_s2[:, 0], chainage_m=p2.chainage_m[:, 0])
         for m in methods:
+            if m == 'paper':
+                res, picking = paper_pipeline(p1, freqs, pos)
+                auto += picking == 'auto'
+                macs[m].append([paper_mac(np.asarray(res.modes[i].shape), ref[i])
+                                for i in range(n_modes)])
+                continue
             if m == 'fusion':
                 shapes = []
                 for v in fusion_speeds_m_s:
@@ -1459,17 +1661,22 @@ def study_roughness(*, seeds=range(10), speed_m_s=2.0, road_class='A', spacing_m
                                   freqs, pos)
             macs[m].append([paper_mac(out.shapes[i], ref[i]) for i in range(n_modes)])
     rows = []
+    n = len(macs[methods[0]])
     for m in methods:
-        _summary(rows, dict(method=m, spacing_m=float(spacing_m)), macs[m])
+        picking = f'auto {auto}/{n}' if m == 'paper' else 'given'
+        _summary(rows, dict(method=m, spacing_m=float(spacing_m), peaks=picking), macs[m])
     return rows
 
 
 def study_smooth(*, speeds_m_s=(2.0, 4.0, 8.0, 16.0), speed_variations=(0.0, 0.2),
                  methods=('paper', 'speed', 'amplification', 'contact', 'contact_ls'),
-                 scenario='paper_2ms', n_modes=3, grid_points=21):
+                 scenario='paper_2ms', n_modes=3, grid_points=21, margin_s=1.0):
     """
     Paper-MAC per mode on a smooth road with an ideal sensor, per speed and speed variation.
 
+    The run starts and ends ``max(5 m, margin_s v)`` off the bridge: the paper baseline
+    identifies the vehicle frequency from these margins (with the scenario's 5 m, 0.3 s at
+    16 m/s, it cannot, takes bridge mode 1 for the vehicle and loses it: paper-MAC 0.008).
     Rows: ``method, speed_m_s, speed_variation, mode, median, worst, n`` (one drive each, so
     median = worst).
     """
@@ -1477,7 +1684,9 @@ def study_smooth(*, speeds_m_s=(2.0, 4.0, 8.0, 16.0), speed_variations=(0.0, 0.2
     rows = []
     for var in speed_variations:
         for v in speeds_m_s:
-            sc = load_scenario(scenario, speed_m_s=float(v), speed_variation=float(var))
+            off = max(5.0, float(margin_s) * float(v))
+            sc = load_scenario(scenario, speed_m_s=float(v), speed_variation=float(var),
+                               approach_m=off, exit_m=off)
             pos = np.linspace(0.0, sc.bridge.length_m, grid_points)
             freqs, ref = _reference(sc, n_modes, pos)
             p = passage_from_simulation(simulate(sc))
@@ -1488,27 +1697,142 @@ def study_smooth(*, speeds_m_s=(2.0, 4.0, 8.0, 16.0), speed_variations=(0.0, 0.2
     return rows
 
 
-def reproduce_studies(out=None):
+#: Methods compared with the paper in each study's summary ("ours": the best of them)
+OURS = {'smooth': ('contact_ls',), 'rough': ('residual_fm', 'residual_ls', 'fusion'),
+        'accuracy': ('contact_fm', 'contact_ls')}
+
+
+def reproduce_studies(out=None, *, smooth=None, rough=None, accuracy=None):
     """
-    Print (and write to ``out/methods_*.txt``) the studies of the methods beyond the paper.
+    Run, print and (with ``out``) write the studies of the methods beyond the paper.
 
     Called by ``make reproduce`` (``ros2_ws/scripts/reproduce.py``): smooth road per speed
-    (and +/- 20 % speed), ISO class A with two sprung masses over 10 roads (the paper's
-    method beside ours), and the damping / speed / sensor-noise table.
+    (and +/- 20 % speed), ISO class A with two sprung masses over 10 roads, and the
+    damping / speed / sensor-noise table. Each study gives ``out/methods_<key>.txt`` (all
+    rows and the summary "paper's method vs ours", :func:`compare_table`) and
+    ``out/methods_<key>.png`` (:func:`comparison_figure`). ``smooth``, ``rough`` and
+    ``accuracy`` are keyword arguments of the study functions (e.g. fewer seeds). Returns
+    ``{key: rows}``.
     """
     from pathlib import Path
     studies = [
-        ('smooth', 'Smooth road, ideal sensor (paper-MAC, FE reference)', study_smooth),
-        ('rough', 'ISO 8608 class A, 2 m/s, 10 roads, two sprung masses', study_roughness),
+        ('smooth', 'Smooth road, ideal sensor (paper-MAC, FE reference)', study_smooth,
+         smooth, ('speed_m_s', 'speed_variation')),
+        ('rough', 'ISO 8608 class A, 2 m/s, two sprung masses, one road per seed',
+         study_roughness, rough, ()),
         ('accuracy', 'Bridge damping 2 %, speed +/- 20 %, accelerometer noise (ug/rtHz)',
-         study_accuracy_table),
+         study_accuracy_table, accuracy, ('speed_m_s', 'noise_ug_rthz')),
     ]
-    for key, title, fn in studies:
-        text = f'== methods: {title} ==\n{format_table(fn())}\n'
+    done = {}
+    for key, title, fn, kw, group in studies:
+        rows = fn(**(kw or {}))
+        done[key] = rows
+        text = (f'== methods: {title} ==\n{format_table(rows)}\n\n'
+                f"-- paper's method vs ours (ours: best of {', '.join(OURS[key])}) --\n"
+                f'{compare_table(rows, group, OURS[key])}\n')
         print(text, flush=True)
         if out is not None:
             Path(out).mkdir(parents=True, exist_ok=True)
             (Path(out) / f'methods_{key}.txt').write_text(text)
+            path = Path(out) / f'methods_{key}.png'
+            comparison_figure(rows, group, title).savefig(path, dpi=100)
+            print(f'  wrote {path}', flush=True)
+    return done
+
+
+def _best_ours(rows, ours):
+    """Row of the best of ``ours`` (by median, then worst) among ``rows``, or None."""
+    cand = [r for r in rows if r['method'] in ours]
+    return max(cand, key=lambda r: (r['median'], r['worst'])) if cand else None
+
+
+def compare_table(rows, group, ours):
+    """
+    Summary table of the paper's method vs the best of ``ours``.
+
+    Per case (``group`` keys) and mode: the paper's median and worst beside the best of
+    ``ours`` (its name, median, worst).
+    """
+    cases = {}
+    for r in rows:
+        cases.setdefault(tuple(r[k] for k in group) + (r['mode'],), []).append(r)
+    out = []
+    for case, rs in cases.items():
+        paper = next((r for r in rs if r['method'] == 'paper'), None)
+        best = _best_ours(rs, ours)
+        if paper is None or best is None:
+            continue
+        row = dict(zip(list(group) + ['mode'], case))
+        row.update(paper_median=paper['median'], paper_worst=paper['worst'],
+                   ours=best['method'], median=best['median'], worst=best['worst'],
+                   n=best['n'])
+        out.append(row)
+    if not out:
+        return ''
+    keys = [k for k in out[0] if k not in ('median', 'worst', 'n')]
+    for r in out:
+        r['paper_median'] = f"{r['paper_median']:.4f}"
+        r['paper_worst'] = f"{r['paper_worst']:.4f}"
+    return format_table(out, keys)
+
+
+_CASE_LABEL = {'speed_m_s': '{:g} m/s', 'speed_variation': '+/-{:.0%}',
+               'noise_ug_rthz': '{:g} ug/rtHz'}
+
+
+def comparison_figure(rows, group, title):
+    """
+    Figure "paper's method vs ours": ``1 - paper-MAC`` (log scale; lower is better) per mode.
+
+    One panel per mode; x: the cases (``group`` keys, or the methods when there is no
+    group); one line per method through the medians, the worst case dashed.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    modes = sorted({r['mode'] for r in rows})
+    methods = list(dict.fromkeys(r['method'] for r in rows))
+    cases = list(dict.fromkeys(tuple(r[k] for k in group) for r in rows)) if group else [()]
+    fig = Figure(figsize=(max(6.0, 1.1 * len(cases) + 3.0), 2.4 * len(modes) + 0.8))
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(len(modes), 1, squeeze=False)[:, 0]
+    floor = 1e-6
+
+    def err(v):
+        return max(1.0 - v, floor)
+    for ax, mode in zip(axes, modes):
+        for j, m in enumerate(methods):
+            sel = {tuple(r[k] for k in group): r for r in rows
+                   if r['mode'] == mode and r['method'] == m}
+            style = dict(color='k', lw=2.0) if m == 'paper' else dict(color=f'C{j}', lw=1.2)
+            if group:
+                xs = [i for i, c in enumerate(cases) if c in sel]
+                med = [err(sel[cases[i]]['median']) for i in xs]
+                worst = [err(sel[cases[i]]['worst']) for i in xs]
+                ax.semilogy(xs, med, 'o-', ms=3.5, label=m, **style)
+                if any(sel[cases[i]]['n'] > 1 for i in xs):
+                    ax.semilogy(xs, worst, 'v--', ms=3.0, alpha=0.6, **style)
+            else:
+                r = sel.get(())
+                if r is not None:
+                    ax.bar(j, err(r['median']), color=style['color'], label=m)
+                    ax.plot([j], [err(r['worst'])], 'v', color='k', ms=5)
+        if group:
+            ax.set_xticks(range(len(cases)))
+            ax.set_xticklabels(['\n'.join(_CASE_LABEL.get(k, k + ' {:g}').format(c)
+                                          for k, c in zip(group, cs)) for cs in cases],
+                               fontsize=7)
+        else:
+            ax.set_xticks(range(len(methods)))
+            ax.set_xticklabels(methods, fontsize=7)
+            ax.set_yscale('log')
+        ax.set_ylim(floor / 2, 2.0)
+        ax.axhline(1e-3, color='0.6', lw=0.6, ls=':')
+        ax.set_ylabel(f'mode {mode}: 1 - MAC')
+        ax.legend(fontsize=6, ncol=3, loc='best')
+    axes[0].set_title(f"{title}\npaper's method (black) vs ours; dashed / v: worst case",
+                      fontsize=9)
+    fig.tight_layout()
+    return fig
 
 
 def format_table(rows, keys=None):

@@ -114,6 +114,30 @@ def test_vehicle_frequency_from_a_short_off_bridge_margin():
                                    max_hz=400.0) == (1.9, 'given')
 
 
+@pytest.mark.parametrize('after_s', [0.15, 0.3, 0.42])
+def test_vehicle_frequency_from_less_than_one_cycle_after_exit(after_s):
+    # high speed over a 5 m run-out: 0.3-0.9 cycles of a clean free vibration pin the
+    # frequency down (Cramer-Rao bound far below 0.5 %); 0.15 s (0.31 cycle) with noise
+    # of 2 % of the amplitude does not (bound ~1 %): the bridge part is used, flagged
+    fv = np.sqrt(170e3 / 1000.0) / (2 * np.pi)
+    n_on, n_after = 1875, int(after_s * FS)
+    t = np.arange(n_on + n_after) / FS
+    x = np.concatenate([1e-3 * np.sin(2 * np.pi * 3.83 * t[:n_on]),
+                        4e-3 * np.cos(2 * np.pi * fv * t[n_on:] + 0.7)])
+    f, source = ident.vehicle_frequency(np.r_[np.zeros(300), x], FS, 300, 300 + n_on,
+                                        min_hz=0.5, max_hz=400.0)
+    assert source == 'off_bridge'
+    assert f == pytest.approx(fv, rel=2e-3)
+    noisy = x + np.random.default_rng(3).normal(0.0, 8e-5, x.size) * (np.arange(x.size) >= n_on)
+    f, source = ident.vehicle_frequency(np.r_[np.zeros(300), noisy], FS, 300, 300 + n_on,
+                                        min_hz=0.5, max_hz=400.0)
+    if after_s < 0.2:
+        assert source == 'passage'
+    else:
+        assert source == 'off_bridge'
+        assert f == pytest.approx(fv, rel=0.01)
+
+
 def test_noise_alone_in_the_margins_gives_no_vehicle_frequency():
     rng = np.random.default_rng(5)
     n_on, n_m = 15000, 2500

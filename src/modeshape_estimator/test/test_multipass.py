@@ -119,8 +119,10 @@ def test_margin_taper_keeps_the_record_end_out_of_the_shape(reference):
     """A large out-of-band bounce stopping at the record end rings into the pass band."""
     rng = np.random.default_rng(8)
     ps = [synthetic_passage(rng, i, bounce=200.0, margin_s=1.0) for i in range(20)]
-    on = combine_passages(ps, config(bootstrap=0), reference)
-    off = combine_passages(ps, config(bootstrap=0, taper_margins=False), reference)
+    # the support-transient fit also removes part of that ringing: keep it out here
+    on = combine_passages(ps, config(bootstrap=0, support_transients=False), reference)
+    off = combine_passages(ps, config(bootstrap=0, taper_margins=False,
+                                      support_transients=False), reference)
     for k in (1, 2):
         assert abs(on.mode(k).shape[-1]) < 0.25
         assert abs(off.mode(k).shape[-1]) > abs(on.mode(k).shape[-1]) + 0.3
