@@ -121,8 +121,8 @@ TRAFFIC_SEEDS = range(6)
 def traffic_seeds():
     """Seeds 0-5 of ``paper_traffic``: paper measure per mode (seed x mode) per setting."""
     settings = {'default': EstimatorConfig(),
-                'carrier_only': EstimatorConfig(track_phase=False),
-                'steps': EstimatorConfig(amplitude_steps=True)}
+                'envelope': EstimatorConfig(amplitude_steps=False),
+                'carrier_only': EstimatorConfig(amplitude_steps=False, track_phase=False)}
     out = {k: [] for k in settings}
     for seed in TRAFFIC_SEEDS:
         _, passage, ref, _ = run('paper_traffic', seed=seed)
@@ -133,17 +133,17 @@ def traffic_seeds():
 
 def test_traffic_shapes_with_the_tracked_phase(traffic_seeds):
     """
-    Table 2 traffic, seeds 0-5: what a single passage reaches, and what tracking the phase adds.
+    Table 2 traffic, seeds 0-5, the envelope alone: what tracking the phase adds.
 
     The other vehicles load the deck while they cross (mode 1's frequency rises by up to
     ~1.4 % per vehicle at mid-span: its phase drifts by radians against the carrier model),
     and each one leaving the deck adds free vibration of its own amplitude and phase. The
-    tracked phase (default, ``envelope.tracked_phase``) follows the drift; the amplitude
-    steps at the exits remain. Measured (paper measure, 18 = 6 seeds x 3 modes): tracked
-    phase median 0.981, worst 0.62, 1 of 18 >= 0.999 (seed 2 mode 1: 0.819 -> 0.9994);
-    carrier model only median 0.976, worst 0.61, none >= 0.999.
+    tracked phase (``envelope.tracked_phase``) follows the drift; the amplitude steps at the
+    exits remain. Measured (paper measure, 18 = 6 seeds x 3 modes): tracked phase median
+    0.981, worst 0.62, 1 of 18 >= 0.999 (seed 2 mode 1: 0.819 -> 0.9994); carrier model only
+    median 0.976, worst 0.61, none >= 0.999.
     """
-    tracked, plain = traffic_seeds['default'], traffic_seeds['carrier_only']
+    tracked, plain = traffic_seeds['envelope'], traffic_seeds['carrier_only']
     assert tracked.shape == (len(TRAFFIC_SEEDS), 3)
     # never worse than the carrier model alone (beyond the noise of the end values)
     assert np.all(tracked >= plain - 2e-3)
@@ -155,32 +155,20 @@ def test_traffic_shapes_with_the_tracked_phase(traffic_seeds):
     assert tracked[2, 0] >= 0.999 > plain[2, 0] + 0.1
 
 
-def test_traffic_shapes_with_the_amplitude_steps(traffic_seeds):
+def test_traffic_shapes_reach_the_paper(traffic_seeds):
     """
-    The experimental step fit (``amplitude_steps``, :mod:`modeshape_estimator.events`).
+    Table 2 traffic, seeds 0-5: every mode of every seed at >= 0.999 with the step fit.
 
-    Piecewise-constant modal amplitude with the steps found jointly over the modes: on
-    seeds 0-5 it finds the exits within ~0.05 s (seed 1: none; its three exits fall within
-    1.3 s and one nearly cancels mode 1's vibration, which then looks like a node).
-    Measured: median 0.9985, worst 0.62 (seed 1), 8 of 18 >= 0.999; per mode medians
-    0.9994 / 0.995 / 0.9987. The goal (all >= 0.999) is not reached.
+    The paper reports 0.9990 / 0.999 / 0.9994. The step fit is the default
+    (``amplitude_steps``, :mod:`modeshape_estimator.events`). Each accompanying vehicle
+    that leaves the deck during the passage steps the bridge's free vibration in every mode
+    at once and kinks the deflection under the sensor; the fit finds the exits within
+    ~0.09 s. Measured: median 0.99997, worst 0.9993 (seed 1 mode 3:
+    three exits within 1.3 s, one nearly cancels mode 1's vibration; the envelope alone
+    gives 0.62 for its mode 1).
     """
-    steps, tracked = traffic_seeds['steps'], traffic_seeds['default']
-    assert np.median(steps) >= 0.998
-    assert np.median(steps[:, 0]) >= 0.999          # mode 1 reaches the paper's level
-    assert np.sum(steps >= 0.999) >= 7
-    assert np.median(steps) > np.median(tracked) + 0.01
-    assert np.min(steps) >= 0.6
-
-
-@pytest.mark.xfail(strict=True, reason=(
-    'paper_traffic (seeds 0-5): paper measure median 0.981 (0.9985 with the experimental '
-    'amplitude_steps), worst 0.62, against the paper\'s 0.9990 / 0.999 / 0.9994. The '
-    'accompanying vehicles leave the deck during the test passage; each exit changes the '
-    'amplitude of the bridge\'s free vibration (by up to ~6x for mode 3), so |z| is the '
-    'shape times a piecewise-constant amplitude. The phase drift is tracked; the amplitude '
-    'steps are corrected only by the experimental step fit, not for every seed.'))
-def test_traffic_shapes_reach_the_paper(traffic):
-    _, _, _, r = traffic
-    for m in r.modes:
-        assert m.paper_mac >= 0.999
+    steps, envelope = traffic_seeds['default'], traffic_seeds['envelope']
+    assert steps.shape == (len(TRAFFIC_SEEDS), 3)
+    assert np.all(steps >= 0.999)
+    assert np.median(steps) >= 0.9999
+    assert np.median(steps) > np.median(envelope) + 0.01

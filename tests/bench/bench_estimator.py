@@ -9,6 +9,9 @@ Benchmark of the estimator core (``make bench``; prints figures and ratios, asse
   ``estimate`` on it.
 - The same passage with ``end_mirror`` off and with a constant carrier (what the options
   cost).
+- The paper's Table 2 traffic passage (``paper_traffic``, seed 0), where the step fit
+  (``amplitude_steps``, default) runs, against the envelope alone: its cost is outside the
+  50 ms goal of the single-vehicle passage (the fit does not run there).
 """
 import time
 
@@ -77,6 +80,15 @@ def main():
                      ('constant carrier', EstimatorConfig(max_frequency_shift=0.0))):
         t = _times(lambda: estimate(p, c), 7)
         print(f'  {label:17s}: best {t[0] * 1e3:7.2f} ms   median {t[3] * 1e3:7.2f} ms')
+    sim = simulate(load_scenario('paper_traffic'))
+    t_ns = np.round(sim.time_s * 1e9).astype(np.int64)
+    (pt,) = extract_passages(t_ns, sim.body_acc_m_s2[:, 0] + sim.gravity_m_s2, t_ns,
+                             sim.chainage_m[:, 0], sim.speed_m_s, bridge_length_m=30.0)
+    plain = EstimatorConfig(amplitude_steps=False)
+    tp = _times(lambda: estimate(pt, plain, None), 5, time.process_time)
+    ts = _times(lambda: estimate(pt, cfg, None), 3, time.process_time)
+    print(f'paper_traffic (seed 0), CPU: envelope alone median {tp[2] * 1e3:7.1f} ms; with the '
+          f'step fit median {ts[1] * 1e3:7.1f} ms (ratio {ts[1] / tp[2]:.0f}x)')
     return 0
 
 

@@ -32,6 +32,10 @@ Steps (details in the modules named):
 5. MAC and the paper's Eq. 39 measure against ``reference`` (a
    :class:`~modeshape_estimator.reference.ReferenceModes` or an array of shapes at
    ``positions_m``, one row per mode), when given.
+6. ``amplitude_steps`` (default): when some mode's phase turns against the carrier model
+   (other vehicles left or entered the deck), the shapes are refitted with a modal
+   amplitude that steps at those events, found jointly over the modes (:mod:`.events`);
+   the note in the warnings gives the step times.
 
 The crossing speed used by the rules is ``L / (exit - entry)`` from the passage's crossing
 stamps (the mean speed over the bridge). ``ModeResult.frequency_hz`` is the mean frequency
@@ -39,8 +43,8 @@ during the crossing (the paper's identified frequency); ``unloaded_frequency_hz`
 extrapolation to the vehicle standing at a node (the bridge alone; less robust on short
 passages); ``frequency_shift_hz`` the rise where the shape peaks.
 
-Cost: ~30 ms of CPU for a 15,000-sample passage with 3 modes (``make bench``; the
-tracked phase adds ~3 ms).
+Cost: ~35 ms of CPU for a 15,000-sample passage with 3 modes (``make bench``; the
+tracked phase adds ~3 ms); 1.5-2.6 s more when the step fit runs (traffic).
 
 :class:`EstimatorConfig` fields are ROS parameters (``vehicle_sensor.ros_params.param``:
 description and range); the passage cutter's options are nested under ``passage.``.
@@ -132,9 +136,9 @@ class EstimatorConfig(DictConfig):
         'shifts the frequency and the phase of the free vibration); false = carrier model '
         'only')
     amplitude_steps: bool = param(
-        False, 'Experimental: fit each shape with a piecewise-constant modal amplitude when '
-        'the free vibration steps during the passage (other vehicles entering or leaving '
-        'the deck)')
+        True, 'Fit the shapes with a modal amplitude that steps where other vehicles leave '
+        'or enter the deck (steps found jointly over the modes; runs only when a mode\'s '
+        'phase turns against the carrier model); false = the envelope alone')
     support_check: bool = param(
         True, 'Reject spectral peaks whose component does not vanish at the supports '
         '(forced lines) and pick the next one')
@@ -417,7 +421,7 @@ def _one_mode(ctx, k, f_c, snr, others):
     energy = float(np.sum(np.abs(w) ** 2))
     coherence = float(abs(np.sum(w ** 2)) / energy) if energy > 0 else 1.0
     spread = math.sqrt(max(0.0, 1.0 - coherence) / 2.0)
-    ctx.components[k] = (rec, theta, fit, band, others, spread)
+    ctx.components[k] = (rec, theta, fit, band, others, spread, carrier)
     notes = []
     if not found:
         notes.append(f'mode {k}: carrier refinement found no line within '
@@ -480,15 +484,29 @@ STEP_BAND_FACTOR = 3.0
 STEP_PHASE_SPREAD_RAD = 0.01
 #: Baseband rate of the step fit in units of the wide half-width
 STEP_SAMPLES_PER_HZ = 10.0
-#: Legendre terms of the phase drift in the step fit (the mass loading by the vehicles)
+#: Legendre terms of the phase drift in the step fit ('tracked' demodulation only)
 STEP_DRIFT_TERMS = 3
+#: Demodulation of the step fit's wide component. 'carrier' (default): a straight line
+#: through the carrier model's phase over the crossing, the drift fitted as a cubic spline
+#: in time with STEP_DRIFT_KNOTS knots per crossing; the steps keep their sharp phase
+#: turns. 'tracked': the tracked phase, which smooths each turn over the shape's band
+#: (Legendre drift of STEP_DRIFT_TERMS terms); measured on paper_traffic seeds 0-5 with
+#: the same fit: median 0.9987, worst 0.991, 8 of 18 >= 0.999 (carrier: all 18).
+STEP_DEMOD = 'carrier'
+#: Knots of the drift spline per crossing ('carrier' demodulation)
+STEP_DRIFT_KNOTS = 3
 
 
 def _amplitude_steps(ctx, modes):
     """
-    Refit the shapes with a piecewise-constant modal amplitude (:mod:`.events`).
+    Refit the shapes with a modal amplitude that steps at traffic events (:mod:`.events`).
 
-    Returns (modes, notes): the modes unchanged when no step is found.
+    Per mode: the component in a wide band (``STEP_BAND_FACTOR`` times the shape's, at most
+    the neighbour clip), demodulated (``STEP_DEMOD``) and sampled at ``STEP_SAMPLES_PER_HZ``
+    per Hz of that band; the band's gain and the sprung mass's transfer (when the vehicle
+    frequency is known) form the model's ``G``. The steps are fitted jointly over the
+    modes. Returns (modes, notes): the modes unchanged when no step is found or when no
+    mode's phase turns (``STEP_PHASE_SPREAD_RAD``).
     """
     cfg, length, speed = ctx.cfg, ctx.length, ctx.speed
     full = ctx.views[1]
@@ -500,7 +518,14 @@ def _amplitude_steps(ctx, modes):
         got = ctx.components.get(m.mode)
         if got is None:
             continue
-        rec, theta, fit, band, others, _ = got
+        rec, theta, fit, band, others, _, carrier = got
+        tracked = theta
+        if STEP_DEMOD == 'carrier':
+            # a straight line through the carrier's phase over the crossing: the carrier
+            # model's own frequency rise follows |z|^2, which steps with the amplitude
+            idx = np.arange(theta.size, dtype=np.float64)
+            line = np.polyfit(idx[rec.i0:rec.i1], carrier[rec.i0:rec.i1], 1)
+            theta = np.polyval(line, idx)
         f = float(fit.loaded_frequency_hz)
         dist = [abs(g - f) for g in others if g is not None and abs(g - f) > 1e-12]
         bw = STEP_BAND_FACTOR * band.half_width_hz
@@ -522,23 +547,37 @@ def _amplitude_steps(ctx, modes):
         z = z[pad0:pad0 + view.x.size]
         t_view = np.arange(view.x.size) / view.fs
         th = np.interp(t_view, np.arange(theta.size) / rec.fs, theta)
+        # start of the drift: the measured (tracked) phase against the demodulation (the
+        # drift is found by local steps: radians of it would be out of reach from zero)
+        drift0 = np.interp(t_view, np.arange(theta.size) / rec.fs, tracked - theta)
         w = z * np.exp(-1j * th)
         step = max(1, int(view.fs / (STEP_SAMPLES_PER_HZ * bw)))
         fs_b = view.fs / step
         i0b, i1b = -(-view.i0 // step), -(-view.i1 // step)
         wb = w[::step]
-        nfft = sp_fft.next_fast_len(2 * wb.size)
         sos = env._bandpass_sos(int(cfg.filter_order), float(wide.lo_hz), float(wide.hi_hz),
                                 float(view.fs))
+        reach = int(np.ceil(cfg.settle_cycles / bw * fs_b))
+        # zero padding by twice the settling time on each side: G's impulse response
+        # (the filter's, forward and backward) has decayed there, so the FFT does not wrap
+        nfft = sp_fft.next_fast_len(wb.size + 4 * reach)
         nu = sp_fft.fftfreq(nfft, 1.0 / fs_b)
         gain = np.abs(signal.sosfreqz(sos, worN=f + nu, fs=view.fs)[1]) ** 2
-        reach = int(np.ceil(cfg.settle_cycles / bw * fs_b))
+        if ctx.vehicle_hz:
+            # the sprung mass's transfer from the contact point to the sensor across the
+            # wide band (the steps' spectrum spreads over it), relative to the carrier
+            gain = gain * ev.vehicle_transfer(f + nu, ctx.vehicle_hz) / ev.vehicle_transfer(
+                f, ctx.vehicle_hz)
         inputs.append(dict(w=wb, x_m=view.chainage_m[::step][:wb.size],
                            t_s=t_view[::step], i0=i0b, i1=i1b, gain=gain, length_m=length,
                            knot_spacing_m=speed / band.half_width_hz,
                            window=(max(0, i0b - reach), i1b + reach),
                            supported_ends=cfg.end_mirror, drift_terms=STEP_DRIFT_TERMS,
-                           fs_b_hz=fs_b, half_width_hz=bw))
+                           fs_b_hz=fs_b, half_width_hz=bw,
+                           drift_knot_s=(length / speed / STEP_DRIFT_KNOTS
+                                         if STEP_DEMOD == 'carrier' else 0.0),
+                           transients_s=(full.entry_pos / full.fs, full.exit_pos / full.fs),
+                           drift_start=drift0[::step][:wb.size]))
         used.append((m, band.half_width_hz, bw))
     if not inputs:
         return modes, []
@@ -549,7 +588,7 @@ def _amplitude_steps(ctx, modes):
     if cand.size == 0:
         return modes, []
     steps, fits = ev.fit_steps(inputs, candidates_s=cand,
-                               min_separation_s=max(0.5 / u[2] for u in used))
+                               min_separation_s=min(0.5 / u[2] for u in used))
     if not steps:
         return modes, []
     out = list(modes)
@@ -560,7 +599,7 @@ def _amplitude_steps(ctx, modes):
             row = ctx.ref_rows[m.mode - 1]
             upd.update(mac=mac(shape, row), paper_mac=paper_mac(shape, row))
         out[modes.index(m)] = dataclasses.replace(m, **upd)
-    times = ', '.join(f'{t - t_in:.3g}' for t in steps)
+    times = ', '.join(f'{t - t_in:.2f}' for t in steps)
     note = (f'the free vibration of the bridge changed during the passage (other vehicles '
             f'entering or leaving the deck) at {times} s after entry: shapes fitted with a '
             f'piecewise-constant modal amplitude')

@@ -1,0 +1,109 @@
+"""
+The step fit (``amplitude_steps``, :mod:`modeshape_estimator.events`) on closed-form records.
+
+Record: ``sum_n A_n sin(n pi x / L) Re{Q_n(t) exp(i w_n t)}`` plus the vehicle's own tone,
+at 2 m/s over 30 m. At each step time ``t_s`` every mode's ``Q_n`` gains free vibration
+that starts from zero displacement (the leaving vehicle's kick is a velocity):
+``Q_n += i r_n exp(-i w_n t_s)``, so the record stays continuous (a vehicle leaving a
+real deck does not make the acceleration jump). Truth: ``sin(n pi x / L)`` and the step
+times.
+"""
+import numpy as np
+import pytest
+
+from modeshape_estimator.passage import extract_passages
+from modeshape_estimator.pipeline import estimate, EstimatorConfig
+from modeshape_estimator.reference import simply_supported_reference
+
+NS = 1_000_000_000
+L = 30.0
+V = 2.0
+FREQS = (3.83, 15.3, 34.4)
+STEP_TIME_TOL_S = 0.05         # the band of mode 1 is ~1 Hz wide: steps smeared over ~1 s
+
+
+def stepped_drive(amps, steps, *, fs=1000.0, margin_m=5.0):
+    """Closed-form passage; ``steps`` = [(t_s after entry, (r_1, r_2, r_3)), ...]."""
+    t = np.arange(-margin_m / V, (L + margin_m) / V, 1.0 / fs)
+    x = V * t
+    on = (x >= 0) & (x <= L)
+    f = 9.81 + 4e-3 * np.sin(2 * np.pi * 2.075 * t + 0.3)
+    for n, (fn, an) in enumerate(zip(FREQS, amps), start=1):
+        w = 2 * np.pi * fn
+        q = np.full(t.size, np.exp(1j * 0.7 * n), dtype=complex)
+        for ts, r in steps:
+            q = np.where(t >= ts, q + 1j * r[n - 1] * np.exp(-1j * w * ts), q)
+        f = f + an * np.where(on, np.sin(n * np.pi * x / L), 0.0) * np.real(
+            q * np.exp(1j * w * t))
+    t_ns = 5 * NS + np.round((t - t[0]) * NS).astype(np.int64)
+    k = np.arange(0, t.size, int(fs / 50))
+    (p,) = extract_passages(t_ns, f, t_ns[k], x[k], np.full(k.size, V), bridge_length_m=L)
+    return p
+
+
+def near_cancel_time(t_near, n=1, residual=0.1):
+    """Step time near ``t_near`` at which r = sin(w t) leaves |Q| = |cos(w t)| = residual."""
+    w = 2 * np.pi * FREQS[n - 1]
+    phase = 0.5 * np.pi - np.arcsin(residual) - 0.7 * n     # Q_0 = exp(0.7 i n)
+    k = np.round((w * t_near - phase) / (2 * np.pi))
+    return float((phase + 2 * np.pi * k) / w)
+
+
+def step_times(result):
+    """Step times (s after entry) from the estimator's note, or ()."""
+    import re
+    for w in result.warnings:
+        if 'free vibration of the bridge changed' in w:
+            got = re.search(r' at ([-0-9., e]+) s after entry', w).group(1)
+            return tuple(float(v) for v in got.split(','))
+    return ()
+
+
+def run(amps, steps):
+    p = stepped_drive(amps, steps)
+    ref = simply_supported_reference(L, 3, FREQS)
+    plain = estimate(p, EstimatorConfig(amplitude_steps=False), ref)
+    fitted = estimate(p, EstimatorConfig(), ref)          # the step fit is the default
+    return plain, fitted
+
+
+def _near_cancel_case():
+    ts1 = near_cancel_time(7.0)
+    w1 = 2 * np.pi * FREQS[0]
+    q0 = np.exp(0.7j)
+    r1 = -float(np.imag(q0 * np.exp(1j * w1 * ts1)))  # leaves |Q| = |cos(w t)| = 0.1
+    return [(ts1, (r1, 0.7, -0.8)), (9.0, (2.5, -1.0, 1.3))]
+
+
+CASES = {
+    'one step, equal': ((1e-3, 1e-3, 1e-3), [(6.0, (1.5, -0.8, 2.0))]),
+    'one step, unequal': ((1e-3, 5e-4, 2.5e-4), [(6.0, (1.5, -0.8, 2.0))]),
+    'two steps, unequal': ((1e-3, 5e-4, 2.5e-4),
+                           [(5.0, (0.8, 1.2, -1.5)), (10.0, (-1.5, 0.6, 2.0))]),
+    # mode 1's free vibration falls to a tenth at ~7.1 s, then grows at 9 s: the paper's
+    # envelope (and the tracked phase) take the dip for a node
+    'near-cancelling': ((1e-3, 1e-3, 1e-3), _near_cancel_case()),
+}
+
+
+@pytest.mark.parametrize('case', CASES)
+def test_steps_in_all_three_modes(case):
+    amps, steps = CASES[case]
+    plain, fitted = run(amps, steps)
+    # the envelope alone cannot follow the shapes
+    assert min(m.paper_mac for m in plain.modes) < 0.96
+    assert [m.mode for m in fitted.modes] == [1, 2, 3]
+    for m in fitted.modes:
+        assert m.paper_mac >= 0.999, (case, m.mode, m.paper_mac)
+    found = step_times(fitted)
+    assert len(found) == len(steps), found
+    for got, (ts, _) in zip(found, steps):
+        assert abs(got - ts) <= STEP_TIME_TOL_S, (case, found)
+
+
+def test_no_step_without_traffic():
+    # one vehicle: the free vibration is constant, the fit does not run (phase-spread gate)
+    plain, fitted = run((1e-3, 1e-3, 1e-3), [])
+    assert step_times(fitted) == ()
+    for a, b in zip(plain.modes, fitted.modes):
+        assert a.shape == b.shape and a.paper_mac >= 0.9999
