@@ -46,15 +46,19 @@ def test_smooth_road_contact_regression_reaches_0999(smooth_drives, speed):
 
 
 def test_smooth_road_16_m_s(smooth_drives):
-    # S_n = 0.07 for mode 1 and under two seconds on the bridge: the paper's envelope drops,
-    # the in-phase regression with the shape pinned at the abutments holds
+    # S_n = 0.07 for mode 1 and under two seconds on the bridge. Both hold >= 0.999: the
+    # pipeline's envelope (end mirror, fitted carrier, the vehicle frequency from the
+    # sub-cycle run-out) and the in-phase regression with the shape pinned at the
+    # abutments; the regression's edge is on the modes whose S_n shifts the components
+    # most against the band (mode 2 error 1 - MAC at most half the envelope's)
     sc, sim = smooth_drives[16.0]
     p = M.passage_from_simulation(sim)
     ours = macs('contact_ls', p, sc)
     paper = macs('paper', p, sc)
     print(f'\n16 m/s  paper {np.round(paper, 5)}  contact_ls {np.round(ours, 5)}')
     assert np.all(ours >= 0.999)
-    assert np.all(ours > paper)
+    assert np.all(paper >= 0.999)
+    assert 1.0 - ours[1] <= 0.5 * (1.0 - paper[1])
 
 
 def test_passage_only_record_needs_no_margins(smooth_drives):

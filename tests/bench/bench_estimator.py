@@ -10,12 +10,44 @@ Benchmark of the estimator core (``make bench``; prints figures and ratios, asse
 - The same passage with ``end_mirror`` off and with a constant carrier (what the options
   cost).
 - The paper's Table 2 traffic passage (``paper_traffic``, seed 0), where the step fit
-  (``amplitude_steps``, default) runs, against the envelope alone: its cost is outside the
-  50 ms goal of the single-vehicle passage (the fit does not run there).
+  (``amplitude_steps``, default) runs, against the envelope alone and against the paper
+  passage (ratio), and the exit-to-result time of the traffic passage against the 50 ms goal.
+- "before": the same traffic passage with the step fit of commit ``BEFORE_COMMIT`` (its
+  ``events.py`` read with ``git show`` into a temporary module, used by this benchmark only);
+  skipped when git or the commit is not there.
 """
 import time
 
 GOAL_S = 0.050
+#: the commit whose step fit (events.py) is timed as "before" (joint Levenberg-Marquardt)
+BEFORE_COMMIT = 'e95239a4a937fd32ebc063b590fd17f3b3181656'
+
+
+def _before_events():
+    """The step-fit module of ``BEFORE_COMMIT`` as a temporary module, or None."""
+    import importlib.util
+    import os
+    import subprocess
+    import tempfile
+
+    import modeshape_estimator
+    root = os.path.dirname(os.path.abspath(__file__))
+    try:
+        src = subprocess.run(
+            ['git', 'show', f'{BEFORE_COMMIT}:src/modeshape_estimator/modeshape_estimator/'
+             'events.py'], cwd=root, capture_output=True, text=True, check=True).stdout
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    tmp = tempfile.mkdtemp(prefix='bench_events_before_')
+    path = os.path.join(tmp, 'events_before.py')
+    with open(path, 'w') as fh:
+        fh.write(src)
+    # a module of the package (its relative imports resolve), never written into it
+    name = f'{modeshape_estimator.__name__}._bench_events_before'
+    spec = importlib.util.spec_from_file_location(name, path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
 
 
 def _times(fn, repeat, clock=time.perf_counter):
@@ -86,9 +118,28 @@ def main():
                              sim.chainage_m[:, 0], sim.speed_m_s, bridge_length_m=30.0)
     plain = EstimatorConfig(amplitude_steps=False)
     tp = _times(lambda: estimate(pt, plain, None), 5, time.process_time)
-    ts = _times(lambda: estimate(pt, cfg, None), 3, time.process_time)
+    ts = _times(lambda: estimate(pt, cfg, None), 5, time.process_time)
+    paper_cpu = cpu[len(cpu) // 2]
     print(f'paper_traffic (seed 0), CPU: envelope alone median {tp[2] * 1e3:7.1f} ms; with the '
-          f'step fit median {ts[1] * 1e3:7.1f} ms (ratio {ts[1] / tp[2]:.0f}x)')
+          f'step fit median {ts[2] * 1e3:7.1f} ms (ratio to the envelope alone '
+          f'{ts[2] / tp[2]:.1f}x, to the paper passage {ts[2] / paper_cpu:.1f}x, to the 50 ms '
+          f'goal {ts[2] / GOAL_S:.1f}x)')
+    te = _times(lambda: estimate(pt, cfg, None), 3)
+    print(f'  traffic passage, estimate (wall; the cut adds < 1 ms): median '
+          f'{te[1] * 1e3:7.1f} ms   ratio median/goal {te[1] / GOAL_S:.1f}')
+    old = _before_events()
+    if old is None:
+        print('  before: git or commit not available, not timed')
+        return 0
+    from modeshape_estimator import pipeline
+    new_ev = pipeline.ev
+    pipeline.ev = old
+    try:
+        tb = _times(lambda: estimate(pt, cfg, None), 3, time.process_time)
+    finally:
+        pipeline.ev = new_ev
+    print(f'  before (step fit of {BEFORE_COMMIT[:7]}): median {tb[1] * 1e3:7.1f} ms CPU   '
+          f'speed-up {tb[1] / ts[2]:.1f}x')
     return 0
 
 

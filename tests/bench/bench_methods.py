@@ -8,13 +8,15 @@ rough one the fit runs). Each method's median of ``REPEATS`` wall-clock times (a
 warm-up call) is printed beside the median of the paper's method as the pipeline runs it
 (``pipeline.estimate(passage, EstimatorConfig())``: identification included), timed
 alternately with it in the same run, and the ratio of the two; methods over the 100 ms
-target are flagged (2 cores, noisy: read ratios, not digits).
+target are flagged, and those over ``MARGIN_S`` (the margin goal that keeps a loaded 2-core
+CI machine under the target) are marked (2 cores, noisy: read ratios, not digits).
 """
 import time
 
 import numpy as np
 
 TARGET_S = 0.100
+MARGIN_S = 0.060
 REPEATS = 7
 
 
@@ -73,6 +75,8 @@ def main():
         if m > TARGET_S:
             slow.append(label)
             flag = '  OVER'
+        elif m > MARGIN_S:
+            flag = f'  over the {MARGIN_S * 1e3:.0f} ms margin'
         print(f'{label:>20} {m * 1e3:10.1f} {b * 1e3:9.1f} {m / b:8.2f} {m / TARGET_S:9.2f}{flag}')
     print(f'over the 100 ms target: {", ".join(slow)}' if slow else
           'every method under the 100 ms target')

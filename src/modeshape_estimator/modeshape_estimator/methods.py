@@ -59,10 +59,13 @@ Demodulation
     ``m (g + a_j)`` at the wheels' measured chainages, weighted by the unknown shape itself
     (:func:`force_model_shape`): ``q'' + 2 zeta w q' + w^2 q = -sum_j phi(x_j) m (g + a_j)``,
     observed as ``d^2/dt^2 [phi(x_0) q]`` (pair: minus mass 1 at the same chainage). ``phi``
-    (zero at both ends), ``w`` and ``zeta`` are fitted in the band's FFT bins (damping
-    probes, frequency scan, then Levenberg-Marquardt on shape, frequency and damping
-    together), on a record decimated to ``FM_PAIR_SAMPLES`` / ``FM_SINGLE_SAMPLES`` samples
-    per period of the band edge. Before any fit, a mode whose modal amplitude, driven by
+    (zero at both ends), ``w`` and ``zeta`` are fitted in the band's FFT bins (a band
+    centred on the given frequency; damping probes and a frequency scan scored by the
+    scaled model, the scan's ``FM_SCAN_FULL`` best points by one alternating step, then
+    Levenberg-Marquardt on shape, frequency and damping together), on a record decimated
+    to ``FM_PAIR_SAMPLES`` / ``FM_SINGLE_SAMPLES`` samples per period of the band edge
+    (the regression runs only for the modes that need it: kept, or as a starting shape).
+    Before any fit, a mode whose modal amplitude, driven by
     the measured wheel forces with the starting shape, is predicted steady
     (< ``STEADY_PREDICT``; no damping probe explains the band better than none) keeps the
     regression's shape (measured: a free vibration, e.g. mode 3 on ISO class A, predicts
@@ -116,7 +119,7 @@ Which works when (measured; ``tests/test_beyond_paper.py``, :func:`study_roughne
   with search bands it gives 0.19 / 0.18 / 0.94 (median).
 * Rough road, two sprung masses 0.725 m apart (:func:`recommend_spacing`):
   ``residual_fm`` (road cancelled, pumping modelled), 10 roads: median 1.0000 / 0.9999 /
-  1.0000, worst 1.0000 / 0.9996 / 0.9999; ``residual_ls`` alone: 0.89 / 0.82 / 1.0000
+  1.0000, worst 0.9999 / 0.9996 / 0.9999; ``residual_ls`` alone: 0.89 / 0.82 / 1.0000
   (mode 3 is not pumped). Peaks picked automatically on the residual (vehicle band kept
   out, ``min_snr`` 5) are right on 7 of 10 roads only: the pumped modes 1-2 stand 7-43
   times above their floor, as do lines at 1.0 and 8.9 Hz on three roads, so the FE (or
@@ -785,6 +788,8 @@ STEADY_RATIO = 1.5
 #: below ``STEADY_RATIO`` after the fit; modes 1-2 (pumped) predict >= 6.
 STEADY_PREDICT = 3.0
 SCAN_STARTS = 1
+#: Points of the frequency scan scored by an alternating step (the best of the cheap score)
+FM_SCAN_FULL = 3
 FM_GUESSES = ('sine', 'regression')   # starting shapes of the force model, best kept
 GOOD_FIT = 0.1                        # misfit below which no further start is tried
 FIT_LIMIT = 0.3
@@ -804,6 +809,9 @@ FM_MAX_ZETA = 0.1
 FM_ZETA_PROBES = (0.0, 0.005, 0.01, 0.02, 0.04)
 FM_PAIR_SAMPLES = 8.0
 FM_SINGLE_SAMPLES = 6.0
+FM_ITERATIONS = 2           # force_model_shape's default ``iterations``
+FM_SEARCH = 3.0             # ... and ``search``
+FM_GRAVITY = 9.81           # ... and ``gravity_m_s2``
 
 
 REGRESSION_BAND_FACTOR = 2.0
@@ -811,10 +819,10 @@ ZERO_ENDS = True
 NOISE_GAIN_LIMIT = 2.0
 
 
-def _banded_regression(sig, fs, x0, freqs, modes, length, v_mean, gain, i0, i1, *,
-                       use_track=True, vehicle=None, band_factor=None):
+def _band_regression(k, sig, fs, x0, freqs, modes, length, v_mean, gain, i0, i1, *,
+                     use_track=True, vehicle=None, band_factor=None):
     """
-    Regression of each mode on its own band of ``sig`` (margins used by the filter).
+    Regress mode ``k`` on its own band of ``sig`` (margins used by the filter).
 
     The contact and residual signals carry sensor noise weighted by ``w^2``: fitted on the
     whole record, the noise far above a mode (orders of magnitude stronger than the mode)
@@ -824,35 +832,30 @@ def _banded_regression(sig, fs, x0, freqs, modes, length, v_mean, gain, i0, i1, 
     filtered out with the rest.
     """
     sel = slice(i0, i1)
-    out = []
-    for k, (f, n) in enumerate(zip(freqs, modes)):
-        others = [g for j, g in enumerate(freqs) if j != k]
-        band = pass_band(f, n, v_mean, length, neighbours_hz=others, fs_hz=fs,
-                         envelope_factor=4.0 * (band_factor or REGRESSION_BAND_FACTOR))
-        if vehicle is not None and band_factor is not None and band_factor <= 1.0:
-            band = _noise_clip(band, f, vehicle)
-        y, _, _ = band_component(sig, fs, band, margins=(i0, sig.size - i1))
-        ints = [_intervals(k, np.asarray(freqs, dtype=float), v_mean, length)]
-        # a quasi-static part only where the band reaches down towards 0 Hz
-        low = 0 if band.lo_hz > 0.5 * f else None
-        track = _carrier_track(y, fs, f, band.half_width_hz, i0, i1) if use_track else None
-        if track is None:
-            comp = regression_components(y[sel], fs, x0[sel], [f], length, speed_m_s=v_mean,
-                                         weights=gain, intervals=ints, iterations=1,
-                                         low_intervals=low, zero_ends=ZERO_ENDS)[0]
-        else:
-            f_c, dphase = track
-            t_b = np.arange(i1 - i0) / fs
+    f, n = freqs[k], modes[k]
+    others = [g for j, g in enumerate(freqs) if j != k]
+    band = pass_band(f, n, v_mean, length, neighbours_hz=others, fs_hz=fs,
+                     envelope_factor=4.0 * (band_factor or REGRESSION_BAND_FACTOR))
+    if vehicle is not None and band_factor is not None and band_factor <= 1.0:
+        band = _noise_clip(band, f, vehicle)
+    y, _, _ = band_component(sig, fs, band, margins=(i0, sig.size - i1))
+    ints = [_intervals(k, np.asarray(freqs, dtype=float), v_mean, length)]
+    # a quasi-static part only where the band reaches down towards 0 Hz
+    low = 0 if band.lo_hz > 0.5 * f else None
+    track = _carrier_track(y, fs, f, band.half_width_hz, i0, i1) if use_track else None
+    if track is None:
+        return regression_components(y[sel], fs, x0[sel], [f], length, speed_m_s=v_mean,
+                                     weights=gain, intervals=ints, iterations=1,
+                                     low_intervals=low, zero_ends=ZERO_ENDS)[0]
+    f_c, dphase = track
+    t_b = np.arange(i1 - i0) / fs
 
-            def wts(g, dphase=dphase, f_c=f_c, t_b=t_b):
-                e = np.exp(1j * (dphase[sel] - 2.0 * np.pi * (g - f_c) * t_b))
-                return e * gain(g) if gain is not None else e
-            comp = regression_components(y[sel], fs, x0[sel], [f_c], length,
-                                         speed_m_s=v_mean, weights=wts, intervals=ints,
-                                         iterations=0, low_intervals=low,
-                                         zero_ends=ZERO_ENDS)[0]
-        out.append(comp)
-    return out
+    def wts(g, dphase=dphase, f_c=f_c, t_b=t_b):
+        e = np.exp(1j * (dphase[sel] - 2.0 * np.pi * (g - f_c) * t_b))
+        return e * gain(g) if gain is not None else e
+    return regression_components(y[sel], fs, x0[sel], [f_c], length, speed_m_s=v_mean,
+                                 weights=wts, intervals=ints, iterations=0, low_intervals=low,
+                                 zero_ends=ZERO_ENDS)[0]
 
 
 def _noise_clip(band, f, vehicle):
@@ -892,21 +895,29 @@ def _sliced(fn, sel):
     return part
 
 
-def _force_model(spec, pre, passage, vehicle, comps, k, modes, v_mean, fs, length, zeta,
-                 f_given, start_shape=None):
-    c = comps[k]
-    others = [o.frequency_hz for j, o in enumerate(comps) if j != k]
-    band = pass_band(c.frequency_hz, modes[k], v_mean, length, neighbours_hz=others, fs_hz=fs)
+def _force_model(spec, pre, passage, vehicle, regress, k, freqs, modes, v_mean, fs, length,
+                 zeta, start_shape=None):
+    """
+    Mode ``k`` by the force model; ``regress()`` gives the regression's component.
+
+    The regression (its carrier track and fit) is computed only where it is needed: as
+    the answer (steady free vibration, misfit) or as a starting shape after the others.
+    The band is centred on the given frequency ``freqs[k]`` (the model fits the bare
+    bridge's frequency; the regression's loaded carrier moves with the road's pumping).
+    """
+    f_given = freqs[k]
+    others = [g for j, g in enumerate(freqs) if j != k]
+    band = pass_band(f_given, modes[k], v_mean, length, neighbours_hz=others, fs_hz=fs)
     # the model explains the whole mode (quasi-static part included): a wider band helps
-    half = max(band.half_width_hz, min([FM_BAND_FRACTION * c.frequency_hz]
-                                       + [0.3 * abs(c.frequency_hz - g) for g in others]))
-    band = band._replace(lo_hz=c.frequency_hz - half, hi_hz=c.frequency_hz + half,
-                         half_width_hz=half)
-    init = c.signed_at(np.linspace(0.0, length, 201))
-    scale = float(np.max(np.abs(init))) or 1.0
+    half = max(band.half_width_hz, min([FM_BAND_FRACTION * f_given]
+                                       + [0.3 * abs(f_given - g) for g in others]))
+    band = band._replace(lo_hz=f_given - half, hi_hz=f_given + half, half_width_hz=half)
+    grid = np.linspace(0.0, length, 201)
 
     def start(xq):
-        return np.interp(xq, np.linspace(0.0, length, 201), init / scale)
+        init = regress().signed_at(grid)
+        scale = float(np.max(np.abs(init))) or 1.0
+        return np.interp(xq, grid, init / scale)
 
     def sine(xq):
         return np.sin(modes[k] * np.pi * np.asarray(xq) / length)
@@ -917,14 +928,15 @@ def _force_model(spec, pre, passage, vehicle, comps, k, modes, v_mean, fs, lengt
     tried = [guesses[g] for g in FM_GUESSES]
     if start_shape is not None:
         tried.insert(0, start_shape)
+    # the decimated record, its band and the bases do not depend on the start: once
+    intervals = _intervals(k, np.asarray(freqs, dtype=float), v_mean, length)
+    prep = _fm_prepare(pre.signal, x, acc, fs, (band.lo_hz, band.hi_hz), length, vehicle,
+                       intervals, FM_GRAVITY, spec.signal == 'residual')
     for i, guess in enumerate(tried):
-        fit = force_model_shape(pre.signal, x, acc, fs, f_given,
-                                (band.lo_hz, band.hi_hz), length, vehicle, init_shape=guess,
-                                intervals=int(c.knots.size - 7), zeta=zeta,
-                                residual=spec.signal == 'residual',
-                                steady_below=STEADY_PREDICT if i == 0 else None)
+        fit = _fm_fit(_fm_start(prep, guess), f_given, zeta=zeta, iterations=FM_ITERATIONS,
+                      search=FM_SEARCH, steady_below=STEADY_PREDICT if i == 0 else None)
         if not np.isfinite(fit.residual):
-            return c        # a steady free vibration: the regression's model holds
+            return regress()    # a steady free vibration: the regression's model holds
         if best is None or fit.residual < best.residual:
             best = fit
         if best.residual < GOOD_FIT:
@@ -933,7 +945,7 @@ def _force_model(spec, pre, passage, vehicle, comps, k, modes, v_mean, fs, lengt
         # the bridge vibrates with a steady amplitude (a free vibration set off at entry):
         # the regression's model holds and is the better-conditioned estimate; or the force
         # model does not explain the band (traffic, unknown forces): keep the regression
-        return c
+        return regress()
     return Component(best.frequency_hz, best.coef.astype(complex), best.knots, 0.0)
 
 
@@ -1006,15 +1018,16 @@ def estimate_shapes(method, passage, vehicle, frequencies_hz, positions_m, *,
                    'covered by the trailing one (record too short after exit)')
             raise EstimatorError(msg)
         gain = _sliced(pre.gain, sel) if pre.gain is not None else None
-        comps = _banded_regression(pre.signal, fs, x0, freqs, modes, length, v_mean, gain,
-                                   i0, i1, use_track=True,
-                                   vehicle=v if spec.signal != 'body' else None,
-                                   band_factor=band_factor)
-        for k, c in enumerate(comps):
+        for k in range(len(freqs)):
+            regress = functools.lru_cache(maxsize=1)(functools.partial(
+                _band_regression, k, pre.signal, fs, x0, freqs, modes, length, v_mean, gain,
+                i0, i1, use_track=True, vehicle=v if spec.signal != 'body' else None,
+                band_factor=band_factor))
             if spec.demodulation == 'force_model':
-                c = _force_model(spec, pre, passage, v, comps, k, modes, v_mean, fs, length,
-                                 zeta, freqs[k],
-                                 None if start_shapes is None else start_shapes[k])
+                c = _force_model(spec, pre, passage, v, regress, k, freqs, modes, v_mean, fs,
+                                 length, zeta, None if start_shapes is None else start_shapes[k])
+            else:
+                c = regress()
             s = c.signed_at(pos)
             shapes.append(s)
             amps.append(np.abs(c.complex_at(pos)))
@@ -1175,7 +1188,7 @@ class _FMData(NamedTuple):
     bins: np.ndarray        # FFT bins of the band
     w2: np.ndarray          # -(2 pi f_bin)^2
     y: np.ndarray           # band bins of the data
-    shift: object           # None or sparse (n, n) interpolation onto the leading clock
+    ops: object             # None or sparse (n, 2n) [D2, -S D2] (pair: observation)
     nfft: int
 
 
@@ -1199,63 +1212,95 @@ def _inner_basis(x_m, knots):
     return _basis_sparse(x_m, knots)[:, 1:-1]
 
 
+def _second_difference_matrix(n, fs):
+    """Sparse ``D2``: central second differences (rows 1..n-2), zero first and last rows."""
+    i = np.arange(1, n - 1)
+    rows = np.repeat(i, 3)
+    cols = (i[:, None] + np.arange(-1, 2)[None, :]).ravel()
+    vals = np.tile(np.array([1.0, -2.0, 1.0]) * fs ** 2, i.size)
+    return sparse.csr_matrix((vals, (rows, cols)), shape=(n, n))
+
+
+def _pair_operator(x, fs):
+    """Sparse (n, 2n) ``[D2, -S D2]``: mass 0's second difference minus mass 1's, shifted."""
+    n = x.shape[0]
+    d2 = _second_difference_matrix(n, fs)
+    return sparse.hstack([d2, -(_shift_matrix(x, fs) @ d2)], format='csr')
+
+
 def _fm_observe(d, gains, h):
     """
     Band bins of ``d^2/dt^2 [gain_j(t) h(t)]`` (pair: mass 0 minus mass 1 shifted).
 
-    ``gains[j]`` (n, K) and ``h`` (n,) or (n, K); returns (n_bins, K). Single mass: the
-    derivative is exact (``-w^2`` on the FFT bins). Pair: central second differences on the
-    decimated clock (their gain ``1 - (w dt)^2 / 12`` is the same for both masses and
-    nearly constant over a band, so it only scales the shape) before reading mass 1 where
-    it stood at mass 0's chainage.
+    ``gains`` holds the masses' gains stacked along axis 0, (a n, K) or (a n, 1), and ``h``
+    is (n,) or (n, K); returns (n_bins, K). Single mass: the derivative is exact (``-w^2``
+    on the FFT bins). Pair: central second differences on the decimated clock (their gain
+    ``1 - (w dt)^2 / 12`` is the same for both masses and nearly constant over a band, so
+    it only scales the shape) before reading mass 1 where it stood at mass 0's chainage:
+    one sparse product with the prepared ``[D2, -S D2]`` (``d.ops``).
     """
     h2 = h if h.ndim == 2 else h[:, None]
-    if d.shift is None:
-        spec = np.fft.rfft(gains[0] * h2, d.nfft, axis=0)
+    if d.ops is None:
+        spec = sp_fft.rfft(gains * h2, d.nfft, axis=0)
         return spec[d.bins] * d.w2[:, None]
-    acc = []
-    for j in range(2):
-        p = gains[j] * h2
-        dd = np.zeros_like(p)
-        dd[1:-1] = (p[2:] - 2.0 * p[1:-1] + p[:-2]) * d.fs ** 2
-        acc.append(dd)
-    return np.fft.rfft(acc[0] - d.shift @ acc[1], d.nfft, axis=0)[d.bins]
+    p = gains * np.concatenate([h2, h2], axis=0)
+    return sp_fft.rfft(d.ops @ p, d.nfft, axis=0)[d.bins]
 
 
 class _FMBasis(NamedTuple):
-    gain: list      # per mass: (n, K) dense inner B-splines, zero off the bridge
+    gain: np.ndarray  # (a n, K) dense inner B-splines of each mass (stacked), 0 off the bridge
     load: np.ndarray  # (n, K) modal load of each basis function: -sum_j B_k(x_j) f_j
     gain_sp: list   # the same, sparse (CSR, <= 4 per row): products with a shape vector
-    load_sp: object  # without BLAS (whose threads cost more than they save at this size)
+    #                 without BLAS (whose threads cost more than they save at this size)
 
 
 def _fm_basis(d, knots):
-    na = d.x.shape[1]
-    gain = []
-    load = 0.0
-    for j in range(na):
-        on = (d.x[:, j] >= knots[0]) & (d.x[:, j] <= knots[-1])
-        b = _inner_basis(d.x[:, j], knots).toarray() * on[:, None]
-        gain.append(b)
-        load = load - b * d.force[:, j:j + 1]
-    return _FMBasis(gain, load, [sparse.csr_matrix(g) for g in gain],
-                    sparse.csr_matrix(load))
+    gain_sp = []
+    for j in range(d.x.shape[1]):
+        b = _inner_basis(d.x[:, j], knots)
+        off = (d.x[:, j] < knots[0]) | (d.x[:, j] > knots[-1])
+        b.data[np.repeat(off, np.diff(b.indptr))] = 0.0     # zero off the bridge
+        gain_sp.append(b)
+    gain = [g.toarray() for g in gain_sp]
+    load = -sum(g * d.force[:, j:j + 1] for j, g in enumerate(gain))
+    return _FMBasis(np.concatenate(gain, axis=0), load, gain_sp)
+
+
+def _fm_gains(d, fb, a_coef):
+    """Per mass, the shape ``phi(x_j(t))`` of coefficients ``a_coef``, and the modal load."""
+    ga = [g @ a_coef for g in fb.gain_sp]
+    return ga, -sum(d.force[:, j] * g for j, g in enumerate(ga))
 
 
 def _fm_columns(d, fb, a_coef, f_hz, zeta, *, jacobian=False):
     """Band bins of the model's columns: P (gain basis x h(a)) and, optionally, Q."""
-    h = _oscillator(fb.load_sp @ a_coef, d.fs, f_hz, zeta)
+    ga, load = _fm_gains(d, fb, a_coef)
+    h = _oscillator(load, d.fs, f_hz, zeta)
     p = _fm_observe(d, fb.gain, h)
     if not jacobian:
         return p, None
     hk = _oscillator(fb.load, d.fs, f_hz, zeta)
-    ga = [g @ a_coef for g in fb.gain_sp]
-    q = _fm_observe(d, [gj[:, None] * np.ones((1, hk.shape[1])) for gj in ga], hk)
+    q = _fm_observe(d, np.concatenate(ga)[:, None], hk)
     return p, q
+
+
+def _fm_model(d, fb, a_coef, f_hz, zeta):
+    """Return the band bins of the model itself, ``P(a) a``, as one column (stacked)."""
+    ga, load = _fm_gains(d, fb, a_coef)
+    h = _oscillator(load, d.fs, f_hz, zeta)
+    m = _fm_observe(d, np.concatenate(ga)[:, None], h)[:, 0]
+    return np.concatenate([m.real, m.imag])
 
 
 def _stack(c):
     return np.vstack([c.real, c.imag])
+
+
+def _fm_score(d, fb, a_coef, f_hz, zeta, yv):
+    """Return the misfit of the model of shape ``a_coef`` at its best scale (no gain fit)."""
+    m = _fm_model(d, fb, a_coef, f_hz, zeta)
+    mm = float(m @ m)
+    return float(np.linalg.norm(yv - (float(m @ yv) / mm) * m)) if mm > 0 else np.inf
 
 
 def _fm_solve(d, fb, a_coef, f_hz, zeta):
@@ -1283,18 +1328,19 @@ def _fm_refine(d, fb, a_coef, f_fit, z_fit, zeta, dur, iterations):
     fit_zeta = zeta is None
     y = np.concatenate([d.y.real, d.y.imag])
     ny = max(float(np.linalg.norm(y)), 1e-300)
-    p, _ = _fm_columns(d, fb, a_coef, f_fit, z_fit)
-    m = _stack(p) @ a_coef
-    mm = float(m @ m)
-    if mm > 0 and float(m @ y) > 0:
-        a_coef = a_coef * math.sqrt(float(m @ y) / mm)     # the model is quadratic in a
 
     def state(a, f, z):
         pc, qc = _fm_columns(d, fb, a, f, z, jacobian=True)
-        pm = _stack(pc)
-        return pm, _stack(qc), y - pm @ a
+        return _stack(pc), _stack(qc)
 
-    pm, qm, r = state(a_coef, f_fit, z_fit)
+    pm, qm = state(a_coef, f_fit, z_fit)
+    m = pm @ a_coef
+    mm = float(m @ m)
+    if mm > 0 and float(m @ y) > 0:
+        # the model is quadratic in a; its columns P and Q are linear in a
+        s = math.sqrt(float(m @ y) / mm)
+        a_coef, pm, qm = a_coef * s, pm * s, qm * s
+    r = y - pm @ a_coef
     mis = float(np.linalg.norm(r)) / ny
     f_lo, f_hi = f_fit - FM_FREQ_REACH / dur, f_fit + FM_FREQ_REACH / dur
     df, dz = FM_FREQ_TOL / dur, FM_ZETA_STEP
@@ -1302,13 +1348,15 @@ def _fm_refine(d, fb, a_coef, f_fit, z_fit, zeta, dur, iterations):
     nk = a_coef.size
     for _ in range(FM_LM_STEPS * max(int(iterations), 1)):
         if jac is None:
+            if pm is None:
+                pm, qm = state(a_coef, f_fit, z_fit)
             model = y - r
             cols = [pm + qm]
-            pf, _ = _fm_columns(d, fb, a_coef, f_fit + df, z_fit)
-            cols.append(((_stack(pf) @ a_coef - model) / df)[:, None])
+            # trial points and the difference quotients need the model only (one column)
+            cols.append(((_fm_model(d, fb, a_coef, f_fit + df, z_fit) - model) / df)[:, None])
             if fit_zeta:
-                pz, _ = _fm_columns(d, fb, a_coef, f_fit, z_fit + dz)
-                cols.append(((_stack(pz) @ a_coef - model) / dz)[:, None])
+                pz = _fm_model(d, fb, a_coef, f_fit, z_fit + dz)
+                cols.append(((pz - model) / dz)[:, None])
             jac = np.hstack(cols)
             jtj = jac.T @ jac
             grad = jac.T @ r
@@ -1317,12 +1365,12 @@ def _fm_refine(d, fb, a_coef, f_fit, z_fit, zeta, dur, iterations):
         a2 = a_coef + step[:nk]
         f2 = float(np.clip(f_fit + step[nk], f_lo, f_hi))
         z2 = float(np.clip(z_fit + step[nk + 1], 0.0, FM_MAX_ZETA)) if fit_zeta else z_fit
-        pm2, qm2, r2 = state(a2, f2, z2)
+        r2 = y - _fm_model(d, fb, a2, f2, z2)
         mis2 = float(np.linalg.norm(r2)) / ny
         if mis2 < mis:
             gain = (mis - mis2) / max(mis, 1e-300)
-            a_coef, f_fit, z_fit, pm, qm, r, mis = a2, f2, z2, pm2, qm2, r2, mis2
-            lam, jac = max(lam / 10.0, 1e-9), None
+            a_coef, f_fit, z_fit, r, mis = a2, f2, z2, r2, mis2
+            lam, jac, pm, qm = max(lam / 10.0, 1e-9), None, None, None
             if gain < FM_LM_GAIN:
                 break
         else:
@@ -1352,6 +1400,23 @@ def _fm_rate(fs_hz, band_hi_hz, residual):
 def _fm_setup(y, x_m, accel_m_s2, fs_hz, band_hz, length_m, vehicle, intervals,
               gravity_m_s2, residual, init_shape):
     """Prepare one force-model fit: the crossing, decimated, its band bins and the bases."""
+    st = _fm_prepare(y, x_m, accel_m_s2, fs_hz, band_hz, length_m, vehicle, intervals,
+                     gravity_m_s2, residual)
+    return _fm_start(st, init_shape)
+
+
+def _fm_start(st, init_shape):
+    """Return the prepared fit ``st`` with a starting shape's coefficients (max 1)."""
+    xg = np.linspace(0.0, st.length_m, st.bg.shape[0])
+    s0 = init_shape(xg) if init_shape is not None else np.sin(np.pi * xg / st.length_m)
+    a_coef = np.linalg.lstsq(st.bg, s0, rcond=None)[0]
+    a_coef /= max(np.max(np.abs(st.bg @ a_coef)), 1e-300)
+    return st._replace(a_coef=a_coef)
+
+
+def _fm_prepare(y, x_m, accel_m_s2, fs_hz, band_hz, length_m, vehicle, intervals,
+                gravity_m_s2, residual):
+    """Prepare the start-independent part of :func:`_fm_setup` (``a_coef`` None)."""
     v = as_vehicle(vehicle)
     x = np.atleast_2d(np.asarray(x_m, dtype=np.float64).T).T
     acc = np.atleast_2d(np.asarray(accel_m_s2, dtype=np.float64).T).T
@@ -1375,16 +1440,13 @@ def _fm_setup(y, x_m, accel_m_s2, fs_hz, band_hz, length_m, vehicle, intervals,
     bins = np.flatnonzero((freq >= band_hz[0]) & (freq <= band_hz[1]))
     w2 = -(2.0 * np.pi * freq[bins]) ** 2
     ybins = np.fft.rfft(yd, nfft)[bins]
-    shift = _shift_matrix(x, fs) if residual else None
-    d = _FMData(fs, x, force, bins, w2, ybins, shift, nfft)
+    ops = _pair_operator(x, fs) if residual else None
+    d = _FMData(fs, x, force, bins, w2, ybins, ops, nfft)
     knots = _knots(length_m, intervals)
     fb = _fm_basis(d, knots)
     xg = np.linspace(0.0, length_m, 8 * intervals + 1)
     bg = _inner_basis(xg, knots).toarray()
-    s0 = init_shape(xg) if init_shape is not None else np.sin(np.pi * xg / length_m)
-    a_coef = np.linalg.lstsq(bg, s0, rcond=None)[0]
-    a_coef /= max(np.max(np.abs(bg @ a_coef)), 1e-300)
-    return _FMSetup(d, fb, bg, a_coef, x, knots, n, float(length_m))
+    return _FMSetup(d, fb, bg, None, x, knots, n, float(length_m))
 
 
 def _amplitude_ratio(st, a_coef, f_hz, zeta):
@@ -1395,7 +1457,7 @@ def _amplitude_ratio(st, a_coef, f_hz, zeta):
     near 1 for a free vibration set off at entry, large where the road pumps the mode.
     """
     d = st.d
-    h = _oscillator(st.fb.load_sp @ a_coef, d.fs, f_hz, zeta)
+    h = _oscillator(_fm_gains(d, st.fb, a_coef)[1], d.fs, f_hz, zeta)
     spec_h = np.fft.fft(h, d.nfft)
     keep_bins = np.zeros(d.nfft, bool)
     keep_bins[d.bins] = True
@@ -1408,8 +1470,9 @@ def _amplitude_ratio(st, a_coef, f_hz, zeta):
 
 
 def force_model_shape(y, x_m, accel_m_s2, fs_hz, f_hz, band_hz, length_m, vehicle, *,
-                      init_shape=None, intervals=12, zeta=None, gravity_m_s2=9.81,
-                      residual=False, iterations=2, search=3.0, steady_below=None):
+                      init_shape=None, intervals=12, zeta=None, gravity_m_s2=FM_GRAVITY,
+                      residual=False, iterations=FM_ITERATIONS, search=FM_SEARCH,
+                      steady_below=None):
     """
     Shape of one mode from its band of ``y`` with the modal force of the measured wheels.
 
@@ -1463,6 +1526,12 @@ def force_model_shape(y, x_m, accel_m_s2, fs_hz, f_hz, band_hz, length_m, vehicl
     """
     st = _fm_setup(y, x_m, accel_m_s2, fs_hz, band_hz, length_m, vehicle, intervals,
                    gravity_m_s2, residual, init_shape)
+    return _fm_fit(st, f_hz, zeta=zeta, iterations=iterations, search=search,
+                   steady_below=steady_below)
+
+
+def _fm_fit(st, f_hz, *, zeta, iterations, search, steady_below):
+    """:func:`force_model_shape` on a prepared, started fit ``st`` (:func:`_fm_setup`)."""
     d, fb, bg, a_coef = st.d, st.fb, st.bg, st.a_coef
     dur = st.n / d.fs
     f_fit = float(f_hz)
@@ -1483,15 +1552,20 @@ def force_model_shape(y, x_m, accel_m_s2, fs_hz, f_hz, band_hz, length_m, vehicl
                                     or probe(0.0) <= probe(FM_ZETA_PROBES[1])):
             full = np.concatenate([[0.0], a_coef, [0.0]])
             return ForceModelFit(f_fit, z_fit, full, st.knots, np.nan, pred)
+    yv = np.concatenate([d.y.real, d.y.imag])
     if zeta is None:
-        # starting damping: the probe that explains the band best with the starting shape
-        z_fit = min(FM_ZETA_PROBES, key=probe)
+        # starting damping: the probe whose scaled model (starting shape) explains the band
+        # best (cheap score, one column)
+        z_fit = min(FM_ZETA_PROBES, key=lambda z: _fm_score(d, fb, a_coef, f_fit, z, yv))
 
-    # coarse scan; each point scored by one alternating step (robust to a poor start)
+    # coarse scan: every point by the misfit of the scaled model (one column, cheap), the
+    # FM_SCAN_FULL best of those by one alternating step (robust to a poor start)
     half = min(search / dur, max(SCAN_FRACTION * f_fit, 1.0 / dur))
     grid = f_fit + np.arange(-half, half + 1e-12, min(FM_SCAN_STEP / dur, half / 4))
+    cheap = [_fm_score(d, fb, a_coef, g, z_fit, yv) for g in grid]
+    keep = np.sort(np.argsort(cheap, kind='stable')[:FM_SCAN_FULL])
     scored = []
-    for g in grid:
+    for g in grid[keep]:
         b, m1 = _fm_solve(d, fb, a_coef, g, z_fit)
         pk = float(np.max(np.abs(bg @ b)))
         if pk > 0:

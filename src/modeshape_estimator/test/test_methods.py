@@ -203,3 +203,60 @@ def test_oscillator_matches_closed_form_steady_state():
     exact = np.real(np.exp(1j * om * t) / (w * w - om * om + 2j * zeta * w * om))
     late = t > 20
     assert np.max(np.abs(h[late] - exact[late])) < 1e-3 * np.max(np.abs(exact))
+
+
+def _pair_record(fs, n, speed=2.0, spacing=0.725, start=-5.0):
+    t = np.arange(n) / fs
+    x0 = start + speed * t
+    return t, np.stack([x0, x0 - spacing], axis=1)
+
+
+def test_pair_operator_is_a_second_difference_read_where_the_leader_stood():
+    # [D2, -S D2] on (p0; p1): D2 p0 exactly, and mass 1's second difference read at the
+    # instant it stood where mass 0 is (t + d / v); closed forms for a sinusoid: the second
+    # difference of sin(w t) is -(2 - 2 cos(w dt)) fs^2 sin(w t); the 4-point Lagrange
+    # read-out at 20 samples per period is within 3e-4 of the amplitude (bound 1e-3)
+    fs, f, speed, spacing = 100.0, 5.0, 2.0, 0.725
+    t, x = _pair_record(fs, 3000, speed, spacing)
+    ops = M._pair_operator(x, fs)
+    w = 2 * np.pi * f
+    lam = (2 - 2 * np.cos(w / fs)) * fs ** 2
+    p = np.sin(w * t)
+    zero = np.zeros_like(p)
+    d0 = ops @ np.concatenate([p, zero])
+    assert np.max(np.abs(d0[1:-1] + lam * p[1:-1])) < 1e-9 * lam
+    assert d0[0] == 0.0 and d0[-1] == 0.0
+    d1 = ops @ np.concatenate([zero, p])
+    lag = int(spacing / speed * fs) + 4
+    inner = slice(4, t.size - lag)
+    expect = lam * np.sin(w * (t + spacing / speed))
+    assert np.max(np.abs(d1[inner] - expect[inner])) < 1e-3 * lam
+
+
+@pytest.mark.parametrize('residual', [False, True])
+def test_force_model_columns_are_linear_in_the_shape(residual):
+    # the model m(a) = P(a) a with P linear in a: the one-column model equals P(a) a, the
+    # Jacobian's second block Q(a) d equals P(d) a, and the central difference of the
+    # (quadratic) model is (P + Q) d exactly (up to rounding)
+    rng = np.random.default_rng(7)
+    fs, n = 1000.0, 20000
+    t, x = _pair_record(fs, n)
+    acc = rng.standard_normal((n, 2))
+    y = rng.standard_normal(n)
+    if not residual:
+        x, acc = x[:, :1], acc[:, :1]
+    st = M._fm_prepare(y, x, acc, fs, (13.8, 16.9), 30.0, VEH, 8, 9.81, residual)
+    d, fb = st.d, st.fb
+    k = st.bg.shape[1]
+    a, dv = rng.standard_normal(k), rng.standard_normal(k)
+    f, z = 15.3, 0.01
+    p, q = M._fm_columns(d, fb, a, f, z, jacobian=True)
+    pm, qm = M._stack(p), M._stack(q)
+    m = M._fm_model(d, fb, a, f, z)
+    scale = np.max(np.abs(m))
+    assert np.max(np.abs(m - pm @ a)) < 1e-10 * scale
+    pd, _ = M._fm_columns(d, fb, dv, f, z)
+    assert np.max(np.abs(qm @ dv - M._stack(pd) @ a)) < 1e-10 * scale
+    eps = 1e-3
+    cd = (M._fm_model(d, fb, a + eps * dv, f, z) - M._fm_model(d, fb, a - eps * dv, f, z))
+    assert np.max(np.abs(cd / (2 * eps) - (pm + qm) @ dv)) < 1e-7 * scale
