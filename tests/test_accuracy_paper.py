@@ -163,7 +163,7 @@ def test_traffic_shapes_reach_the_paper(traffic_seeds):
     (``amplitude_steps``, :mod:`modeshape_estimator.events`). Each accompanying vehicle
     that leaves the deck during the passage steps the bridge's free vibration in every mode
     at once and kinks the deflection under the sensor; the fit finds the exits within
-    ~0.09 s. Measured: median 0.99997, worst 0.9993 (seed 1 mode 3:
+    ~0.09 s. Measured: median 0.99997, worst 0.99978 (seed 1 mode 3:
     three exits within 1.3 s, one nearly cancels mode 1's vibration; the envelope alone
     gives 0.62 for its mode 1).
     """

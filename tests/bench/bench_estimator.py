@@ -38,15 +38,15 @@ def _before_events():
              'events.py'], cwd=root, capture_output=True, text=True, check=True).stdout
     except (OSError, subprocess.CalledProcessError):
         return None
-    tmp = tempfile.mkdtemp(prefix='bench_events_before_')
-    path = os.path.join(tmp, 'events_before.py')
-    with open(path, 'w') as fh:
-        fh.write(src)
-    # a module of the package (its relative imports resolve), never written into it
-    name = f'{modeshape_estimator.__name__}._bench_events_before'
-    spec = importlib.util.spec_from_file_location(name, path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    with tempfile.TemporaryDirectory(prefix='bench_events_before_') as tmp:
+        path = os.path.join(tmp, 'events_before.py')
+        with open(path, 'w') as fh:
+            fh.write(src)
+        # a module of the package (its relative imports resolve), never written into it
+        name = f'{modeshape_estimator.__name__}._bench_events_before'
+        spec = importlib.util.spec_from_file_location(name, path)
+        mod = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(mod)
     return mod
 
 

@@ -36,20 +36,26 @@ rate, ``w(t)``, is modelled as ``G[phi(x(t)) Q(t)] + sum_k e_k G[delta(t - t_k)]
 
 Fit (:func:`fit_steps`)
 -----------------------
-For given step times the fit is bilinear. A sweep of alternating least squares (``q`` and
-the drift for a given shape, the shape for a given ``Q``) is followed by Levenberg-Marquardt
-on all parameters at once (:meth:`_Mode.refine`). Alternating least squares alone creeps
-along the valley where the shape and the step amplitudes trade off, and stops far from the
-minimum (seed 1, true exit times: 0.56 against 0.995 for mode 1). Fits of a set of steps
-start from every sign pattern of the segments between the steps and keep the lowest
-residual (:meth:`_Mode.best_fit`): a step that nearly cancels the vibration turns the
-measured phase by ~pi, which a start from the tracked phase takes for a node.
+For given step times the fit is bilinear. The complex step amplitudes ``q`` are linear for
+a given shape and drift: they are eliminated (variable projection, solved exactly at every
+trial), and Levenberg-Marquardt (Nielsen's damping update) runs on the shape and the drift
+only, with the Kaufman Jacobian (:meth:`_Mode.refine`). Alternating least squares alone
+creeps along the valley where the shape and the step amplitudes trade off, and stops far
+from the minimum (seed 1, true exit times: 0.56 against 0.995 for mode 1); so does a joint
+Levenberg-Marquardt on all parameters, more slowly (most fits from a sign start ran into
+the 30-iteration cap; eliminated, most converge in ~5). Fits of a set of steps start from
+every sign pattern of the segments between the steps (:meth:`_Mode.best_fit`): a step that
+nearly cancels the vibration turns the measured phase by ~pi, which a start from the
+tracked phase takes for a node. Every start is refined for three iterations, and the two
+lowest residuals to convergence.
 
 The steps are found jointly over the modes (one vehicle changes all modes at once):
 
 - A forward path adds, up to ``max_steps``, the candidate time that most reduces the
   residuals (linear score). It searches that time with the others held (parabolas,
-  span halved per round) and refits.
+  span halved per round, two rounds) and refits (from two sign patterns and the warm
+  start). Each trial of a search is a warm-started fit of every mode to a relative
+  tolerance of 1e-5; a set of times met again is not refitted.
 - Backward elimination from the longest set drops, one at a time, the step whose removal
   costs least, and re-places its neighbours.
 - Of all the sets visited, the one with the best Bayesian information criterion is kept:
@@ -58,8 +64,8 @@ The steps are found jointly over the modes (one vehicle changes all modes at onc
   and ``K`` the number of steps (one shared time, a complex step and a complex kink per
   mode). ``F_m = 1e-3`` of the mode's energy is a model floor, so that a misfit at the
   1e-4 level does not pay for a spurious step on noise-free records.
-- The kept times are searched again (two sweeps) and the shapes fitted from all sign
-  starts.
+- The kept times are searched again (two sweeps, three rounds: the times' precision) and
+  the shapes fitted from all sign starts (up to 16).
 
 Two steps close together can be worth more than either alone: an exit that cancels the
 free vibration another exit left.
@@ -72,21 +78,34 @@ passage with one vehicle on the deck is untouched: the nine Table-1 values stay
 >= 0.9999. Measured with ``tests/test_accuracy_paper.py`` and ``tests/test_events.py``:
 
 - ``paper_traffic`` seeds 0-5: the exits are found within ~0.09 s. The paper measure
-  (18 values) has median 0.99997 and worst 0.9993 (seed 1 mode 3: three exits within
-  1.3 s). All 18 are >= 0.999, the issue's target. Before this fit: median 0.981, worst
-  0.62, 1 of 18 (envelope with the tracked phase); median 0.9985, 8 of 18 (the first step
-  fit).
+  (18 values) has median 0.99997 and worst 0.99978 (seed 1 mode 3: three exits within
+  1.3 s; 0.9993 with the joint Levenberg-Marquardt and finer forward searches). All 18 are
+  >= 0.999, the issue's target. Seeds 6-15: 27 of 30 >= 0.999, the three others are
+  seed 13, whose mode 1 is missed by the peak picking (the step fit does not enter).
+  Before this fit: median 0.981, worst 0.62, 1 of 18 (envelope with the tracked phase);
+  median 0.9985, 8 of 18 (the first step fit).
 - Closed-form records with steps in all three modes: one step (equal and unequal
   amplitudes), two steps, and a near-cancelling step (|Q| to a tenth). Every shape is
   >= 0.9999 and every step time within 0.01 s, with no spurious step.
-- Cost: 1.5-2.6 s of CPU per traffic passage (about 2,500 band-pass applications of a
-  few hundred samples). The phase-spread gate keeps it off the paper passage, so the
-  50 ms budget there is untouched (``tests/bench/bench_estimator.py``).
+- Cost (CPU per ``paper_traffic`` passage, whole ``estimate``, seeds 0-15 on this 2-core
+  machine): 0.25-0.7 s, median ~0.44 s, about 1,100-3,600 band-pass applications (FFT)
+  of a few hundred samples; before the elimination of the step amplitudes and the cheaper
+  search: 1.0-3.0 s, median ~1.8 s, ~14,000 applications on seed 0 (``make bench``:
+  seed 0 ~0.44-0.49 s against ~1.94 s, 4-4.5x). Nearly all of it is Python overhead per call (the
+  arrays are small): the trials of the time searches (~2/3, each a fit of all modes) and
+  the sign starts (~1/3). Still ~10x the 50 ms goal of issue 4; the phase-spread gate
+  keeps it off the paper passage, so the budget there is untouched
+  (``tests/bench/bench_estimator.py`` prints both, their ratio and the time of the code
+  before). Tried and not kept: a Gauss-Newton step over all the step times at once in
+  place of the parabola searches (fewer fits, but seeds 1, 2 and 8 fell below 0.999: the
+  criterion is not quadratic over the search span); a lower baseband rate (5-6 samples
+  per Hz: barely faster, the calls dominate, and seed 8 lost its steps); two screening
+  iterations per sign start (fails the near-cancelling closed-form case).
 
 Known limits:
 
 - A step time that the data hardly constrains (an exit close to two others) is found to
-  ~0.1 s. The criterion is flat there, and mode 3 of seed 1 loses 5e-4 of the paper
+  ~0.1 s. The criterion is flat there, and mode 3 of seed 1 loses 2e-4 of the paper
   measure to it.
 - Steps closer than ``0.5 / B_w`` (the widest band) are not separated.
 - The free vibration is assumed undamped between steps: with damping each segment also
@@ -243,86 +262,53 @@ class _Mode:
         """``G`` of the columns on the fitted window, kinks projected out."""
         return self.proj(self.G(cols)[self.rows])
 
-    def resid(self, prod):
-        """Residual (record length, zero outside the window) of the model ``prod``."""
-        r = np.zeros(self.n, dtype=complex)
-        r[self.rows] = self.wr - self.gr(prod[:, None])[:, 0]
-        return r
-
-    def solve(self, events, start=None, iters=15):
-        """Alternating least squares for given step times (warm start ``start``)."""
-        self.use(events)
-        n = self.n
-        h = np.stack([np.ones(n)] + [self.step(te) for te in events], axis=1)
-        if start is None:
-            # start from the envelope with the measured phase (signs through the nodes)
-            ref = np.real(self.w * np.exp(-1j * tracked_phase(
-                self.w, np.zeros(self.n), self.fs_b, self.half_width, self.i0, self.i1)))
-            c = np.linalg.lstsq(self.bm[self.rows], ref[self.rows], rcond=None)[0]
-            a = self.a0.copy()
-        else:
-            c, a = start.coef, start.drift
-        prev = None
-        for _ in range(iters):
-            ph = np.exp(1j * (self.pd @ a))
-            phi = self.bm @ c
-            q = np.linalg.lstsq(self.gr((phi * ph)[:, None] * h), self.wr,
-                                rcond=None)[0]
-            big_q = (h @ q) * ph
-            ac = self.gr(self.bm * big_q[:, None])
-            c = np.linalg.lstsq(np.vstack([ac.real, ac.imag]),
-                                np.r_[self.wr.real, self.wr.imag], rcond=None)[0]
-            prod = (self.bm @ c) * big_q
-            r = self.resid(prod)
-            if self.pd.shape[1]:
-                jac = self.gr(1j * prod[:, None] * self.pd)
-                rr = r[self.rows]
-                a = a + np.linalg.lstsq(np.vstack([jac.real, jac.imag]),
-                                        np.r_[rr.real, rr.imag], rcond=None)[0]
-            rss = float(np.sum(np.abs(r) ** 2))
-            if prev is not None and abs(prev - rss) <= 1e-6 * prev:
-                break
-            prev = rss
-        return StepFit(c, a, q, rss, r)
-
-    def _model(self, c, q, a, h):
-        ph = np.exp(1j * (self.pd @ a)) if self.pd.shape[1] else np.ones(self.n)
-        phi = self.bm @ c
-        big_q = (h @ q) * ph
-        return phi, big_q, ph
-
-    def refine(self, events, fit, iters=30):
+    def refine(self, events, fit, iters=30, tol=1e-9):
         """
-        Levenberg-Marquardt on all parameters at once (shape, steps, drift) from ``fit``.
+        Levenberg-Marquardt on the shape and the drift, the steps eliminated (from ``fit``).
 
-        Alternating least squares creeps along the valley where the shape and the step
-        amplitudes trade against each other; the joint Gauss-Newton step crosses it.
+        For a given shape and drift the complex step amplitudes are linear: they are solved
+        exactly at every trial (variable projection, Kaufman's Jacobian: the shape and drift
+        columns projected off the span of the step columns). Joint steps on all parameters
+        creep along the valley where the shape and the step amplitudes trade against each
+        other; with the amplitudes eliminated the valley is gone (the shape's scale, now a
+        null direction, is held by the damping and normalised at the end).
         """
         self.use(events)
         n = self.n
         h = np.stack([np.ones(n)] + [self.step(te) for te in events], axis=1)
         c = fit.coef.copy()
-        q = np.asarray(fit.steps, dtype=complex).copy()
         a = fit.drift.copy()
-        nc, nq, na = c.size, q.size, a.size
+        nc, na = c.size, a.size
+        wr = self.wr
 
-        def resid(c, q, a):
-            phi, big_q, ph = self._model(c, q, a, h)
-            prod = phi * big_q
-            return self.resid(prod), phi, big_q, ph, prod
+        def state(c, a):
+            ph = np.exp(1j * (self.pd @ a)) if na else np.ones(n)
+            phi = self.bm @ c
+            aq = self.gr((phi * ph)[:, None] * h)
+            aqh = aq.conj().T
+            try:
+                # Cholesky of the few step columns' Gram matrix: aq = qq R, R = chol^H
+                chol = np.linalg.cholesky(aqh @ aq)
+                qq = np.linalg.solve(chol, aqh).conj().T
+                coef = qq.conj().T @ wr
+                q = np.linalg.solve(chol.conj().T, coef)
+            except np.linalg.LinAlgError:
+                qq, rq = np.linalg.qr(aq)
+                coef = qq.conj().T @ wr
+                q = np.linalg.lstsq(rq, coef, rcond=None)[0]
+            r = wr - qq @ coef
+            return float(np.real(np.vdot(r, r))), r, q, qq, phi, ph
 
-        r, phi, big_q, ph, prod = resid(c, q, a)
-        rss = float(np.sum(np.abs(r) ** 2))
-        lam = 1e-3
+        rss, r, q, qq, phi, ph = state(c, a)
+        lam, nu_lam = 1e-3, 2.0
         for _ in range(iters):
-            cols = np.concatenate([self.bm * big_q[:, None], (phi * ph)[:, None] * h,
-                                   1j * (phi * ph)[:, None] * h,
-                                   1j * prod[:, None] * self.pd], axis=1)
-            jac = self.gr(cols)
-            jr = np.vstack([jac.real, jac.imag])
-            rr = np.r_[r[self.rows].real, r[self.rows].imag]
-            jtj = jr.T @ jr
-            jtr = jr.T @ rr
+            big_q = (h @ q) * ph
+            jac = self.gr(np.concatenate([self.bm * big_q[:, None],
+                                          1j * (phi * big_q)[:, None] * self.pd], axis=1))
+            jac = jac - qq @ (qq.conj().T @ jac)
+            jh = jac.conj().T               # real parameters: Re(J^H J), Re(J^H r)
+            jtj = (jh @ jac).real
+            jtr = (jh @ r).real
             d = np.diag(jtj).copy()
             d[d <= 0] = 1.0
             improved = False
@@ -330,26 +316,30 @@ class _Mode:
                 try:
                     delta = np.linalg.solve(jtj + lam * np.diag(d), jtr)
                 except np.linalg.LinAlgError:
-                    lam *= 10.0
+                    lam *= nu_lam
+                    nu_lam *= 2.0
                     continue
-                c1 = c + delta[:nc]
-                q1 = q + delta[nc:nc + nq] + 1j * delta[nc + nq:nc + 2 * nq]
-                a1 = a + delta[nc + 2 * nq:nc + 2 * nq + na]
-                got = resid(c1, q1, a1)
-                rss1 = float(np.sum(np.abs(got[0]) ** 2))
-                if rss1 < rss:
-                    improved = rss - rss1 > 1e-9 * rss
-                    c, q, a = c1, q1, a1
-                    r, phi, big_q, ph, prod = got
-                    rss = rss1
-                    lam = max(lam / 10.0, 1e-9)
+                c1, a1 = c + delta[:nc], a + delta[nc:]
+                got = state(c1, a1)
+                if got[0] < rss:
+                    # gain ratio against the linear model's prediction (Nielsen's update)
+                    pred = float(delta @ (jtr + lam * d * delta))
+                    rho = (rss - got[0]) / pred if pred > 0 else 1.0
+                    improved = rss - got[0] > tol * rss
+                    c, a = c1, a1
+                    rss, r, q, qq, phi, ph = got
+                    lam = max(lam * max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3), 1e-9)
+                    nu_lam = 2.0
                     break
-                lam *= 10.0
+                lam *= nu_lam
+                nu_lam *= 2.0
             if not improved:
                 break
+        full = np.zeros(n, dtype=complex)
+        full[self.rows] = r
         # scale: shape peak 1 (the shape / amplitude split is free)
         s = float(np.max(np.abs(c))) or 1.0
-        return StepFit(c / s, a, q * s, rss, r)
+        return StepFit(c / s, a, q * s, rss, full)
 
     def starts(self, events, max_combos=16):
         """
@@ -374,12 +364,20 @@ class _Mode:
             out.append(StepFit(c, self.a0.copy(), None, 0.0, None))
         return out
 
-    def best_fit(self, events, fits=(), max_combos=16, iters=30):
-        """Return the best of the sign starts and the given fits, each refined jointly."""
+    def best_fit(self, events, fits=(), max_combos=16, iters=30, keep=2, screen=3,
+                 tol=1e-9):
+        """
+        Return the best of the sign starts and the given fits, each refined jointly.
+
+        Every start is refined for ``screen`` iterations first; only the ``keep`` lowest
+        residuals are refined to convergence (a wrong sign pattern stays far off).
+        """
+        tried = [self.refine(events, st, iters=screen)
+                 for st in list(self.starts(events, max_combos)) + list(fits)]
+        tried.sort(key=lambda f: f.rss)
         best = None
-        for st in list(self.starts(events, max_combos)) + list(fits):
-            f = self.solve(events, start=st, iters=4)
-            f = self.refine(events, f, iters=iters)
+        for f in tried[:keep]:
+            f = self.refine(events, f, iters=iters, tol=tol)
             if best is None or f.rss < best.rss:
                 best = f
         return best
@@ -419,8 +417,8 @@ class _Mode:
         return interpolate.BSpline(self.knots, full, 3)(x)
 
 
-def fit_steps(modes, *, candidates_s, min_separation_s, max_steps=5, final_iters=60,
-              model_floor=1e-3, sweeps=2, sign_starts=4, rounds=3):
+def fit_steps(modes, *, candidates_s, min_separation_s, max_steps=5,
+              model_floor=1e-3, sweeps=2, sign_starts=2, rounds=2, final_rounds=3):
     """
     Joint step selection over the modes (see the module notes).
 
@@ -434,8 +432,6 @@ def fit_steps(modes, *, candidates_s, min_separation_s, max_steps=5, final_iters
         Smallest spacing of two steps.
     max_steps : int
         Length of the forward path.
-    final_iters : int
-        Iterations of the alternating start of each final fit.
     model_floor : float
         Residual floor of the model, fraction of each mode's energy in the window, added to
         every residual in the criterion: without noise (or where the model is good to
@@ -445,8 +441,12 @@ def fit_steps(modes, *, candidates_s, min_separation_s, max_steps=5, final_iters
     sign_starts : int
         Sign patterns tried when a set of steps on the path is fitted (:meth:`_Mode.starts`).
     rounds : int
-        Rounds of each one-dimensional time search (parabola, span halved per round,
-        starting at half the separation).
+        Rounds of each one-dimensional time search on the forward path (parabola, span
+        halved per round, starting at half the separation); one less when a neighbour of a
+        dropped step is re-placed.
+    final_rounds : int
+        Rounds of the searches of the final sweeps (the step times' precision: the span
+        ends at half the separation over ``2 ** final_rounds``, then the parabola).
 
     Returns
     -------
@@ -454,7 +454,7 @@ def fit_steps(modes, *, candidates_s, min_separation_s, max_steps=5, final_iters
 
     """
     ms = [_Mode(**m) for m in modes]
-    fits0 = [m.refine([], m.solve([])) for m in ms]
+    fits0 = [m.refine([], m.starts([])[0]) for m in ms]
     n_tot = sum(m.n_real for m in ms)
     per_mode = 4 if all(m.kinks for m in ms) else 2
     penalty = (per_mode * len(ms) + 1) * np.log(max(n_tot, 2.0))
@@ -466,14 +466,21 @@ def fit_steps(modes, *, candidates_s, min_separation_s, max_steps=5, final_iters
         return sum(m.n_real * np.log((f.rss + fl) / max(g.rss + fl, 1e-300))
                    for m, f, g, fl in zip(ms, fits0, tr, floors) if f.rss > 0)
 
+    seen = {}
+
     def joint(evs, fits):
-        tr = [m.refine(evs, m.solve(evs, start=f, iters=1), iters=10)
-              for m, f in zip(ms, fits)]
-        return criterion(tr), tr
+        # a set of times met again (a later sweep, a neighbour re-placed where it was) is
+        # not refitted: the warm starts differ only inside the fit's tolerance
+        key = tuple(round(float(e), 6) for e in sorted(evs))
+        if key not in seen:
+            tr = [m.refine(evs, f, iters=10, tol=1e-5) for m, f in zip(ms, fits)]
+            seen[key] = (criterion(tr), tr)
+        return seen[key]
 
     def thorough(evs, fits):
         # warm starts creep: each set on the path is fitted from the sign starts too
-        tr = [m.best_fit(evs, [f], max_combos=sign_starts) for m, f in zip(ms, fits)]
+        tr = [m.best_fit(evs, [f], max_combos=sign_starts, tol=1e-6)
+              for m, f in zip(ms, fits)]
         return criterion(tr), tr
 
     def search(others, t0, fits, rounds, span=span0):
@@ -545,7 +552,7 @@ def fit_steps(modes, *, candidates_s, min_separation_s, max_steps=5, final_iters
         # the neighbours of the removed step take over its change: re-place them
         for nb in [e for e in events if abs(e - gone) <= 3.0 * min_separation_s]:
             others = [e for e in events if e != nb]
-            tk, g, fits = search(others, nb, fits, rounds - 1)
+            tk, g, fits = search(others, nb, fits, max(1, rounds - 1))
             events = sorted(others + [tk])
         g, fits = max([(g, fits), thorough(events, fits)], key=lambda gt: gt[0])
         path.append((g, list(events), fits))
@@ -557,8 +564,8 @@ def fit_steps(modes, *, candidates_s, min_separation_s, max_steps=5, final_iters
     for _ in range(sweeps):
         for j in range(len(events)):
             others = events[:j] + events[j + 1:]
-            tk, _, fits = search(others, events[j], fits, rounds)
+            tk, _, fits = search(others, events[j], fits, final_rounds)
             events = sorted(others + [tk])
-    fits = [m.best_fit(events, [f, m.solve(events, iters=final_iters)])
+    fits = [m.best_fit(events, [f])
             for m, f in zip(ms, fits)]
     return tuple(events), list(zip(ms, fits))

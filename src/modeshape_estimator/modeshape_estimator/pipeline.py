@@ -44,7 +44,8 @@ extrapolation to the vehicle standing at a node (the bridge alone; less robust o
 passages); ``frequency_shift_hz`` the rise where the shape peaks.
 
 Cost: ~35 ms of CPU for a 15,000-sample passage with 3 modes (``make bench``; the
-tracked phase adds ~3 ms); 1.5-2.6 s more when the step fit runs (traffic).
+tracked phase adds ~3 ms); 0.25-0.7 s more when the step fit runs (traffic; see
+:mod:`.events`).
 
 :class:`EstimatorConfig` fields are ROS parameters (``vehicle_sensor.ros_params.param``:
 description and range); the passage cutter's options are nested under ``passage.``.
