@@ -107,3 +107,57 @@ def test_no_step_without_traffic():
     assert step_times(fitted) == ()
     for a, b in zip(plain.modes, fitted.modes):
         assert a.shape == b.shape and a.paper_mac >= 0.9999
+
+
+def test_radix2_band_pass_matches_the_dft():
+    # the compiled G (radix-2 FFT, gain in bit-reversed order, rows, projection) against
+    # numpy's FFT of the zero-padded columns and an explicit projector
+    from modeshape_estimator import events as ev
+    rng = np.random.default_rng(4)
+    n, nfft, r0, r1 = 150, 256, 7, 141
+    rev, tw_re, tw_im = ev._fft_plan(nfft)
+    gain = rng.random(nfft)
+    cols = rng.standard_normal((n, 5)) + 1j * rng.standard_normal((n, 5))
+    want = np.fft.ifft(np.fft.fft(cols, nfft, axis=0) * gain[:, None], axis=0)[r0:r1]
+    none = np.zeros((r1 - r0, 0), dtype=complex)
+    got = ev._g_rows(cols, gain[rev] / nfft, tw_re, tw_im, r0, r1, none, none)
+    assert np.allclose(got, want, rtol=0, atol=1e-12 * np.abs(want).max())
+    u = np.linalg.qr(rng.standard_normal((r1 - r0, 3))
+                     + 1j * rng.standard_normal((r1 - r0, 3)))[0]
+    uh = np.ascontiguousarray(u.conj().T)
+    got = ev._g_rows(cols, gain[rev] / nfft, tw_re, tw_im, r0, r1, u, uh)
+    assert np.allclose(got, want - u @ (uh @ want), rtol=0, atol=1e-12 * np.abs(want).max())
+
+
+def test_compiled_refinement_matches_numpy():
+    # one mode with a step, a drifting phase and kinks (closed form at baseband): the numba
+    # kernel and the numpy path run the same Levenberg-Marquardt; both recover the shape
+    from modeshape_estimator import events as ev
+    rng = np.random.default_rng(5)
+    fs_b, n, nfft, v = 20.0, 200, 256, 3.0
+    t = np.arange(n) / fs_b
+    x = v * (t - 0.2)
+    nu = np.fft.fftfreq(nfft, 1.0 / fs_b)
+    gain = 1.0 / (1.0 + (nu / 1.5) ** 8) * (1.0 + 0.2 * nu / 1.5)
+    kw = dict(x_m=x, t_s=t, i0=4, i1=n - 4, gain=gain, length_m=L, knot_spacing_m=v / 0.5,
+              window=(0, n), supported_ends=True, drift_terms=0, fs_b_hz=fs_b,
+              half_width_hz=1.5, transients_s=(0.2, 0.2 + L / v), drift_knot_s=L / v / 3)
+    ts = 5.0
+    probe = ev._Mode(w=np.zeros(n), **kw)
+    shape = np.where((x >= 0) & (x <= L), np.sin(np.pi * x / L), 0.0)
+    q = np.where(t >= ts, 0.3 - 0.9j, 1.0 + 0.2j) * np.exp(0.4j * np.sin(t / 3.0))
+    w = probe.G((shape * q)[:, None])[:, 0]
+    w = w + 1e-3 * (rng.standard_normal(n) + 1j * rng.standard_normal(n))
+    mode = ev._Mode(w=w, **kw)
+    assert mode.compiled
+    start = mode.starts([ts])[0]
+    fast = mode.refine([ts], start, compiled=True)
+    slow = mode.refine([ts], start, compiled=False)
+    assert abs(fast.rss - slow.rss) <= 1e-9 * slow.rss
+    for a, b in ((fast.coef, slow.coef), (fast.drift, slow.drift), (fast.steps, slow.steps)):
+        assert np.allclose(a, b, rtol=0, atol=1e-7 * max(1.0, np.abs(b).max()))
+    xs = np.linspace(0.0, L, 21)
+    got = mode.shape_at(fast, xs)
+    truth = np.sin(np.pi * xs / L)
+    assert abs(got @ truth) / np.linalg.norm(got) / np.linalg.norm(truth) >= 0.9999
+    assert ev._Mode(w=w, **dict(kw, gain=gain[:250])).compiled is False   # not radix 2

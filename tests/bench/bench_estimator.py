@@ -12,6 +12,10 @@ Benchmark of the estimator core (``make bench``; prints figures and ratios, asse
 - The paper's Table 2 traffic passage (``paper_traffic``, seed 0), where the step fit
   (``amplitude_steps``, default) runs, against the envelope alone and against the paper
   passage (ratio), and the exit-to-result time of the traffic passage against the 50 ms goal.
+- The step fit's inner refinement is a numba kernel (``events._refine_kernel``): the first
+  traffic estimate of the process (numba compile, or load from its disk cache) is timed
+  apart and kept out of the medians; the same passage with the numpy path of the same
+  iteration (``events.COMPILED`` off) is the previous code's cost.
 - "before": the same traffic passage with the step fit of commit ``BEFORE_COMMIT`` (its
   ``events.py`` read with ``git show`` into a temporary module, used by this benchmark only);
   skipped when git or the commit is not there.
@@ -118,6 +122,8 @@ def main():
                              sim.chainage_m[:, 0], sim.speed_m_s, bridge_length_m=30.0)
     plain = EstimatorConfig(amplitude_steps=False)
     tp = _times(lambda: estimate(pt, plain, None), 5, time.process_time)
+    # warm-up: the first step fit compiles the numba kernel (or loads it from the cache)
+    first = _times(lambda: estimate(pt, cfg, None), 1)[0]
     ts = _times(lambda: estimate(pt, cfg, None), 5, time.process_time)
     paper_cpu = cpu[len(cpu) // 2]
     print(f'paper_traffic (seed 0), CPU: envelope alone median {tp[2] * 1e3:7.1f} ms; with the '
@@ -127,6 +133,16 @@ def main():
     te = _times(lambda: estimate(pt, cfg, None), 3)
     print(f'  traffic passage, estimate (wall; the cut adds < 1 ms): median '
           f'{te[1] * 1e3:7.1f} ms   ratio median/goal {te[1] / GOAL_S:.1f}')
+    print(f'  first traffic estimate of the process (wall, numba compile or cache load): '
+          f'{first * 1e3:7.1f} ms, {(first - te[1]) * 1e3:7.1f} ms over the median')
+    from modeshape_estimator import events
+    events.COMPILED = False
+    try:
+        tn = _times(lambda: estimate(pt, cfg, None), 3, time.process_time)
+    finally:
+        events.COMPILED = True
+    print(f'  numpy path of the same step fit (events.COMPILED off): median '
+          f'{tn[1] * 1e3:7.1f} ms CPU   speed-up of the kernel {tn[1] / ts[2]:.2f}x')
     old = _before_events()
     if old is None:
         print('  before: git or commit not available, not timed')

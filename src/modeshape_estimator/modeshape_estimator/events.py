@@ -88,18 +88,24 @@ passage with one vehicle on the deck is untouched: the nine Table-1 values stay
   amplitudes), two steps, and a near-cancelling step (|Q| to a tenth). Every shape is
   >= 0.9999 and every step time within 0.01 s, with no spurious step.
 - Cost (CPU per ``paper_traffic`` passage, whole ``estimate``, seeds 0-15 on this 2-core
-  machine): 0.25-0.7 s, median ~0.44 s, about 1,100-3,600 band-pass applications (FFT)
-  of a few hundred samples; before the elimination of the step amplitudes and the cheaper
-  search: 1.0-3.0 s, median ~1.8 s, ~14,000 applications on seed 0 (``make bench``:
-  seed 0 ~0.44-0.49 s against ~1.94 s, 4-4.5x). Nearly all of it is Python overhead per call (the
-  arrays are small): the trials of the time searches (~2/3, each a fit of all modes) and
-  the sign starts (~1/3). Still ~10x the 50 ms goal of issue 4; the phase-spread gate
-  keeps it off the paper passage, so the budget there is untouched
-  (``tests/bench/bench_estimator.py`` prints both, their ratio and the time of the code
+  machine): 0.16-0.46 s, median ~0.29 s (seed 0: ~0.29 s; the numpy path of the same
+  iteration ~0.40 s, the step fit before the elimination of the step amplitudes ~2 s).
+  The refinement (:meth:`_Mode.refine`, ~300 per passage) runs in a numba kernel
+  (:func:`_refine_kernel`, radix-2 FFT for ``G``; ``pipeline`` pads to a power of two):
+  the profile says the cost is now arithmetic, not Python overhead. Seed 0 applies ``G``
+  to ~16,000 columns of 512 samples (~2.5 us per transform: ~80 ms of FFT alone); the
+  rest is small dense algebra in the kernel (~90 ms), the kink projectors and the
+  search's Python (~60 ms) and the envelope (~35 ms). Still ~6x the 50 ms goal of issue
+  4: reaching it needs fewer trials (the searches' parabolas and the sign starts), not
+  faster ones. The first call in a process compiles the kernel (~9 s on this machine,
+  once: the compiled code is cached on disk, ``NUMBA_CACHE_DIR``; loading it costs
+  ~50 ms). The phase-spread gate keeps all of it off the paper passage, so the budget
+  there is untouched (``tests/bench/bench_estimator.py`` prints both, their ratio, the
+  first call, the numpy path and the time of the code
   before). Tried and not kept: a Gauss-Newton step over all the step times at once in
   place of the parabola searches (fewer fits, but seeds 1, 2 and 8 fell below 0.999: the
   criterion is not quadratic over the search span); a lower baseband rate (5-6 samples
-  per Hz: barely faster, the calls dominate, and seed 8 lost its steps); two screening
+  per Hz: barely faster, and seed 8 lost its steps); two screening
   iterations per sign start (fails the near-cancelling closed-form case).
 
 Known limits:
@@ -118,11 +124,20 @@ Known limits:
 from typing import NamedTuple
 
 import numpy as np
-from scipy import interpolate, special
+from scipy import fft as sp_fft, interpolate, special
 
 from .envelope import tracked_phase
 
+try:  # numba is a dependency of the workspace; without it the numpy path runs
+    import numba
+except ImportError:  # pragma: no cover
+    numba = None
+
 __all__ = ['StepFit', 'baseband_gain', 'fit_steps', 'spline_basis', 'vehicle_transfer']
+
+#: run :meth:`_Mode.refine` in the numba kernel where the FFT length is a power of two (the
+#: numpy path is the same iteration, ~2x slower; kept for other lengths and for comparison)
+COMPILED = True
 
 
 class StepFit(NamedTuple):
@@ -212,7 +227,21 @@ class _Mode:
         self.fixed_kinks = tuple(float(t) for t in transients_s)
         self.kinks = kinks
         self._events = None
-        self.u = None
+        self.u = self.uh = None
+        self._gain_col = self.gain[:, None]
+        self._steps, self._impulses = {}, {}
+        nfft = self.gain.size
+        # the compiled refinement needs a radix-2 FFT length
+        self.compiled = (COMPILED and numba is not None and nfft >= 2
+                         and nfft & (nfft - 1) == 0)
+        if self.compiled:
+            self._plan = _fft_plan(nfft)
+            self.bm_c = np.ascontiguousarray(self.bm, dtype=np.float64)
+            self.pd_c = np.ascontiguousarray(self.pd, dtype=np.float64)
+            self._gain_rev = np.ascontiguousarray(self.gain[self._plan[0]] / nfft,
+                                                  dtype=np.float64)
+            self._r0 = int(np.argmax(self.rows)) if np.any(self.rows) else 0
+            self._r1 = self._r0 + int(np.sum(self.rows))
         self.wr = self.w[self.rows]
         self.use([])
 
@@ -224,16 +253,27 @@ class _Mode:
         low-pass at the baseband Nyquist, which is what the band-pass ``G`` sees of it; a
         sampled sharp step would fold its ``1 / nu`` spectrum back into the band.
         """
-        return 0.5 + special.sici(np.pi * self.fs_b * (self.t - t_s))[0] / np.pi
+        got = self._steps.get(t_s)
+        if got is None:
+            got = 0.5 + special.sici(np.pi * self.fs_b * (self.t - t_s))[0] / np.pi
+            if len(self._steps) < 4096:
+                self._steps[t_s] = got
+        return got
 
     def G(self, cols):
         """Apply the band-pass at baseband (FFT with the exact gain, zero padded: no wrap)."""
-        f = np.fft.fft(cols, self.gain.size, axis=0) * self.gain[:, None]
-        return np.fft.ifft(f, axis=0)[:self.n]
+        f = sp_fft.fft(cols, self.gain.size, axis=0)
+        f *= self._gain_col
+        return sp_fft.ifft(f, axis=0, overwrite_x=True)[:self.n]
 
     def impulse(self, t_s):
         """Band-limited unit impulse at ``t_s`` (the derivative of :meth:`step`, per sample)."""
-        return np.sinc(self.fs_b * (self.t - t_s))
+        got = self._impulses.get(t_s)
+        if got is None:
+            got = np.sinc(self.fs_b * (self.t - t_s))
+            if len(self._impulses) < 4096:
+                self._impulses[t_s] = got
+        return got
 
     def use(self, events):
         """Set the kink columns for the step times ``events`` (projector and data)."""
@@ -243,26 +283,33 @@ class _Mode:
         self._events = key
         times = list(self.fixed_kinks) + (list(key) if self.kinks else [])
         if not times:
-            self.u = None
+            self.u = self.uh = None
             self.wr = self.w[self.rows]
             return
-        eg = self.G(np.stack([self.impulse(t) for t in times], axis=1))[self.rows]
+        imp = np.stack([self.impulse(t) for t in times], axis=1)
+        if self.compiled:
+            none = np.zeros((self._r1 - self._r0, 0), dtype=complex)
+            eg = _g_rows(imp.astype(complex), self._gain_rev, self._plan[1], self._plan[2],
+                         self._r0, self._r1, none, none)
+        else:
+            eg = self.G(imp)[self.rows]
         u, sv, _ = np.linalg.svd(eg, full_matrices=False)
         self.u = u[:, sv > 1e-9 * sv[0]] if sv.size and sv[0] > 0 else None
         self.u = self.u if self.u is None or self.u.shape[1] else None
+        self.uh = None if self.u is None else np.ascontiguousarray(self.u.conj().T)
         self.wr = self.proj(self.w[self.rows])
 
     def proj(self, x_rows):
         """Remove the span of the transient columns (rows of the fitted window)."""
         if self.u is None:
             return x_rows
-        return x_rows - self.u @ (self.u.conj().T @ x_rows)
+        return x_rows - self.u @ (self.uh @ x_rows)
 
     def gr(self, cols):
         """``G`` of the columns on the fitted window, kinks projected out."""
         return self.proj(self.G(cols)[self.rows])
 
-    def refine(self, events, fit, iters=30, tol=1e-9):
+    def refine(self, events, fit, iters=30, tol=1e-9, compiled=None):
         """
         Levenberg-Marquardt on the shape and the drift, the steps eliminated (from ``fit``).
 
@@ -272,32 +319,55 @@ class _Mode:
         creep along the valley where the shape and the step amplitudes trade against each
         other; with the amplitudes eliminated the valley is gone (the shape's scale, now a
         null direction, is held by the damping and normalised at the end).
+
+        ``compiled`` (default: when the FFT length allows, :data:`COMPILED`) runs the same
+        iteration in the numba kernel :func:`_refine_kernel`; False: the numpy path.
         """
         self.use(events)
         n = self.n
-        h = np.stack([np.ones(n)] + [self.step(te) for te in events], axis=1)
-        c = fit.coef.copy()
-        a = fit.drift.copy()
+        ones = np.ones(n)
+        h = np.stack([ones] + [self.step(float(te)) for te in events], axis=1)
+        c = np.array(fit.coef, dtype=np.float64)
+        a = np.array(fit.drift, dtype=np.float64)
+        if self.compiled and (compiled is None or compiled):
+            if self.u is None:
+                u = uh = np.zeros((int(self._r1 - self._r0), 0), dtype=complex)
+            else:
+                u, uh = np.ascontiguousarray(self.u), self.uh
+            c, a, q, rss, r = _refine_kernel(
+                c, a, np.ascontiguousarray(self.wr, dtype=complex), h, self.bm_c, self.pd_c,
+                self._gain_rev, self._plan[1], self._plan[2], self._r0, self._r1, u, uh,
+                int(iters), float(tol))
+            full = np.zeros(n, dtype=complex)
+            full[self.rows] = r
+            s = float(np.max(np.abs(c))) or 1.0
+            return StepFit(c / s, a, q * s, float(rss), full)
         nc, na = c.size, a.size
         wr = self.wr
 
         def state(c, a):
-            ph = np.exp(1j * (self.pd @ a)) if na else np.ones(n)
+            # returns (rss, residual, q, (aq, P), phi, ph): ``aq P`` projects on the span of
+            # the step columns aq (P = gram^-1 aq^H, or qq^H with aq = qq R when the Gram
+            # matrix is not positive definite)
+            ph = np.exp(1j * (self.pd @ a)) if na else ones
             phi = self.bm @ c
             aq = self.gr((phi * ph)[:, None] * h)
             aqh = aq.conj().T
             try:
-                # Cholesky of the few step columns' Gram matrix: aq = qq R, R = chol^H
-                chol = np.linalg.cholesky(aqh @ aq)
-                qq = np.linalg.solve(chol, aqh).conj().T
-                coef = qq.conj().T @ wr
-                q = np.linalg.solve(chol.conj().T, coef)
+                # the few step columns' Gram matrix (positive definite: else QR below)
+                gram = aqh @ aq
+                np.linalg.cholesky(gram)
+                pm = np.linalg.solve(gram, aqh)
+                q = pm @ wr
+                r = wr - aq @ q
+                basis = (aq, pm)
             except np.linalg.LinAlgError:
                 qq, rq = np.linalg.qr(aq)
                 coef = qq.conj().T @ wr
                 q = np.linalg.lstsq(rq, coef, rcond=None)[0]
-            r = wr - qq @ coef
-            return float(np.real(np.vdot(r, r))), r, q, qq, phi, ph
+                r = wr - qq @ coef
+                basis = (qq, qq.conj().T)
+            return float(np.vdot(r, r).real), r, q, basis, phi, ph
 
         rss, r, q, qq, phi, ph = state(c, a)
         lam, nu_lam = 1e-3, 2.0
@@ -305,16 +375,19 @@ class _Mode:
             big_q = (h @ q) * ph
             jac = self.gr(np.concatenate([self.bm * big_q[:, None],
                                           1j * (phi * big_q)[:, None] * self.pd], axis=1))
-            jac = jac - qq @ (qq.conj().T @ jac)
+            jac = jac - qq[0] @ (qq[1] @ jac)
             jh = jac.conj().T               # real parameters: Re(J^H J), Re(J^H r)
             jtj = (jh @ jac).real
             jtr = (jh @ r).real
             d = np.diag(jtj).copy()
             d[d <= 0] = 1.0
+            diag = np.diag_indices_from(jtj)
             improved = False
             for _ in range(8):
                 try:
-                    delta = np.linalg.solve(jtj + lam * np.diag(d), jtr)
+                    damped = jtj.copy()
+                    damped[diag] += lam * d
+                    delta = np.linalg.solve(damped, jtr)
                 except np.linalg.LinAlgError:
                     lam *= nu_lam
                     nu_lam *= 2.0
@@ -569,3 +642,286 @@ def fit_steps(modes, *, candidates_s, min_separation_s, max_steps=5,
     fits = [m.best_fit(events, [f])
             for m, f in zip(ms, fits)]
     return tuple(events), list(zip(ms, fits))
+
+
+# ---------------------------------------------------------------------------------------
+# Compiled inner refinement (numba): the same Levenberg-Marquardt as :meth:`_Mode.refine`
+# with ``G`` as a radix-2 FFT, so that a trial costs no Python call per array operation.
+# Used when the FFT length is a power of two (``pipeline`` pads to one); else the numpy
+# path runs.
+
+def _jit(fn):
+    """Compile ``fn`` with numba, cached on disk when the cache directory is writable."""
+    if numba is None:  # pragma: no cover
+        return fn
+    try:
+        return numba.njit(cache=True)(fn)
+    except RuntimeError:  # pragma: no cover - no writable cache location
+        return numba.njit(fn)
+
+
+def _fft_plan(nfft):
+    """
+    Bit-reversal permutation and twiddles of a radix-2 FFT of length ``nfft``.
+
+    The twiddles of the stage of half-length ``h`` are ``exp(-2 pi i k / (2 h))`` at
+    ``h + k`` (real and imaginary parts).
+    """
+    bits = int(nfft).bit_length() - 1
+    idx = np.arange(nfft)
+    rev = np.zeros(nfft, dtype=np.int64)
+    for b in range(bits):
+        rev |= ((idx >> b) & 1) << (bits - 1 - b)
+    tw = np.ones(max(2, nfft), dtype=complex)
+    h = 1
+    while h < nfft:
+        tw[h:2 * h] = np.exp(-1j * np.pi * np.arange(h) / h)
+        h *= 2
+    return rev, np.ascontiguousarray(tw.real), np.ascontiguousarray(tw.imag)
+
+
+@_jit
+def _g_rows(cols, gain_rev, tw_re, tw_im, r0, r1, u, uh):
+    """
+    ``G`` of the columns on rows ``r0:r1``, the span of ``u`` projected out.
+
+    Radix-2 FFT of all columns at once (the innermost loop runs over the columns):
+    decimation in frequency forward (output in bit-reversed order), the gain applied in
+    that order (``gain_rev``, divided by the length), decimation in time back: no
+    permutation.
+    """
+    n, m = cols.shape
+    nfft = gain_rev.size
+    xr = np.zeros((nfft, m))
+    xi = np.zeros((nfft, m))
+    for i in range(n):
+        for c in range(m):
+            xr[i, c] = cols[i, c].real
+            xi[i, c] = cols[i, c].imag
+    h = nfft // 2
+    while h >= 1:
+        for start in range(0, nfft, 2 * h):
+            for k in range(h):
+                i = start + k
+                j = i + h
+                wr, wi = tw_re[h + k], tw_im[h + k]
+                for c in range(m):
+                    ar, ai, br, bi = xr[i, c], xi[i, c], xr[j, c], xi[j, c]
+                    xr[i, c] = ar + br
+                    xi[i, c] = ai + bi
+                    dr, di = ar - br, ai - bi
+                    xr[j, c] = dr * wr - di * wi
+                    xi[j, c] = dr * wi + di * wr
+        h //= 2
+    for i in range(nfft):
+        g = gain_rev[i]
+        for c in range(m):
+            xr[i, c] *= g
+            xi[i, c] *= g
+    h = 1
+    while h < nfft:
+        for start in range(0, nfft, 2 * h):
+            for k in range(h):
+                i = start + k
+                j = i + h
+                wr, wi = tw_re[h + k], tw_im[h + k]
+                for c in range(m):
+                    br = xr[j, c] * wr + xi[j, c] * wi
+                    bi = xi[j, c] * wr - xr[j, c] * wi
+                    ar, ai = xr[i, c], xi[i, c]
+                    xr[i, c] = ar + br
+                    xi[i, c] = ai + bi
+                    xr[j, c] = ar - br
+                    xi[j, c] = ai - bi
+        h *= 2
+    out = np.empty((r1 - r0, m), dtype=np.complex128)
+    for i in range(r0, r1):
+        for c in range(m):
+            out[i - r0, c] = xr[i, c] + 1j * xi[i, c]
+    if u.shape[1] > 0:
+        out = out - u @ (uh @ out)
+    return out
+
+
+@_jit
+def _chol_solve(g, b):
+    """Solve ``g x = b`` for Hermitian ``g`` by Cholesky; (x, False) when not pos. def."""
+    m = g.shape[0]
+    low = np.zeros((m, m), dtype=np.complex128)
+    for j in range(m):
+        s = g[j, j].real
+        for k in range(j):
+            s -= abs(low[j, k]) ** 2
+        if not s > 0.0:
+            return b, False
+        low[j, j] = np.sqrt(s)
+        for i in range(j + 1, m):
+            z = g[i, j]
+            for k in range(j):
+                z -= low[i, k] * low[j, k].conjugate()
+            low[i, j] = z / low[j, j]
+    x = b.copy()
+    nc = b.shape[1]
+    for c in range(nc):
+        for i in range(m):
+            z = x[i, c]
+            for k in range(i):
+                z -= low[i, k] * x[k, c]
+            x[i, c] = z / low[i, i]
+        for i in range(m - 1, -1, -1):
+            z = x[i, c]
+            for k in range(i + 1, m):
+                z -= low[k, i].conjugate() * x[k, c]
+            x[i, c] = z / low[i, i].real
+    return x, True
+
+
+@_jit
+def _solve_real(a, b):
+    """Gaussian elimination with partial pivoting; (x, False) when exactly singular."""
+    m = a.shape[0]
+    a = a.copy()
+    x = b.copy()
+    for j in range(m):
+        p = j
+        for i in range(j + 1, m):
+            if abs(a[i, j]) > abs(a[p, j]):
+                p = i
+        if a[p, j] == 0.0:
+            return x, False
+        if p != j:
+            for k in range(m):
+                tmp = a[j, k]
+                a[j, k] = a[p, k]
+                a[p, k] = tmp
+            tmp = x[j]
+            x[j] = x[p]
+            x[p] = tmp
+        for i in range(j + 1, m):
+            f = a[i, j] / a[j, j]
+            for k in range(j, m):
+                a[i, k] -= f * a[j, k]
+            x[i] -= f * x[j]
+    for i in range(m - 1, -1, -1):
+        s = x[i]
+        for k in range(i + 1, m):
+            s -= a[i, k] * x[k]
+        x[i] = s / a[i, i]
+    return x, True
+
+
+@_jit
+def _state(c, a, wr, h, bm, pd, gain, tw_re, tw_im, r0, r1, u, uh):
+    """
+    Residual for shape ``c`` and drift ``a``, the step amplitudes solved exactly.
+
+    Returns (rss, residual, q, base, pm, phi, ph): ``base @ pm`` projects on the span of
+    the step columns (``pm = gram^-1 aq^H`` with ``base = aq``, or ``qq, qq^H`` when the
+    Gram matrix is not positive definite).
+    """
+    n, nh = h.shape
+    nc, na = c.size, a.size
+    ph = np.empty(n, dtype=np.complex128)
+    phi = np.empty(n)
+    for i in range(n):
+        s = 0.0
+        for k in range(na):
+            s += pd[i, k] * a[k]
+        ph[i] = np.exp(1j * s)
+        s = 0.0
+        for k in range(nc):
+            s += bm[i, k] * c[k]
+        phi[i] = s
+    cols = np.empty((n, nh), dtype=np.complex128)
+    for i in range(n):
+        v = phi[i] * ph[i]
+        for k in range(nh):
+            cols[i, k] = v * h[i, k]
+    aq = _g_rows(cols, gain, tw_re, tw_im, r0, r1, u, uh)
+    aqh = np.ascontiguousarray(aq.conj().T)
+    pm, ok = _chol_solve(aqh @ aq, aqh)
+    if ok:
+        q = pm @ wr
+        r = wr - aq @ q
+        base = aq
+    else:
+        qq, rq = np.linalg.qr(aq)
+        base = np.ascontiguousarray(qq)
+        pm = np.ascontiguousarray(qq.conj().T)
+        coef = pm @ wr
+        eps = np.finfo(np.float64).eps * max(rq.shape[0], rq.shape[1])
+        q = np.linalg.lstsq(rq, coef, rcond=eps)[0]
+        r = wr - base @ coef
+    rss = 0.0
+    for i in range(r.size):
+        rss += r[i].real ** 2 + r[i].imag ** 2
+    return rss, r, q, base, pm, phi, ph
+
+
+@_jit
+def _refine_kernel(c, a, wr, h, bm, pd, gain, tw_re, tw_im, r0, r1, u, uh, iters, tol):
+    """Levenberg-Marquardt of :meth:`_Mode.refine`; returns (c, a, q, rss, residual)."""
+    n, nh = h.shape
+    nc, na = c.size, a.size
+    npar = nc + na
+    rss, r, q, base, pm, phi, ph = _state(c, a, wr, h, bm, pd, gain, tw_re, tw_im, r0, r1, u, uh)
+    lam, nu_lam = 1e-3, 2.0
+    cols = np.empty((n, npar), dtype=np.complex128)
+    for _ in range(iters):
+        for i in range(n):
+            bq = 0.0j
+            for k in range(nh):
+                bq += h[i, k] * q[k]
+            bq *= ph[i]
+            for j in range(nc):
+                cols[i, j] = bm[i, j] * bq
+            v = 1j * phi[i] * bq
+            for j in range(na):
+                cols[i, nc + j] = v * pd[i, j]
+        jac = _g_rows(cols, gain, tw_re, tw_im, r0, r1, u, uh)
+        jac = jac - base @ (pm @ jac)
+        # real parameters: Re(J^H J) = Jr^T Jr + Ji^T Ji, Re(J^H r) likewise
+        m_r = jac.shape[0]
+        js = np.empty((2 * m_r, npar))
+        rs = np.empty(2 * m_r)
+        for i in range(m_r):
+            for k in range(npar):
+                js[i, k] = jac[i, k].real
+                js[m_r + i, k] = jac[i, k].imag
+            rs[i] = r[i].real
+            rs[m_r + i] = r[i].imag
+        jst = np.ascontiguousarray(js.T)
+        jtj = jst @ js
+        jtr = jst @ rs
+        d = np.empty(npar)
+        for k in range(npar):
+            d[k] = jtj[k, k] if jtj[k, k] > 0 else 1.0
+        improved = False
+        for _t in range(8):
+            damped = jtj.copy()
+            for k in range(npar):
+                damped[k, k] += lam * d[k]
+            delta, ok = _solve_real(damped, jtr)
+            if not ok:
+                lam *= nu_lam
+                nu_lam *= 2.0
+                continue
+            c1 = c + delta[:nc]
+            a1 = a + delta[nc:]
+            got = _state(c1, a1, wr, h, bm, pd, gain, tw_re, tw_im, r0, r1, u, uh)
+            if got[0] < rss:
+                pred = 0.0
+                for k in range(npar):
+                    pred += delta[k] * (jtr[k] + lam * d[k] * delta[k])
+                rho = (rss - got[0]) / pred if pred > 0 else 1.0
+                improved = rss - got[0] > tol * rss
+                c, a = c1, a1
+                rss, r, q, base, pm, phi, ph = got
+                lam = max(lam * max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3), 1e-9)
+                nu_lam = 2.0
+                break
+            lam *= nu_lam
+            nu_lam *= 2.0
+        if not improved:
+            break
+    return c, a, q, rss, r

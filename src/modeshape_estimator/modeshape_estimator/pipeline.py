@@ -560,8 +560,9 @@ def _amplitude_steps(ctx, modes):
                                 float(view.fs))
         reach = int(np.ceil(cfg.settle_cycles / bw * fs_b))
         # zero padding by twice the settling time on each side: G's impulse response
-        # (the filter's, forward and backward) has decayed there, so the FFT does not wrap
-        nfft = sp_fft.next_fast_len(wb.size + 4 * reach)
+        # (the filter's, forward and backward) has decayed there, so the FFT does not wrap;
+        # a power of two, the length of the step fit's compiled radix-2 FFT
+        nfft = 1 << int(wb.size + 4 * reach - 1).bit_length()
         nu = sp_fft.fftfreq(nfft, 1.0 / fs_b)
         gain = np.abs(signal.sosfreqz(sos, worN=f + nu, fs=view.fs)[1]) ** 2
         if ctx.vehicle_hz:
