@@ -124,11 +124,15 @@ def traffic_seeds():
                 'envelope': EstimatorConfig(amplitude_steps=False),
                 'carrier_only': EstimatorConfig(amplitude_steps=False, track_phase=False)}
     out = {k: [] for k in settings}
+    results = {k: [] for k in settings}
     for seed in TRAFFIC_SEEDS:
         _, passage, ref, _ = run('paper_traffic', seed=seed)
         for k, cfg in settings.items():
-            out[k].append([m.paper_mac for m in estimate(passage, cfg, ref).modes])
-    return {k: np.array(v) for k, v in out.items()}
+            results[k].append(estimate(passage, cfg, ref))
+            out[k].append([m.paper_mac for m in results[k][-1].modes])
+    got = {k: np.array(v) for k, v in out.items()}
+    got['results'] = results
+    return got
 
 
 def test_traffic_shapes_with_the_tracked_phase(traffic_seeds):
@@ -172,3 +176,25 @@ def test_traffic_shapes_reach_the_paper(traffic_seeds):
     assert np.all(steps >= 0.999)
     assert np.median(steps) >= 0.9999
     assert np.median(steps) > np.median(envelope) + 0.01
+
+
+def test_traffic_trust_follows_the_step_fit(traffic_seeds):
+    """
+    The trust figure judges a step-fitted shape by the fit, not by the envelope's checks.
+
+    With the envelope alone the traffic exits make the carrier wander and the energy of the
+    two halves differ, and the trust figure flags shapes the step fit then gets right
+    (>= 0.999 here): the flag and its warnings would be wrong. With steps found, each mode
+    carries the fit's own figure (``fit_db``: fitted component over residual) and the stale
+    envelope warnings are gone; the damped-traffic single passages, which the fit cannot
+    explain, stay flagged (tests/test_damped_traffic.py).
+    """
+    flagged_before = 0
+    for r_env, r in zip(traffic_seeds['results']['envelope'], traffic_seeds['results']['default']):
+        flagged_before += sum(not m.trusted for m in r_env.modes)
+        assert any('piecewise-constant modal amplitude' in w for w in r.warnings)
+        for m in r.modes:
+            assert m.trusted, m.trust['reason']
+            assert not any(w.startswith(f'mode {m.mode}: the component carries') or
+                           w.startswith(f'mode {m.mode}: shape not trusted') for w in r.warnings)
+    assert flagged_before >= 6          # what the envelope's checks said of the same passages

@@ -84,6 +84,11 @@ def test_many_passages_reach_the_paper_accuracy_where_one_passage_fails(drives, 
                         entry_index=p.entry_index, exit_index=p.exit_index,
                         damping_ratio=0.02)
         assert not tr.trusted
+        # the result itself (default damping_ratio 0: no decay assumed) flags every mode
+        # below the paper's accuracy too, also where the step fit ran and could not
+        # explain the random response (fit_db low)
+        for m in one.modes:
+            assert not (m.trusted and m.paper_mac < 0.99), (m.mode, m.trust['reason'])
     assert np.median(single) < m1.paper_mac - 0.05
 
 

@@ -68,7 +68,7 @@ from .errors import ConfigError, IdentificationError, InsufficientDataError
 from .passage import PassageBuffer, PassageConfig
 from .reference import mac, paper_mac, ReferenceModes
 from .result import EstimationResult, ModeResult, PassageInfo
-from .trust import mode_trust
+from .trust import MIN_SNR_DB, mode_trust, step_fit_trust
 
 __all__ = ['EstimatorConfig', 'estimate', 'make_passage_buffer', 'METHOD_CHOICES',
            'SUPPORT_LEVEL_MAX']
@@ -422,7 +422,6 @@ def _one_mode(ctx, k, f_c, snr, others):
     energy = float(np.sum(np.abs(w) ** 2))
     coherence = float(abs(np.sum(w ** 2)) / energy) if energy > 0 else 1.0
     spread = math.sqrt(max(0.0, 1.0 - coherence) / 2.0)
-    ctx.components[k] = (rec, theta, fit, band, others, spread, carrier)
     notes = []
     if not found:
         notes.append(f'mode {k}: carrier refinement found no line within '
@@ -457,6 +456,7 @@ def _one_mode(ctx, k, f_c, snr, others):
                        filter_order=cfg.filter_order, component=z)
     if not trust.trusted:
         notes.append(f'mode {k}: shape not trusted: {trust.reason}')
+    ctx.components[k] = (rec, theta, fit, band, others, spread, carrier, trust)
     m = dict(mode=k, frequency_hz=float(f_n), positions_m=tuple(ctx.positions.tolist()),
              shape=tuple(shape.tolist()), envelope=tuple(envelope.tolist()),
              peak_frequency_hz=float(f_c), band_hz=(band.lo_hz, band.hi_hz),
@@ -519,7 +519,7 @@ def _amplitude_steps(ctx, modes):
         got = ctx.components.get(m.mode)
         if got is None:
             continue
-        rec, theta, fit, band, others, _, carrier = got
+        rec, theta, fit, band, others, _, carrier, trust = got
         tracked = theta
         if STEP_DEMOD == 'carrier':
             # a straight line through the carrier's phase over the crossing: the carrier
@@ -580,7 +580,7 @@ def _amplitude_steps(ctx, modes):
                                          if STEP_DEMOD == 'carrier' else 0.0),
                            transients_s=(full.entry_pos / full.fs, full.exit_pos / full.fs),
                            drift_start=drift0[::step][:wb.size]))
-        used.append((m, band.half_width_hz, bw))
+        used.append((m, band.half_width_hz, bw, trust))
     if not inputs:
         return modes, []
     b_min = min(u[1] for u in used)
@@ -594,9 +594,15 @@ def _amplitude_steps(ctx, modes):
     if not steps:
         return modes, []
     out = list(modes)
-    for (m, _, _), (mm, fit) in zip(used, fits):
+    for (m, b_shape, b_wide, trust), (mm, fit), d in zip(used, fits, inputs):
         shape, _ = env.normalise_shape(mm.shape_at(fit, ctx.positions))
-        upd = dict(shape=tuple(shape.tolist()))
+        lo, hi = d['window']
+        energy = float(np.sum(np.abs(d['w'][lo:hi]) ** 2))
+        fit_db = (10.0 * math.log10(max(energy - fit.rss, 1e-300) / fit.rss)
+                  if fit.rss > 0 else math.inf)
+        trust = step_fit_trust(trust, fit_db, len(steps), band_ratio=b_wide / b_shape,
+                               min_snr_db=MIN_SNR_DB)
+        upd = dict(shape=tuple(shape.tolist()), trusted=trust.trusted, trust=trust.to_dict())
         if ctx.ref_rows is not None and m.mode <= ctx.ref_rows.shape[0]:
             row = ctx.ref_rows[m.mode - 1]
             upd.update(mac=mac(shape, row), paper_mac=paper_mac(shape, row))
@@ -718,7 +724,17 @@ def estimate(passage, config=None, reference=None, *, positions_m=None):
                         f'at the supports (level {level:.2g} of its maximum), so it is a '
                         f'forced line (road, vehicle, ...) rather than a bridge mode')
     if cfg.amplitude_steps and modes:
+        before = {m.mode: m.trust for m in modes}
         modes, step_notes = _amplitude_steps(ctx, modes)
+        for m in modes:
+            if m.trust is not before[m.mode]:
+                # the step fit explained what the envelope checks flagged (energy imbalance,
+                # wandering carrier): its own trust replaces theirs
+                stale = (f'mode {m.mode}: the component carries ', f'mode {m.mode}: shape not '
+                         f'trusted: ')
+                notes = [n for n in notes if not n.startswith(stale)]
+                if not m.trusted:
+                    notes.append(f'mode {m.mode}: shape not trusted: {m.trust["reason"]}')
         notes += step_notes
     warnings.extend(picks.warnings)
     warnings.extend(notes)

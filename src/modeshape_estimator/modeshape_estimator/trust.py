@@ -38,6 +38,19 @@ things on the passage itself and returns a :class:`Trust`:
    such as the paper's, whose free vibration does not decay).
 
 ``trusted`` is True only when all three pass; ``reason`` is one plain sentence.
+
+When the estimator's step fit (:mod:`.events`) explains the component by a free vibration
+that steps where other vehicles leave or enter the deck, checks 1-2 and the measured decay
+test what the steps do, not the shape: :func:`step_fit_trust` then judges the mode by the
+fit itself, the fitted component's energy over the fit's residual in the fit's band
+(``fit_db``; noise and whatever the model does not hold are in the residual). The fit's band
+is ``band_ratio`` times the shape's, and a residual spread over it puts only
+``1 / band_ratio`` of its energy into the shape's band, so the threshold is
+``min_snr_db - 10 log10(band_ratio)`` (15.2 dB for the estimator's factor 3). The damping
+check stays: the fit holds no decay between steps, so a ``damping_ratio`` that predicts a
+decay below ``min_decay`` keeps the mode flagged. Measured: 20-44 dB on the paper's Table 2
+traffic (shapes >= 0.999), at most 12 dB on single passages of the damped bridge under
+Poisson traffic (shapes 0.02-0.87).
 """
 from dataclasses import dataclass
 import math
@@ -49,7 +62,8 @@ from . import envelope as env
 from . import identification as ident
 from .errors import ConfigError
 
-__all__ = ['MIN_COHERENCE', 'MIN_DECAY', 'MIN_SNR_DB', 'Trust', 'mode_trust']
+__all__ = ['MIN_COHERENCE', 'MIN_DECAY', 'MIN_SNR_DB', 'Trust', 'mode_trust',
+           'step_fit_trust']
 
 MIN_SNR_DB = 20.0
 MIN_COHERENCE = 0.9
@@ -73,6 +87,7 @@ class Trust:
     reason: str
     coherence: float = float('nan')
     expected_decay: float = float('nan')
+    fit_db: float = float('nan')
 
     def to_dict(self):
         """Return a JSON-safe mapping (non-finite numbers as None)."""
@@ -80,7 +95,7 @@ class Trust:
             return float(v) if math.isfinite(v) else None
         return {'snr_db': f(self.snr_db), 'decay': f(self.decay), 'trusted': self.trusted,
                 'reason': self.reason, 'coherence': f(self.coherence),
-                'expected_decay': f(self.expected_decay)}
+                'expected_decay': f(self.expected_decay), 'fit_db': f(self.fit_db)}
 
 
 def _band_powers(x, fs_hz, lo_hz, hi_hz):
@@ -227,3 +242,34 @@ def mode_trust(signal_m_s2, fs_hz, band_hz, *, frequency_hz=None, entry_index=0,
                   f'with {100 * damping_ratio:g} % damping: {expected:.2f})')
     return Trust(float(snr_db), float(decay), trusted, reason, float(coherence),
                  float(expected))
+
+
+def step_fit_trust(trust, fit_db, n_steps, *, band_ratio=1.0, min_snr_db=MIN_SNR_DB,
+                   min_decay=MIN_DECAY):
+    """
+    Return the trust of a mode whose shape the step fit gave (see the module notes).
+
+    ``trust`` is the envelope's :class:`Trust` of the same mode (its numbers are kept for
+    the record), ``fit_db`` the fitted component's energy over the fit's residual, dB, and
+    ``n_steps`` the number of steps found, ``band_ratio`` the fit's band over the shape's.
+    """
+    fit_db = float(fit_db)
+    threshold = min_snr_db - 10.0 * math.log10(max(float(band_ratio), 1.0))
+    steps = f'{n_steps} step{"s" if n_steps != 1 else ""}'
+    if trust.expected_decay < min_decay:
+        trusted = False
+        reason = (f'the step fit ({steps}) holds no decay, but {trust.expected_decay:.2g} '
+                  f'is expected over the crossing from the damping given: one passage '
+                  f'gives the shape times a random amplitude; combine several passages')
+    elif not fit_db >= threshold:
+        trusted = False
+        reason = (f'the step fit ({steps} where other vehicles left or entered the deck) '
+                  f'leaves a residual only {fit_db:.1f} dB below the fitted component '
+                  f'(threshold {threshold:.1f} dB): noise or a response the model does not '
+                  f'hold')
+    else:
+        trusted = True
+        reason = (f'step fit ({steps} where other vehicles left or entered the deck) '
+                  f'explains the component to {fit_db:.0f} dB')
+    return Trust(trust.snr_db, trust.decay, trusted, reason, trust.coherence,
+                 trust.expected_decay, fit_db)

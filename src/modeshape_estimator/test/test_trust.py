@@ -90,3 +90,19 @@ def test_bad_inputs_are_named():
         mode_trust(sig, FS, BAND, entry_index=10, exit_index=5)
     with pytest.raises(ConfigError, match='damping_ratio'):
         mode_trust(sig, FS, BAND, damping_ratio=-0.1)
+
+
+def test_step_fit_trust_rules():
+    from modeshape_estimator.trust import step_fit_trust, Trust
+    flagged = Trust(19.0, 2.0, False, 'carrier coherence 0.75 < 0.9', 0.75, 1.0)
+    # threshold 20 dB less 10 log10(3) for a fit band three times the shape's
+    good = step_fit_trust(flagged, 16.0, 2, band_ratio=3.0)
+    assert good.trusted and good.fit_db == 16.0 and '2 steps' in good.reason
+    assert good.coherence == 0.75 and good.snr_db == 19.0        # kept for the record
+    assert not step_fit_trust(flagged, 14.9, 2, band_ratio=3.0).trusted
+    assert not step_fit_trust(flagged, 19.0, 1, band_ratio=1.0).trusted
+    # damping that predicts a decay the fit does not hold keeps the flag at any fit
+    damped = Trust(30.0, 1.0, False, 'decay expected', 0.99, 0.2)
+    out = step_fit_trust(damped, 40.0, 1, band_ratio=3.0)
+    assert not out.trusted and 'no decay' in out.reason
+    assert out.to_dict()['fit_db'] == 40.0
