@@ -161,3 +161,10 @@ def test_compiled_refinement_matches_numpy():
     truth = np.sin(np.pi * xs / L)
     assert abs(got @ truth) / np.linalg.norm(got) / np.linalg.norm(truth) >= 0.9999
     assert ev._Mode(w=w, **dict(kw, gain=gain[:250])).compiled is False   # not radix 2
+
+
+def test_warm_up_runs_the_compiled_kernel():
+    # the node calls it at start-up: afterwards the kernel is compiled (or loaded)
+    from modeshape_estimator import events as ev
+    assert ev.warm_up() is True
+    assert ev._refine_kernel.signatures

@@ -133,7 +133,8 @@ try:  # numba is a dependency of the workspace; without it the numpy path runs
 except ImportError:  # pragma: no cover
     numba = None
 
-__all__ = ['StepFit', 'baseband_gain', 'fit_steps', 'spline_basis', 'vehicle_transfer']
+__all__ = ['StepFit', 'baseband_gain', 'fit_steps', 'spline_basis', 'vehicle_transfer',
+           'warm_up']
 
 #: run :meth:`_Mode.refine` in the numba kernel where the FFT length is a power of two (the
 #: numpy path is the same iteration, ~2x slower; kept for other lengths and for comparison)
@@ -925,3 +926,25 @@ def _refine_kernel(c, a, wr, h, bm, pd, gain, tw_re, tw_im, r0, r1, u, uh, iters
         if not improved:
             break
     return c, a, q, rss, r
+
+
+def warm_up():
+    """
+    Compile (or load from the numba cache) the refinement kernel on a tiny synthetic mode.
+
+    A long-running process (the estimator node) calls this once at start-up, so the first
+    traffic passage is not delayed by the compilation (~9 s on an empty cache, ~50 ms from
+    it) and the kernel's memory is there from the start. Returns True when the kernel ran.
+    """
+    fs_b, n, nfft, v, length = 20.0, 64, 64, 3.0, 10.0
+    t = np.arange(n) / fs_b
+    nu = np.fft.fftfreq(nfft, 1.0 / fs_b)
+    mode = _Mode(w=np.exp(1j * t) * np.sin(np.pi * np.clip(v * t / length, 0.0, 1.0)),
+                 x_m=v * t, t_s=t, i0=0, i1=n, gain=1.0 / (1.0 + (nu / 1.5) ** 8),
+                 length_m=length, knot_spacing_m=v / 0.5, window=(0, n), supported_ends=True,
+                 drift_terms=0, fs_b_hz=fs_b, half_width_hz=1.5,
+                 transients_s=(0.0, length / v), drift_knot_s=length / v / 3)
+    if not mode.compiled:
+        return False
+    mode.refine([1.5], mode.starts([1.5])[0], compiled=True)
+    return True

@@ -52,6 +52,7 @@ from std_msgs.msg import ColorRGBA, String
 from visualization_msgs.msg import Marker, MarkerArray
 
 from bridge_sim.errors import BridgeSimError
+from modeshape_estimator import events
 from modeshape_estimator.errors import ConfigError, EstimatorError
 from modeshape_estimator.passage import PassageBuffer
 from modeshape_estimator.pipeline import EstimatorConfig, estimate, make_passage_buffer
@@ -382,6 +383,13 @@ class ModeShapeEstimatorNode(Node):
     # --- estimating (worker thread) ---
 
     def _work(self) -> None:
+        try:
+            # the step fit's kernel: compiled or loaded from the cache now, not on the first
+            # traffic passage
+            events.warm_up()
+        except Exception as exc:  # noqa: B902 - the numpy path still runs; say why
+            self.get_logger().warning(f'step-fit kernel warm-up failed ({exc}): the first '
+                                      f'passage with traffic events may be slow')
         while True:
             job = self._jobs.get()
             if job is None:
