@@ -168,3 +168,26 @@ def test_warm_up_runs_the_compiled_kernel():
     from modeshape_estimator import events as ev
     assert ev.warm_up() is True
     assert ev._refine_kernel.signatures
+
+
+def test_step_fit_runs_on_traffic_not_on_sensor_noise(monkeypatch):
+    # The trigger (pipeline.STEP_NOISE_FACTOR): a phase turn well above what the sensor
+    # noise alone gives. The sample bags have the default MEMS sensor: paper_2ms / paper_8ms
+    # (one vehicle: noise only) must not start the fit, paper_traffic (exits) must.
+    from pathlib import Path
+    from modeshape_estimator import events as ev
+    from modeshape_estimator.passage import extract_passages
+    from modeshape_estimator.pipeline import estimate, EstimatorConfig
+    from vehicle_sensor.drive_bag import read_drive
+    calls = []
+    real = ev.fit_steps
+    monkeypatch.setattr(ev, 'fit_steps', lambda *a, **k: calls.append(1) or real(*a, **k))
+    bags = Path(__file__).resolve().parents[1] / 'bags'
+    for name, runs in (('paper_2ms', False), ('paper_8ms', False), ('paper_traffic', True)):
+        d = read_drive(bags / name)
+        p = extract_passages(d.imu_t_ns, d.imu_z, d.odom_t_ns, d.odom_x_m, d.odom_v_m_s,
+                             bridge_length_m=30.0, source=name)[0]
+        calls.clear()
+        r = estimate(p, EstimatorConfig())
+        assert bool(calls) is runs, name
+        assert any('piecewise-constant' in w for w in r.warnings) is runs, name

@@ -483,6 +483,13 @@ STEP_BAND_FACTOR = 3.0
 #: spread is ~0.002 rad (the carrier model's residual on the paper's cases). A shortcut:
 #: whether a step is kept is decided by the information criterion.
 STEP_PHASE_SPREAD_RAD = 0.01
+#: ... and by more than this many times the spread that noise alone gives the component:
+#: ``10^(-snr_db / 20) / sqrt(2)`` rad from the trust figure's in-band SNR. Measured
+#: (spread over that): default MEMS sensor, no traffic, paper's bridge at 2-8 m/s (11
+#: passages) 0.73-2.12; Table 2 traffic, ideal sensor, seeds 0-15, largest over the modes
+#: 4.1-26, with the default sensor 5.9-7.6. Without it the fit ran (and found nothing) on
+#: every noisy passage: +25-50 ms there.
+STEP_NOISE_FACTOR = 3.0
 #: Baseband rate of the step fit in units of the wide half-width
 STEP_SAMPLES_PER_HZ = 10.0
 #: Legendre terms of the phase drift in the step fit ('tracked' demodulation only)
@@ -507,12 +514,17 @@ def _amplitude_steps(ctx, modes):
     per Hz of that band; the band's gain and the sprung mass's transfer (when the vehicle
     frequency is known) form the model's ``G``. The steps are fitted jointly over the
     modes. Returns (modes, notes): the modes unchanged when no step is found or when no
-    mode's phase turns (``STEP_PHASE_SPREAD_RAD``).
+    mode's phase turns (``STEP_PHASE_SPREAD_RAD``, ``STEP_NOISE_FACTOR``).
     """
     cfg, length, speed = ctx.cfg, ctx.length, ctx.speed
     full = ctx.views[1]
-    spreads = [ctx.components[m.mode][5] for m in modes if m.mode in ctx.components]
-    if not spreads or max(spreads) < STEP_PHASE_SPREAD_RAD:
+    turned = []
+    for m in modes:
+        if m.mode in ctx.components:
+            spread, trust = ctx.components[m.mode][5], ctx.components[m.mode][7]
+            noise = 10.0 ** (-trust.snr_db / 20.0) / math.sqrt(2.0)
+            turned.append(spread >= max(STEP_PHASE_SPREAD_RAD, STEP_NOISE_FACTOR * noise))
+    if not any(turned):
         return modes, []
     inputs, used = [], []
     for m in modes:
