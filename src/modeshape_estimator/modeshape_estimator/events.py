@@ -778,40 +778,6 @@ def _chol_solve(g, b):
 
 
 @_jit
-def _solve_real(a, b):
-    """Gaussian elimination with partial pivoting; (x, False) when exactly singular."""
-    m = a.shape[0]
-    a = a.copy()
-    x = b.copy()
-    for j in range(m):
-        p = j
-        for i in range(j + 1, m):
-            if abs(a[i, j]) > abs(a[p, j]):
-                p = i
-        if a[p, j] == 0.0:
-            return x, False
-        if p != j:
-            for k in range(m):
-                tmp = a[j, k]
-                a[j, k] = a[p, k]
-                a[p, k] = tmp
-            tmp = x[j]
-            x[j] = x[p]
-            x[p] = tmp
-        for i in range(j + 1, m):
-            f = a[i, j] / a[j, j]
-            for k in range(j, m):
-                a[i, k] -= f * a[j, k]
-            x[i] -= f * x[j]
-    for i in range(m - 1, -1, -1):
-        s = x[i]
-        for k in range(i + 1, m):
-            s -= a[i, k] * x[k]
-        x[i] = s / a[i, i]
-    return x, True
-
-
-@_jit
 def _state(c, a, wr, h, bm, pd, gain, tw_re, tw_im, r0, r1, u, uh):
     """
     Residual for shape ``c`` and drift ``a``, the step amplitudes solved exactly.
@@ -902,7 +868,10 @@ def _refine_kernel(c, a, wr, h, bm, pd, gain, tw_re, tw_im, r0, r1, u, uh, iters
             damped = jtj.copy()
             for k in range(npar):
                 damped[k, k] += lam * d[k]
-            delta, ok = _solve_real(damped, jtr)
+            # the damped normal matrix is symmetric positive definite: Cholesky
+            sol, ok = _chol_solve(damped.astype(np.complex128),
+                                  jtr.astype(np.complex128).reshape((npar, 1)))
+            delta = sol[:, 0].real.copy()
             if not ok:
                 lam *= nu_lam
                 nu_lam *= 2.0
