@@ -2,32 +2,19 @@
 ``replay`` on bad recordings: one line on stderr and a non-zero exit, or a warning in JSON.
 
 Bags are written with :class:`vehicle_sensor.drive_bag.DriveBagWriter` from the closed-form
-drive of ``test_robust_samples`` (whose clean bag replays to the three frequencies), then
+drive of ``robust_drive`` (whose clean bag replays to the three frequencies), then
 spoiled one way each. Missing, empty and truncated MCAP bags, an IMU-only bag and a missing
 topic are covered by ``test_bags_replay``; random byte flips by ``test_fuzz``.
 """
-import importlib.util
 import io
 import json
-from pathlib import Path
 
 from modeshape_estimator import replay_cli
 import numpy as np
 import pytest
 from vehicle_sensor import drive_bag as db
 
-
-def _load_samples_module():
-    """Load the closed-form drive of ``test_robust_samples`` (tests are no package)."""
-    path = Path(__file__).with_name('test_robust_samples.py')
-    spec = importlib.util.spec_from_file_location('robust_samples_drive', path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-_samples = _load_samples_module()
-FREQS, T0_NS, synthetic_drive = _samples.FREQS, _samples.T0_NS, _samples.synthetic_drive
+from robust_drive import FREQS, synthetic_drive, T0_NS
 
 
 def write_bag(path, t, f, ot, ox, ov, *, storage='mcap'):

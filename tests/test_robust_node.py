@@ -10,7 +10,6 @@ directly and what it publishes is captured. Whole-graph runs over DDS are in
 ``test_graph_*`` and the soak benchmark ``tests/bench/bench_soak.py``.
 """
 import errno
-import importlib.util
 import json
 from pathlib import Path
 import time
@@ -24,18 +23,9 @@ import rclpy
 from rclpy.parameter import Parameter
 from vehicle_sensor import drive_bag as db
 
-
-def _load_samples_module():
-    """Load the closed-form drive of ``test_robust_samples`` (tests are no package)."""
-    path = Path(__file__).with_name('test_robust_samples.py')
-    spec = importlib.util.spec_from_file_location('robust_samples_drive_node', path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+from robust_drive import FREQS, synthetic_drive
 
 
-_samples = _load_samples_module()
-FREQS, synthetic_drive = _samples.FREQS, _samples.synthetic_drive
 FAST = [Parameter('passage.max_margin_s', value=2.0), Parameter('idle_flush_s', value=60.0)]
 
 

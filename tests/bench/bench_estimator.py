@@ -63,6 +63,16 @@ def _times(fn, repeat, clock=time.perf_counter):
     return sorted(out)
 
 
+def _swapped(module, name, value, fn):
+    """CPU times (sorted, 3 runs) of ``fn`` with ``module.name`` set to ``value`` meanwhile."""
+    saved = getattr(module, name)
+    setattr(module, name, value)
+    try:
+        return _times(fn, 3, time.process_time)
+    finally:
+        setattr(module, name, saved)
+
+
 def main():
     """Run the benchmark and print the figures."""
     import numpy as np
@@ -136,11 +146,7 @@ def main():
     print(f'  first traffic estimate of the process (wall, numba compile or cache load): '
           f'{first * 1e3:7.1f} ms, {(first - te[1]) * 1e3:7.1f} ms over the median')
     from modeshape_estimator import events
-    events.COMPILED = False
-    try:
-        tn = _times(lambda: estimate(pt, cfg, None), 3, time.process_time)
-    finally:
-        events.COMPILED = True
+    tn = _swapped(events, 'COMPILED', False, lambda: estimate(pt, cfg, None))
     print(f'  numpy path of the same step fit (events.COMPILED off): median '
           f'{tn[1] * 1e3:7.1f} ms CPU   speed-up of the kernel {tn[1] / ts[2]:.2f}x')
     old = _before_events()
@@ -148,12 +154,7 @@ def main():
         print('  before: git or commit not available, not timed')
         return 0
     from modeshape_estimator import pipeline
-    new_ev = pipeline.ev
-    pipeline.ev = old
-    try:
-        tb = _times(lambda: estimate(pt, cfg, None), 3, time.process_time)
-    finally:
-        pipeline.ev = new_ev
+    tb = _swapped(pipeline, 'ev', old, lambda: estimate(pt, cfg, None))
     print(f'  before (step fit of {BEFORE_COMMIT[:7]}): median {tb[1] * 1e3:7.1f} ms CPU   '
           f'speed-up {tb[1] / ts[2]:.1f}x')
     return 0

@@ -37,21 +37,7 @@ from bridge_sim.beam import BeamModel
 from bridge_sim.errors import SimulationError
 from bridge_sim.roughness import RoadProfile
 from bridge_sim.traffic import draw_stream, draw_traffic
-
-try:  # numba is a hard requirement of the package; the fallback keeps imports working.
-    import numba
-except ImportError:  # pragma: no cover
-    numba = None
-
-
-def _jit(fn):
-    """Compile ``fn`` with numba, cached on disk when the cache directory is writable."""
-    if numba is None:  # pragma: no cover
-        return fn
-    try:
-        return numba.njit(cache=True)(fn)
-    except RuntimeError:  # pragma: no cover - no writable cache location
-        return numba.njit(fn)
+from vehicle_sensor.compiled import jit as _jit
 
 
 ROUGHNESS_STREAM = 1

@@ -126,12 +126,9 @@ from typing import NamedTuple
 import numpy as np
 from scipy import fft as sp_fft, interpolate, special
 
-from .envelope import tracked_phase
+from vehicle_sensor.compiled import jit as _jit, numba
 
-try:  # numba is a dependency of the workspace; without it the numpy path runs
-    import numba
-except ImportError:  # pragma: no cover
-    numba = None
+from .envelope import tracked_phase
 
 __all__ = ['StepFit', 'baseband_gain', 'fit_steps', 'spline_basis', 'vehicle_transfer',
            'warm_up']
@@ -650,15 +647,6 @@ def fit_steps(modes, *, candidates_s, min_separation_s, max_steps=5,
 # with ``G`` as a radix-2 FFT, so that a trial costs no Python call per array operation.
 # Used when the FFT length is a power of two (``pipeline`` pads to one); else the numpy
 # path runs.
-
-def _jit(fn):
-    """Compile ``fn`` with numba, cached on disk when the cache directory is writable."""
-    if numba is None:  # pragma: no cover
-        return fn
-    try:
-        return numba.njit(cache=True)(fn)
-    except RuntimeError:  # pragma: no cover - no writable cache location
-        return numba.njit(fn)
 
 
 def _fft_plan(nfft):

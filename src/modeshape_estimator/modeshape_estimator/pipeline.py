@@ -610,8 +610,8 @@ def _amplitude_steps(ctx, modes):
         shape, _ = env.normalise_shape(mm.shape_at(fit, ctx.positions))
         lo, hi = d['window']
         energy = float(np.sum(np.abs(d['w'][lo:hi]) ** 2))
-        fit_db = (10.0 * math.log10(max(energy - fit.rss, 1e-300) / fit.rss)
-                  if fit.rss > 0 else math.inf)
+        resid = max(fit.rss, 1e-30 * energy, 1e-300)      # finite dB even for an exact fit
+        fit_db = 10.0 * math.log10(max(energy - fit.rss, 1e-300) / resid)
         trust = step_fit_trust(trust, fit_db, len(steps), band_ratio=b_wide / b_shape,
                                min_snr_db=MIN_SNR_DB)
         upd = dict(shape=tuple(shape.tolist()), trusted=trust.trusted, trust=trust.to_dict())
@@ -736,10 +736,9 @@ def estimate(passage, config=None, reference=None, *, positions_m=None):
                         f'at the supports (level {level:.2g} of its maximum), so it is a '
                         f'forced line (road, vehicle, ...) rather than a bridge mode')
     if cfg.amplitude_steps and modes:
-        before = {m.mode: m.trust for m in modes}
         modes, step_notes = _amplitude_steps(ctx, modes)
         for m in modes:
-            if m.trust is not before[m.mode]:
+            if m.trust.get('fit_db') is not None:       # the shape came from the step fit
                 # the step fit explained what the envelope checks flagged (energy imbalance,
                 # wandering carrier): its own trust replaces theirs
                 stale = (f'mode {m.mode}: the component carries ', f'mode {m.mode}: shape not '
