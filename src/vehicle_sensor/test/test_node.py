@@ -245,16 +245,25 @@ def wait_for_line(proc, text, timeout_s=20.0):
 
 
 @pytest.mark.dds
-def test_executable_exits_cleanly_on_sigint():
-    proc = start(['--params-file', str(YAML_PATH)])
-    try:
-        wait_for_line(proc, 'publishing /vehicle/imu at 1000 Hz')
-        proc.send_signal(signal.SIGINT)
-        assert proc.wait(timeout=20) == 0
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['sigint', 'sigterm'])
+def test_executable_exits_cleanly_on_signal(sig):
+    # The signal comes the moment the node is up, six times over: with rclpy's own
+    # handler that was when it went wrong (measured: 10 of 20 SIGINTs aborted or left a
+    # KeyboardInterrupt traceback from inside destroy_node, 4 of 12 SIGTERMs an RCLError
+    # on the shut-down context; none with a 0.5 s delay), so a regression shows here on
+    # all but a few percent of runs.
+    for _ in range(6):
+        proc = start(['--params-file', str(YAML_PATH)])
+        try:
+            wait_for_line(proc, 'publishing /vehicle/imu at 1000 Hz')
+            proc.send_signal(sig)
+            out = proc.communicate(timeout=20)[0]
+            assert proc.returncode == 0, out
+            assert 'Traceback' not in out, out
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
 
 
 @pytest.mark.dds

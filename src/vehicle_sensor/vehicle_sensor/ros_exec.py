@@ -25,34 +25,51 @@ def make_executor(context=None):
 def run_node(name, node_cls, qos_of, *, errors=(), executor_factory=make_executor,
              on_done=None, on_close=None, args=None):
     """
-    Run one node until it is done, Ctrl-C or an external shutdown; return the exit code.
+    Run one node until it is done, a signal or an external shutdown; return the exit code.
 
     ``node_cls()`` builds the node (declares and validates its parameters); the node joins
     the executor, then ``node.start(qos_of(node))`` creates its topics and logs that it is
-    up. The loop ends when rclpy shuts down or the node's ``done`` attribute turns true
-    (``on_done(node)`` runs then). ``errors`` is a sequence of ``(exception class, exit
-    code, log prefix)``: the first class that matches logs ``prefix + message`` as FATAL and
-    gives the exit code; Ctrl-C and an external shutdown give 0. ``on_close(node)`` runs
-    before the node is destroyed. ``spin_once``, not ``spin``: the EventsExecutor's
-    ``spin()`` does not pass a callback's exception on.
+    up. The loop ends when rclpy shuts down, SIGINT or SIGTERM arrives, or the node's
+    ``done`` attribute turns true (``on_done(node)`` runs then). ``errors`` is a sequence of
+    ``(exception class, exit code, log prefix)``: the first class that matches logs
+    ``prefix + message`` as FATAL and gives the exit code; a signal and an external shutdown
+    give 0. ``on_close(node)`` runs before the node is destroyed. ``spin_once``, not
+    ``spin``: the EventsExecutor's ``spin()`` does not pass a callback's exception on.
+
+    Signals are ours, not rclpy's: rclpy's handler shuts the context down and raises
+    ``KeyboardInterrupt`` wherever the main thread happens to be, even inside
+    ``destroy_node``; the EventsExecutor then dies still holding the node's callbacks and
+    its C++ destructor aborts the process (SIGABRT, measured here on 11 of 40 Ctrl-C's).
+    Our handlers only set a flag; the loop then takes the node out of the executor, shuts
+    the executor down and the context last, in that order.
     """
+    import signal
+
     import rclpy
     from rclpy.executors import ExternalShutdownException
+    from rclpy.signals import SignalHandlerOptions
 
     caught = tuple(c for cls, _, _ in errors for c in (cls if isinstance(cls, tuple) else (cls,)))
-    rclpy.init(args=args)
+    stop = []
+
+    def on_signal(signum, _frame):
+        stop.append(signum)
+
+    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
+    executor = None
     code = 0
     try:
         node = node_cls()
         executor = executor_factory()
         executor.add_node(node)
         node.start(qos_of(node))
-        while rclpy.ok() and not getattr(node, 'done', False):
+        while rclpy.ok() and not stop and not getattr(node, 'done', False):
             executor.spin_once(timeout_sec=0.1)
         if getattr(node, 'done', False) and on_done is not None:
             on_done(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except ExternalShutdownException:
         pass
     except caught as exc:
         cls, code, prefix = next(e for e in errors if isinstance(exc, e[0]))
@@ -60,8 +77,14 @@ def run_node(name, node_cls, qos_of, *, errors=(), executor_factory=make_executo
         logger.fatal(f'{prefix}{exc}')
     finally:
         if node is not None:
+            if executor is not None:
+                executor.remove_node(node)
             if on_close is not None:
                 on_close(node)
             node.destroy_node()
+        if executor is not None:
+            executor.shutdown()
         rclpy.try_shutdown()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     return code
