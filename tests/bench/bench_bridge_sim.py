@@ -9,6 +9,7 @@
 - Traffic (paper Table 2), class A roughness, ambient and Poisson-traffic (damped bridge,
   30 s spin-up) runs, and peak memory of a passage.
 """
+import sys
 import time
 import tracemalloc
 
@@ -84,4 +85,4 @@ def main():
 
 
 if __name__ == '__main__':
-    main()
+    sys.exit(main())

@@ -20,6 +20,7 @@ Benchmark of the estimator core (``make bench``; prints figures and ratios, asse
   ``events.py`` read with ``git show`` into a temporary module, used by this benchmark only);
   skipped when git or the commit is not there.
 """
+import sys
 import time
 
 GOAL_S = 0.050
@@ -161,4 +162,4 @@ def main():
 
 
 if __name__ == '__main__':
-    main()
+    sys.exit(main())

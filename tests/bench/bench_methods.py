@@ -8,9 +8,12 @@ rough one the fit runs). Each method's median of ``REPEATS`` wall-clock times (a
 warm-up call) is printed beside the median of the paper's method as the pipeline runs it
 (``pipeline.estimate(passage, EstimatorConfig())``: identification included), timed
 alternately with it in the same run, and the ratio of the two; methods over the 100 ms
-target are flagged, and those over ``MARGIN_S`` (the margin goal that keeps a loaded 2-core
-CI machine under the target) are marked (2 cores, noisy: read ratios, not digits).
+target are flagged, and those over ``MARGIN_S`` (the margin goal that keeps a loaded
+2-core CI machine under the target) are marked (2 cores, noisy: read ratios, not digits).
+The best of the repeats is printed too: this machine's speed drifts by up to 1.5x over
+minutes (the paper's column shows by how much).
 """
+import sys
 import time
 
 import numpy as np
@@ -55,7 +58,8 @@ def main():
     print(f'passage: {p1.exit_index - p1.entry_index} samples on the bridge, '
           f'{p1.accel_m_s2.size} in the record; target {TARGET_S * 1e3:.0f} ms; '
           f'median of {REPEATS}')
-    print(f'{"method":>20} {"median ms":>10} {"paper ms":>9} {"x paper":>8} {"x target":>9}')
+    print(f'{"method":>20} {"median ms":>10} {"best ms":>8} {"paper ms":>9} {"x paper":>8} '
+          f'{"x target":>9}')
     cases = [(name, p2 if M.METHODS[name].signal == 'residual' else p1) for name in M.METHODS]
     cases.append(('contact_fm (rough)', p2_single))
     slow = []
@@ -70,18 +74,19 @@ def main():
         for _ in range(REPEATS):
             t_p.append(_timed(paper))
             t_m.append(_timed(run))
-        m, b = float(np.median(t_m)), float(np.median(t_p))
+        m, b, lo = float(np.median(t_m)), float(np.median(t_p)), float(np.min(t_m))
         flag = ''
         if m > TARGET_S:
             slow.append(label)
             flag = '  OVER'
         elif m > MARGIN_S:
             flag = f'  over the {MARGIN_S * 1e3:.0f} ms margin'
-        print(f'{label:>20} {m * 1e3:10.1f} {b * 1e3:9.1f} {m / b:8.2f} {m / TARGET_S:9.2f}{flag}')
+        print(f'{label:>20} {m * 1e3:10.1f} {lo * 1e3:8.1f} {b * 1e3:9.1f} {m / b:8.2f} '
+              f'{m / TARGET_S:9.2f}{flag}')
     print(f'over the 100 ms target: {", ".join(slow)}' if slow else
           'every method under the 100 ms target')
     return 0
 
 
 if __name__ == '__main__':
-    main()
+    sys.exit(main())
