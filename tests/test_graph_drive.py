@@ -74,6 +74,7 @@ def test_paper_passage_arrives_complete_and_matches_offline(graph, ros_probe, tm
     imu = Collector(ros_probe, Imu, '/vehicle/imu', imu_sample, 20000)
     odom = Collector(ros_probe, Odometry, '/vehicle/odom', odom_sample, 20000)
     truth_odom = Collector(ros_probe, Odometry, '/bridge_sim/odom', odom_sample, 20000)
+    truth_imu = Collector(ros_probe, Imu, '/bridge_sim/imu', imu_sample, 20000)
 
     # an estimator set up to fail (a vehicle frequency above Nyquist): it must still keep
     # the passage's raw input, written before estimating
@@ -89,15 +90,14 @@ def test_paper_passage_arrives_complete_and_matches_offline(graph, ros_probe, tm
                          'the probe to match /vehicle/imu and /vehicle/odom', graph=graph,
                          alive=['vehicle_sensor_node'])
 
-    # the simulator last: the probe has matched the sensor's writers, and the simulator waits
-    # for its subscriber (drive.yaml) and then settle_s, in which the probe matches its
-    # odometry writer, before anything is published
+    # the simulator last: the probe has matched the sensor's writers, and the simulator
+    # publishes nothing before its writers have matched both subscribers of each of its
+    # topics (the sensor node and the probe; the probe's own match event alone left a
+    # race: the first truth samples were lost twice on a loaded machine)
     graph.start('bridge_sim', 'bridge_sim_node', name='bridge_sim_node',
                 params_files=[sim_yaml, drive_yaml],
-                params={'real_time_factor': RTF, 'settle_s': SETTLE_S})
-    ros_probe.spin_until(lambda: truth_odom.matched >= 1, 60.0,
-                         'the probe to match /bridge_sim/odom', graph=graph,
-                         alive=['bridge_sim_node'])
+                params={'real_time_factor': RTF, 'settle_s': SETTLE_S,
+                        'wait_for_subscribers': 2, 'wait_timeout_s': 120.0})
     ros_probe.spin_until(lambda: graph.processes['bridge_sim_node'].returncode is not None,
                          120.0, 'bridge_sim_node to publish the passage and exit',
                          graph=graph, alive=['vehicle_sensor_node'])
@@ -141,6 +141,9 @@ def test_paper_passage_arrives_complete_and_matches_offline(graph, ros_probe, tm
     assert x_true[0] < 0.0 and x_true[-1] > length_m
     assert np.all(np.diff(x_true) > 0.0)
     np.testing.assert_allclose(v_true, 2.0, rtol=1e-12)
+    t_ti = truth_imu.arrays()[0]
+    assert t_ti[0] <= t_true[0] and t_ti[-1] >= t_true[-1]
+    assert np.unique(np.diff(t_ti)).size == 1             # the simulator's clock, no gap
 
 
 @pytest.mark.dds

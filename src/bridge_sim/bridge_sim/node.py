@@ -103,9 +103,9 @@ class BridgeSimNodeConfig:
                            'far a subscriber may lag without loss); at most a quarter of it, '
                            'and at most 500, is published per batch', lo=8, hi=1_000_000,
                            read_only=True)
-    wait_for_subscribers: int = param(0, 'Before publishing, wait until /bridge_sim/imu has '
-                                      'this many subscribers (0 = start at once)', lo=0,
-                                      hi=1000, read_only=True)
+    wait_for_subscribers: int = param(0, 'Before publishing, wait until /bridge_sim/imu and '
+                                      '/bridge_sim/odom each have this many subscribers (0 = '
+                                      'start at once)', lo=0, hi=1000, read_only=True)
     wait_timeout_s: float = param(30.0, 'Longest wait for subscribers in s; then the node '
                                   'starts anyway with a warning', lo=0.0, hi=3600.0,
                                   read_only=True)
@@ -364,15 +364,20 @@ class BridgeSimNode(Node):
 
     def _wait(self, now: float) -> None:
         cfg = self.config
-        count = self._imu_pub.get_subscription_count()
+        # the writers' own count: a subscriber is matched once this node's writer has
+        # matched its reader (what it sees of the graph can be ahead of that)
+        count = min(self._imu_pub.get_subscription_count(),
+                    self._odom_pub.get_subscription_count())
         if self._settle_until is None:
             if count >= cfg.wait_for_subscribers:
-                self.get_logger().info(f'{count} subscriber(s) on /bridge_sim/imu; starting')
+                self.get_logger().info(f'{count} subscriber(s) on /bridge_sim/imu and '
+                                       '/bridge_sim/odom; starting')
                 self._settle_until = now + cfg.settle_s
             elif now - self._wait_started > cfg.wait_timeout_s:
                 self.get_logger().warning(
                     f'only {count} of {cfg.wait_for_subscribers} subscriber(s) on '
-                    f'/bridge_sim/imu after {cfg.wait_timeout_s:g} s; starting anyway')
+                    f'/bridge_sim/imu and /bridge_sim/odom after {cfg.wait_timeout_s:g} s; '
+                    'starting anyway')
                 self._settle_until = now
         if self._settle_until is not None and now >= self._settle_until:
             self._state = 'publishing'
