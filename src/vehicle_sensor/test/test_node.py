@@ -102,18 +102,6 @@ class Graph:
         self.aux.destroy_node()
 
 
-@pytest.fixture
-def ros_context():
-    import rclpy
-
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=int(os.environ.get('ROS_DOMAIN_ID', '0')))
-    try:
-        yield ctx
-    finally:
-        rclpy.try_shutdown(context=ctx)
-
-
 def feed(graph, t_ns, f, x, v, batch=50):
     from vehicle_sensor.ros_convert import imu_msg, odom_msg
 
@@ -315,7 +303,7 @@ def test_reconfiguration_applies_to_samples_received_after_it(ros_context):
 
 
 @pytest.mark.dds
-def test_executable_exits_with_code_1_on_rate_mismatch():
+def test_executable_exits_with_code_1_on_rate_mismatch(ros_context):
     """The executable's executor passes the RateError of a processing callback on."""
     import rclpy
     from sensor_msgs.msg import Imu
@@ -324,9 +312,7 @@ def test_executable_exits_with_code_1_on_rate_mismatch():
     from vehicle_sensor.ros_convert import imu_msg
 
     proc = start(['--params-file', str(YAML_PATH), '-p', 'input_rate_hz:=4000.0'])
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=int(os.environ.get('ROS_DOMAIN_ID', '0')))
-    node = rclpy.create_node('rate_feeder', context=ctx)
+    node = rclpy.create_node('rate_feeder', context=ros_context)
     try:
         wait_for_line(proc, 'publishing /vehicle/imu')
         pub = node.create_publisher(Imu, '/bridge_sim/imu', sensor_qos(1000))
@@ -340,7 +326,6 @@ def test_executable_exits_with_code_1_on_rate_mismatch():
         out, _ = proc.communicate(timeout=20)
     finally:
         node.destroy_node()
-        rclpy.try_shutdown(context=ctx)
         if proc.poll() is None:
             proc.kill()
             proc.wait()

@@ -117,18 +117,6 @@ def test_core_modules_import_without_rclpy():
 
 # --- the rclpy path, in a fresh context (no topic traffic) ---
 
-@pytest.fixture
-def ros_context():
-    import rclpy
-
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=int(os.environ.get('ROS_DOMAIN_ID', '0')))
-    try:
-        yield ctx
-    finally:
-        rclpy.try_shutdown(context=ctx)
-
-
 def make_node(ctx, overrides):
     from rclpy.node import Node
     from rclpy.parameter import Parameter
