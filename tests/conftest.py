@@ -2,7 +2,7 @@
 Fixtures for the whole-system tests: local process graphs and an rclpy probe node.
 
 ``graph`` starts the installed executables as separate processes on a private ROS domain
-(:class:`bridge_sim.local_graph.LocalGraph`) and always stops them and removes their Fast DDS
+(:class:`driveby_bringup.local_graph.LocalGraph`) and always stops them and removes their Fast DDS
 shared-memory files, also when the test fails (then the tail of every process's output is
 printed). ``ros_probe`` is an rclpy node in a fresh ``rclpy.Context`` on the same domain,
 with ``spin_until`` deadlines.
@@ -22,8 +22,8 @@ def pytest_runtest_makereport(item, call):
 
 @pytest.fixture
 def graph(tmp_path, request):
-    """Yield a :class:`~bridge_sim.local_graph.LocalGraph` on a private domain; stop it after."""
-    from bridge_sim.local_graph import LocalGraph
+    """Yield a :class:`~driveby_bringup.local_graph.LocalGraph` on a private domain; stop it after."""
+    from driveby_bringup.local_graph import LocalGraph
     g = LocalGraph(log_dir=tmp_path / 'graph')
     try:
         yield g
@@ -41,7 +41,7 @@ class RosProbe:
 
     def __init__(self, domain_id, name='graph_test_probe'):
         import rclpy
-        from vehicle_sensor.ros_exec import make_executor
+        from driveby_ros.runtime import make_executor
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain_id)
         self.node = rclpy.create_node(name, context=self.context)

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from rosbags.typesys import get_typestore, Stores
-from vehicle_sensor import drive_bag as db
-from vehicle_sensor.errors import DriveBagError, SensorError
+from driveby_common import drive_bag as db
+from driveby_common.errors import DriveBagError, DrivebyError
 import yaml
 
 TS = get_typestore(Stores.ROS2_JAZZY)
@@ -249,7 +249,7 @@ def test_writer_validates_inputs(tmp_path):
 def _one_line(exc_info):
     text = str(exc_info.value)
     assert text and '\n' not in text
-    assert isinstance(exc_info.value, SensorError)
+    assert isinstance(exc_info.value, DrivebyError)
     return text
 
 
@@ -371,7 +371,7 @@ def _assert_same_bytes(ours, theirs, msgtype):
 def test_vectorised_encoding_is_byte_identical_to_rclpy_ros_convert():
     """Same bytes as the nodes publish: rclpy serialize_message of ros_convert messages."""
     from rclpy.serialization import serialize_message
-    from vehicle_sensor import ros_convert
+    from driveby_ros import convert as ros_convert
     rng = np.random.default_rng(11)
     n = 50
     t_ns = np.sort(rng.integers(-10**12, 10**18, n))

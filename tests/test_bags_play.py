@@ -7,7 +7,7 @@ import time
 
 import numpy as np
 import pytest
-from vehicle_sensor import drive_bag as db
+from driveby_common import drive_bag as db
 
 ROOT = Path(__file__).resolve().parents[1]
 PLAY = ROOT / 'ros2_ws/install/modeshape_estimator/lib/modeshape_estimator/play'
@@ -178,7 +178,7 @@ def test_played_bag_feeds_the_live_estimator_like_replay(graph, ros_probe, tmp_p
     """play -> modeshape_estimator_node (sim time) gives replay's result on the same bag."""
     import json
     from bridge_sim import simulate_cli
-    from bridge_sim.local_graph import config_file
+    from driveby_bringup.local_graph import config_file
     from bridge_sim.scenario import load_scenario
     from std_msgs.msg import String
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -187,7 +187,7 @@ def test_played_bag_feeds_the_live_estimator_like_replay(graph, ros_probe, tmp_p
     sensor = simulate_cli.load_sensor(None)
     bag = simulate_cli.write_drive(tmp_path / 'drive', simulate_cli.simulate_drive(
         scenario, sensor), scenario.to_yaml(), sensor)
-    params_file = config_file('modeshape_estimator', 'estimator.yaml')
+    params_file = config_file('driveby_bringup', 'estimator.yaml')
     replay = PLAY.parent / 'replay'       # a fresh process, as the node is
     proc = subprocess.run([sys.executable, str(replay), str(bag), '--reference',
                            'simply_supported', '--config', str(params_file), '--json',

@@ -13,7 +13,7 @@ from modeshape_estimator.pipeline import estimate, EstimatorConfig
 from modeshape_estimator.reference import fe_reference, simply_supported_reference
 from modeshape_estimator.result import EstimationResult
 import pytest
-from vehicle_sensor import drive_bag as db
+from driveby_common import drive_bag as db
 
 ROOT = Path(__file__).resolve().parents[1]
 REPLAY = ROOT / 'ros2_ws/install/modeshape_estimator/lib/modeshape_estimator/replay'
@@ -39,7 +39,7 @@ def drive(tmp_path_factory):
 def test_recorded_passage_replays_to_the_estimate_of_the_same_passage(drive, tmp_path):
     """Node path: messages as received (rclpy bytes) -> record_passage -> replay == estimate."""
     from rclpy.serialization import serialize_message
-    from vehicle_sensor import ros_convert
+    from driveby_ros import convert as ros_convert
     scenario, sensor, a, _ = drive
     var = sensor.accelerometer.measurement_variance_m2_s4
     imu_raw = [(int(t) + 40_000, serialize_message(ros_convert.imu_msg(int(t), float(f),

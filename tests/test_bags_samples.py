@@ -6,7 +6,7 @@ from bridge_sim import simulate_cli
 from bridge_sim.scenario import load_scenario, Scenario
 import numpy as np
 import pytest
-from vehicle_sensor import drive_bag as db
+from driveby_common import drive_bag as db
 import yaml
 
 BAGS = Path(__file__).resolve().parents[1] / 'bags'

@@ -10,7 +10,7 @@ from bridge_sim.simulation import simulate
 import numpy as np
 import pytest
 from rosbags.rosbag2 import Reader
-from vehicle_sensor import drive_bag as db
+from driveby_common import drive_bag as db
 from vehicle_sensor.accelerometer import Accelerometer, AccelerometerConfig
 from vehicle_sensor.position import PositionConfig, PositionSensor
 import yaml
@@ -113,7 +113,7 @@ def _mask_padding(raw, msgtype):
 def test_messages_are_byte_identical_to_what_the_nodes_publish(short_bag):
     """rclpy serialize_message of the nodes' ros_convert messages (CDR padding excluded)."""
     from rclpy.serialization import serialize_message
-    from vehicle_sensor import ros_convert
+    from driveby_ros import convert as ros_convert
     raw = _raw(short_bag)
     truth = db.read_drive(short_bag, imu_topic='/bridge_sim/imu', odom_topic='/bridge_sim/odom')
     rec = db.read_drive(short_bag)

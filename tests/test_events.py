@@ -178,7 +178,7 @@ def test_step_fit_runs_on_traffic_not_on_sensor_noise(monkeypatch):
     from modeshape_estimator import events as ev
     from modeshape_estimator.passage import extract_passages
     from modeshape_estimator.pipeline import estimate, EstimatorConfig
-    from vehicle_sensor.drive_bag import read_drive
+    from driveby_common.drive_bag import read_drive
     calls = []
     real = ev.fit_steps
     monkeypatch.setattr(ev, 'fit_steps', lambda *a, **k: calls.append(1) or real(*a, **k))

@@ -19,7 +19,7 @@ from modeshape_estimator.pipeline import estimate, EstimatorConfig
 from modeshape_estimator.result import EstimationResult
 import numpy as np
 import pytest
-from vehicle_sensor import drive_bag as db
+from driveby_common import drive_bag as db
 
 NS = 1_000_000_000
 FUZZ = settings(max_examples=300, derandomize=True, deadline=None, database=None,

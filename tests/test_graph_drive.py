@@ -25,7 +25,7 @@ class Collector:
     """Keep (stamp ns, values) of every message received on a topic."""
 
     def __init__(self, probe, msg_type, topic, extract, depth):
-        from bridge_sim.node import drive_qos
+        from driveby_ros.qos import drive_qos
         self.raw = []
         self.msg_type = msg_type
         self.extract = extract
@@ -56,17 +56,17 @@ class Collector:
 
 @pytest.mark.dds
 def test_paper_passage_arrives_complete_and_matches_offline(graph, ros_probe, tmp_path):
-    from bridge_sim.local_graph import config_file
+    from driveby_bringup.local_graph import config_file
     from bridge_sim.scenario import load_scenario
     from bridge_sim.simulate_cli import load_sensor, simulate_drive
     from nav_msgs.msg import Odometry
     from sensor_msgs.msg import Imu
-    from vehicle_sensor.drive_bag import read_drive
-    from vehicle_sensor.ros_convert import imu_sample, odom_sample
+    from driveby_common.drive_bag import read_drive
+    from driveby_ros.convert import imu_sample, odom_sample
 
-    sensor_yaml = config_file('vehicle_sensor', 'vehicle_sensor.yaml')
-    sim_yaml = config_file('bridge_sim', 'bridge_sim.yaml')
-    drive_yaml = config_file('bridge_sim', 'drive.yaml')
+    sensor_yaml = config_file('driveby_bringup', 'vehicle_sensor.yaml')
+    sim_yaml = config_file('driveby_bringup', 'bridge_sim.yaml')
+    drive_yaml = config_file('driveby_bringup', 'drive.yaml')
     # the offline truth first (not while the graph competes for the 2 cores)
     scenario = load_scenario('paper_2ms')
     drive = simulate_drive(scenario, load_sensor(str(sensor_yaml)), passes=1)
@@ -80,7 +80,7 @@ def test_paper_passage_arrives_complete_and_matches_offline(graph, ros_probe, tm
     # the passage's raw input, written before estimating
     graph.start('modeshape_estimator', 'modeshape_estimator_node',
                 name='modeshape_estimator_node',
-                params_files=[config_file('modeshape_estimator', 'estimator.yaml'),
+                params_files=[config_file('driveby_bringup', 'estimator.yaml'),
                               drive_yaml],
                 params={'output_dir': str(tmp_path / 'out'), 'max_passages': 1,
                         'vehicle_frequency_hz': 600.0})
@@ -148,14 +148,14 @@ def test_paper_passage_arrives_complete_and_matches_offline(graph, ros_probe, tm
 
 @pytest.mark.dds
 def test_passes_follow_each_other_and_redraw_the_road_when_asked(graph, ros_probe):
-    from bridge_sim.local_graph import config_file
-    from bridge_sim.node import drive_qos
+    from driveby_bringup.local_graph import config_file
+    from driveby_ros.qos import drive_qos
     from bridge_sim.scenario import load_scenario
     from bridge_sim.simulation import simulate
     from nav_msgs.msg import Odometry
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import Imu
-    from vehicle_sensor.ros_convert import imu_sample, odom_sample, stamp_to_ns
+    from driveby_ros.convert import imu_sample, odom_sample, stamp_to_ns
 
     imu = Collector(ros_probe, Imu, '/bridge_sim/imu', imu_sample, 20000)
     odom = Collector(ros_probe, Odometry, '/bridge_sim/odom', odom_sample, 20000)
@@ -167,7 +167,7 @@ def test_passes_follow_each_other_and_redraw_the_road_when_asked(graph, ros_prob
     runs = [simulate(scenario, pass_index=k) for k in range(2)]
     n = [r.time_s.size for r in runs]
     graph.start('bridge_sim', 'bridge_sim_node', name='bridge_sim_node',
-                params_files=[config_file('bridge_sim', 'bridge_sim.yaml')],
+                params_files=[config_file('driveby_bringup', 'bridge_sim.yaml')],
                 params={'passes': 2, 'redraw_per_pass': True, 'roughness': 'A', 'seed': 3,
                         'real_time_factor': 2.5, 'wait_for_subscribers': 1,
                         'settle_s': SETTLE_S})

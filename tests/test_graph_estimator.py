@@ -21,15 +21,15 @@ ESTIMATOR = 'modeshape_estimator_node'
 @pytest.mark.dds
 def test_full_graph_identifies_paper_modes(graph, ros_probe, tmp_path):
     from bridge_sim.beam import BeamModel
-    from bridge_sim.local_graph import config_file
+    from driveby_bringup.local_graph import config_file
     from bridge_sim.scenario import load_scenario
     from diagnostic_msgs.msg import DiagnosticArray
-    from modeshape_estimator.node import latched_qos
+    from driveby_ros.qos import latched_qos
     from std_msgs.msg import String
-    from vehicle_sensor.drive_bag import read_drive
+    from driveby_common.drive_bag import read_drive
     from visualization_msgs.msg import Marker, MarkerArray
 
-    drive_yaml = config_file('bridge_sim', 'drive.yaml')
+    drive_yaml = config_file('driveby_bringup', 'drive.yaml')
     out = tmp_path / 'out'
     results, diagnostics, markers = [], [], []
     ros_probe.node.create_subscription(String, f'/{ESTIMATOR}/result',
@@ -40,11 +40,11 @@ def test_full_graph_identifies_paper_modes(graph, ros_probe, tmp_path):
                                        diagnostics.append, 10)
 
     graph.start('modeshape_estimator', ESTIMATOR, name=ESTIMATOR,
-                params_files=[config_file('modeshape_estimator', 'estimator.yaml'),
+                params_files=[config_file('driveby_bringup', 'estimator.yaml'),
                               drive_yaml],
                 params={'max_passages': 1, 'output_dir': str(out)})
     graph.start('vehicle_sensor', 'vehicle_sensor_node', name='vehicle_sensor_node',
-                params_files=[config_file('vehicle_sensor', 'vehicle_sensor.yaml'),
+                params_files=[config_file('driveby_bringup', 'vehicle_sensor.yaml'),
                               drive_yaml],
                 params={'accelerometer.ideal': True, 'position.ideal': True})
     node = ros_probe.node
@@ -66,7 +66,7 @@ def test_full_graph_identifies_paper_modes(graph, ros_probe, tmp_path):
     assert good.successful, good.reason
 
     graph.start('bridge_sim', 'bridge_sim_node', name='bridge_sim_node',
-                params_files=[config_file('bridge_sim', 'bridge_sim.yaml'), drive_yaml],
+                params_files=[config_file('driveby_bringup', 'bridge_sim.yaml'), drive_yaml],
                 params={'real_time_factor': RTF, 'settle_s': SETTLE_S})
     ros_probe.spin_until(lambda: node.count_publishers('/clock') >= 1, 30.0,
                          'bridge_sim_node', graph=graph, alive=['bridge_sim_node'])

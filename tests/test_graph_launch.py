@@ -3,7 +3,7 @@ Launch files and parameter YAMLs, checked without a ROS install (no ``launch`` h
 
 The launch files are compiled and run against small stand-ins of ``launch`` /
 ``launch_ros`` that record what they are asked to start; every YAML they reference must
-exist in the package's ``config/`` (and be installed), every executable must be installed,
+exist in ``driveby_bringup/config/`` (and be installed), every executable must be installed,
 and every key of every YAML must be a declared parameter of its node with a value of the
 right type and range (parsed YAML compared with the nodes' config dataclasses).
 """
@@ -17,8 +17,9 @@ import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 SRC = ROOT / 'src'
-LAUNCH_FILES = (SRC / 'bridge_sim' / 'launch' / 'drive.launch.py',
-                SRC / 'modeshape_estimator' / 'launch' / 'estimator.launch.py')
+BRINGUP = SRC / 'driveby_bringup'
+LAUNCH_FILES = (BRINGUP / 'launch' / 'drive.launch.py',
+                BRINGUP / 'launch' / 'estimator.launch.py')
 COMMON_PARAMS = {'use_sim_time': bool}
 
 
@@ -28,7 +29,7 @@ def node_specs():
     from modeshape_estimator.node import EstimatorNodeConfig
     from modeshape_estimator.pipeline import EstimatorConfig
     from vehicle_sensor.node import VehicleSensorNodeConfig
-    from vehicle_sensor.ros_params import param_specs
+    from driveby_common.config import param_specs
     classes = {'bridge_sim_node': (BridgeSimNodeConfig,),
                'vehicle_sensor_node': (VehicleSensorNodeConfig,),
                'modeshape_estimator_node': (EstimatorConfig, EstimatorNodeConfig)}
@@ -149,7 +150,7 @@ def yaml_sections(path):
 
 def check_yaml(path, specs):
     """Assert every key of ``path`` is a declared parameter with a valid value."""
-    from vehicle_sensor.ros_params import check_value
+    from driveby_common.config import check_value
     for node, values in yaml_sections(path).items():
         assert node in specs, f'{path}: section for unknown node {node!r}'
         for name, value in values.items():
@@ -167,7 +168,7 @@ def check_yaml(path, specs):
 
 @pytest.mark.parametrize('path', LAUNCH_FILES, ids=lambda p: p.name)
 def test_launch_file_compiles_and_references_existing_files(path, monkeypatch):
-    from bridge_sim.local_graph import find_executable
+    from driveby_bringup.local_graph import find_executable
     nodes = launched_nodes(path, monkeypatch)
     assert nodes, f'{path.name} starts no node'
     for package, executable, name, params, _ in nodes:
@@ -204,9 +205,7 @@ def test_estimator_launch_remaps_the_vehicle_topics(monkeypatch):
     assert dict(remaps) == {'/vehicle/imu': '/vehicle/imu', '/vehicle/odom': '/vehicle/odom'}
 
 
-@pytest.mark.parametrize('path', sorted((SRC / 'bridge_sim' / 'config').glob('*.yaml'))
-                         + sorted((SRC / 'modeshape_estimator' / 'config').glob('*.yaml'))
-                         + sorted((SRC / 'vehicle_sensor' / 'config').glob('*.yaml')),
+@pytest.mark.parametrize('path', sorted((BRINGUP / 'config').glob('*.yaml')),
                          ids=lambda p: f'{p.parent.parent.name}/{p.name}')
 def test_yaml_keys_are_declared_parameters(path):
     check_yaml(path, node_specs())

@@ -7,9 +7,9 @@ import pytest
 
 
 def _start_sim(graph, **params):
-    from bridge_sim.local_graph import config_file
+    from driveby_bringup.local_graph import config_file
     return graph.start('bridge_sim', 'bridge_sim_node', name='bridge_sim_node',
-                       params_files=[config_file('bridge_sim', 'bridge_sim.yaml')],
+                       params_files=[config_file('driveby_bringup', 'bridge_sim.yaml')],
                        params=params)
 
 
@@ -43,7 +43,7 @@ def test_bridge_sim_stops_cleanly_on_ctrl_c(graph):
 @pytest.mark.dds
 def test_estimator_reports_unwritable_output_dir_and_keeps_running(graph, ros_probe,
                                                                    tmp_path):
-    from bridge_sim.local_graph import config_file
+    from driveby_bringup.local_graph import config_file
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
     blocker = tmp_path / 'not_a_folder'
     blocker.write_text('a file where the output folder should be')
@@ -51,7 +51,7 @@ def test_estimator_reports_unwritable_output_dir_and_keeps_running(graph, ros_pr
     ros_probe.node.create_subscription(DiagnosticArray, '/diagnostics', seen.append, 10)
     graph.start('modeshape_estimator', 'modeshape_estimator_node',
                 name='modeshape_estimator_node',
-                params_files=[config_file('modeshape_estimator', 'estimator.yaml')],
+                params_files=[config_file('driveby_bringup', 'estimator.yaml')],
                 params={'output_dir': str(blocker / 'out')})
 
     def errors():
@@ -69,9 +69,9 @@ def test_estimator_reports_unwritable_output_dir_and_keeps_running(graph, ros_pr
 
 @pytest.mark.dds
 def test_graph_removes_shared_memory_of_a_killed_process(graph, ros_probe):
-    from bridge_sim.local_graph import _shm_files_of, config_file, SHM_DIR
+    from driveby_bringup.local_graph import _shm_files_of, config_file, SHM_DIR
     proc = graph.start('vehicle_sensor', 'vehicle_sensor_node', name='vehicle_sensor_node',
-                       params_files=[config_file('vehicle_sensor', 'vehicle_sensor.yaml')])
+                       params_files=[config_file('driveby_bringup', 'vehicle_sensor.yaml')])
     node = ros_probe.node
     ros_probe.spin_until(lambda: node.count_publishers('/vehicle/imu') >= 1, 60.0,
                          'vehicle_sensor_node', graph=graph, alive=['vehicle_sensor_node'])

@@ -1,7 +1,7 @@
 """
 ``replay`` on bad recordings: one line on stderr and a non-zero exit, or a warning in JSON.
 
-Bags are written with :class:`vehicle_sensor.drive_bag.DriveBagWriter` from the closed-form
+Bags are written with :class:`driveby_common.drive_bag.DriveBagWriter` from the closed-form
 drive of ``robust_drive`` (whose clean bag replays to the three frequencies), then
 spoiled one way each. Missing, empty and truncated MCAP bags, an IMU-only bag and a missing
 topic are covered by ``test_bags_replay``; random byte flips by ``test_fuzz``.
@@ -12,7 +12,7 @@ import json
 from modeshape_estimator import replay_cli
 import numpy as np
 import pytest
-from vehicle_sensor import drive_bag as db
+from driveby_common import drive_bag as db
 
 from robust_drive import FREQS, synthetic_drive, T0_NS
 

@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 import rclpy
 from rclpy.parameter import Parameter
-from vehicle_sensor import drive_bag as db
+from driveby_common import drive_bag as db
 
 from robust_drive import FREQS, synthetic_drive
 

@@ -2,7 +2,7 @@
 ``make demo``: one simulated drive through the whole ROS 2 graph, then the modes table.
 
 Starts bridge_sim_node, vehicle_sensor_node and modeshape_estimator_node as separate
-processes over Fast DDS on a private domain (``bridge_sim.local_graph``, the same YAML files
+processes over Fast DDS on a private domain (``driveby_bringup.local_graph``, the same YAML files
 as ``ros2 launch bridge_sim drive.launch.py``), with sim time, on the seed paper's case
 (30 m simply supported bridge, 2 m/s, smooth road, default MEMS accelerometer). Prints the
 vehicle's progress while it crosses, then the identified modes (frequency, MAC, the paper's
@@ -124,13 +124,13 @@ def run(opts):
     """Run the graph once; return the result document (dict)."""
     from bridge_sim.beam import BeamModel
     from bridge_sim.errors import BridgeSimError
-    from bridge_sim.local_graph import config_file, LocalGraph
+    from driveby_bringup.local_graph import config_file, LocalGraph
     from bridge_sim.scenario import load_scenario
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from std_msgs.msg import String
 
-    from modeshape_estimator.node import latched_qos
+    from driveby_ros.qos import latched_qos
 
     name, sim_params, paper = choose_scenario(opts)
     overrides = {'speed_m_s': opts.speed, 'traffic': opts.traffic,
@@ -150,7 +150,7 @@ def run(opts):
 
     out = opts.out
     _clean(out)
-    drive = config_file('bridge_sim', 'drive.yaml')
+    drive = config_file('driveby_bringup', 'drive.yaml')
     results = []
     with LocalGraph(log_dir=out / 'logs', on_line=_progress_printer()) as graph:
         ctx = rclpy.Context()
@@ -173,13 +173,13 @@ def run(opts):
                     executor.spin_once(timeout_sec=0.1)
 
             graph.start('modeshape_estimator', ESTIMATOR, name=ESTIMATOR,
-                        params_files=[config_file('modeshape_estimator', 'estimator.yaml'),
+                        params_files=[config_file('driveby_bringup', 'estimator.yaml'),
                                       drive],
                         params={'max_passages': 1, 'output_dir': str(out.resolve()),
                                 'reference': f'scenario:{name}',
                                 'vehicle_frequency_hz': vehicle_hz})
             graph.start('vehicle_sensor', 'vehicle_sensor_node', name='vehicle_sensor_node',
-                        params_files=[config_file('vehicle_sensor', 'vehicle_sensor.yaml'),
+                        params_files=[config_file('driveby_bringup', 'vehicle_sensor.yaml'),
                                       drive])
             spin_until(lambda: (node.count_subscribers('/vehicle/imu') >= 1
                                 and node.count_subscribers('/bridge_sim/imu') >= 1),
@@ -187,7 +187,7 @@ def run(opts):
                        (ESTIMATOR, 'vehicle_sensor_node'))
             sim_params.update(real_time_factor=opts.rtf, settle_s=1.0)
             graph.start('bridge_sim', 'bridge_sim_node', name='bridge_sim_node',
-                        params_files=[config_file('bridge_sim', 'bridge_sim.yaml'), drive],
+                        params_files=[config_file('driveby_bringup', 'bridge_sim.yaml'), drive],
                         params=sim_params)
             estimator = graph.processes[ESTIMATOR]
             spin_until(lambda: results or estimator.returncode is not None,

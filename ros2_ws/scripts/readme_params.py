@@ -3,7 +3,7 @@
 Keep the README's parameter tables equal to the nodes' parameter descriptors.
 
 The README holds blocks ``<!-- params: module:Class [prefix] -->`` ... ``<!-- /params -->``;
-each is the Markdown table that ``vehicle_sensor.ros_params.markdown_table`` renders from
+each is the Markdown table that ``driveby_common.config.markdown_table`` renders from
 the config dataclass the node declares its parameters from.
 
     python ros2_ws/scripts/readme_params.py            # rewrite README.md in place
@@ -14,7 +14,7 @@ from pathlib import Path
 import re
 import sys
 
-from vehicle_sensor.ros_params import load_class, markdown_table
+from driveby_common.config import load_class, markdown_table
 
 README = Path(__file__).resolve().parents[2] / 'README.md'
 BLOCK = re.compile(r'(<!-- params: (\S+)(?: (\S+))? -->\n)(.*?)(<!-- /params -->)', re.S)

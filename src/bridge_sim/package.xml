@@ -7,6 +7,9 @@
   <maintainer email="maintainers@drive-by-bridge.invalid">Drive-by bridge maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>driveby_common</exec_depend>
+  <exec_depend>driveby_ros</exec_depend>
+  <exec_depend>vehicle_sensor</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
@@ -14,10 +17,10 @@
   <exec_depend>nav_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
-  <exec_depend>vehicle_sensor</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-numba</exec_depend>
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>

@@ -7,6 +7,8 @@
   <maintainer email="maintainers@drive-by-bridge.invalid">Drive-by bridge maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>driveby_common</exec_depend>
+  <exec_depend>driveby_ros</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>

@@ -1,7 +1,7 @@
 """Benchmark: highest lossless real-time factor of the live graph (``make bench``).
 
 bridge_sim_node -> vehicle_sensor_node -> a probe, as separate processes on a private DDS
-domain (:class:`bridge_sim.local_graph.LocalGraph`), with the YAML files of the drive launch
+domain (:class:`driveby_bringup.local_graph.LocalGraph`), with the YAML files of the drive launch
 (``bridge_sim.yaml``, ``vehicle_sensor.yaml``, ``drive.yaml``: vehicle_sensor_node's QoS depth
 5000). One paper passage (2 m/s, 40 m with approach and exit: 20,001 samples of 1 ms) is
 published at increasing ``real_time_factor``; the probe (raw subscription, depth 200,000, so
@@ -45,7 +45,7 @@ def _cpu_s(pid):
 
 def _start_script(graph, name, script, args):
     """Start ``python script`` as a process of ``graph`` (stopped and cleaned up with it)."""
-    from bridge_sim.local_graph import GraphProcess
+    from driveby_bringup.local_graph import GraphProcess
 
     argv = [sys.executable, str(script), *args]
     popen = subprocess.Popen(argv, env=graph.env, stdin=subprocess.DEVNULL,
@@ -84,12 +84,12 @@ def run_once(rtf, baseline_script=None):
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import Imu
 
-    from bridge_sim.local_graph import config_file, LocalGraph, ros_args
-    from vehicle_sensor.drive_bag import decode_messages, IMU_TYPE
-    from vehicle_sensor.ros_exec import make_executor
+    from driveby_bringup.local_graph import config_file, LocalGraph, ros_args
+    from driveby_common.drive_bag import decode_messages, IMU_TYPE
+    from driveby_ros.runtime import make_executor
 
-    sensor_yaml = config_file('vehicle_sensor', 'vehicle_sensor.yaml')
-    drive_yaml = config_file('bridge_sim', 'drive.yaml')
+    sensor_yaml = config_file('driveby_bringup', 'vehicle_sensor.yaml')
+    drive_yaml = config_file('driveby_bringup', 'drive.yaml')
     with LocalGraph() as graph:
         ctx = rclpy.Context()
         rclpy.init(context=ctx, domain_id=graph.domain_id)
@@ -117,7 +117,7 @@ def run_once(rtf, baseline_script=None):
                 executor.spin_once(timeout_sec=0.01)
                 graph.check_alive('vehicle_sensor_node')
             sim = graph.start('bridge_sim', 'bridge_sim_node', name='bridge_sim_node',
-                              params_files=[config_file('bridge_sim', 'bridge_sim.yaml'),
+                              params_files=[config_file('driveby_bringup', 'bridge_sim.yaml'),
                                             drive_yaml],
                               params={'real_time_factor': float(rtf), 'settle_s': 1.0})
             deadline = time.monotonic() + 60.0

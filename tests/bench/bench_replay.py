@@ -86,7 +86,7 @@ def main():
 
 def _run(pinned):
     from modeshape_estimator import replay_cli
-    from vehicle_sensor import drive_bag as db
+    from driveby_common import drive_bag as db
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / 'bench_drive'
         n_made = make_drive(path)

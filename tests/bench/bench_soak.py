@@ -2,7 +2,7 @@
 Soak benchmark: many passages through the live graph, nothing lost (``make bench``).
 
 bridge_sim_node (``passes: N``) -> vehicle_sensor_node -> modeshape_estimator_node, as
-separate processes on a private DDS domain (:class:`bridge_sim.local_graph.LocalGraph`),
+separate processes on a private DDS domain (:class:`driveby_bringup.local_graph.LocalGraph`),
 with the YAML files of the drive launch; the estimator exits by itself after
 ``max_passages: N``. A probe node counts the results on ``~/result`` and
 ``passages_estimated`` on ``/diagnostics``. Every second the resident memory (``VmRSS`` of
@@ -41,14 +41,14 @@ def rss_mb(pid):
 def run(passes, rtf, scenario, timeout_s):
     """Run the soak; return a dict of figures."""
     import rclpy
-    from bridge_sim.local_graph import config_file, LocalGraph
+    from driveby_bringup.local_graph import config_file, LocalGraph
     from diagnostic_msgs.msg import DiagnosticArray
-    from modeshape_estimator.node import latched_qos
+    from driveby_ros.qos import latched_qos
     from std_msgs.msg import String
-    from vehicle_sensor.ros_exec import make_executor
+    from driveby_ros.runtime import make_executor
 
     est = 'modeshape_estimator_node'
-    drive_yaml = config_file('bridge_sim', 'drive.yaml')
+    drive_yaml = config_file('driveby_bringup', 'drive.yaml')
     results, estimated = [], [0]
     with LocalGraph() as graph:
         context = rclpy.Context()
@@ -73,11 +73,11 @@ def run(passes, rtf, scenario, timeout_s):
                 executor.spin_once(timeout_sec=0.01)
         try:
             graph.start('modeshape_estimator', est, name=est,
-                        params_files=[config_file('modeshape_estimator', 'estimator.yaml'),
+                        params_files=[config_file('driveby_bringup', 'estimator.yaml'),
                                       drive_yaml],
                         params={'max_passages': passes, 'reference': f'scenario:{scenario}'})
             graph.start('vehicle_sensor', 'vehicle_sensor_node', name='vehicle_sensor_node',
-                        params_files=[config_file('vehicle_sensor', 'vehicle_sensor.yaml'),
+                        params_files=[config_file('driveby_bringup', 'vehicle_sensor.yaml'),
                                       drive_yaml])
             deadline = time.monotonic() + 60.0
             while not (node.count_subscribers('/vehicle/imu') >= 1
@@ -86,7 +86,7 @@ def run(passes, rtf, scenario, timeout_s):
                     raise RuntimeError('estimator / vehicle_sensor_node did not come up')
                 spin(0.2)
             graph.start('bridge_sim', 'bridge_sim_node', name='bridge_sim_node',
-                        params_files=[config_file('bridge_sim', 'bridge_sim.yaml'),
+                        params_files=[config_file('driveby_bringup', 'bridge_sim.yaml'),
                                       drive_yaml],
                         params={'scenario': scenario, 'passes': passes,
                                 'real_time_factor': rtf})

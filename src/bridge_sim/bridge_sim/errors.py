@@ -1,7 +1,8 @@
 """Errors raised by bridge_sim: one base class, one subclass per kind of fault."""
+from driveby_common.errors import DrivebyError
 
 
-class BridgeSimError(Exception):
+class BridgeSimError(DrivebyError):
     """Base class of every error raised by the bridge_sim package."""
 
 

@@ -46,17 +46,19 @@ from rclpy.clock import Clock as RosClock, ClockType
 from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import QoSProfile
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu
 
 from bridge_sim.errors import BridgeSimError, ConfigError
 from bridge_sim.scenario import load_scenario
 from bridge_sim.simulation import simulate
-from vehicle_sensor.errors import SensorError
-from vehicle_sensor.ros_convert import clock_msg, imu_msg, odom_msg
-from vehicle_sensor.ros_exec import run_node
-from vehicle_sensor.ros_params import check_fields, declare_config, param, watch_config
+from driveby_common.errors import DrivebyError
+from driveby_ros.convert import clock_msg, imu_msg, odom_msg
+from driveby_ros.runtime import run_node
+from driveby_common.config import check_fields, param
+from driveby_ros.params import declare_config, watch_config
+from driveby_ros.qos import drive_qos
 
 NODE_NAME = 'bridge_sim_node'
 MAX_LOSSLESS_MSG_S = 6000.0
@@ -425,18 +427,12 @@ class BridgeSimNode(Node):
         self.done = True
 
 
-def drive_qos(depth: int) -> QoSProfile:
-    """Return the QoS of the drive topics: RELIABLE, KEEP_LAST ``depth``."""
-    return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE,
-                      history=HistoryPolicy.KEEP_LAST)
-
-
 def main(args=None) -> int:
     """Run ``bridge_sim_node``; return 0 (done or Ctrl-C), 1 (failure) or 2 (bad config)."""
     return run_node(NODE_NAME, BridgeSimNode, lambda node: drive_qos(node.config.qos_depth),
                     executor_factory=SingleThreadedExecutor, args=args,
                     errors=((ConfigError, 2, 'invalid configuration: '),
-                            ((BridgeSimError, SensorError), 1, 'simulation failed: ')))
+                            (DrivebyError, 1, 'simulation failed: ')))
 
 
 if __name__ == '__main__':

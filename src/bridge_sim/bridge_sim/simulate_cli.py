@@ -25,8 +25,8 @@ import numpy as np
 import yaml
 
 from bridge_sim.errors import BridgeSimError
-from vehicle_sensor import drive_bag
-from vehicle_sensor.errors import SensorError
+from driveby_common import drive_bag
+from driveby_common.errors import DrivebyError
 
 ROUGHNESS_CHOICES = ('none', 'A', 'B', 'C', 'D', 'E', 'F', 'G', 'H')
 #: vehicle_sensor_node parameters that only concern the live node (ignored here).
@@ -202,7 +202,7 @@ def simulate_drive(scenario, sensor, *, passes=1, odom_rate_hz=100.0, clock_rate
 
 def write_drive(path, drive, scenario_yaml, sensor, *, storage='mcap', truth=True,
                 clock=False, overwrite=False, custom_data=None):
-    """Write :class:`DriveArrays` to a bag with ``vehicle_sensor.drive_bag.DriveBagWriter``."""
+    """Write :class:`DriveArrays` to a bag with ``driveby_common.drive_bag.DriveBagWriter``."""
     imu_t = drive_bag.imu_template(frame_id=sensor.imu_frame_id,
                                    noise_var=drive.imu_noise_var)
     odom_t = drive_bag.odometry_template(frame_id=sensor.odom_frame_id,
@@ -370,7 +370,7 @@ def main(argv=None, *, stdout=None, stderr=None):
                   f'{drive.odom_t_ns.size} Odometry messages, {size_mb:.2f} MB, '
                   f'{args.storage}) in {time.perf_counter() - started:.1f} s',
                   file=stderr, flush=True)
-    except (BridgeSimError, SensorError) as exc:
+    except DrivebyError as exc:
         print(f'simulate: error: {exc}', file=stderr)
         return 2
     except KeyboardInterrupt:

@@ -37,7 +37,7 @@ from bridge_sim.beam import BeamModel
 from bridge_sim.errors import SimulationError
 from bridge_sim.roughness import RoadProfile
 from bridge_sim.traffic import draw_stream, draw_traffic
-from vehicle_sensor.compiled import jit as _jit
+from driveby_common.compiled import jit as _jit
 
 
 ROUGHNESS_STREAM = 1

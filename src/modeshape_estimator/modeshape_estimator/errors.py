@@ -17,9 +17,10 @@ Hierarchy::
     +-- IdentificationError    no bridge frequency could be identified
     +-- ResultFormatError      JSON that does not follow modeshape_estimator/result/v1
 """
+from driveby_common.errors import DrivebyError
 
 
-class EstimatorError(Exception):
+class EstimatorError(DrivebyError):
     """Base class of every error raised by ``modeshape_estimator``."""
 
 

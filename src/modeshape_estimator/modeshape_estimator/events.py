@@ -126,7 +126,7 @@ from typing import NamedTuple
 import numpy as np
 from scipy import fft as sp_fft, interpolate, special
 
-from vehicle_sensor.compiled import jit as _jit, numba
+from driveby_common.compiled import jit as _jit, numba
 
 from .envelope import tracked_phase
 

@@ -90,7 +90,7 @@ from typing import Optional
 import numpy as np
 from scipy import fft as sp_fft
 from scipy import signal
-from vehicle_sensor.ros_params import check_fields, DictConfig, param
+from driveby_common.config import check_fields, DictConfig, param
 
 from . import envelope as env
 from . import identification as ident

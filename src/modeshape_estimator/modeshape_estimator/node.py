@@ -45,7 +45,7 @@ import numpy as np
 from rclpy.clock import Clock as RosClock, ClockType
 from rclpy.duration import Duration
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import QoSProfile
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import Imu
 from std_msgs.msg import ColorRGBA, String
@@ -57,10 +57,12 @@ from modeshape_estimator.errors import ConfigError, EstimatorError
 from modeshape_estimator.passage import PassageBuffer
 from modeshape_estimator.pipeline import EstimatorConfig, estimate, make_passage_buffer
 from modeshape_estimator.reference import fe_reference, simply_supported_reference
-from vehicle_sensor import drive_bag
-from vehicle_sensor.ros_convert import imu_sample, odom_sample
-from vehicle_sensor.ros_exec import run_node
-from vehicle_sensor.ros_params import check_fields, declare_config, param, watch_config
+from driveby_common import drive_bag
+from driveby_ros.convert import imu_sample, odom_sample
+from driveby_ros.runtime import run_node
+from driveby_common.config import check_fields, param
+from driveby_ros.params import declare_config, watch_config
+from driveby_ros.qos import drive_qos, latched_qos
 
 NODE_NAME = 'modeshape_estimator_node'
 MODE_COLOURS = ((0.12, 0.47, 0.71), (1.0, 0.5, 0.05), (0.17, 0.63, 0.17), (0.84, 0.15, 0.16),
@@ -115,19 +117,6 @@ def build_reference(spec: str, estimator_config):
     except BridgeSimError as exc:
         msg = f'reference={spec!r}: {exc}'
         raise ConfigError(msg) from exc
-
-
-def drive_qos(depth: int) -> QoSProfile:
-    """Return the QoS of the drive topics: RELIABLE, KEEP_LAST ``depth``."""
-    return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE,
-                      history=HistoryPolicy.KEEP_LAST)
-
-
-def latched_qos() -> QoSProfile:
-    """Return the QoS of ``~/result`` and ``~/mode_shapes``: RELIABLE, TRANSIENT_LOCAL, 1."""
-    return QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                      history=HistoryPolicy.KEEP_LAST,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def mode_trust_values(result) -> dict:

@@ -58,7 +58,7 @@ from typing import NamedTuple, Optional
 
 import numpy as np
 from scipy.interpolate import CubicSpline
-from vehicle_sensor.ros_params import check_fields, DictConfig, param
+from driveby_common.config import check_fields, DictConfig, param
 
 from .errors import (ConfigError, InsufficientDataError, PartialPassageError, PassageError,
                      TimeOrderError, VehicleMotionError)

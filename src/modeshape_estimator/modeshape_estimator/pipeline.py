@@ -47,7 +47,7 @@ Cost: ~35 ms of CPU for a 15,000-sample passage with 3 modes (``make bench``; th
 tracked phase adds ~3 ms); 0.25-0.7 s more when the step fit runs (traffic; see
 :mod:`.events`).
 
-:class:`EstimatorConfig` fields are ROS parameters (``vehicle_sensor.ros_params.param``:
+:class:`EstimatorConfig` fields are ROS parameters (``driveby_common.config.param``:
 description and range); the passage cutter's options are nested under ``passage.``.
 """
 import dataclasses
@@ -59,7 +59,7 @@ from typing import NamedTuple, Optional
 import numpy as np
 from scipy import fft as sp_fft
 from scipy import signal
-from vehicle_sensor.ros_params import check_fields, DictConfig, nested, param
+from driveby_common.config import check_fields, DictConfig, nested, param
 
 from . import envelope as env
 from . import events as ev

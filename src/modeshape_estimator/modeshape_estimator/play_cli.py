@@ -20,8 +20,8 @@ import time
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
-from vehicle_sensor import drive_bag
+from driveby_common import drive_bag
+from driveby_ros.qos import drive_qos, latched_qos
 
 #: Depth of every publisher's history (the subscribers' should be at least this).
 QOS_DEPTH = 1000
@@ -78,19 +78,6 @@ def _validate(args):
             bound = '> 0' if name == 'rate' else '>= 0'
             msg = f'--{name.replace("_", "-")}={value} must be {bound}'
             raise drive_bag.DriveBagError(msg)
-
-
-def drive_qos(depth=QOS_DEPTH):
-    """Return the QoS of the played topics: RELIABLE, KEEP_LAST ``depth``."""
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
-                      reliability=ReliabilityPolicy.RELIABLE)
-
-
-def latched_qos():
-    """Return the QoS of the scenario topic: RELIABLE, TRANSIENT_LOCAL, depth 1."""
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                      reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 class BagPlayer(Node):
@@ -222,7 +209,8 @@ def main(argv=None):
     rclpy.init(args=full)
     node = None
     try:
-        node = BagPlayer(selected, drive_qos(), latched=latched_qos(), clock=generate_clock)
+        node = BagPlayer(selected, drive_qos(QOS_DEPTH), latched=latched_qos(),
+                         clock=generate_clock)
         deadline = time.monotonic() + args.wait_for_subscribers
         while node.unsubscribed() and time.monotonic() < deadline:
             time.sleep(0.05)

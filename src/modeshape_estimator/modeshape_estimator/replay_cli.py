@@ -1,7 +1,7 @@
 """
 ``replay``: run the estimator on a recorded drive (rosbag2, MCAP or sqlite3) and print a table.
 
-The bag is read with :func:`vehicle_sensor.drive_bag.read_drive` (vectorised decode); every
+The bag is read with :func:`driveby_common.drive_bag.read_drive` (vectorised decode); every
 crossing of the bridge in it is cut with
 :func:`~modeshape_estimator.passage.extract_passages` and estimated with
 :func:`~modeshape_estimator.pipeline.estimate` - the same core the live node runs. The
@@ -17,8 +17,8 @@ import json
 from pathlib import Path
 import sys
 
-from vehicle_sensor import drive_bag
-from vehicle_sensor.errors import SensorError
+from driveby_common import drive_bag
+from driveby_common.errors import DrivebyError
 import yaml
 
 from .errors import EstimatorError
@@ -338,7 +338,7 @@ def main(argv=None, *, stdout=None, stderr=None):
         for note in notes:
             print(note, file=stdout)
         _write_outputs(args, results, rows)
-    except (EstimatorError, SensorError, ValueError) as exc:
+    except (DrivebyError, ValueError) as exc:
         # ValueError: a config error of a lower layer not typed as ours
         print(f'replay: error: {exc}', file=stderr)
         if args.json:

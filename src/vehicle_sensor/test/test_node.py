@@ -13,10 +13,10 @@ from vehicle_sensor.accelerometer import Accelerometer
 from vehicle_sensor.errors import ConfigError, RateError
 from vehicle_sensor.node import VehicleSensorNodeConfig
 from vehicle_sensor.position import PositionSensor
-from vehicle_sensor.ros_params import build_config, param_specs
+from driveby_common.config import build_config, param_specs
 
 PKG = Path(__file__).resolve().parents[1]
-YAML_PATH = PKG / 'config' / 'vehicle_sensor.yaml'
+YAML_PATH = PKG.parent / 'driveby_bringup' / 'config' / 'vehicle_sensor.yaml'
 
 
 def flatten(tree, prefix=''):
@@ -65,7 +65,8 @@ class Graph:
         from rclpy.parameter import Parameter
         from sensor_msgs.msg import Imu
 
-        from vehicle_sensor.node import sensor_qos, VehicleSensorNode
+        from driveby_ros.qos import drive_qos as sensor_qos
+        from vehicle_sensor.node import VehicleSensorNode
 
         topics = {t: f'/{tag}{t}' for t in ('/bridge_sim/imu', '/bridge_sim/odom',
                                             '/vehicle/imu', '/vehicle/odom')}
@@ -103,7 +104,7 @@ class Graph:
 
 
 def feed(graph, t_ns, f, x, v, batch=50):
-    from vehicle_sensor.ros_convert import imu_msg, odom_msg
+    from driveby_ros.convert import imu_msg, odom_msg
 
     for start in range(0, t_ns.size, batch):
         stop = min(start + batch, t_ns.size)
@@ -125,7 +126,7 @@ def drive(n, rng):
 
 @pytest.mark.dds
 def test_node_output_equals_offline_models(ros_context):
-    from vehicle_sensor.ros_convert import imu_arrays, odom_arrays
+    from driveby_ros.convert import imu_arrays, odom_arrays
 
     rng = np.random.default_rng(42)
     t, f, x, v = drive(3000, rng)
@@ -162,7 +163,7 @@ def test_node_output_equals_offline_models(ros_context):
 
 @pytest.mark.dds
 def test_node_warns_on_gaps_and_drops_stale_stamps(ros_context):
-    from vehicle_sensor.ros_convert import imu_msg
+    from driveby_ros.convert import imu_msg
 
     rng = np.random.default_rng(1)
     t, f, x, v = drive(400, rng)
@@ -271,7 +272,7 @@ def test_executable_rejects_bad_parameter_with_exit_code_1():
 def test_reconfiguration_applies_to_samples_received_after_it(ros_context):
     from rclpy.parameter import Parameter
     from rclpy.serialization import serialize_message
-    from vehicle_sensor.ros_convert import imu_arrays, imu_msg
+    from driveby_ros.convert import imu_arrays, imu_msg
 
     rng = np.random.default_rng(3)
     t, f, x, v = drive(300, rng)
@@ -308,8 +309,8 @@ def test_executable_exits_with_code_1_on_rate_mismatch(ros_context):
     import rclpy
     from sensor_msgs.msg import Imu
 
-    from vehicle_sensor.node import sensor_qos
-    from vehicle_sensor.ros_convert import imu_msg
+    from driveby_ros.qos import drive_qos as sensor_qos
+    from driveby_ros.convert import imu_msg
 
     proc = start(['--params-file', str(YAML_PATH), '-p', 'input_rate_hz:=4000.0'])
     node = rclpy.create_node('rate_feeder', context=ros_context)

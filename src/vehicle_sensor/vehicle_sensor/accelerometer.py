@@ -34,7 +34,7 @@ import numpy as np
 from scipy import signal
 
 from vehicle_sensor.errors import ConfigError, StreamError
-from vehicle_sensor.ros_params import check_fields, DictConfig, param
+from driveby_common.config import check_fields, DictConfig, param
 
 try:
     # The compiled kernel behind scipy.signal.sosfilt. Calling it directly saves ~35 us of
@@ -57,7 +57,7 @@ class AccelerometerConfig(DictConfig):
     Accelerometer parameters; defaults describe a good MEMS sensor (ADXL355 class).
 
     Build with keywords, :meth:`from_dict` (YAML) or from ROS parameters
-    (``vehicle_sensor.ros_params.declare_config``); validated on construction.
+    (``driveby_ros.params.declare_config``); validated on construction.
     """
 
     error_cls = ConfigError

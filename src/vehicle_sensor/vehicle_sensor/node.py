@@ -9,11 +9,11 @@ seed give bit-identical output offline (``Accelerometer.process`` on whole array
 
 Throughput: the subscriptions are raw (a callback only keeps the serialised message), and
 every :data:`PROCESS_PERIOD_S` of wall time the samples received since the last time are
-decoded at once (:func:`vehicle_sensor.drive_bag.decode_messages`), run through the models
+decoded at once (:func:`driveby_common.drive_bag.decode_messages`), run through the models
 as one chunk (their output does not depend on the chunking) and published as serialised
-messages filled into a template (:func:`vehicle_sensor.drive_bag.encode_imu`: the same
+messages filled into a template (:func:`driveby_common.drive_bag.encode_imu`: the same
 bytes rclpy would serialise); the executor is rclpy's EventsExecutor
-(:func:`vehicle_sensor.ros_exec.make_executor`). Output lags input by up to one period.
+(:func:`driveby_ros.runtime.make_executor`). Output lags input by up to one period.
 
 The input rate is measured from the first ``rate_check_samples`` input stamps (median
 interval), or given by ``input_rate_hz`` and then checked against them: a mismatch over 1 %
@@ -30,17 +30,20 @@ from nav_msgs.msg import Odometry
 import numpy as np
 from rclpy.clock import Clock as RosClock, ClockType
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import QoSProfile
 from sensor_msgs.msg import Imu
 
 from vehicle_sensor.accelerometer import Accelerometer, AccelerometerConfig, decimation_factor
-from vehicle_sensor.drive_bag import (
+from driveby_common.drive_bag import (
     _IMU_ACC, _ODOM_POS, _ODOM_VEL, decode_messages, encode_imu, encode_odometry, IMU_TYPE,
     imu_template, ODOM_TYPE, odometry_template)
-from vehicle_sensor.errors import ConfigError, RateError, SensorError
+from driveby_common.errors import DrivebyError
+from vehicle_sensor.errors import ConfigError, RateError
 from vehicle_sensor.position import PositionConfig, PositionSensor
-from vehicle_sensor.ros_exec import run_node
-from vehicle_sensor.ros_params import check_fields, declare_config, nested, param, watch_config
+from driveby_ros.runtime import run_node
+from driveby_common.config import check_fields, nested, param
+from driveby_ros.params import declare_config, watch_config
+from driveby_ros.qos import drive_qos
 
 NODE_NAME = 'vehicle_sensor_node'
 RATE_TOLERANCE = 0.01
@@ -79,12 +82,6 @@ class VehicleSensorNodeConfig:
 
     def __post_init__(self):
         check_fields(self, ConfigError)
-
-
-def sensor_qos(depth: int) -> QoSProfile:
-    """Return the QoS of the drive topics: RELIABLE, KEEP_LAST ``depth``."""
-    return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE,
-                      history=HistoryPolicy.KEEP_LAST)
 
 
 class VehicleSensorNode(Node):
@@ -275,8 +272,8 @@ class VehicleSensorNode(Node):
 def main(args=None) -> int:
     """Run the node until Ctrl-C or an external shutdown; return the exit code."""
     return run_node(NODE_NAME, VehicleSensorNode,
-                    lambda node: sensor_qos(node.config.qos_depth), args=args,
-                    errors=((SensorError, 1, ''),))
+                    lambda node: drive_qos(node.config.qos_depth), args=args,
+                    errors=((DrivebyError, 1, ''),))
 
 
 if __name__ == '__main__':

@@ -26,7 +26,7 @@ import numpy as np
 
 from vehicle_sensor.accelerometer import validate_stream, check_increasing, stream_rngs
 from vehicle_sensor.errors import ConfigError
-from vehicle_sensor.ros_params import check_fields, DictConfig, param
+from driveby_common.config import check_fields, DictConfig, param
 
 _STREAM_KEY = 0x905
 """Mixed into the seed so the position streams differ from the accelerometer's."""

@@ -1,4 +1,4 @@
-"""ros_params: dataclass metadata -> validated configs, ROS descriptors, Markdown tables."""
+"""Typed configuration: dataclass metadata -> validated configs, ROS descriptors, tables."""
 from dataclasses import dataclass
 import os
 import re
@@ -9,10 +9,9 @@ from typing import Tuple
 import pytest
 
 from vehicle_sensor.accelerometer import AccelerometerConfig
-from vehicle_sensor.errors import ParameterError
-from vehicle_sensor.ros_params import (build_config, check_fields, config_from_dict,
-                                       config_to_dict, markdown_table, nested, param,
-                                       param_specs)
+from driveby_common.errors import ParameterError
+from driveby_common.config import (build_config, check_fields, config_from_dict, config_to_dict,
+                                   markdown_table, nested, param, param_specs)
 
 
 @dataclass(frozen=True)
@@ -97,7 +96,7 @@ def test_markdown_table_lists_every_parameter():
 
 
 def test_command_line_prints_the_tables(capsys):
-    from vehicle_sensor.ros_params import main
+    from driveby_common.config import main
 
     assert main(['vehicle_sensor.accelerometer:AccelerometerConfig', '--prefix', 'acc']) == 0
     assert capsys.readouterr().out == markdown_table(AccelerometerConfig, 'acc')
@@ -107,8 +106,9 @@ def test_core_modules_import_without_rclpy():
     code = ('import sys\n'
             'for name in ("rclpy", "rcl_interfaces", "sensor_msgs", "nav_msgs"):\n'
             '    sys.modules[name] = None\n'
-            'from vehicle_sensor import ros_params, accelerometer, position\n'
-            'print(ros_params.markdown_table(accelerometer.AccelerometerConfig)[:11])\n')
+            'from driveby_common import config\n'
+            'from vehicle_sensor import accelerometer, position\n'
+            'print(config.markdown_table(accelerometer.AccelerometerConfig)[:11])\n')
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                          env=os.environ, timeout=60)
     assert out.returncode == 0, out.stderr
@@ -126,7 +126,7 @@ def make_node(ctx, overrides):
 
 
 def test_declare_config_reads_overrides_and_sets_descriptors(ros_context):
-    from vehicle_sensor.ros_params import declare_config
+    from driveby_ros.params import declare_config
 
     node = make_node(ros_context, {'inner.gain': 2.5, 'mode': 'high'})
     try:
@@ -151,7 +151,7 @@ def test_declare_config_reads_overrides_and_sets_descriptors(ros_context):
     ({'mode': 'band'}, r"'mode'.*'band'.*one of"),
 ])
 def test_declare_config_rejects_bad_override(ros_context, overrides, pattern):
-    from vehicle_sensor.ros_params import declare_config
+    from driveby_ros.params import declare_config
 
     node = make_node(ros_context, overrides)
     try:
@@ -164,7 +164,7 @@ def test_declare_config_rejects_bad_override(ros_context, overrides, pattern):
 def test_watch_config_rejects_invalid_and_reports_valid_changes(ros_context):
     from rclpy.parameter import Parameter
 
-    from vehicle_sensor.ros_params import declare_config, watch_config
+    from driveby_ros.params import declare_config, watch_config
 
     node = make_node(ros_context, {})
     seen = []

@@ -24,7 +24,7 @@ import numpy as np
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu
 
-from vehicle_sensor.errors import StreamError
+from driveby_common.errors import StreamError
 
 _NS = 1_000_000_000
 _INT32_MIN = -2 ** 31

@@ -4,10 +4,10 @@ from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
 
-from vehicle_sensor.errors import StreamError
-from vehicle_sensor.ros_convert import (clock_msg, imu_arrays, imu_msg, imu_msgs, imu_sample,
-                                        ns_to_stamp, odom_arrays, odom_msg, odom_msgs,
-                                        odom_sample, stamp_to_ns)
+from driveby_common.errors import StreamError
+from driveby_ros.convert import (clock_msg, imu_arrays, imu_msg, imu_msgs, imu_sample,
+                                 ns_to_stamp, odom_arrays, odom_msg, odom_msgs, odom_sample,
+                                 stamp_to_ns)
 
 T_MIN = -2 ** 31 * 10**9
 T_MAX = (2 ** 31) * 10**9 - 1

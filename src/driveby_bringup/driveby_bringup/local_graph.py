@@ -1,7 +1,7 @@
 """
 Start the ROS 2 graph's executables as separate local processes (no rclpy, no launch).
 
-This is what ``ros2 launch bridge_sim drive.launch.py`` does on a ROS install, for machines
+This is what ``ros2 launch driveby_bringup drive.launch.py`` does on a ROS install, for machines
 that only have the ROS 2 wheels: each node's own executable from
 ``install/<pkg>/lib/<pkg>/`` is started with ``--ros-args --params-file <yaml>`` and
 remappings, with a copy of the parent's environment, a private ``ROS_DOMAIN_ID``,
@@ -23,7 +23,7 @@ import threading
 import time
 from typing import Callable, Iterable, Mapping, Optional, Sequence
 
-from bridge_sim.errors import BridgeSimError
+from driveby_common.errors import DrivebyError
 
 SHM_DIR = Path('/dev/shm')
 """Where Fast DDS keeps its shared-memory segments, port files and semaphores."""
@@ -52,7 +52,7 @@ def _die_with_parent():
     return preexec
 
 
-class GraphError(BridgeSimError):
+class GraphError(DrivebyError):
     """A graph process could not be started, died, or did not finish in time."""
 
 

@@ -1,4 +1,4 @@
-"""Fixtures shared by the vehicle_sensor tests."""
+"""Fixtures shared by the unit tests of every package (the system tests add theirs in tests/)."""
 import os
 
 import pytest

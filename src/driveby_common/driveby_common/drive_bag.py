@@ -34,7 +34,9 @@ from typing import NamedTuple
 import numpy as np
 import yaml
 
-from vehicle_sensor.errors import DriveBagError
+from driveby_common.errors import (BagNotFoundError, CorruptBagError, DriveBagError,
+                                   EmptyBagError, MessageTypeError, MissingTopicError,
+                                   NoOdometryError)
 
 IMU_TYPE = 'sensor_msgs/msg/Imu'
 ODOM_TYPE = 'nav_msgs/msg/Odometry'
@@ -70,31 +72,6 @@ _ODOM_VEL = 43              # twist.twist.linear.x
 IMU_ACCEL_COLUMNS = slice(_IMU_ACC, _IMU_ACC + 3)     # linear_acceleration x, y, z
 ODOM_CHAINAGE_COLUMN = _ODOM_POS                     # pose.pose.position.x
 ODOM_SPEED_COLUMN = _ODOM_VEL                        # twist.twist.linear.x
-
-
-# --------------------------------------------------------------------------- errors
-class BagNotFoundError(DriveBagError):
-    """The path holds no rosbag2 bag."""
-
-
-class EmptyBagError(DriveBagError):
-    """The bag holds no messages."""
-
-
-class CorruptBagError(DriveBagError):
-    """The bag cannot be read (truncated, damaged, unsupported)."""
-
-
-class MissingTopicError(DriveBagError):
-    """A topic the drive needs is absent or has no messages."""
-
-
-class NoOdometryError(MissingTopicError):
-    """The drive holds no odometry, so samples cannot be mapped to chainage."""
-
-
-class MessageTypeError(DriveBagError):
-    """A topic carries a message type other than the one expected."""
 
 
 # --------------------------------------------------------------------------- records
@@ -366,7 +343,7 @@ def imu_template(*, frame_id=IMU_FRAME_ID, noise_var=0.0, orientation=(0.0, 0.0,
     """
     Serialise one Imu message whose stamp and linear acceleration get filled per sample.
 
-    The defaults follow ``vehicle_sensor.ros_convert.imu_msg`` (REP 145): identity
+    The defaults follow ``driveby_ros.convert.imu_msg`` (REP 145): identity
     quaternion with ``orientation_covariance[0] = -1`` and
     ``angular_velocity_covariance[0] = -1`` (not provided), the z variance ``noise_var``
     ((m/s^2)^2, 0 = unknown) at index 8 of ``linear_acceleration_covariance`` unless that
@@ -398,7 +375,7 @@ def odometry_template(*, frame_id=ODOM_FRAME_ID, child_frame_id=ODOM_CHILD_FRAME
     """
     Serialise one Odometry message whose stamp, position x and speed get filled per sample.
 
-    The defaults follow ``vehicle_sensor.ros_convert.odom_msg``: identity orientation,
+    The defaults follow ``driveby_ros.convert.odom_msg``: identity orientation,
     ``position_var`` (m^2) in ``pose.covariance[0]`` and ``speed_var`` ((m/s)^2) in
     ``twist.covariance[0]`` unless the 36-element covariances are given. Returns
     little-endian CDR bytes.
@@ -1103,7 +1080,7 @@ def read_drive(path, *, imu_topic=IMU_TOPIC, odom_topic=ODOM_TOPIC, require_odom
     ------
     BagNotFoundError, EmptyBagError, CorruptBagError, MissingTopicError,
     NoOdometryError, MessageTypeError
-        All subclasses of :class:`DriveBagError` (a ``SensorError``), each with a
+        All subclasses of :class:`DriveBagError` (a ``DrivebyError``), each with a
         one-line reason.
 
     """

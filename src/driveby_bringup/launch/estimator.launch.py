@@ -5,10 +5,10 @@ The estimator subscribes to ``imu_topic`` (``sensor_msgs/Imu``, specific force, 
 ``odom_topic`` (``nav_msgs/Odometry`` in frame ``bridge``: chainage and speed); remap them
 to your IMU driver and position source:
 
-    ros2 launch modeshape_estimator estimator.launch.py imu_topic:=/imu/data
+    ros2 launch driveby_bringup estimator.launch.py imu_topic:=/imu/data
         odom_topic:=/bridge/odom params_file:=/path/to/bridge.yaml   (one line)
 
-``params_file`` defaults to ``share/modeshape_estimator/config/estimator.yaml``.
+``params_file`` defaults to ``share/driveby_bringup/config/estimator.yaml``.
 """
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
@@ -25,7 +25,7 @@ def generate_launch_description():
     return LaunchDescription([
         DeclareLaunchArgument(
             'params_file',
-            default_value=PathJoinSubstitution([FindPackageShare(PACKAGE), 'config',
+            default_value=PathJoinSubstitution([FindPackageShare('driveby_bringup'), 'config',
                                                 PARAMS_FILE]),
             description='Estimator parameters (section /modeshape_estimator_node)'),
         DeclareLaunchArgument('imu_topic', default_value='/vehicle/imu',

@@ -35,37 +35,30 @@ Without ROS (importable without rclpy: tests, documentation, YAML loading)
   unknown keys (what ``from_dict`` / ``to_dict`` of a config class should call).
 - :func:`check_fields` -- call from ``__post_init__``.
 - :func:`markdown_table` -- the README table (name, type, default, range, description);
-  from a shell: ``python -m vehicle_sensor.ros_params package.module:ConfigClass``.
+  from a shell: ``python -m driveby_common.config package.module:ConfigClass``.
 
-With ROS (these functions import rclpy lazily)
----------------------------------------------
-- :func:`declare_config` ``(node, ConfigClass, prefix='')`` declares every parameter with a
-  ``ParameterDescriptor`` (description, ``FloatingPointRange`` / ``IntegerRange``, allowed
-  choices in ``additional_constraints``, ``read_only``), reads the values (YAML overrides
-  included) and returns the validated config.
-- :func:`watch_config` ``(node, ConfigClass, on_change, prefix='')`` -- call after
-  ``declare_config``: rejects a ``set_parameters`` request that would give an invalid config
-  (``SetParametersResult(successful=False, reason=...)``, the reason names the parameter, the
-  value and the allowed range) and calls ``on_change(new_config)`` after a successful change.
-- :func:`read_config` -- the config built from the node's current parameter values.
+With ROS
+--------
+:mod:`driveby_ros.params` declares a config class as ROS parameters (descriptors, ranges,
+a set-parameters validation callback); it is the only part that needs rclpy.
 
-Errors are raised as ``error_cls`` (default :class:`vehicle_sensor.errors.ParameterError`, a
+Errors are raised as ``error_cls`` (default :class:`driveby_common.errors.ParameterError`, a
 ``ValueError``); pass your package's error class to get your own.
 """
 import dataclasses
 import math
 import typing
-from typing import Any, Callable, Mapping, NamedTuple, Optional, Sequence, Tuple, Type
+from typing import Any, Mapping, NamedTuple, Optional, Sequence, Tuple, Type
 
-from vehicle_sensor.errors import ParameterError
+from driveby_common.errors import ParameterError
 
 _SCALARS = {bool: 'bool', int: 'int', float: 'float', str: 'str'}
-_ROS_TYPE_NAMES = {
+ROS_TYPE_NAMES = {
     'bool': 'bool', 'int': 'integer', 'float': 'double', 'str': 'string',
     'bool[]': 'bool[]', 'int[]': 'integer[]', 'float[]': 'double[]', 'str[]': 'string[]',
 }
-_INT64_MIN = -2 ** 63
-_INT64_MAX = 2 ** 63 - 1
+INT64_MIN = -2 ** 63
+INT64_MAX = 2 ** 63 - 1
 
 
 class ParamSpec(NamedTuple):
@@ -184,7 +177,7 @@ def param_specs(config_cls: type, prefix: str = '') -> Tuple[ParamSpec, ...]:
     return tuple(specs)
 
 
-def _range_text(spec: ParamSpec) -> str:
+def range_text(spec: ParamSpec) -> str:
     if spec.choices is not None:
         return 'one of ' + ', '.join(repr(c) for c in spec.choices)
     if spec.lo is None and spec.hi is None:
@@ -197,7 +190,7 @@ def _range_text(spec: ParamSpec) -> str:
 def _scalar(spec: ParamSpec, kind: str, value: Any, shown: Any,
             error_cls: Type[Exception]) -> Any:
     def bad_type():
-        expected = _ROS_TYPE_NAMES[spec.kind]
+        expected = ROS_TYPE_NAMES[spec.kind]
         msg = (f'parameter {spec.name!r}: value {shown!r} ({type(value).__name__}) is not of '
                f'type {expected}')
         return error_cls(msg)
@@ -221,7 +214,7 @@ def _scalar(spec: ParamSpec, kind: str, value: Any, shown: Any,
         raise bad_type()
     value = float(value)
     if math.isnan(value):
-        msg = f'parameter {spec.name!r}: value nan is not a number; allowed {_range_text(spec)}'
+        msg = f'parameter {spec.name!r}: value nan is not a number; allowed {range_text(spec)}'
         raise error_cls(msg)
     return value
 
@@ -238,7 +231,7 @@ def check_value(spec: ParamSpec, value: Any, *,
     if spec.kind.endswith('[]'):
         if isinstance(value, (str, bytes)) or not hasattr(value, '__iter__'):
             msg = (f'parameter {spec.name!r}: value {value!r} is not of type '
-                   f'{_ROS_TYPE_NAMES[spec.kind]}')
+                   f'{ROS_TYPE_NAMES[spec.kind]}')
             raise error_cls(msg)
         items = tuple(_scalar(spec, spec.kind[:-2], v, value, error_cls) for v in value)
     else:
@@ -246,13 +239,13 @@ def check_value(spec: ParamSpec, value: Any, *,
     for item in items:
         if spec.choices is not None and item not in spec.choices:
             msg = (f'parameter {spec.name!r}: value {value!r} is not allowed; allowed '
-                   f'{_range_text(spec)}')
+                   f'{range_text(spec)}')
             raise error_cls(msg)
         if spec.kind in ('int', 'float', 'int[]', 'float[]'):
             if (spec.lo is not None and item < spec.lo) or (spec.hi is not None
                                                             and item > spec.hi):
                 msg = (f'parameter {spec.name!r}: value {value!r} is out of range; allowed '
-                       f'{_range_text(spec)}')
+                       f'{range_text(spec)}')
                 raise error_cls(msg)
     return items if spec.kind.endswith('[]') else items[0]
 
@@ -415,8 +408,8 @@ def markdown_table(config_cls: type, prefix: str = '') -> str:
         description = spec.description.replace('|', '\\|')
         if spec.read_only:
             description += ' (read-only)'
-        lines.append(f'| `{spec.name}` | {_ROS_TYPE_NAMES[spec.kind]} | '
-                     f'`{_default_text(spec)}` | {_range_text(spec)} | {description} |')
+        lines.append(f'| `{spec.name}` | {ROS_TYPE_NAMES[spec.kind]} | '
+                     f'`{_default_text(spec)}` | {range_text(spec)} | {description} |')
     return '\n'.join(lines) + '\n'
 
 
@@ -441,122 +434,6 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     args = parser.parse_args(argv)
     print('\n'.join(markdown_table(load_class(c), args.prefix) for c in args.classes), end='')
     return 0
-
-
-# --- ROS side: rclpy is imported inside the functions below only. ---
-
-def _descriptor(spec: ParamSpec):
-    from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-
-    descriptor = ParameterDescriptor(description=spec.description, read_only=spec.read_only)
-    if spec.choices is not None:
-        descriptor.additional_constraints = _range_text(spec)
-    elif spec.lo is not None or spec.hi is not None:
-        if spec.kind == 'float':
-            descriptor.floating_point_range = [FloatingPointRange(
-                from_value=-math.inf if spec.lo is None else float(spec.lo),
-                to_value=math.inf if spec.hi is None else float(spec.hi), step=0.0)]
-        elif spec.kind == 'int':
-            descriptor.integer_range = [IntegerRange(
-                from_value=_INT64_MIN if spec.lo is None else int(spec.lo),
-                to_value=_INT64_MAX if spec.hi is None else int(spec.hi), step=0)]
-        else:
-            descriptor.additional_constraints = f'each element in {_range_text(spec)}'
-    return descriptor
-
-
-def _ros_default(spec: ParamSpec) -> Any:
-    if spec.kind.endswith('[]'):
-        return list(spec.default)
-    if spec.kind == 'float':
-        return float(spec.default)
-    return spec.default
-
-
-def _plain(value: Any) -> Any:
-    if hasattr(value, 'tolist') and not isinstance(value, (str, bytes)):
-        return value.tolist()
-    return value
-
-
-def declare_config(node, config_cls: type, prefix: str = '', *,
-                   error_cls: Type[Exception] = ParameterError) -> Any:
-    """
-    Declare the parameters of ``config_cls`` on ``node`` and return the validated config.
-
-    Each parameter is statically typed from its default, with a descriptor carrying the
-    description, the range (``FloatingPointRange`` / ``IntegerRange``) or the choices, and
-    ``read_only``. Values come from the node's parameter overrides (``--params-file``,
-    ``parameter_overrides=``). A bad override raises ``error_cls`` naming the parameter, the
-    value and the allowed range (or the expected type, e.g. ``1000`` given for a double:
-    write ``1000.0``).
-    """
-    from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
-
-    specs = param_specs(config_cls, prefix)
-    values = {}
-    for spec in specs:
-        try:
-            declared = node.declare_parameter(spec.name, _ros_default(spec), _descriptor(spec))
-        except InvalidParameterTypeException as exc:
-            msg = (f'parameter {spec.name!r}: {exc}; expected a '
-                   f'{_ROS_TYPE_NAMES[spec.kind]} (write 1000.0, not 1000, for a double)')
-            raise error_cls(msg) from exc
-        except InvalidParameterValueException as exc:
-            msg = f'parameter {spec.name!r}: {exc}; allowed {_range_text(spec)}'
-            raise error_cls(msg) from exc
-        values[spec.name] = _plain(declared.value)
-    return build_config(config_cls, values, prefix, error_cls=error_cls)
-
-
-def read_config(node, config_cls: type, prefix: str = '', *,
-                error_cls: Type[Exception] = ParameterError) -> Any:
-    """Return the config built from the node's current values of the declared parameters."""
-    values = {spec.name: _plain(node.get_parameter(spec.name).value)
-              for spec in param_specs(config_cls, prefix)}
-    return build_config(config_cls, values, prefix, error_cls=error_cls)
-
-
-def watch_config(node, config_cls: type, on_change: Callable[[Any], None], prefix: str = '',
-                 *, error_cls: Type[Exception] = ParameterError,
-                 check: Optional[Callable[[Any], None]] = None):
-    """
-    Validate run-time parameter changes of ``config_cls`` and report accepted ones.
-
-    Installs an ``add_on_set_parameters_callback`` that builds the would-be config from the
-    current values plus the request; if that fails (range, type, choice, or a cross-field
-    check in ``__post_init__``) the request is rejected with
-    ``SetParametersResult(successful=False, reason=<the error message>)``. After a successful
-    change (``add_post_set_parameters_callback``) ``on_change(new_config)`` is called. Call it
-    after :func:`declare_config`. ``check(new_config)``, if given, may raise ``ValueError`` to
-    reject a config that is valid on its own but not for the node's state (its message is the
-    reason). Returns the two callbacks ``(on_set, post_set)``.
-    """
-    from rcl_interfaces.msg import SetParametersResult
-
-    names = {spec.name for spec in param_specs(config_cls, prefix)}
-
-    def validate(parameters):
-        relevant = [p for p in parameters if p.name in names]
-        if not relevant:
-            return SetParametersResult(successful=True)
-        values = {name: _plain(node.get_parameter(name).value) for name in names}
-        values.update({p.name: _plain(p.value) for p in relevant})
-        try:
-            config = build_config(config_cls, values, prefix, error_cls=error_cls)
-            if check is not None:
-                check(config)
-        except (ValueError, TypeError) as exc:
-            return SetParametersResult(successful=False, reason=str(exc))
-        return SetParametersResult(successful=True)
-
-    def apply(parameters):
-        if any(p.name in names for p in parameters):
-            on_change(read_config(node, config_cls, prefix, error_cls=error_cls))
-
-    node.add_on_set_parameters_callback(validate)
-    node.add_post_set_parameters_callback(apply)
-    return validate, apply
 
 
 if __name__ == '__main__':

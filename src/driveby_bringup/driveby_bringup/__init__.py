@@ -1,0 +1,1 @@
+"""Launch and parameter files of the drive-by graph; the local process-graph launcher."""

@@ -1,0 +1,1 @@
+"""Shared ROS-free pieces: typed configuration, compiled kernels, drive records, bag I/O."""

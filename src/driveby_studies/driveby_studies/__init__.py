@@ -1,0 +1,1 @@
+"""Reproduction studies: simulate, sense, estimate and score the paper cases and beyond."""
