@@ -4,9 +4,14 @@ Accuracy is the paper's Eq. 39 measure ``|a.b| / (|a| |b|)`` at the 21 nodes of 
 mesh, against the finite-element modes of the simulated bridge (an independent model of the
 same beam). Each test prints the paper's method beside ours on the same drive.
 """
+from dataclasses import replace
+
 from bridge_sim.beam import BeamModel
 from bridge_sim.scenario import load_scenario
 from bridge_sim.simulation import simulate
+from driveby_studies import methods_study as S
+from driveby_studies.drives import simulated_passage
+from driveby_studies.tables import format_table
 from modeshape_estimator import methods as M
 import numpy as np
 import pytest
@@ -38,7 +43,7 @@ def smooth_drives():
 @pytest.mark.parametrize('speed', [2.0, 4.0, 8.0])
 def test_smooth_road_contact_regression_reaches_0999(smooth_drives, speed):
     sc, sim = smooth_drives[speed]
-    p = M.passage_from_simulation(sim)
+    p = simulated_passage(sim)
     ours = macs('contact_ls', p, sc)
     paper = macs('paper', p, sc)
     print(f'\n{speed:g} m/s  paper {np.round(paper, 5)}  contact_ls {np.round(ours, 5)}')
@@ -52,7 +57,7 @@ def test_smooth_road_16_m_s(smooth_drives):
     # abutments; the regression's edge is on the modes whose S_n shifts the components
     # most against the band (mode 2 error 1 - MAC at most half the envelope's)
     sc, sim = smooth_drives[16.0]
-    p = M.passage_from_simulation(sim)
+    p = simulated_passage(sim)
     ours = macs('contact_ls', p, sc)
     paper = macs('paper', p, sc)
     print(f'\n16 m/s  paper {np.round(paper, 5)}  contact_ls {np.round(ours, 5)}')
@@ -64,7 +69,7 @@ def test_smooth_road_16_m_s(smooth_drives):
 def test_passage_only_record_needs_no_margins(smooth_drives):
     # the regression fits the bridge part only: no filter transients at entry and exit
     sc, sim = smooth_drives[8.0]
-    p = M.passage_from_simulation(sim, margin_s=0.0)
+    p = simulated_passage(sim, margin_s=0.0)
     ours = macs('contact_ls', p, sc)
     paper = macs('paper', p, sc)
     print(f'\n8 m/s, no margins: paper {np.round(paper, 4)}  contact_ls {np.round(ours, 4)}')
@@ -75,7 +80,7 @@ def test_passage_only_record_needs_no_margins(smooth_drives):
 def test_contact_point_recovery_matches_the_simulated_contact(smooth_drives):
     sc = load_scenario('paper_rough_a')
     sim = simulate(sc)
-    p = M.passage_from_simulation(sim)
+    p = simulated_passage(sim)
     u = M.contact_acceleration(p.accel_m_s2, p.fs_hz, sc.vehicle.axles[0])
     w = sim.contact_disp_m[:, 0]
     w_dd = np.empty_like(w)
@@ -98,7 +103,7 @@ def test_amplification_correction_at_16_m_s():
     # R_m (Eq. 38) divides the envelope's quadrature part (2 v phi' / w) out; 16 m/s with
     # 1 s margins (0.3 s are too short for the baseline to identify the vehicle frequency)
     sc = load_scenario('paper_2ms', speed_m_s=16.0, approach_m=16.0, exit_m=16.0)
-    p = M.passage_from_simulation(simulate(sc))
+    p = simulated_passage(simulate(sc))
     env = signed_envelope(p, sc)
     corr = macs('amplification', p, sc)
     print(f'\n16 m/s: paper envelope {np.round(env, 4)}  R_m-corrected {np.round(corr, 4)}')
@@ -110,7 +115,7 @@ def test_amplification_correction_at_16_m_s():
 
 def test_speed_varying_20_percent():
     sc = load_scenario('paper_2ms', speed_m_s=4.0, speed_variation=0.2)
-    p = M.passage_from_simulation(simulate(sc))
+    p = simulated_passage(simulate(sc))
     assert np.ptp(p.speed_m_s) > 0.39 * 4.0     # really +/- 20 %
     ours = macs('contact_ls', p, sc)
     paper = macs('paper', p, sc)
@@ -127,7 +132,7 @@ def test_speed_varying_20_percent():
 def test_signed_shapes_of_a_two_span_bridge():
     sc = load_scenario('two_span')
     pos = np.linspace(0.0, 60.0, 41)
-    p = M.passage_from_simulation(simulate(sc))
+    p = simulated_passage(simulate(sc))
     ours = macs('contact_ls', p, sc, n_modes=4, positions=pos, mode_numbers=[2, 2, 4, 4])
     print(f'\ntwo-span, 4 modes: contact_ls {np.round(ours, 5)}')
     # signed (no |.|, no judgment) against the FE modes, nodes at the middle support and in
@@ -141,12 +146,12 @@ def rough_pair():
                                      min_m=0.5, max_m=4.0)
     sc = load_scenario('paper_rough_a', seed=3,
                        vehicle={'axles': [AXLE, AXLE], 'offsets_m': [0.0, spacing]})
-    return sc, M.passage_from_simulation(simulate(sc))
+    return sc, simulated_passage(simulate(sc))
 
 
 def test_rough_road_two_masses(rough_pair):
     sc, p2 = rough_pair
-    p1 = p2._replace(accel_m_s2=p2.accel_m_s2[:, 0], chainage_m=p2.chainage_m[:, 0])
+    p1 = replace(p2, accel_m_s2=p2.accel_m_s2[:, 0], chainage_m=p2.chainage_m[:, 0])
     paper = macs('paper', p1, sc)
     res_ls = macs('residual_ls', p2, sc)
     res_fm = macs('residual_fm', p2, sc)
@@ -157,11 +162,11 @@ def test_rough_road_two_masses(rough_pair):
 
 
 def test_accuracy_table_function():
-    rows = M.study_accuracy_table(speeds_m_s=(8.0,), noise_ug_rthz=(1.0, 1000.0), seeds=(0,),
+    rows = S.study_accuracy_table(speeds_m_s=(8.0,), noise_ug_rthz=(1.0, 1000.0), seeds=(0,),
                                   methods=('contact_ls',), damping_ratio=0.0)
     assert [(r['noise_ug_rthz'], r['mode']) for r in rows] == [
         (1.0, 1), (1.0, 2), (1.0, 3), (1000.0, 1), (1000.0, 2), (1000.0, 3)]
-    text = M.format_table(rows)
+    text = format_table(rows)
     assert 'contact_ls' in text and len(text.splitlines()) == 7
     good = {r['mode']: r['median'] for r in rows if r['noise_ug_rthz'] == 1.0}
     bad = {r['mode']: r['median'] for r in rows if r['noise_ug_rthz'] == 1000.0}
@@ -211,7 +216,7 @@ def test_rough_two_span_force_model_with_model_starting_shapes():
     pos = np.linspace(0.0, 60.0, 41)
     modes = BeamModel(sc.bridge).modes(4)
     starts = [lambda q, i=i: modes.shapes_at(np.clip(q, 0.0, 60.0))[..., i] for i in range(4)]
-    p2 = M.passage_from_simulation(simulate(sc))
+    p2 = simulated_passage(simulate(sc))
     kw = dict(n_modes=4, positions=pos, mode_numbers=[2, 2, 4, 4])
     res_ls = macs('residual_ls', p2, sc, **kw)
     res_fm = macs('residual_fm', p2, sc, start_shapes=starts, **kw)
@@ -223,7 +228,7 @@ def test_rough_two_span_force_model_with_model_starting_shapes():
 
 def test_reproduce_studies_write_tables_and_figures(tmp_path):
     # make reproduce's studies, shrunk to one speed / one road / one noise draw
-    rows = M.reproduce_studies(
+    rows = S.reproduce_studies(
         tmp_path, smooth=dict(speeds_m_s=(8.0,), speed_variations=(0.0,)),
         rough=dict(seeds=(0,)),
         accuracy=dict(speeds_m_s=(8.0,), noise_ug_rthz=(10.0,), seeds=(0,)))
@@ -233,7 +238,7 @@ def test_reproduce_studies_write_tables_and_figures(tmp_path):
         text = (tmp_path / f'methods_{key}.txt').read_text()
         assert "paper's method vs ours" in text
         found = {r['method'] for r in rows[key]}
-        assert 'paper' in found and set(M.OURS[key]) & found
+        assert 'paper' in found and set(S.OURS[key]) & found
         assert all(0.0 <= r['worst'] <= r['median'] <= 1.0 for r in rows[key])
     assert {r['mode'] for r in rows['rough']} == {1, 2, 3}
 
@@ -244,7 +249,7 @@ def test_studies_baseline_is_the_pipeline():
     from modeshape_estimator.passage import extract_passages
     from modeshape_estimator.pipeline import estimate, EstimatorConfig
     from modeshape_estimator.reference import fe_reference
-    rows = M.study_smooth(speeds_m_s=(4.0,), speed_variations=(0.0,), methods=('paper',))
+    rows = S.study_smooth(speeds_m_s=(4.0,), speed_variations=(0.0,), methods=('paper',))
     sc = load_scenario('paper_2ms', speed_m_s=4.0, approach_m=5.0, exit_m=5.0)
     sim = simulate(sc)
     p = [q for q in extract_passages(sim.t_ns, sim.specific_force_m_s2, sim.t_ns,
@@ -260,7 +265,7 @@ def test_force_model_keeps_the_regression_for_a_steady_free_vibration(smooth_dri
     # undamped bridge, smooth road: the modal amplitude the wheel forces give is steady, so
     # the force model is not fitted and the regression's shapes are returned as they are
     sc, sim = smooth_drives[8.0]
-    p = M.passage_from_simulation(sim)
+    p = simulated_passage(sim)
     freqs, _ = reference(sc)
     fm = M.estimate_shapes('contact_fm', p, sc.vehicle.axles[0], freqs, POS).shapes
     ls = M.estimate_shapes('contact_ls', p, sc.vehicle.axles[0], freqs, POS).shapes
@@ -274,7 +279,7 @@ def test_force_model_follows_the_decay_of_a_damped_bridge(speed):
     # regression alike; the force model fits the decay (ideal sensor, 1 s margins)
     sc = load_scenario('paper_2ms', speed_m_s=speed, damping_ratio=0.02, approach_m=speed,
                        exit_m=speed)
-    p = M.passage_from_simulation(simulate(sc))
+    p = simulated_passage(simulate(sc))
     paper = macs('paper', p, sc)
     ls = macs('contact_ls', p, sc)
     fm = macs('contact_fm', p, sc)

@@ -154,8 +154,8 @@ def main():
     if old is None:
         print('  before: git or commit not available, not timed')
         return 0
-    from modeshape_estimator import pipeline
-    tb = _swapped(pipeline, 'ev', old, lambda: estimate(pt, cfg, None))
+    from modeshape_estimator import steps
+    tb = _swapped(steps, 'ev', old, lambda: estimate(pt, cfg, None))
     print(f'  before (step fit of {BEFORE_COMMIT[:7]}): median {tb[1] * 1e3:7.1f} ms CPU   '
           f'speed-up {tb[1] / ts[2]:.1f}x')
     return 0

@@ -13,6 +13,7 @@ target are flagged, and those over ``MARGIN_S`` (the margin goal that keeps a lo
 The best of the repeats is printed too: this machine's speed drifts by up to 1.5x over
 minutes (the paper's column shows by how much).
 """
+import dataclasses
 import sys
 import time
 
@@ -27,13 +28,13 @@ def _drives():
     from bridge_sim.beam import BeamModel
     from bridge_sim.scenario import load_scenario
     from bridge_sim.simulation import simulate
-    from modeshape_estimator import methods as M
+    from driveby_studies.drives import simulated_passage
     smooth = load_scenario('paper_2ms')
-    p1 = M.passage_from_simulation(simulate(smooth), margin_s=2.5)
+    p1 = simulated_passage(simulate(smooth), margin_s=2.5)
     axle = {'mass_kg': 1000.0, 'stiffness_n_m': 170000.0}
     rough = load_scenario('paper_rough_a', seed=3,
                           vehicle={'axles': [axle, axle], 'offsets_m': [0.0, 0.725]})
-    p2 = M.passage_from_simulation(simulate(rough), margin_s=2.5)
+    p2 = simulated_passage(simulate(rough), margin_s=2.5)
     freqs = BeamModel(smooth.bridge).modes(3).frequencies_hz
     return p1, p2, smooth.vehicle.axles[0], freqs
 
@@ -47,11 +48,13 @@ def _timed(fn):
 def main():
     """Print each method's median time, the paper's beside it and their ratio; 0 = ran."""
     from modeshape_estimator import methods as M
+    from modeshape_estimator import shapes
     from modeshape_estimator.pipeline import estimate, EstimatorConfig
     p1, p2, vehicle, freqs = _drives()
     pos = np.linspace(0.0, 30.0, 21)
-    baseline = M.as_passage(p1)
-    p2_single = p2._replace(accel_m_s2=p2.accel_m_s2[:, 0], chainage_m=p2.chainage_m[:, 0])
+    baseline = shapes.sensor_passage(p1)
+    p2_single = dataclasses.replace(p2, accel_m_s2=p2.accel_m_s2[:, 0],
+                                    chainage_m=p2.chainage_m[:, 0])
 
     def paper():
         estimate(baseline, EstimatorConfig())
@@ -60,7 +63,7 @@ def main():
           f'median of {REPEATS}')
     print(f'{"method":>20} {"median ms":>10} {"best ms":>8} {"paper ms":>9} {"x paper":>8} '
           f'{"x target":>9}')
-    cases = [(name, p2 if M.METHODS[name].signal == 'residual' else p1) for name in M.METHODS]
+    cases = [(name, p2 if shapes.get(name).masses == 2 else p1) for name in shapes.names()]
     cases.append(('contact_fm (rough)', p2_single))
     slow = []
     paper()

@@ -1,8 +1,10 @@
-"""Unit tests of modeshape_estimator.methods against closed forms and synthetic signals."""
+"""Unit tests of the shape methods (modeshape_estimator.shapes) against closed forms."""
 import math
 
 from modeshape_estimator import methods as M
+from modeshape_estimator import shapes as registry
 from modeshape_estimator.errors import ConfigError
+from modeshape_estimator.shapes import force_model_fit as F
 import numpy as np
 import pytest
 
@@ -182,9 +184,9 @@ def test_fuse_shapes_aligns_signs_and_reports_spread():
 
 def test_registry_and_errors():
     assert {'paper', 'contact', 'contact_ls', 'speed', 'amplification', 'residual_ls',
-            'residual_fm', 'contact_fm'} <= set(M.METHODS)
+            'residual_fm', 'contact_fm'} <= set(registry.names())
     t, x, sig, freqs, shapes, length = synthetic_passage()
-    p = M.PassageArrays(FS, sig, x, np.full(t.size, 2.0), 0, t.size, length)
+    p = M.passage_from_arrays(FS, sig, x, np.full(t.size, 2.0), 0, t.size, length)
     with pytest.raises(ConfigError, match='not one of'):
         M.estimate_shapes('magic', p, VEH, freqs, np.linspace(0, length, 21))
     with pytest.raises(ConfigError, match='two sprung masses'):
@@ -198,7 +200,7 @@ def test_oscillator_matches_closed_form_steady_state():
     f, zeta, f_force = 3.9, 0.05, 3.6
     t = np.arange(int(30 * FS)) / FS
     w, om = 2 * np.pi * f, 2 * np.pi * f_force
-    h = M._oscillator(np.cos(om * t), FS, f, zeta)
+    h = F._oscillator(np.cos(om * t), FS, f, zeta)
     # steady state of q'' + 2 zeta w q' + w^2 q = cos(om t) (transient decays as exp(-zeta w t))
     exact = np.real(np.exp(1j * om * t) / (w * w - om * om + 2j * zeta * w * om))
     late = t > 20
@@ -218,7 +220,7 @@ def test_pair_operator_is_a_second_difference_read_where_the_leader_stood():
     # read-out at 20 samples per period is within 3e-4 of the amplitude (bound 1e-3)
     fs, f, speed, spacing = 100.0, 5.0, 2.0, 0.725
     t, x = _pair_record(fs, 3000, speed, spacing)
-    ops = M._pair_operator(x, fs)
+    ops = F._pair_operator(x, fs)
     w = 2 * np.pi * f
     lam = (2 - 2 * np.cos(w / fs)) * fs ** 2
     p = np.sin(w * t)
@@ -245,18 +247,18 @@ def test_force_model_columns_are_linear_in_the_shape(residual):
     y = rng.standard_normal(n)
     if not residual:
         x, acc = x[:, :1], acc[:, :1]
-    st = M._fm_prepare(y, x, acc, fs, (13.8, 16.9), 30.0, VEH, 8, 9.81, residual)
+    st = F._fm_prepare(y, x, acc, fs, (13.8, 16.9), 30.0, VEH, 8, 9.81, residual)
     d, fb = st.d, st.fb
     k = st.bg.shape[1]
     a, dv = rng.standard_normal(k), rng.standard_normal(k)
     f, z = 15.3, 0.01
-    p, q = M._fm_columns(d, fb, a, f, z, jacobian=True)
-    pm, qm = M._stack(p), M._stack(q)
-    m = M._fm_model(d, fb, a, f, z)
+    p, q = F._fm_columns(d, fb, a, f, z, jacobian=True)
+    pm, qm = F._stack(p), F._stack(q)
+    m = F._fm_model(d, fb, a, f, z)
     scale = np.max(np.abs(m))
     assert np.max(np.abs(m - pm @ a)) < 1e-10 * scale
-    pd, _ = M._fm_columns(d, fb, dv, f, z)
-    assert np.max(np.abs(qm @ dv - M._stack(pd) @ a)) < 1e-10 * scale
+    pd, _ = F._fm_columns(d, fb, dv, f, z)
+    assert np.max(np.abs(qm @ dv - F._stack(pd) @ a)) < 1e-10 * scale
     eps = 1e-3
-    cd = (M._fm_model(d, fb, a + eps * dv, f, z) - M._fm_model(d, fb, a - eps * dv, f, z))
+    cd = (F._fm_model(d, fb, a + eps * dv, f, z) - F._fm_model(d, fb, a - eps * dv, f, z))
     assert np.max(np.abs(cd / (2 * eps) - (pm + qm) @ dv)) < 1e-7 * scale
