@@ -7,18 +7,19 @@ is the only place that turns a simulation record into the estimator's
 columns for a test vehicle of ``a`` sprung masses) and runs ``vehicle_sensor``'s
 accelerometer on it.
 """
-from typing import Optional
+from typing import Any, Optional
 
 from bridge_sim.beam import BeamModel
 from modeshape_estimator.passage import Passage
 from modeshape_estimator.shapes import passage_from_arrays
 import numpy as np
+from numpy.typing import ArrayLike
 from vehicle_sensor.accelerometer import Accelerometer, AccelerometerConfig
 
 __all__ = ['fe_modes', 'noisy_accel', 'simulated_passage']
 
 
-def simulated_passage(sim, *, accel_m_s2: Optional[np.ndarray] = None,
+def simulated_passage(sim: Any, *, accel_m_s2: Optional[np.ndarray] = None,
                       margin_s: Optional[float] = None) -> Passage:
     """
     Cut a passage from a ``bridge_sim`` ``SimulationResult``-like record.
@@ -61,7 +62,7 @@ def simulated_passage(sim, *, accel_m_s2: Optional[np.ndarray] = None,
                                entry - lo, exit_ - lo, length, source='simulation')
 
 
-def fe_modes(scenario, n_modes: int, positions) -> tuple:
+def fe_modes(scenario: Any, n_modes: int, positions: ArrayLike) -> tuple:
     """
     Return (frequencies Hz, shapes (n_modes, P)) of the scenario's FE bridge model.
 
@@ -79,7 +80,7 @@ def fe_modes(scenario, n_modes: int, positions) -> tuple:
     return modes.frequencies_hz, modes.shapes_at(positions).T
 
 
-def noisy_accel(sim, noise_ug_rthz: float, seed: int) -> np.ndarray:
+def noisy_accel(sim: Any, noise_ug_rthz: float, seed: int) -> np.ndarray:
     """
     Return the body accelerations seen through ``vehicle_sensor``'s accelerometer (noise only).
 

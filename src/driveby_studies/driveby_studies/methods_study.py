@@ -19,6 +19,7 @@ damping 2 %, modes 2-3 are not resolved by any method here (< 0.81).
 """
 from dataclasses import replace
 from pathlib import Path
+from typing import Optional, Sequence
 
 from bridge_sim.scenario import load_scenario
 from bridge_sim.simulation import simulate
@@ -45,11 +46,13 @@ def _summary(rows, key, macs):
                          worst=float(np.min(m[:, i])), n=int(m.shape[0])))
 
 
-def study_accuracy_table(*, speeds_m_s=(2.0, 4.0, 8.0, 16.0), noise_ug_rthz=(1.0, 10.0, 100.0),
-                         damping_ratio=0.02, speed_variation=0.2,
-                         methods=('paper', 'contact_ls', 'contact_fm'), seeds=(0, 1, 2),
-                         scenario='paper_2ms', n_modes=3, grid_points=21, band_factor=1.0,
-                         margin_s=1.0):
+def study_accuracy_table(*, speeds_m_s: Sequence[float] = (2.0, 4.0, 8.0, 16.0),
+                         noise_ug_rthz: Sequence[float] = (1.0, 10.0, 100.0),
+                         damping_ratio: float = 0.02, speed_variation: float = 0.2,
+                         methods: Sequence[str] = ('paper', 'contact_ls', 'contact_fm'),
+                         seeds: Sequence[int] = (0, 1, 2), scenario: str = 'paper_2ms',
+                         n_modes: int = 3, grid_points: int = 21, band_factor: float = 1.0,
+                         margin_s: float = 1.0) -> list:
     """
     Paper-MAC per mode for each method, speed and accelerometer noise density.
 
@@ -90,10 +93,13 @@ def study_accuracy_table(*, speeds_m_s=(2.0, 4.0, 8.0, 16.0), noise_ug_rthz=(1.0
     return rows
 
 
-def study_roughness(*, seeds=range(10), speed_m_s=2.0, road_class='A', spacing_m=None,
-                    methods=('paper', 'contact_ls', 'fusion', 'residual_ls', 'residual_fm'),
-                    fusion_speeds_m_s=(2.0, 2.5, 3.0), scenario='paper_rough_a', n_modes=3,
-                    grid_points=21):
+def study_roughness(*, seeds: Sequence[int] = range(10), speed_m_s: float = 2.0,
+                    road_class: str = 'A', spacing_m: Optional[float] = None,
+                    methods: Sequence[str] = ('paper', 'contact_ls', 'fusion', 'residual_ls',
+                                              'residual_fm'),
+                    fusion_speeds_m_s: Sequence[float] = (2.0, 2.5, 3.0),
+                    scenario: str = 'paper_rough_a', n_modes: int = 3,
+                    grid_points: int = 21) -> list:
     """
     Paper-MAC per mode on rough roads (one road per seed), ideal sensor.
 
@@ -147,9 +153,12 @@ def study_roughness(*, seeds=range(10), speed_m_s=2.0, road_class='A', spacing_m
     return rows
 
 
-def study_smooth(*, speeds_m_s=(2.0, 4.0, 8.0, 16.0), speed_variations=(0.0, 0.2),
-                 methods=('paper', 'speed', 'amplification', 'contact', 'contact_ls'),
-                 scenario='paper_2ms', n_modes=3, grid_points=21, margin_s=1.0):
+def study_smooth(*, speeds_m_s: Sequence[float] = (2.0, 4.0, 8.0, 16.0),
+                 speed_variations: Sequence[float] = (0.0, 0.2),
+                 methods: Sequence[str] = ('paper', 'speed', 'amplification', 'contact',
+                                           'contact_ls'),
+                 scenario: str = 'paper_2ms', n_modes: int = 3, grid_points: int = 21,
+                 margin_s: float = 1.0) -> list:
     """
     Paper-MAC per mode on a smooth road with an ideal sensor, per speed and speed variation.
 
@@ -180,7 +189,8 @@ OURS = {'smooth': ('contact_ls',), 'rough': ('residual_fm', 'residual_ls', 'fusi
         'accuracy': ('contact_fm', 'contact_ls')}
 
 
-def reproduce_studies(out=None, *, smooth=None, rough=None, accuracy=None):
+def reproduce_studies(out: Optional[Path] = None, *, smooth: Optional[dict] = None,
+                      rough: Optional[dict] = None, accuracy: Optional[dict] = None) -> dict:
     """
     Run, print and (with ``out``) write the studies of the methods beyond the paper.
 

@@ -43,7 +43,7 @@ SPEED_SCENARIOS = {2.0: 'paper_2ms', 4.0: 'paper_4ms', 8.0: 'paper_8ms'}
 class Case:
     """One simulated passage of a scenario and its estimate (ideal accelerometer)."""
 
-    def __init__(self, name, *, config=None, **overrides):
+    def __init__(self, name: str, *, config: Optional[EstimatorConfig] = None, **overrides):
         self.scenario = load_scenario(name, **overrides)
         self.sim = simulate(self.scenario)
         t_ns = self.sim.t_ns
@@ -65,14 +65,14 @@ class Case:
         except Exception as exc:  # noqa: B902 - reported in the table, not hidden
             self.result, self.error = None, f'{type(exc).__name__}: {exc}'
 
-    def paper_macs(self):
+    def paper_macs(self) -> list:
         """Paper Eq. 39 measure per mode (nan where not identified)."""
         if self.result is None:
             return [float('nan')] * 3
         by_mode = {m.mode: m.paper_mac for m in self.result.modes}
         return [by_mode.get(n, float('nan')) for n in (1, 2, 3)]
 
-    def bridge_part(self):
+    def bridge_part(self) -> tuple:
         """Time (s) and acceleration (gravity and mean removed) between entry and exit."""
         p = self.passage
         sl = slice(p.entry_index, p.exit_index)
@@ -85,7 +85,7 @@ def _row(label, ours, paper):
     return f'  {label:<22}{cells}'
 
 
-def case_smooth(out):
+def case_smooth(out: Path) -> 'Case':
     """Sec. 5.1: frequencies and Figs. 5-8 at 2 m/s."""
     print('\n== Case 5.1: smooth road, 2 m/s (ideal accelerometer) ==')
     c = Case('paper_2ms')
@@ -143,7 +143,7 @@ def _band(mode_result):
     return PassBand(lo, hi, 0.5 * (hi - lo), 0.5 * (hi - lo), '')
 
 
-def case_speeds(out, first):
+def case_speeds(out: Path, first: Case) -> None:
     """Sec. 5.2: Table 1 and Fig. 9."""
     print('\n== Case 5.2: vehicle speed, Table 1 (Eq. 39 measure; paper in brackets) ==')
     print(f'  {"speed":<22}{"mode 1":>18}{"mode 2":>18}{"mode 3":>18}')
@@ -156,7 +156,7 @@ def case_speeds(out, first):
                  'Fig. 9: mode shapes for vehicle speeds 2, 4 and 8 m/s', cases)
 
 
-def case_traffic(out):
+def case_traffic(out: Path) -> None:
     """Sec. 5.3: random traffic of Table 2 and Fig. 10."""
     print('\n== Case 5.3: random traffic (Table 2), 2 m/s ==')
     c = Case('paper_traffic')
@@ -171,7 +171,7 @@ def case_traffic(out):
                  'Fig. 10: mode shapes with random traffic', [('traffic', c)])
 
 
-def case_roughness(out, smooth):
+def case_roughness(out: Path, smooth: Case) -> None:
     """Sec. 5.4: class A roughness, Figs. 11-12."""
     print('\n== Case 5.4: ISO 8608 class A roughness, 2 m/s ==')
     c = Case('paper_rough_a')

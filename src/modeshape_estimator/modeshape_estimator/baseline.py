@@ -9,13 +9,16 @@ its trust figure (:mod:`.trust`), and the step fit where traffic changed the fre
 the shape methods after it.
 """
 import math
-from typing import NamedTuple
+from typing import NamedTuple, Optional, Union
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from . import envelope as env
 from . import identification as ident
+from .config import EstimatorConfig
 from .errors import ConfigError, IdentificationError, InsufficientDataError
+from .passage import Passage
 from .records import _Context, _decimation, _mode_component, _Record
 from .reference import mac, paper_mac, ReferenceModes
 from .result import EstimationResult, ModeResult, PassageInfo
@@ -160,7 +163,9 @@ class _Search(NamedTuple):
     vehicle: list           # [vehicle frequency] when it is known off the bridge
 
 
-def estimate_paper(passage, cfg, reference=None, *, positions_m=None) -> EstimationResult:
+def estimate_paper(passage: Passage, cfg: EstimatorConfig,
+                   reference: Union[ReferenceModes, ArrayLike, None] = None, *,
+                   positions_m: Optional[ArrayLike] = None) -> EstimationResult:
     """
     Frequencies and shapes of one complete passage by the paper's method (no dispatch).
 

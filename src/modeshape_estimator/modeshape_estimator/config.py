@@ -6,6 +6,7 @@ options are nested under ``passage.``. The ``method`` parameter's choices and de
 come from the shape registry (:mod:`.shapes`): the single-sensor methods are the choices.
 """
 from dataclasses import dataclass
+from typing import Optional
 
 from driveby_common.config import check_fields, DictConfig, nested, param
 
@@ -122,7 +123,7 @@ class EstimatorConfig(DictConfig):
             raise ConfigError(msg)
 
     @property
-    def search_bands(self):
+    def search_bands(self) -> Optional[tuple]:
         """Search bands as ((lo, hi), ...) or None for automatic picking."""
         v = self.search_bands_hz
         if len(v) < 2 or all(x == 0 for x in v):
@@ -132,7 +133,7 @@ class EstimatorConfig(DictConfig):
             raise ConfigError(msg)
         return tuple((float(v[i]), float(v[i + 1])) for i in range(0, len(v), 2))
 
-    def check_sample_rate(self, fs_hz):
+    def check_sample_rate(self, fs_hz: float) -> None:
         """Raise ConfigError if a frequency setting is not below Nyquist of ``fs_hz``."""
         nyq = 0.5 * fs_hz
         if not fs_hz > 0:

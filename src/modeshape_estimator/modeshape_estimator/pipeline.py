@@ -59,16 +59,17 @@ tracked phase adds ~3 ms); 0.25-0.7 s more when the step fit runs (traffic; see
 description and range); the passage cutter's options are nested under ``passage.``.
 """
 import dataclasses
-from typing import Callable, Optional, Sequence
+from typing import Any, Callable, Optional, Sequence, Union
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from . import shapes
 from .baseline import estimate_paper, SUPPORT_LEVEL_MAX
 from .config import EstimatorConfig, METHOD_CHOICES
 from .errors import ConfigError, IdentificationError
-from .passage import PassageBuffer
-from .reference import mac, paper_mac
+from .passage import Passage, PassageBuffer
+from .reference import mac, paper_mac, ReferenceModes
 from .result import EstimationResult
 from .shapes.inputs import as_vehicle, check_passage, sensor_passage, VehicleParams
 
@@ -82,14 +83,15 @@ BASELINE_METHOD = 'paper'
 PAPER_FALLBACK_BAND = 0.1
 
 
-def make_passage_buffer(config, *, source: str = 'live') -> PassageBuffer:
+def make_passage_buffer(config: EstimatorConfig, *, source: str = 'live') -> PassageBuffer:
     """Return a :class:`~modeshape_estimator.passage.PassageBuffer` for ``config``."""
     return PassageBuffer(bridge_length_m=config.bridge_length_m, config=config.passage,
                          source=source)
 
 
-def estimate(passage, config: Optional[EstimatorConfig] = None, reference=None, *,
-             positions_m=None) -> EstimationResult:
+def estimate(passage: Passage, config: Optional[EstimatorConfig] = None,
+             reference: Union[ReferenceModes, ArrayLike, None] = None, *,
+             positions_m: Optional[ArrayLike] = None) -> EstimationResult:
     """
     Estimate frequencies and mode shapes from one complete passage.
 
@@ -127,7 +129,7 @@ def estimate(passage, config: Optional[EstimatorConfig] = None, reference=None, 
     return apply_method(result, cfg.method, passage, vehicle)
 
 
-def apply_method(result: EstimationResult, method: str, passage, vehicle, *,
+def apply_method(result: EstimationResult, method: str, passage: Passage, vehicle: Any, *,
                  mode_numbers: Optional[Sequence[int]] = None, zeta: Optional[float] = None,
                  band_factor: Optional[float] = None) -> EstimationResult:
     """
@@ -190,8 +192,9 @@ def apply_method(result: EstimationResult, method: str, passage, vehicle, *,
                                warnings=tuple(result.warnings) + (note,))
 
 
-def estimate_shapes(method: str, passage, vehicle, frequencies_hz: Sequence[float],
-                    positions_m, *, mode_numbers: Optional[Sequence[int]] = None,
+def estimate_shapes(method: str, passage: Passage, vehicle: Any,
+                    frequencies_hz: Sequence[float], positions_m: ArrayLike, *,
+                    mode_numbers: Optional[Sequence[int]] = None,
                     zeta: Optional[float] = None, band_factor: Optional[float] = None,
                     start_shapes: Optional[Sequence[Callable]] = None) -> shapes.ModeShapes:
     """
@@ -263,7 +266,7 @@ def _baseline_runner(passage, freqs, positions, result=None) -> Callable:
     return baseline
 
 
-def paper_pipeline(passage, frequencies_hz: Sequence[float], positions_m, *,
+def paper_pipeline(passage: Passage, frequencies_hz: Sequence[float], positions_m: ArrayLike, *,
                    accel_m_s2: Optional[np.ndarray] = None, auto: bool = True,
                    max_hz: Optional[float] = None) -> tuple:
     """

@@ -14,10 +14,14 @@ around the given frequencies; ``contact_ls`` / ``contact_fm`` demodulate it othe
 """
 from __future__ import annotations
 
+from typing import Any, Optional, Sequence
+
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy import signal
 
 from ..errors import ConfigError
+from ..passage import Passage
 from .corrections import corrected_shapes
 from .inputs import as_vehicle, VehicleParams
 from .registry import register, RawShapes, ShapeRequest
@@ -25,7 +29,7 @@ from .registry import register, RawShapes, ShapeRequest
 __all__ = ['band_limit_hz', 'contact_acceleration', 'contact_signal', 'contact_transfer']
 
 
-def contact_transfer(freq_hz, vehicle, *, damped: bool = True) -> np.ndarray:
+def contact_transfer(freq_hz: ArrayLike, vehicle: Any, *, damped: bool = True) -> np.ndarray:
     """
     Return ``U_c'' / A = 1 - m w^2 / (k + i w c)`` at ``freq_hz`` (complex array).
 
@@ -58,7 +62,9 @@ def _second_difference(a, fs_hz):
     return d2
 
 
-def contact_acceleration(accel_m_s2, fs_hz, vehicle, *, damped=True, lowpass_hz=None):
+def contact_acceleration(accel_m_s2: ArrayLike, fs_hz: float, vehicle: Any, *,
+                         damped: bool = True,
+                         lowpass_hz: Optional[float] = None) -> np.ndarray:
     """
     Contact-point acceleration from the sprung mass's acceleration (module notes).
 
@@ -106,12 +112,12 @@ def contact_acceleration(accel_m_s2, fs_hz, vehicle, *, damped=True, lowpass_hz=
     return a + v.mass_kg / v.stiffness_n_m * d2
 
 
-def band_limit_hz(fs_hz: float, frequencies_hz) -> float:
+def band_limit_hz(fs_hz: float, frequencies_hz: Sequence[float]) -> float:
     """Low-pass of the derived signals: ``min(0.4 fs, 2.5 f_max)``, Hz."""
     return min(0.4 * float(fs_hz), 2.5 * max(frequencies_hz))
 
 
-def contact_signal(passage, vehicle: VehicleParams, max_hz: float) -> np.ndarray:
+def contact_signal(passage: Passage, vehicle: VehicleParams, max_hz: float) -> np.ndarray:
     """
     Return the contact acceleration of column 0 of ``passage``, its mean removed.
 

@@ -19,7 +19,12 @@ over-corrects mode 1 (0.9998 -> 0.9984).
 """
 from __future__ import annotations
 
+from typing import Optional, Sequence
+
 import numpy as np
+from numpy.typing import ArrayLike
+
+from ..passage import Passage
 
 from .registry import register, RawShapes, ShapeRequest
 
@@ -27,18 +32,20 @@ __all__ = ['amplification_factor', 'correct_amplification', 'correct_speed',
            'corrected_shapes', 'speed_parameter', 'speed_ratio_factor']
 
 
-def speed_parameter(mode, speed_m_s, length_m, f_hz):
+def speed_parameter(mode: int, speed_m_s: ArrayLike, length_m: float,
+                    f_hz: float) -> np.ndarray:
     """Speed parameter ``S_n = n pi v / (L w_n)`` (paper Eq. 19)."""
     return mode * np.asarray(speed_m_s) / (2.0 * length_m * f_hz)
 
 
-def speed_ratio_factor(alpha, s_n):
+def speed_ratio_factor(alpha: ArrayLike, s_n: float) -> np.ndarray:
     """Paper Eq. 35: ``R_A = alpha (1 - S_n^2) / (1 - alpha^2 S_n^2)``."""
     alpha = np.asarray(alpha, dtype=np.float64)
     return alpha * (1.0 - s_n ** 2) / (1.0 - alpha ** 2 * s_n ** 2)
 
 
-def correct_speed(envelope, speed_m_s, mode, length_m, f_hz, *, reference_speed_m_s=None):
+def correct_speed(envelope: ArrayLike, speed_m_s: ArrayLike, mode: int, length_m: float,
+                  f_hz: float, *, reference_speed_m_s: Optional[float] = None) -> np.ndarray:
     """Divide an envelope by ``R_A`` of its measured speed history (paper Eqs. 34-35)."""
     v = np.asarray(speed_m_s, dtype=np.float64)
     vref = float(np.mean(v)) if reference_speed_m_s is None else float(reference_speed_m_s)
@@ -46,19 +53,22 @@ def correct_speed(envelope, speed_m_s, mode, length_m, f_hz, *, reference_speed_
     return np.asarray(envelope) / speed_ratio_factor(v / vref, s_n)
 
 
-def amplification_factor(x_m, mode, s_n, length_m, *, min_sin=0.05):
+def amplification_factor(x_m: ArrayLike, mode: int, s_n: float, length_m: float, *,
+                         min_sin: float = 0.05) -> np.ndarray:
     """Paper Eq. 38: ``R_m`` at chainages ``x_m`` (``|sin|`` floored at ``min_sin``)."""
     sn = np.maximum(np.abs(np.sin(mode * np.pi * np.asarray(x_m) / length_m)), min_sin)
     return np.sqrt(1.0 + 16.0 * s_n ** 2 / ((1.0 - s_n ** 2) ** 2 * sn ** 2))
 
 
-def correct_amplification(envelope, x_m, mode, speed_m_s, length_m, f_hz):
+def correct_amplification(envelope: ArrayLike, x_m: ArrayLike, mode: int, speed_m_s: float,
+                          length_m: float, f_hz: float) -> np.ndarray:
     """Divide an envelope by the paper's amplification factor ``R_m`` (Eqs. 36-38)."""
     s_n = float(speed_parameter(mode, speed_m_s, length_m, f_hz))
     return np.asarray(envelope) / amplification_factor(x_m, mode, s_n, length_m)
 
 
-def corrected_shapes(mode_results, positions, passage, mode_numbers, corrections) -> RawShapes:
+def corrected_shapes(mode_results: Sequence, positions: np.ndarray, passage: Passage,
+                     mode_numbers: Optional[Sequence[int]], corrections: tuple) -> RawShapes:
     """
     Shapes, envelopes and frequencies of the pipeline's modes after ``corrections``.
 

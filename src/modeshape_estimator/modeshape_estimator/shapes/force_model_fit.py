@@ -14,9 +14,10 @@ the entry point; :mod:`.force_model` decides per mode whether its answer is kept
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import Any, Callable, NamedTuple, Optional
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy import fft as sp_fft, signal, sparse
 
 from .inputs import as_vehicle
@@ -69,7 +70,7 @@ class ForceModelFit(NamedTuple):
     residual: float         # relative misfit in the band (0 = perfect)
     amplitude_ratio: float  # max / min of the modal amplitude over the central 80 %
 
-    def shape_at(self, x_m):
+    def shape_at(self, x_m: ArrayLike) -> np.ndarray:
         """Shape (unnormalised) at chainages ``x_m``."""
         return _basis(x_m, self.knots) @ self.coef
 
@@ -377,10 +378,13 @@ def _amplitude_ratio(st, a_coef, f_hz, zeta):
     return float(np.max(env_h[mid]) / max(np.min(env_h[mid]), 1e-300))
 
 
-def force_model_shape(y, x_m, accel_m_s2, fs_hz, f_hz, band_hz, length_m, vehicle, *,
-                      init_shape=None, intervals=12, zeta=None, gravity_m_s2=FM_GRAVITY,
-                      residual=False, iterations=FM_ITERATIONS, search=FM_SEARCH,
-                      steady_below=None):
+def force_model_shape(y: ArrayLike, x_m: ArrayLike, accel_m_s2: ArrayLike, fs_hz: float,
+                      f_hz: float, band_hz: tuple, length_m: float, vehicle: Any, *,
+                      init_shape: Optional[Callable] = None, intervals: int = 12,
+                      zeta: Optional[float] = None, gravity_m_s2: float = FM_GRAVITY,
+                      residual: bool = False, iterations: int = FM_ITERATIONS,
+                      search: float = FM_SEARCH,
+                      steady_below: Optional[float] = None) -> ForceModelFit:
     """
     Shape of one mode from its band of ``y`` with the modal force of the measured wheels.
 

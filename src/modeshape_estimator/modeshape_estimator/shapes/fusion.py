@@ -10,9 +10,10 @@ up mode 3 (worst of 10 roads 0.9978 -> 0.9999); the road's bands of modes 1-2 st
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import NamedTuple, Optional, Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..envelope import normalise_shape
 from ..errors import ConfigError
@@ -29,7 +30,7 @@ class FusedShape(NamedTuple):
     n: int
 
 
-def fuse_shapes(shapes, weights=None) -> FusedShape:
+def fuse_shapes(shapes: Sequence[ArrayLike], weights: Optional[ArrayLike] = None) -> FusedShape:
     """
     Fuse signed shapes of one mode from several passages (same positions).
 

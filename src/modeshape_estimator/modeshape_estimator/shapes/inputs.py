@@ -10,9 +10,10 @@ gives the single-column view the paper's pipeline reads.
 from __future__ import annotations
 
 from dataclasses import replace
-from typing import NamedTuple, Optional
+from typing import Any, NamedTuple, Optional
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import ConfigError, EstimatorError
 from ..passage import Passage
@@ -29,7 +30,7 @@ class VehicleParams(NamedTuple):
     damping_n_s_m: float = 0.0
 
 
-def as_vehicle(vehicle) -> VehicleParams:
+def as_vehicle(vehicle: Any) -> VehicleParams:
     """
     Return :class:`VehicleParams` from a ``SprungMass``-like object, mapping or tuple.
 
@@ -60,7 +61,8 @@ def _column0(a: np.ndarray) -> np.ndarray:
     return a[:, 0] if a.ndim == 2 else a
 
 
-def passage_from_arrays(fs_hz: float, accel_m_s2, chainage_m, speed_m_s, entry_index: int,
+def passage_from_arrays(fs_hz: float, accel_m_s2: ArrayLike, chainage_m: ArrayLike,
+                        speed_m_s: ArrayLike, entry_index: int,
                         exit_index: int, bridge_length_m: float, *,
                         source: str = '') -> Passage:
     """

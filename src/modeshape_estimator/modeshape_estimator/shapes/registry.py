@@ -15,7 +15,7 @@ cycles: shapes below the configuration, the configuration below the pipeline.
 """
 from __future__ import annotations
 
-from typing import Callable, NamedTuple, Optional, Sequence
+from typing import Callable, NamedTuple, Optional, Sequence, Union
 
 import numpy as np
 
@@ -152,7 +152,7 @@ def register(name: str, *, summary: str, description: str, needs_vehicle: bool =
     return add
 
 
-def get(name) -> ShapeMethod:
+def get(name: Union[str, 'ShapeMethod']) -> ShapeMethod:
     """
     Return the registered method ``name`` (a :class:`ShapeMethod` is returned as it is).
 
@@ -187,7 +187,7 @@ def describe() -> str:
     return text
 
 
-def run(method, req: ShapeRequest) -> ModeShapes:
+def run(method: Union[str, ShapeMethod], req: ShapeRequest) -> ModeShapes:
     """
     Run the registered ``method`` on ``req``; shapes normalised (``max |value| = 1``).
 

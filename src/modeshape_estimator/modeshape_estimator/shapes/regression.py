@@ -24,9 +24,10 @@ modes 1-2 (0.23 / 0.30 / 0.9996): use two sprung masses (:mod:`.residual`).
 from __future__ import annotations
 
 import functools
-from typing import Callable, NamedTuple, Optional
+from typing import Callable, NamedTuple, Optional, Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy import interpolate, signal, sparse
 
 from .. import identification as _ident
@@ -65,11 +66,11 @@ class Component(NamedTuple):
     knots: np.ndarray
     phase_rad: float        # psi: signed shape = Re(c exp(-i psi))
 
-    def complex_at(self, x_m):
+    def complex_at(self, x_m: ArrayLike) -> np.ndarray:
         """Complex amplitude at chainages ``x_m``."""
         return _basis_sparse(x_m, self.knots) @ self.coef
 
-    def signed_at(self, x_m):
+    def signed_at(self, x_m: ArrayLike) -> np.ndarray:
         """In-phase (signed) part at ``x_m``."""
         return np.real(self.complex_at(x_m) * np.exp(-1j * self.phase_rad))
 
@@ -101,9 +102,14 @@ def _in_phase_angle(c):
     return 0.5 * float(np.angle(np.sum(c ** 2)))
 
 
-def regression_components(sig, fs_hz, x_m, freqs_hz, length_m, *, speed_m_s=None,
-                          intervals=None, low_intervals=None, refine_hz=None, iterations=2,
-                          weights=None, zero_ends=False):
+def regression_components(sig: ArrayLike, fs_hz: float, x_m: ArrayLike,
+                          freqs_hz: Sequence[float], length_m: float, *,
+                          speed_m_s: Optional[float] = None,
+                          intervals: Optional[Sequence[int]] = None,
+                          low_intervals: Optional[int] = None,
+                          refine_hz: Optional[float] = None, iterations: int = 2,
+                          weights: Optional[Callable] = None,
+                          zero_ends: bool = False) -> list:
     """
     Fit ``sum_n Re(c_n(x) exp(i 2 pi f_n t)) + b(x)`` to one passage (module notes).
 

@@ -18,6 +18,7 @@ roads only, so the FE (or smooth-road) frequencies are given.
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy import interpolate
 
 from ..errors import ConfigError
@@ -29,13 +30,14 @@ __all__ = ['recommend_spacing', 'residual_preprocessed', 'residual_signal',
            'spacing_factor']
 
 
-def spacing_factor(f_hz, spacing_m, speed_m_s):
+def spacing_factor(f_hz: ArrayLike, spacing_m: ArrayLike, speed_m_s: float) -> np.ndarray:
     """Return ``2 |sin(pi f d / v)|``, the bridge part's gain in the residual of two masses."""
     return 2.0 * np.abs(np.sin(np.pi * np.asarray(f_hz) * spacing_m / speed_m_s))
 
 
-def recommend_spacing(frequencies_hz, speed_m_s, *, min_m=0.5, max_m=6.0,
-                      frequency_uncertainty=0.02, step_m=0.005):
+def recommend_spacing(frequencies_hz: ArrayLike, speed_m_s: float, *, min_m: float = 0.5,
+                      max_m: float = 6.0, frequency_uncertainty: float = 0.02,
+                      step_m: float = 0.005) -> tuple:
     """
     Spacing in ``[min_m, max_m]`` whose worst :func:`spacing_factor` over the modes is best.
 
@@ -52,7 +54,7 @@ def recommend_spacing(frequencies_hz, speed_m_s, *, min_m=0.5, max_m=6.0,
     return float(d[k]), float(worst[k])
 
 
-def residual_signal(signals, chainage_m, fs_hz):
+def residual_signal(signals: ArrayLike, chainage_m: ArrayLike, fs_hz: float) -> tuple:
     """
     Residual of two sprung masses on one wheel path, in the first one's clock.
 
