@@ -7,6 +7,7 @@
   <maintainer email="maintainers@drive-by-bridge.invalid">Drive-by bridge maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>driveby_common</exec_depend>
   <exec_depend>bridge_sim</exec_depend>
   <exec_depend>vehicle_sensor</exec_depend>
   <exec_depend>modeshape_estimator</exec_depend>
