@@ -7,6 +7,8 @@ import pytest
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from rosbags.typesys import get_typestore, Stores
 from driveby_common import drive_bag as db
+from driveby_common.bag import storage as bag_storage
+from driveby_common.bag.index import NoFastPath
 from driveby_common.errors import DriveBagError, DrivebyError
 import yaml
 
@@ -397,21 +399,21 @@ def test_fast_mcap_path_and_rosbags_reader_give_the_same_record(tmp_path, monkey
     path = tmp_path / 'drive'
     _write(path, storage)
     used = []
-    original = db._collect_mcap
+    original = bag_storage._collect_mcap
 
     def spy(*args):
         out = original(*args)
-        used.append(out[0])
+        used.append(out.storage)
         return out
 
-    monkeypatch.setattr(db, '_collect_mcap', spy)
+    monkeypatch.setattr(bag_storage, '_collect_mcap', spy)
     fast = db.read_drive(path)
     assert used == (['mcap'] if storage == 'mcap' else []), 'MCAP takes the fast path'
 
     def unavailable(*args):
-        raise db._NoFastPath('disabled for the test')
+        raise NoFastPath('disabled for the test')
 
-    monkeypatch.setattr(db, '_collect_mcap', unavailable)
+    monkeypatch.setattr(bag_storage, '_collect_mcap', unavailable)
     slow = db.read_drive(path)
     for name in ('imu_t_ns', 'imu_f', 'odom_t_ns', 'odom_x_m', 'odom_v_m_s', 'imu_log_t_ns',
                  'odom_log_t_ns'):

@@ -116,7 +116,7 @@ def test_unusable_bags_exit_nonzero_with_one_line(drive, tmp_path):
     truncated = tmp_path / 'truncated'
     simulate_cli.write_drive(truncated, a, 'x', simulate_cli.load_sensor(None), truth=False)
     store = truncated / 'truncated.mcap'
-    store.write_bytes(store.read_bytes()[:store.stat().st_size // 3])
+    store.write_bytes(store.read_bytes()[:200])         # inside the first chunk
     _assert_one_line_error(*_replay([truncated])[::2], 'cannot read bag')
     no_odom = tmp_path / 'no_odom'
     with db.DriveBagWriter(no_odom) as w:

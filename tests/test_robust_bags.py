@@ -143,7 +143,7 @@ def test_wrong_message_type_on_the_topic_fails_in_one_line(drive, tmp_path):
 
 
 @pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
-def test_truncated_or_flipped_storage_fails_in_one_line(drive, tmp_path, storage):
+def test_truncated_storage_recovers_or_fails_flipped_fails_in_one_line(drive, tmp_path, storage):
     t, f, ot, ox, ov = drive
     bag = write_bag(tmp_path / storage, t[:3000], f[:3000], ot[:150], ox[:150], ov[:150],
                     storage=storage)
@@ -151,7 +151,13 @@ def test_truncated_or_flipped_storage_fails_in_one_line(drive, tmp_path, storage
     data = bytearray(store.read_bytes())
     store.write_bytes(bytes(data[:len(data) * 2 // 3]))
     code, _, err = replay(bag, '--bridge-length', 30)
-    assert code == 2 and 'cannot read bag' in one_line(err)
+    if storage == 'mcap':       # read up to the last intact chunk, the loss is reported
+        rec = db.read_drive(bag)
+        assert rec.recovered is not None and 0 < rec.imu_t_ns.size < 3000
+        np.testing.assert_array_equal(rec.imu_t_ns, t[:rec.imu_t_ns.size])
+        assert 'truncated' in rec.warnings[0] and 'cannot read bag' not in err
+    else:
+        assert code == 2 and 'cannot read bag' in one_line(err)
     rng = np.random.default_rng(3)
     data[16:] = bytes(rng.integers(0, 256, len(data) - 16, dtype=np.uint8))  # keep magic
     store.write_bytes(bytes(data))

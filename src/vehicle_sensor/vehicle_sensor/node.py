@@ -34,9 +34,10 @@ from rclpy.qos import QoSProfile
 from sensor_msgs.msg import Imu
 
 from vehicle_sensor.accelerometer import Accelerometer, AccelerometerConfig, decimation_factor
-from driveby_common.drive_bag import (
-    _IMU_ACC, _ODOM_POS, _ODOM_VEL, decode_messages, encode_imu, encode_odometry, IMU_TYPE,
-    imu_template, ODOM_TYPE, odometry_template)
+from driveby_common.bag import (
+    decode_messages, encode_imu, encode_odometry, IMU_ACCEL_X_COLUMN as _IMU_ACC, IMU_TYPE,
+    imu_template, ODOM_CHAINAGE_COLUMN as _ODOM_POS, ODOM_SPEED_COLUMN as _ODOM_VEL, ODOM_TYPE,
+    odometry_template)
 from driveby_common.errors import DrivebyError
 from vehicle_sensor.errors import ConfigError, RateError
 from vehicle_sensor.position import PositionConfig, PositionSensor
