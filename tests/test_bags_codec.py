@@ -1,7 +1,10 @@
-"""Drive bag codec: round trips over both storages, independent readers, typed errors."""
+"""Drive bags: round trips over both storages, independent readers, typed errors.
+
+The codec alone (encode and decode against rosbags and rclpy) is tested in
+``src/driveby_common/test/test_cdr.py``.
+"""
 from pathlib import Path
 
-from hypothesis import given, HealthCheck, settings, strategies as st
 import numpy as np
 import pytest
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
@@ -164,36 +167,6 @@ def test_irregular_messages_fall_back_to_per_message_decoding(tmp_path):
     np.testing.assert_array_equal(rec.odom_x_m, np.arange(odom_t.size))
 
 
-@settings(max_examples=25, deadline=None, derandomize=True,
-          suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(values=st.lists(st.tuples(st.integers(-(2**31) * 10**9, 2**31 * 10**9 - 1),
-                                 st.floats(allow_nan=False, width=64),
-                                 st.floats(allow_infinity=False, allow_nan=False)),
-                       min_size=1, max_size=40),
-       frame_id=st.text(alphabet='abcdefghijklmnopqrstuvwxyz_/', max_size=20))
-def test_vectorised_codec_matches_rosbags_for_any_values(values, frame_id):
-    t_ns = np.array([v[0] for v in values], np.int64)
-    z = np.array([v[1] for v in values])
-    x = np.array([v[2] for v in values])
-    imu = db.encode_imu(t_ns, z, template=db.imu_template(frame_id=frame_id))
-    for raw, stamp, fz in zip(imu, t_ns, z):
-        msg = TS.deserialize_cdr(raw, 'sensor_msgs/msg/Imu')
-        assert msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec == stamp
-        assert msg.linear_acceleration.z == fz and msg.header.frame_id == frame_id
-        assert bytes(TS.serialize_cdr(msg, 'sensor_msgs/msg/Imu', little_endian=True)) == raw
-    got_t, doubles = db.decode_messages(db.IMU_TYPE, imu)
-    np.testing.assert_array_equal(got_t, t_ns)
-    np.testing.assert_array_equal(doubles[:, 27], z)
-    odom = db.encode_odometry(t_ns, x, -x, template=db.odometry_template(
-        frame_id=frame_id, child_frame_id=frame_id[::-1] + 'c'))
-    got_t, doubles = db.decode_messages(db.ODOM_TYPE, odom)
-    np.testing.assert_array_equal(got_t, t_ns)
-    np.testing.assert_array_equal(doubles[:, 0], x)
-    np.testing.assert_array_equal(doubles[:, 43], -x)
-    msg = TS.deserialize_cdr(odom[0], 'nav_msgs/msg/Odometry')
-    assert msg.pose.pose.position.x == x[0] and msg.twist.twist.linear.x == -x[0]
-
-
 def test_writer_is_atomic_on_error_inside_context(tmp_path):
     path = tmp_path / 'drive'
     with pytest.raises(RuntimeError):
@@ -341,57 +314,6 @@ def test_record_passage_keeps_raw_bytes_and_receive_stamps(tmp_path):
     with pytest.raises(db.EmptyBagError):
         db.record_passage(tmp_path / 'none', [], [])
     assert not (tmp_path / 'none').exists()
-
-
-def _padding_mask(raw, msgtype):
-    """Mark the CDR alignment padding bytes (their content is unspecified in CDR)."""
-    def u32(off):
-        return int.from_bytes(raw[off:off + 4], 'little')
-
-    def align(rel, k):
-        return -(-rel // k) * k
-
-    mask = np.zeros(len(raw), bool)
-    end = 12 + u32(12)                    # end of header.frame_id, relative to byte 4
-    if msgtype == 'nav_msgs/msg/Odometry':
-        child = align(end, 4)
-        mask[4 + end:4 + child] = True
-        end = child + 4 + u32(4 + child)
-    mask[4 + end:4 + align(end, 8)] = True
-    return mask
-
-
-def _assert_same_bytes(ours, theirs, msgtype):
-    assert len(ours) == len(theirs)
-    a = np.frombuffer(ours, np.uint8)
-    b = np.frombuffer(theirs, np.uint8)
-    keep = ~_padding_mask(ours, msgtype)
-    np.testing.assert_array_equal(a[keep], b[keep])
-    assert not np.any(a[~keep]), 'our padding is zero'
-
-
-def test_vectorised_encoding_is_byte_identical_to_rclpy_ros_convert():
-    """Same bytes as the nodes publish: rclpy serialize_message of ros_convert messages."""
-    from rclpy.serialization import serialize_message
-    from driveby_ros import convert as ros_convert
-    rng = np.random.default_rng(11)
-    n = 50
-    t_ns = np.sort(rng.integers(-10**12, 10**18, n))
-    f_z = 9.81 + rng.normal(0, 0.5, n)
-    x = rng.uniform(-10, 40, n)
-    v = rng.uniform(0.5, 30, n)
-    ours = db.encode_imu(t_ns, f_z, template=db.imu_template(noise_var=2.5e-7))
-    theirs = [serialize_message(m) for m in ros_convert.imu_msgs(t_ns, f_z, noise_var=2.5e-7)]
-    for a, b in zip(ours, theirs):
-        _assert_same_bytes(a, b, db.IMU_TYPE)
-    ours = db.encode_odometry(t_ns, x, v, template=db.odometry_template(
-        position_var=1e-4, speed_var=4e-4))
-    theirs = [serialize_message(m) for m in ros_convert.odom_msgs(
-        t_ns, x, v, position_var=1e-4, speed_var=4e-4)]
-    for a, b in zip(ours, theirs):
-        _assert_same_bytes(a, b, db.ODOM_TYPE)
-    clock = db.encode_clock(t_ns)
-    assert clock == [serialize_message(ros_convert.clock_msg(int(t))) for t in t_ns]
 
 
 @pytest.mark.parametrize('storage', STORAGES)
