@@ -3,7 +3,8 @@ Writing a drive as a rosbag2 bag (MCAP or sqlite3), atomically and durably.
 
 :class:`DriveBagWriter` collects messages (encoded by :mod:`driveby_common.bag.cdr`) and
 writes them in time order when its context closes. The bag is built under a hidden
-temporary sibling directory, its files are flushed to disk (fsync), and only then is it
+temporary sibling directory (named with the writer's pid, so that the next writer removes
+what a killed one left), its files are flushed to disk (fsync), and only then is it
 renamed to the final name; an existing bag is swapped with the new one in one atomic
 exchange (Linux ``renameat2``), so a process killed or a power cut at any moment leaves
 either the previous complete bag or the new complete one under the final name, never a
@@ -197,8 +198,9 @@ class DriveBagWriter:
         order = np.lexsort((~is_scenario, all_t))
 
         parent = self.path.parent
-        tmp_parent = Path(tempfile.mkdtemp(prefix=f'.{self.path.name}.', suffix='.tmp',
-                                           dir=parent))
+        _sweep_stale(parent, self.path.name)
+        tmp_parent = Path(tempfile.mkdtemp(prefix=f'.{self.path.name}.{os.getpid()}.',
+                                           suffix='.tmp', dir=parent))
         tmp_bag = tmp_parent / self.path.name
         try:
             plugin = StoragePlugin.MCAP if self.storage == 'mcap' else StoragePlugin.SQLITE3
@@ -239,6 +241,20 @@ class DriveBagWriter:
         else:
             os.replace(tmp_bag, self.path)
         _sync_dir(self.path.parent)
+
+
+def _sweep_stale(parent: Path, name: str) -> None:
+    """Remove the temporary siblings of ``name`` left by writers that died (pid gone)."""
+    for stale in parent.glob(f'.{name}.*.tmp'):
+        pid = stale.name[len(name) + 2:].split('.', 1)[0]
+        if not pid.isdigit():
+            continue
+        try:
+            os.kill(int(pid), 0)
+        except ProcessLookupError:
+            shutil.rmtree(stale, ignore_errors=True)
+        except OSError:
+            pass                # alive under another user: not ours to remove
 
 
 _AT_FDCWD = -100
