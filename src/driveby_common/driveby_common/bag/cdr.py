@@ -223,6 +223,13 @@ def split_stamps(t_ns) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return t_ns, t_ns // _NS_PER_S, t_ns % _NS_PER_S
 
 
+def _diagonal_variance(size, index, variance):
+    """Row-major covariance of ``size`` elements, zero but ``variance`` at ``index``."""
+    out = np.zeros(size)
+    out[index] = float(variance)
+    return out
+
+
 def imu_template(*, frame_id: str = IMU_FRAME_ID, noise_var: float = 0.0,
                  orientation: Sequence[float] = (0.0, 0.0, 0.0, 1.0),
                  orientation_covariance: Sequence[float] = (-1.0,) + (0.0,) * 8,
@@ -262,8 +269,7 @@ def imu_template(*, frame_id: str = IMU_FRAME_ID, noise_var: float = 0.0,
     store = typestore()
     types = store.types
     if linear_acceleration_covariance is None:
-        linear_acceleration_covariance = np.zeros(9)
-        linear_acceleration_covariance[8] = float(noise_var)
+        linear_acceleration_covariance = _diagonal_variance(9, 8, noise_var)
     msg = types[IMU_TYPE](
         header=types['std_msgs/msg/Header'](
             stamp=types['builtin_interfaces/msg/Time'](sec=0, nanosec=0), frame_id=frame_id),
@@ -311,11 +317,9 @@ def odometry_template(*, frame_id: str = ODOM_FRAME_ID,
     t = store.types
     vec = t['geometry_msgs/msg/Vector3']
     if pose_covariance is None:
-        pose_covariance = np.zeros(36)
-        pose_covariance[0] = float(position_var)
+        pose_covariance = _diagonal_variance(36, 0, position_var)
     if twist_covariance is None:
-        twist_covariance = np.zeros(36)
-        twist_covariance[0] = float(speed_var)
+        twist_covariance = _diagonal_variance(36, 0, speed_var)
     msg = t[ODOM_TYPE](
         header=t['std_msgs/msg/Header'](
             stamp=t['builtin_interfaces/msg/Time'](sec=0, nanosec=0), frame_id=frame_id),
@@ -409,7 +413,7 @@ def encode_odometry(t_ns, chainage_m, speed_m_s, *,
     Returns
     -------
     list of bytes
-        One little-endian CDR message per sample.
+        The N messages, little-endian CDR.
 
     Raises
     ------

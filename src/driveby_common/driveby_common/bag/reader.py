@@ -22,8 +22,8 @@ from driveby_common.bag.cdr import (decode_messages, decode_string, frame_id_of,
 from driveby_common.bag.index import TopicData
 from driveby_common.bag.records import BagInfo, DriveRecord, frozen, ImuStream
 from driveby_common.bag.recovery import recovered_messages, recovered_topics
-from driveby_common.bag.storage import (collect, open_reader, reason, scan_damaged,
-                                        storage_of)
+from driveby_common.bag.storage import (collect, open_reader, reader_topics, reason,
+                                        scan_damaged, storage_of)
 from driveby_common.bag.topics import (BagTopic, IMU_TOPIC, IMU_TYPE, ODOM_TOPIC, ODOM_TYPE,
                                        SCENARIO_TOPIC, STRING_TYPE)
 from driveby_common.errors import (CorruptBagError, DriveBagError, EmptyBagError,
@@ -249,11 +249,7 @@ def bag_info(path) -> BagInfo:
         t = np.concatenate(times)
         return BagInfo(recovered_topics(scan), int(t.min()), int(t.max()), int(t.size), 'mcap')
     try:
-        out = {}
-        for c in reader.connections:
-            ty, n = out.get(c.topic, (c.msgtype, 0))
-            out[c.topic] = (ty, n + c.msgcount)
-        topics = tuple(BagTopic(t, ty, n) for t, (ty, n) in out.items())
+        topics = reader_topics(reader)
         count = reader.message_count
         start = reader.start_time if count else 0
         end = reader.end_time - 1 if count else 0

@@ -147,33 +147,26 @@ def scan_mcap(buf: bytes) -> McapScan:
         return McapScan({}, {}, {}, 0, False, 'no MCAP magic at the start')
     schemas, channels, parts = {}, {}, {}
     whole = np.frombuffer(buf, np.uint8)
-    intact = pos = len(MCAP_MAGIC)
+    intact = len(MCAP_MAGIC)
     try:
-        while True:
-            if pos + _HEAD > size:
-                raise _Damaged(f'file ends at byte {size} without a footer')
-            op, length = struct.unpack_from('<BQ', buf, pos)
-            if op not in _OPCODES:
-                raise _Damaged(f'byte {pos} holds no MCAP record (opcode {op:#04x})')
-            body = pos + _HEAD
-            if length > size - body:
-                raise _Damaged(f'record at byte {pos} is incomplete')
-            stop = body + length
+        for op, body, stop in _records(buf, intact, size):
             if op == _OP_CHUNK:
                 found, arr = _chunk(buf, body, stop, schemas, channels)
             elif op in (_OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE):
-                found, arr = _messages(buf, pos, stop, schemas, channels), whole
+                found, arr = _messages(buf, body - _HEAD, stop, schemas, channels), whole
             else:
                 found, arr = {}, None
             for cid, (log_t, starts, ends) in found.items():
                 parts.setdefault(cid, []).append((log_t, starts, ends, arr))
-            intact = pos = stop
+            intact = stop
             if op == _OP_FOOTER:
-                if bytes(buf[pos:]) != MCAP_MAGIC:
-                    raise _Damaged(f'no MCAP end magic after the footer at byte {pos}')
+                if bytes(buf[stop:]) != MCAP_MAGIC:
+                    raise _Damaged(f'no MCAP end magic after the footer at byte {stop}')
                 return McapScan(channels, schemas, parts, size, True, '')
+        raise _Damaged(f'file ends at byte {size} without a footer')
     except (_Damaged, struct.error, UnicodeDecodeError) as exc:
-        reason = str(exc) if isinstance(exc, _Damaged) else f'record at byte {pos} is malformed'
+        reason = (str(exc) if isinstance(exc, _Damaged)
+                  else f'record at byte {intact} is malformed')
         return McapScan(channels, schemas, parts, intact, False, reason)
 
 

@@ -90,15 +90,20 @@ def storage_of(reader) -> str:
     return str(storage)
 
 
+def reader_topics(reader) -> tuple[BagTopic, ...]:
+    """Topics of an open rosbags Reader, connections of one topic merged (counts summed)."""
+    topics = {}
+    for c in reader.connections:
+        ty, count = topics.get(c.topic, (c.msgtype, 0))
+        topics[c.topic] = (ty, count + c.msgcount)
+    return tuple(BagTopic(t, ty, n) for t, (ty, n) in topics.items())
+
+
 def _collect_rosbags(path, choose):
     """Read the topics ``choose(found)`` names with rosbags' Reader (any storage)."""
     reader = open_reader(path)
     try:
-        topics = {}
-        for c in reader.connections:
-            ty, count = topics.get(c.topic, (c.msgtype, 0))
-            topics[c.topic] = (ty, count + c.msgcount)
-        found = tuple(BagTopic(t, ty, n) for t, (ty, n) in topics.items())
+        found = reader_topics(reader)
         wanted = choose(found)
         conns = [c for c in reader.connections if c.topic in wanted]
         stamps = {t: [] for t in wanted}
@@ -235,11 +240,12 @@ def collect(path: Path, choose: Callable[[tuple], set]) -> Collected:
     Returns
     -------
     Collected
+        Storage, topics, raw messages of the chosen topics and any recovery.
 
     Raises
     ------
     DriveBagError
-        Subclasses naming why the bag cannot be read.
+        Typed (missing, empty, corrupt...) with a one-line reason.
 
     """
     target = locate(path)
