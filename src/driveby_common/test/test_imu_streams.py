@@ -32,8 +32,12 @@ def test_four_imu_streams_round_trip(tmp_path, storage):
         for topic, (frame, t, f) in streams.items():
             w.write_imu(t, f, topic=topic, frame_id=frame)
         w.write_odometry(ot, np.linspace(-2.0, 40.0, ot.size), np.full(ot.size, 14.0))
+        w.write_imu(ot, np.zeros(ot.size), topic=bag.TRUTH_IMU_TOPIC)   # not one of several
     rec = bag.read_drive(path)
     assert set(rec.imu_streams) == set(streams)
+    truth = bag.read_drive(path, imu_topic=bag.TRUTH_IMU_TOPIC)
+    assert set(truth.imu_streams) == set(streams) | {bag.TRUTH_IMU_TOPIC}
+    np.testing.assert_array_equal(truth.imu_t_ns, ot)
     for topic, (frame, t, f) in streams.items():
         got = rec.imu_streams[topic]
         assert got.topic == topic
@@ -58,6 +62,10 @@ def test_four_imu_streams_round_trip(tmp_path, storage):
 
 
 def test_stream_names_and_writer_options_are_checked(tmp_path):
+    assert bag.is_imu_stream_topic('/vehicle/front/imu')
+    assert bag.is_imu_stream_topic('/bridge_sim/front/imu')
+    for other in (bag.IMU_TOPIC, bag.TRUTH_IMU_TOPIC, '/vehicle/a/b/imu', '/car/front/imu'):
+        assert not bag.is_imu_stream_topic(other)
     assert bag.imu_stream_topic('left_2') == '/vehicle/left_2/imu'
     assert bag.imu_stream_topic('left_2', truth=True) == '/bridge_sim/left_2/imu'
     for bad in ('', '2front', 'a/b', 'x y'):

@@ -24,6 +24,7 @@ from driveby_common.bag.reader import bag_info, bag_topics, iter_messages, read_
 from driveby_common.bag.records import BagInfo, DriveRecord, ImuStream, Recovery
 from driveby_common.bag.topics import (BagTopic, CLOCK_TOPIC, CLOCK_TYPE, IMU_FRAME_ID,
                                        IMU_TOPIC, IMU_TYPE, imu_stream_topic,
+                                       is_imu_stream_topic,
                                        ODOM_CHILD_FRAME_ID, ODOM_FRAME_ID, ODOM_TOPIC,
                                        ODOM_TYPE, SCENARIO_TOPIC, STORAGES, STRING_TYPE,
                                        TRUTH_IMU_TOPIC, TRUTH_ODOM_TOPIC)
@@ -31,12 +32,11 @@ from driveby_common.bag.writer import DriveBagWriter, record_passage
 
 __all__ = [
     'BagInfo', 'BagTopic', 'CLOCK_TOPIC', 'CLOCK_TYPE', 'DOUBLES_PER_MESSAGE', 'DriveBagWriter',
-    'DriveRecord', 'IMU_ACCEL_COLUMNS', 'IMU_ACCEL_X_COLUMN', 'IMU_ACCEL_Z_COLUMN',
-    'IMU_FRAME_ID', 'IMU_TOPIC', 'IMU_TYPE', 'ImuStream', 'ODOM_CHAINAGE_COLUMN',
-    'ODOM_CHILD_FRAME_ID', 'ODOM_FRAME_ID', 'ODOM_SPEED_COLUMN', 'ODOM_TOPIC', 'ODOM_TYPE',
-    'Recovery', 'SCENARIO_TOPIC', 'STORAGES', 'STRING_TYPE', 'TRUTH_IMU_TOPIC',
-    'TRUTH_ODOM_TOPIC', 'bag_info', 'bag_topics', 'decode_messages', 'decode_string',
-    'encode_clock', 'encode_imu', 'encode_odometry', 'encode_string', 'frame_id_of',
-    'imu_stream_topic', 'imu_template', 'is_cdr', 'iter_messages', 'odometry_template',
-    'read_drive', 'record_passage',
+    'DriveRecord', 'IMU_ACCEL_COLUMNS', 'IMU_ACCEL_X_COLUMN', 'IMU_ACCEL_Z_COLUMN', 'IMU_FRAME_ID',
+    'IMU_TOPIC', 'IMU_TYPE', 'ImuStream', 'ODOM_CHAINAGE_COLUMN', 'ODOM_CHILD_FRAME_ID',
+    'ODOM_FRAME_ID', 'ODOM_SPEED_COLUMN', 'ODOM_TOPIC', 'ODOM_TYPE', 'Recovery', 'SCENARIO_TOPIC',
+    'STORAGES', 'STRING_TYPE', 'TRUTH_IMU_TOPIC', 'TRUTH_ODOM_TOPIC', 'bag_info', 'bag_topics',
+    'decode_messages', 'decode_string', 'encode_clock', 'encode_imu', 'encode_odometry',
+    'encode_string', 'frame_id_of', 'imu_stream_topic', 'imu_template', 'is_cdr',
+    'is_imu_stream_topic', 'iter_messages', 'odometry_template', 'read_drive', 'record_passage'
 ]

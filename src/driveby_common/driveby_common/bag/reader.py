@@ -3,7 +3,8 @@ Reading a recorded drive (rosbag2, MCAP or sqlite3) into numpy arrays.
 
 :func:`read_drive` returns a :class:`DriveRecord`: the chosen Imu topic's stamps and
 specific force, the odometry's chainage and speed, the scenario text, every Imu stream of
-the bag (``imu_streams``, for vehicles with several accelerometers) and, for a recording
+a vehicle with several accelerometers (``imu_streams``: ``/vehicle/NAME/imu`` and the
+truth ``/bridge_sim/NAME/imu``, besides ``/vehicle/imu`` and the chosen topic) and, for a recording
 cut short, what was lost (``recovered``). :func:`iter_messages` and :func:`bag_info` serve
 ``play``. Messages are decoded by :mod:`driveby_common.bag.cdr`.
 
@@ -24,8 +25,8 @@ from driveby_common.bag.records import BagInfo, DriveRecord, frozen, ImuStream
 from driveby_common.bag.recovery import recovered_messages, recovered_topics
 from driveby_common.bag.storage import (collect, open_reader, reader_topics, reason,
                                         scan_damaged, storage_of)
-from driveby_common.bag.topics import (BagTopic, IMU_TOPIC, IMU_TYPE, ODOM_TOPIC, ODOM_TYPE,
-                                       SCENARIO_TOPIC, STRING_TYPE)
+from driveby_common.bag.topics import (BagTopic, IMU_TOPIC, IMU_TYPE, is_imu_stream_topic,
+                                       ODOM_TOPIC, ODOM_TYPE, SCENARIO_TOPIC, STRING_TYPE)
 from driveby_common.errors import (CorruptBagError, DriveBagError, EmptyBagError,
                                    MessageTypeError, MissingTopicError, NoOdometryError)
 
@@ -47,8 +48,9 @@ def read_drive(path, *, imu_topic: str = IMU_TOPIC, odom_topic: str = ODOM_TOPIC
         A rosbag2 bag directory (MCAP or sqlite3) or a single ``.mcap`` / ``.db3`` file.
     imu_topic : str
         ``sensor_msgs/msg/Imu`` topic of the accelerometer whose samples fill the
-        single-stream fields (``imu_t_ns``, ``imu_f``...). Every Imu topic is read into
-        ``imu_streams``.
+        single-stream fields (``imu_t_ns``, ``imu_f``...). It, ``/vehicle/imu`` and every
+        accelerometer of several (``/vehicle/NAME/imu``, truth ``/bridge_sim/NAME/imu``)
+        are read into ``imu_streams``.
     odom_topic : str
         ``nav_msgs/msg/Odometry`` topic of the position source.
     require_odometry : bool
@@ -105,8 +107,9 @@ def _choose_topics(path, found, imu_topic, odom_topic, require_odometry):
         msg = (f'{path}: no odometry on {odom_topic} (topics: {names}); chainage is needed '
                'to map samples to the deck')
         raise NoOdometryError(msg)
-    wanted = {name for name, (msgtype, count) in topics.items()
-              if msgtype == IMU_TYPE and count > 0}
+    wanted = {imu_topic} | {name for name, (msgtype, count) in topics.items()
+                            if msgtype == IMU_TYPE and count > 0
+                            and (name == IMU_TOPIC or is_imu_stream_topic(name))}
     if has_odom:
         wanted.add(odom_topic)
     if topics.get(SCENARIO_TOPIC, ('', 0))[0] == STRING_TYPE:

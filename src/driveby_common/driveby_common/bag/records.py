@@ -132,7 +132,8 @@ class DriveRecord:
     warnings : tuple of str
         Plain sentences about what was noticed while reading.
     imu_streams : mapping of str to ImuStream
-        Every Imu topic of the bag (the chosen ``imu_topic`` among them), by topic.
+        The chosen ``imu_topic``, ``/vehicle/imu`` and every ``/vehicle/NAME/imu`` and
+        ``/bridge_sim/NAME/imu`` topic of the bag, by topic.
     recovered : Recovery or None
         Set when the storage file was truncated or damaged and was read up to its last
         intact record; ``warnings`` then holds the same in a sentence.

@@ -34,6 +34,7 @@ ODOM_CHILD_FRAME_ID = 'vehicle'
 STORAGES = ('mcap', 'sqlite3')
 
 _SENSOR_NAME = re.compile(r'[A-Za-z][A-Za-z0-9_]*')
+_STREAM_TOPIC = re.compile(r'/(vehicle|bridge_sim)/[A-Za-z][A-Za-z0-9_]*/imu')
 
 
 class BagTopic(NamedTuple):
@@ -74,3 +75,21 @@ def imu_stream_topic(name: str, *, truth: bool = False) -> str:
                'starting with a letter)')
         raise DriveBagError(msg)
     return f'/{"bridge_sim" if truth else "vehicle"}/{name}/imu'
+
+
+def is_imu_stream_topic(topic: str) -> bool:
+    """
+    Return whether ``topic`` names one accelerometer of several.
+
+    Parameters
+    ----------
+    topic : str
+        A topic name.
+
+    Returns
+    -------
+    bool
+        True for ``/vehicle/NAME/imu`` and ``/bridge_sim/NAME/imu``.
+
+    """
+    return bool(_STREAM_TOPIC.fullmatch(topic))
