@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from driveby_common import bag
-from driveby_common.errors import CorruptBagError
+from driveby_common.errors import CorruptBagError, DriveBagError
 
 BAGS = Path(__file__).resolve().parents[3] / 'bags'
 SAMPLES = ('paper_2ms', 'paper_8ms')
@@ -171,3 +171,34 @@ def test_sqlite3_bag_without_metadata_reads_the_same(tmp_path):
     np.testing.assert_array_equal(without.imu_f, f)
     assert without.scenario_yaml == with_meta.scenario_yaml == 'bridge: {}\n'
     assert without.topics == with_meta.topics
+
+
+def test_cut_and_flipped_files_give_records_or_typed_errors(tmp_path):
+    """Whatever the damage, a record of leading messages or one typed one-line error."""
+    rng = np.random.default_rng(17)
+    t = 10**9 + np.arange(3000, dtype=np.int64) * 1_000_000
+    f = rng.normal(9.81, 0.1, (3000, 3))
+    path = tmp_path / 'small'
+    with bag.DriveBagWriter(path, compress=False) as w:
+        w.write_imu(t, f)
+        w.write_odometry(t[::10], np.linspace(0, 30, 300), np.full(300, 3.0))
+    store = path / 'small.mcap'
+    data = store.read_bytes()
+    outcomes = set()
+    for _ in range(60):
+        buf = bytearray(data[:int(rng.integers(8, len(data)))])
+        for _ in range(int(rng.integers(0, 3))):
+            buf[int(rng.integers(0, len(buf)))] ^= 1 << int(rng.integers(0, 8))
+        store.write_bytes(bytes(buf))
+        try:
+            rec = bag.read_drive(path)
+        except DriveBagError as exc:
+            assert str(exc) and '\n' not in str(exc)
+            outcomes.add('error')
+            continue
+        outcomes.add('record')
+        n = rec.imu_t_ns.size
+        assert rec.recovered is not None and n <= t.size
+        same = rec.imu_t_ns == t[:n]
+        assert same.mean() > 0.99, 'a flipped byte spoils at most a few samples'
+    assert outcomes == {'error', 'record'}
