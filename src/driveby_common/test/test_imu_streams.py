@@ -35,6 +35,8 @@ def test_four_imu_streams_round_trip(tmp_path, storage):
         w.write_imu(ot, np.zeros(ot.size), topic=bag.TRUTH_IMU_TOPIC)   # not one of several
     rec = bag.read_drive(path)
     assert set(rec.imu_streams) == set(streams)
+    with pytest.raises(TypeError):
+        rec.imu_streams['/vehicle/x/imu'] = rec.imu_streams[bag.IMU_TOPIC]
     truth = bag.read_drive(path, imu_topic=bag.TRUTH_IMU_TOPIC)
     assert set(truth.imu_streams) == set(streams) | {bag.TRUTH_IMU_TOPIC}
     np.testing.assert_array_equal(truth.imu_t_ns, ot)

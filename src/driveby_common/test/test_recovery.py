@@ -132,7 +132,8 @@ def test_footerless_file_without_metadata_is_read_whole(sample, tmp_path):
     assert rec.recovered.messages_expected is None and rec.recovered.messages_lost is None
     np.testing.assert_array_equal(rec.imu_f, bag.read_drive(path).imu_f)
     info = bag.bag_info(copy)
-    assert info.message_count == sum(len(c) for c in chunks)
+    assert info.message_count == sum(len(c) for c in chunks) == info.recovered.messages_read
+    assert info.recovered.messages_lost is None and bag.bag_info(path).recovered is None
     assert info.start_ns == min(m[1] for c in chunks for m in c)
 
 

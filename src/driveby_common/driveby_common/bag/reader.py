@@ -14,6 +14,7 @@ Time stamps are integer nanoseconds (``t_ns``, int64). This module imports no rc
 from __future__ import annotations
 
 from pathlib import Path
+from types import MappingProxyType
 from typing import Collection, Iterator
 
 import numpy as np
@@ -22,7 +23,7 @@ from driveby_common.bag.cdr import (decode_messages, decode_string, frame_id_of,
                                     IMU_ACCEL_COLUMNS, ODOM_CHAINAGE_COLUMN, ODOM_SPEED_COLUMN)
 from driveby_common.bag.index import TopicData
 from driveby_common.bag.records import BagInfo, DriveRecord, frozen, ImuStream
-from driveby_common.bag.recovery import recovered_messages, recovered_topics
+from driveby_common.bag.recovery import recovered_messages, recovered_topics, recovery_of
 from driveby_common.bag.storage import (collect, open_reader, reader_topics, reason,
                                         scan_damaged, storage_of)
 from driveby_common.bag.topics import (BagTopic, IMU_TOPIC, IMU_TYPE, is_imu_stream_topic,
@@ -170,7 +171,7 @@ def _record(path, got, imu_topic, odom_topic):
         imu_frame_id=imu.frame_id,
         odom_frame_id=frame_id_of(odom.first()) if len(odom) else '',
         warnings=tuple(warnings),
-        imu_streams=streams,
+        imu_streams=MappingProxyType(streams),
         recovered=got.recovery,
     )
 
@@ -247,10 +248,10 @@ def bag_info(path) -> BagInfo:
     try:
         reader = open_reader(path)
     except CorruptBagError as exc:
-        scan, _, _ = scan_damaged(path, exc)
-        times = [p[0] for parts in scan.parts.values() for p in parts]
-        t = np.concatenate(times)
-        return BagInfo(recovered_topics(scan), int(t.min()), int(t.max()), int(t.size), 'mcap')
+        scan, file_bytes, expected = scan_damaged(path, exc)
+        t = np.concatenate([p[0] for parts in scan.parts.values() for p in parts])
+        return BagInfo(recovered_topics(scan), int(t.min()), int(t.max()), int(t.size), 'mcap',
+                       recovery_of(scan, file_bytes=file_bytes, expected=expected))
     try:
         topics = reader_topics(reader)
         count = reader.message_count

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import MappingProxyType
 from typing import Mapping, NamedTuple
 
 import numpy as np
@@ -132,8 +133,8 @@ class DriveRecord:
     warnings : tuple of str
         Plain sentences about what was noticed while reading.
     imu_streams : mapping of str to ImuStream
-        The chosen ``imu_topic``, ``/vehicle/imu`` and every ``/vehicle/NAME/imu`` and
-        ``/bridge_sim/NAME/imu`` topic of the bag, by topic.
+        Read-only, by topic: the chosen ``imu_topic``, ``/vehicle/imu`` and every
+        ``/vehicle/NAME/imu`` and ``/bridge_sim/NAME/imu`` topic of the bag.
     recovered : Recovery or None
         Set when the storage file was truncated or damaged and was read up to its last
         intact record; ``warnings`` then holds the same in a sentence.
@@ -156,7 +157,8 @@ class DriveRecord:
     imu_frame_id: str = ''
     odom_frame_id: str = ''
     warnings: tuple = ()
-    imu_streams: Mapping[str, ImuStream] = field(default_factory=dict)
+    imu_streams: Mapping[str, ImuStream] = field(
+        default_factory=lambda: MappingProxyType({}))
     recovered: Recovery | None = None
 
     @property
@@ -185,13 +187,19 @@ class DriveRecord:
 
 
 class BagInfo(NamedTuple):
-    """Summary of a bag: topics, time span (bag time, ns) and storage."""
+    """
+    Summary of a bag: topics, time span (bag time, ns) and storage.
+
+    ``recovered`` is set when the storage file is truncated; the summary then covers the
+    messages of its intact records.
+    """
 
     topics: tuple[BagTopic, ...]
     start_ns: int
     end_ns: int
     message_count: int
     storage: str
+    recovered: Recovery | None = None
 
     @property
     def duration_ns(self) -> int:

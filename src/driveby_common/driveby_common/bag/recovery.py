@@ -213,6 +213,29 @@ def recovered_messages(scan: McapScan, topics=None) -> list:
     return [(topic, msgtype, t, data) for t, topic, msgtype, data in out]
 
 
+def recovery_of(scan: McapScan, *, file_bytes: int, expected: int | None) -> Recovery:
+    """
+    Summarise what a scan kept and lost.
+
+    Parameters
+    ----------
+    scan : McapScan
+        The scan of the file.
+    file_bytes : int
+        Size of the file, bytes.
+    expected : int, optional
+        Messages the bag's ``metadata.yaml`` announces.
+
+    Returns
+    -------
+    Recovery
+
+    """
+    return Recovery(file_bytes=file_bytes, intact_bytes=scan.intact_bytes,
+                    messages_read=scan.message_count(), messages_expected=expected,
+                    reason=scan.reason or 'complete')
+
+
 def recover_mcap(scan: McapScan, *, file_bytes: int, expected: int | None,
                  choose: Callable[[tuple], set]) -> tuple[tuple, dict, Recovery]:
     """
@@ -242,9 +265,7 @@ def recover_mcap(scan: McapScan, *, file_bytes: int, expected: int | None,
     """
     by_topic = scan_topics(scan)
     found = recovered_topics(scan)
-    recovery = Recovery(file_bytes=file_bytes, intact_bytes=scan.intact_bytes,
-                        messages_read=scan.message_count(), messages_expected=expected,
-                        reason=scan.reason or 'complete')
+    recovery = recovery_of(scan, file_bytes=file_bytes, expected=expected)
     wanted = choose(found)
     empty = TopicData(np.zeros(0, np.int64), None, [])
     data = {t: assemble(by_topic[t][1]) if t in by_topic else empty for t in wanted}
