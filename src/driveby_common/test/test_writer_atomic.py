@@ -2,8 +2,8 @@
 A bag under its final name is always complete, whenever the writing process dies.
 
 A child process records passages the way the estimator node does (``record_passage`` to
-``passage_NNN/input_bag``, overwriting), each version with values that identify it; it is
-killed (SIGKILL) at several moments. Every bag left under a final name must read, and hold
+``passage_NNN/input_bag``, overwriting), each version with values that identify it; once
+every passage was written, it is killed (SIGKILL) at several moments of the overwrites. Every bag left under a final name must read, and hold
 exactly one complete version. In-process, a failure just before the final rename or swap
 leaves the previous bag untouched.
 """
@@ -36,6 +36,7 @@ for version in range(1000):
     odom = bag.encode_odometry(ot, np.full(ot.size, float(version)), np.ones(ot.size))
     bag.record_passage(out / f'passage_{{version % 3:03d}}' / 'input_bag',
                        zip(t.tolist(), imu), zip(ot.tolist(), odom), overwrite=True)
+    print('done', version, flush=True)
 '''
 
 
@@ -58,11 +59,13 @@ def _check_complete(root):
 
 def test_killed_recorder_leaves_only_complete_bags(tmp_path):
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
-    for delay_s in (0.05, 0.2, 0.45, 0.7, 1.1):       # kills at several moments
+    for delay_s in (0.0, 0.01, 0.03, 0.06, 0.1, 0.15):   # kills while overwriting
         proc = subprocess.Popen([sys.executable, '-c', CHILD, str(tmp_path)], env=env,
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         try:
             assert proc.stdout.readline().strip() == 'ready', proc.stderr.read()
+            while proc.stdout.readline().strip() != 'done 2':   # every passage once
+                assert proc.poll() is None, proc.stderr.read()
             time.sleep(delay_s)
         finally:
             proc.send_signal(signal.SIGKILL)
