@@ -4,8 +4,8 @@ A bag under its final name is always complete, whenever the writing process dies
 A child process records passages the way the estimator node does (``record_passage`` to
 ``passage_NNN/input_bag``, overwriting), each version with values that identify it; once
 every passage was written, it is killed (SIGKILL) at several moments of the overwrites.
-Every bag left under a final name must read, and hold exactly one complete version. In-process, a failure just before the final rename or swap
-leaves the previous bag untouched.
+Every bag left under a final name must read, and hold exactly one complete version.
+In-process, a failure just before the final rename or swap leaves the previous bag untouched.
 """
 import os
 from pathlib import Path
