@@ -9,10 +9,18 @@ bridge length and the reference modes come from the ``/bridge_sim/scenario`` mes
 simulated drive carries, unless flags say otherwise; a field recording needs
 ``--bridge-length``.
 
-Exit codes: 0 when at least one passage was estimated, 1 when the bag holds no passage that
-could be estimated, 2 for a bag that cannot be used or a bad option (one line on stderr).
+Many bags (a fleet folder, a glob) are replayed by :mod:`modeshape_estimator.fleet`, one
+task per bag: serially, on a local Dask cluster (``--workers N``) or on an existing one
+(``--scheduler ADDRESS``), with the same table and documents either way. A bag that cannot
+be used is reported (one line on stderr, an error document in ``--json``) and the others
+go on.
+
+Exit codes: 0 when at least one passage was estimated, 1 when the bags hold no passage that
+could be estimated, 2 for a bad option or when no passage was estimated and a bag could not
+be used (one line on stderr per such bag).
 """
 import argparse
+import glob
 import json
 from pathlib import Path
 import sys
@@ -22,13 +30,11 @@ from driveby_common.errors import DrivebyError
 import yaml
 
 from .errors import EstimatorError
+from .fleet import REFERENCES, replay_bag, replay_fleet, ReplayError, ReplayOptions
 from .pipeline import METHOD_CHOICES
 
-REFERENCES = ('scenario', 'simply_supported', 'none')
-
-
-class ReplayError(EstimatorError):
-    """The ``replay`` command line cannot be carried out."""
+__all__ = ['build_parser', 'combine', 'expand_bags', 'format_table', 'main', 'replay_bag',
+           'ReplayError']
 
 
 def build_parser():
@@ -38,7 +44,8 @@ def build_parser():
         description='Estimate bridge frequencies and mode shapes from recorded drives '
         '(rosbag2 bags with sensor_msgs/Imu and nav_msgs/Odometry).')
     parser.add_argument('bags', nargs='+', metavar='BAG',
-                        help='bag directory, .mcap or .db3 file, or a folder of bags')
+                        help='bag directory, .mcap or .db3 file, a folder of bags, or a '
+                        "quoted glob of them ('fleet/*')")
     parser.add_argument('--bridge-length', type=float, metavar='M',
                         help="bridge length in m (default: the bag's scenario)")
     parser.add_argument('--reference', choices=REFERENCES,
@@ -68,6 +75,13 @@ def build_parser():
                         help=f'sensor_msgs/Imu topic (default {drive_bag.IMU_TOPIC})')
     parser.add_argument('--odom-topic', default=drive_bag.ODOM_TOPIC,
                         help=f'nav_msgs/Odometry topic (default {drive_bag.ODOM_TOPIC})')
+    where = parser.add_mutually_exclusive_group()
+    where.add_argument('--workers', type=int, metavar='N',
+                       help='estimate the bags in parallel on a local Dask cluster of N '
+                       'worker processes (default: one after the other in this process)')
+    where.add_argument('--scheduler', metavar='ADDRESS',
+                       help='estimate the bags on the Dask cluster at ADDRESS '
+                       '(tcp://host:8786)')
     return parser
 
 
@@ -98,97 +112,8 @@ def _load_config(args):
     return EstimatorConfig.from_dict(data) if data else EstimatorConfig()
 
 
-def _scenario(text, path):
-    if text is None:
-        return None
-    from bridge_sim.errors import BridgeSimError
-    from bridge_sim.scenario import Scenario
-    loader = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)    # libyaml: ~10x faster
-    try:
-        return Scenario.from_dict(yaml.load(text, Loader=loader))
-    except yaml.YAMLError as exc:
-        msg = f'{path}: the stored scenario is not YAML ({str(exc).splitlines()[0]})'
-        raise ReplayError(msg) from None
-    except BridgeSimError as exc:
-        msg = f'{path}: the stored scenario does not load ({exc})'
-        raise ReplayError(msg) from None
-
-
-def _reference(kind, scenario, length_m, n_modes, path):
-    from .reference import fe_reference, simply_supported_reference
-    if kind is None:
-        kind = 'scenario' if scenario is not None else 'simply_supported'
-    if kind == 'none':
-        return None, 'none'
-    if kind == 'scenario':
-        if scenario is None:
-            msg = f'{path}: --reference scenario but the bag holds no /bridge_sim/scenario'
-            raise ReplayError(msg)
-        return fe_reference(scenario, n_modes), f'FE modes of scenario {scenario.name}'
-    return (simply_supported_reference(length_m, n_modes),
-            f'simply supported, L = {length_m:g} m')
-
-
 def _fmt(value, spec):
     return '-' if value is None else format(value, spec)
-
-
-def replay_bag(path, args, config, *, each=True):
-    """
-    Read one bag and estimate every complete passage (``each``).
-
-    Returns (rows, results, notes, complete passages, reference).
-    """
-    from .passage import extract_passages
-    from .pipeline import estimate
-    rec = drive_bag.read_drive(path, imu_topic=args.imu_topic, odom_topic=args.odom_topic)
-    scenario = _scenario(rec.scenario_yaml, path)
-    if args.bridge_length is not None:
-        length_m = float(args.bridge_length)
-    elif scenario is not None:
-        length_m = float(scenario.bridge.length_m)
-    else:
-        msg = f'{path}: no /bridge_sim/scenario in the bag; pass --bridge-length M'
-        raise ReplayError(msg)
-    if length_m != config.bridge_length_m:
-        config = _with(config, bridge_length_m=length_m)
-    if args.method is not None and args.method != config.method:
-        config = _with_method(config, args.method, scenario, path)
-    reference, ref_name = _reference(args.reference, scenario, length_m, config.modes, path)
-    passages = extract_passages(rec.imu_t_ns, rec.imu_z, rec.odom_t_ns, rec.odom_x_m,
-                                rec.odom_v_m_s, bridge_length_m=length_m,
-                                config=config.passage, source=str(path))
-    notes = [f'{path}: {rec.imu_t_ns.size} Imu samples at {rec.imu_rate_hz:.6g} Hz, '
-             f'{rec.odom_t_ns.size} odometry, bridge {length_m:g} m, reference: {ref_name}']
-    notes += [f'{path}: {w}' for w in rec.warnings]
-    rows, results, complete = [], [], []
-    for p in passages:
-        if not p.ok:
-            rows.append((str(path), p.index, None, None, None, None, None,
-                         f'{p.status}: {p.reason}'))
-            continue
-        complete.append(p)
-        if not each:
-            continue
-        try:
-            result = estimate(p, config, reference)
-        except EstimatorError as exc:
-            rows.append((str(path), p.index, None, None, None, None, None,
-                         f'not estimated: {exc}'))
-            continue
-        results.append(result)
-        notes.append(f'{path}: passage {p.index}: {p.samples} samples on the bridge at '
-                     f'{p.fs_hz:.6g} Hz, speed {p.speed_mean_m_s:.3f} +/- '
-                     f'{p.speed_std_m_s:.3f} m/s')
-        for m in result.modes:
-            rows.append((str(path), p.index, m.mode, m.frequency_hz, m.reference_frequency_hz,
-                         m.mac, m.paper_mac, ''))
-        for w in result.warnings:
-            notes.append(f'{path}: passage {p.index}: {w}')
-    if not passages:
-        notes.append(f'{path}: no crossing of the bridge (chainage 0 to {length_m:g} m) in '
-                     f'{args.odom_topic}')
-    return rows, results, notes, complete, reference
 
 
 def combine(passages, config, reference, stdout):
@@ -218,43 +143,26 @@ def combine(passages, config, reference, stdout):
 
 def expand_bags(paths):
     """
-    Return the bags named on the command line, a folder of bags expanded (sorted).
+    Return the bags named on the command line, folders and globs expanded (sorted).
 
     A folder is a bag itself when it holds ``metadata.yaml`` or a ``.mcap`` / ``.db3`` file;
     otherwise its sub-folders that are bags are taken. A folder with neither is kept, so
-    that reading it reports why it is not a bag.
+    that reading it reports why it is not a bag. A name that does not exist but holds
+    ``*``, ``?`` or ``[`` is a glob (for shells that leave it, and for cluster paths);
+    one that matches nothing is kept, so that reading it reports it.
     """
     def is_bag(d):
         return (d / 'metadata.yaml').is_file() or any(
             f.suffix in ('.mcap', '.db3') for f in d.iterdir() if f.is_file())
 
     out = []
-    for p in map(Path, paths):
+    for p in _globbed(paths):
         if p.is_dir() and not is_bag(p):
             subs = sorted(d for d in p.iterdir() if d.is_dir() and is_bag(d))
             out += subs or [p]
         else:
             out.append(p)
     return out
-
-
-def _with_method(config, method, scenario, path):
-    changes = {'method': method}
-    if config.vehicle_mass_kg <= 0 and scenario is not None:
-        axle = scenario.vehicle.axles[0]
-        changes.update(vehicle_mass_kg=float(axle.mass_kg),
-                       vehicle_stiffness_n_m=float(axle.stiffness_n_m),
-                       vehicle_damping_n_s_m=float(axle.damping_n_s_m))
-    try:
-        return _with(config, **changes)
-    except EstimatorError as exc:
-        msg = f'{path}: --method {method}: {exc}'
-        raise ReplayError(msg) from None
-
-
-def _with(config, **changes):
-    import dataclasses
-    return dataclasses.replace(config, **changes)
 
 
 def format_table(rows):
@@ -272,6 +180,13 @@ def format_table(rows):
     return '\n'.join(lines)
 
 
+def _globbed(paths):
+    for text in map(str, paths):
+        matches = (sorted(glob.glob(text)) if not Path(text).exists()
+                   and any(c in text for c in '*?[') else [])
+        yield from map(Path, matches or [text])
+
+
 def _write_json(path, doc):
     try:
         Path(path).write_text(json.dumps(doc, indent=2, allow_nan=False) + '\n')
@@ -287,12 +202,13 @@ def _error_doc(reason, source, index=None):
             'warnings': [], 'error': str(reason)}
 
 
-def _write_outputs(args, results, rows=()):
+def _write_outputs(args, results, rows=(), failed=()):
     if args.json:
         docs = [r.to_dict() for r in results]
         # passages that could not be estimated are in the JSON too, with their reason
         docs += [_error_doc(note, bag, index) for bag, index, mode, *_, note in rows
                  if mode is None and note]
+        docs += [_error_doc(o.error, o.path) for o in failed]
         _write_json(args.json, docs[0] if len(docs) == 1 else docs)
     if args.plots:
         from . import plots
@@ -308,28 +224,49 @@ def _write_outputs(args, results, rows=()):
                 raise ReplayError(msg) from None
 
 
+def _check_args(args):
+    if args.bridge_length is not None and not args.bridge_length > 0:
+        msg = f'--bridge-length={args.bridge_length} must be > 0 (metres)'
+        raise ReplayError(msg)
+    if args.workers is not None and args.workers < 1:
+        msg = f'--workers={args.workers} must be >= 1 (worker processes)'
+        raise ReplayError(msg)
+
+
+def _replay_all(args, config, stderr):
+    """Replay every bag (serially or on Dask); failed bags reported on ``stderr``."""
+    outcomes = replay_fleet(expand_bags(args.bags), ReplayOptions.from_args(args), config,
+                            each=not args.combine, workers=args.workers,
+                            scheduler=args.scheduler)
+    rows, results, notes, passages, reference, failed = [], [], [], [], None, []
+    for o in outcomes:
+        if o.error is not None:
+            print(f'replay: error: {o.error}', file=stderr)
+            failed.append(o)
+            notes.append(f'not replayed: {o.error}')
+            continue
+        rows += o.rows
+        results += o.results
+        notes += o.notes
+        passages += o.passages
+        reference = o.reference if reference is None else reference
+    return rows, results, notes, passages, reference, failed
+
+
 def main(argv=None, *, stdout=None, stderr=None):
     """Entry point of ``replay``; returns the exit code."""
     stdout = sys.stdout if stdout is None else stdout
     stderr = sys.stderr if stderr is None else stderr
     args = build_parser().parse_args(argv)
     try:
-        if args.bridge_length is not None and not args.bridge_length > 0:
-            msg = f'--bridge-length={args.bridge_length} must be > 0 (metres)'
-            raise ReplayError(msg)
+        _check_args(args)
         config = _load_config(args)
-        rows, results, notes, passages, reference = [], [], [], [], None
-        for bag in expand_bags(args.bags):
-            r, res, n, complete, ref = replay_bag(bag, args, config,
-                                                  each=not args.combine)
-            rows += r
-            results += res
-            notes += n
-            passages += complete
-            reference = ref if reference is None else reference
+        rows, results, notes, passages, reference, failed = _replay_all(args, config, stderr)
         if args.combine:
             for note in notes:
                 print(note, file=stdout)
+            if failed and not passages:
+                return 2
             combined = combine(passages, config, reference, stdout)
             if args.json:
                 _write_json(args.json, combined.to_dict())
@@ -337,7 +274,7 @@ def main(argv=None, *, stdout=None, stderr=None):
         print(format_table(rows), file=stdout)
         for note in notes:
             print(note, file=stdout)
-        _write_outputs(args, results, rows)
+        _write_outputs(args, results, rows, failed)
     except (DrivebyError, ValueError) as exc:
         # ValueError: a config error of a lower layer not typed as ours
         print(f'replay: error: {exc}', file=stderr)
@@ -348,6 +285,8 @@ def main(argv=None, *, stdout=None, stderr=None):
                 pass            # the one-line reason above is what counts
         return 2
     if not results:
+        if failed:
+            return 2
         print('replay: error: no passage could be estimated (see the table)', file=stderr)
         return 1
     return 0

@@ -1,0 +1,295 @@
+"""
+Batch replay of a fleet of recorded drives: every bag estimated as one task, in order.
+
+A bag is read with :func:`driveby_common.drive_bag.read_drive`; every crossing in it is
+cut with :func:`~modeshape_estimator.passage.extract_passages` and estimated with
+:func:`~modeshape_estimator.pipeline.estimate` (the node's core). The bags are mapped with
+:func:`driveby_common.engine.map_cases`: serially here, or as Dask tasks on a local
+cluster (``workers``) or an existing one (``scheduler``). A task's input is a bag path and
+the (small) options; its output is a :class:`BagOutcome` (table rows, result objects,
+notes). A bag that cannot be used, or a task that fails for any other reason, gives an
+outcome with ``error`` set instead of stopping the batch, so the run reports it as an
+error document beside the other results. Outcomes come back in the order of the bags,
+so a parallel run gives the serial run's table and documents.
+"""
+import dataclasses
+from typing import Any, List, NamedTuple, Optional, Sequence, Tuple
+
+from driveby_common import drive_bag
+from driveby_common.engine import CaseError, map_cases
+from driveby_common.errors import DrivebyError
+import yaml
+
+from .errors import EstimatorError
+
+REFERENCES = ('scenario', 'simply_supported', 'none')
+
+
+class ReplayError(EstimatorError):
+    """A drive (or the options of its replay) cannot be used."""
+
+
+@dataclasses.dataclass(frozen=True)
+class ReplayOptions:
+    """
+    How each bag is replayed (the ``replay`` flags; attribute names as its options).
+
+    Attributes
+    ----------
+    bridge_length : float or None
+        Bridge length, m (None: the bag's scenario).
+    reference : {'scenario', 'simply_supported', 'none'} or None
+        Reference shapes for MAC (None: scenario if the bag has one, else simply supported).
+    method : str or None
+        Shape estimation method (None: the configuration's).
+    imu_topic, odom_topic : str
+        Topics of the drive.
+
+    """
+
+    bridge_length: Optional[float] = None
+    reference: Optional[str] = None
+    method: Optional[str] = None
+    imu_topic: str = drive_bag.IMU_TOPIC
+    odom_topic: str = drive_bag.ODOM_TOPIC
+
+    @classmethod
+    def from_args(cls, args: Any) -> 'ReplayOptions':
+        """Return the options named like the fields of ``args`` (an argparse namespace)."""
+        return cls(**{f.name: getattr(args, f.name) for f in dataclasses.fields(cls)})
+
+
+class BagOutcome(NamedTuple):
+    """
+    What the replay of one bag gives.
+
+    Attributes
+    ----------
+    path : str
+        The bag.
+    rows : tuple
+        Table rows ``(bag, passage, mode, frequency_hz, reference_hz, mac, paper_mac,
+        note)``; ``mode`` None for a passage that was not estimated (``note`` says why).
+    results : tuple of EstimationResult
+        One per estimated passage.
+    notes : tuple of str
+        Lines printed under the table.
+    passages : tuple of Passage
+        The complete passages (kept only when they are to be combined).
+    reference : ReferenceModes or None
+        Reference shapes used.
+    error : str or None
+        Why the bag could not be used at all (then the other fields are empty).
+
+    """
+
+    path: str
+    rows: tuple = ()
+    results: tuple = ()
+    notes: tuple = ()
+    passages: tuple = ()
+    reference: Any = None
+    error: Optional[str] = None
+
+
+def _scenario(text, path):
+    if text is None:
+        return None
+    from bridge_sim.errors import BridgeSimError
+    from bridge_sim.scenario import Scenario
+    loader = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)    # libyaml: ~10x faster
+    try:
+        return Scenario.from_dict(yaml.load(text, Loader=loader))
+    except yaml.YAMLError as exc:
+        msg = f'{path}: the stored scenario is not YAML ({str(exc).splitlines()[0]})'
+        raise ReplayError(msg) from None
+    except BridgeSimError as exc:
+        msg = f'{path}: the stored scenario does not load ({exc})'
+        raise ReplayError(msg) from None
+
+
+def _reference(kind, scenario, length_m, n_modes, path):
+    from .reference import fe_reference, simply_supported_reference
+    if kind is None:
+        kind = 'scenario' if scenario is not None else 'simply_supported'
+    if kind == 'none':
+        return None, 'none'
+    if kind == 'scenario':
+        if scenario is None:
+            msg = f'{path}: --reference scenario but the bag holds no /bridge_sim/scenario'
+            raise ReplayError(msg)
+        return fe_reference(scenario, n_modes), f'FE modes of scenario {scenario.name}'
+    return (simply_supported_reference(length_m, n_modes),
+            f'simply supported, L = {length_m:g} m')
+
+
+def _with_method(config, method, scenario, path):
+    changes = {'method': method}
+    if config.vehicle_mass_kg <= 0 and scenario is not None:
+        axle = scenario.vehicle.axles[0]
+        changes.update(vehicle_mass_kg=float(axle.mass_kg),
+                       vehicle_stiffness_n_m=float(axle.stiffness_n_m),
+                       vehicle_damping_n_s_m=float(axle.damping_n_s_m))
+    try:
+        return dataclasses.replace(config, **changes)
+    except EstimatorError as exc:
+        msg = f'{path}: --method {method}: {exc}'
+        raise ReplayError(msg) from None
+
+
+def _bag_config(rec, path, args, config):
+    """Scenario, bridge length, configuration and reference of one recorded drive."""
+    scenario = _scenario(rec.scenario_yaml, path)
+    if args.bridge_length is not None:
+        length_m = float(args.bridge_length)
+    elif scenario is not None:
+        length_m = float(scenario.bridge.length_m)
+    else:
+        msg = f'{path}: no /bridge_sim/scenario in the bag; pass --bridge-length M'
+        raise ReplayError(msg)
+    if length_m != config.bridge_length_m:
+        config = dataclasses.replace(config, bridge_length_m=length_m)
+    if args.method is not None and args.method != config.method:
+        config = _with_method(config, args.method, scenario, path)
+    reference, ref_name = _reference(args.reference, scenario, length_m, config.modes, path)
+    return length_m, config, reference, ref_name
+
+
+def replay_bag(path: Any, args: Any, config: Any, *,
+               each: bool = True) -> Tuple[list, list, list, list, Any]:
+    """
+    Read one bag and estimate every complete passage.
+
+    Parameters
+    ----------
+    path : path-like
+        The bag (directory, ``.mcap`` or ``.db3``).
+    args : ReplayOptions or argparse.Namespace
+        Replay options (fields of :class:`ReplayOptions`).
+    config : EstimatorConfig
+        Estimator parameters (its bridge length is replaced by the bag's).
+    each : bool
+        Estimate each passage (False: only cut them, for a many-passage combination).
+
+    Returns
+    -------
+    tuple
+        ``(rows, results, notes, complete passages, reference)`` as in :class:`BagOutcome`.
+
+    Raises
+    ------
+    DrivebyError
+        The bag cannot be read or its scenario / options cannot be used.
+
+    """
+    from .passage import extract_passages
+    from .pipeline import estimate
+    rec = drive_bag.read_drive(path, imu_topic=args.imu_topic, odom_topic=args.odom_topic)
+    length_m, config, reference, ref_name = _bag_config(rec, path, args, config)
+    passages = extract_passages(rec.imu_t_ns, rec.imu_z, rec.odom_t_ns, rec.odom_x_m,
+                                rec.odom_v_m_s, bridge_length_m=length_m,
+                                config=config.passage, source=str(path))
+    notes = [f'{path}: {rec.imu_t_ns.size} Imu samples at {rec.imu_rate_hz:.6g} Hz, '
+             f'{rec.odom_t_ns.size} odometry, bridge {length_m:g} m, reference: {ref_name}']
+    notes += [f'{path}: {w}' for w in rec.warnings]
+    rows, results, complete = [], [], []
+    for p in passages:
+        if not p.ok:
+            rows.append((str(path), p.index, None, None, None, None, None,
+                         f'{p.status}: {p.reason}'))
+            continue
+        complete.append(p)
+        if not each:
+            continue
+        try:
+            result = estimate(p, config, reference)
+        except EstimatorError as exc:
+            rows.append((str(path), p.index, None, None, None, None, None,
+                         f'not estimated: {exc}'))
+            continue
+        results.append(result)
+        notes.append(f'{path}: passage {p.index}: {p.samples} samples on the bridge at '
+                     f'{p.fs_hz:.6g} Hz, speed {p.speed_mean_m_s:.3f} +/- '
+                     f'{p.speed_std_m_s:.3f} m/s')
+        for m in result.modes:
+            rows.append((str(path), p.index, m.mode, m.frequency_hz, m.reference_frequency_hz,
+                         m.mac, m.paper_mac, ''))
+        for w in result.warnings:
+            notes.append(f'{path}: passage {p.index}: {w}')
+    if not passages:
+        notes.append(f'{path}: no crossing of the bridge (chainage 0 to {length_m:g} m) in '
+                     f'{args.odom_topic}')
+    return rows, results, notes, complete, reference
+
+
+class BagTask(NamedTuple):
+    """One task of a batch: the bag and how to replay it (small, sent to a worker)."""
+
+    path: str
+    options: ReplayOptions
+    config: Any
+    each: bool = True
+
+
+def replay_task(task: BagTask) -> BagOutcome:
+    """
+    Replay one bag; an unusable bag gives an outcome with ``error`` instead of raising.
+
+    Parameters
+    ----------
+    task : BagTask
+        The bag, options and estimator configuration.
+
+    Returns
+    -------
+    BagOutcome
+
+    """
+    try:
+        rows, results, notes, complete, reference = replay_bag(
+            task.path, task.options, task.config, each=task.each)
+    except (DrivebyError, ValueError) as exc:
+        # ValueError: a config error of a lower layer not typed as ours
+        return BagOutcome(str(task.path), error=str(exc))
+    return BagOutcome(str(task.path), tuple(rows), tuple(results), tuple(notes),
+                      tuple(complete) if not task.each else (), reference)
+
+
+def replay_fleet(bags: Sequence[Any], options: ReplayOptions, config: Any, *,
+                 each: bool = True, client: Any = None, workers: Optional[int] = None,
+                 scheduler: Optional[str] = None, progress: Any = True) -> List[BagOutcome]:
+    """
+    Replay every bag (one task each), serially or on Dask; outcomes in the order of ``bags``.
+
+    Parameters
+    ----------
+    bags : sequence of path-like
+        The bags.
+    options : ReplayOptions
+        Replay options of every bag.
+    config : EstimatorConfig
+        Estimator parameters.
+    each : bool
+        Estimate each passage (False: keep the complete passages for a combination).
+    client, workers, scheduler
+        Where to run (:func:`driveby_common.engine.map_cases`); none: serially here.
+    progress : bool or file-like
+        Progress bar over the bags.
+
+    Returns
+    -------
+    list of BagOutcome
+        A task that failed in an unexpected way (an exception of another kind, a worker
+        lost for good) gives an outcome whose ``error`` names the exception.
+
+    Raises
+    ------
+    EngineError
+        Bad ``workers`` or an unreachable scheduler.
+
+    """
+    tasks = [BagTask(str(b), options, config, each) for b in bags]
+    done = map_cases(replay_task, tasks, client=client, workers=workers, scheduler=scheduler,
+                     progress=progress, errors='capture', label='bags')
+    return [BagOutcome(t.path, error=f'{t.path}: {d.describe()}')
+            if isinstance(d, CaseError) else d for t, d in zip(tasks, done)]
