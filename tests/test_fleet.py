@@ -1,0 +1,153 @@
+"""
+Batch replay and the task engine on a real Dask ``LocalCluster`` (2 worker processes).
+
+The parallel run must give the serial run's table and documents byte for byte, report a
+bag that cannot be used as an error document without stopping the others, and survive a
+worker process that dies in the middle of a task (its task is rerun elsewhere).
+"""
+import io
+import json
+import os
+from pathlib import Path
+import sys
+
+import cloudpickle
+from driveby_common.engine import CaseError, EngineError, map_cases
+from modeshape_estimator import replay_cli
+from modeshape_estimator.fleet import replay_fleet, ReplayOptions
+from modeshape_estimator.pipeline import EstimatorConfig
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+BAGS = ('paper_8ms', 'paper_rough_a', 'paper_traffic')
+
+# the helpers below are sent to the workers by value (this test module is not importable)
+cloudpickle.register_pickle_by_value(sys.modules[__name__])
+
+
+@pytest.fixture(scope='module')
+def client():
+    """A client of a local cluster of 2 single-threaded worker processes."""
+    from distributed import Client, LocalCluster
+    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                           dashboard_address=None)
+    c = Client(cluster)
+    try:
+        yield c
+    finally:
+        c.close()
+        cluster.close()
+
+
+@pytest.fixture(scope='module')
+def fleet(tmp_path_factory):
+    """A fleet folder: three recorded drives and one bag whose storage is not readable."""
+    root = tmp_path_factory.mktemp('fleet')
+    for name in BAGS:
+        (root / name).symlink_to(ROOT / 'bags' / name)
+    broken = root / 'zz_broken'
+    broken.mkdir()
+    (broken / 'metadata.yaml').write_text('rosbag2_bagfile_information: {version: 9}\n')
+    return root
+
+
+def _replay(argv):
+    out, err = io.StringIO(), io.StringIO()
+    code = replay_cli.main([str(a) for a in argv], stdout=out, stderr=err)
+    return code, out.getvalue(), err.getvalue()
+
+
+def test_parallel_replay_of_a_folder_equals_the_serial_run(fleet, tmp_path):
+    code, out, err = _replay([fleet, '--json', tmp_path / 'serial.json'])
+    code_p, out_p, err_p = _replay([fleet, '--workers', 2, '--json', tmp_path / 'par.json'])
+    assert (code, out, err) == (code_p, out_p, err_p)
+    assert (tmp_path / 'serial.json').read_bytes() == (tmp_path / 'par.json').read_bytes()
+    # the broken bag is one line on stderr and one error document, the passage of the rough
+    # road that has no clear peak (bags/README.md) another; the others are estimated
+    assert code == 0
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith('replay: error: ') and 'zz_broken' in err
+    docs = json.loads((tmp_path / 'serial.json').read_text())
+    estimated = [d for d in docs if d['modes']]
+    assert [Path(d['passage']['source']).name for d in estimated] == [BAGS[0], BAGS[2]]
+    failed = {Path(d['passage']['source']).name: d['error'] for d in docs if d.get('error')}
+    assert sorted(failed) == ['paper_rough_a', 'zz_broken']
+    assert failed['paper_rough_a'].startswith('not estimated: no spectral peak')
+    assert failed['zz_broken'] in lines[0]
+
+
+def test_combine_on_the_cluster_equals_the_serial_combination(fleet, tmp_path):
+    bags = [fleet / 'paper_traffic'] * 3
+    code, out, err = _replay([*bags, '--combine', '--modes', 1, '--json', tmp_path / 's.json'])
+    assert code == 0, err
+    code_p, out_p, _ = _replay([*bags, '--combine', '--modes', 1, '--workers', 2,
+                                '--json', tmp_path / 'p.json'])
+    assert code_p == 0 and out_p == out
+    assert (tmp_path / 's.json').read_bytes() == (tmp_path / 'p.json').read_bytes()
+    assert json.loads((tmp_path / 's.json').read_text())['n_passages'] == 3
+
+
+def test_fleet_outcomes_follow_the_bag_order_with_a_progress_bar(fleet, client):
+    bags = [fleet / 'zz_broken', fleet / 'paper_8ms', fleet / 'missing', fleet / 'paper_8ms']
+    bar = io.StringIO()
+    config = EstimatorConfig(modes=2)
+    got = replay_fleet(bags, ReplayOptions(reference='none'), config, client=client,
+                       progress=bar)
+    assert [o.path for o in got] == [str(b) for b in bags]
+    assert [o.error is None for o in got] == [False, True, False, True]
+    assert 'missing' in got[2].error
+    assert got[1].rows == got[3].rows and len(got[1].results) == 1
+    assert all(m.mac is None for m in got[1].results[0].modes)
+    assert bar.getvalue().rstrip().splitlines()[-1].split('] ')[1].startswith('4/4')
+
+
+def _square_or_fail(x):
+    if x < 0:
+        msg = f'x={x} must be >= 0'
+        raise ValueError(msg)
+    return x * x
+
+
+def test_map_cases_keeps_the_order_and_reports_a_failing_case(client):
+    cases = list(range(20)) + [-3] + list(range(20, 25))
+    got = map_cases(_square_or_fail, cases, client=client, errors='capture')
+    assert got[:20] == [x * x for x in range(20)] and got[21:] == [x * x for x in range(20, 25)]
+    assert got[20] == CaseError(20, 'ValueError', 'x=-3 must be >= 0')
+    assert map_cases(_square_or_fail, cases, errors='capture') == got        # serial loop
+    with pytest.raises(ValueError, match='x=-3'):
+        map_cases(_square_or_fail, cases, client=client)
+
+
+def _die_once(case):
+    """Kill the worker process the first time case 1 runs (a marker file remembers)."""
+    marker, x = case
+    if x == 1 and not os.path.exists(marker):
+        Path(marker).write_text(str(os.getpid()))
+        os._exit(1)
+    return x + 100, os.getpid()
+
+
+def test_a_killed_workers_task_is_rerun(client, tmp_path):
+    marker = str(tmp_path / 'killed')
+    got = map_cases(_die_once, [(marker, x) for x in range(4)], client=client)
+    assert [v for v, _ in got] == [100, 101, 102, 103]
+    killed_pid = int(Path(marker).read_text())
+    assert got[1][1] != killed_pid               # case 1 finished in another process
+
+
+@pytest.mark.parametrize('kwargs, words', [
+    (dict(workers=0), ['workers=0', '>= 1']),
+    (dict(workers=2, scheduler='tcp://127.0.0.1:8786'), ['one of', 'workers, scheduler']),
+    (dict(errors='ignore'), ["errors='ignore'", 'raise']),
+    (dict(retries=-1), ['retries=-1', '>= 0']),
+])
+def test_bad_engine_options_name_the_value(kwargs, words):
+    with pytest.raises(EngineError) as info:
+        map_cases(abs, [1], **kwargs)
+    assert all(w in str(info.value) for w in words), info.value
+
+
+def test_bad_workers_flag_is_one_line(fleet):
+    code, _, err = _replay([fleet / 'paper_8ms', '--workers', 0])
+    assert code == 2 and err.strip() == 'replay: error: --workers=0 must be >= 1 (worker ' \
+        'processes)'
