@@ -23,6 +23,7 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
+            'sweep = driveby_studies.sweep_cli:main',
         ],
     },
 )
