@@ -1,0 +1,173 @@
+"""
+Benchmark of fleet replay and of a drive sweep on Dask, serial and parallel in one run.
+
+Replay: a folder of ``--bags`` simulated drives (default 200, one passage each) replayed
+serially in this process and on a 2-worker ``LocalCluster``; goal >= 1.7x on 2 cores.
+Printed: per-passage cost, the scheduler overhead per task (empty tasks on the same
+cluster), the cluster start-up, and the machine's load (it may be shared).
+Sweep: ``--drives`` drives (default 100; ``--drives 1000`` for the full size) of a Monte
+Carlo over speed and sensor on the same cluster: wall time, drives/s, mean task cost, the
+peak memory of each worker, and the projection to a 100-core cluster from the measured
+task cost and overhead. Run with ``make bench`` or
+``ros2_ws/run.sh python tests/bench/bench_fleet.py [--bags N] [--drives N]``.
+"""
+import argparse
+import importlib
+import os
+from pathlib import Path
+import resource
+import tempfile
+import time
+
+GOAL_SPEEDUP = 1.7
+WORKERS = 2
+CORES_PROJECTED = 100
+
+
+def make_fleet(root, n):
+    """Write ``n`` drives of the paper's bridge (8-10 m/s, default sensor, own seeds)."""
+    from bridge_sim import simulate_cli
+    from bridge_sim.scenario import load_scenario
+    paths = []
+    for i in range(n):
+        scenario = load_scenario('paper_8ms', speed_m_s=8.0 + 2.0 * (i % 5) / 5, seed=i)
+        sensor = simulate_cli.load_sensor(None, seed=i)
+        drive = simulate_cli.simulate_drive(scenario, sensor)
+        paths.append(simulate_cli.write_drive(root / f'drive_{i:04d}', drive,
+                                              scenario.to_yaml(), sensor, truth=False))
+    return paths
+
+
+def _noop(case):
+    return case
+
+
+def _peak_rss_mb():
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def _cpu_s():
+    return time.process_time()
+
+
+def _worker_cpu_s(client):
+    """Sum of the CPU time the worker processes have used so far, s."""
+    return sum(client.run(_cpu_s).values())
+
+
+def _load():
+    return ', '.join(f'{v:.2f}' for v in os.getloadavg())
+
+
+def _warm(client):
+    """Import the estimator and the sweep on every worker (not timed)."""
+    for name in ('modeshape_estimator.fleet', 'driveby_studies.sweep'):
+        client.run(importlib.import_module, name)
+
+
+def _comparable(outcomes):
+    return [(o.path, o.rows, o.notes, o.error, [r.to_dict() for r in o.results])
+            for o in outcomes]
+
+
+def overhead_per_task_s(client, n):
+    """Wall time per empty task of ``n`` on the cluster (submission, scheduling, gather)."""
+    from driveby_common.engine import map_cases
+    t0 = time.perf_counter()
+    map_cases(_noop, range(n), client=client, progress=False)
+    return (time.perf_counter() - t0) / n
+
+
+def bench_replay(client, root, n_bags):
+    """Time the serial and the cluster replay of the fleet folder; return their ratio."""
+    from modeshape_estimator.fleet import replay_fleet, ReplayOptions
+    from modeshape_estimator.pipeline import EstimatorConfig
+    from modeshape_estimator.replay_cli import expand_bags
+    t0 = time.perf_counter()
+    make_fleet(root, n_bags)
+    print(f'fleet of {n_bags} bags written in {time.perf_counter() - t0:.1f} s')
+    bags = expand_bags([root])
+    options, config = ReplayOptions(), EstimatorConfig()
+    replay_fleet(bags[:2], options, config, progress=False)          # warm this process
+    replay_fleet(bags[:2 * WORKERS], options, config, client=client, progress=False)
+    print(f'load average before: {_load()}')
+    c0, t0 = time.process_time(), time.perf_counter()
+    serial = replay_fleet(bags, options, config, progress=False)
+    t_serial, cpu_serial = time.perf_counter() - t0, time.process_time() - c0
+    w0, c0, t0 = _worker_cpu_s(client), time.process_time(), time.perf_counter()
+    parallel = replay_fleet(bags, options, config, client=client, progress=False)
+    t_par = time.perf_counter() - t0
+    cpu_client, cpu_workers = time.process_time() - c0, _worker_cpu_s(client) - w0
+    print(f'load average after: {_load()}')
+    same = _comparable(serial) == _comparable(parallel)
+    passages = sum(len(o.results) for o in serial)
+    over = overhead_per_task_s(client, n_bags)
+    ratio = t_serial / t_par
+    print(f'replay {n_bags} bags ({passages} passages estimated, results identical: {same})')
+    print(f'  serial            {t_serial:8.2f} s   {1e3 * t_serial / n_bags:7.1f} ms/passage')
+    print(f'  {WORKERS} workers         {t_par:8.2f} s   {1e3 * t_par / n_bags:7.1f} ms/passage')
+    print(f'  speed-up          {ratio:8.2f} x   (goal >= {GOAL_SPEEDUP} x: '
+          f'{"met" if ratio >= GOAL_SPEEDUP else "NOT met"})')
+    print(f'  CPU time          serial {cpu_serial:.2f} s; cluster: workers {cpu_workers:.2f} s'
+          f' + client {cpu_client:.2f} s; CPU share obtained by the workers '
+          f'{cpu_workers / t_par:.2f} of {WORKERS} cores (serial: {cpu_serial / t_serial:.2f}'
+          f' of 1)')
+    print(f'  scheduler overhead {1e3 * over:7.2f} ms/task (empty tasks), '
+          f'{100 * over * n_bags / t_par:.1f} % of the parallel wall time')
+    return ratio
+
+
+def bench_sweep(client, n_drives):
+    """Monte Carlo sweep of ``n_drives`` on the cluster; wall, drives/s, memory, projection."""
+    from driveby_studies import sweep
+    cases = sweep.monte_carlo_cases({'speed_m_s': [6.0, 12.0], 'sensor': ['default', 'ideal']},
+                                    n_drives, seed=1, base=sweep.DriveCase(modes=2))
+    sweep.run_sweep(cases[:2 * WORKERS], client=client, progress=False)     # warm
+    client.run(lambda: None)
+    print(f'load average before: {_load()}')
+    t0 = time.perf_counter()
+    rows = sweep.run_sweep(cases, client=client, progress=False)
+    wall = time.perf_counter() - t0
+    print(f'load average after: {_load()}')
+    ok = sum(r['status'] == 'ok' for r in rows)
+    cost = sum(r['task_s'] for r in rows) / len(rows)
+    over = overhead_per_task_s(client, n_drives)
+    rss = client.run(_peak_rss_mb)
+    projected = n_drives * cost / CORES_PROJECTED + n_drives * over
+    print(f'sweep {n_drives} drives on {WORKERS} workers ({ok} estimated)')
+    print(f'  wall              {wall:8.2f} s   {n_drives / wall:7.2f} drives/s')
+    print(f'  task cost         {1e3 * cost:8.1f} ms/drive (mean, measured in the task)')
+    print(f'  overhead          {1e3 * over:8.2f} ms/task (empty tasks)')
+    print(f'  worker peak RSS   {max(rss.values()):8.1f} MB (max over {len(rss)} workers; '
+          f'goal < 1024 MB)')
+    print(f'  projection to {CORES_PROJECTED} cores: {projected:.2f} s '
+          f'({n_drives / projected:.0f} drives/s) = drives x cost / cores + drives x '
+          f'overhead (a single scheduler dispatches the tasks one by one)')
+
+
+def main():
+    """Run both benchmarks on one 2-worker local cluster; print figures and ratios."""
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[1])
+    p.add_argument('--bags', type=int, default=200, help='bags of the replay (default 200)')
+    p.add_argument('--drives', type=int, default=100, help='drives of the sweep (default 100)')
+    args = p.parse_args()
+    from distributed import Client, LocalCluster
+    print(f'cpus: {os.cpu_count()}, load average: {_load()}')
+    t0 = time.perf_counter()
+    cluster = LocalCluster(n_workers=WORKERS, threads_per_worker=1, processes=True,
+                           dashboard_address=None)
+    client = Client(cluster)
+    try:
+        print(f'cluster of {WORKERS} workers started in {time.perf_counter() - t0:.2f} s')
+        _warm(client)
+        with tempfile.TemporaryDirectory() as tmp:
+            bench_replay(client, Path(tmp), args.bags)
+        bench_sweep(client, args.drives)
+    finally:
+        client.close()
+        cluster.close()
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
