@@ -12,7 +12,7 @@ from pathlib import Path
 import sys
 
 import cloudpickle
-from driveby_common.engine import CaseError, EngineError, map_cases
+from driveby_common.engine import CaseError, dask_client, EngineError, map_cases
 from modeshape_estimator import replay_cli
 from modeshape_estimator.fleet import replay_fleet, ReplayOptions
 from modeshape_estimator.pipeline import EstimatorConfig
@@ -27,16 +27,9 @@ cloudpickle.register_pickle_by_value(sys.modules[__name__])
 
 @pytest.fixture(scope='module')
 def client():
-    """A client of a local cluster of 2 single-threaded worker processes."""
-    from distributed import Client, LocalCluster
-    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                           dashboard_address=None)
-    c = Client(cluster)
-    try:
+    """A client of a local cluster of 2 single-threaded worker processes (the engine's)."""
+    with dask_client(workers=2) as c:
         yield c
-    finally:
-        c.close()
-        cluster.close()
 
 
 @pytest.fixture(scope='module')
@@ -76,12 +69,12 @@ def test_parallel_replay_of_a_folder_equals_the_serial_run(fleet, tmp_path):
     assert failed['zz_broken'] in lines[0]
 
 
-def test_combine_on_the_cluster_equals_the_serial_combination(fleet, tmp_path):
+def test_combine_on_a_running_cluster_equals_the_serial_combination(fleet, client, tmp_path):
     bags = [fleet / 'paper_traffic'] * 3
     code, out, err = _replay([*bags, '--combine', '--modes', 1, '--json', tmp_path / 's.json'])
     assert code == 0, err
-    code_p, out_p, _ = _replay([*bags, '--combine', '--modes', 1, '--workers', 2,
-                                '--json', tmp_path / 'p.json'])
+    code_p, out_p, _ = _replay([*bags, '--combine', '--modes', 1, '--scheduler',
+                                client.scheduler.address, '--json', tmp_path / 'p.json'])
     assert code_p == 0 and out_p == out
     assert (tmp_path / 's.json').read_bytes() == (tmp_path / 'p.json').read_bytes()
     assert json.loads((tmp_path / 's.json').read_text())['n_passages'] == 3

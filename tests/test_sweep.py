@@ -10,6 +10,7 @@ import io
 import math
 
 from driveby_studies import sweep, sweep_cli, sweep_report
+from driveby_studies.engine import dask_client
 import pytest
 
 L_M, EI_NM2, M_KG_M = 30.0, 27.5e9 * 0.175, 1000.0
@@ -22,16 +23,9 @@ def f_closed_hz(n):
 
 @pytest.fixture(scope='module')
 def client():
-    """A client of a local cluster of 2 single-threaded worker processes."""
-    from distributed import Client, LocalCluster
-    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                           dashboard_address=None)
-    c = Client(cluster)
-    try:
+    """A client of a local cluster of 2 single-threaded worker processes (the engine's)."""
+    with dask_client(workers=2) as c:
         yield c
-    finally:
-        c.close()
-        cluster.close()
 
 
 def _without_timing(rows):

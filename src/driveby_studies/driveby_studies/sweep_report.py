@@ -37,9 +37,13 @@ def write_table(rows: Sequence[Dict[str, Any]], path: Any) -> Path:
     pathlib.Path
 
     """
+    return _write_csv(rows, list(columns(rows)), path)
+
+
+def _write_csv(rows, names, path):
+    """Write ``rows`` (dicts) under the header ``names``; None as an empty cell."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    names = list(columns(rows))
     with path.open('w', newline='') as f:
         writer = csv.DictWriter(f, fieldnames=names, extrasaction='ignore')
         writer.writeheader()
@@ -95,15 +99,8 @@ def summarise(rows: Sequence[Dict[str, Any]]) -> List[Dict[str, Any]]:
 
 def write_summary(summary: Sequence[Dict[str, Any]], path: Any) -> Path:
     """Write the summary rows as CSV (columns of the first row with the most modes)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     names = list(max(summary, key=len)) if summary else list(PARAMETERS)
-    with path.open('w', newline='') as f:
-        writer = csv.DictWriter(f, fieldnames=names, extrasaction='ignore')
-        writer.writeheader()
-        for row in summary:
-            writer.writerow({k: '' if row.get(k) is None else row[k] for k in names})
-    return path
+    return _write_csv(summary, names, path)
 
 
 def format_summary(summary: Sequence[Dict[str, Any]]) -> str:
