@@ -107,6 +107,7 @@ def test_map_cases_keeps_the_order_and_reports_a_failing_case(client):
     assert got[:20] == [x * x for x in range(20)] and got[21:] == [x * x for x in range(20, 25)]
     assert got[20] == CaseError(20, 'ValueError', 'x=-3 must be >= 0')
     assert map_cases(_square_or_fail, cases, errors='capture') == got        # serial loop
+    assert map_cases(_square_or_fail, cases, client=client, errors='capture', batch=4) == got
     with pytest.raises(ValueError, match='x=-3'):
         map_cases(_square_or_fail, cases, client=client)
 
@@ -122,8 +123,8 @@ def _die_once(case):
 
 def test_a_killed_workers_task_is_rerun(client, tmp_path):
     marker = str(tmp_path / 'killed')
-    got = map_cases(_die_once, [(marker, x) for x in range(4)], client=client)
-    assert [v for v, _ in got] == [100, 101, 102, 103]
+    got = map_cases(_die_once, [(marker, x) for x in range(6)], client=client, batch=2)
+    assert [v for v, _ in got] == [100, 101, 102, 103, 104, 105]
     killed_pid = int(Path(marker).read_text())
     assert got[1][1] != killed_pid               # case 1 finished in another process
 
@@ -133,6 +134,7 @@ def test_a_killed_workers_task_is_rerun(client, tmp_path):
     (dict(workers=2, scheduler='tcp://127.0.0.1:8786'), ['one of', 'workers, scheduler']),
     (dict(errors='ignore'), ["errors='ignore'", 'raise']),
     (dict(retries=-1), ['retries=-1', '>= 0']),
+    (dict(batch=0), ['batch=0', '>= 1']),
 ])
 def test_bad_engine_options_name_the_value(kwargs, words):
     with pytest.raises(EngineError) as info:

@@ -70,12 +70,28 @@ def _comparable(outcomes):
             for o in outcomes]
 
 
-def overhead_per_task_s(client, n):
-    """Wall time per empty task of ``n`` on the cluster (submission, scheduling, gather)."""
+def overhead_per_task_s(client, n, batch=1):
+    """Wall time per empty case of ``n`` on the cluster (submission, scheduling, gather)."""
     from driveby_common.engine import map_cases
     t0 = time.perf_counter()
-    map_cases(_noop, range(n), client=client, progress=False)
+    map_cases(_noop, range(n), client=client, progress=False, batch=batch)
     return (time.perf_counter() - t0) / n
+
+
+def _spin(seconds):
+    t0, c0 = time.perf_counter(), time.process_time()
+    while time.perf_counter() - t0 < seconds:
+        pass
+    return time.process_time() - c0
+
+
+def cpu_available(seconds=2.0):
+    """CPU seconds per second that 1 and 2 busy processes get now (the shared machine)."""
+    from concurrent.futures import ProcessPoolExecutor
+    with ProcessPoolExecutor(2) as pool:
+        one = pool.submit(_spin, seconds).result() / seconds
+        two = sum(f.result() for f in [pool.submit(_spin, seconds) for _ in range(2)])
+    return one, two / seconds
 
 
 def bench_replay(client, root, n_bags):
@@ -132,8 +148,10 @@ def bench_sweep(client, n_drives):
     ok = sum(r['status'] == 'ok' for r in rows)
     cost = sum(r['task_s'] for r in rows) / len(rows)
     over = overhead_per_task_s(client, n_drives)
+    over_10 = overhead_per_task_s(client, n_drives, batch=10)
     rss = client.run(_peak_rss_mb)
     projected = n_drives * cost / CORES_PROJECTED + n_drives * over
+    projected_10 = n_drives * cost / CORES_PROJECTED + n_drives * over_10
     print(f'sweep {n_drives} drives on {WORKERS} workers ({ok} estimated)')
     print(f'  wall              {wall:8.2f} s   {n_drives / wall:7.2f} drives/s')
     print(f'  task cost         {1e3 * cost:8.1f} ms/drive (mean, measured in the task)')
@@ -143,6 +161,8 @@ def bench_sweep(client, n_drives):
     print(f'  projection to {CORES_PROJECTED} cores: {projected:.2f} s '
           f'({n_drives / projected:.0f} drives/s) = drives x cost / cores + drives x '
           f'overhead (a single scheduler dispatches the tasks one by one)')
+    print(f'  with --batch 10   overhead {1e3 * over_10:.2f} ms/drive -> projection '
+          f'{projected_10:.2f} s ({n_drives / projected_10:.0f} drives/s)')
 
 
 def main():
@@ -153,6 +173,9 @@ def main():
     args = p.parse_args()
     from distributed import Client, LocalCluster
     print(f'cpus: {os.cpu_count()}, load average: {_load()}')
+    one, two = cpu_available()
+    print(f'CPU obtained now: 1 busy process {one:.2f} cpu-s/s, 2 busy processes {two:.2f} '
+          f'cpu-s/s together: the best speed-up 2 workers can reach now is {two / one:.2f} x')
     t0 = time.perf_counter()
     cluster = LocalCluster(n_workers=WORKERS, threads_per_worker=1, processes=True,
                            dashboard_address=None)

@@ -108,6 +108,12 @@ def progress_stream(progress: Union[bool, TextIO]) -> Optional[TextIO]:
     return progress
 
 
+def _check_count(name, value, low):
+    if isinstance(value, bool) or not isinstance(value, int) or value < low:
+        msg = f'{name}={value!r} must be an integer >= {low}'
+        raise EngineError(msg)
+
+
 @contextmanager
 def dask_client(*, client: Any = None, workers: Optional[int] = None,
                 scheduler: Optional[str] = None):
@@ -141,10 +147,8 @@ def dask_client(*, client: Any = None, workers: Optional[int] = None,
     if client is not None or not given:
         yield client
         return
-    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
-                                or workers < 1):
-        msg = f'workers={workers!r} must be an integer >= 1'
-        raise EngineError(msg)
+    if workers is not None:
+        _check_count('workers', workers, 1)
     from distributed import Client, LocalCluster
     cluster = own = None
     try:
@@ -187,24 +191,32 @@ def _serial(fn, cases, capture, bar):
     return out
 
 
-def _distributed(client, fn, cases, capture, bar, retries):
+def _call_batch(fn: Callable, cases: list, start: int, capture: bool) -> list:
+    return [_call(fn, case, start + k, capture) for k, case in enumerate(cases)]
+
+
+def _distributed(client, fn, cases, capture, bar, retries, batch):
     from distributed import as_completed
-    futures = client.map(_call, [fn] * len(cases), cases, range(len(cases)),
-                         [capture] * len(cases), pure=False, retries=retries)
-    index = {f.key: i for i, f in enumerate(futures)}
+    starts = list(range(0, len(cases), batch))
+    futures = client.map(_call_batch, [fn] * len(starts), [cases[i:i + batch] for i in starts],
+                         starts, [capture] * len(starts), pure=False, retries=retries)
+    first = {f.key: i for i, f in zip(starts, futures)}
     out: List[Any] = [None] * len(cases)
     try:
         for future in as_completed(futures):
-            i = index[future.key]
+            i = first[future.key]
+            n = min(batch, len(cases) - i)
             try:
-                out[i] = future.result()
+                out[i:i + n] = future.result()
             except Exception as exc:  # noqa: B902 - worker lost for good (KilledWorker)
                 if not capture:
                     raise
                 detail = ''.join(traceback.format_exception_only(type(exc), exc)).strip()
-                out[i] = CaseError(i, type(exc).__name__, detail.split(': ', 1)[-1])
+                out[i:i + n] = [CaseError(i + k, type(exc).__name__, detail.split(': ', 1)[-1])
+                                for k in range(n)]
             future.release()
-            bar.update(failed=_failed(out[i]))
+            for value in out[i:i + n]:
+                bar.update(failed=_failed(value))
     finally:
         client.cancel([f for f in futures if not f.done()])
     return out
@@ -213,7 +225,7 @@ def _distributed(client, fn, cases, capture, bar, retries):
 def map_cases(fn: Callable[[Any], Any], cases: Iterable[Any], *, client: Any = None,
               workers: Optional[int] = None, scheduler: Optional[str] = None,
               progress: Union[bool, TextIO] = True, errors: str = 'raise',
-              label: str = 'cases', retries: int = 0) -> list:
+              label: str = 'cases', retries: int = 0, batch: int = 1) -> list:
     """
     Return ``[fn(case) for case in cases]``, computed serially or as Dask tasks.
 
@@ -239,6 +251,9 @@ def map_cases(fn: Callable[[Any], Any], cases: Iterable[Any], *, client: Any = N
     retries : int
         Extra attempts of a task that raised (Dask only; a lost worker's tasks are rerun
         regardless).
+    batch : int
+        Cases per Dask task (>= 1): more than one spreads the scheduler's cost per task
+        over several short cases; a worker still runs them one after the other.
 
     Returns
     -------
@@ -256,13 +271,12 @@ def map_cases(fn: Callable[[Any], Any], cases: Iterable[Any], *, client: Any = N
     if errors not in ERROR_MODES:
         msg = f'errors={errors!r} must be one of {ERROR_MODES}'
         raise EngineError(msg)
-    if isinstance(retries, bool) or not isinstance(retries, int) or retries < 0:
-        msg = f'retries={retries!r} must be an integer >= 0'
-        raise EngineError(msg)
+    _check_count('retries', retries, 0)
+    _check_count('batch', batch, 1)
     cases = list(cases)
     capture = errors == 'capture'
     bar = Progress(len(cases), label=label, stream=progress_stream(progress))
     with dask_client(client=client, workers=workers, scheduler=scheduler) as dc:
         if dc is None or not cases:
             return _serial(fn, cases, capture, bar)
-        return _distributed(dc, fn, cases, capture, bar, retries)
+        return _distributed(dc, fn, cases, capture, bar, retries, batch)

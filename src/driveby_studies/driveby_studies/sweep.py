@@ -319,9 +319,9 @@ def run_case(case: DriveCase) -> Dict[str, Any]:
 
 def run_sweep(cases: Sequence[DriveCase], *, client: Any = None,
               workers: Optional[int] = None, scheduler: Optional[str] = None,
-              progress: Any = True) -> List[Dict[str, Any]]:
+              progress: Any = True, batch: int = 1) -> List[Dict[str, Any]]:
     """
-    Run every case (one task each, serially or on Dask); rows in the order of ``cases``.
+    Run every case (``batch`` per task, serially or on Dask); rows in the order of ``cases``.
 
     Parameters
     ----------
@@ -331,6 +331,8 @@ def run_sweep(cases: Sequence[DriveCase], *, client: Any = None,
         Where to run (:func:`driveby_studies.engine.map_cases`); none: serially here.
     progress : bool or file-like
         Progress bar over the drives.
+    batch : int
+        Drives per Dask task (spreads the scheduler's cost over several short drives).
 
     Returns
     -------
@@ -341,7 +343,7 @@ def run_sweep(cases: Sequence[DriveCase], *, client: Any = None,
     """
     cases = list(cases)
     done = map_cases(run_case, cases, client=client, workers=workers, scheduler=scheduler,
-                     progress=progress, errors='capture', label='drives')
+                     progress=progress, errors='capture', label='drives', batch=batch)
     return [_blank_row(c, 'error', d.describe()) if isinstance(d, CaseError) else d
             for c, d in zip(cases, done)]
 

@@ -98,6 +98,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--out', default='sweep_out', metavar='DIR',
                    help='output folder (default sweep_out)')
     p.add_argument('--no-plots', action='store_true', help='write no plots')
+    p.add_argument('--batch', type=int, default=1, metavar='N',
+                   help='drives per Dask task (default 1; more spread the scheduling cost)')
     where = p.add_mutually_exclusive_group()
     where.add_argument('--workers', type=int, metavar='N',
                        help='run on a local Dask cluster of N worker processes')
@@ -149,7 +151,8 @@ def main(argv=None, *, stdout=None, stderr=None) -> int:
             msg = f'--workers={args.workers} must be >= 1 (worker processes)'
             raise sweep.SweepError(msg)
         cases = cases_from_args(args)
-        rows = sweep.run_sweep(cases, workers=args.workers, scheduler=args.scheduler)
+        rows = sweep.run_sweep(cases, workers=args.workers, scheduler=args.scheduler,
+                               batch=args.batch)
         out = Path(args.out)
         table = sweep_report.write_table(rows, out / 'sweep.csv')
         summary = sweep_report.summarise(rows)
