@@ -171,24 +171,18 @@ def main():
     p.add_argument('--bags', type=int, default=200, help='bags of the replay (default 200)')
     p.add_argument('--drives', type=int, default=100, help='drives of the sweep (default 100)')
     args = p.parse_args()
-    from distributed import Client, LocalCluster
+    from driveby_common.engine import dask_client
     print(f'cpus: {os.cpu_count()}, load average: {_load()}')
     one, two = cpu_available()
     print(f'CPU obtained now: 1 busy process {one:.2f} cpu-s/s, 2 busy processes {two:.2f} '
           f'cpu-s/s together: the best speed-up 2 workers can reach now is {two / one:.2f} x')
     t0 = time.perf_counter()
-    cluster = LocalCluster(n_workers=WORKERS, threads_per_worker=1, processes=True,
-                           dashboard_address=None)
-    client = Client(cluster)
-    try:
+    with dask_client(workers=WORKERS) as client:        # the cluster replay --workers starts
         print(f'cluster of {WORKERS} workers started in {time.perf_counter() - t0:.2f} s')
         _warm(client)
         with tempfile.TemporaryDirectory() as tmp:
             bench_replay(client, Path(tmp), args.bags)
         bench_sweep(client, args.drives)
-    finally:
-        client.close()
-        cluster.close()
     return 0
 
 

@@ -153,8 +153,11 @@ def dask_client(*, client: Any = None, workers: Optional[int] = None,
     cluster = own = None
     try:
         if workers is not None:
-            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                   dashboard_address=None)
+            import dask
+            # no dashboard, so no use for the workers' statistical profiler (10 ms samples)
+            with dask.config.set({'distributed.worker.profile.enabled': False}):
+                cluster = LocalCluster(n_workers=workers, threads_per_worker=1,
+                                       processes=True, dashboard_address=None)
             own = Client(cluster)
         else:
             try:
