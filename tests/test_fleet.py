@@ -52,7 +52,8 @@ def _replay(argv):
 
 def test_parallel_replay_of_a_folder_equals_the_serial_run(fleet, tmp_path):
     code, out, err = _replay([fleet, '--json', tmp_path / 'serial.json'])
-    code_p, out_p, err_p = _replay([fleet, '--workers', 2, '--json', tmp_path / 'par.json'])
+    code_p, out_p, err_p = _replay([fleet, '--workers', 2, '--batch', 2,
+                                    '--json', tmp_path / 'par.json'])
     assert (code, out, err) == (code_p, out_p, err_p)
     assert (tmp_path / 'serial.json').read_bytes() == (tmp_path / 'par.json').read_bytes()
     # the broken bag is one line on stderr and one error document, the passage of the rough

@@ -21,6 +21,7 @@ import time
 
 GOAL_SPEEDUP = 1.7
 WORKERS = 2
+BATCH = 5
 CORES_PROJECTED = 100
 
 
@@ -110,27 +111,31 @@ def bench_replay(client, root, n_bags):
     c0, t0 = time.process_time(), time.perf_counter()
     serial = replay_fleet(bags, options, config, progress=False)
     t_serial, cpu_serial = time.perf_counter() - t0, time.process_time() - c0
-    w0, c0, t0 = _worker_cpu_s(client), time.process_time(), time.perf_counter()
-    parallel = replay_fleet(bags, options, config, client=client, progress=False)
-    t_par = time.perf_counter() - t0
-    cpu_client, cpu_workers = time.process_time() - c0, _worker_cpu_s(client) - w0
+    runs = {}
+    for batch in (1, BATCH):
+        w0, c0, t0 = _worker_cpu_s(client), time.process_time(), time.perf_counter()
+        parallel = replay_fleet(bags, options, config, client=client, progress=False,
+                                batch=batch)
+        runs[batch] = (time.perf_counter() - t0, time.process_time() - c0,
+                       _worker_cpu_s(client) - w0, _comparable(parallel) == _comparable(serial))
     print(f'load average after: {_load()}')
-    same = _comparable(serial) == _comparable(parallel)
     passages = sum(len(o.results) for o in serial)
     over = overhead_per_task_s(client, n_bags)
-    ratio = t_serial / t_par
-    print(f'replay {n_bags} bags ({passages} passages estimated, results identical: {same})')
-    print(f'  serial            {t_serial:8.2f} s   {1e3 * t_serial / n_bags:7.1f} ms/passage')
-    print(f'  {WORKERS} workers         {t_par:8.2f} s   {1e3 * t_par / n_bags:7.1f} ms/passage')
-    print(f'  speed-up          {ratio:8.2f} x   (goal >= {GOAL_SPEEDUP} x: '
-          f'{"met" if ratio >= GOAL_SPEEDUP else "NOT met"})')
-    print(f'  CPU time          serial {cpu_serial:.2f} s; cluster: workers {cpu_workers:.2f} s'
-          f' + client {cpu_client:.2f} s; CPU share obtained by the workers '
-          f'{cpu_workers / t_par:.2f} of {WORKERS} cores (serial: {cpu_serial / t_serial:.2f}'
-          f' of 1)')
+    print(f'replay {n_bags} bags ({passages} passages estimated)')
+    print(f'  serial            {t_serial:8.2f} s   {1e3 * t_serial / n_bags:7.1f} ms/passage   '
+          f'CPU {cpu_serial:.2f} s ({cpu_serial / t_serial:.2f} of 1 core obtained)')
+    for batch, (t_par, cpu_client, cpu_workers, same) in runs.items():
+        ratio = t_serial / t_par
+        print(f'  {WORKERS} workers, batch {batch:<2} {t_par:7.2f} s   '
+              f'{1e3 * t_par / n_bags:7.1f} ms/passage   speed-up {ratio:.2f} x (goal >= '
+              f'{GOAL_SPEEDUP} x: {"met" if ratio >= GOAL_SPEEDUP else "NOT met"}); results '
+              f'identical: {same}')
+        print(f'      CPU: workers {cpu_workers:.2f} s + client/scheduler {cpu_client:.2f} s; '
+              f'workers obtained {cpu_workers / t_par:.2f} of {WORKERS} cores')
+    t_par = runs[1][0]
     print(f'  scheduler overhead {1e3 * over:7.2f} ms/task (empty tasks), '
-          f'{100 * over * n_bags / t_par:.1f} % of the parallel wall time')
-    return ratio
+          f'{100 * over * n_bags / t_par:.1f} % of the batch-1 parallel wall time')
+    return t_serial / t_par
 
 
 def bench_sweep(client, n_drives):

@@ -257,7 +257,8 @@ def replay_task(task: BagTask) -> BagOutcome:
 
 def replay_fleet(bags: Sequence[Any], options: ReplayOptions, config: Any, *,
                  each: bool = True, client: Any = None, workers: Optional[int] = None,
-                 scheduler: Optional[str] = None, progress: Any = True) -> List[BagOutcome]:
+                 scheduler: Optional[str] = None, progress: Any = True,
+                 batch: int = 1) -> List[BagOutcome]:
     """
     Replay every bag (one task each), serially or on Dask; outcomes in the order of ``bags``.
 
@@ -275,6 +276,8 @@ def replay_fleet(bags: Sequence[Any], options: ReplayOptions, config: Any, *,
         Where to run (:func:`driveby_common.engine.map_cases`); none: serially here.
     progress : bool or file-like
         Progress bar over the bags.
+    batch : int
+        Bags per Dask task (a worker still reads and estimates one at a time).
 
     Returns
     -------
@@ -290,6 +293,6 @@ def replay_fleet(bags: Sequence[Any], options: ReplayOptions, config: Any, *,
     """
     tasks = [BagTask(str(b), options, config, each) for b in bags]
     done = map_cases(replay_task, tasks, client=client, workers=workers, scheduler=scheduler,
-                     progress=progress, errors='capture', label='bags')
+                     progress=progress, errors='capture', label='bags', batch=batch)
     return [BagOutcome(t.path, error=f'{t.path}: {d.describe()}')
             if isinstance(d, CaseError) else d for t, d in zip(tasks, done)]
