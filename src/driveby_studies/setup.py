@@ -24,6 +24,7 @@ setup(
     entry_points={
         'console_scripts': [
             'reproduce = driveby_studies.reproduce:main',
+            'sweep = driveby_studies.sweep_cli:main',
         ],
     },
 )
