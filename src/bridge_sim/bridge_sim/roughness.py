@@ -29,6 +29,7 @@ import math
 import numpy as np
 
 from bridge_sim.errors import check_keys, check_number, ConfigError
+from bridge_sim.measured_profile import MeasuredProfile, read_profile_csv, resolve_csv_path
 
 ROAD_CLASSES = ('none', 'A', 'B', 'C', 'D', 'E', 'F', 'G', 'H')
 N0_CYCLES_M = 0.1
@@ -66,15 +67,18 @@ def normalise_class(road_class):
 @dataclass(frozen=True)
 class RoughnessConfig:
     """
-    Road roughness of a scenario: ISO class, spatial band and fade-in length.
+    Road roughness of a scenario: ISO class, spatial band and fade-in length, or a file.
 
     ``band_cycles_m`` is ``(n_min, n_max)`` in cycles/m. ``ramp_m`` (m) is the length over
     which the roughness fades in from the start of the run (clipped to the approach).
+    ``profile_csv`` (absolute path, see :mod:`bridge_sim.measured_profile`) replaces the
+    ISO profile by a measured one (then ``road_class`` must be ``'none'``).
     """
 
     road_class: str = 'none'
     band_cycles_m: tuple = DEFAULT_BAND_CYCLES_M
     ramp_m: float = 10.0
+    profile_csv: str | None = None
 
     def __post_init__(self):
         object.__setattr__(self, 'road_class', normalise_class(self.road_class))
@@ -88,22 +92,66 @@ class RoughnessConfig:
         object.__setattr__(self, 'band_cycles_m', (lo, hi))
         object.__setattr__(self, 'ramp_m', check_number('roughness.ramp_m', self.ramp_m,
                                                         low=0.0))
+        if self.profile_csv is not None:
+            if self.road_class != 'none':
+                msg = (f'roughness.profile_csv={self.profile_csv!r} and road_class='
+                       f'{self.road_class!r}: give one of them')
+                raise ConfigError(msg)
+            path = resolve_csv_path(self.profile_csv)
+            read_profile_csv(path)
+            object.__setattr__(self, 'profile_csv', path)
 
     @classmethod
-    def from_dict(cls, d):
-        """Build from a mapping with keys ``road_class``, ``band_cycles_m``, ``ramp_m``."""
+    def from_dict(cls, d, base_dir=None):
+        """
+        Build from a mapping (keys as the fields; or a class name or None).
+
+        A relative ``profile_csv`` resolves against ``base_dir`` (default: the working
+        directory).
+        """
         if d is None or isinstance(d, str):
             return cls(road_class=d)
-        check_keys('roughness', d, ('road_class', 'band_cycles_m', 'ramp_m'))
+        check_keys('roughness', d, ('road_class', 'band_cycles_m', 'ramp_m', 'profile_csv'))
         d = dict(d)
         if isinstance(d.get('band_cycles_m'), list):
             d['band_cycles_m'] = tuple(d['band_cycles_m'])
+        if d.get('profile_csv') is not None:
+            d['profile_csv'] = resolve_csv_path(d['profile_csv'], base_dir)
         return cls(**d)
 
     def to_dict(self):
         """Return a plain mapping (YAML-safe)."""
-        return {'road_class': self.road_class, 'band_cycles_m': list(self.band_cycles_m),
-                'ramp_m': self.ramp_m}
+        out = {'road_class': self.road_class, 'band_cycles_m': list(self.band_cycles_m),
+               'ramp_m': self.ramp_m}
+        if self.profile_csv is not None:
+            out['profile_csv'] = self.profile_csv
+        return out
+
+    def profile(self, *, seed, start_m, min_length_m, ramp_m):
+        """
+        Return the road profile of this configuration.
+
+        Parameters
+        ----------
+        seed : int or numpy.random.Generator
+            Phases of an ISO profile.
+        start_m : float
+            Start of the run (phase reference and start of the fade-in).
+        min_length_m : float
+            The ISO profile does not repeat over this length from ``start_m``.
+        ramp_m : float
+            Fade-in length (m) of an ISO profile.
+
+        Returns
+        -------
+        RoadProfile or MeasuredProfile
+
+        """
+        if self.profile_csv is not None:
+            return MeasuredProfile.from_csv(self.profile_csv)
+        return RoadProfile(self.road_class, seed=seed, band_cycles_m=self.band_cycles_m,
+                           start_m=start_m, min_length_m=min_length_m,
+                           ramp_start_m=start_m, ramp_m=ramp_m)
 
 
 class RoadProfile:

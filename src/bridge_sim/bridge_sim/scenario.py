@@ -5,12 +5,15 @@ A scenario is stored as YAML (the named ones in ``bridge_sim/scenarios/*.yaml``;
 travels inside recorded bags so that replay can rebuild the bridge). Top-level keys:
 
 ``name``, ``description``, ``bridge`` (:class:`~bridge_sim.beam.BeamConfig`), ``vehicle``
-(:class:`~bridge_sim.vehicle.VehicleTrain`), ``speed_m_s``, ``speed_variation``
+(a :class:`~bridge_sim.vehicles.VehicleModel` chosen by its ``model`` key: the sprung-mass
+``train`` by default, ``two_axle``), ``speed_m_s``, ``speed_variation``
 (relative amplitude of a sinusoidal speed variation, 0 = constant speed),
 ``speed_variation_cycles`` (cycles over the run), ``approach_m`` / ``exit_m`` (run from
 chainage ``-approach_m`` for the first axle to ``L + exit_m`` for the last; default 5 m
 each), ``dt_s``, ``gravity_m_s2``, ``roughness``
-(:class:`~bridge_sim.roughness.RoughnessConfig`), ``traffic``
+(:class:`~bridge_sim.roughness.RoughnessConfig`; a measured ``profile_csv`` resolves
+against the YAML's folder), ``joints`` (:class:`~bridge_sim.joints.JointsConfig`),
+``traffic``
 (:class:`~bridge_sim.traffic.TrafficConfig`, the paper's accompanying vehicles),
 ``traffic_stream`` (:class:`~bridge_sim.traffic.TrafficStreamConfig`, Poisson traffic in
 both directions), ``ambient`` (:class:`AmbientConfig`, random distributed load on the
@@ -27,15 +30,17 @@ import yaml
 
 from bridge_sim.beam import BeamConfig, RayleighDamping
 from bridge_sim.errors import check_keys, check_number, ConfigError, ScenarioError
+from bridge_sim.joints import JointsConfig
 from bridge_sim.roughness import RoughnessConfig
 from bridge_sim.traffic import TrafficConfig, TrafficStreamConfig
-from bridge_sim.vehicle import VehicleTrain
+from bridge_sim.vehicles import vehicle_from_dict, VehicleModel
 
 SCENARIO_DIR = Path(__file__).resolve().parent / 'scenarios'
 
 _KEYS = ('name', 'description', 'bridge', 'vehicle', 'speed_m_s', 'speed_variation',
          'speed_variation_cycles', 'approach_m', 'exit_m', 'dt_s', 'gravity_m_s2',
-         'roughness', 'traffic', 'traffic_stream', 'ambient', 'seed', 'redraw_per_pass')
+         'roughness', 'joints', 'traffic', 'traffic_stream', 'ambient', 'seed',
+         'redraw_per_pass')
 
 
 @dataclass(frozen=True)
@@ -100,7 +105,7 @@ class Scenario:
 
     name: str
     bridge: BeamConfig
-    vehicle: VehicleTrain
+    vehicle: VehicleModel
     speed_m_s: float = 2.0
     speed_variation: float = 0.0
     speed_variation_cycles: float = 1.0
@@ -109,6 +114,7 @@ class Scenario:
     dt_s: float = 0.001
     gravity_m_s2: float = 9.81
     roughness: RoughnessConfig = field(default_factory=RoughnessConfig)
+    joints: JointsConfig = field(default_factory=JointsConfig)
     traffic: TrafficConfig = field(default_factory=TrafficConfig)
     traffic_stream: TrafficStreamConfig = field(default_factory=TrafficStreamConfig)
     ambient: AmbientConfig = field(default_factory=AmbientConfig)
@@ -123,8 +129,9 @@ class Scenario:
         if not isinstance(self.description, str):
             msg = f'description={self.description!r} must be a string'
             raise ConfigError(msg)
-        for key, kind in (('bridge', BeamConfig), ('vehicle', VehicleTrain),
-                          ('roughness', RoughnessConfig), ('traffic', TrafficConfig),
+        for key, kind in (('bridge', BeamConfig), ('vehicle', VehicleModel),
+                          ('roughness', RoughnessConfig), ('joints', JointsConfig),
+                          ('traffic', TrafficConfig),
                           ('traffic_stream', TrafficStreamConfig),
                           ('ambient', AmbientConfig)):
             if not isinstance(getattr(self, key), kind):
@@ -148,14 +155,21 @@ class Scenario:
             raise ConfigError(msg)
 
     @classmethod
-    def from_dict(cls, d):
-        """Build from a mapping as written by :meth:`to_dict` (unknown keys rejected)."""
+    def from_dict(cls, d, base_dir=None):
+        """
+        Build from a mapping as written by :meth:`to_dict` (unknown keys rejected).
+
+        Relative file paths (``roughness.profile_csv``) resolve against ``base_dir``
+        (default: the working directory).
+        """
         check_keys('scenario', d, _KEYS, ('name', 'bridge', 'vehicle'))
         d = dict(d)
         d['bridge'] = BeamConfig.from_dict(d['bridge'])
-        d['vehicle'] = VehicleTrain.from_dict(d['vehicle'])
+        d['vehicle'] = vehicle_from_dict(d['vehicle'])
         if 'roughness' in d:
-            d['roughness'] = RoughnessConfig.from_dict(d['roughness'])
+            d['roughness'] = RoughnessConfig.from_dict(d['roughness'], base_dir)
+        if 'joints' in d:
+            d['joints'] = JointsConfig.from_dict(d['joints'])
         if 'traffic' in d:
             d['traffic'] = TrafficConfig.from_dict(d['traffic'])
         if 'traffic_stream' in d:
@@ -184,7 +198,7 @@ class Scenario:
             'ambient': self.ambient.to_dict(),
             'seed': self.seed,
             'redraw_per_pass': self.redraw_per_pass,
-        }
+        } | ({'joints': self.joints.to_dict()} if self.joints.enabled else {})
 
     def to_yaml(self):
         """Return the scenario as a YAML document."""
@@ -253,12 +267,15 @@ def _apply_overrides(sc, overrides):
         elif key == 'n_elements':
             changes['bridge'] = replace(changes.get('bridge', sc.bridge), n_elements=value)
         elif key == 'vehicle':
-            changes['vehicle'] = VehicleTrain.from_dict(value)
+            changes['vehicle'] = vehicle_from_dict(value)
+        elif key == 'joints':
+            changes['joints'] = (value if isinstance(value, JointsConfig)
+                                 else JointsConfig.from_dict(value))
         elif key == 'bridge':
             changes['bridge'] = BeamConfig.from_dict(value)
         else:
-            allowed = direct + ('roughness', 'roughness_class', 'traffic', 'traffic_stream',
-                                'ambient',
+            allowed = direct + ('roughness', 'roughness_class', 'joints', 'traffic',
+                                'traffic_stream', 'ambient',
                                 'damping_ratio',
                                 'bridge_damping_ratio', 'n_elements', 'vehicle', 'bridge')
             msg = (f'unknown scenario override {key}={value!r}; allowed: '
@@ -278,7 +295,8 @@ def load_scenario(name_or_path, **overrides):
     (arrival rate per lane in 1/s, 0 or None = off, or a mapping); ``ambient`` (load PSD
     in N^2 / (m Hz), 0 or None = off, or a mapping); ``damping_ratio``
     (bridge Rayleigh damping, the same ratio at both fitted modes; 0 or None = undamped);
-    ``n_elements``; ``vehicle`` / ``bridge`` (mappings).
+    ``n_elements``; ``vehicle`` / ``bridge`` / ``joints`` (mappings; ``joints`` also a
+    list of bumps or None).
     """
     if isinstance(name_or_path, Scenario):
         return _apply_overrides(name_or_path, overrides)
@@ -294,7 +312,7 @@ def load_scenario(name_or_path, **overrides):
         data = yaml.safe_load(path.read_text())
         if isinstance(data, dict) and 'name' not in data:
             data['name'] = path.stem
-        sc = Scenario.from_dict(data)
+        sc = Scenario.from_dict(data, base_dir=path.resolve().parent)
     except yaml.YAMLError as err:
         msg = f'{path}: scenario YAML does not parse: {err}'
         raise ScenarioError(msg) from None

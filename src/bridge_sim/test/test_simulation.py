@@ -2,6 +2,7 @@
 import numpy as np
 import pytest
 
+from bridge_sim import coupled
 from bridge_sim import simulation as sim
 from bridge_sim.beam import BeamConfig, BeamModel, RayleighDamping
 from bridge_sim.scenario import load_scenario
@@ -30,7 +31,7 @@ def busy_scenario():
 def test_fast_path_equals_dense_reference(monkeypatch, dense_inverse):
     """Banded + Woodbury fast path vs a dense solve of the assembled system, <= 1e-9."""
     if not dense_inverse:
-        monkeypatch.setattr(sim, 'DENSE_INVERSE_MAX_DOF', 0)
+        monkeypatch.setattr(coupled, 'DENSE_INVERSE_MAX_DOF', 0)
     sc = busy_scenario()
     fast = simulate(sc, record_bridge=True)
     ref = simulate(sc, record_bridge=True, reference=True)
