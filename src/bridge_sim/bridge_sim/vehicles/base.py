@@ -270,6 +270,8 @@ class AccelerometerSpec(NamedTuple):
             Bad keys, empty name, unknown mount, axle index out of range.
 
         """
+        if isinstance(d, dict):  # YAML 1.1 reads the bare key ``on`` as True
+            d = {('on' if k is True else k): v for k, v in d.items()}
         check_keys('vehicle.accelerometers[]', d, ('name', 'on', 'position_m', 'axle'),
                    ('name', 'on'))
         name = d['name']
