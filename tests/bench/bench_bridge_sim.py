@@ -6,6 +6,9 @@
 - The dense-solve reference on the same passage (assembled coupled matrices, one
   ``numpy.linalg.solve`` per step) and the speed-up of the fast path over it.
 - Cost per step against element count (20, 80, 320 elements): should grow linearly.
+- The heavy two-axle truck (``truck``, 12 t, 2 m/s) against the paper's sprung mass on
+  the same bridge and run length, side by side in one run, and their ratio (goal: the
+  truck at least 0.5x the sprung mass's speed).
 - Traffic (paper Table 2), class A roughness, ambient and Poisson-traffic (damped bridge,
   30 s spin-up) runs, and peak memory of a passage.
 """
@@ -49,6 +52,15 @@ def main():
           f'(timed on {n_short} steps, scaled)')
     print(f'  speed-up fast / dense: {dense / fast:.0f} x')
 
+    truck = load_scenario('truck', approach_m=0.0, exit_m=0.0)
+    simulate(truck)
+    n_truck = simulate(truck).time_s.size
+    t_paper = _best(lambda: simulate(paper), 7) / steps
+    t_truck = _best(lambda: simulate(truck), 7) / n_truck
+    print('truck (two-axle, 4 DOFs, 2 contacts, 4 sensors) vs paper sprung mass, per step:')
+    print(f'  paper_2ms: {t_paper * 1e9:7.0f} ns/step   truck: {t_truck * 1e9:7.0f} ns/step   '
+          f'speed ratio truck / paper = {t_paper / t_truck:.2f}  goal >= 0.5')
+
     print('cost against element count (paper passage, 15,001 steps):')
     base = None
     for n_el in (20, 80, 320):
@@ -61,7 +73,7 @@ def main():
               f'{t / n_el / base:.2f})')
 
     for name in ('paper_traffic', 'paper_rough_a', 'paper_ambient', 'two_span',
-                 'paper_damped_traffic'):
+                 'paper_damped_traffic', 'truck_rough_b', 'van_joints'):
         sc = load_scenario(name)
         simulate(sc)
         t = _best(lambda: simulate(sc), 3)

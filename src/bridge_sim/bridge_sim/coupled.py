@@ -482,6 +482,6 @@ def integrate_vehicles(model: BeamModel, system: VehicleSystem, chainage_m, road
     nq = state[3].size
     outs = tuple(np.empty((n_steps, k)) for k in (nq, nq, nq, nw, nw))
     out_b = np.empty((n_steps, rec.size)) if record_bridge else np.empty((0, 0))
-    newmark_kernel(bridge, tuple(veh), contact, fext, fidx, g, dt, state, rec,
+    newmark_kernel(bridge, tuple(veh), contact, fext, fidx, dt, state, rec,
                    outs + (out_b,))
     return CoupledResponse(*outs, out_b if record_bridge else None, CoupledState(*state))

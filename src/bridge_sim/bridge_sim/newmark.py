@@ -133,84 +133,10 @@ def _small_solve(s, rhs, w):
 
 
 @_jit
-def _bridge_load(bridge, dt, u, v, a, hb, xp, hp, rb):
-    # Effective bridge load M (c0 u + c2 v + a + alpha h) + beta K h, h = c1 u + v.
-    mrows, krows = bridge[0], bridge[1]
-    alpha, beta = bridge[6], bridge[7]
-    c0, c1, c2 = 4.0 / (dt * dt), 2.0 / dt, 4.0 / dt
-    for m in range(u.size):
-        h = c1 * u[m] + v[m]
-        hb[m] = h
-        xp[m + 3] = c0 * u[m] + c2 * v[m] + a[m] + alpha * h
-        hp[m + 3] = beta * h
-    _band_matvec2(mrows, xp, krows, hp, beta != 0.0, rb)
-
-
-@_jit
-def _blockmat(mat, blo, bhi, x, out, accumulate):
-    # out (+)= mat @ x for a block-diagonal mat (DOF r couples with blo[r]..bhi[r]-1).
-    for r in range(x.size):
-        s = 0.0
-        for c in range(blo[r], bhi[r]):
-            s += mat[r, c] * x[c]
-        out[r] = out[r] + s if accumulate else s
-
-
-@_jit
-def _vehicle_load(veh, contact, i, dt, hb, q, qd, qdd, rv, xq, gj, on):
-    # Vehicle right-hand side rv and the known part gj of each contact force on the deck.
-    vm, vc, blo, bhi = veh[0], veh[1], veh[3], veh[4]
-    pdof, kt, ct, wload = veh[5], veh[6], veh[7], veh[8]
-    dofs, shp, road, road_v = contact
-    c0, c1, c2 = 4.0 / (dt * dt), 2.0 / dt, 4.0 / dt
-    for r in range(q.size):
-        xq[r] = c0 * q[r] + c2 * qd[r] + qdd[r]
-    _blockmat(vm, blo, bhi, xq, rv, False)
-    for r in range(q.size):
-        xq[r] = c1 * q[r] + qd[r]
-    _blockmat(vc, blo, bhi, xq, rv, True)
-    for j in range(pdof.size):
-        nth = 0.0
-        on[j] = False
-        for k in range(4):
-            d = dofs[i, j, k]
-            if d >= 0 and shp[i, j, k] != 0.0:
-                nth += shp[i, j, k] * hb[d]
-                on[j] = True
-        p = pdof[j]
-        hq = c1 * q[p] + qd[p]
-        rv[p] += ct[j] * (hq - nth) + kt[j] * road[i, j] + ct[j] * road_v[i, j]
-        gj[j] = (ct[j] * (nth - hq) - wload[j] - kt[j] * road[i, j]
-                 - ct[j] * road_v[i, j])
-
-
-@_jit
-def _contact_forces(veh, contact, i, dt, rv, xq, gj, on, rb, act):
-    # Add the condensed contact forces to the bridge load; list the contacts on the deck.
-    vdinv, blo, bhi = veh[2], veh[3], veh[4]
-    pdof, kt, ct, emat = veh[5], veh[6], veh[7], veh[9]
-    dofs, shp = contact[0], contact[1]
-    c1 = 2.0 / dt
-    _blockmat(vdinv, blo, bhi, rv, xq, False)
-    nact = 0
-    for j in range(pdof.size):
-        if on[j]:
-            fj = gj[j] + (kt[j] + c1 * ct[j]) * xq[pdof[j]]
-            for k in range(4):
-                d = dofs[i, j, k]
-                if d >= 0:
-                    rb[d] += shp[i, j, k] * fj
-            if emat[j, j] > 0.0:
-                act[nact] = j
-                nact += 1
-    return nact
-
-
-@_jit
-def _contact_columns(bridge, contact, i, act, nact, e, yp, z):
-    # Z = A^-1 U for the active contacts (rows of the dense inverse, or banded solves).
+def _columns(dofs, shp, i, act, nact, bridge, e, yp, z):
+    # Z = A^-1 U for the active contacts: rows of the dense inverse, or one banded solve
+    # per contact (large models).
     fwd, bwd, dinv, ainv = bridge[2], bridge[3], bridge[4], bridge[5]
-    dofs, shp = contact[0], contact[1]
     n = e.size
     for p in range(nact):
         j = act[p]
@@ -225,129 +151,130 @@ def _contact_columns(bridge, contact, i, act, nact, e, yp, z):
                         z[p, m] += w * ainv[d, m]
         else:
             for k in range(4):
-                d = dofs[i, j, k]
-                if d >= 0:
-                    e[d] += shp[i, j, k]
+                if dofs[i, j, k] >= 0:
+                    e[dofs[i, j, k]] += shp[i, j, k]
             _band_solve(fwd, bwd, dinv, e, yp, z[p])
             for k in range(4):
-                d = dofs[i, j, k]
-                if d >= 0:
-                    e[d] = 0.0
+                if dofs[i, j, k] >= 0:
+                    e[dofs[i, j, k]] = 0.0
 
 
 @_jit
-def _row_dot(dofs, shp, i, j, x):
-    # N_j x for contact j at step i.
-    t = 0.0
-    for k in range(4):
-        d = dofs[i, j, k]
-        if d >= 0:
-            t += shp[i, j, k] * x[d]
-    return t
-
-
-@_jit
-def _woodbury(emat, contact, i, act, nact, z, yb, tmat, smat, ya, gam):
-    # (A + U E U^T)^-1 b = y - Z (I + E_aa U^T Z)^-1 E_aa U^T y with y = A^-1 b, Z = A^-1 U.
-    dofs, shp = contact[0], contact[1]
-    for p in range(nact):
-        ya[p] = _row_dot(dofs, shp, i, act[p], yb)
-        for r in range(nact):
-            tmat[p, r] = _row_dot(dofs, shp, i, act[p], z[r])
-    for p in range(nact):
-        t = 0.0
-        for r in range(nact):
-            t += emat[act[p], act[r]] * ya[r]
-        gam[p] = t
-        for r in range(nact):
-            t = 1.0 if p == r else 0.0
-            for s in range(nact):
-                t += emat[act[p], act[s]] * tmat[s, r]
-            smat[p, r] = t
-    if nact == 1:
-        gam[0] = gam[0] / smat[0, 0]
-    else:
-        _small_solve(smat, gam, nact)
-    for p in range(nact):
-        gp = gam[p]
-        for m in range(yb.size):
-            yb[m] -= z[p, m] * gp
-
-
-@_jit
-def _advance(x, xv, xa, xn, dt):
-    # Newmark average-acceleration update of displacement, velocity and acceleration.
-    c0, c2 = 4.0 / (dt * dt), 4.0 / dt
-    for m in range(x.size):
-        an = c0 * (xn[m] - x[m]) - c2 * xv[m] - xa[m]
-        xv[m] += 0.5 * dt * (xa[m] + an)
-        xa[m] = an
-        x[m] = xn[m]
-
-
-@_jit
-def _vehicle_step(veh, contact, i, dt, u, rv, xq, q, qd, qdd):
-    # q_{n+1} = D^-1 (r_v + P^T S N u_{n+1}), then the Newmark update of the vehicles.
-    vdinv, blo, bhi = veh[2], veh[3], veh[4]
-    pdof, kt, ct = veh[5], veh[6], veh[7]
-    c1 = 2.0 / dt
-    for j in range(pdof.size):
-        cu = _row_dot(contact[0], contact[1], i, j, u)
-        rv[pdof[j]] += (kt[j] + c1 * ct[j]) * cu
-    _blockmat(vdinv, blo, bhi, rv, xq, False)
-    _advance(q, qd, qdd, xq, dt)
-
-
-@_jit
-def _record(veh, contact, i, g, u, v, q, qd, qdd, rec, outs):
-    # Store vehicle DOFs, contact displacement/force (+ down) and nodal bridge motion.
-    pdof, kt, ct, wload = veh[5], veh[6], veh[7], veh[8]
-    dofs, shp, road, road_v = contact
-    out_q, out_qd, out_qdd, out_c, out_f, out_b = outs
-    for r in range(q.size):
-        out_q[i, r] = q[r]
-        out_qd[i, r] = qd[r]
-        out_qdd[i, r] = qdd[r]
-    for j in range(pdof.size):
-        cu = _row_dot(dofs, shp, i, j, u)
-        cv = _row_dot(dofs, shp, i, j, v)
-        p = pdof[j]
-        out_c[i, j] = cu + road[i, j]
-        out_f[i, j] = (wload[j] - kt[j] * (q[p] - cu - road[i, j])
-                       - ct[j] * (qd[p] - cv - road_v[i, j]))
-    if out_b.shape[0] == out_q.shape[0]:
-        for r in range(rec.size):
-            out_b[i, r] = u[rec[r]] if rec[r] >= 0 else 0.0
-
-
-@_jit
-def newmark_kernel(bridge, veh, contact, fext, fidx, g, dt, state, rec, outs):
+def newmark_kernel(bridge, veh, contact, fext, fidx, dt, state, rec, outs):
     """Integrate all steps in place (see the module docstring for the array layout)."""
+    # One loop body on purpose (a numba kernel may reach 120 lines): a call of a helper
+    # that takes a dozen arrays costs ~0.2 us (reference counts), ~40 % of a step.
+    mrows, krows, fwd, bwd, dinv, ainv, alpha, beta = bridge
+    vm, vc, vdinv, blo, bhi, pdof, kt, ct, wload, emat = veh
+    dofs, shp, road, road_v = contact
     u, v, a, q, qd, qdd = state
-    n_steps, nw = contact[0].shape[0], contact[0].shape[1]
-    n, nq = u.size, q.size
-    fwd, bwd, dinv = bridge[2], bridge[3], bridge[4]
+    out_q, out_qd, out_qdd, out_c, out_f, out_b = outs
+    n_steps, nw, n, nq = dofs.shape[0], dofs.shape[1], u.size, q.size
+    c0, c1, c2 = 4.0 / (dt * dt), 2.0 / dt, 4.0 / dt
     hb, rb, e = np.empty(n), np.empty(n), np.zeros(n)
-    xp, hp = np.zeros(n + 6), np.zeros(n + 6)
-    yp, yb = np.zeros(n + 3), np.zeros(n + 3)
+    xp, hp, yp, yb = np.zeros(n + 6), np.zeros(n + 6), np.zeros(n + 3), np.zeros(n + 3)
     z = np.zeros((nw, n + 3))
-    rv, xq, gj = np.empty(nq), np.empty(nq), np.empty(nw)
-    on = np.zeros(nw, np.bool_)
-    act = np.empty(nw, np.int64)
-    tmat, smat = np.empty((nw, nw)), np.empty((nw, nw))
-    ya, gam = np.empty(nw), np.empty(nw)
+    rv, xq, gj, sv = np.empty(nq), np.empty(nq), np.empty(nw), kt + c1 * ct
+    on, act = np.zeros(nw, np.bool_), np.empty(nw, np.int64)
+    tmat, smat, gam, ya = np.empty((nw, nw)), np.empty((nw, nw)), np.empty(nw), np.empty(nw)
+    nrec = rec.size if out_b.shape[0] == n_steps else 0
     for i in range(n_steps):
         if i > 0:
-            _bridge_load(bridge, dt, u, v, a, hb, xp, hp, rb)
+            # Bridge load M (c0 u + c2 v + a + alpha h) + beta K h, h = c1 u + v.
+            for m in range(n):
+                hb[m] = c1 * u[m] + v[m]
+                xp[m + 3] = c0 * u[m] + c2 * v[m] + a[m] + alpha * hb[m]
+                hp[m + 3] = beta * hb[m]
+            _band_matvec2(mrows, xp, krows, hp, beta != 0.0, rb)
             if fext.shape[0] == n_steps:
                 for r in range(fidx.size):
                     rb[fidx[r]] += fext[i, r]
-            _vehicle_load(veh, contact, i, dt, hb, q, qd, qdd, rv, xq, gj, on)
-            nact = _contact_forces(veh, contact, i, dt, rv, xq, gj, on, rb, act)
+            # Vehicle load r_v, the known part g_j of each contact force, contacts on deck.
+            for r in range(nq):
+                rv[r] = 0.0
+                for cc in range(blo[r], bhi[r]):
+                    rv[r] += (vm[r, cc] * (c0 * q[cc] + c2 * qd[cc] + qdd[cc])
+                              + vc[r, cc] * (c1 * q[cc] + qd[cc]))
+            for j in range(nw):
+                nth = 0.0
+                on[j] = False
+                for k in range(4):
+                    d = dofs[i, j, k]
+                    if d >= 0 and shp[i, j, k] != 0.0:
+                        nth += shp[i, j, k] * hb[d]
+                        on[j] = True
+                p = pdof[j]
+                hq = c1 * q[p] + qd[p]
+                rv[p] += ct[j] * (hq - nth) + kt[j] * road[i, j] + ct[j] * road_v[i, j]
+                gj[j] = ct[j] * (nth - hq) - wload[j] - kt[j] * road[i, j] - ct[j] * road_v[i, j]
+            for r in range(nq):
+                xq[r] = 0.0
+                for cc in range(blo[r], bhi[r]):
+                    xq[r] += vdinv[r, cc] * rv[cc]
+            # Condensed contact forces g_j + s_j (D^-1 r_v)_pj on the deck; banded solve.
+            nact = 0
+            for j in range(nw):
+                if on[j]:
+                    for k in range(4):
+                        if dofs[i, j, k] >= 0:
+                            rb[dofs[i, j, k]] += shp[i, j, k] * (gj[j] + sv[j] * xq[pdof[j]])
+                    if emat[j, j] > 0.0:
+                        act[nact] = j
+                        nact += 1
             _band_solve(fwd, bwd, dinv, rb, yp, yb)
             if nact > 0:
-                _contact_columns(bridge, contact, i, act, nact, e, yp, z)
-                _woodbury(veh[9], contact, i, act, nact, z, yb, tmat, smat, ya, gam)
-            _advance(u, v, a, yb, dt)
-            _vehicle_step(veh, contact, i, dt, u, rv, xq, q, qd, qdd)
-        _record(veh, contact, i, g, u, v, q, qd, qdd, rec, outs)
+                # Woodbury: y -= Z (I + E_aa U^T Z)^-1 E_aa U^T y with Z = A^-1 U.
+                _columns(dofs, shp, i, act, nact, bridge, e, yp, z)
+                for p in range(nact):
+                    gam[p] = 0.0
+                    tmat[p, :nact] = 0.0
+                    for k in range(4):
+                        d = dofs[i, act[p], k]
+                        if d >= 0:
+                            gam[p] += shp[i, act[p], k] * yb[d]
+                            for r in range(nact):
+                                tmat[p, r] += shp[i, act[p], k] * z[r, d]
+                for p in range(nact):
+                    ya[p] = 0.0
+                    for r in range(nact):
+                        ya[p] += emat[act[p], act[r]] * gam[r]
+                        smat[p, r] = 1.0 if p == r else 0.0
+                        for s in range(nact):
+                            smat[p, r] += emat[act[p], act[s]] * tmat[s, r]
+                if nact == 1:
+                    ya[0] = ya[0] / smat[0, 0]
+                else:
+                    _small_solve(smat, ya, nact)
+                for p in range(nact):
+                    for m in range(n):
+                        yb[m] -= z[p, m] * ya[p]
+            for m in range(n):
+                an = c0 * (yb[m] - u[m]) - c2 * v[m] - a[m]
+                v[m] += 0.5 * dt * (a[m] + an)
+                a[m] = an
+                u[m] = yb[m]
+        # Deck motion under the contacts; vehicle q = D^-1 (r_v + P^T S N u); outputs.
+        for j in range(nw):
+            cu, gj[j] = 0.0, 0.0
+            for k in range(4):
+                if dofs[i, j, k] >= 0:
+                    cu += shp[i, j, k] * u[dofs[i, j, k]]
+                    gj[j] += shp[i, j, k] * v[dofs[i, j, k]]
+            out_c[i, j] = cu + road[i, j]
+            if i > 0:
+                rv[pdof[j]] += sv[j] * cu
+        for r in range(nq):
+            if i > 0:
+                xn = 0.0
+                for cc in range(blo[r], bhi[r]):
+                    xn += vdinv[r, cc] * rv[cc]
+                an = c0 * (xn - q[r]) - c2 * qd[r] - qdd[r]
+                qd[r] += 0.5 * dt * (qdd[r] + an)
+                qdd[r], q[r] = an, xn
+            out_q[i, r], out_qd[i, r], out_qdd[i, r] = q[r], qd[r], qdd[r]
+        for j in range(nw):
+            p = pdof[j]
+            out_f[i, j] = (wload[j] - kt[j] * (q[p] - out_c[i, j])
+                           - ct[j] * (qd[p] - gj[j] - road_v[i, j]))
+        for r in range(nrec):
+            out_b[i, r] = u[rec[r]] if rec[r] >= 0 else 0.0

@@ -19,8 +19,10 @@ def write_profile(path, x, z, header='x_m,elevation_m'):
 
 def test_csv_profile_gives_the_drive_of_the_same_profile_in_memory(tmp_path):
     """
-    The class A road of ``truck_rough_a`` sampled every 1/640 m into a CSV (relative
-    path next to the YAML) drives the truck as the in-memory ISO profile does: the
+    A CSV of the in-memory class A road drives the truck as that road does.
+
+    The road of ``truck_rough_a`` is sampled every 1/640 m into a CSV (relative path
+    next to the YAML); the
     spline through the samples differs from it by ~(2 pi / 64)^4 / 384 of the shortest
     wave; and the rear axle meets the same road d/v later.
     """
@@ -121,7 +123,9 @@ def _sdof_bump(t, t0, h, length, speed, w):
 
 def test_joint_on_the_approach_adds_the_closed_form_sdof_response():
     """
-    A bump at x = -3 m on the (rigid) approach: the drive with it minus the drive
+    A bump on the approach adds the closed-form sprung-mass response.
+
+    Bump at x = -3 m on the (rigid) approach: the drive with it minus the drive
     without equals the closed-form undamped sprung-mass response up to the bridge entry
     (the system is linear). Newmark's period error (w dt)^2 / 12 ~ 1.4e-5 bounds it.
     """
@@ -143,6 +147,8 @@ def test_joint_on_the_approach_adds_the_closed_form_sdof_response():
 
 def test_joints_at_the_supports_of_a_rigid_bridge_add_the_damped_sdof_response():
     """
+    Joints at the supports of a rigid deck add the damped sprung-mass response.
+
     Bumps at both supports of a very stiff deck (EI x 1e4): the drive with them minus
     without is the damped sprung mass's response to the two bumps on rigid ground,
     integrated here by scipy (RK45, tight tolerances).

@@ -23,7 +23,7 @@ def paper_model():
 
 
 def truck(**changes):
-    """The brief's heavy truck (12 t), optionally with changed axle fields."""
+    """Return the heavy truck (12 t), optionally with changed axle fields."""
     veh = load_scenario('truck').vehicle
     if changes:
         axles = tuple(dataclasses.replace(a, **changes) for a in veh.axles)
@@ -179,8 +179,8 @@ def test_time_step_convergence_is_second_order(paper_model):
         res = integrate_vehicles(paper_model, system, x, dt_s=dt)
         out[dt] = res.q[::int(round(0.004 / dt)), :2]
     ref = out[0.0000625]
-    err = np.array([np.max(np.abs(out[dt] - ref), axis=0) for dt in (0.004, 0.002, 0.001,
-                                                                      0.0005)])
+    steps = (0.004, 0.002, 0.001, 0.0005)
+    err = np.array([np.max(np.abs(out[dt] - ref), axis=0) for dt in steps])
     orders = np.log2(err[:-1] / err[1:])
     assert np.all((orders > 1.8) & (orders < 2.2)), orders
 
