@@ -23,7 +23,7 @@ def paper_model():
 
 
 def truck(**changes):
-    """Return the heavy truck (12 t), optionally with changed axle fields."""
+    """Return the heavy 12 t truck, optionally with changed axle fields."""
     veh = load_scenario('truck').vehicle
     if changes:
         axles = tuple(dataclasses.replace(a, **changes) for a in veh.axles)
@@ -32,7 +32,7 @@ def truck(**changes):
 
 
 def undamped(veh):
-    """The vehicle with all suspension and tyre dampers removed."""
+    """Return the vehicle with all suspension and tyre dampers removed."""
     return dataclasses.replace(veh, axles=tuple(dataclasses.replace(
         a, suspension_damping_n_s_m=0.0, tyre_damping_n_s_m=0.0) for a in veh.axles))
 
@@ -78,6 +78,8 @@ def _quadratic_roots(m1, m2, k11, k12, k22):
 
 def test_symmetric_truck_bounce_pitch_and_axle_hop_frequencies():
     """
+    Rigid-ground frequencies of the symmetric truck match closed forms.
+
     Symmetric truck (a = b, equal axles): bounce and pitch decouple into two 2-DOF
     problems (body with both axles in phase / in antiphase), solved in closed form.
     """
@@ -93,6 +95,8 @@ def test_symmetric_truck_bounce_pitch_and_axle_hop_frequencies():
 @pytest.mark.parametrize('name', ['truck', 'van'])
 def test_free_vibration_on_rigid_ground_is_each_mode_at_its_frequency(paper_model, name):
     """
+    Each rigid-ground mode oscillates at its (Newmark) frequency.
+
     Off the bridge (rigid ground), a mode-shape initial displacement of the undamped
     vehicle oscillates as phi cos(w~ t): average acceleration is time-reversible and
     turns w into w~ = (2 / dt) atan(w dt / 2) exactly.
@@ -187,6 +191,8 @@ def test_time_step_convergence_is_second_order(paper_model):
 
 def test_rigid_tyres_and_uncoupled_pitch_reduce_to_two_sprung_masses():
     """
+    Stiff tyres and dynamic index 1 make the truck a two-sprung-mass train.
+
     Dynamic index 1 (I = M_b a b) splits the body into M_b b / l over the front axle
     and M_b a / l over the rear, uncoupled; with very stiff tyres and tiny axle masses
     the truck is the train of those two sprung masses at the wheelbase.
@@ -214,6 +220,8 @@ def test_rigid_tyres_and_uncoupled_pitch_reduce_to_two_sprung_masses():
 
 def test_sensors_follow_the_geometry_and_the_body_motion():
     """
+    Sensors follow the vehicle geometry and the body motion.
+
     Body sensors report d2/dt2 (z + x theta) + g (checked against central differences
     of the displacement history), axle sensors the axle; chainages by the geometry.
     """
