@@ -142,13 +142,16 @@ def _dense_matrices(model, system, nmat):
     big_m[:n, :n] = model.mass_free
     big_m[n:, n:] = v.mass
     out = [big_m]
-    for bridge, own, coef in ((model.damping_free, v.damping, v.contact_damping_n_s_m),
-                              (model.stiffness_free, v.stiffness, v.contact_stiffness_n_m)):
+    for bridge, own, coefs in ((model.damping_free, v.damping, v.contact_damping_n_s_m),
+                               (model.stiffness_free, v.stiffness, v.contact_stiffness_n_m)):
         big = np.zeros_like(big_m)
-        big[:n, :n] = bridge + nmat.T @ (coef[:, None] * nmat)
-        big[n:, n:] = own + pmat.T @ (coef[:, None] * pmat)
-        big[:n, n:] = -nmat.T @ (coef[:, None] * pmat)
-        big[n:, :n] = big[:n, n:].T
+        big[:n, :n] = bridge
+        big[n:, n:] = own
+        for row, p, coef in zip(nmat, n + v.contact_dof, coefs):
+            big[:n, :n] += coef * np.outer(row, row)
+            big[:n, p] -= coef * row
+            big[p, :n] -= coef * row
+            big[p, p] += coef
         out.append(big)
     return out[0], out[1], out[2], pmat
 
@@ -334,9 +337,13 @@ def _vehicle_factors(system, dt):
         blo[lo:hi], bhi[lo:hi] = lo, hi
     emat = np.diag(s) - s[:, None] * vdinv[np.ix_(v.contact_dof, v.contact_dof)] * s[None, :]
     emat = np.ascontiguousarray(0.5 * (emat + emat.T)) if nw else np.zeros((0, 0))
-    return (np.ascontiguousarray(v.mass), np.ascontiguousarray(v.damping), vdinv, blo, bhi,
-            v.contact_dof, v.contact_stiffness_n_m.astype(float),
-            v.contact_damping_n_s_m.astype(float), None, emat)
+    for j, p in enumerate(v.contact_dof):  # a sprung mass: s - s^2 / d, as divided
+        if bhi[p] - blo[p] == 1:
+            emat[j, j] = s[j] - s[j] * s[j] / dmat[p, p]
+    return (np.ascontiguousarray(v.mass), np.ascontiguousarray(v.damping), vdinv,
+            np.diag(dmat).copy(), blo, bhi, v.contact_dof,
+            v.contact_stiffness_n_m.astype(float), v.contact_damping_n_s_m.astype(float),
+            None, emat)
 
 
 def integrate(model, mass_kg, stiffness_n_m, damping_n_s_m, chainage_m, road_m=None,
@@ -476,7 +483,7 @@ def integrate_vehicles(model: BeamModel, system: VehicleSystem, chainage_m, road
               band_rows(model.banded(model.stiffness_free)), fwd, bwd, dinv, ainv,
               float(model.rayleigh_alpha), float(model.rayleigh_beta))
     veh = list(_vehicle_factors(system, dt))
-    veh[8] = system.mats.static_load_per_g * g
+    veh[9] = system.mats.static_load_per_g * g
     contact = (rows, vals, np.ascontiguousarray(road), np.ascontiguousarray(road_v))
     state = tuple(np.array(s, float, copy=True) for s in initial)
     nq = state[3].size

@@ -15,8 +15,9 @@ S N u)``.
 
 Array layout: ``bridge = (mrows, krows, fwd, bwd, dinv, ainv, alpha, beta)`` (row bands
 of ``M`` and ``K``, Cholesky substitution rows, dense ``A^-1`` or an empty array, Rayleigh
-coefficients); ``veh = (vm, vc, vdinv, blo, bhi, pdof, kt, ct, wload, emat)`` (vehicle
-mass and damping, ``D^-1``, each DOF's block bounds, contact DOF, contact stiffness and
+coefficients); ``veh = (vm, vc, vdinv, vdiag, blo, bhi, pdof, kt, ct, wload, emat)``
+(vehicle mass and damping, ``D^-1``, ``D`` of one-DOF blocks (divided by, as the paper's
+sprung mass always was), each DOF's block bounds, contact DOF, contact stiffness and
 damping, static contact load, ``E``); ``contact = (dofs, shp, road, road_v)`` with free
 DOF indices (-1 constrained) and shape values (N, w, 4) and road elevation/velocity
 (N, w).
@@ -160,12 +161,44 @@ def _columns(dofs, shp, i, act, nact, bridge, e, yp, z):
 
 
 @_jit
+def _capacitance(emat, act, nact, tmat, smat, gam, ya):
+    # Woodbury weights in place: gam = U^T y in, (E_aa^-1 + U^T Z)^-1 U^T y out. With E_aa
+    # diagonal (independent sprung masses) that capacitance matrix is formed directly;
+    # otherwise (I + E_aa U^T Z) g = E_aa U^T y is solved, which needs no inverse of E_aa.
+    diag = True
+    for p in range(nact):
+        for r in range(nact):
+            if p != r and emat[act[p], act[r]] != 0.0:
+                diag = False
+    for p in range(nact):
+        ya[p] = gam[p]
+        for r in range(nact):
+            if diag:
+                smat[p, r] = tmat[p, r]
+            else:
+                smat[p, r] = 1.0 if p == r else 0.0
+                for s in range(nact):
+                    smat[p, r] += emat[act[p], act[s]] * tmat[s, r]
+        if diag:
+            smat[p, p] += 1.0 / emat[act[p], act[p]]
+    if not diag:
+        for p in range(nact):
+            gam[p] = 0.0
+            for r in range(nact):
+                gam[p] += emat[act[p], act[r]] * ya[r]
+    if nact == 1:
+        gam[0] = gam[0] / smat[0, 0]
+    else:
+        _small_solve(smat, gam, nact)
+
+
+@_jit
 def newmark_kernel(bridge, veh, contact, fext, fidx, dt, state, rec, outs):
     """Integrate all steps in place (see the module docstring for the array layout)."""
     # One loop body on purpose (a numba kernel may reach 120 lines): a call of a helper
     # that takes a dozen arrays costs ~0.2 us (reference counts), ~40 % of a step.
     mrows, krows, fwd, bwd, dinv, ainv, alpha, beta = bridge
-    vm, vc, vdinv, blo, bhi, pdof, kt, ct, wload, emat = veh
+    vm, vc, vdinv, vdiag, blo, bhi, pdof, kt, ct, wload, emat = veh
     dofs, shp, road, road_v = contact
     u, v, a, q, qd, qdd = state
     out_q, out_qd, out_qdd, out_c, out_f, out_b = outs
@@ -205,12 +238,15 @@ def newmark_kernel(bridge, veh, contact, fext, fidx, dt, state, rec, outs):
                         on[j] = True
                 p = pdof[j]
                 hq = c1 * q[p] + qd[p]
-                rv[p] += ct[j] * (hq - nth) + kt[j] * road[i, j] + ct[j] * road_v[i, j]
+                rv[p] = rv[p] + ct[j] * (hq - nth) + kt[j] * road[i, j] + ct[j] * road_v[i, j]
                 gj[j] = ct[j] * (nth - hq) - wload[j] - kt[j] * road[i, j] - ct[j] * road_v[i, j]
             for r in range(nq):
-                xq[r] = 0.0
-                for cc in range(blo[r], bhi[r]):
-                    xq[r] += vdinv[r, cc] * rv[cc]
+                if bhi[r] - blo[r] == 1:
+                    xq[r] = rv[r] / vdiag[r]
+                else:
+                    xq[r] = 0.0
+                    for cc in range(blo[r], bhi[r]):
+                        xq[r] += vdinv[r, cc] * rv[cc]
             # Condensed contact forces g_j + s_j (D^-1 r_v)_pj on the deck; banded solve.
             nact = 0
             for j in range(nw):
@@ -234,20 +270,10 @@ def newmark_kernel(bridge, veh, contact, fext, fidx, dt, state, rec, outs):
                             gam[p] += shp[i, act[p], k] * yb[d]
                             for r in range(nact):
                                 tmat[p, r] += shp[i, act[p], k] * z[r, d]
-                for p in range(nact):
-                    ya[p] = 0.0
-                    for r in range(nact):
-                        ya[p] += emat[act[p], act[r]] * gam[r]
-                        smat[p, r] = 1.0 if p == r else 0.0
-                        for s in range(nact):
-                            smat[p, r] += emat[act[p], act[s]] * tmat[s, r]
-                if nact == 1:
-                    ya[0] = ya[0] / smat[0, 0]
-                else:
-                    _small_solve(smat, ya, nact)
+                _capacitance(emat, act, nact, tmat, smat, gam, ya)
                 for p in range(nact):
                     for m in range(n):
-                        yb[m] -= z[p, m] * ya[p]
+                        yb[m] -= z[p, m] * gam[p]
             for m in range(n):
                 an = c0 * (yb[m] - u[m]) - c2 * v[m] - a[m]
                 v[m] += 0.5 * dt * (a[m] + an)
@@ -255,18 +281,18 @@ def newmark_kernel(bridge, veh, contact, fext, fidx, dt, state, rec, outs):
                 u[m] = yb[m]
         # Deck motion under the contacts; vehicle q = D^-1 (r_v + P^T S N u); outputs.
         for j in range(nw):
-            cu, gj[j] = 0.0, 0.0
+            ya[j], gj[j] = 0.0, 0.0
             for k in range(4):
                 if dofs[i, j, k] >= 0:
-                    cu += shp[i, j, k] * u[dofs[i, j, k]]
+                    ya[j] += shp[i, j, k] * u[dofs[i, j, k]]
                     gj[j] += shp[i, j, k] * v[dofs[i, j, k]]
-            out_c[i, j] = cu + road[i, j]
+            out_c[i, j] = ya[j] + road[i, j]
             if i > 0:
-                rv[pdof[j]] += sv[j] * cu
+                rv[pdof[j]] += sv[j] * ya[j]
         for r in range(nq):
             if i > 0:
-                xn = 0.0
-                for cc in range(blo[r], bhi[r]):
+                xn = rv[r] / vdiag[r] if bhi[r] - blo[r] == 1 else 0.0
+                for cc in range(blo[r], bhi[r] if bhi[r] - blo[r] > 1 else blo[r]):
                     xn += vdinv[r, cc] * rv[cc]
                 an = c0 * (xn - q[r]) - c2 * qd[r] - qdd[r]
                 qd[r] += 0.5 * dt * (qdd[r] + an)
@@ -274,7 +300,7 @@ def newmark_kernel(bridge, veh, contact, fext, fidx, dt, state, rec, outs):
             out_q[i, r], out_qd[i, r], out_qdd[i, r] = q[r], qd[r], qdd[r]
         for j in range(nw):
             p = pdof[j]
-            out_f[i, j] = (wload[j] - kt[j] * (q[p] - out_c[i, j])
+            out_f[i, j] = (wload[j] - kt[j] * (q[p] - ya[j] - road[i, j])
                            - ct[j] * (qd[p] - gj[j] - road_v[i, j]))
         for r in range(nrec):
             out_b[i, r] = u[rec[r]] if rec[r] >= 0 else 0.0
