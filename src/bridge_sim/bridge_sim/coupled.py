@@ -406,6 +406,24 @@ def _external_forces(model, bridge_force_n, n_steps):
     return np.ascontiguousarray(fext[:, keep]), free_w[keep].astype(np.int64)
 
 
+def _checked_inputs(system, chainage_m, road_m, road_vel_m_s, dt_s):
+    """Chainage, road and road-rate arrays (N, w) after checking shapes and the step."""
+    x = np.atleast_2d(np.asarray(chainage_m, float))
+    if x.shape[1] != system.mats.contact_dof.size:
+        msg = (f'chainage_m has {x.shape[1]} columns but the vehicles have '
+               f'{system.mats.contact_dof.size} contacts')
+        raise SimulationError(msg)
+    if not (dt_s > 0 and math.isfinite(dt_s)):
+        msg = f'dt_s={dt_s!r} must be positive'
+        raise SimulationError(msg)
+    road = np.zeros_like(x) if road_m is None else np.asarray(road_m, float)
+    road_v = np.zeros_like(x) if road_vel_m_s is None else np.asarray(road_vel_m_s, float)
+    if road.shape != x.shape or road_v.shape != x.shape:
+        msg = f'road arrays {road.shape}, {road_v.shape} must match chainage_m {x.shape}'
+        raise SimulationError(msg)
+    return x, road, road_v
+
+
 def integrate_vehicles(model: BeamModel, system: VehicleSystem, chainage_m, road_m=None,
                        road_vel_m_s=None, *, dt_s: float, gravity_m_s2: float = 9.81,
                        bridge_force_n=None, record_bridge: bool = False,
@@ -448,20 +466,8 @@ def integrate_vehicles(model: BeamModel, system: VehicleSystem, chainage_m, road
         Inconsistent shapes or a bad time step.
 
     """
-    x = np.atleast_2d(np.asarray(chainage_m, float))
+    x, road, road_v = _checked_inputs(system, chainage_m, road_m, road_vel_m_s, dt_s)
     n_steps, nw = x.shape
-    if nw != system.mats.contact_dof.size:
-        msg = (f'chainage_m has {nw} columns but the vehicles have '
-               f'{system.mats.contact_dof.size} contacts')
-        raise SimulationError(msg)
-    if not (dt_s > 0 and math.isfinite(dt_s)):
-        msg = f'dt_s={dt_s!r} must be positive'
-        raise SimulationError(msg)
-    road = np.zeros_like(x) if road_m is None else np.asarray(road_m, float)
-    road_v = np.zeros_like(x) if road_vel_m_s is None else np.asarray(road_vel_m_s, float)
-    if road.shape != x.shape or road_v.shape != x.shape:
-        msg = f'road arrays {road.shape}, {road_v.shape} must match chainage_m {x.shape}'
-        raise SimulationError(msg)
     rows, vals = _wheel_rows(model, x)
     fext, fidx = _external_forces(model, bridge_force_n, n_steps)
     g, dt = float(gravity_m_s2), float(dt_s)

@@ -19,7 +19,8 @@ directly.
 
 An optional fade-in (``ramp_start_m``, ``ramp_m``) multiplies the profile by a raised
 cosine from 0 to 1, so that a vehicle starting at rest in static equilibrium on the
-approach meets the roughness gradually.
+approach meets the roughness gradually. A measured profile (``profile_csv``, see
+:mod:`bridge_sim.measured_profile`) takes the place of the ISO one when configured.
 """
 from __future__ import annotations
 

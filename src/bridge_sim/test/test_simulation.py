@@ -27,17 +27,27 @@ def busy_scenario():
                          exit_m=2.0, seed=5)
 
 
+def busy_truck():
+    """Damped truck on a class B road with Table-2 traffic on the paper's bridge."""
+    return load_scenario('truck_rough_b', speed_m_s=20.0, dt_s=0.002, approach_m=12.0,
+                         traffic=True, damping_ratio=0.02, seed=3)
+
+
 @pytest.mark.parametrize('dense_inverse', [True, False])
-def test_fast_path_equals_dense_reference(monkeypatch, dense_inverse):
+@pytest.mark.parametrize('make', [busy_scenario, busy_truck])
+def test_fast_path_equals_dense_reference(monkeypatch, dense_inverse, make):
     """Banded + Woodbury fast path vs a dense solve of the assembled system, <= 1e-9."""
     if not dense_inverse:
         monkeypatch.setattr(coupled, 'DENSE_INVERSE_MAX_DOF', 0)
-    sc = busy_scenario()
+    sc = make()
     fast = simulate(sc, record_bridge=True)
     ref = simulate(sc, record_bridge=True, reference=True)
-    # Traffic is on the deck while the train crosses (several wheels at once).
+    # Traffic is on the deck while the test vehicle crosses (several wheels at once), and
+    # both of its axles are on the deck together.
     on = (fast.traffic_chainage_m > 0) & (fast.traffic_chainage_m < sc.bridge.length_m)
     assert np.max(on.sum(axis=1)) >= 2
+    both = (fast.chainage_m > 0) & (fast.chainage_m < sc.bridge.length_m)
+    assert np.any(both.all(axis=1))
     for key in ('body_disp_m', 'body_vel_m_s', 'body_acc_m_s2', 'contact_disp_m',
                 'contact_force_n', 'bridge_disp_m', 'traffic_contact_force_n'):
         a, b = getattr(fast, key), getattr(ref, key)

@@ -1,11 +1,14 @@
-"""Two-axle vehicle: statics, rigid-ground modes, energy, convergence, dense reference."""
+"""
+Two-axle vehicle: statics, rigid-ground modes, energy, convergence, sensors.
+
+Its fast path against the dense reference is in ``test_simulation.py``.
+"""
 import dataclasses
 
 import numpy as np
 import pytest
 import scipy.linalg
 
-from bridge_sim import coupled
 from bridge_sim.beam import BeamConfig, BeamModel
 from bridge_sim.scenario import load_scenario
 from bridge_sim.simulation import (combine_vehicles, CoupledState, integrate_vehicles,
@@ -151,24 +154,6 @@ def test_energy_conserved_when_undamped(paper_model):
         energies.append(_energy(paper_model, mats, xs, state))
     np.testing.assert_allclose(energies, energies[0], rtol=1e-10)
     assert np.max(np.abs(state.q)) > 1e-4  # still vibrating
-
-
-@pytest.mark.parametrize('dense_inverse', [True, False])
-def test_fast_path_equals_dense_reference(monkeypatch, dense_inverse):
-    """Truck (damped) on a class B road with Table-2 traffic: fast vs dense, <= 1e-9."""
-    if not dense_inverse:
-        monkeypatch.setattr(coupled, 'DENSE_INVERSE_MAX_DOF', 0)
-    sc = load_scenario('truck_rough_b', speed_m_s=20.0, dt_s=0.002, approach_m=12.0,
-                       traffic=True, damping_ratio=0.02, seed=3)
-    fast = simulate(sc, record_bridge=True)
-    ref = simulate(sc, record_bridge=True, reference=True)
-    both = (fast.chainage_m > 0) & (fast.chainage_m < L)
-    assert np.any(both.all(axis=1))
-    for key in ('body_disp_m', 'body_vel_m_s', 'body_acc_m_s2', 'contact_disp_m',
-                'contact_force_n', 'bridge_disp_m', 'traffic_contact_force_n'):
-        a, b = getattr(fast, key), getattr(ref, key)
-        scale = np.max(np.abs(b - np.mean(b)))
-        assert np.max(np.abs(a - b)) <= 1e-9 * scale, key
 
 
 def test_time_step_convergence_is_second_order(paper_model):

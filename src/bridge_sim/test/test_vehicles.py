@@ -41,8 +41,8 @@ def test_truck_and_van_are_what_their_yaml_says():
     # Soft van: body modes 1-1.5 Hz, axle hop near 10 Hz (Gillespie's ranges).
     f = van.frequencies_hz()
     assert 1.0 < f[0] < f[1] < 1.5 and 8.0 < f[2] < f[3] < 11.0
-    assert [s.name for s in truck.sensors()] == ['body_front', 'body_rear', 'axle_front',
-                                                'axle_rear']
+    names = [s.name for s in truck.sensors()]
+    assert names == ['body_front', 'body_rear', 'axle_front', 'axle_rear']
 
 
 AXLE = {'position_m': 2.0, 'mass_kg': 1000.0, 'suspension_stiffness_n_m': 1e6,
