@@ -270,7 +270,10 @@ def newmark_kernel(bridge, veh, contact, fext, fidx, dt, state, rec, outs):
                             gam[p] += shp[i, act[p], k] * yb[d]
                             for r in range(nact):
                                 tmat[p, r] += shp[i, act[p], k] * z[r, d]
-                _capacitance(emat, act, nact, tmat, smat, gam, ya)
+                if nact == 1:  # the common case, without a call
+                    gam[0] = gam[0] / (tmat[0, 0] + 1.0 / emat[act[0], act[0]])
+                else:
+                    _capacitance(emat, act, nact, tmat, smat, gam, ya)
                 for p in range(nact):
                     for m in range(n):
                         yb[m] -= z[p, m] * gam[p]
