@@ -80,7 +80,7 @@ class VehicleSystem(NamedTuple):
     blocks: tuple
 
 
-def combine_vehicles(vehicles) -> VehicleSystem:
+def combine_vehicles(vehicles: list) -> VehicleSystem:
     """
     Stack vehicles into one block-diagonal system (contacts in the given order).
 
@@ -227,8 +227,8 @@ def _static_vehicles(system, contact_u, road, road_v):
     return q, qd
 
 
-def static_state_system(model, system, chainage_m, road_m, road_vel_m_s, *,
-                        gravity_m_s2=9.81):
+def static_state_system(model: BeamModel, system: VehicleSystem, chainage_m, road_m,
+                        road_vel_m_s, *, gravity_m_s2: float = 9.81) -> CoupledState:
     """
     Return the static equilibrium of bridge and vehicles under gravity at ``chainage_m``.
 
@@ -261,7 +261,8 @@ def static_state_system(model, system, chainage_m, road_m, road_vel_m_s, *,
     return CoupledState(u, np.zeros(n), np.zeros(n), q, qd, np.zeros(q.size))
 
 
-def static_state(model, mass_kg, chainage_m, road_m, road_vel_m_s, *, gravity_m_s2=9.81):
+def static_state(model: BeamModel, mass_kg, chainage_m, road_m, road_vel_m_s, *,
+                 gravity_m_s2: float = 9.81) -> CoupledState:
     """
     Return the static equilibrium of bridge and sprung masses under gravity.
 
@@ -321,8 +322,8 @@ def _effective_factors(model, dt):
     return fwd, bwd, dinv, ainv
 
 
-def _vehicle_factors(system, dt):
-    """Kernel tuple of the vehicles: own matrices, D^-1, blocks, contacts, E."""
+def _vehicle_factors(system, dt, g):
+    """Kernel tuple of the vehicles: own matrices, D^-1, D, blocks, contacts, loads, E."""
     v = system.mats
     c0, c1 = 4.0 / dt ** 2, 2.0 / dt
     nq, nw = v.mass.shape[0], v.contact_dof.size
@@ -343,12 +344,13 @@ def _vehicle_factors(system, dt):
     return (np.ascontiguousarray(v.mass), np.ascontiguousarray(v.damping), vdinv,
             np.diag(dmat).copy(), blo, bhi, v.contact_dof,
             v.contact_stiffness_n_m.astype(float), v.contact_damping_n_s_m.astype(float),
-            None, emat)
+            v.static_load_per_g * g, emat)
 
 
-def integrate(model, mass_kg, stiffness_n_m, damping_n_s_m, chainage_m, road_m=None,
-              road_vel_m_s=None, *, dt_s, gravity_m_s2=9.81, bridge_force_n=None,
-              record_bridge=False, initial=None, reference=False):
+def integrate(model: BeamModel, mass_kg, stiffness_n_m, damping_n_s_m, chainage_m,
+              road_m=None, road_vel_m_s=None, *, dt_s: float, gravity_m_s2: float = 9.81,
+              bridge_force_n=None, record_bridge: bool = False,
+              initial: CoupledState | None = None, reference: bool = False) -> CoupledResponse:
     """
     Integrate bridge and sprung masses over prescribed wheel chainage histories.
 
@@ -488,13 +490,12 @@ def integrate_vehicles(model: BeamModel, system: VehicleSystem, chainage_m, road
     bridge = (band_rows(model.banded(model.mass_free)),
               band_rows(model.banded(model.stiffness_free)), fwd, bwd, dinv, ainv,
               float(model.rayleigh_alpha), float(model.rayleigh_beta))
-    veh = list(_vehicle_factors(system, dt))
-    veh[9] = system.mats.static_load_per_g * g
+    veh = _vehicle_factors(system, dt, g)
     contact = (rows, vals, np.ascontiguousarray(road), np.ascontiguousarray(road_v))
     state = tuple(np.array(s, float, copy=True) for s in initial)
     nq = state[3].size
     outs = tuple(np.empty((n_steps, k)) for k in (nq, nq, nq, nw, nw))
     out_b = np.empty((n_steps, rec.size)) if record_bridge else np.empty((0, 0))
-    newmark_kernel(bridge, tuple(veh), contact, fext, fidx, dt, state, rec,
+    newmark_kernel(bridge, veh, contact, fext, fidx, dt, state, rec,
                    outs + (out_b,))
     return CoupledResponse(*outs, out_b if record_bridge else None, CoupledState(*state))

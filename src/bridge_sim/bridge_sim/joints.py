@@ -110,7 +110,7 @@ class JointsConfig:
                 'bumps': [b.to_dict() for b in self.bumps]}
 
 
-def bump_profile(joints, x_m):
+def bump_profile(joints, x_m) -> tuple:
     """
     Return the elevation and slope of the bumps at chainages ``x_m``.
 

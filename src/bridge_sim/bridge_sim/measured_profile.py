@@ -49,7 +49,7 @@ def _read_cached(path, mtime_ns):
     return data
 
 
-def read_profile_csv(path):
+def read_profile_csv(path) -> tuple:
     """
     Read and check a profile CSV.
 
@@ -106,7 +106,7 @@ class MeasuredProfile:
 
     """
 
-    def __init__(self, x_m, elevation_m):
+    def __init__(self, x_m, elevation_m) -> None:
         x = np.asarray(x_m, float)
         z = np.asarray(elevation_m, float)
         if x.ndim != 1 or x.shape != z.shape or x.size < 2 or np.any(np.diff(x) <= 0):
@@ -119,7 +119,7 @@ class MeasuredProfile:
         self._slope = self._spline.derivative()
 
     @classmethod
-    def from_csv(cls, path):
+    def from_csv(cls, path) -> 'MeasuredProfile':
         """Return the profile of a CSV file (see :func:`read_profile_csv`)."""
         return cls(*read_profile_csv(path))
 
@@ -133,7 +133,7 @@ class MeasuredProfile:
         """Return the standard deviation (m) of the samples."""
         return float(np.std(self.elevation_samples_m))
 
-    def evaluate(self, x_m):
+    def evaluate(self, x_m) -> tuple:
         """Return ``(z_m, dz_dx)`` at chainages ``x_m`` (end values held outside)."""
         x = np.asarray(x_m, float)
         xc = np.clip(x, self.x_m[0], self.x_m[-1])
@@ -145,7 +145,7 @@ class MeasuredProfile:
         return self.evaluate(x_m)[0]
 
 
-def resolve_csv_path(path, base_dir=None):
+def resolve_csv_path(path: str, base_dir=None) -> str:
     """
     Return ``path`` made absolute against ``base_dir`` (the scenario YAML's folder).
 

@@ -259,7 +259,7 @@ def _traffic_motion(scenario, kin, x_test, pass_index):
     return n_spin, x_all, speeds, others, other_speeds
 
 
-def road_under(scenario, x_m, *, pass_index=0):
+def road_under(scenario, x_m, *, pass_index: int = 0) -> tuple:
     """
     Return the road elevation and slope of a scenario at chainages ``x_m``.
 

@@ -146,7 +146,8 @@ def ground_stiffness(mats: VehicleMatrices) -> np.ndarray:
     return k
 
 
-def static_loads_per_g(mass, stiffness, contact_dof, contact_stiffness, vertical):
+def static_loads_per_g(mass, stiffness, contact_dof, contact_stiffness,
+                       vertical) -> np.ndarray:
     """
     Return the static contact forces per unit gravity of a vehicle on a rigid road.
 
@@ -175,7 +176,7 @@ def static_loads_per_g(mass, stiffness, contact_dof, contact_stiffness, vertical
     return -np.asarray(contact_stiffness) * q[np.asarray(contact_dof)]
 
 
-def register(name, *aliases):
+def register(name: str, *aliases: str):
     """
     Register a :class:`VehicleModel` subclass under its scenario ``model:`` name.
 
@@ -249,7 +250,7 @@ class AccelerometerSpec(NamedTuple):
     axle: int = 0
 
     @classmethod
-    def from_dict(cls, d, n_axles):
+    def from_dict(cls, d, n_axles: int) -> 'AccelerometerSpec':
         """
         Build from ``{name, on, position_m}`` (body) or ``{name, on: axle, axle}``.
 
@@ -296,7 +297,7 @@ class AccelerometerSpec(NamedTuple):
         return {'name': self.name, 'on': 'body', 'position_m': self.position_m}
 
 
-def parse_accelerometers(items, n_axles):
+def parse_accelerometers(items, n_axles: int) -> tuple:
     """
     Return the accelerometer specs of a ``vehicle.accelerometers`` list (unique names).
 

@@ -60,7 +60,8 @@ class SprungMass:
                 'damping_n_s_m': self.damping_n_s_m}
 
 
-def sprung_mass_matrices(mass_kg, stiffness_n_m, damping_n_s_m, offsets_m=None):
+def sprung_mass_matrices(mass_kg, stiffness_n_m, damping_n_s_m,
+                         offsets_m=None) -> VehicleMatrices:
     """
     Return the matrices of independent sprung masses (one DOF and one contact each).
 

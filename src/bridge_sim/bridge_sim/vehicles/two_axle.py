@@ -111,7 +111,7 @@ class TwoAxleVehicle(VehicleModel):
         """Return body plus axle masses (kg)."""
         return self.body_mass_kg + sum(a.mass_kg for a in self.axles)
 
-    def matrices(self):
+    def matrices(self) -> VehicleMatrices:
         """Return the :class:`~bridge_sim.vehicles.base.VehicleMatrices` (z, theta, y_i)."""
         na = self.n_axles
         n = 2 + na
@@ -133,7 +133,7 @@ class TwoAxleVehicle(VehicleModel):
         loads = static_loads_per_g(mass, stiff, dof, kt, vertical)
         return VehicleMatrices(mass, damp, stiff, dof, kt, ct, offsets, loads)
 
-    def sensors(self):
+    def sensors(self) -> tuple:
         """Return the accelerometers (default: one, name '', on the body above axle 0)."""
         n = 2 + self.n_axles
         front = self.axles[0].position_m
