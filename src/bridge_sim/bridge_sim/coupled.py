@@ -80,6 +80,15 @@ class VehicleSystem(NamedTuple):
     blocks: tuple
 
 
+def _split_blocks(v, start):
+    """Contiguous DOF ranges of a vehicle that its matrices do not couple (e.g. a train)."""
+    link = (np.abs(v.mass) + np.abs(v.damping) + np.abs(v.stiffness)) != 0.0
+    n = v.mass.shape[0]
+    cuts = [r for r in range(1, n) if not (link[:r, r:].any() or link[r:, :r].any())]
+    edges = [0] + cuts + [n]
+    return [(start + lo, start + hi) for lo, hi in zip(edges[:-1], edges[1:])]
+
+
 def combine_vehicles(vehicles: list) -> VehicleSystem:
     """
     Stack vehicles into one block-diagonal system (contacts in the given order).
@@ -109,7 +118,7 @@ def combine_vehicles(vehicles: list) -> VehicleSystem:
                                   v.contact_damping_n_s_m, v.contact_offset_m,
                                   v.static_load_per_g)):
             p.append(np.asarray(arr))
-        blocks.append((start, start + size))
+        blocks.extend(_split_blocks(v, start))
         start += size
     cat = [np.concatenate(p) if p else np.zeros(0) for p in parts]
     mats = VehicleMatrices(*big, cat[0].astype(np.int64), *cat[1:])
@@ -330,9 +339,11 @@ def _vehicle_factors(system, dt, g):
     s = v.contact_stiffness_n_m + c1 * v.contact_damping_n_s_m
     dmat = c0 * v.mass + c1 * v.damping + v.stiffness
     np.add.at(dmat, (v.contact_dof, v.contact_dof), s)
-    vdinv = np.zeros((nq, nq))
+    vdinv, vdiag = np.zeros((nq, nq)), np.ones(nq)
     blo, bhi = np.zeros(nq, np.int64), np.zeros(nq, np.int64)
     for lo, hi in system.blocks:
+        if hi - lo == 1:
+            vdiag[lo] = dmat[lo, lo]
         vdinv[lo:hi, lo:hi] = (1.0 / dmat[lo, lo] if hi - lo == 1
                                else np.linalg.inv(dmat[lo:hi, lo:hi]))
         blo[lo:hi], bhi[lo:hi] = lo, hi
@@ -342,7 +353,7 @@ def _vehicle_factors(system, dt, g):
         if bhi[p] - blo[p] == 1:
             emat[j, j] = s[j] - s[j] * s[j] / dmat[p, p]
     return (np.ascontiguousarray(v.mass), np.ascontiguousarray(v.damping), vdinv,
-            np.diag(dmat).copy(), blo, bhi, v.contact_dof,
+            vdiag, blo, bhi, v.contact_dof,
             v.contact_stiffness_n_m.astype(float), v.contact_damping_n_s_m.astype(float),
             v.static_load_per_g * g, emat)
 

@@ -17,7 +17,7 @@ Array layout: ``bridge = (mrows, krows, fwd, bwd, dinv, ainv, alpha, beta)`` (ro
 of ``M`` and ``K``, Cholesky substitution rows, dense ``A^-1`` or an empty array, Rayleigh
 coefficients); ``veh = (vm, vc, vdinv, vdiag, blo, bhi, pdof, kt, ct, wload, emat)``
 (vehicle mass and damping, ``D^-1``, ``D`` of one-DOF blocks (divided by, as the paper's
-sprung mass always was), each DOF's block bounds, contact DOF, contact stiffness and
+sprung mass always was; 1 elsewhere), each DOF's block bounds, contact DOF, contact stiffness and
 damping, static contact load, ``E``); ``contact = (dofs, shp, road, road_v)`` with free
 DOF indices (-1 constrained) and shape values (N, w, 4) and road elevation/velocity
 (N, w).
@@ -241,8 +241,8 @@ def newmark_kernel(bridge, veh, contact, fext, fidx, dt, state, rec, outs):
                 rv[p] = rv[p] + ct[j] * (hq - nth) + kt[j] * road[i, j] + ct[j] * road_v[i, j]
                 gj[j] = ct[j] * (nth - hq) - wload[j] - kt[j] * road[i, j] - ct[j] * road_v[i, j]
             for r in range(nq):
-                if bhi[r] - blo[r] == 1:
-                    xq[r] = rv[r] / vdiag[r]
+                if bhi[r] - blo[r] == 1:  # divided below, (s r_v) / d as a sprung mass is
+                    xq[r] = rv[r]
                 else:
                     xq[r] = 0.0
                     for cc in range(blo[r], bhi[r]):
@@ -253,7 +253,8 @@ def newmark_kernel(bridge, veh, contact, fext, fidx, dt, state, rec, outs):
                 if on[j]:
                     for k in range(4):
                         if dofs[i, j, k] >= 0:
-                            rb[dofs[i, j, k]] += shp[i, j, k] * (gj[j] + sv[j] * xq[pdof[j]])
+                            rb[dofs[i, j, k]] += shp[i, j, k] * (
+                                gj[j] + sv[j] * xq[pdof[j]] / vdiag[pdof[j]])
                     if emat[j, j] > 0.0:
                         act[nact] = j
                         nact += 1
