@@ -44,6 +44,28 @@ class Recorder:
     def publish_clock(self, t_ns):
         self.clocks.append((self.clock.now, t_ns))
 
+    def wait_for_acks(self, timeout_s):
+        return True
+
+
+class SlowSubscriber(Recorder):
+    """Acknowledges each batch ``ack_s`` seconds after the wait starts."""
+
+    def __init__(self, clock, ack_s):
+        super().__init__(clock)
+        self.ack_s = ack_s
+        self.waits = []          # messages published since the previous wait, at each wait
+
+    def publish_raw(self, topic, data):
+        super().publish_raw(topic, data)
+        self.unacked = getattr(self, 'unacked', 0) + 1
+
+    def wait_for_acks(self, timeout_s):
+        self.waits.append(self.unacked)
+        self.unacked = 0
+        self.clock.now += self.ack_s
+        return True
+
 
 def _messages(n=400, rate_hz=1000):
     t_ns = 5 * 10**9 + np.arange(n, dtype=np.int64) * (10**9 // rate_hz)
@@ -103,12 +125,65 @@ def test_catch_up_burst_is_capped(monkeypatch):
     assert np.sum(gaps > 2e-3) == 1 and np.allclose(gaps[101 + 50:], 1e-3)
 
 
+def test_acknowledgements_pace_the_player_and_it_warns_once(monkeypatch):
+    """A subscriber slower than the schedule slows the player down; nothing runs ahead."""
+    from modeshape_estimator import play_cli
+    fake = FakeTime()
+    monkeypatch.setattr(play_cli, 'time', fake)
+    msgs, _ = _messages(n=1000)                   # 1 ms apart
+    node = SlowSubscriber(fake, ack_s=0.2)
+    slow = []
+    done = play_cli.play(node, iter(msgs), rate=1.0, clock_hz=0.0, ack_every=100,
+                         on_slow=slow.append)
+    assert done.count == 1000 and done.slowed
+    assert node.waits == [100] * 10              # never more than one batch unacknowledged
+    # first batch: 99 gaps of 1 ms paced, then the 0.2 s wait: 100 messages in 0.299 s
+    assert slow == [pytest.approx(100 / (0.099 + 0.2))]
+    wall = np.array([s[0] for s in node.sent])
+    # each of the 9 waits inside the drive turns one 1 ms gap into 0.2 s
+    assert wall[-1] - wall[0] == pytest.approx(0.999 + 9 * (0.2 - 0.001))
+    fast = SlowSubscriber(FakeTime(), ack_s=0.01)       # within --max-lag: no warning
+    monkeypatch.setattr(play_cli, 'time', fast.clock)
+    slow.clear()
+    done = play_cli.play(fast, iter(msgs), rate=1.0, clock_hz=0.0, ack_every=100,
+                         on_slow=slow.append)
+    assert not done.slowed and slow == []
+
+
+class FakeGraph:
+    """``unsubscribed()`` answers from a timeline of (wall time, subscribed topics)."""
+
+    def __init__(self, clock, timeline, topics=('/a', '/b', '/c')):
+        self.clock, self.timeline, self.topic_names = clock, timeline, list(topics)
+
+    def unsubscribed(self):
+        have = set()
+        for t, topics in self.timeline:
+            if self.clock.now >= t:
+                have = set(topics)
+        return [t for t in self.topic_names if t not in have]
+
+
+def test_wait_for_subscribers_until_all_or_settled_or_timeout(monkeypatch):
+    from modeshape_estimator import play_cli
+    for timeline, waited, lonely in (
+            ([(0.5, ['/a']), (0.7, ['/a', '/b', '/c'])], 0.7, []),   # all: at once
+            ([(0.5, ['/a']), (0.8, ['/a', '/b'])], 0.8 + 1.0, ['/c']),  # settled 1 s
+            ([], 10.0, ['/a', '/b', '/c'])):                            # none: timeout
+        fake = FakeTime()
+        monkeypatch.setattr(play_cli, 'time', fake)
+        start = fake.now
+        graph = FakeGraph(fake, [(start + t, topics) for t, topics in timeline])
+        assert play_cli.wait_for_subscribers(graph, 10.0, settle_s=1.0) == lonely
+        assert fake.now - start == pytest.approx(waited, abs=0.041)    # 2 polls of 20 ms
+
+
 @pytest.mark.dds
 def test_play_publishes_every_message_byte_for_byte(tmp_path):
     if not PLAY.exists():
         pytest.fail(f'{PLAY} is not built; run make build')
     import rclpy
-    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
     from nav_msgs.msg import Odometry
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import Imu
@@ -121,18 +196,25 @@ def test_play_publishes_every_message_byte_for_byte(tmp_path):
     path = tmp_path / 'drive'
     with db.DriveBagWriter(path) as bag:
         bag.write_imu(t_ns, f)
+        bag.write_imu(t_ns[::2], -f[::2], topic='/vehicle/rear/imu')    # a second vehicle IMU
         bag.write_odometry(t_ns[::20], np.linspace(-1, 5, n // 20), np.full(n // 20, 2.0))
         bag.write_scenario('name: test\n')
     imu_bytes = db.encode_imu(t_ns, f)
 
+    rear_bytes = db.encode_imu(t_ns[::2], -f[::2])
+
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     node = rclpy.create_node('play_test_listener', context=ctx)
-    got = {'imu': [], 'odom': [], 'clock': [], 'scenario': []}
-    reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+    got = {'imu': [], 'rear': [], 'odom': [], 'clock': [], 'scenario': []}
+    # KEEP_ALL: the listener queues what it has not handled yet instead of dropping the oldest,
+    # so on a busy machine the only way to lose a message is the player's (not acknowledged)
+    reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                          history=HistoryPolicy.KEEP_ALL)
     latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
     node.create_subscription(Imu, '/vehicle/imu', got['imu'].append, reliable, raw=True)
+    node.create_subscription(Imu, '/vehicle/rear/imu', got['rear'].append, reliable, raw=True)
     node.create_subscription(Odometry, '/vehicle/odom', got['odom'].append, reliable,
                              raw=True)
     node.create_subscription(Clock, '/clock', got['clock'].append, reliable)
@@ -145,7 +227,8 @@ def test_play_publishes_every_message_byte_for_byte(tmp_path):
                             env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     try:
         deadline = time.monotonic() + 60
-        while time.monotonic() < deadline and (len(got['imu']) < n or proc.poll() is None):
+        while time.monotonic() < deadline and (len(got['imu']) < n or len(got['rear']) < n // 2
+                                               or proc.poll() is None):
             executor.spin_once(timeout_sec=0.05)
         out, err = proc.communicate(timeout=30)
         assert proc.returncode == 0, err.decode()
@@ -155,6 +238,7 @@ def test_play_publishes_every_message_byte_for_byte(tmp_path):
         node.destroy_node()
         rclpy.shutdown(context=ctx)
     assert got['imu'] == imu_bytes, 'every Imu message arrives, in order, unchanged'
+    assert got['rear'] == rear_bytes, 'every topic of the bag is played'
     assert len(got['odom']) == n // 20
     assert [m.data for m in got['scenario']] == ['name: test\n']
     clock = np.array([c.clock.sec * 10**9 + c.clock.nanosec for c in got['clock']])
