@@ -172,7 +172,7 @@ class BagPlayer(Node):
 
     @property
     def topic_names(self):
-        """The played topics (without the generated ``/clock``)."""
+        """Return the played topics (without the generated ``/clock``)."""
         return list(self._pubs)
 
 
