@@ -21,6 +21,11 @@ Signal chain, in this order, for an input sampled at ``input_rate_hz``:
 5. dropouts: with ``dropout_probability`` per output sample a burst of
    ``dropout_burst_samples`` consecutive output samples is lost (absent from the output).
 
+Named presets (:data:`PRESETS`, :meth:`AccelerometerConfig.preset`, and the parameter files
+``driveby_bringup/config/sensor_<name>.yaml``): ``mems``, the defaults, a good MEMS sensor
+(ADXL355 class, 25 ug/sqrt(Hz)); ``seismic``, a force-balance accelerometer of the class used
+for structural and strong-motion monitoring (0.1 ug/sqrt(Hz), +/-2 g, 24-bit digitiser).
+
 ``ideal: true`` turns steps 3-5 off. Each random stream (noise, bias walk, dropouts) has its
 own generator and draws exactly one number per kept input sample, so the output does not
 depend on how the input is split into calls of :meth:`Accelerometer.process`.
@@ -125,6 +130,45 @@ class AccelerometerConfig(DictConfig):
     def replace(self, **changes: Any) -> 'AccelerometerConfig':
         """Return a copy with some fields changed (validated)."""
         return dataclasses.replace(self, **changes)
+
+    @classmethod
+    def preset(cls, name: str, **changes: Any) -> 'AccelerometerConfig':
+        """
+        Return the named sensor preset (see :data:`PRESETS`), with some fields changed.
+
+        Parameters
+        ----------
+        name : str
+            A key of :data:`PRESETS` (``'mems'``, ``'seismic'``).
+        **changes
+            Fields to change from the preset (validated).
+
+        Returns
+        -------
+        AccelerometerConfig
+
+        Raises
+        ------
+        ConfigError
+            For an unknown name or a bad field.
+
+        """
+        if name not in PRESETS:
+            msg = f'accelerometer preset {name!r} is not one of {", ".join(PRESETS)}'
+            raise ConfigError(msg)
+        return cls(**{**PRESETS[name], **changes})
+
+
+PRESETS = {
+    # ADXL355-class MEMS: the defaults of AccelerometerConfig
+    'mems': {},
+    # force-balance (servo) accelerometer, seismic grade: 0.1 ug/sqrt(Hz) self-noise, +/-2 g
+    # full scale, 24-bit digitiser, zero offset and drift of a calibrated, temperature-stable
+    # servo sensor, 0.05 % scale-factor error
+    'seismic': {'noise_density_ug_rthz': 0.1, 'bias_ug': 50.0, 'bias_walk_ug_rts': 0.1,
+                'scale_factor_error': 0.0005, 'range_g': 2.0, 'resolution_bits': 24},
+}
+"""Named accelerometer presets: fields that differ from :class:`AccelerometerConfig`'s."""
 
 
 def decimation_factor(input_rate_hz: float, output_rate_hz: float) -> int:
