@@ -10,11 +10,17 @@ BUILD_STAMP := ros2_ws/install/.built
 SOURCES := $(shell find src -type f \( -name '*.py' -o -name '*.yaml' -o -name '*.xml' -o -name '*.cfg' \) -not -path '*/__pycache__/*' 2>/dev/null)
 
 # demo options (see README): SPEED=m/s ROUGHNESS=none|A..H TRAFFIC=1 RTF=real-time factor
+# SENSOR=seismic|mems VEHICLE=paper|van|truck JOINTS=0|1
 SPEED ?=
 ROUGHNESS ?=
 TRAFFIC ?=
 RTF ?=
+SENSOR ?=
+VEHICLE ?=
+JOINTS ?=
 PYTEST_ARGS ?=
+# test workers (pytest-xdist, one DDS domain each); 1 = in this process
+JOBS ?= 2
 
 .PHONY: all venv build demo test reproduce bench lint clean
 
@@ -36,11 +42,14 @@ $(BUILD_STAMP): $(STAMP) $(SOURCES)
 	@cd ros2_ws && flock .build.lock ./run.sh colcon build --symlink-install \
 		--event-handlers console_direct- > log/colcon-build.txt 2>&1 \
 		|| { tail -n 40 log/colcon-build.txt; exit 1; }
+	@# compile every numba kernel now (cache: ros2_ws/build/numba_cache), not in the first drive
+	$(RUN) python ros2_ws/scripts/warm_numba.py
 	@touch $@
 
 demo: build
 	$(RUN) python ros2_ws/scripts/demo.py --speed "$(SPEED)" --roughness "$(ROUGHNESS)" \
-		--traffic "$(TRAFFIC)" --rtf "$(RTF)" --out out/demo
+		--traffic "$(TRAFFIC)" --rtf "$(RTF)" --sensor "$(SENSOR)" --vehicle "$(VEHICLE)" \
+		--joints "$(JOINTS)" --out out/demo
 
 test: build
 	$(RUN) python -m pytest -q $(PYTEST_ARGS)

@@ -4,15 +4,20 @@
 Starts bridge_sim_node, vehicle_sensor_node and modeshape_estimator_node as separate
 processes over Fast DDS on a private domain (``driveby_bringup.local_graph``, the same YAML files
 as ``ros2 launch bridge_sim drive.launch.py``), with sim time, on the seed paper's case
-(30 m simply supported bridge, 2 m/s, smooth road, default MEMS accelerometer). Prints the
-vehicle's progress while it crosses, then the identified modes (frequency, MAC, the paper's
-Eq. 39 measure and the paper's own value for that case), and leaves in ``--out``:
+(30 m simply supported bridge, 2 m/s, smooth road) measured by a seismic-grade force-balance
+accelerometer (``--sensor seismic``, the parameter file ``sensor_seismic.yaml``; ``--sensor
+mems`` shows the limit of the MEMS default of vehicle_sensor_node). Prints the vehicle's
+progress while it crosses, then the identified modes (frequency, MAC, the paper's Eq. 39
+measure and the paper's own value for that case) and the sensor used, and leaves in ``--out``:
 ``result.json``, ``shapes.png``, ``spectrum.png``, ``passage_bag/`` (the estimator's input,
 as received) and ``logs/``. Exit code 0, or 1 with a one-line reason.
 
 Options (an empty string means the default): ``--speed`` m/s, ``--roughness`` none|A..H,
 ``--traffic`` 1 (the paper's Table 2 traffic), ``--rtf`` real-time factor (default 1.5,
-lossless with slack for other load; see bridge_sim.node).
+lossless with slack for other load; see bridge_sim.node), ``--sensor`` seismic|mems,
+``--vehicle`` paper|van|truck and ``--joints`` 0|1 (the named scenarios ``paper_joints``,
+``van``, ``van_joints``, ``truck``, ``truck_joints``; the vehicle's accelerometers are the
+scenario's ``vehicle.accelerometers``).
 """
 import argparse
 import json
@@ -21,10 +26,15 @@ from pathlib import Path
 import shutil
 import sys
 import time
+from typing import NamedTuple, Optional
 
 DEFAULT_RTF = 1.5
 ESTIMATOR = 'modeshape_estimator_node'
 ROUGHNESS = ('none', 'A', 'B', 'C', 'D', 'E', 'F', 'G', 'H')
+VEHICLES = ('paper', 'van', 'truck')
+SENSORS = {'seismic': 'seismic-grade force-balance accelerometer, 0.1 ug/sqrt(Hz)',
+           'mems': 'MEMS accelerometer (ADXL355 class), 25 ug/sqrt(Hz)'}
+DEFAULT_SENSOR = 'seismic'
 # The seed paper's MAC values (its Eq. 39), modes 1-3: Table 1 (smooth road, speed in m/s),
 # Sec. 5.3 (2 m/s with the Table 2 traffic) and Sec. 5.4 (2 m/s, ISO class A road).
 PAPER_TABLE1 = {2.0: (0.9984, 0.9999, 0.9981), 4.0: (0.9998, 0.9955, 0.8858),
@@ -44,6 +54,10 @@ def parse_args(argv):
     p.add_argument('--roughness', default='', help='none or ISO 8608 class A-H (default none)')
     p.add_argument('--traffic', default='', help='1 = the paper\'s random traffic (default 0)')
     p.add_argument('--rtf', default='', help=f'real-time factor (default {DEFAULT_RTF})')
+    p.add_argument('--sensor', default='',
+                   help=f'accelerometer preset: {" or ".join(SENSORS)} (default {DEFAULT_SENSOR})')
+    p.add_argument('--vehicle', default='', help='paper, van or truck (default paper)')
+    p.add_argument('--joints', default='', help='1 = expansion joints at the ends (default 0)')
     p.add_argument('--out', default='out/demo', help='output folder (default out/demo)')
     args = p.parse_args(argv)
     try:
@@ -63,16 +77,36 @@ def parse_args(argv):
     if roughness not in ROUGHNESS:
         msg = f'--roughness {args.roughness!r} must be one of {", ".join(ROUGHNESS)}'
         raise DemoError(msg)
-    traffic = args.traffic.strip().lower()
-    if traffic not in ('', '0', '1', 'true', 'false', 'yes', 'no'):
-        msg = f'--traffic {args.traffic!r} must be 1 or 0'
+    sensor = args.sensor.strip().lower() or DEFAULT_SENSOR
+    if sensor not in SENSORS:
+        msg = f'--sensor {args.sensor!r} must be one of {", ".join(SENSORS)}'
+        raise DemoError(msg)
+    vehicle = args.vehicle.strip().lower() or 'paper'
+    if vehicle not in VEHICLES:
+        msg = f'--vehicle {args.vehicle!r} must be one of {", ".join(VEHICLES)}'
         raise DemoError(msg)
     return argparse.Namespace(speed=speed, rtf=rtf, roughness=roughness,
-                              traffic=traffic in ('1', 'true', 'yes'), out=Path(args.out))
+                              traffic=_flag(args.traffic, '--traffic'), sensor=sensor,
+                              vehicle=vehicle, joints=_flag(args.joints, '--joints'),
+                              out=Path(args.out))
+
+
+def _flag(text, option):
+    """Return the boolean of a 0/1 option (empty: False)."""
+    value = text.strip().lower()
+    if value not in ('', '0', '1', 'true', 'false', 'yes', 'no'):
+        msg = f'{option} {text!r} must be 1 or 0'
+        raise DemoError(msg)
+    return value in ('1', 'true', 'yes')
 
 
 def choose_scenario(opts):
     """Return (scenario name, bridge_sim_node overrides, the paper's MAC values or None)."""
+    if opts.vehicle != 'paper' or opts.joints:
+        name = opts.vehicle + ('_joints' if opts.joints else '')
+        params = {'scenario': name, 'speed_m_s': opts.speed, 'roughness': opts.roughness,
+                  'traffic': 'paper' if opts.traffic else 'none'}
+        return name, params, None
     if opts.roughness != 'none':
         name = 'paper_rough_a'
     elif opts.traffic:
@@ -120,19 +154,30 @@ def _progress_printer():
     return on_line
 
 
-def run(opts):
-    """Run the graph once; return the result document (dict)."""
+class Plan(NamedTuple):
+    """What one demo run drives: the scenario and the parameters derived from it."""
+
+    name: str
+    sim_params: dict
+    paper: Optional[tuple]
+    scenario: object
+    fe_hz: list
+    vehicle_hz: float
+    crossing_s: float
+    accelerometers: list
+
+
+def plan_drive(opts):
+    """Load the scenario of ``opts``; return its :class:`Plan` or raise :class:`DemoError`."""
     from bridge_sim.beam import BeamModel
     from bridge_sim.errors import BridgeSimError
-    from driveby_bringup.local_graph import config_file, LocalGraph
-    from bridge_sim.scenario import load_scenario
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-    from std_msgs.msg import String
-
-    from driveby_ros.qos import latched_qos
+    from bridge_sim.scenario import list_scenarios, load_scenario
 
     name, sim_params, paper = choose_scenario(opts)
+    if name not in list_scenarios():
+        msg = (f'scenario {name!r} (--vehicle {opts.vehicle} --joints {int(opts.joints)}) is '
+               f'not installed; named scenarios: {", ".join(list_scenarios())}')
+        raise DemoError(msg)
     overrides = {'speed_m_s': opts.speed, 'traffic': opts.traffic,
                  'roughness': opts.roughness}
     try:
@@ -143,14 +188,52 @@ def run(opts):
     axle = scenario.vehicle.axles[0]       # the test vehicle's suspension, known to the user
     vehicle_hz = round(math.sqrt(axle.stiffness_n_m / axle.mass_kg) / (2.0 * math.pi), 4)
     crossing_s = (scenario.approach_m + scenario.bridge.length_m + scenario.exit_m) / opts.speed
-    print(f'demo: scenario {name}: {scenario.bridge.length_m:g} m bridge, '
-          f'{opts.speed:g} m/s, road {opts.roughness}, traffic '
-          f'{"on" if opts.traffic else "off"}, default MEMS sensor; real-time factor '
-          f'{opts.rtf:g} (about {crossing_s / opts.rtf:.0f} s of driving)', flush=True)
+    names = list(getattr(scenario.vehicle, 'accelerometers', None) or [])
+    return Plan(name, sim_params, paper, scenario, fe_hz, vehicle_hz, crossing_s, names)
 
+
+def _start_nodes(graph, opts, plan, wait):
+    """Start the estimator and the sensor node, wait for them, then start the simulator."""
+    from driveby_bringup.local_graph import config_file
+    drive = config_file('driveby_bringup', 'drive.yaml')
+    graph.start('modeshape_estimator', ESTIMATOR, name=ESTIMATOR,
+                params_files=[config_file('driveby_bringup', 'estimator.yaml'), drive],
+                params={'max_passages': 1, 'output_dir': str(opts.out.resolve()),
+                        'reference': f'scenario:{plan.name}',
+                        'bridge_length_m': float(plan.scenario.bridge.length_m),
+                        'vehicle_frequency_hz': plan.vehicle_hz})
+    sensor_params = {'accelerometers': plan.accelerometers} if plan.accelerometers else {}
+    graph.start('vehicle_sensor', 'vehicle_sensor_node', name='vehicle_sensor_node',
+                params_files=[config_file('driveby_bringup', 'vehicle_sensor.yaml'), drive,
+                              config_file('driveby_bringup', f'sensor_{opts.sensor}.yaml')],
+                params=sensor_params)
+    wait(lambda node: (node.count_subscribers('/vehicle/imu') >= 1
+                       and node.count_subscribers('/bridge_sim/imu') >= 1),
+         60.0, 'the estimator and the sensor node to subscribe',
+         (ESTIMATOR, 'vehicle_sensor_node'))
+    params = dict(plan.sim_params, real_time_factor=opts.rtf, settle_s=1.0)
+    graph.start('bridge_sim', 'bridge_sim_node', name='bridge_sim_node',
+                params_files=[config_file('driveby_bringup', 'bridge_sim.yaml'), drive],
+                params=params)
+
+
+def run(opts):
+    """Run the graph once; return the result document (dict)."""
+    from driveby_bringup.local_graph import LocalGraph
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from std_msgs.msg import String
+
+    from driveby_ros.qos import latched_qos
+
+    plan = plan_drive(opts)
+    sc = plan.scenario
+    print(f'demo: scenario {plan.name}: {sc.bridge.length_m:g} m bridge, '
+          f'{opts.speed:g} m/s, road {opts.roughness}, traffic '
+          f'{"on" if opts.traffic else "off"}, sensor {opts.sensor}; real-time factor '
+          f'{opts.rtf:g} (about {plan.crossing_s / opts.rtf:.0f} s of driving)', flush=True)
     out = opts.out
     _clean(out)
-    drive = config_file('driveby_bringup', 'drive.yaml')
     results = []
     with LocalGraph(log_dir=out / 'logs', on_line=_progress_printer()) as graph:
         ctx = rclpy.Context()
@@ -162,9 +245,9 @@ def run(opts):
             executor = SingleThreadedExecutor(context=ctx)
             executor.add_node(node)
 
-            def spin_until(predicate, timeout_s, what, alive):
+            def wait(predicate, timeout_s, what, alive):
                 deadline = time.monotonic() + timeout_s
-                while not predicate():
+                while not predicate(node):
                     if time.monotonic() > deadline:
                         msg = f'timed out after {timeout_s:.0f} s waiting for {what}'
                         raise DemoError(msg)
@@ -172,44 +255,33 @@ def run(opts):
                     graph.sample_shm()
                     executor.spin_once(timeout_sec=0.1)
 
-            graph.start('modeshape_estimator', ESTIMATOR, name=ESTIMATOR,
-                        params_files=[config_file('driveby_bringup', 'estimator.yaml'),
-                                      drive],
-                        params={'max_passages': 1, 'output_dir': str(out.resolve()),
-                                'reference': f'scenario:{name}',
-                                'vehicle_frequency_hz': vehicle_hz})
-            graph.start('vehicle_sensor', 'vehicle_sensor_node', name='vehicle_sensor_node',
-                        params_files=[config_file('driveby_bringup', 'vehicle_sensor.yaml'),
-                                      drive])
-            spin_until(lambda: (node.count_subscribers('/vehicle/imu') >= 1
-                                and node.count_subscribers('/bridge_sim/imu') >= 1),
-                       60.0, 'the estimator and the sensor node to subscribe',
-                       (ESTIMATOR, 'vehicle_sensor_node'))
-            sim_params.update(real_time_factor=opts.rtf, settle_s=1.0)
-            graph.start('bridge_sim', 'bridge_sim_node', name='bridge_sim_node',
-                        params_files=[config_file('driveby_bringup', 'bridge_sim.yaml'), drive],
-                        params=sim_params)
+            _start_nodes(graph, opts, plan, wait)
             estimator = graph.processes[ESTIMATOR]
-            spin_until(lambda: results or estimator.returncode is not None,
-                       crossing_s / opts.rtf + 90.0, 'the estimator\'s result',
-                       ('vehicle_sensor_node',))
+            wait(lambda _: results or estimator.returncode is not None,
+                 plan.crossing_s / opts.rtf + 90.0, 'the estimator\'s result',
+                 ('vehicle_sensor_node',))
             executor.spin_once(timeout_sec=0.5)
-            if not results:
-                errors = [line.split(']: ', 1)[-1] for line in estimator.output().splitlines()
-                          if '[ERROR]' in line or '[FATAL]' in line]
-                msg = ('the estimator gave no result: '
-                       + (errors[-1] if errors else f'exit code {estimator.returncode}'))
-                raise DemoError(msg)
-            if graph.wait(ESTIMATOR, timeout_s=30.0) != 0:
-                msg = f'{ESTIMATOR} exited with code {graph.processes[ESTIMATOR].returncode}'
-                raise DemoError(msg)
+            _check_estimator(graph, estimator, results)
         finally:
             node.destroy_node()
             rclpy.try_shutdown(context=ctx)
     result = json.loads(results[-1])
     _collect_files(out)
-    _print_table(result, fe_hz, paper)
+    _print_table(result, plan.fe_hz, plan.paper, opts.sensor)
     return result
+
+
+def _check_estimator(graph, estimator, results):
+    """Raise :class:`DemoError` unless the estimator gave a result and exited cleanly."""
+    if not results:
+        errors = [line.split(']: ', 1)[-1] for line in estimator.output().splitlines()
+                  if '[ERROR]' in line or '[FATAL]' in line]
+        msg = ('the estimator gave no result: '
+               + (errors[-1] if errors else f'exit code {estimator.returncode}'))
+        raise DemoError(msg)
+    if graph.wait(ESTIMATOR, timeout_s=30.0) != 0:
+        msg = f'{ESTIMATOR} exited with code {graph.processes[ESTIMATOR].returncode}'
+        raise DemoError(msg)
 
 
 def _collect_files(out):
@@ -235,7 +307,7 @@ def _fmt(x, spec):
     return '-' if x is None else format(x, spec)
 
 
-def _print_table(result, fe_hz, paper):
+def _print_table(result, fe_hz, paper, sensor):
     p = result['passage']
     print(f'\npassage: {p["samples"]} samples at {p["sample_rate_hz"]:g} Hz, speed '
           f'{p["speed_mean_m_s"]:.3f} m/s, {len(p["gaps"])} gap(s); vehicle frequency '
@@ -256,6 +328,7 @@ def _print_table(result, fe_hz, paper):
         print(f'{n:>4}  {m["frequency_hz"]:>8.3f}  {_fmt(ref, ".3f"):>9}  '
               f'{_fmt(m["mac"], ".4f"):>7}  {_fmt(m["paper_mac"], ".4f"):>7}  '
               f'{_fmt(pap, ".4f"):>12}')
+    print(f'sensor: {sensor} ({SENSORS[sensor]}; parameter file sensor_{sensor}.yaml)')
     for w in result.get('warnings', []):
         print(f'warning: {w}')
 
