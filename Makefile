@@ -51,8 +51,10 @@ demo: build
 		--traffic "$(TRAFFIC)" --rtf "$(RTF)" --sensor "$(SENSOR)" --vehicle "$(VEHICLE)" \
 		--joints "$(JOINTS)" --out out/demo
 
+# JOBS workers (pytest-xdist), DDS tests in one group; pytest's exit code (5: no test) is kept
 test: build
-	$(RUN) python -m pytest -q $(PYTEST_ARGS)
+	$(RUN) python -m pytest -q $(if $(filter-out 1,$(JOBS)),-n $(JOBS) --dist loadgroup) \
+		--durations=15 $(PYTEST_ARGS)
 
 reproduce: build
 	$(RUN) python ros2_ws/scripts/reproduce.py --out out/reproduce

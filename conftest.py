@@ -1,7 +1,45 @@
-"""Fixtures shared by the unit tests of every package (the system tests add theirs in tests/)."""
+"""
+Fixtures shared by the unit tests of every package (the system tests add theirs in tests/).
+
+Parallel runs (``make test``: pytest-xdist, ``-n JOBS``): each worker process gets its own
+share of the ROS domain ids (``DRIVEBY_DOMAIN_SHARD``, see
+:func:`driveby_bringup.local_graph.domain_shard`) and its own ``ROS_DOMAIN_ID`` from that
+share, set before any test starts a DDS participant, so tests in different workers never
+see each other's topics. The tests marked ``dds`` (ROS processes over Fast DDS) share one
+xdist group, so they run one after another in one worker beside the CPU-bound tests in the
+other, never two process graphs at once on the 2 cores. A run that collects no test fails
+(pytest's exit code 5 is kept).
+"""
 import os
 
 import pytest
+
+
+def _worker_index():
+    """Return (index, count) of this xdist worker, or None outside a parallel run."""
+    name = os.environ.get('PYTEST_XDIST_WORKER', '')
+    count = os.environ.get('PYTEST_XDIST_WORKER_COUNT', '')
+    if not name.startswith('gw') or not count:
+        return None
+    return int(name[2:]), int(count)
+
+
+def pytest_configure(config):
+    """Give this xdist worker its own share of DDS domains and its own ROS_DOMAIN_ID."""
+    worker = _worker_index()
+    if worker is None:
+        return
+    from driveby_bringup.local_graph import DOMAIN_SHARD_ENV, free_domain_id
+    index, count = worker
+    os.environ[DOMAIN_SHARD_ENV] = f'{index}/{count}'
+    os.environ['ROS_DOMAIN_ID'] = str(free_domain_id())
+
+
+def pytest_collection_modifyitems(config, items):
+    """Run the DDS tests one after another in one worker (xdist group ``dds``)."""
+    for item in items:
+        if item.get_closest_marker('dds') is not None:
+            item.add_marker(pytest.mark.xdist_group('dds'))
 
 
 @pytest.fixture

@@ -13,6 +13,7 @@ processes left in ``/dev/shm`` once no living process uses them.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+import math
 import os
 from pathlib import Path
 import signal
@@ -71,6 +72,35 @@ _domain_lock = threading.Lock()
 _domains_given: set = set()
 
 
+DOMAIN_SHARD_ENV = 'DRIVEBY_DOMAIN_SHARD'
+"""Environment variable ``'i/n'``: this process gives out only every n-th domain id from the
+i-th, so n processes started together (parallel test workers) never pick the same one."""
+
+
+def domain_shard(env: Optional[Mapping[str, str]] = None) -> tuple:
+    """
+    Return ``(i, n)`` of :data:`DOMAIN_SHARD_ENV` (``(0, 1)`` when unset).
+
+    Raises
+    ------
+    GraphError
+        If the value is not ``'i/n'`` with 0 <= i < n.
+
+    """
+    text = (os.environ if env is None else env).get(DOMAIN_SHARD_ENV, '').strip()
+    if not text:
+        return 0, 1
+    try:
+        i, n = (int(part) for part in text.split('/'))
+    except ValueError:
+        i, n = -1, 0
+    if not 0 <= i < n <= len(VALID_DOMAIN_IDS):
+        msg = (f'{DOMAIN_SHARD_ENV}={text!r} must be "i/n" with 0 <= i < n <= '
+               f'{len(VALID_DOMAIN_IDS)}')
+        raise GraphError(msg)
+    return i, n
+
+
 def free_domain_id(*, seed: Optional[int] = None) -> int:
     """
     Pick a ROS domain id that no local participant uses and this process has not given out.
@@ -81,16 +111,31 @@ def free_domain_id(*, seed: Optional[int] = None) -> int:
         Start of the search (default: derived from the process id, so parallel test runs
         start in different places).
 
+    Returns
+    -------
+    int
+        A domain id of :data:`VALID_DOMAIN_IDS` in this process's shard
+        (:func:`domain_shard`).
+
+    Raises
+    ------
+    GraphError
+        If every id of the shard is in use.
+
     """
-    start = (os.getpid() if seed is None else seed) % len(VALID_DOMAIN_IDS)
+    i, n = domain_shard()
+    ids = VALID_DOMAIN_IDS[i::n]
+    start = (os.getpid() if seed is None else seed) % len(ids)
+    step = 7 if math.gcd(7, len(ids)) == 1 else 1       # visits every id of the shard
     with _domain_lock:
-        for k in range(len(VALID_DOMAIN_IDS)):
-            domain_id = VALID_DOMAIN_IDS[(start + 7 * k) % len(VALID_DOMAIN_IDS)]
+        for k in range(len(ids)):
+            domain_id = ids[(start + step * k) % len(ids)]
             if domain_id in _domains_given or _fast_dds_port_busy(domain_id):
                 continue
             _domains_given.add(domain_id)
             return domain_id
-    msg = 'no free ROS domain id: every id in 1-101, 215-232 is in use on this machine'
+    msg = (f'no free ROS domain id: every id of shard {i}/{n} of 1-101, 215-232 is in use on '
+           'this machine')
     raise GraphError(msg)
 
 

@@ -134,12 +134,12 @@ class AccelerometerConfig(DictConfig):
     @classmethod
     def preset(cls, name: str, **changes: Any) -> 'AccelerometerConfig':
         """
-        Return the named sensor preset (see :data:`PRESETS`), with some fields changed.
+        Return the configuration of a named sensor, with some fields changed.
 
         Parameters
         ----------
         name : str
-            A key of :data:`PRESETS` (``'mems'``, ``'seismic'``).
+            A key of :data:`PRESETS` (``'mems'``, ``'seismic'``): the sensor class.
         **changes
             Fields to change from the preset (validated).
 
