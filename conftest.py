@@ -5,12 +5,13 @@ Parallel runs (``make test``: pytest-xdist, ``-n JOBS``): each worker process ge
 share of the ROS domain ids (``DRIVEBY_DOMAIN_SHARD``, see
 :func:`driveby_bringup.local_graph.domain_shard`) and its own ``ROS_DOMAIN_ID`` from that
 share, set before any test starts a DDS participant, so tests in different workers never
-see each other's topics. The tests marked ``dds`` (ROS processes over Fast DDS) share one
-xdist group, so they run one after another in one worker beside the CPU-bound tests in the
-other, never two process graphs at once on the 2 cores. A run that collects no test fails
-(pytest's exit code 5 is kept).
+see each other's topics. The whole-system tests that stream over DDS (the ``graph`` fixture,
+or marked ``dds`` in ``tests/``) share one xdist group, so they run one after another in one
+worker beside the other tests, never two process graphs at once on the 2 cores. A run that
+collects no test fails (pytest's exit code 5 is kept).
 """
 import os
+from pathlib import Path
 
 import pytest
 
@@ -35,11 +36,15 @@ def pytest_configure(config):
     os.environ['ROS_DOMAIN_ID'] = str(free_domain_id())
 
 
+@pytest.hookimpl(tryfirst=True)       # before xdist reads the groups
 def pytest_collection_modifyitems(config, items):
-    """Run the DDS tests one after another in one worker (xdist group ``dds``)."""
+    """Run the process-graph tests one after another in one worker (xdist group ``graph``)."""
+    system = Path(__file__).resolve().parent / 'tests'
     for item in items:
-        if item.get_closest_marker('dds') is not None:
-            item.add_marker(pytest.mark.xdist_group('dds'))
+        in_graph = 'graph' in getattr(item, 'fixturenames', ())
+        system_dds = item.get_closest_marker('dds') is not None and system in item.path.parents
+        if in_graph or system_dds:
+            item.add_marker(pytest.mark.xdist_group('graph'))
 
 
 @pytest.fixture
