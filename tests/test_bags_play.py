@@ -293,7 +293,7 @@ def test_played_bag_feeds_the_live_estimator_like_replay(graph, ros_probe, tmp_p
                         'reference': 'simply_supported', 'idle_flush_s': 2.0})
     graph.start('modeshape_estimator', 'play', name='play',
                 args=[str(bag), '--rate', '2', '--topics', '/vehicle/imu', '/vehicle/odom',
-                      '--wait-for-subscribers', '30', '--quiet'])
+                      '--quiet'])      # waits for the estimator by default
     ros_probe.spin_until(lambda: results, 90.0, 'a result of the played drive', graph=graph,
                          alive=['modeshape_estimator_node'])
     live = json.loads(results[-1])

@@ -46,7 +46,7 @@ QOS_DEPTH = 1000
 #: Default number of messages between two waits for acknowledgements (at most QOS_DEPTH / 2).
 ACK_EVERY = 100
 #: Default time to wait for subscribers before the first message, s.
-DEFAULT_WAIT_S = 10.0
+DEFAULT_WAIT_S = 30.0
 #: Time without a new subscriber after which discovery is taken as finished, s.
 SETTLE_S = 1.0
 #: Heartbeat period of the player's reliable writers, ns (Fast DDS's default is 3 s).
