@@ -1,0 +1,249 @@
+"""
+Compiled inner refinement of the step fit (numba): Levenberg-Marquardt with ``G`` as FFT.
+
+The same iteration as the numpy path of :meth:`.model.StepMode.refine`, with the band-pass
+``G`` applied by a radix-2 FFT over all columns at once, so that a trial costs no Python
+call per array operation. Used where the FFT length is a power of two (the estimator pads
+to one); the numpy path runs elsewhere, and a test holds the two equal.
+"""
+import numpy as np
+
+from driveby_common.compiled import jit as _jit
+
+__all__ = ['fft_plan', 'g_rows', 'refine_kernel']
+
+
+def fft_plan(nfft):
+    """
+    Bit-reversal permutation and twiddles of a radix-2 FFT of length ``nfft``.
+
+    The twiddles of the stage of half-length ``h`` are ``exp(-2 pi i k / (2 h))`` at
+    ``h + k`` (real and imaginary parts).
+    """
+    bits = int(nfft).bit_length() - 1
+    idx = np.arange(nfft)
+    rev = np.zeros(nfft, dtype=np.int64)
+    for b in range(bits):
+        rev |= ((idx >> b) & 1) << (bits - 1 - b)
+    tw = np.ones(max(2, nfft), dtype=complex)
+    h = 1
+    while h < nfft:
+        tw[h:2 * h] = np.exp(-1j * np.pi * np.arange(h) / h)
+        h *= 2
+    return rev, np.ascontiguousarray(tw.real), np.ascontiguousarray(tw.imag)
+
+
+@_jit
+def g_rows(cols, gain_rev, tw_re, tw_im, r0, r1, u, uh):
+    """
+    ``G`` of the columns on rows ``r0:r1``, the span of ``u`` projected out.
+
+    Radix-2 FFT of all columns at once (the innermost loop runs over the columns):
+    decimation in frequency forward (output in bit-reversed order), the gain applied in
+    that order (``gain_rev``, divided by the length), decimation in time back: no
+    permutation.
+    """
+    n, m = cols.shape
+    nfft = gain_rev.size
+    xr = np.zeros((nfft, m))
+    xi = np.zeros((nfft, m))
+    for i in range(n):
+        for c in range(m):
+            xr[i, c] = cols[i, c].real
+            xi[i, c] = cols[i, c].imag
+    h = nfft // 2
+    while h >= 1:
+        for start in range(0, nfft, 2 * h):
+            for k in range(h):
+                i = start + k
+                j = i + h
+                wr, wi = tw_re[h + k], tw_im[h + k]
+                for c in range(m):
+                    ar, ai, br, bi = xr[i, c], xi[i, c], xr[j, c], xi[j, c]
+                    xr[i, c] = ar + br
+                    xi[i, c] = ai + bi
+                    dr, di = ar - br, ai - bi
+                    xr[j, c] = dr * wr - di * wi
+                    xi[j, c] = dr * wi + di * wr
+        h //= 2
+    for i in range(nfft):
+        g = gain_rev[i]
+        for c in range(m):
+            xr[i, c] *= g
+            xi[i, c] *= g
+    h = 1
+    while h < nfft:
+        for start in range(0, nfft, 2 * h):
+            for k in range(h):
+                i = start + k
+                j = i + h
+                wr, wi = tw_re[h + k], tw_im[h + k]
+                for c in range(m):
+                    br = xr[j, c] * wr + xi[j, c] * wi
+                    bi = xi[j, c] * wr - xr[j, c] * wi
+                    ar, ai = xr[i, c], xi[i, c]
+                    xr[i, c] = ar + br
+                    xi[i, c] = ai + bi
+                    xr[j, c] = ar - br
+                    xi[j, c] = ai - bi
+        h *= 2
+    out = np.empty((r1 - r0, m), dtype=np.complex128)
+    for i in range(r0, r1):
+        for c in range(m):
+            out[i - r0, c] = xr[i, c] + 1j * xi[i, c]
+    if u.shape[1] > 0:
+        out = out - u @ (uh @ out)
+    return out
+
+
+@_jit
+def _chol_solve(g, b):
+    """Solve ``g x = b`` for Hermitian ``g`` by Cholesky; (x, False) when not pos. def."""
+    m = g.shape[0]
+    low = np.zeros((m, m), dtype=np.complex128)
+    for j in range(m):
+        s = g[j, j].real
+        for k in range(j):
+            s -= abs(low[j, k]) ** 2
+        if not s > 0.0:
+            return b, False
+        low[j, j] = np.sqrt(s)
+        for i in range(j + 1, m):
+            z = g[i, j]
+            for k in range(j):
+                z -= low[i, k] * low[j, k].conjugate()
+            low[i, j] = z / low[j, j]
+    x = b.copy()
+    nc = b.shape[1]
+    for c in range(nc):
+        for i in range(m):
+            z = x[i, c]
+            for k in range(i):
+                z -= low[i, k] * x[k, c]
+            x[i, c] = z / low[i, i]
+        for i in range(m - 1, -1, -1):
+            z = x[i, c]
+            for k in range(i + 1, m):
+                z -= low[k, i].conjugate() * x[k, c]
+            x[i, c] = z / low[i, i].real
+    return x, True
+
+
+@_jit
+def _state(c, a, wr, h, bm, pd, gain, tw_re, tw_im, r0, r1, u, uh):
+    """
+    Residual for shape ``c`` and drift ``a``, the step amplitudes solved exactly.
+
+    Returns (rss, residual, q, base, pm, phi, ph): ``base @ pm`` projects on the span of
+    the step columns (``pm = gram^-1 aq^H`` with ``base = aq``, or ``qq, qq^H`` when the
+    Gram matrix is not positive definite).
+    """
+    n, nh = h.shape
+    nc, na = c.size, a.size
+    ph = np.empty(n, dtype=np.complex128)
+    phi = np.empty(n)
+    for i in range(n):
+        s = 0.0
+        for k in range(na):
+            s += pd[i, k] * a[k]
+        ph[i] = np.exp(1j * s)
+        s = 0.0
+        for k in range(nc):
+            s += bm[i, k] * c[k]
+        phi[i] = s
+    cols = np.empty((n, nh), dtype=np.complex128)
+    for i in range(n):
+        v = phi[i] * ph[i]
+        for k in range(nh):
+            cols[i, k] = v * h[i, k]
+    aq = g_rows(cols, gain, tw_re, tw_im, r0, r1, u, uh)
+    aqh = np.ascontiguousarray(aq.conj().T)
+    pm, ok = _chol_solve(aqh @ aq, aqh)
+    if ok:
+        q = pm @ wr
+        r = wr - aq @ q
+        base = aq
+    else:
+        qq, rq = np.linalg.qr(aq)
+        base = np.ascontiguousarray(qq)
+        pm = np.ascontiguousarray(qq.conj().T)
+        coef = pm @ wr
+        eps = np.finfo(np.float64).eps * max(rq.shape[0], rq.shape[1])
+        q = np.linalg.lstsq(rq, coef, rcond=eps)[0]
+        r = wr - base @ coef
+    rss = 0.0
+    for i in range(r.size):
+        rss += r[i].real ** 2 + r[i].imag ** 2
+    return rss, r, q, base, pm, phi, ph
+
+
+@_jit
+def refine_kernel(c, a, wr, h, bm, pd, gain, tw_re, tw_im, r0, r1, u, uh, iters, tol):
+    """Levenberg-Marquardt of :meth:`.model.StepMode.refine`; returns (c, a, q, rss, residual)."""
+    n, nh = h.shape
+    nc, na = c.size, a.size
+    npar = nc + na
+    rss, r, q, base, pm, phi, ph = _state(c, a, wr, h, bm, pd, gain, tw_re, tw_im, r0, r1, u, uh)
+    lam, nu_lam = 1e-3, 2.0
+    cols = np.empty((n, npar), dtype=np.complex128)
+    for _ in range(iters):
+        for i in range(n):
+            bq = 0.0j
+            for k in range(nh):
+                bq += h[i, k] * q[k]
+            bq *= ph[i]
+            for j in range(nc):
+                cols[i, j] = bm[i, j] * bq
+            v = 1j * phi[i] * bq
+            for j in range(na):
+                cols[i, nc + j] = v * pd[i, j]
+        jac = g_rows(cols, gain, tw_re, tw_im, r0, r1, u, uh)
+        jac = jac - base @ (pm @ jac)
+        # real parameters: Re(J^H J) = Jr^T Jr + Ji^T Ji, Re(J^H r) likewise
+        m_r = jac.shape[0]
+        js = np.empty((2 * m_r, npar))
+        rs = np.empty(2 * m_r)
+        for i in range(m_r):
+            for k in range(npar):
+                js[i, k] = jac[i, k].real
+                js[m_r + i, k] = jac[i, k].imag
+            rs[i] = r[i].real
+            rs[m_r + i] = r[i].imag
+        jst = np.ascontiguousarray(js.T)
+        jtj = jst @ js
+        jtr = jst @ rs
+        d = np.empty(npar)
+        for k in range(npar):
+            d[k] = jtj[k, k] if jtj[k, k] > 0 else 1.0
+        improved = False
+        for _t in range(8):
+            damped = jtj.copy()
+            for k in range(npar):
+                damped[k, k] += lam * d[k]
+            # the damped normal matrix is symmetric positive definite: Cholesky
+            sol, ok = _chol_solve(damped.astype(np.complex128),
+                                  jtr.astype(np.complex128).reshape((npar, 1)))
+            delta = sol[:, 0].real.copy()
+            if not ok:
+                lam *= nu_lam
+                nu_lam *= 2.0
+                continue
+            c1 = c + delta[:nc]
+            a1 = a + delta[nc:]
+            got = _state(c1, a1, wr, h, bm, pd, gain, tw_re, tw_im, r0, r1, u, uh)
+            if got[0] < rss:
+                pred = 0.0
+                for k in range(npar):
+                    pred += delta[k] * (jtr[k] + lam * d[k] * delta[k])
+                rho = (rss - got[0]) / pred if pred > 0 else 1.0
+                improved = rss - got[0] > tol * rss
+                c, a = c1, a1
+                rss, r, q, base, pm, phi, ph = got
+                lam = max(lam * max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3), 1e-9)
+                nu_lam = 2.0
+                break
+            lam *= nu_lam
+            nu_lam *= 2.0
+        if not improved:
+            break
+    return c, a, q, rss, r
