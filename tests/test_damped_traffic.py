@@ -5,15 +5,16 @@ Damped paper bridge under Poisson traffic: many passages against one (issue 9).
 vibrating by random traffic in both directions, test vehicle at 2 m/s, ideal sensor.
 Accuracy is the paper's Eq. 39 measure ``|a.b| / (|a||b|)`` at the 21 nodes against the
 FE modes of the simulated bridge. The full study (10 seeds x 50 passages) is
-``multipass.study_damped_traffic``; this test uses one seed and 30 passages.
+``driveby_studies.multipass_study.study_damped_traffic``; this test uses one seed and 30
+passages.
 """
 import numpy as np
 import pytest
 
 from bridge_sim.scenario import load_scenario
 from bridge_sim.simulation import simulate
-from modeshape_estimator.multipass import (combine_passages, MultiPassConfig,
-                                           passage_from_simulation)
+from driveby_studies.multipass_study import passage_from_simulation
+from modeshape_estimator.multipass import combine_passages, MultiPassConfig
 from modeshape_estimator.pipeline import estimate, EstimatorConfig
 from modeshape_estimator.reference import fe_reference
 from modeshape_estimator.trust import mode_trust

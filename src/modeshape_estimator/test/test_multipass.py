@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from modeshape_estimator.errors import ConfigError, InsufficientDataError
-from modeshape_estimator.multipass import (_passes_to_target, combine_passages,
-                                           MultiPassConfig, plot_convergence, StudyResult)
+from driveby_studies.multipass_study import _passes_to_target, plot_convergence, StudyResult
+from modeshape_estimator.multipass import combine_passages, MultiPassConfig
 from modeshape_estimator.passage import Passage
 from modeshape_estimator.reference import paper_mac, simply_supported_reference
 
@@ -167,3 +167,21 @@ def test_passes_to_target_and_plot(tmp_path):
     assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
     text = study.table()
     assert '0.9935' in text       # median over the two seeds at N = 3
+
+
+def test_margin_taper_is_the_envelope_window_and_reaches_zero():
+    """One window serves both estimators: ``phase`` 0.5 is envelope's, 0 ends exactly at 0."""
+    from modeshape_estimator import envelope as env
+    from modeshape_estimator.multipass_components import margin_taper
+    n, i0, i1 = 50, 12, 41
+    assert np.array_equal(margin_taper(n, i0, i1, phase=0.5), env.margin_taper(n, i0, i1))
+    w = margin_taper(n, i0, i1, phase=0.0)
+    assert w[0] == 0.0 and w[-1] == pytest.approx(0.0, abs=1e-15)
+    assert np.all(w[i0:i1] == 1.0) and np.all(np.diff(w[:i0]) > 0)
+    assert np.all(np.diff(w[i1:]) < 0)
+    # a half cosine sampled at half-sample offsets: w[k] + w[i0 - 1 - k] = 1 on each margin
+    half = margin_taper(n, i0, i1, phase=0.5)
+    assert np.allclose(half[:i0] + half[:i0][::-1], 1.0, rtol=0, atol=1e-12)
+    assert np.allclose(half[i1:] + half[i1:][::-1], 1.0, rtol=0, atol=1e-12)
+    with pytest.raises(ConfigError, match='phase=2'):
+        margin_taper(n, i0, i1, phase=2.0)

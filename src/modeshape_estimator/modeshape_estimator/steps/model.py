@@ -177,7 +177,7 @@ class StepMode:
         if self.compiled:
             none = np.zeros((self._r1 - self._r0, 0), dtype=complex)
             eg = g_rows(imp.astype(complex), self._gain_rev, self._plan[1], self._plan[2],
-                         self._r0, self._r1, none, none)
+                        self._r0, self._r1, none, none)
         else:
             eg = self.G(imp)[self.rows]
         u, sv, _ = np.linalg.svd(eg, full_matrices=False)
