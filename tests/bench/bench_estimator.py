@@ -12,20 +12,22 @@ Benchmark of the estimator core (``make bench``; prints figures and ratios, asse
 - The paper's Table 2 traffic passage (``paper_traffic``, seed 0), where the step fit
   (``amplitude_steps``, default) runs, against the envelope alone and against the paper
   passage (ratio), and the exit-to-result time of the traffic passage against the 50 ms goal.
-- The step fit's inner refinement is a numba kernel (``events._refine_kernel``): the first
-  traffic estimate of the process (numba compile, or load from its disk cache) is timed
-  apart and kept out of the medians; the same passage with the numpy path of the same
-  iteration (``events.COMPILED`` off) is the previous code's cost.
+- The step fit's inner refinement is a numba kernel (``steps.kernel.refine_kernel``): the
+  first traffic estimate of the process (numba compile, or load from its disk cache) is
+  timed apart and kept out of the medians; the same passage with the numpy path of the same
+  iteration (``steps.model.COMPILED`` off) beside it.
 - "before": the same traffic passage with the step fit of commit ``BEFORE_COMMIT`` (its
-  ``events.py`` read with ``git show`` into a temporary module, used by this benchmark only);
+  self-contained ``events.py`` read with ``git show`` into a temporary module, used by this
+  benchmark only), its cost and its ratio to the paper passage measured in the same run;
   skipped when git or the commit is not there.
 """
 import sys
 import time
 
 GOAL_S = 0.050
-#: the commit whose step fit (events.py) is timed as "before" (joint Levenberg-Marquardt)
-BEFORE_COMMIT = 'e95239a4a937fd32ebc063b590fd17f3b3181656'
+#: the commit whose step fit (events.py, one module then) is timed as "before": the search
+#: before its trial count was cut (two rounds per forward search, three per final search)
+BEFORE_COMMIT = '912f3e03f0a6cb3117c4dc181e280dff0ac579cd'
 
 
 def _before_events():
@@ -146,9 +148,9 @@ def main():
           f'{te[1] * 1e3:7.1f} ms   ratio median/goal {te[1] / GOAL_S:.1f}')
     print(f'  first traffic estimate of the process (wall, numba compile or cache load): '
           f'{first * 1e3:7.1f} ms, {(first - te[1]) * 1e3:7.1f} ms over the median')
-    from modeshape_estimator import events
-    tn = _swapped(events, 'COMPILED', False, lambda: estimate(pt, cfg, None))
-    print(f'  numpy path of the same step fit (events.COMPILED off): median '
+    from modeshape_estimator.steps import model
+    tn = _swapped(model, 'COMPILED', False, lambda: estimate(pt, cfg, None))
+    print(f'  numpy path of the same step fit (steps.model.COMPILED off): median '
           f'{tn[1] * 1e3:7.1f} ms CPU   speed-up of the kernel {tn[1] / ts[2]:.2f}x')
     old = _before_events()
     if old is None:
@@ -157,7 +159,8 @@ def main():
     from modeshape_estimator import pipeline
     tb = _swapped(pipeline, 'ev', old, lambda: estimate(pt, cfg, None))
     print(f'  before (step fit of {BEFORE_COMMIT[:7]}): median {tb[1] * 1e3:7.1f} ms CPU   '
-          f'speed-up {tb[1] / ts[2]:.1f}x')
+          f'ratio to the paper passage {tb[1] / paper_cpu:.1f}x (now {ts[2] / paper_cpu:.1f}x)'
+          f'   speed-up {tb[1] / ts[2]:.2f}x')
     return 0
 
 

@@ -53,7 +53,7 @@ The steps are found jointly over the modes (one vehicle changes all modes at onc
 
 - A forward path adds, up to ``max_steps``, the candidate time that most reduces the
   residuals (linear score). It searches that time with the others held (parabolas,
-  span halved per round, two rounds) and refits (from two sign patterns and the warm
+  span halved per round, one round) and refits (from two sign patterns and the warm
   start). Each trial of a search is a warm-started fit of every mode to a relative
   tolerance of 1e-5; a set of times met again is not refitted.
 - Backward elimination from the longest set drops, one at a time, the step whose removal
@@ -64,7 +64,7 @@ The steps are found jointly over the modes (one vehicle changes all modes at onc
   and ``K`` the number of steps (one shared time, a complex step and a complex kink per
   mode). ``F_m = 1e-3`` of the mode's energy is a model floor, so that a misfit at the
   1e-4 level does not pay for a spurious step on noise-free records.
-- The kept times are searched again (two sweeps, three rounds: the times' precision) and
+- The kept times are searched again (one sweep, two rounds: the times' precision) and
   the shapes fitted from all sign starts (up to 16).
 
 Two steps close together can be worth more than either alone: an exit that cancels the
@@ -77,36 +77,23 @@ mode's phase turns against the carrier model (``pipeline.STEP_PHASE_SPREAD_RAD``
 passage with one vehicle on the deck is untouched: the nine Table-1 values stay
 >= 0.9999. Measured with ``tests/test_accuracy_paper.py`` and ``tests/test_events.py``:
 
-- ``paper_traffic`` seeds 0-5: the exits are found within ~0.09 s. The paper measure
-  (18 values) has median 0.99997 and worst 0.99978 (seed 1 mode 3: three exits within
-  1.3 s; 0.9993 with the joint Levenberg-Marquardt and finer forward searches). All 18 are
-  >= 0.999, the issue's target. Seeds 6-15: 27 of 30 >= 0.999, the three others are
-  seed 13, whose mode 1 is missed by the peak picking (the step fit does not enter).
-  Before this fit: median 0.981, worst 0.62, 1 of 18 (envelope with the tracked phase);
-  median 0.9985, 8 of 18 (the first step fit).
+- ``paper_traffic`` seeds 0-5: the paper measure (18 values) has median 0.99996 and
+  worst 0.99983 (seed 1 mode 1: three exits within 1.3 s, one nearly cancels mode 1's
+  vibration). All 18 are >= 0.999; the envelope alone gives median 0.981, worst 0.62.
 - Closed-form records with steps in all three modes: one step (equal and unequal
   amplitudes), two steps, and a near-cancelling step (|Q| to a tenth). Every shape is
   >= 0.9999 and every step time within 0.01 s, with no spurious step.
-- Cost (CPU per ``paper_traffic`` passage, whole ``estimate``, seeds 0-15 on this 2-core
-  machine): 0.16-0.46 s, median ~0.29 s (seed 0: ~0.29 s; the numpy path of the same
-  iteration ~0.40 s, the step fit before the elimination of the step amplitudes ~2 s).
-  The refinement (:meth:`_Mode.refine`, ~300 per passage) runs in a numba kernel
-  (:func:`_refine_kernel`, radix-2 FFT for ``G``; ``pipeline`` pads to a power of two):
-  the profile says the cost is now arithmetic, not Python overhead. Seed 0 applies ``G``
-  to ~16,000 columns of 512 samples (~2.5 us per transform: ~80 ms of FFT alone); the
-  rest is small dense algebra in the kernel (~90 ms), the kink projectors and the
-  search's Python (~60 ms) and the envelope (~35 ms). Still ~6x the 50 ms goal of issue
-  4: reaching it needs fewer trials (the searches' parabolas and the sign starts), not
-  faster ones. The first call in a process compiles the kernel (~9 s on this machine,
-  once: the compiled code is cached on disk, ``NUMBA_CACHE_DIR``; loading it costs
-  ~50 ms). The phase-spread gate keeps all of it off the paper passage, so the budget
-  there is untouched (``tests/bench/bench_estimator.py`` prints both, their ratio, the
-  first call, the numpy path and the time of the code
-  before). Tried and not kept: a Gauss-Newton step over all the step times at once in
-  place of the parabola searches (fewer fits, but seeds 1, 2 and 8 fell below 0.999: the
-  criterion is not quadratic over the search span); a lower baseband rate (5-6 samples
-  per Hz: barely faster, and seed 8 lost its steps); two screening
-  iterations per sign start (fails the near-cancelling closed-form case).
+- Cost: ~240 refinements (:meth:`.steps.model.StepMode.refine`) per ``paper_traffic``
+  passage, in a numba kernel (:func:`.steps.kernel.refine_kernel`, radix-2 FFT for ``G``;
+  ``pipeline`` pads to a power of two). The cost is arithmetic: ``G`` on thousands of columns
+  of 512 samples and small dense algebra, so it scales with the number of trials (the
+  searches' parabolas and the sign starts). The first call in a process compiles the
+  kernel (seconds, once: the compiled code is cached on disk, ``NUMBA_CACHE_DIR``).
+  The phase-spread gate keeps all of it off the paper passage
+  (``tests/bench/bench_estimator.py`` prints both and their ratio). A Gauss-Newton step
+  over all the step times at once in place of the parabola searches needs fewer fits,
+  but the criterion is not quadratic over the search span (seeds 1, 2 and 8 fall below
+  0.999).
 
 Known limits:
 

@@ -61,11 +61,11 @@ Algorithm (:func:`combine_passages`)
    nothing on modes 1-2.
    Smear correction (``smear_correction``, :func:`.multipass_shape.smear_width_m`): the
    band-pass smears the moving sensor's ``phi(x(t)) q(t)`` in chainage; for a zero-phase
-   filter the power is ``E|h*q|^2 (phi^2 + eps^2 phi'^2)`` with ``eps`` computed from the filter response
-   and the passage-averaged spectrum, and ``eps^2 phi'^2`` (``phi'`` of the signed shape)
-   is subtracted before the square root. At a node of mode 3 (``eps`` = 0.53 m) it
-   removes the floor of ~0.16; on modes 1-2 (narrow modal peaks, ``eps`` ~0.3 m) it is
-   small.
+   filter the power is ``E|h*q|^2 (phi^2 + eps^2 phi'^2)`` with ``eps`` computed from the
+   filter response and the passage-averaged spectrum, and ``eps^2 phi'^2`` (``phi'`` of
+   the signed shape) is subtracted before the square root. At a node of mode 3 (``eps`` =
+   0.53 m) it removes the floor of ~0.16; on modes 1-2 (narrow modal peaks, ``eps`` ~0.3
+   m) it is small.
    Optionally (``track_s > 0``) each component's slow phase drift is tracked from its
    square before demodulation (no gain measured on the paper's bridge; off by default).
 5. Uncertainty: ``bootstrap`` resamples of the passages (with replacement); per grid
@@ -118,7 +118,7 @@ def __getattr__(name):
 
 
 def _estimator_param(name):
-    """A field of :class:`~.pipeline.EstimatorConfig`: its default, description and range."""
+    """Declare a field as :class:`~.pipeline.EstimatorConfig` does (default, text, range)."""
     f = {f.name: f for f in fields(EstimatorConfig)}[name]
     lo, hi = f.metadata.get('range', (None, None))
     return param(f.default, f.metadata['description'], lo=lo, hi=hi,
@@ -289,7 +289,7 @@ class MultiPassResult:
 
 
 def _usable(passages):
-    """The complete passages (one bridge, one rate) and the warnings of those skipped."""
+    """Return the complete passages (one bridge, one rate) and warnings of those skipped."""
     warnings, ok = [], []
     for i, p in enumerate(passages):
         if getattr(p, 'ok', True) and p.entry_ns is not None and p.exit_ns is not None:
@@ -311,7 +311,7 @@ def _usable(passages):
 
 
 def _reference_rows(reference, positions):
-    """Reference shapes at ``positions`` (one row per mode, normalised) or None."""
+    """Return the reference shapes at ``positions`` (a normalised row per mode) or None."""
     if reference is None:
         return None
     if isinstance(reference, ReferenceModes):
@@ -408,7 +408,7 @@ def _bootstrap(rows, boot_idx, positions, shape, ref):
 
 
 def _one_mode(k, f_k, rows, n_p, positions, ref, boot_idx, warnings):
-    """The :class:`MultiPassMode` of mode ``k`` from its components."""
+    """Build the :class:`MultiPassMode` of mode ``k`` from its components."""
     raw, rms, lag = rows.shape(np.arange(n_p))
     bin_m = rows.bins[1] - rows.bins[0]
     if lag == 0:

@@ -52,7 +52,7 @@ class _Search:
         return self.criterion(tr), tr
 
     def search(self, others, t0, fits, rounds, span=None):
-        """The time of one step, the others held: parabola through trials, narrowed."""
+        """Search the time of one step, the others held: parabola through trials, narrowed."""
         span = 0.5 * self.sep if span is None else span
         tried = {}
         lo = max([e + self.sep for e in others if e < t0] + [self.cand[0]])
@@ -86,7 +86,7 @@ class _Search:
         return [g - len(evs) * self.penalty for g, evs, _ in path]
 
     def best_candidate(self, events, fits):
-        """The candidate time (clear of ``events``) whose step most lowers the residuals."""
+        """Return the candidate time clear of ``events`` whose step most lowers the residuals."""
         ok = np.ones(self.cand.size, dtype=bool)
         for e in events:
             ok &= np.abs(self.cand - e) >= self.sep
@@ -153,7 +153,7 @@ class _Search:
 
 
 def fit_steps(modes, *, candidates_s, min_separation_s, max_steps=5,
-              model_floor=1e-3, sweeps=2, sign_starts=2, rounds=2, final_rounds=3):
+              model_floor=1e-3, sweeps=1, sign_starts=2, rounds=1, final_rounds=2):
     """
     Joint step selection over the modes (see :mod:`modeshape_estimator.events`).
 
