@@ -176,16 +176,7 @@ def mode_trust(signal_m_s2, fs_hz, band_hz, *, frequency_hz=None, entry_index=0,
     i0 = int(entry_index)
     i1 = x.size if exit_index is None else int(exit_index)
     lo, hi = (float(band_hz[0]), float(band_hz[1]))
-    if not (fs_hz > 0 and 0 < lo < hi < 0.5 * fs_hz):
-        msg = f'mode_trust needs 0 < band_hz={band_hz} < Nyquist ({0.5 * fs_hz:g} Hz), fs_hz > 0'
-        raise ConfigError(msg)
-    if not (0 <= i0 < i1 <= x.size) or i1 - i0 < 16:
-        msg = (f'mode_trust needs 0 <= entry_index={i0} < exit_index={i1} <= {x.size} with '
-               f'>= 16 samples between')
-        raise ConfigError(msg)
-    if not 0 <= damping_ratio < 1:
-        msg = f'damping_ratio={damping_ratio} must be in [0, 1)'
-        raise ConfigError(msg)
+    _check_inputs(x, fs_hz, lo, hi, i0, i1, damping_ratio, band_hz)
     f_c = 0.5 * (lo + hi) if frequency_hz is None else float(frequency_hz)
     part = x[i0:i1] - np.mean(x[i0:i1])
     p_band, floor, width = _band_powers(part, fs_hz, lo, hi)
@@ -212,36 +203,56 @@ def mode_trust(signal_m_s2, fs_hz, band_hz, *, frequency_hz=None, entry_index=0,
     decay = _measured_decay(np.abs(zb), fs_hz, crossing_s)
     f_mode = fit.loaded_frequency_hz if fit.found else f_c
     expected = math.exp(-damping_ratio * 2.0 * math.pi * f_mode * crossing_s)
-    trusted = False
+    trusted, reason = _verdict(snr_db, coherence, decay, expected, damping_ratio,
+                               f_mode * crossing_s, min_snr_db, min_coherence, min_decay)
+    return Trust(float(snr_db), float(decay), trusted, reason, float(coherence),
+                 float(expected))
+
+
+def _check_inputs(x, fs_hz, lo, hi, i0, i1, damping_ratio, band_hz):
+    """Raise ConfigError for a band, bridge part or damping ratio :func:`mode_trust` rejects."""
+    if not (fs_hz > 0 and 0 < lo < hi < 0.5 * fs_hz):
+        msg = f'mode_trust needs 0 < band_hz={band_hz} < Nyquist ({0.5 * fs_hz:g} Hz), fs_hz > 0'
+        raise ConfigError(msg)
+    if not (0 <= i0 < i1 <= x.size) or i1 - i0 < 16:
+        msg = (f'mode_trust needs 0 <= entry_index={i0} < exit_index={i1} <= {x.size} with '
+               f'>= 16 samples between')
+        raise ConfigError(msg)
+    if not 0 <= damping_ratio < 1:
+        msg = f'damping_ratio={damping_ratio} must be in [0, 1)'
+        raise ConfigError(msg)
+
+
+def _verdict(snr_db, coherence, decay, expected, damping_ratio, cycles, min_snr_db,
+             min_coherence, min_decay):
+    """Return (trusted, reason) from the three measures (``cycles``: f x crossing time)."""
     if not snr_db >= min_snr_db:
         reason = (f'in-band energy only {snr_db:.1f} dB above the noise floor next to the '
                   f'band (threshold {min_snr_db:g} dB): too little bridge response')
         if coherence < min_coherence:
             reason += (f', or a random response (carrier coherence {coherence:.2f}) whose '
                        f'skirts raise the floor: combine several passages')
-    elif coherence < min_coherence:
-        reason = (f'carrier coherence {coherence:.2f} < {min_coherence:g}: the response is '
-                  f'sustained by random excitation (traffic, wind), so one passage gives '
-                  f'the shape times a random amplitude; combine several passages')
-    elif decay < min_decay:
-        zeta_seen = -math.log(max(decay, 1e-300)) / (2.0 * math.pi * f_mode * crossing_s)
-        reason = (f'the component decays to {decay:.2g} of its entry level over the '
-                  f'crossing (free vibration with damping ~{100 * zeta_seen:.2g} %; '
-                  f'{100 * damping_ratio:g} % would give {expected:.2g}): the envelope '
-                  f'follows the decay, not the shape (threshold {min_decay:g})')
-    elif expected < min_decay:
-        reason = (f'{100 * damping_ratio:g} % damping would decay a free vibration set off '
-                  f'at entry to {expected:.2g} over the crossing, but this component keeps '
-                  f'its level ({decay:.2f}): it is sustained by other excitation (traffic, '
-                  f'wind, roughness), so one passage gives the shape times a random '
-                  f'amplitude; combine several passages (or give the true damping ratio)')
-    else:
-        trusted = True
-        reason = (f'{snr_db:.0f} dB above the noise floor, coherent carrier '
+        return False, reason
+    if coherence < min_coherence:
+        return False, (f'carrier coherence {coherence:.2f} < {min_coherence:g}: the response '
+                       f'is sustained by random excitation (traffic, wind), so one passage '
+                       f'gives the shape times a random amplitude; combine several passages')
+    if decay < min_decay:
+        zeta_seen = -math.log(max(decay, 1e-300)) / (2.0 * math.pi * cycles)
+        return False, (f'the component decays to {decay:.2g} of its entry level over the '
+                       f'crossing (free vibration with damping ~{100 * zeta_seen:.2g} %; '
+                       f'{100 * damping_ratio:g} % would give {expected:.2g}): the envelope '
+                       f'follows the decay, not the shape (threshold {min_decay:g})')
+    if expected < min_decay:
+        return False, (f'{100 * damping_ratio:g} % damping would decay a free vibration set '
+                       f'off at entry to {expected:.2g} over the crossing, but this component '
+                       f'keeps its level ({decay:.2f}): it is sustained by other excitation '
+                       f'(traffic, wind, roughness), so one passage gives the shape times a '
+                       f'random amplitude; combine several passages (or give the true '
+                       f'damping ratio)')
+    return True, (f'{snr_db:.0f} dB above the noise floor, coherent carrier '
                   f'({coherence:.2f}), decay {decay:.2f} over the crossing (free vibration '
                   f'with {100 * damping_ratio:g} % damping: {expected:.2f})')
-    return Trust(float(snr_db), float(decay), trusted, reason, float(coherence),
-                 float(expected))
 
 
 def step_fit_trust(trust, fit_db, n_steps, *, band_ratio=1.0, min_snr_db=MIN_SNR_DB,
