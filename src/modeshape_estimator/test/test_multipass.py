@@ -185,3 +185,21 @@ def test_margin_taper_is_the_envelope_window_and_reaches_zero():
     assert np.allclose(half[i1:] + half[i1:][::-1], 1.0, rtol=0, atol=1e-12)
     with pytest.raises(ConfigError, match='phase=2'):
         margin_taper(n, i0, i1, phase=2.0)
+
+
+def test_config_shares_the_estimator_settings():
+    """The shared settings are EstimatorConfig's own; the three that differ say why."""
+    import dataclasses
+    from modeshape_estimator.pipeline import EstimatorConfig
+    mine = {f.name: f for f in dataclasses.fields(MultiPassConfig)}
+    theirs = {f.name: f for f in dataclasses.fields(EstimatorConfig)}
+    common = set(mine) & set(theirs)
+    assert {'modes', 'grid_points', 'filter_order', 'settle_cycles', 'shift_factor',
+            'neighbour_fraction', 'search_bands_hz', 'min_frequency_hz'} <= common
+    differ = {'min_snr', 'min_relative_amplitude', 'envelope_factor'}
+    for name in common - differ:
+        assert mine[name].default == theirs[name].default, name
+        assert dict(mine[name].metadata) == dict(theirs[name].metadata), name
+    for name in differ:
+        assert mine[name].default != theirs[name].default, name
+        assert 'on purpose' in mine[name].metadata['description'], name
