@@ -24,6 +24,8 @@ Benchmark of the estimator core (``make bench``; prints figures and ratios, asse
 import sys
 import time
 
+import numpy as np
+
 GOAL_S = 0.050
 #: the commit whose step fit (events.py, one module then) is timed as "before": the search
 #: before its trial count was cut (two rounds per forward search, three per final search)
@@ -74,6 +76,46 @@ def _swapped(module, name, value, fn):
         return _times(fn, 3, time.process_time)
     finally:
         setattr(module, name, saved)
+
+
+def _side_by_side(old, paper, cfg, seeds=range(6), repeat=3):
+    """
+    Traffic passages (seeds 0-5) now and with the step fit ``old``, against ``paper``.
+
+    The three estimates run in turn, ``repeat`` rounds, and each keeps its least CPU time:
+    on a loaded machine the load drifts between runs made one after the other.
+    """
+    from bridge_sim.scenario import load_scenario
+    from bridge_sim.simulation import simulate
+    from modeshape_estimator import pipeline
+    from modeshape_estimator.passage import extract_passages
+    from modeshape_estimator.pipeline import estimate
+    new = pipeline.ev
+    rows = []
+    for seed in seeds:
+        sim = simulate(load_scenario('paper_traffic', seed=seed))
+        t_ns = np.round(sim.time_s * 1e9).astype(np.int64)
+        (pt,) = extract_passages(t_ns, sim.body_acc_m_s2[:, 0] + sim.gravity_m_s2, t_ns,
+                                 sim.chainage_m[:, 0], sim.speed_m_s, bridge_length_m=30.0)
+        best = {'paper': np.inf, 'now': np.inf, 'before': np.inf}
+        for _ in range(repeat):
+            for key, mod, passage in (('paper', new, paper), ('now', new, pt),
+                                      ('before', old, pt)):
+                pipeline.ev = mod
+                try:
+                    t = _times(lambda: estimate(passage, cfg, None), 1, time.process_time)[0]
+                finally:
+                    pipeline.ev = new
+                best[key] = min(best[key], t)
+        rows.append(best)
+        print(f'  seed {seed}: paper passage {best["paper"] * 1e3:6.1f} ms   traffic now '
+              f'{best["now"] * 1e3:6.1f} ms ({best["now"] / best["paper"]:.1f}x)   before '
+              f'{best["before"] * 1e3:6.1f} ms ({best["before"] / best["paper"]:.1f}x)')
+    now = np.median([r['now'] / r['paper'] for r in rows])
+    before = np.median([r['before'] / r['paper'] for r in rows])
+    print(f'  traffic / paper passage, median over seeds (CPU, least of {repeat} rounds '
+          f'each, side by side): now {now:.2f}x, before ({BEFORE_COMMIT[:7]}) {before:.2f}x, '
+          f'step fit {before / now:.2f}x cheaper overall')
 
 
 def main():
@@ -148,6 +190,22 @@ def main():
           f'{te[1] * 1e3:7.1f} ms   ratio median/goal {te[1] / GOAL_S:.1f}')
     print(f'  first traffic estimate of the process (wall, numba compile or cache load): '
           f'{first * 1e3:7.1f} ms, {(first - te[1]) * 1e3:7.1f} ms over the median')
+    from modeshape_estimator import events
+    cols = []
+    real = events.fit_steps
+
+    def counted(*a, **k):
+        out = real(*a, **k)
+        cols.append(sum(m.g_columns for m, _ in out[1]))
+        return out
+
+    events.fit_steps = counted
+    try:
+        estimate(pt, cfg, None)
+    finally:
+        events.fit_steps = real
+    print(f'  work of the step fit: {cols[0]} baseband columns through the band-pass G (a '
+          f'forward and an inverse FFT each; independent of the machine and its load)')
     from modeshape_estimator.steps import model
     tn = _swapped(model, 'COMPILED', False, lambda: estimate(pt, cfg, None))
     print(f'  numpy path of the same step fit (steps.model.COMPILED off): median '
@@ -156,11 +214,7 @@ def main():
     if old is None:
         print('  before: git or commit not available, not timed')
         return 0
-    from modeshape_estimator import pipeline
-    tb = _swapped(pipeline, 'ev', old, lambda: estimate(pt, cfg, None))
-    print(f'  before (step fit of {BEFORE_COMMIT[:7]}): median {tb[1] * 1e3:7.1f} ms CPU   '
-          f'ratio to the paper passage {tb[1] / paper_cpu:.1f}x (now {ts[2] / paper_cpu:.1f}x)'
-          f'   speed-up {tb[1] / ts[2]:.2f}x')
+    _side_by_side(old, p, cfg)
     return 0
 
 

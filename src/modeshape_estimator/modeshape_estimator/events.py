@@ -54,8 +54,8 @@ The steps are found jointly over the modes (one vehicle changes all modes at onc
 - A forward path adds, up to ``max_steps``, the candidate time that most reduces the
   residuals (linear score). It searches that time with the others held (parabolas,
   span halved per round, one round) and refits (from two sign patterns and the warm
-  start). Each trial of a search is a warm-started fit of every mode to a relative
-  tolerance of 1e-5; a set of times met again is not refitted.
+  start). A trial of a search holds every mode's shape and drift at the warm start and
+  solves the step amplitudes only; a set of times met again is not refitted.
 - Backward elimination from the longest set drops, one at a time, the step whose removal
   costs least, and re-places its neighbours.
 - Of all the sets visited, the one with the best Bayesian information criterion is kept:
@@ -64,8 +64,9 @@ The steps are found jointly over the modes (one vehicle changes all modes at onc
   and ``K`` the number of steps (one shared time, a complex step and a complex kink per
   mode). ``F_m = 1e-3`` of the mode's energy is a model floor, so that a misfit at the
   1e-4 level does not pay for a spurious step on noise-free records.
-- The kept times are searched again (one sweep, two rounds: the times' precision) and
-  the shapes fitted from all sign starts (up to 16).
+- The kept times are searched again (one sweep, two rounds: the times' precision; here
+  each trial is a warm-started fit of every mode, 10 iterations to a relative tolerance
+  of 1e-5) and the shapes fitted from all sign starts (up to 16).
 
 Two steps close together can be worth more than either alone: an exit that cancels the
 free vibration another exit left.
@@ -78,22 +79,23 @@ passage with one vehicle on the deck is untouched: the nine Table-1 values stay
 >= 0.9999. Measured with ``tests/test_accuracy_paper.py`` and ``tests/test_events.py``:
 
 - ``paper_traffic`` seeds 0-5: the paper measure (18 values) has median 0.99996 and
-  worst 0.99983 (seed 1 mode 1: three exits within 1.3 s, one nearly cancels mode 1's
-  vibration). All 18 are >= 0.999; the envelope alone gives median 0.981, worst 0.62.
+  worst 0.99980 (seed 2 mode 2; seed 1 has three exits within 1.3 s, one nearly cancels
+  mode 1's vibration: 0.99988). All 18 are >= 0.999; the envelope alone gives median
+  0.981, worst 0.62.
 - Closed-form records with steps in all three modes: one step (equal and unequal
   amplitudes), two steps, and a near-cancelling step (|Q| to a tenth). Every shape is
   >= 0.9999 and every step time within 0.01 s, with no spurious step.
-- Cost: ~240 refinements (:meth:`.steps.model.StepMode.refine`) per ``paper_traffic``
-  passage, in a numba kernel (:func:`.steps.kernel.refine_kernel`, radix-2 FFT for ``G``;
-  ``pipeline`` pads to a power of two). The cost is arithmetic: ``G`` on thousands of columns
-  of 512 samples and small dense algebra, so it scales with the number of trials (the
-  searches' parabolas and the sign starts). The first call in a process compiles the
-  kernel (seconds, once: the compiled code is cached on disk, ``NUMBA_CACHE_DIR``).
-  The phase-spread gate keeps all of it off the paper passage
-  (``tests/bench/bench_estimator.py`` prints both and their ratio). A Gauss-Newton step
-  over all the step times at once in place of the parabola searches needs fewer fits,
-  but the criterion is not quadratic over the search span (seeds 1, 2 and 8 fall below
-  0.999).
+- Cost: ~260 refinements (:meth:`.steps.model.StepMode.refine`, ~9,000 columns
+  through ``G``) per ``paper_traffic`` passage, in a numba kernel
+  (:func:`.steps.kernel.refine_kernel`, radix-2 FFT for ``G``; ``pipeline`` pads to a
+  power of two). The cost is arithmetic (512-point FFTs and small dense algebra), so it
+  scales with the number of trials: the searches' parabolas and the sign starts. The
+  first call in a process compiles the kernel (seconds, once: the compiled code is cached
+  on disk, ``NUMBA_CACHE_DIR``). The phase-spread gate keeps all of it off the paper
+  passage (``tests/bench/bench_estimator.py`` prints both and their ratio). A
+  Gauss-Newton step over all the step times at once in place of the parabola searches
+  needs fewer fits, but the criterion is not quadratic over the search span (seeds 1, 2
+  and 8 fall below 0.999); fewer sign starts in the final fit (4 of 16) lose seed 1.
 
 Known limits:
 

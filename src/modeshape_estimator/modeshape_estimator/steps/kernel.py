@@ -179,11 +179,12 @@ def _state(c, a, wr, h, bm, pd, gain, tw_re, tw_im, r0, r1, u, uh):
 
 @_jit
 def refine_kernel(c, a, wr, h, bm, pd, gain, tw_re, tw_im, r0, r1, u, uh, iters, tol):
-    """Levenberg-Marquardt of :meth:`.model.StepMode.refine`; returns (c, a, q, rss, residual)."""
+    """Levenberg-Marquardt of :meth:`.model.StepMode.refine`; (c, a, q, rss, residual, columns)."""
     n, nh = h.shape
     nc, na = c.size, a.size
     npar = nc + na
     rss, r, q, base, pm, phi, ph = _state(c, a, wr, h, bm, pd, gain, tw_re, tw_im, r0, r1, u, uh)
+    n_cols = nh                 # columns through G: the work of the refinement
     lam, nu_lam = 1e-3, 2.0
     cols = np.empty((n, npar), dtype=np.complex128)
     for _ in range(iters):
@@ -198,6 +199,7 @@ def refine_kernel(c, a, wr, h, bm, pd, gain, tw_re, tw_im, r0, r1, u, uh, iters,
             for j in range(na):
                 cols[i, nc + j] = v * pd[i, j]
         jac = g_rows(cols, gain, tw_re, tw_im, r0, r1, u, uh)
+        n_cols += npar
         jac = jac - base @ (pm @ jac)
         # real parameters: Re(J^H J) = Jr^T Jr + Ji^T Ji, Re(J^H r) likewise
         m_r = jac.shape[0]
@@ -231,6 +233,7 @@ def refine_kernel(c, a, wr, h, bm, pd, gain, tw_re, tw_im, r0, r1, u, uh, iters,
             c1 = c + delta[:nc]
             a1 = a + delta[nc:]
             got = _state(c1, a1, wr, h, bm, pd, gain, tw_re, tw_im, r0, r1, u, uh)
+            n_cols += nh
             if got[0] < rss:
                 pred = 0.0
                 for k in range(npar):
@@ -246,4 +249,4 @@ def refine_kernel(c, a, wr, h, bm, pd, gain, tw_re, tw_im, r0, r1, u, uh, iters,
             nu_lam *= 2.0
         if not improved:
             break
-    return c, a, q, rss, r
+    return c, a, q, rss, r, n_cols

@@ -117,6 +117,9 @@ class StepMode:
         self.u = self.uh = None
         self._gain_col = self.gain[:, None]
         self._steps, self._impulses = {}, {}
+        self._projectors, self._kink_cols, self._base = {}, {}, None
+        #: columns the compiled refinement has put through ``G`` (its work, for benchmarks)
+        self.g_columns = 0
         nfft = self.gain.size
         # the compiled refinement needs a radix-2 FFT length
         self.compiled = (COMPILED and numba is not None and nfft >= 2
@@ -168,23 +171,42 @@ class StepMode:
         if key == self._events:
             return
         self._events = key
+        got = self._projectors.get(key)
+        if got is None:
+            got = self._projector(key)
+            if len(self._projectors) < 256:
+                self._projectors[key] = got
+        self.u, self.uh, self.wr = got
+
+    def _kink_column(self, t_s):
+        """``G`` of the band-limited impulse at ``t_s`` on the fitted window (cached)."""
+        got = self._kink_cols.get(t_s)
+        if got is None:
+            imp = self.impulse(t_s)[:, None]
+            if self.compiled:
+                none = np.zeros((self._r1 - self._r0, 0), dtype=complex)
+                got = g_rows(imp.astype(complex), self._gain_rev, self._plan[1],
+                             self._plan[2], self._r0, self._r1, none, none)[:, 0]
+            else:
+                got = self.G(imp)[self.rows][:, 0]
+            if len(self._kink_cols) < 4096:
+                self._kink_cols[t_s] = got
+        return got
+
+    def _projector(self, key):
+        """Orthonormal basis of the kink columns for step times ``key`` and the data off it."""
         times = list(self.fixed_kinks) + (list(key) if self.kinks else [])
         if not times:
-            self.u = self.uh = None
-            self.wr = self.w[self.rows]
-            return
-        imp = np.stack([self.impulse(t) for t in times], axis=1)
-        if self.compiled:
-            none = np.zeros((self._r1 - self._r0, 0), dtype=complex)
-            eg = g_rows(imp.astype(complex), self._gain_rev, self._plan[1], self._plan[2],
-                        self._r0, self._r1, none, none)
-        else:
-            eg = self.G(imp)[self.rows]
+            return None, None, self.w[self.rows]
+        eg = np.stack([self._kink_column(t) for t in times], axis=1)
         u, sv, _ = np.linalg.svd(eg, full_matrices=False)
-        self.u = u[:, sv > 1e-9 * sv[0]] if sv.size and sv[0] > 0 else None
-        self.u = self.u if self.u is None or self.u.shape[1] else None
-        self.uh = None if self.u is None else np.ascontiguousarray(self.u.conj().T)
-        self.wr = self.proj(self.w[self.rows])
+        u = u[:, sv > 1e-9 * sv[0]] if sv.size and sv[0] > 0 else None
+        u = u if u is None or u.shape[1] else None
+        if u is None:
+            return None, None, self.w[self.rows]
+        uh = np.ascontiguousarray(u.conj().T)
+        wr = self.w[self.rows]
+        return u, uh, wr - u @ (uh @ wr)
 
     def proj(self, x_rows):
         """Remove the span of the transient columns (rows of the fitted window)."""
@@ -238,10 +260,11 @@ class StepMode:
                 u = uh = np.zeros((int(self._r1 - self._r0), 0), dtype=complex)
             else:
                 u, uh = np.ascontiguousarray(self.u), self.uh
-            c, a, q, rss, r = refine_kernel(
+            c, a, q, rss, r, n_cols = refine_kernel(
                 c, a, np.ascontiguousarray(self.wr, dtype=complex), h, self.bm_c, self.pd_c,
                 self._gain_rev, self._plan[1], self._plan[2], self._r0, self._r1, u, uh,
                 int(iters), float(tol))
+            self.g_columns += int(n_cols)
         else:
             c, a, q, rss, r = self._refine_numpy(h, c, a, iters, tol)
         full = np.zeros(self.n, dtype=complex)
@@ -333,8 +356,11 @@ class StepMode:
         """
         self.use(events)
         n = self.n
-        base = np.real(self.w * np.exp(-1j * tracked_phase(
-            self.w, np.zeros(n), self.fs_b, self.half_width, self.i0, self.i1)))
+        if self._base is None:
+            # the data demodulated by its own tracked phase (the same for every start)
+            self._base = np.real(self.w * np.exp(-1j * tracked_phase(
+                self.w, np.zeros(n), self.fs_b, self.half_width, self.i0, self.i1)))
+        base = self._base
         seg = np.searchsorted(np.asarray(sorted(events)), self.t, side='right')
         k = len(events)
         combos = [np.array([1.0] + [1.0 - 2.0 * ((j >> b) & 1) for b in range(k)])

@@ -18,6 +18,18 @@ __all__ = ['fit_steps']
 class _Search:
     """State of one joint search: the modes, their step-free fits and the criterion."""
 
+    #: Levenberg-Marquardt iterations of each trial of the forward and backward time
+    #: searches: 0 holds each mode's shape and drift at the warm start and solves the step
+    #: amplitudes only (one pass of the step columns through ``G`` instead of ~3
+    #: iterations of the Jacobian); each set kept on the path is refitted in full
+    #: (:meth:`thorough`). Measured on ``paper_traffic`` seeds 0-5: a quarter less work,
+    #: worst paper measure 0.99980 against 0.99983 with refined trials.
+    trial_iters = 0
+    #: relative tolerance of a refined trial
+    trial_tol = 1e-5
+    #: iterations of the trials of the final sweeps, which set the times' precision
+    polish_iters = 10
+
     def __init__(self, modes, candidates_s, min_separation_s, model_floor, sign_starts):
         self.ms = [StepMode(**m) for m in modes]
         self.fits0 = [m.refine([], m.starts([])[0]) for m in self.ms]
@@ -41,7 +53,8 @@ class _Search:
         # not refitted: the warm starts differ only inside the fit's tolerance
         key = tuple(round(float(e), 6) for e in sorted(evs))
         if key not in self.seen:
-            tr = [m.refine(evs, f, iters=10, tol=1e-5) for m, f in zip(self.ms, fits)]
+            tr = [m.refine(evs, f, iters=self.trial_iters, tol=self.trial_tol)
+                  for m, f in zip(self.ms, fits)]
             self.seen[key] = (self.criterion(tr), tr)
         return self.seen[key]
 
@@ -143,6 +156,9 @@ class _Search:
 
     def polish(self, events, fits, sweeps, final_rounds):
         """Search each kept time again (``sweeps`` sweeps), then fit from all sign starts."""
+        if self.polish_iters != self.trial_iters:
+            self.trial_iters = self.polish_iters
+            self.seen = {}          # the trials so far were fitted with other iterations
         for _ in range(sweeps):
             for j in range(len(events)):
                 others = events[:j] + events[j + 1:]
