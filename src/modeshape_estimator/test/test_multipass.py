@@ -12,7 +12,6 @@ import numpy as np
 import pytest
 
 from modeshape_estimator.errors import ConfigError, InsufficientDataError
-from driveby_studies.multipass_study import _passes_to_target, plot_convergence, StudyResult
 from modeshape_estimator.multipass import combine_passages, MultiPassConfig
 from modeshape_estimator.passage import Passage
 from modeshape_estimator.reference import paper_mac, simply_supported_reference
@@ -154,19 +153,6 @@ def test_result_serialises_and_bad_inputs_are_named(passages, reference):
         combine_passages([partial], config())
     res = combine_passages([partial] + passages[:3], config(bootstrap=0))
     assert res.n_passages == 3 and any('skipped' in w for w in res.warnings)
-
-
-def test_passes_to_target_and_plot(tmp_path):
-    assert _passes_to_target([0.5, 0.995, 0.98, 0.995, 0.999], 0.99) == 4
-    assert _passes_to_target([0.999, 0.999], 0.99) == 1
-    assert np.isnan(_passes_to_target([0.999, 0.98], 0.99))
-    curves = np.array([[[0.5, 0.9, 0.995]], [[0.6, 0.99, 0.992]]])
-    study = StudyResult('synthetic', (0, 1), 3, 0.99, curves, np.full((2, 1, 3), 0.7),
-                        np.array([[3.0], [2.0]]), np.zeros((2, 1, 3)))
-    png = plot_convergence(study, tmp_path / 'c.png')
-    assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
-    text = study.table()
-    assert '0.9935' in text       # median over the two seeds at N = 3
 
 
 def test_margin_taper_is_the_envelope_window_and_reaches_zero():

@@ -1,0 +1,17 @@
+"""The many-passage study's summary pieces: passes to a target and the convergence plot."""
+import numpy as np
+
+from driveby_studies.multipass_study import _passes_to_target, plot_convergence, StudyResult
+
+
+def test_passes_to_target_and_plot(tmp_path):
+    assert _passes_to_target([0.5, 0.995, 0.98, 0.995, 0.999], 0.99) == 4
+    assert _passes_to_target([0.999, 0.999], 0.99) == 1
+    assert np.isnan(_passes_to_target([0.999, 0.98], 0.99))
+    curves = np.array([[[0.5, 0.9, 0.995]], [[0.6, 0.99, 0.992]]])
+    study = StudyResult('synthetic', (0, 1), 3, 0.99, curves, np.full((2, 1, 3), 0.7),
+                        np.array([[3.0], [2.0]]), np.zeros((2, 1, 3)))
+    png = plot_convergence(study, tmp_path / 'c.png')
+    assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+    text = study.table()
+    assert '0.9935' in text       # median over the two seeds at N = 3
