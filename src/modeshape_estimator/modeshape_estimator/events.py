@@ -95,8 +95,8 @@ passage with one vehicle on the deck is untouched: the nine Table-1 values stay
   passage (``tests/bench/bench_estimator.py`` prints both and their ratio). A
   Gauss-Newton step over all the step times at once in place of the parabola searches
   needs fewer fits, but the criterion is not quadratic over the search span (seeds 1, 2
-  and 8 fall below 0.999); fewer sign starts (one per set on the path, or 4 of 16 in the
-  final fit) lose closed-form cases or seed 1.
+  and 8 fall below 0.999); fewer sign starts (one per set on the path, none on the backward
+  path, or 4 of 16 in the final fit) lose closed-form cases or seed 1.
 
 Known limits:
 
