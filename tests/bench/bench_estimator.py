@@ -115,7 +115,7 @@ def _side_by_side(old, paper, cfg, seeds=range(6), repeat=3):
     before = np.median([r['before'] / r['paper'] for r in rows])
     print(f'  traffic / paper passage, median over seeds (CPU, least of {repeat} rounds '
           f'each, side by side): now {now:.2f}x, before ({BEFORE_COMMIT[:7]}) {before:.2f}x, '
-          f'step fit {before / now:.2f}x cheaper overall')
+          f'traffic passage {before / now:.2f}x cheaper')
 
 
 def main():
