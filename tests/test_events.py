@@ -171,7 +171,7 @@ def test_warm_up_runs_the_compiled_kernel():
 
 
 def test_step_fit_runs_on_traffic_not_on_sensor_noise(monkeypatch):
-    # The trigger (pipeline.STEP_NOISE_FACTOR): a phase turn well above what the sensor
+    # The trigger (step_shapes.STEP_NOISE_FACTOR): a phase turn well above what the sensor
     # noise alone gives. The sample bags have the default MEMS sensor: paper_2ms / paper_8ms
     # (one vehicle: noise only) must not start the fit, paper_traffic (exits) must.
     from pathlib import Path

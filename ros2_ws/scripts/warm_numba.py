@@ -21,22 +21,23 @@ USES_JIT = 'driveby_common.compiled import jit'
 def _kernel_modules():
     """Return the dotted names of the modules in ``src/`` that use the jit decorator."""
     names = []
-    for path in sorted((ROOT / 'src').glob('*/*/*.py')):
-        if path.parent.name != path.parent.parent.name or USES_JIT not in path.read_text():
-            continue
-        names.append(f'{path.parent.name}.{path.stem}')
+    for package in sorted(p for p in (ROOT / 'src').iterdir() if (p / 'package.xml').is_file()):
+        for path in sorted((package / package.name).rglob('*.py')):
+            if USES_JIT in path.read_text():
+                names.append('.'.join(path.relative_to(package).with_suffix('').parts))
     return names
 
 
 def _warm_bridge_sim():
-    """Integrate a few steps of the paper's bridge with one sprung mass (Newmark kernels)."""
+    """Integrate a few steps with one sprung mass, then a two-axle drive (Newmark kernels)."""
     import numpy as np
     from bridge_sim.beam import BeamModel
     from bridge_sim.scenario import load_scenario
-    from bridge_sim.simulation import integrate
+    from bridge_sim.simulation import integrate, simulate
     model = BeamModel(load_scenario('paper_2ms').bridge)
     chainage = np.linspace(1.0, 1.01, 5)[:, None]
     integrate(model, [1000.0], [170000.0], [0.0], chainage, dt_s=0.001)
+    simulate(load_scenario('truck'))
 
 
 def _warm_events():
@@ -61,8 +62,8 @@ def _covered(kernels):
     return ready
 
 
-WARM_UPS = {'bridge_sim.simulation': _warm_bridge_sim,
-            'modeshape_estimator.events': _warm_events}
+WARM_UPS = {'bridge_sim.newmark': _warm_bridge_sim,
+            'modeshape_estimator.steps.kernel': _warm_events}
 
 
 def main():

@@ -1,28 +1,4 @@
-"""Install vehicle_sensor as an ament_python package."""
-from glob import glob
+"""Install vehicle_sensor as an ament_python package (metadata in setup.cfg)."""
+from setuptools import setup
 
-from setuptools import find_packages, setup
-
-PACKAGE = 'vehicle_sensor'
-
-setup(
-    name=PACKAGE,
-    version='0.1.0',
-    packages=find_packages(exclude=['test']),
-    data_files=[
-        ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
-        ('share/' + PACKAGE, ['package.xml']),
-        ('share/' + PACKAGE + '/config', glob('config/*.yaml')),
-        ('share/' + PACKAGE + '/launch', glob('launch/*.launch.py')),
-    ],
-    install_requires=['setuptools'],
-    zip_safe=True,
-    description='Sensor models and drive recordings of an instrumented vehicle.',
-    license='Apache-2.0',
-    tests_require=['pytest'],
-    entry_points={
-        'console_scripts': [
-            'vehicle_sensor_node = vehicle_sensor.node:main',
-        ],
-    },
-)
+setup()

@@ -22,7 +22,7 @@ from .passage import Passage
 from .records import _Context, _decimation, _mode_component, _Record
 from .reference import mac, paper_mac, ReferenceModes
 from .result import EstimationResult, ModeResult, PassageInfo
-from .steps import _amplitude_steps
+from .step_shapes import _amplitude_steps
 from .trust import mode_trust
 
 __all__ = ['estimate_paper', 'SUPPORT_LEVEL_MAX']

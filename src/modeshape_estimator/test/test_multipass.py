@@ -12,8 +12,7 @@ import numpy as np
 import pytest
 
 from modeshape_estimator.errors import ConfigError, InsufficientDataError
-from modeshape_estimator.multipass import (_passes_to_target, combine_passages,
-                                           MultiPassConfig, plot_convergence, StudyResult)
+from modeshape_estimator.multipass import combine_passages, MultiPassConfig
 from modeshape_estimator.passage import Passage
 from modeshape_estimator.reference import paper_mac, simply_supported_reference
 
@@ -156,14 +155,37 @@ def test_result_serialises_and_bad_inputs_are_named(passages, reference):
     assert res.n_passages == 3 and any('skipped' in w for w in res.warnings)
 
 
-def test_passes_to_target_and_plot(tmp_path):
-    assert _passes_to_target([0.5, 0.995, 0.98, 0.995, 0.999], 0.99) == 4
-    assert _passes_to_target([0.999, 0.999], 0.99) == 1
-    assert np.isnan(_passes_to_target([0.999, 0.98], 0.99))
-    curves = np.array([[[0.5, 0.9, 0.995]], [[0.6, 0.99, 0.992]]])
-    study = StudyResult('synthetic', (0, 1), 3, 0.99, curves, np.full((2, 1, 3), 0.7),
-                        np.array([[3.0], [2.0]]), np.zeros((2, 1, 3)))
-    png = plot_convergence(study, tmp_path / 'c.png')
-    assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
-    text = study.table()
-    assert '0.9935' in text       # median over the two seeds at N = 3
+def test_margin_taper_is_the_envelope_window_and_reaches_zero():
+    """One window serves both estimators: ``phase`` 0.5 is envelope's, 0 ends exactly at 0."""
+    from modeshape_estimator import envelope as env
+    from modeshape_estimator.multipass_components import margin_taper
+    n, i0, i1 = 50, 12, 41
+    assert np.array_equal(margin_taper(n, i0, i1, phase=0.5), env.margin_taper(n, i0, i1))
+    w = margin_taper(n, i0, i1, phase=0.0)
+    assert w[0] == 0.0 and w[-1] == pytest.approx(0.0, abs=1e-15)
+    assert np.all(w[i0:i1] == 1.0) and np.all(np.diff(w[:i0]) > 0)
+    assert np.all(np.diff(w[i1:]) < 0)
+    # a half cosine sampled at half-sample offsets: w[k] + w[i0 - 1 - k] = 1 on each margin
+    half = margin_taper(n, i0, i1, phase=0.5)
+    assert np.allclose(half[:i0] + half[:i0][::-1], 1.0, rtol=0, atol=1e-12)
+    assert np.allclose(half[i1:] + half[i1:][::-1], 1.0, rtol=0, atol=1e-12)
+    with pytest.raises(ConfigError, match='phase=2'):
+        margin_taper(n, i0, i1, phase=2.0)
+
+
+def test_config_shares_the_estimator_settings():
+    """The shared settings are EstimatorConfig's own; the three that differ say why."""
+    import dataclasses
+    from modeshape_estimator.pipeline import EstimatorConfig
+    mine = {f.name: f for f in dataclasses.fields(MultiPassConfig)}
+    theirs = {f.name: f for f in dataclasses.fields(EstimatorConfig)}
+    common = set(mine) & set(theirs)
+    assert {'modes', 'grid_points', 'filter_order', 'settle_cycles', 'shift_factor',
+            'neighbour_fraction', 'search_bands_hz', 'min_frequency_hz'} <= common
+    differ = {'min_snr', 'min_relative_amplitude', 'envelope_factor'}
+    for name in common - differ:
+        assert mine[name].default == theirs[name].default, name
+        assert dict(mine[name].metadata) == dict(theirs[name].metadata), name
+    for name in differ:
+        assert mine[name].default != theirs[name].default, name
+        assert 'on purpose' in mine[name].metadata['description'], name
