@@ -151,7 +151,6 @@ def regression_components(sig: ArrayLike, fs_hz: float, x_m: ArrayLike,
     list of Component
 
     """
-    sig = np.asarray(sig, dtype=np.float64)
     sig, x = np.asarray(sig, dtype=np.float64), np.asarray(x_m, dtype=np.float64)
     freqs = np.array(freqs_hz, dtype=np.float64)
     dur = sig.size / fs_hz
@@ -180,13 +179,15 @@ def regression_components(sig: ArrayLike, fs_hz: float, x_m: ArrayLike,
         for i, (f, c, kn, b) in enumerate(comps):
             shift = _phase_line(b[::sub] @ c, t[::sub], max(half, 0.002 * f))
             freqs[i] = float(np.clip(f + shift, lo_f[i], hi_f[i]))
-    out = []
-    for f, c, kn, b in comps:
-        psi = _in_phase_angle(b[::sub] @ c)
-        if zero_ends:
-            c = np.concatenate([[0.0], c, [0.0]])
-        out.append(Component(float(f), c, kn, psi))
-    return out
+    return [_component(f, c, kn, b[::sub] @ c, zero_ends) for f, c, kn, b in comps]
+
+
+def _component(f_hz, coef, knots, samples, zero_ends):
+    """One fitted mode as a :class:`Component` (end coefficients restored with zero_ends)."""
+    psi = _in_phase_angle(samples)
+    if zero_ends:
+        coef = np.concatenate([[0.0], coef, [0.0]])
+    return Component(float(f_hz), coef, knots, psi)
 
 
 def _decimated_input(sig, x, weights, fs_hz, freqs):
