@@ -1,0 +1,16 @@
+"""
+Two-axle test vehicles: contact-point response of each wheel, road cancelled, mode shapes.
+
+:mod:`.contact` removes the vehicle's own dynamics (known model) from its body and axle
+accelerometers, giving the road plus the bridge under each wheel; :mod:`.two_axle` cancels
+the road with the residual of the front and the rear wheel on one wheel path
+(:mod:`modeshape_estimator.shapes.residual`) and returns the mode shapes. No rclpy here.
+"""
+from .contact import (as_two_axle, AxleParams, body_point_acceleration, TwoAxleParams,
+                      wheel_contact_acceleration)
+from .two_axle import (estimate_two_axle, streams_from_simulation, TwoAxleEstimate,
+                       WheelStreams)
+
+__all__ = ['as_two_axle', 'AxleParams', 'body_point_acceleration', 'estimate_two_axle',
+           'streams_from_simulation', 'TwoAxleEstimate', 'TwoAxleParams',
+           'wheel_contact_acceleration', 'WheelStreams']

@@ -1,0 +1,204 @@
+"""
+Mode shapes from a two-axle test vehicle: every accelerometer and the vehicle model together.
+
+:func:`estimate_two_axle` takes the body and axle accelerometer streams, the wheels'
+chainages and the vehicle model, and
+
+1. reconstructs the contact-point acceleration under each wheel (road plus bridge,
+   :func:`~.contact.wheel_contact_acceleration`, the vehicle's own dynamics removed);
+2. identifies the coupled bridge frequencies with the paper's pipeline run on the front
+   wheel's contact signal (search bands around the given coarse frequencies, e.g. the FE
+   model's). A heavy vehicle lowers them (its mass joins the deck's); the shift from the
+   given frequencies is reported;
+3. estimates the shapes with a registered shape method at those frequencies, by default
+   ``residual_ls`` (:mod:`modeshape_estimator.shapes.residual`): the rear wheel meets the
+   road the front one met ``d / v`` earlier, so their residual keeps the bridge only.
+
+The shape methods of :mod:`modeshape_estimator.shapes` convert a sprung mass's
+acceleration to its contact acceleration first. Here the signal is a contact acceleration
+already, so they get :data:`PASS_THROUGH`, a sprung mass of vanishing mass, whose transfer
+``1 - m w^2 / k`` is 1 to within 1e-12 below 100 Hz.
+"""
+from __future__ import annotations
+
+from typing import Any, NamedTuple, Optional, Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ..errors import ConfigError
+from ..pipeline import estimate_shapes, paper_pipeline
+from ..shapes import ModeShapes, passage_from_arrays, VehicleParams
+from ..shapes.contact import band_limit_hz
+from .contact import as_two_axle, body_point_acceleration, wheel_contact_acceleration
+
+__all__ = ['PASS_THROUGH', 'TwoAxleEstimate', 'WheelStreams', 'estimate_two_axle',
+           'streams_from_simulation']
+
+#: Sprung mass whose contact transfer is the identity (module notes)
+PASS_THROUGH = VehicleParams(1e-15, 1.0, 0.0)
+
+
+class WheelStreams(NamedTuple):
+    """
+    A two-axle vehicle's accelerometers on one clock (gravity removed, SI units).
+
+    Attributes
+    ----------
+    fs_hz : float
+        Sample rate, Hz.
+    body_accel_m_s2 : ndarray (N, s)
+        Body accelerometers.
+    body_positions_m : tuple of float (s,)
+        Their positions ahead of the centre of gravity, m.
+    axle_accel_m_s2 : ndarray (N, 2) or None
+        Front and rear axle accelerometers (None: from the body's balance).
+    chainage_m : ndarray (N, 2)
+        Chainage of the front and the rear wheel, m.
+    speed_m_s : ndarray (N,)
+        Speed, m/s.
+    bridge_length_m : float
+        Bridge length, m.
+
+    """
+
+    fs_hz: float
+    body_accel_m_s2: np.ndarray
+    body_positions_m: tuple
+    axle_accel_m_s2: Optional[np.ndarray]
+    chainage_m: np.ndarray
+    speed_m_s: np.ndarray
+    bridge_length_m: float
+
+
+class TwoAxleEstimate(NamedTuple):
+    """What :func:`estimate_two_axle` returns."""
+
+    shapes: ModeShapes                  # signed shapes at positions_m (max |value| = 1)
+    frequencies_hz: np.ndarray          # identified coupled frequencies, Hz
+    given_frequencies_hz: np.ndarray    # the coarse ones given (e.g. FE), Hz
+    frequency_shift: np.ndarray         # identified / given - 1
+    contact_m_s2: np.ndarray            # (N, 2) contact accelerations, front and rear
+
+
+def streams_from_simulation(sim: Any, *, axle_sensors: bool = True) -> WheelStreams:
+    """
+    Return the :class:`WheelStreams` of a ``bridge_sim`` two-axle ``SimulationResult``.
+
+    Parameters
+    ----------
+    sim : SimulationResult
+        Uses ``sensors`` (body and axle accelerometers), ``chainage_m`` (N, 2),
+        ``speed_m_s``, ``time_s``, ``gravity_m_s2`` and ``scenario`` (vehicle, bridge).
+    axle_sensors : bool
+        Use the axle accelerometers (False: the body ones only).
+
+    Returns
+    -------
+    WheelStreams
+
+    Raises
+    ------
+    ConfigError
+        If the run has no body accelerometer or not one axle sensor per axle.
+
+    """
+    v = as_two_axle(sim.scenario.vehicle)
+    front = np.asarray(sim.chainage_m, dtype=np.float64)[:, 0]
+    g = float(sim.gravity_m_s2)
+    body, pos, axle = [], [], {}
+    for s in sim.sensors:
+        acc = np.asarray(s.specific_force_m_s2, dtype=np.float64) - g
+        offset = float(np.median(front - np.asarray(s.chainage_m)))
+        if s.mount == 'body':
+            body.append(acc)
+            pos.append(v.axles[0].position_m - offset)
+        else:
+            axle[int(np.argmin([abs(v.axles[0].position_m - offset - a.position_m)
+                                for a in v.axles]))] = acc
+    if not body or (axle_sensors and sorted(axle) != [0, 1]):
+        msg = (f'the run needs >= 1 body and (axle_sensors) 2 axle accelerometers, got '
+               f'{[(s.name, s.mount) for s in sim.sensors]}')
+        raise ConfigError(msg)
+    t = np.asarray(sim.time_s, dtype=np.float64)
+    return WheelStreams(1.0 / float(np.median(np.diff(t))), np.stack(body, axis=1),
+                        tuple(pos),
+                        np.stack([axle[0], axle[1]], axis=1) if axle_sensors else None,
+                        np.asarray(sim.chainage_m, dtype=np.float64)[:, :2],
+                        np.asarray(sim.speed_m_s, dtype=np.float64),
+                        float(sim.scenario.bridge.length_m))
+
+
+def contact_passage(streams: WheelStreams, vehicle: Any, lowpass_hz: float) -> tuple:
+    """
+    Return (passage, contact accelerations (N, 2)) of the two wheels.
+
+    The passage carries the contact accelerations as its (N, 2) samples and the wheels'
+    chainages, entry and exit at the front wheel's crossing of 0 and L.
+    """
+    v = as_two_axle(vehicle)
+    b = body_point_acceleration(streams.body_accel_m_s2, streams.body_positions_m,
+                                [a.position_m for a in v.axles])
+    u = wheel_contact_acceleration(b, streams.fs_hz, v, axle_accel_m_s2=streams.axle_accel_m_s2,
+                                   lowpass_hz=lowpass_hz)
+    x = np.asarray(streams.chainage_m, dtype=np.float64)
+    length = float(streams.bridge_length_m)
+    entry = int(np.searchsorted(x[:, 0], 0.0))
+    exit_ = int(np.searchsorted(x[:, 0], length, side='right'))
+    p = passage_from_arrays(streams.fs_hz, u, x, streams.speed_m_s, entry, exit_, length,
+                            source='two_axle')
+    return p, u
+
+
+def estimate_two_axle(streams: WheelStreams, vehicle: Any, *,
+                      frequencies_hz: Sequence[float],
+                      positions_m: Optional[ArrayLike] = None,
+                      method: str = 'residual_ls', identify: bool = True) -> TwoAxleEstimate:
+    """
+    Estimate the bridge's mode shapes from a two-axle vehicle's accelerometers (module notes).
+
+    Parameters
+    ----------
+    streams : WheelStreams
+        The accelerometers and the wheels' chainages (:func:`streams_from_simulation`).
+    vehicle : TwoAxleParams, mapping or TwoAxleVehicle-like
+        The vehicle model (the scenario's ``vehicle:`` block).
+    frequencies_hz : sequence of float
+        Coarse bridge frequencies, Hz, one per mode, ascending (e.g. the FE model's).
+    positions_m : array_like, optional
+        Chainages of the shape samples, m (default 21 nodes from 0 to L).
+    method : str
+        A registered shape method; two-mass methods (``residual_ls``, ``residual_fm``) use
+        both wheels, the others the front wheel's contact signal.
+    identify : bool
+        Identify the coupled frequencies first (False: use ``frequencies_hz``).
+
+    Returns
+    -------
+    TwoAxleEstimate
+
+    Raises
+    ------
+    ConfigError
+        For a bad vehicle, streams, method or frequencies.
+    EstimatorError
+        If the record does not hold the crossing.
+
+    """
+    given = np.array([float(f) for f in frequencies_hz])
+    if given.size == 0 or not np.all(given > 0):
+        msg = f'frequencies_hz={frequencies_hz!r} must hold positive values'
+        raise ConfigError(msg)
+    length = float(streams.bridge_length_m)
+    pos = (np.linspace(0.0, length, 21) if positions_m is None
+           else np.asarray(positions_m, dtype=np.float64))
+    lp = band_limit_hz(streams.fs_hz, given)
+    passage, u = contact_passage(streams, vehicle, lp)
+    freqs = given
+    if identify:
+        res = paper_pipeline(passage, given, pos, accel_m_s2=u[:, 0], auto=False,
+                             max_hz=lp)[0]
+        if len(res.modes) == given.size:
+            freqs = np.array([m.frequency_hz for m in res.modes])
+    ms = estimate_shapes(method, passage, PASS_THROUGH, freqs, pos)
+    return TwoAxleEstimate(ms, freqs, given, freqs / given - 1.0, u)
