@@ -99,3 +99,6 @@ def test_bad_vehicle_and_frequencies(truck):
     with pytest.raises(ConfigError, match='positive'):
         estimate_two_axle(streams_from_simulation(truck), truck.scenario.vehicle,
                           frequencies_hz=[-1.0])
+    with pytest.raises(ConfigError, match='not one of'):
+        estimate_two_axle(streams_from_simulation(truck), truck.scenario.vehicle,
+                          frequencies_hz=[3.8], method='contact_fm')

@@ -32,11 +32,15 @@ from ..shapes import ModeShapes, passage_from_arrays, VehicleParams
 from ..shapes.contact import band_limit_hz
 from .contact import as_two_axle, body_point_acceleration, wheel_contact_acceleration
 
-__all__ = ['PASS_THROUGH', 'TwoAxleEstimate', 'WheelStreams', 'estimate_two_axle',
+__all__ = ['METHODS', 'PASS_THROUGH', 'TwoAxleEstimate', 'WheelStreams', 'estimate_two_axle',
            'streams_from_simulation']
 
 #: Sprung mass whose contact transfer is the identity (module notes)
 PASS_THROUGH = VehicleParams(1e-15, 1.0, 0.0)
+
+#: Shape methods that read only a contact signal (the force models need the sprung mass
+#: that loads the deck, which a two-axle vehicle is not)
+METHODS = ('contact', 'contact_ls', 'residual_ls')
 
 
 class WheelStreams(NamedTuple):
@@ -168,8 +172,8 @@ def estimate_two_axle(streams: WheelStreams, vehicle: Any, *,
     positions_m : array_like, optional
         Chainages of the shape samples, m (default 21 nodes from 0 to L).
     method : str
-        A registered shape method; two-mass methods (``residual_ls``, ``residual_fm``) use
-        both wheels, the others the front wheel's contact signal.
+        One of :data:`METHODS`: ``residual_ls`` uses both wheels (the road cancels), the
+        others the front wheel's contact signal.
     identify : bool
         Identify the coupled frequencies first (False: use ``frequencies_hz``).
 
@@ -188,6 +192,9 @@ def estimate_two_axle(streams: WheelStreams, vehicle: Any, *,
     given = np.array([float(f) for f in frequencies_hz])
     if given.size == 0 or not np.all(given > 0):
         msg = f'frequencies_hz={frequencies_hz!r} must hold positive values'
+        raise ConfigError(msg)
+    if method not in METHODS:
+        msg = f'method={method!r} is not one of {", ".join(METHODS)} for a two-axle vehicle'
         raise ConfigError(msg)
     length = float(streams.bridge_length_m)
     pos = (np.linspace(0.0, length, 21) if positions_m is None

@@ -1,0 +1,131 @@
+"""
+Two-axle test vehicles: what the estimator reaches per target case, beside the paper's method.
+
+Cases (the paper's bridge, FE reference at 21 nodes, paper's Eq. 39, ideal sensors, one
+passage per road): the 12 t truck and the 2.3 t van on a smooth road at 2 and 8 m/s, the
+van on ISO class A at 4 m/s and the truck on class A at 2 m/s (several roads, one seed
+each). Methods: ``paper`` is :func:`modeshape_estimator.pipeline.paper_pipeline` on the
+single body sensor above the front axle (as a user gets it); the others are
+:func:`modeshape_estimator.vehicles.estimate_two_axle` with that shape method on the wheels'
+contact signals (``contact``: the front wheel, the paper's envelope; ``residual_ls`` /
+``residual_fm``: front minus rear wheel, the road cancelled). The table gives per case,
+method and mode the median and the worst MAC, and the identified coupled frequency's shift
+from the FE one (the heavy-vehicle effect).
+
+Run: ``ros2_ws/run.sh python -m driveby_studies.vehicles_study [--roads N] [--methods ...]``.
+"""
+import argparse
+from dataclasses import replace
+from typing import Optional, Sequence
+
+from bridge_sim.scenario import load_scenario
+from bridge_sim.simulation import simulate
+from driveby_common.errors import DrivebyError
+from modeshape_estimator.pipeline import paper_pipeline
+from modeshape_estimator.reference import paper_mac
+from modeshape_estimator.shapes import passage_from_arrays
+from modeshape_estimator.vehicles import estimate_two_axle, streams_from_simulation
+import numpy as np
+
+from .drives import fe_modes
+from .tables import format_table
+
+__all__ = ['CASES', 'study_vehicles', 'main']
+
+#: (label, scenario, rough) of the target cases
+CASES = (('truck 2 m/s smooth', 'truck', False), ('truck 8 m/s smooth', 'truck_8ms', False),
+         ('van 2 m/s smooth', 'van', False), ('van 8 m/s smooth', 'van_8ms', False),
+         ('van 4 m/s class A', 'van_rough_a_4ms', True),
+         ('truck 2 m/s class A', 'truck_rough_a', True))
+
+POSITIONS = np.linspace(0.0, 30.0, 21)
+
+
+def _paper(sim, freqs):
+    """Run the paper's pipeline on the first body sensor (above the front axle)."""
+    st = streams_from_simulation(sim, axle_sensors=False)
+    x = st.chainage_m[:, 0]
+    entry = int(np.searchsorted(x, 0.0))
+    exit_ = int(np.searchsorted(x, st.bridge_length_m, side='right'))
+    p = passage_from_arrays(st.fs_hz, st.body_accel_m_s2[:, 0], x, st.speed_m_s, entry, exit_,
+                            st.bridge_length_m, source='simulation')
+    res = paper_pipeline(p, freqs, POSITIONS)[0]
+    return [np.asarray(m.shape) for m in res.modes], [m.frequency_hz for m in res.modes]
+
+
+def _one_run(sim, methods, freqs, ref):
+    """Per method: (macs per mode, frequency shifts per mode); NaN where it failed."""
+    out = {}
+    for method in methods:
+        try:
+            if method == 'paper':
+                shapes, f = _paper(sim, freqs)
+            else:
+                est = estimate_two_axle(streams_from_simulation(sim), sim.scenario.vehicle,
+                                        frequencies_hz=freqs, positions_m=POSITIONS,
+                                        method=method)
+                shapes, f = list(est.shapes.shapes), list(est.frequencies_hz)
+        except DrivebyError:
+            shapes, f = [], []
+        macs = [paper_mac(s, r) if k < len(shapes) else np.nan
+                for k, (s, r) in enumerate(zip(shapes + [None] * len(ref), ref))]
+        shift = [f[k] / freqs[k] - 1.0 if k < len(f) else np.nan for k in range(len(ref))]
+        out[method] = (macs, shift)
+    return out
+
+
+def study_vehicles(*, roads: int = 10,
+                   methods: Sequence[str] = ('paper', 'contact', 'residual_ls'),
+                   cases: Optional[Sequence[tuple]] = None) -> list:
+    """
+    Run the target cases; return one row per case, method and mode.
+
+    Parameters
+    ----------
+    roads : int
+        Roads (seeds 0..roads-1) of the rough cases.
+    methods : sequence of str
+        ``'paper'`` and/or shape methods of :func:`estimate_two_axle`.
+    cases : sequence of (label, scenario, rough), optional
+        Default :data:`CASES`.
+
+    Returns
+    -------
+    list of dict
+        Keys ``case``, ``method``, ``mode``, ``shift_pct`` (median identified shift, %),
+        ``median``, ``worst``, ``n`` (MAC over the roads).
+
+    """
+    rows = []
+    for label, name, rough in cases or CASES:
+        base = load_scenario(name)
+        freqs, ref = fe_modes(base, 3, POSITIONS)
+        runs = [_one_run(simulate(replace(base, seed=s) if rough else base), methods,
+                         list(freqs), ref) for s in (range(roads) if rough else [0])]
+        for method in methods:
+            macs = np.array([r[method][0] for r in runs])
+            shifts = np.array([r[method][1] for r in runs])
+            for k in range(ref.shape[0]):
+                ok = np.isfinite(macs[:, k])
+                rows.append(dict(case=label, method=method, mode=k + 1,
+                                 shift_pct=f'{100 * np.nanmedian(shifts[:, k]):+.2f}'
+                                 if np.any(np.isfinite(shifts[:, k])) else 'n/a',
+                                 median=float(np.median(macs[ok, k])) if ok.any() else 0.0,
+                                 worst=float(np.min(np.where(ok, macs[:, k], 0.0))),
+                                 n=int(macs.shape[0])))
+    return rows
+
+
+def main(argv: Optional[Sequence[str]] = None) -> None:
+    """Print the table (``--roads``, ``--methods``, ``--cases`` as scenario names)."""
+    ap = argparse.ArgumentParser(description=__doc__.split('\n')[1])
+    ap.add_argument('--roads', type=int, default=10)
+    ap.add_argument('--methods', nargs='+', default=['paper', 'contact', 'residual_ls'])
+    ap.add_argument('--cases', nargs='+', default=None)
+    args = ap.parse_args(argv)
+    cases = [c for c in CASES if args.cases is None or c[1] in args.cases]
+    print(format_table(study_vehicles(roads=args.roads, methods=args.methods, cases=cases)))
+
+
+if __name__ == '__main__':
+    main()
