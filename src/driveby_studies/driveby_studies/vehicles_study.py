@@ -7,10 +7,16 @@ van on ISO class A at 4 m/s and the truck on class A at 2 m/s (several roads, on
 each). Methods: ``paper`` is :func:`modeshape_estimator.pipeline.paper_pipeline` on the
 single body sensor above the front axle (as a user gets it); the others are
 :func:`modeshape_estimator.vehicles.estimate_two_axle` with that shape method on the wheels'
-contact signals (``contact``: the front wheel, the paper's envelope; ``residual_ls`` /
-``residual_fm``: front minus rear wheel, the road cancelled). The table gives per case,
-method and mode the median and the worst MAC, and the identified coupled frequency's shift
-from the FE one (the heavy-vehicle effect).
+contact signals (``contact``: the front wheel, the paper's envelope; ``residual_ls``:
+front minus rear wheel, the road cancelled, frequencies identified on that residual). The
+table gives per case, method and mode the median and the worst MAC, and the identified
+coupled frequency's shift from the FE one (the heavy-vehicle effect).
+
+Measured (``--roads 10``): see the module's tests and the report of the change; with the
+vehicles' dampers the bridge's mode 1 decays along the crossing (the vehicle acts as a
+damper; the paper's envelope assumes a constant amplitude), which bounds mode 1 near 0.84
+on a smooth road at 2 m/s for every method; with an undamped vehicle the contact method
+reaches 1.0000 / 0.9999+ / 1.0000 (test ``test_two_axle_estimation``).
 
 Run: ``ros2_ws/run.sh python -m driveby_studies.vehicles_study [--roads N] [--methods ...]``.
 """
@@ -23,11 +29,10 @@ from bridge_sim.simulation import simulate
 from driveby_common.errors import DrivebyError
 from modeshape_estimator.pipeline import paper_pipeline
 from modeshape_estimator.reference import paper_mac
-from modeshape_estimator.shapes import passage_from_arrays
 from modeshape_estimator.vehicles import estimate_two_axle, streams_from_simulation
 import numpy as np
 
-from .drives import fe_modes
+from .drives import fe_modes, simulated_passage
 from .tables import format_table
 
 __all__ = ['CASES', 'study_vehicles', 'main']
@@ -44,11 +49,7 @@ POSITIONS = np.linspace(0.0, 30.0, 21)
 def _paper(sim, freqs):
     """Run the paper's pipeline on the first body sensor (above the front axle)."""
     st = streams_from_simulation(sim, axle_sensors=False)
-    x = st.chainage_m[:, 0]
-    entry = int(np.searchsorted(x, 0.0))
-    exit_ = int(np.searchsorted(x, st.bridge_length_m, side='right'))
-    p = passage_from_arrays(st.fs_hz, st.body_accel_m_s2[:, 0], x, st.speed_m_s, entry, exit_,
-                            st.bridge_length_m, source='simulation')
+    p = simulated_passage(sim, accel_m_s2=st.body_accel_m_s2[:, 0])
     res = paper_pipeline(p, freqs, POSITIONS)[0]
     return [np.asarray(m.shape) for m in res.modes], [m.frequency_hz for m in res.modes]
 
@@ -63,7 +64,9 @@ def _one_run(sim, methods, freqs, ref):
             else:
                 est = estimate_two_axle(streams_from_simulation(sim), sim.scenario.vehicle,
                                         frequencies_hz=freqs, positions_m=POSITIONS,
-                                        method=method)
+                                        method=method,
+                                        identify='residual' if method == 'residual_ls'
+                                        else 'front')
                 shapes, f = list(est.shapes.shapes), list(est.frequencies_hz)
         except DrivebyError:
             shapes, f = [], []

@@ -25,15 +25,18 @@ from scipy import signal
 POSITIONS = np.linspace(0.0, 30.0, 21)
 
 
-def _undamped_tyres(scenario):
+def _undamped(scenario, *, suspension):
     v = scenario.vehicle
-    axles = tuple(dataclasses.replace(a, tyre_damping_n_s_m=0.0) for a in v.axles)
+    axles = tuple(dataclasses.replace(a, tyre_damping_n_s_m=0.0,
+                                      suspension_damping_n_s_m=0.0 if suspension else
+                                      a.suspension_damping_n_s_m) for a in v.axles)
     return dataclasses.replace(scenario, vehicle=dataclasses.replace(v, axles=axles))
 
 
 @pytest.fixture(scope='module')
 def truck_undamped():
-    return simulate(_undamped_tyres(load_scenario('truck')))
+    # tyre dampers removed: the simulator's contact then obeys the physical balance
+    return simulate(_undamped(load_scenario('truck'), suspension=False))
 
 
 @pytest.fixture(scope='module')
@@ -76,17 +79,33 @@ def test_road_cancels_on_rigid_bridge():
     assert np.sqrt(np.mean(r[on] ** 2)) < 0.02 * front
 
 
-def test_smooth_truck_shapes_and_frequency_shift(truck_undamped):
-    sim = truck_undamped
+def _macs(sim, method='contact'):
     f, ref = fe_modes(sim.scenario, 3, POSITIONS)
     est = estimate_two_axle(streams_from_simulation(sim), sim.scenario.vehicle,
-                            frequencies_hz=f, method='contact')
-    macs = [paper_mac(a, b) for a, b in zip(est.shapes.shapes, ref)]
-    # measured 0.83 / 0.9997 / 1.0000; asserted with margin
-    assert macs[0] > 0.78 and macs[1] > 0.995 and macs[2] > 0.995
-    # the 12 t truck raises mode 1 (its bounce, 1.55 Hz, lies below): measured +4.7 %
-    assert 0.02 < est.frequency_shift[0] < 0.08
+                            frequencies_hz=f, method=method)
+    return [paper_mac(a, b) for a, b in zip(est.shapes.shapes, ref)], est
+
+
+def test_undamped_truck_reaches_the_paper_assumptions():
+    # no damper in the vehicle: the deck's free vibration keeps its amplitude, the paper's
+    # envelope assumption holds and the contact signal gives the FE shapes (measured
+    # 1.0000 / 0.9999 / 1.0000); the 12 t truck raises mode 1 (its bounce and pitch,
+    # 1.55 / 2.14 Hz, lie below it): measured +4.7 %, modes 2-3 within 0.4 %
+    macs, est = _macs(simulate(_undamped(load_scenario('truck'), suspension=True)))
+    assert min(macs) > 0.999
+    assert 0.03 < est.frequency_shift[0] < 0.06
     assert np.all(np.abs(est.frequency_shift[1:]) < 0.01)
+
+
+def test_smooth_truck_shapes_measured(truck, truck_undamped):
+    # with the suspension dampers mode 1 decays along the crossing (measured 0.83 with
+    # undamped tyres); with the tyre dampers too, the simulator's contact (damper on the
+    # deck velocity at a fixed point) differs from the physical one and modes 2-3 drop
+    # (measured 0.76 / 0.63 / 0.67). Bounds: the measured values less 0.05
+    macs, _ = _macs(truck_undamped)
+    assert macs[0] > 0.78 and macs[1] > 0.995 and macs[2] > 0.995
+    macs, _ = _macs(truck)
+    assert macs[0] > 0.70 and macs[1] > 0.58 and macs[2] > 0.61
 
 
 def test_bad_vehicle_and_frequencies(truck):

@@ -7,7 +7,7 @@ chainages and the vehicle model, and
 1. reconstructs the contact-point acceleration under each wheel (road plus bridge,
    :func:`~.contact.wheel_contact_acceleration`, the vehicle's own dynamics removed);
 2. identifies the coupled bridge frequencies with the paper's pipeline run on the front
-   wheel's contact signal (search bands around the given coarse frequencies, e.g. the FE
+   wheel's contact signal, or on the residual of step 3 on a rough road (search bands around the given coarse frequencies, e.g. the FE
    model's). A heavy vehicle lowers them (its mass joins the deck's); the shift from the
    given frequencies is reported;
 3. estimates the shapes with a registered shape method at those frequencies, by default
@@ -30,6 +30,7 @@ from ..errors import ConfigError
 from ..pipeline import estimate_shapes, paper_pipeline
 from ..shapes import ModeShapes, passage_from_arrays, VehicleParams
 from ..shapes.contact import band_limit_hz
+from ..shapes.residual import residual_signal
 from .contact import as_two_axle, body_point_acceleration, wheel_contact_acceleration
 
 __all__ = ['METHODS', 'PASS_THROUGH', 'TwoAxleEstimate', 'WheelStreams', 'estimate_two_axle',
@@ -157,7 +158,8 @@ def contact_passage(streams: WheelStreams, vehicle: Any, lowpass_hz: float) -> t
 def estimate_two_axle(streams: WheelStreams, vehicle: Any, *,
                       frequencies_hz: Sequence[float],
                       positions_m: Optional[ArrayLike] = None,
-                      method: str = 'residual_ls', identify: bool = True) -> TwoAxleEstimate:
+                      method: str = 'residual_ls',
+                      identify: Optional[str] = 'front') -> TwoAxleEstimate:
     """
     Estimate the bridge's mode shapes from a two-axle vehicle's accelerometers (module notes).
 
@@ -174,8 +176,9 @@ def estimate_two_axle(streams: WheelStreams, vehicle: Any, *,
     method : str
         One of :data:`METHODS`: ``residual_ls`` uses both wheels (the road cancels), the
         others the front wheel's contact signal.
-    identify : bool
-        Identify the coupled frequencies first (False: use ``frequencies_hz``).
+    identify : {'front', 'residual'} or None
+        Identify the coupled frequencies first, on the front wheel's contact signal or on
+        the residual of the two wheels (road cancelled); None: use ``frequencies_hz``.
 
     Returns
     -------
@@ -202,9 +205,15 @@ def estimate_two_axle(streams: WheelStreams, vehicle: Any, *,
     lp = band_limit_hz(streams.fs_hz, given)
     passage, u = contact_passage(streams, vehicle, lp)
     freqs = given
-    if identify:
-        res = paper_pipeline(passage, given, pos, accel_m_s2=u[:, 0], auto=False,
-                             max_hz=lp)[0]
+    if identify not in ('front', 'residual', None):
+        msg = f"identify={identify!r} is not one of 'front', 'residual', None"
+        raise ConfigError(msg)
+    if identify is not None:
+        sig = u[:, 0]
+        if identify == 'residual':
+            r, _, ok = residual_signal(u, passage.chainage_m, passage.fs_hz)
+            sig = np.where(ok, r, 0.0)
+        res = paper_pipeline(passage, given, pos, accel_m_s2=sig, auto=False, max_hz=lp)[0]
         if len(res.modes) == given.size:
             freqs = np.array([m.frequency_hz for m in res.modes])
     ms = estimate_shapes(method, passage, PASS_THROUGH, freqs, pos)
