@@ -7,9 +7,11 @@ chainages and the vehicle model, and
 1. reconstructs the contact-point acceleration under each wheel (road plus bridge,
    :func:`~.contact.wheel_contact_acceleration`, the vehicle's own dynamics removed);
 2. identifies the coupled bridge frequencies with the paper's pipeline run on the front
-   wheel's contact signal, or on the residual of step 3 on a rough road (search bands around the given coarse frequencies, e.g. the FE
-   model's). A heavy vehicle lowers them (its mass joins the deck's); the shift from the
-   given frequencies is reported;
+   wheel's contact signal, or on the residual of step 3 on a rough road (search bands
+   around the given coarse frequencies, e.g. the FE model's). A heavy vehicle whose own
+   modes lie below a bridge mode raises it (the coupled modes repel): +4.7 % for mode 1
+   under the 12 t truck on the paper's bridge; the shift from the given frequencies is
+   reported;
 3. estimates the shapes with a registered shape method at those frequencies, by default
    ``residual_ls`` (:mod:`modeshape_estimator.shapes.residual`): the rear wheel meets the
    road the front one met ``d / v`` earlier, so their residual keeps the bridge only.
