@@ -76,7 +76,8 @@ def test_road_cancels_on_rigid_bridge():
     on = ok & (st.chainage_m[:, 0] > -10.0) & (st.chainage_m[:, 0] < 30.0)
     front = np.sqrt(np.mean(u[on, 0] ** 2))
     assert front > 0.01            # the road does shake the wheel
-    assert np.sqrt(np.mean(r[on] ** 2)) < 0.02 * front
+    # measured 5.5e-5 (cubic-spline read-out of the rear wheel at 1 kHz)
+    assert np.sqrt(np.mean(r[on] ** 2)) < 1e-3 * front
 
 
 def _macs(sim, method='contact'):
