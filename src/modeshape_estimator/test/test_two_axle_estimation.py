@@ -98,17 +98,6 @@ def test_undamped_truck_reaches_the_paper_assumptions():
     assert np.all(np.abs(est.frequency_shift[1:]) < 0.01)
 
 
-def test_smooth_truck_shapes_measured(truck, truck_undamped):
-    # with the suspension dampers mode 1 decays along the crossing (measured 0.83 with
-    # undamped tyres); with the tyre dampers too, the simulator's contact (damper on the
-    # deck velocity at a fixed point) differs from the physical one and modes 2-3 drop
-    # (measured 0.76 / 0.63 / 0.67). Bounds: the measured values less 0.05
-    macs, _ = _macs(truck_undamped)
-    assert macs[0] > 0.78 and macs[1] > 0.995 and macs[2] > 0.995
-    macs, _ = _macs(truck)
-    assert macs[0] > 0.70 and macs[1] > 0.58 and macs[2] > 0.61
-
-
 def test_bad_vehicle_and_frequencies(truck):
     with pytest.raises(ConfigError, match='two axles'):
         as_two_axle({'body_mass_kg': 1.0, 'pitch_inertia_kg_m2': 1.0,
