@@ -377,10 +377,32 @@ def sample_at_chainage(values, chainage_m, positions_m, i0, i1):
     """
     Sample ``values`` (per record sample) where the chainage equals ``positions_m``.
 
-    Uses the measured chainage of samples ``i0:i1`` (the bridge part), made non-decreasing
+    Uses the measured chainage of samples ``i0:i1`` (the bridge part), made monotonic
     (position noise), and interpolates linearly in sample index - never ``x = v t``.
-    Positions outside the covered chainage get the nearest end value.
+    Positions outside the covered chainage get the nearest end value. A crossing in
+    either direction is sampled in bridge chainage (a falling chainage is read mirrored).
+
+    Parameters
+    ----------
+    values : ndarray
+        One value per record sample.
+    chainage_m : ndarray
+        Measured chainage of each record sample, m (rising or falling over ``i0:i1``).
+    positions_m : array_like
+        Chainages to sample at, m.
+    i0, i1 : int
+        The bridge part of the record.
+
+    Returns
+    -------
+    (ndarray, ndarray)
+        The values at ``positions_m`` and the (fractional) sample index of each.
+
     """
+    chainage_m = np.asarray(chainage_m, dtype=np.float64)
+    if i1 - i0 >= 2 and chainage_m[i1 - 1] < chainage_m[i0]:     # a crossing in reverse
+        return sample_at_chainage(values, -chainage_m, -np.asarray(positions_m, np.float64),
+                                  i0, i1)
     x = np.maximum.accumulate(np.asarray(chainage_m[i0:i1], dtype=np.float64))
     idx = np.arange(i0, i1, dtype=np.float64)
     # strictly increasing abscissa for inversion: tiny ramp on flat stretches

@@ -8,7 +8,8 @@ Document layout (keys in this order; ``null`` where a value is unknown)::
       "passage": {"id", "start_stamp_ns", "end_stamp_ns", "samples", "sample_rate_hz",
                   "speed_mean_m_s", "speed_std_m_s", "bridge_length_m",
                   "gaps": [{"start_stamp_ns", "duration_s"}], "source",
-                  "duplicates", "resampled", "margin_before_s", "margin_after_s"},
+                  "duplicates", "resampled", "margin_before_s", "margin_after_s",
+                  "direction", "tilt_deg"},
       "vehicle_frequency_hz", "vehicle_frequency_source",
       "modes": [{"mode", "frequency_hz", "positions_m": [], "shape": [], "envelope": [],
                  "mac", "paper_mac",
@@ -20,7 +21,10 @@ Document layout (keys in this order; ``null`` where a value is unknown)::
     }
 
 ``shape`` is signed with ``max |value| = 1`` (first lobe positive); ``envelope`` is the raw
-instantaneous amplitude in m/s^2 at the same positions. ``mac = (a.b)^2 / ((a.a)(b.b))``,
+instantaneous amplitude in m/s^2 at the same positions, in bridge chainage (0 at the
+chainage-0 support) whichever ``direction`` the passage crossed in (``forward``: chainage
+rising, ``reverse``: falling). ``tilt_deg`` is the angle between the measured gravity
+direction and the IMU's z axis (null for a single-axis input). ``mac = (a.b)^2 / ((a.a)(b.b))``,
 ``paper_mac = |a.b| / (|a| |b|)`` (seed paper Eq. 39); both null without a reference.
 Fields after ``paper_mac`` (and after ``source``) extend the schema; readers must ignore
 unknown keys, writers never rename.
@@ -105,6 +109,8 @@ class PassageInfo:
     resampled: bool = False
     margin_before_s: Optional[float] = None
     margin_after_s: Optional[float] = None
+    direction: str = 'forward'
+    tilt_deg: Optional[float] = None
 
     @classmethod
     def from_passage(cls, p):
@@ -117,7 +123,9 @@ class PassageInfo:
                               for g in p.gaps),
                    source=str(p.source), duplicates=int(p.duplicates),
                    resampled=bool(p.resampled), margin_before_s=_f(p.margin_before_s),
-                   margin_after_s=_f(p.margin_after_s))
+                   margin_after_s=_f(p.margin_after_s),
+                   direction=str(p.direction),
+                   tilt_deg=_f(p.tilt_deg))
 
     def to_dict(self):
         """Return the JSON object."""
@@ -130,7 +138,8 @@ class PassageInfo:
                 'gaps': [g.to_dict() for g in self.gaps], 'source': self.source,
                 'duplicates': int(self.duplicates), 'resampled': bool(self.resampled),
                 'margin_before_s': _f(self.margin_before_s),
-                'margin_after_s': _f(self.margin_after_s)}
+                'margin_after_s': _f(self.margin_after_s),
+                'direction': str(self.direction), 'tilt_deg': _f(self.tilt_deg)}
 
     @classmethod
     def from_dict(cls, d):
@@ -147,7 +156,9 @@ class PassageInfo:
                    source=str(_req(d, 'source', w)), duplicates=int(d.get('duplicates', 0)),
                    resampled=bool(d.get('resampled', False)),
                    margin_before_s=_opt_float(d.get('margin_before_s')),
-                   margin_after_s=_opt_float(d.get('margin_after_s')))
+                   margin_after_s=_opt_float(d.get('margin_after_s')),
+                   direction=str(d.get('direction', 'forward')),
+                   tilt_deg=_opt_float(d.get('tilt_deg')))
 
 
 @dataclass(frozen=True)
