@@ -1,11 +1,14 @@
 """
 modeshape_estimator_node: live mode-shape estimation from one vehicle accelerometer.
 
-Subscribes ``/vehicle/imu`` (``sensor_msgs/Imu``: vertical specific force) and
+Subscribes ``/vehicle/imu`` (``sensor_msgs/Imu``: the specific force's three axes; the
+vertical is the measured gravity direction, see :mod:`modeshape_estimator.passage`) and
 ``/vehicle/odom`` (``nav_msgs/Odometry`` in frame ``bridge``: chainage, speed) - remap them
 for a real vehicle - with RELIABLE, KEEP_LAST ``qos_depth``. Samples are cut into passages
-by :class:`~modeshape_estimator.passage.PassageBuffer`; each complete passage is estimated
-on a worker thread (the executor keeps receiving meanwhile) with
+by :class:`~modeshape_estimator.passage.LiveStream` (a stamp jumping back - a new drive, a bag
+played again - starts a new stream, logged once); each complete passage is estimated on an
+:class:`~modeshape_estimator.worker.EstimationWorker` thread (the executor keeps receiving
+meanwhile; a passage it cannot take is reported, never dropped silently) with
 :func:`~modeshape_estimator.pipeline.estimate`, and published:
 
 - ``~/result`` (``std_msgs/String``, JSON ``modeshape_estimator/result/v1``; RELIABLE,
@@ -19,7 +22,8 @@ With ``output_dir`` set, each complete passage gets a folder
 ``<output_dir>/passage_<NNN>/`` holding ``input_bag/`` (the raw messages of the passage as
 received, written *before* estimating, so nothing is lost if estimation fails),
 ``result.json``, ``shapes.png`` and ``spectrum.png``. An output folder that cannot be
-written is reported on ``/diagnostics`` and in the log; the node keeps estimating.
+written is reported on ``/diagnostics`` and in the log; the node keeps estimating
+(:class:`~modeshape_estimator.outputs.PassageOutputs`).
 
 A drive that ends (no IMU sample for ``idle_flush_s`` of wall time) closes the open
 passage, so the last crossing of a recording is estimated without waiting for a next one.
@@ -27,16 +31,12 @@ passage, so the last crossing of a recording is estimated without waiting for a 
 """
 from __future__ import annotations
 
-from collections import deque
 from dataclasses import dataclass
-import os
-from pathlib import Path
-import queue
+from enum import StrEnum
 import sys
 import threading
 import time
-import traceback
-from typing import Optional
+from typing import NamedTuple, Optional
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point
@@ -54,11 +54,13 @@ from visualization_msgs.msg import Marker, MarkerArray
 from bridge_sim.errors import BridgeSimError
 from modeshape_estimator import events
 from modeshape_estimator.errors import ConfigError, EstimatorError
-from modeshape_estimator.passage import PassageBuffer
+from modeshape_estimator.outputs import PassageOutputs, raw_window, RawLog
+from modeshape_estimator.passage import LiveStream, Passage, PassageBuffer
 from modeshape_estimator.pipeline import EstimatorConfig, estimate, make_passage_buffer
 from modeshape_estimator.reference import fe_reference, simply_supported_reference
-from driveby_common import drive_bag
-from driveby_ros.convert import imu_sample, odom_sample
+from modeshape_estimator.worker import EstimationWorker
+from driveby_common import drive_bag  # noqa: F401 - tests patch drive_bag.record_passage here
+from driveby_ros.convert import odom_sample, stamp_to_ns
 from driveby_ros.runtime import run_node
 from driveby_common.config import check_fields, param
 from driveby_ros.params import declare_config, watch_config
@@ -161,37 +163,36 @@ def shape_markers(result, *, frame_id: str = 'bridge', scale_m: float = 1.0,
     return array
 
 
-def _atomic(path: Path, write) -> None:
-    """Call ``write(tmp)`` on a hidden file beside ``path``, then rename it to ``path``."""
-    tmp = path.with_name(f'.{path.stem}.tmp{os.getpid()}{path.suffix}')
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+#: Period of the log lines of repeated per-sample problems (the count is in diagnostics), s.
+THROTTLE_S = 5.0
 
 
-class _RawLog:
-    """Raw (receive stamp, CDR bytes, sample stamp) messages of one topic, trimmed by stamp."""
+class NodeState(StrEnum):
+    """What the node is doing (the diagnostics ``state`` names the passage too)."""
 
-    def __init__(self):
-        self.items = deque()
+    WAITING = 'waiting for data'
+    ESTIMATING = 'estimating passage'
 
-    def append(self, recv_ns: int, data: bytes, t_ns: int) -> None:
-        self.items.append((recv_ns, data, t_ns))
 
-    def window(self, t0_ns: int, t1_ns: int) -> list:
-        return [(r, d) for r, d, t in self.items if t0_ns <= t <= t1_ns]
+class Job(NamedTuple):
+    """One passage for the worker, with the settings it was cut under."""
 
-    def trim_before(self, t_ns: int) -> None:
-        while self.items and self.items[0][2] < t_ns:
-            self.items.popleft()
+    passage: Passage
+    raw: Optional[tuple]            # (imu, odom) raw messages of the record, or None
+    estimator_config: EstimatorConfig
+    node_config: EstimatorNodeConfig
+    reference: object
+
+
+def imu_xyz(msg: Imu):
+    """Return ``(t_ns, (f_x, f_y, f_z))`` of one Imu message (specific force, m/s^2)."""
+    a = msg.linear_acceleration
+    return stamp_to_ns(msg.header.stamp), (float(a.x), float(a.y), float(a.z))
 
 
 class ModeShapeEstimatorNode(Node):
     """
-    Thin adapter: messages -> PassageBuffer -> estimate() -> result topics and files.
+    Thin adapter: messages -> LiveStream -> worker (estimate) -> result topics and files.
 
     Construct, then call :meth:`start` with the QoS of the drive topics; stop with
     :meth:`close`. ``done`` turns True after ``max_passages`` complete passages.
@@ -209,29 +210,39 @@ class ModeShapeEstimatorNode(Node):
         self.reference = build_reference(self.config.reference, self.estimator_config)
         self.done = False
         self._lock = threading.Lock()
-        self._buffer = self._new_buffer()
-        self._imu_in = []
-        self._odom_in = []
-        self._raw_imu = _RawLog()
-        self._raw_odom = _RawLog()
+        self._stream = LiveStream(self._new_buffer)
+        self._imu_in, self._odom_in = [], []
+        self._raw_imu, self._raw_odom = RawLog(), RawLog()
         self._last_imu_wall = None
-        self._jobs = queue.Queue()
-        self._worker = threading.Thread(target=self._work, name='estimator-worker',
-                                        daemon=True)
-        self._state = 'waiting for data'
+        self._worker = EstimationWorker(self._process, on_failure=self._job_failed,
+                                        on_dropped=self._job_dropped, on_done=self._job_done,
+                                        warm_up=events.warm_up)
+        self._state = NodeState.WAITING.value
         self._completed = 0
-        self._estimated = 0
         self._last_error = ''
         self._last_warning = ''
         self._mode_trust = {}       # diagnostics keys of the last result's per-mode trust
-        self._output_error = ''
         self._samples_in = 0
-        self._check_output_dir()
+        self._outputs = PassageOutputs(self.config.output_dir,
+                                       log_error=self.get_logger().error)
 
     # --- set-up ---
 
     def _new_buffer(self) -> PassageBuffer:
         return make_passage_buffer(self.estimator_config, source='live')
+
+    @property
+    def _buffer(self) -> PassageBuffer:
+        return self._stream.buffer
+
+    @property
+    def _estimated(self) -> int:
+        """Passages the worker finished (estimated or failed)."""
+        return self._worker.processed
+
+    @property
+    def _output_error(self) -> str:
+        return self._outputs.error
 
     def start(self, qos: QoSProfile) -> None:
         """Create publishers, subscriptions (raw, to record them as received) and timers."""
@@ -256,26 +267,11 @@ class ModeShapeEstimatorNode(Node):
         modes = getattr(self.estimator_config, 'modes', None)
         return str(tuple(modes) if isinstance(modes, (list, tuple)) else modes)
 
-    def _check_output_dir(self) -> None:
-        if not self.config.output_dir:
-            self._output_error = ''
-            return
-        try:
-            Path(self.config.output_dir).mkdir(parents=True, exist_ok=True)
-            probe = Path(self.config.output_dir) / f'.write_test_{os.getpid()}'
-            probe.write_text('')
-            probe.unlink()
-            self._output_error = ''
-        except OSError as exc:
-            self._output_error = (f'output_dir {self.config.output_dir!r} is not writable '
-                                  f'({exc}); results are only published')
-            self.get_logger().error(self._output_error)
-
     def _on_estimator_config(self, config) -> None:
         with self._lock:
             old, self.estimator_config = self.estimator_config, config
             if config.bridge_length_m != old.bridge_length_m or config.passage != old.passage:
-                self._buffer = self._new_buffer()
+                self._stream.reset()
                 self.get_logger().info('passage settings changed; passage buffer restarted')
             self.reference = build_reference(self.config.reference, config)
 
@@ -284,7 +280,7 @@ class ModeShapeEstimatorNode(Node):
         if config.reference != old.reference:
             self.reference = build_reference(config.reference, self.estimator_config)
         if config.output_dir != old.output_dir:
-            self._check_output_dir()
+            self._outputs = PassageOutputs(config.output_dir, log_error=self.get_logger().error)
 
     # --- receiving ---
 
@@ -292,7 +288,7 @@ class ModeShapeEstimatorNode(Node):
         return self.get_clock().now().nanoseconds
 
     def _on_imu(self, data: bytes) -> None:
-        t_ns, f = imu_sample(deserialize_message(data, Imu))
+        t_ns, f = imu_xyz(deserialize_message(data, Imu))
         self._imu_in.append((t_ns, f))
         self._last_imu_wall = time.monotonic()
         if self.config.output_dir:
@@ -307,130 +303,93 @@ class ModeShapeEstimatorNode(Node):
     def _feed(self) -> None:
         imu, self._imu_in = self._imu_in, []
         odom, self._odom_in = self._odom_in, []
-        passages = []
         with self._lock:
-            buffer = self._buffer
-            if odom:
-                o = np.array(odom, dtype=np.float64)
-                t = np.array([s[0] for s in odom], dtype=np.int64)
-                try:
-                    passages += buffer.add_odom(t, o[:, 1], o[:, 2])
-                except EstimatorError as exc:       # e.g. stamps going backwards
-                    self._error(f'{len(odom)} odometry sample(s) rejected: {exc}')
-            if imu:
-                t = np.array([s[0] for s in imu], dtype=np.int64)
-                f = np.array([s[1] for s in imu], dtype=np.float64)
-                try:
-                    passages += buffer.add_imu(t, f)
-                    self._samples_in += len(imu)
-                except EstimatorError as exc:
-                    self._error(f'{len(imu)} IMU sample(s) rejected: {exc}')
+            got = self._hand_over(imu, odom)
             idle = (self._last_imu_wall is not None
                     and time.monotonic() - self._last_imu_wall > self.config.idle_flush_s)
-            if idle and buffer.state in ('on', 'after', 'partial'):
+            if idle and self._buffer.holds_crossing:
                 self.get_logger().info(f'no IMU sample for {self.config.idle_flush_s:g} s: '
                                        'drive ended, closing the open passage')
-                passages += buffer.finish()
-                self._buffer = self._new_buffer()
+                flushed = self._stream.flush()
+                got = (got[0] + flushed.passages, got[1] + flushed.epochs)
                 self._last_imu_wall = None
-        for passage in passages:
-            self._dispatch(passage)
+        for passage, epoch in zip(*got):
+            self._dispatch(passage, self._stream.restarts - epoch)
         self._trim_raw()
+
+    def _hand_over(self, imu, odom):
+        """Hand the received samples to the stream; return (passages, epochs)."""
+        batch = {}
+        if odom:
+            o = np.array([s[1:] for s in odom], dtype=np.float64)
+            batch['odom'] = (np.array([s[0] for s in odom], dtype=np.int64), o[:, 0], o[:, 1])
+        if imu:
+            batch['imu'] = (np.array([s[0] for s in imu], dtype=np.int64),
+                            np.array([s[1] for s in imu], dtype=np.float64))
+        try:
+            res = self._stream.feed(**batch)
+        except EstimatorError as exc:
+            self._error(f'{len(odom)} odometry and {len(imu)} IMU sample(s) rejected: {exc}',
+                        throttle=True)
+            return [], []
+        self._samples_in += len(imu)
+        for restart in res.restarts:
+            self._warn(restart.text)
+        if res.dropped:
+            self.get_logger().warning(
+                f'{self._stream.dropped} sample(s) dropped so far (stamps out of order, or '
+                f'left over from before a restart)', throttle_duration_sec=THROTTLE_S)
+        return res.passages, res.epochs
 
     def _trim_raw(self) -> None:
         if not self.config.output_dir:
-            self._raw_imu.items.clear()
-            self._raw_odom.items.clear()
+            self._raw_imu.clear()
+            self._raw_odom.clear()
             return
-        if self._buffer.state in ('on', 'after', 'partial') or not self._raw_imu.items:
+        last = self._raw_imu.last_stamp_ns()
+        if self._buffer.state in ('on', 'after', 'partial') or last is None:
             return
-        margin_s = getattr(getattr(self._buffer, 'config', None), 'max_margin_s', 30.0)
-        keep_from = self._raw_imu.items[-1][2] - int((margin_s + 1.0) * 1e9)
+        margin_s = self._buffer.config.max_margin_s
+        keep_from = last - int((margin_s + 1.0) * 1e9)
         self._raw_imu.trim_before(keep_from)
         self._raw_odom.trim_before(keep_from)
 
-    def _dispatch(self, passage) -> None:
+    def _dispatch(self, passage: Passage, age: int = 0) -> None:
+        """Hand a complete passage to the worker (``age``: streams since it was cut)."""
         if not passage.ok:
-            text = (f'passage {passage.index} {passage.status}'
-                    f'{" (" + passage.problem + ")" if passage.problem else ""}: '
-                    f'{passage.reason or "not estimated"}')
-            self._last_warning = text
-            self.get_logger().warning(text)
+            self._warn(f'passage {passage.index} {passage.status}'
+                       f'{" (" + passage.problem + ")" if passage.problem else ""}: '
+                       f'{passage.reason or "not estimated"}')
             return
         raw = None
         if self.config.output_dir:
-            t1 = passage.t0_ns + int(round((passage.accel_m_s2.size - 1) / passage.fs_hz * 1e9))
-            raw = (self._raw_imu.window(passage.t0_ns, t1),
-                   self._raw_odom.window(passage.t0_ns, t1))
+            t0, t1 = raw_window(passage)
+            raw = (self._raw_imu.window(t0, t1, epoch=self._raw_imu.epoch - age),
+                   self._raw_odom.window(t0, t1, epoch=self._raw_odom.epoch - age))
         self._completed += 1
-        self._state = f'estimating passage {passage.index}'
         self.get_logger().info(
             f'passage {passage.index}: {passage.samples} samples on the bridge at '
-            f'{passage.fs_hz:g} Hz, speed {passage.speed_mean_m_s:.3f} m/s; estimating')
-        self._jobs.put((passage, raw, self.estimator_config, self.config, self.reference))
+            f'{passage.fs_hz:g} Hz, speed {passage.speed_mean_m_s:.3f} m/s'
+            f'{" (reverse)" if passage.direction == "reverse" else ""}; estimating')
+        if self._worker.submit(Job(passage, raw, self.estimator_config, self.config,
+                                   self.reference)):
+            self._state = f'{NodeState.ESTIMATING} {passage.index}'
 
     # --- estimating (worker thread) ---
 
-    def _work(self) -> None:
-        try:
-            # the step fit's kernel: compiled or loaded from the cache now, not on the first
-            # traffic passage
-            events.warm_up()
-        except Exception as exc:  # noqa: B902 - the numpy path still runs; say why
-            self.get_logger().warning(f'step-fit kernel warm-up failed ({exc}): the first '
-                                      f'passage with traffic events may be slow')
-        while True:
-            job = self._jobs.get()
-            if job is None:
-                return
-            passage, raw, est_cfg, node_cfg, reference = job
-            try:
-                self._process(passage, raw, est_cfg, node_cfg, reference)
-            except EstimatorError as exc:
-                self._error(f'passage {passage.index}: estimation failed: {exc}')
-            except Exception as exc:  # noqa: B902 - a bug: report it loudly, keep receiving
-                self._error(f'passage {passage.index}: unexpected {type(exc).__name__}: '
-                            f'{exc}\n{traceback.format_exc()}')
-            finally:
-                self._estimated += 1
-                self._state = 'waiting for data'
-                if node_cfg.max_passages and self._estimated >= node_cfg.max_passages:
-                    self.done = True
-
-    def _passage_dir(self, node_cfg, passage) -> Optional[Path]:
-        if not node_cfg.output_dir:
-            return None
-        if self._output_error:      # retry: a full disk may have been cleared meanwhile
-            self._check_output_dir()
-            if self._output_error:
-                return None
-        folder = Path(node_cfg.output_dir) / f'passage_{passage.index:03d}'
-        try:
-            folder.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            self._output_error = f'cannot create {folder}: {exc}'
-            self.get_logger().error(self._output_error)
-            return None
-        return folder
-
-    def _write(self, what: str, fn) -> None:
-        try:
-            fn()
-        except (OSError, EstimatorError, drive_bag.DriveBagError) as exc:
-            self._output_error = f'{what} not written: {exc}'
-            self.get_logger().error(self._output_error)
-
-    def _process(self, passage, raw, est_cfg, node_cfg, reference) -> None:
-        folder = self._passage_dir(node_cfg, passage)
-        if folder is not None and raw is not None:
-            self._write('input bag', lambda: drive_bag.record_passage(
-                folder / 'input_bag', raw[0], raw[1], imu_topic=self._imu_sub.topic_name,
-                odom_topic=self._odom_sub.topic_name, storage=node_cfg.bag_storage,
-                overwrite=True))
-        result = estimate(passage, est_cfg, reference)
+    def _process(self, job: Job) -> None:
+        passage, node_cfg = job.passage, job.node_config
+        self._state = f'{NodeState.ESTIMATING} {passage.index}'
+        outputs = self._outputs
+        folder = outputs.passage_dir(passage.index) if node_cfg.output_dir else None
+        if folder is not None and job.raw is not None:
+            outputs.write_input(folder, job.raw[0], job.raw[1],
+                                imu_topic=self._imu_sub.topic_name,
+                                odom_topic=self._odom_sub.topic_name,
+                                storage=node_cfg.bag_storage)
+        result = estimate(passage, job.estimator_config, job.reference)
         self._last_error = ''       # this passage is estimated: an older error is history
-        text = result.to_json()
-        self._result_pub.publish(String(data=text))
+        self._result_pub.publish(String(data=result.to_json()))
         self._marker_pub.publish(shape_markers(result, frame_id=node_cfg.marker_frame_id,
                                                scale_m=node_cfg.shape_scale_m,
                                                stamp=self.get_clock().now().to_msg()))
@@ -443,18 +402,34 @@ class ModeShapeEstimatorNode(Node):
             self.get_logger().warning(f'passage {passage.index}: {w}')
         self._mode_trust = mode_trust_values(result)
         if folder is not None:      # each file written beside its name, then renamed
-            self._write('result.json', lambda: _atomic(
-                folder / 'result.json',
-                lambda tmp: tmp.write_text(result.to_json(indent=2) + '\n')))
-            from modeshape_estimator import plots
-            self._write('shapes.png', lambda: _atomic(
-                folder / 'shapes.png', lambda tmp: plots.plot_shapes(result, tmp)))
-            self._write('spectrum.png', lambda: _atomic(
-                folder / 'spectrum.png', lambda tmp: plots.plot_spectrum(result, tmp)))
+            outputs.write_result(folder, result)
 
-    def _error(self, text: str) -> None:
+    def _job_failed(self, job: Optional[Job], text: str) -> None:
+        if job is None:         # the warm-up
+            self.get_logger().warning(f'step-fit kernel {text}: the first passage with '
+                                      f'traffic events may be slow')
+            return
+        self._error(f'passage {job.passage.index}: {text}')
+
+    def _job_dropped(self, job: Job, text: str) -> None:
+        self._warn(f'passage {job.passage.index}: {text}')
+
+    def _job_done(self, job: Job) -> None:
+        if self._worker.queued == 0:
+            self._state = NodeState.WAITING.value
+        if job.node_config.max_passages and self._estimated >= job.node_config.max_passages:
+            self.done = True
+
+    def _error(self, text: str, *, throttle: bool = False) -> None:
         self._last_error = text
-        self.get_logger().error(text)
+        if throttle:
+            self.get_logger().error(text, throttle_duration_sec=THROTTLE_S)
+        else:
+            self.get_logger().error(text)
+
+    def _warn(self, text: str) -> None:
+        self._last_warning = text
+        self.get_logger().warning(text)
 
     # --- diagnostics ---
 
@@ -477,12 +452,16 @@ class ModeShapeEstimatorNode(Node):
             status.message = self._state
         values = {
             'state': self._state,
-            'vehicle': buf_state,
+            'vehicle': str(buf_state),
             'progress_percent': '' if progress is None else f'{100.0 * progress:.1f}',
             'buffered_samples': str(buffered),
             'samples_received': str(self._samples_in),
             'passages_complete': str(self._completed),
             'passages_estimated': str(self._estimated),
+            'passages_not_estimated': str(self._worker.reported),
+            'passages_queued': str(self._worker.queued),
+            'stream_restarts': str(self._stream.restarts),
+            'samples_dropped': str(self._stream.dropped),
             'last_error': self._last_error,
             'output_error': self._output_error,
             'last_warning': self._last_warning,
@@ -495,9 +474,8 @@ class ModeShapeEstimatorNode(Node):
         self._diag_pub.publish(msg)
 
     def close(self, timeout_s: float = 5.0) -> None:
-        """Stop the worker thread (after the job in hand) and flush the latched topics."""
-        self._jobs.put(None)
-        self._worker.join(timeout=timeout_s)
+        """Stop the worker (queued passages run, or are reported) and flush latched topics."""
+        self._worker.close(timeout_s=timeout_s)
         if self.context.ok():       # after Ctrl-C the context is already shut down
             for pub in (self._result_pub, self._marker_pub):
                 pub.wait_for_all_acked(Duration(seconds=timeout_s))
@@ -509,7 +487,7 @@ def _finished(node):
 
 
 def _close(node):
-    if node._worker.is_alive():
+    if node._worker.alive:
         node.close()
 
 

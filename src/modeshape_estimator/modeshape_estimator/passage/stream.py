@@ -46,6 +46,7 @@ class FeedResult(NamedTuple):
     """What one :meth:`LiveStream.feed` gave."""
 
     passages: List[Passage]             # completed passages, old stream's first
+    epochs: List[int]                   # the stream (0, 1, ... restarts) each came from
     restarts: List[StreamRestart]       # new streams started by this call
     dropped: int                        # samples dropped (out of order, old-stream leftovers)
 
@@ -88,9 +89,24 @@ class LiveStream:
         self._ceiling: Dict[str, int] = {}  # stream -> last stamp of the old stream
 
     def reset(self) -> None:
-        """Start from an empty buffer (new settings, or the drive ended)."""
+        """Start from an empty buffer (new settings), dropping what the old one held."""
         self.buffer = self._make()
         self._ceiling = {}
+
+    def flush(self) -> FeedResult:
+        """
+        End the drive: close the open passage (as partial), cut what is pending, start anew.
+
+        Returns
+        -------
+        FeedResult
+            The passages the old buffer still held (no restart, nothing dropped).
+
+        """
+        closed = self.buffer.finish()
+        epoch = self.restarts
+        self.reset()
+        return FeedResult(closed, [epoch] * len(closed), [], 0)
 
     def feed(self, *, imu=None, odom=None) -> FeedResult:
         """
@@ -114,7 +130,7 @@ class LiveStream:
             If the arrays are malformed (the buffer's own checks).
 
         """
-        out = FeedResult([], [], 0)
+        out = FeedResult([], [], [], 0)
         for name, arrays in (('odom', odom), ('imu', imu)):
             if arrays is None:
                 continue
@@ -151,7 +167,11 @@ class LiveStream:
         return k
 
     def _stream(self, name, arrays, out: FeedResult) -> FeedResult:
-        passages, restarts, dropped = out
+        passages, epochs, restarts, dropped = out
+
+        def emit(got):
+            passages.extend(got)
+            epochs.extend([self.restarts] * len(got))
         k = self._leftovers(name, arrays)
         dropped += k
         arrays = _take(arrays, slice(k, None))
@@ -159,25 +179,24 @@ class LiveStream:
             last = self._last(name)
             j = _first_back(arrays[0], last)
             if j is None:
-                passages = passages + self._add(name, arrays)
+                emit(self._add(name, arrays))
                 break
-            passages = passages + self._add(name, _take(arrays, slice(0, j)))
+            emit(self._add(name, _take(arrays, slice(0, j))))
             prev = int(arrays[0][j - 1]) if j > 0 else last
             if prev - int(arrays[0][j]) < self.min_jump_ns:     # out of order: drop it
                 dropped += 1
                 arrays = _take(arrays, slice(j + 1, None))
                 continue
-            restart = self._restart(name, prev, int(arrays[0][j]))
-            passages = passages + restart[0]
-            restarts = restarts + [restart[1]]
+            closed = self.buffer.finish()
+            emit(closed)
+            restarts.append(self._restart(name, prev, int(arrays[0][j]), len(closed)))
             arrays = _take(arrays, slice(j, None))
-        return FeedResult(passages, restarts, dropped)
+        return FeedResult(passages, epochs, restarts, dropped)
 
-    def _restart(self, name, from_ns, to_ns):
-        closed = self.buffer.finish()
+    def _restart(self, name, from_ns, to_ns, closed):
         ceilings = {s: t for s, t in zip(('imu', 'odom'), self.buffer.last_stamps_ns)
                     if s != name and t is not None}
         self.buffer = self._make()
         self._ceiling = ceilings
         self.restarts += 1
-        return closed, StreamRestart(name, from_ns, to_ns, len(closed))
+        return StreamRestart(name, from_ns, to_ns, closed)
