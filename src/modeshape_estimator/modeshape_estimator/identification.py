@@ -182,6 +182,27 @@ def _excluded(f, exclude):
     return any(lo <= f <= hi for lo, hi in exclude)
 
 
+def _pick_in_bands(spec, search_bands, *, exclude, merge_hz, min_snr):
+    """Take the strongest maximum inside each mode's search band (whatever its SNR)."""
+    warnings = []
+    out = []
+    for i, (lo, hi) in enumerate(search_bands):
+        ks = [k for k in _maxima(spec, lo, hi) if not _excluded(spec.freq_hz[k], exclude)]
+        if not ks:
+            msg = f'no spectral peak inside the search band {lo:g}-{hi:g} Hz of mode {i + 1}'
+            raise IdentificationError(msg)
+        k = max(ks, key=lambda j: spec.amplitude[j])
+        f, a = refine_peak(spec.freq_hz, spec.amplitude, k)
+        snr = a / _floor(spec, k, merge_hz)
+        if snr < min_snr:
+            warnings.append(f'mode {i + 1}: the peak at {f:.4g} Hz stands only {snr:.2g} '
+                            f'times above its surroundings (min_snr={min_snr:g})')
+        out.append((f, a, snr))
+    out.sort()
+    return PeakPick(tuple(o[0] for o in out), tuple(o[1] for o in out),
+                    tuple(o[2] for o in out), tuple(warnings))
+
+
 def pick_bridge_peaks(spec, n_modes, *, min_hz, max_hz, merge_hz, exclude=(),
                       search_bands=None, min_snr=20.0, min_relative_amplitude=1e-4):
     """
@@ -219,24 +240,10 @@ def pick_bridge_peaks(spec, n_modes, *, min_hz, max_hz, merge_hz, exclude=(),
         If no peak at all is found.
 
     """
-    warnings = []
     if search_bands is not None:
-        out = []
-        for i, (lo, hi) in enumerate(search_bands):
-            ks = [k for k in _maxima(spec, lo, hi) if not _excluded(spec.freq_hz[k], exclude)]
-            if not ks:
-                msg = f'no spectral peak inside the search band {lo:g}-{hi:g} Hz of mode {i + 1}'
-                raise IdentificationError(msg)
-            k = max(ks, key=lambda j: spec.amplitude[j])
-            f, a = refine_peak(spec.freq_hz, spec.amplitude, k)
-            snr = a / _floor(spec, k, merge_hz)
-            if snr < min_snr:
-                warnings.append(f'mode {i + 1}: the peak at {f:.4g} Hz stands only {snr:.2g} '
-                                f'times above its surroundings (min_snr={min_snr:g})')
-            out.append((f, a, snr))
-        out.sort()
-        return PeakPick(tuple(o[0] for o in out), tuple(o[1] for o in out),
-                        tuple(o[2] for o in out), tuple(warnings))
+        return _pick_in_bands(spec, search_bands, exclude=exclude, merge_hz=merge_hz,
+                              min_snr=min_snr)
+    warnings = []
     ks = _maxima(spec, min_hz, max_hz)
     keep = np.ones(ks.size, bool)
     for lo, hi in exclude:
@@ -482,12 +489,50 @@ def fit_carrier(z, fs_hz, f_hz, search_hz, i0, i1, *, max_shift=0.05, weights=No
     t = np.arange(n) / fs_hz
     y = zb ** 2 * np.exp(-4j * np.pi * f_hz * t)
     step = max(1, int(fs_hz / (10.0 * 2.0 * search_hz)))
-    yd = y[::step]
-    gd = weights[i0:i1][::step]
-    td = t[::step]
-    g_max = float(gd[-1]) if gd.size else 0.0
-    duration = n / fs_hz
-    fs_d = fs_hz / step
+    dec = _Decimated(y[::step], weights[i0:i1][::step], t[::step], n / fs_hz)
+    grid = _grid_search(dec, fs_hz / step, f_hz=f_hz, search_hz=search_hz,
+                        max_shift=max_shift)
+    if grid is None:
+        line = np.sum(y)
+        return CarrierFit(float(f_hz), 0.0, float(f_hz), 0.5 * float(np.angle(line)), False)
+    f_off, shift = _refine(grid, dec, f_hz=f_hz, max_shift=max_shift, polish=polish)
+    if abs(f_off) > search_hz or abs(shift) > max(max_shift * f_hz, 0.0) * 1.05:
+        f_off, shift = float(grid.freq[grid.k]), float(grid.shifts[grid.i])
+    f0 = f_hz + f_off
+    theta = 2.0 * np.pi * (f_off * t + shift * weights[i0:i1])
+    line = np.sum(y * np.exp(-2j * theta))
+    phi = 0.5 * float(np.angle(line))
+    mean_w = dec.g_max / dec.duration if dec.duration > 0 else 0.0
+    return CarrierFit(float(f0), float(shift), float(f0 + shift * mean_w), phi, True)
+
+
+class _Decimated(NamedTuple):
+    """Baseband ``z^2`` of the bridge part, decimated, with its weights and times."""
+
+    yd: np.ndarray
+    gd: np.ndarray
+    td: np.ndarray
+    duration: float
+
+    @property
+    def g_max(self) -> float:
+        return float(self.gd[-1]) if self.gd.size else 0.0
+
+
+class _Grid(NamedTuple):
+    """The coherent sum on the fine (shift, frequency) grid and its maximum (i, k)."""
+
+    mag: np.ndarray
+    freq: np.ndarray
+    shifts: np.ndarray
+    i: int
+    k: int
+    pad: int
+
+
+def _grid_search(dec, fs_d, *, f_hz, search_hz, max_shift):
+    """Coarse then fine grid maximum of the coherent sum; None if it is on the band edge."""
+    g_max = dec.g_max
     # f2 grid: 1/8 cycle of phase change over the crossing between fine grid points;
     # a coarse pass (4x the step, 4x zero padding) then a fine one around its best.
     if g_max > 0 and max_shift > 0:
@@ -497,22 +542,33 @@ def fit_carrier(z, fs_hz, f_hz, search_hz, i0, i1, *, max_shift=0.05, weights=No
     else:
         d2 = 0.0
         coarse = np.zeros(1)
-    base = max(yd.size, int(np.ceil(2 * 2 * search_hz * duration)))
-    mag, freq, allowed = _coherent(yd, gd, coarse, sp_fft.next_fast_len(4 * base), fs_d,
-                                   search_hz)
+    base = max(dec.yd.size, int(np.ceil(2 * 2 * search_hz * dec.duration)))
+    mag, freq, allowed = _coherent(dec.yd, dec.gd, coarse, sp_fft.next_fast_len(4 * base),
+                                   fs_d, search_hz)
     i, k = np.unravel_index(int(np.argmax(mag)), mag.shape)
     if d2 > 0:
         fine = coarse[i] + np.arange(-4, 5) * (coarse[1] - coarse[0]) / 8.0
     else:
         fine = coarse
     pad = sp_fft.next_fast_len(8 * base)
-    mag, freq, allowed = _coherent(yd, gd, fine, pad, fs_d, search_hz)
+    mag, freq, allowed = _coherent(dec.yd, dec.gd, fine, pad, fs_d, search_hz)
     i, k = np.unravel_index(int(np.argmax(mag)), mag.shape)
-    found = bool(allowed[(k - 1) % pad] and allowed[(k + 1) % pad])
-    if not found:
-        line = np.sum(y)
-        return CarrierFit(float(f_hz), 0.0, float(f_hz), 0.5 * float(np.angle(line)), False)
+    if not (allowed[(k - 1) % pad] and allowed[(k + 1) % pad]):
+        return None
+    return _Grid(mag, freq, fine, int(i), int(k), pad)
 
+
+def _vertex(a, b, c):
+    """Offset (cells, within +/- 0.5) of the vertex of a parabola through three points."""
+    den = a - 2.0 * b + c
+    return 0.0 if den >= 0 else float(np.clip(0.5 * (a - c) / den, -0.5, 0.5))
+
+
+def _refine(grid, dec, *, f_hz, max_shift, polish):
+    """Return (f_off, shift) refined from the grid maximum (Nelder-Mead or parabolas)."""
+    mag, freq, fine, i, k, pad = grid
+    yd, gd, td, duration = dec
+    g_max = dec.g_max
     # polish the grid maximum: Nelder-Mead on the exact coherent sum (decimated samples),
     # variables scaled to about one resolution cell (1 / T in f0, 1 / G_max in f2)
     u_f = 1.0 / duration
@@ -525,35 +581,22 @@ def fit_carrier(z, fs_hz, f_hz, search_hz, i0, i1, *, max_shift=0.05, weights=No
     x0 = np.array([freq[k] / u_f, fine[i] / u_s if u_s else 0.0])
     if not polish:
         lm = np.log(np.maximum(mag, 1e-300))
-
-        def vertex(a, b, c):
-            den = a - 2.0 * b + c
-            return 0.0 if den >= 0 else float(np.clip(0.5 * (a - c) / den, -0.5, 0.5))
-
-        f_off = freq[k] + vertex(lm[i, (k - 1) % pad], lm[i, k], lm[i, (k + 1) % pad]) * (
+        f_off = freq[k] + _vertex(lm[i, (k - 1) % pad], lm[i, k], lm[i, (k + 1) % pad]) * (
             freq[1] - freq[0])
         shift = fine[i]
         if 0 < i < fine.size - 1:
-            shift += vertex(lm[i - 1, k], lm[i, k], lm[i + 1, k]) * (fine[1] - fine[0])
-    elif u_s:
+            shift += _vertex(lm[i - 1, k], lm[i, k], lm[i + 1, k]) * (fine[1] - fine[0])
+        return f_off, shift
+    if u_s:
         res = optimize.minimize(neg, x0, method='Nelder-Mead',
                                 options={'xatol': 5e-3, 'fatol': 1e-12, 'maxiter': 120,
                                          'initial_simplex': x0 + np.array([[0, 0], [0.05, 0],
                                                                            [0, 0.05]])})
-        f_off, shift = float(res.x[0] * u_f), float(res.x[1] * u_s)
-    else:
-        res = optimize.minimize_scalar(lambda q: neg([q, 0.0]), method='bounded',
-                                       bounds=(x0[0] - 0.25, x0[0] + 0.25),
-                                       options={'xatol': 1e-4})
-        f_off, shift = float(res.x * u_f), 0.0
-    if abs(f_off) > search_hz or abs(shift) > max(max_shift * f_hz, 0.0) * 1.05:
-        f_off, shift = float(freq[k]), float(fine[i])
-    f0 = f_hz + f_off
-    theta = 2.0 * np.pi * (f_off * t + shift * weights[i0:i1])
-    line = np.sum(y * np.exp(-2j * theta))
-    phi = 0.5 * float(np.angle(line))
-    mean_w = g_max / duration if duration > 0 else 0.0
-    return CarrierFit(float(f0), float(shift), float(f0 + shift * mean_w), phi, True)
+        return float(res.x[0] * u_f), float(res.x[1] * u_s)
+    res = optimize.minimize_scalar(lambda q: neg([q, 0.0]), method='bounded',
+                                   bounds=(x0[0] - 0.25, x0[0] + 0.25),
+                                   options={'xatol': 1e-4})
+    return float(res.x * u_f), 0.0
 
 
 def exclusion_band(f_hz, half_width_hz):
