@@ -255,3 +255,193 @@ def test_a_known_imu_delay_is_taken_off_the_stamps():
         truth = np.sin(2 * np.pi * 0.5 * tt)
         err = np.max(np.abs(p.accel_m_s2 - (truth - truth.mean())))
         assert (err < 1e-6) == should_match
+
+
+# --- crossings in both directions ---------------------------------------------------------
+
+def test_reverse_crossing_enters_at_L_and_leaves_at_0():
+    v, fs = 5.0, 200.0
+    t_imu, t_odom, x, sp = drive(v=v, fs=fs)
+    t0 = t_imu[0]
+    f = signal_of(t_imu, t0, 10.0, v)
+    (fwd,) = extract_passages(t_imu, f, t_odom, x, sp, bridge_length_m=L)
+    (rev,) = extract_passages(t_imu, f, t_odom, L - x, sp, bridge_length_m=L)
+    assert rev.ok and rev.direction == 'reverse' and fwd.direction == 'forward'
+    # x' = L - x crosses L at t = 2 s and 0 at t = 8 s: the same stamps as forward
+    assert rev.entry_ns == t0 + 2 * NS and rev.exit_ns == t0 + 8 * NS
+    assert rev.samples == fwd.samples and rev.t0_ns == fwd.t0_ns
+    np.testing.assert_array_equal(rev.accel_m_s2, fwd.accel_m_s2)
+    # bridge chainage, falling: L at entry, 0 at the last bridge sample
+    assert rev.chainage_m[rev.entry_index] == pytest.approx(L, abs=1e-9)
+    assert rev.chainage_m[rev.exit_index - 1] == pytest.approx(0.0, abs=1e-9)
+    np.testing.assert_allclose(rev.chainage_m, L - fwd.chainage_m, atol=1e-12)
+
+
+def test_reverse_speed_given_as_negative_velocity_is_a_speed():
+    t_imu, t_odom, x, sp = drive()
+    (rev,) = extract_passages(t_imu, np.full(t_imu.size, 9.81), t_odom, L - x, -sp,
+                              bridge_length_m=L)
+    assert rev.ok and rev.speed_mean_m_s == pytest.approx(5.0)
+
+
+def test_back_and_forth_gives_two_passages_that_share_no_sample():
+    fs, v = 200.0, 5.0
+    # 0 -> L + 5 m (forward), turn at once, back to -5 m (reverse): a test run's two legs
+    t = np.arange(0.0, 2 * (L + 10.0) / v, 1.0 / fs)
+    half = (L + 10.0) / v
+    x = np.where(t < half, -5.0 + v * t, L + 5.0 - v * (t - half))
+    t_ns = (10 * NS + np.round(t * NS)).astype(np.int64)
+    ps = extract_passages(t_ns, np.full(t.size, 9.81), t_ns[::4], x[::4],
+                          np.full(t[::4].size, v), bridge_length_m=L)
+    assert [(p.status, p.direction) for p in ps] == [('complete', 'forward'),
+                                                     ('complete', 'reverse')]
+    first, second = ps
+    assert first.exit_ns == pytest.approx(10 * NS + (L + 5.0) / v * NS, abs=NS / fs)
+    assert second.entry_ns == pytest.approx(10 * NS + (half + 5.0 / v) * NS, abs=NS / fs)
+    last_of_first = first.stamp_ns(first.accel_m_s2.size - 1)
+    assert last_of_first <= second.entry_ns      # the first record stops at the turn-back
+    assert second.t0_ns >= first.exit_ns         # the second one starts after the exit
+    assert first.margin_after_s <= 2.0 + 1.0 / fs and second.margin_before_s <= 2.0 + 1 / fs
+
+
+def test_position_noise_around_the_exit_is_no_reverse_crossing():
+    t_imu, t_odom, x, sp = drive(v=5.0)
+    # after the exit, the position wobbles back over the support by less than 1 m
+    wobble = (x > L + 0.2) & (x < L + 1.5) & (np.arange(x.size) % 2 == 0)
+    xn = np.where(wobble, x - 0.9, x)
+    assert np.count_nonzero((xn < L) & (x > L)) >= 3
+    ps = extract_passages(t_imu, np.full(t_imu.size, 9.81), t_odom, xn, sp,
+                          bridge_length_m=L)
+    assert [(p.status, p.direction) for p in ps] == [('complete', 'forward')]
+
+
+def test_vehicle_turning_back_on_a_reverse_crossing_is_rejected():
+    t_imu, t_odom, x, sp = drive(v=5.0)
+    xr = np.where(x < 15.0, x, 30.0 - x)       # drives up to 15 m, then back
+    ps = extract_passages(t_imu, np.full(t_imu.size, 9.81), t_odom, L - xr, sp,
+                          bridge_length_m=L)
+    assert ps[0].status == 'rejected' and ps[0].problem == 'reversed'
+    assert ps[0].direction == 'reverse' and 'rose from' in ps[0].reason
+    with pytest.raises(VehicleMotionError):
+        ps[0].require_complete()
+
+
+# --- vertical from the measured gravity direction -------------------------------------------
+
+def rotation_x(deg):
+    a = np.radians(deg)
+    return np.array([[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]])
+
+
+@pytest.mark.parametrize('rot, tilt', [(rotation_x(-90.0), 90.0), (rotation_x(30.0), 30.0),
+                                       (rotation_x(30.0) @ np.array([[0, -1, 0], [1, 0, 0],
+                                                                     [0, 0, 1.0]]), 30.0),
+                                       (np.eye(3), 0.0)])
+def test_three_axis_imu_any_way_up_gives_the_vertical_and_its_tilt(rot, tilt):
+    from modeshape_estimator.passage import WarningKind
+    t_imu, t_odom, x, sp = drive()
+    f = signal_of(t_imu, t_imu[0], 10.0, 5.0)
+    (p1,) = extract_passages(t_imu, f, t_odom, x, sp, bridge_length_m=L)
+    xyz = np.column_stack([np.zeros_like(f), np.zeros_like(f), f]) @ rot.T   # sensor frame
+    (p3,) = extract_passages(t_imu, xyz, t_odom, x, sp, bridge_length_m=L)
+    assert p3.ok and p3.tilt_deg == pytest.approx(tilt, abs=1e-9) and p1.tilt_deg is None
+    np.testing.assert_allclose(p3.accel_m_s2, p1.accel_m_s2, atol=1e-12)
+    kinds = [w.kind for w in p3.warnings]
+    assert (WarningKind.TILT in kinds) == (tilt > 5.0)
+
+
+def test_vertical_from_gravity_projects_on_the_mean_direction():
+    from modeshape_estimator.passage.checks import vertical_from_gravity
+    from modeshape_estimator.errors import PassageError
+    g = np.array([3.0, 4.0, 0.0])               # |g| = 5, in the x-y plane: tilt 90 deg
+    f = np.outer(1.0 + 0.1 * np.sin(np.arange(50)), g)
+    vert = vertical_from_gravity(f)
+    np.testing.assert_allclose(vert.axis, g / 5.0)
+    np.testing.assert_allclose(vert.values, 5.0 * (1.0 + 0.1 * np.sin(np.arange(50))))
+    assert vert.tilt_deg == pytest.approx(90.0)
+    with pytest.raises(PassageError, match='no direction'):
+        vertical_from_gravity(np.zeros((4, 3)))
+    with pytest.raises(PassageError, match=r'\(N, 3\)'):
+        vertical_from_gravity(np.zeros((4, 2)))
+
+
+def test_the_imu_layout_stays_one_per_drive():
+    from modeshape_estimator.errors import PassageError
+    buf = PassageBuffer(bridge_length_m=L)
+    buf.add_imu(np.arange(3) * 5_000_000, np.full(3, 9.81))
+    with pytest.raises(PassageError, match='one layout per drive'):
+        buf.add_imu(np.arange(3, 6) * 5_000_000, np.full((3, 3), 9.81))
+    buf.add_imu(np.arange(3, 6) * 5_000_000, np.full(3, 9.81))     # still usable
+    assert buf.buffered_samples == 6
+
+
+def test_warnings_carry_their_kind():
+    from modeshape_estimator.passage import PassageWarning, WarningKind
+    t_imu, t_odom, x, sp = drive()
+    dup = np.insert(t_imu, 500, t_imu[500])
+    f = np.insert(np.full(t_imu.size, 9.81), 500, 9.81)
+    (p,) = extract_passages(dup, f, t_odom, x, sp, bridge_length_m=L)
+    assert [w.kind for w in p.warnings] == [WarningKind.DUPLICATES]
+    w = p.warnings[0]
+    assert isinstance(w, PassageWarning) and w == str(w) and 'repeated stamp' in w
+    import copy
+    import pickle
+    assert pickle.loads(pickle.dumps(w)).kind == w.kind and copy.copy(w).kind == w.kind
+
+
+# --- a live clock that jumps back ---------------------------------------------------------
+
+def make_stream(**kw):
+    from modeshape_estimator.passage import LiveStream
+    return LiveStream(lambda: PassageBuffer(bridge_length_m=L,
+                                            config=PassageConfig(max_margin_s=2.0)), **kw)
+
+
+def test_a_stamp_going_back_starts_a_new_stream_and_closes_the_open_passage():
+    t_imu, t_odom, x, sp = drive(v=5.0)
+    f = np.full(t_imu.size, 9.81)
+    stream = make_stream()
+    mid_o, mid_i = np.searchsorted(x, 15.0), np.searchsorted(t_imu, t_odom[np.searchsorted(
+        x, 15.0)])
+    first = stream.feed(imu=(t_imu[:mid_i], f[:mid_i]),
+                        odom=(t_odom[:mid_o], x[:mid_o], sp[:mid_o]))
+    assert first.passages == [] and stream.buffer.state == 'on'
+    # the bag is played again from its start: both clocks jump back in one batch
+    again = stream.feed(imu=(t_imu, f), odom=(t_odom, x, sp))
+    assert len(again.restarts) == 1 and again.restarts[0].stream == 'odom'
+    assert 'jumped back' in again.restarts[0].text and stream.restarts == 1
+    closed, *rest = again.passages
+    assert closed.status == 'partial' and closed.problem == 'partial_exit'
+    assert again.epochs[0] == 0
+    # the replayed crossing, whole, and only from the replay's samples
+    (p,) = rest + stream.flush().passages
+    assert p.ok and p.entry_ns == t_imu[0] + 2 * NS and p.samples == 6 * 200 + 1
+    assert stream.dropped == 0
+
+
+def test_the_other_stream_s_old_samples_are_dropped_until_it_jumps_too():
+    t_imu, t_odom, x, sp = drive(v=5.0)
+    f = np.full(t_imu.size, 9.81)
+    stream = make_stream()
+    k = np.searchsorted(t_imu, t_odom[-1])
+    stream.feed(odom=(t_odom[:-10], x[:-10], sp[:-10]), imu=(t_imu[:k - 100], f[:k - 100]))
+    # odometry jumps back first; then IMU samples of the old clock still arrive
+    r = stream.feed(odom=(t_odom[:50], x[:50], sp[:50]))
+    assert len(r.restarts) == 1 and r.restarts[0].stream == 'odom'
+    late = stream.feed(imu=(t_imu[k - 100:k], f[k - 100:k]))
+    assert late.dropped == 100 and late.restarts == []
+    out = stream.feed(imu=(t_imu, f)).passages
+    out += stream.feed(odom=(t_odom[50:], x[50:], sp[50:])).passages + stream.flush().passages
+    assert [p.status for p in out] == ['complete'] and out[0].entry_ns == t_imu[0] + 2 * NS
+
+
+def test_a_sample_slightly_out_of_order_is_dropped_not_a_new_stream():
+    t_imu, t_odom, x, sp = drive(v=5.0)
+    f = np.full(t_imu.size, 9.81)
+    t = t_imu.copy()
+    t[1000] = t[998]            # one late sample, 10 ms back
+    stream = make_stream()
+    r = stream.feed(odom=(t_odom, x, sp), imu=(t, f))
+    assert r.restarts == [] and r.dropped == 1
+    (p,) = r.passages + stream.flush().passages
+    assert p.ok and p.duplicates == 0
