@@ -235,3 +235,75 @@ def test_pass_band_above_nyquist_set_at_runtime_is_reported_per_passage(live):
     n.send(*shifted(drive, 1))
     n.settle(2)
     assert len(n.results) == 1
+
+
+def test_a_replay_mid_passage_starts_a_new_stream_with_one_warning(live):
+    drive = synthetic_drive()
+    t, f, ot, ox, ov = drive
+    mid = ot[np.searchsorted(ox, 15.0)]          # the first play stops at mid-span
+    n = live()
+    n.send(t[t < mid], f[t < mid], ot[ot < mid], ox[ot < mid], ov[ot < mid])
+    n.send(*drive)                               # the bag is played again from its start
+    status = n.settle(1)
+    d = values(status)
+    assert d['stream_restarts'] == '1' and d['passages_complete'] == '1'
+    assert len(n.results) == 1                   # the cut-off play is never estimated
+    p = n.results[0]['passage']
+    # the whole replayed crossing: L / v * fs + 1 samples, entry 2.5 s after the start
+    assert p['samples'] == 15001 and p['start_stamp_ns'] == t[0] + 2_500_000_000
+    assert np.allclose([m['frequency_hz'] for m in n.results[0]['modes']], FREQS, rtol=2e-3)
+    # the first play's passage was closed as partial (a warning, not an error)
+    assert status.level == DiagnosticStatus.WARN
+
+
+def test_a_tilted_imu_live_gives_the_upright_result(live):
+    drive = synthetic_drive()
+    t, f, ot, ox, ov = drive
+    a = np.radians(30.0)
+    rolled = np.column_stack([np.zeros_like(f), -np.sin(a) * f, np.cos(a) * f])
+    up, tilted = live(), live()
+    up.send(*drive)
+    tilted.send(t, rolled, ot, ox, ov)
+    up.settle(1)
+    tilted.settle(1)
+    (r_up,), (r_tilt,) = up.results, tilted.results
+    assert r_up['passage']['tilt_deg'] == pytest.approx(0.0, abs=1e-9)
+    assert r_tilt['passage']['tilt_deg'] == pytest.approx(30.0, abs=0.1)
+    for m_up, m_tilt in zip(r_up['modes'], r_tilt['modes']):
+        assert m_tilt['frequency_hz'] == pytest.approx(m_up['frequency_hz'], rel=1e-9)
+        np.testing.assert_allclose(m_tilt['shape'], m_up['shape'], atol=1e-9)
+
+
+def test_a_slow_estimator_estimates_or_reports_every_passage(live, monkeypatch):
+    import threading
+    gate = threading.Event()
+    real_estimate = node_mod.estimate
+
+    def slow_estimate(*args, **kwargs):
+        assert gate.wait(60.0)           # an estimate slower than the passages arrive
+        return real_estimate(*args, **kwargs)
+    monkeypatch.setattr(node_mod, 'estimate', slow_estimate)
+    drive = synthetic_drive()
+    n = live()
+    w = n.node._worker
+    w._max_queued = 1                    # one passage may wait behind the running one
+    for k in range(4):                   # four crossings arrive while the first is estimated
+        n.send(*shifted(drive, k))
+    assert w.reported == 2               # the third and fourth: reported at once
+    n.node._publish_diagnostics()
+    d = values(n.diagnostics[-1])
+    assert n.diagnostics[-1].level == DiagnosticStatus.WARN
+    assert 'passage 3: not estimated' in d['last_warning'] and 'cannot keep up' in \
+        d['last_warning']
+    assert d['passages_not_estimated'] == '2' and d['passages_queued'] == '1'
+    gate.set()
+    deadline = time.monotonic() + 60.0
+    while w.processed + w.reported < 4:
+        assert time.monotonic() < deadline
+        time.sleep(0.05)
+    n.node._publish_diagnostics()
+    status = n.diagnostics[-1]
+    d = values(status)
+    assert d['passages_complete'] == '4' and len(n.results) == 2
+    assert d['passages_estimated'] == '2' and d['passages_not_estimated'] == '2'
+    assert [r['passage']['id'] for r in n.results] == [0, 1]
