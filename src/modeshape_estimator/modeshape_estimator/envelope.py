@@ -73,9 +73,10 @@ positive ("first lobe positive", as ``sin(n pi x / L)``). The same function norm
 reference shapes, so estimate and reference share the convention.
 """
 import functools
-from typing import NamedTuple
+from typing import NamedTuple, Optional, Sequence, Tuple
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy import fft as sp_fft
 from scipy import ndimage
 from scipy import signal
@@ -102,14 +103,15 @@ class PassBand(NamedTuple):
     limited_by: str                 # '' or what clipped it (e.g. 'peak at 2.07 Hz')
 
     @property
-    def centre_hz(self):
+    def centre_hz(self) -> float:
         """Centre of the band, Hz."""
         return 0.5 * (self.lo_hz + self.hi_hz)
 
 
-def pass_band(f_hz, mode, speed_m_s, length_m, *, neighbours_hz=(), fs_hz,
-              shift_factor=SHIFT_FACTOR, envelope_factor=ENVELOPE_FACTOR,
-              neighbour_fraction=NEIGHBOUR_FRACTION):
+def pass_band(f_hz: float, mode: int, speed_m_s: float, length_m: float, *,
+              neighbours_hz: Sequence[float] = (), fs_hz: float,
+              shift_factor: float = SHIFT_FACTOR, envelope_factor: float = ENVELOPE_FACTOR,
+              neighbour_fraction: float = NEIGHBOUR_FRACTION) -> 'PassBand':
     """
     Pass band around ``f_hz`` for mode number ``mode`` (rule in the module notes).
 
@@ -163,7 +165,9 @@ def _bandpass_sos(order, lo_hz, hi_hz, fs_hz):
     return signal.butter(order, [lo_hz, hi_hz], btype='bandpass', fs=fs_hz, output='sos')
 
 
-def band_component(x, fs_hz, band, *, order=4, settle_cycles=2.5, margins=(None, None)):
+def band_component(x: ArrayLike, fs_hz: float, band: 'PassBand', *, order: int = 4,
+                   settle_cycles: float = 2.5,
+                   margins: Tuple = (None, None)) -> Tuple[np.ndarray, int, int]:
     """
     Zero-phase Butterworth band-pass of the long record ``x``.
 
@@ -204,25 +208,54 @@ def band_component(x, fs_hz, band, *, order=4, settle_cycles=2.5, margins=(None,
     return y[pad0:pad0 + x.size], pad0, pad1
 
 
-def analytic_signal(y, *, pad_fraction=0.25):
+def analytic_signal(y: ArrayLike, *, pad_fraction: float = 0.25) -> np.ndarray:
     """
     Analytic signal ``y + i H(y)`` via ``scipy.signal.hilbert``.
 
     The record is zero-padded by ``pad_fraction`` of its length (to a fast FFT length) so
     the circular wrap of the FFT cannot couple its two ends; the estimator's records end in
     settled margins or zeros, where the filtered signal is already small.
+
+    Parameters
+    ----------
+    y : array_like
+        Real record.
+    pad_fraction : float
+        Zero padding as a fraction of the length.
+
+    Returns
+    -------
+    ndarray (complex)
+        Analytic signal, same length as ``y``.
+
     """
     n = y.size
     z = signal.hilbert(y, N=sp_fft.next_fast_len(int(n * (1.0 + pad_fraction)) + 1))
     return z[:n]
 
 
-def signed_component(z, theta_rad):
-    """Signed component ``Re(z exp(-i theta))`` for the carrier phase ``theta`` (rad)."""
+def signed_component(z: np.ndarray, theta_rad: ArrayLike) -> np.ndarray:
+    """
+    Signed component ``Re(z exp(-i theta))`` for the carrier phase ``theta`` (rad).
+
+    Parameters
+    ----------
+    z : ndarray (complex)
+        Analytic signal.
+    theta_rad : array_like
+        Carrier phase, rad.
+
+    Returns
+    -------
+    ndarray
+        The signed component.
+
+    """
     return np.real(z * np.exp(-1j * np.asarray(theta_rad)))
 
 
-def tracked_phase(z, theta_rad, fs_hz, half_width_hz, i0, i1):
+def tracked_phase(z: np.ndarray, theta_rad: np.ndarray, fs_hz: float, half_width_hz: float,
+                  i0: int, i1: int) -> np.ndarray:
     """
     Carrier phase ``theta`` corrected by the measured phase of the component on the bridge.
 
@@ -243,6 +276,23 @@ def tracked_phase(z, theta_rad, fs_hz, half_width_hz, i0, i1):
     ``Re(z exp(-i (theta + delta)))`` the same shape.
 
     Returns ``theta + delta`` (rad), same length as ``z``.
+
+    Parameters
+    ----------
+    z : ndarray (complex)
+        Analytic signal of the component over the record.
+    theta_rad : ndarray
+        Carrier phase of the model, rad.
+    fs_hz, half_width_hz : float
+        Sample rate and pass-band half-width, Hz.
+    i0, i1 : int
+        The bridge part of the record.
+
+    Returns
+    -------
+    ndarray
+        ``theta + delta``, rad.
+
     """
     theta = np.asarray(theta_rad, dtype=np.float64)
     w = np.asarray(z) * np.exp(-1j * theta)
@@ -285,7 +335,8 @@ def _tone_continuation(seg, fs_hz, tone_hz, n_ext):
     return ext + (seg[-1] - fit_end) * np.exp(-(np.arange(n_ext) + 1) / tau)
 
 
-def extend_record(x, before, after, *, fs_hz=None, tone_hz=None):
+def extend_record(x: ArrayLike, before: int, after: int, *, fs_hz: Optional[float] = None,
+                  tone_hz: Optional[float] = None) -> np.ndarray:
     """
     Extend ``x`` by ``before`` / ``after`` samples that fade out smoothly.
 
@@ -301,6 +352,21 @@ def extend_record(x, before, after, *, fs_hz=None, tone_hz=None):
     be periodic in the margin's length and put lines near the vehicle frequency: hence
     the tone.) The bridge component is zero outside the bridge, so only the vehicle's
     response is continued.
+
+    Parameters
+    ----------
+    x : array_like
+        The record.
+    before, after : int
+        Samples added before its start and after its end.
+    fs_hz, tone_hz : float, optional
+        Sample rate and vehicle frequency, Hz (both needed to continue the tone).
+
+    Returns
+    -------
+    ndarray
+        ``before + len(x) + after`` samples.
+
     """
     x = np.asarray(x, dtype=np.float64)
     if before <= 0 and after <= 0:
@@ -319,7 +385,7 @@ def extend_record(x, before, after, *, fs_hz=None, tone_hz=None):
     return xe
 
 
-def margin_taper(n, i0, i1):
+def margin_taper(n: int, i0: int, i1: int) -> np.ndarray:
     """
     Window that is 1 on the bridge part ``[i0, i1)`` and falls to 0 across each margin.
 
@@ -327,6 +393,19 @@ def margin_taper(n, i0, i1):
     ends in the middle of the vehicle's response; cut off there and extended with zeros,
     its ends would be steps that the band-pass turns into transients in every band. The
     bridge component is zero in the margins, so tapering them changes nothing of it.
+
+    Parameters
+    ----------
+    n : int
+        Record length.
+    i0, i1 : int
+        The bridge part.
+
+    Returns
+    -------
+    ndarray
+        The window, ``n`` samples.
+
     """
     w = np.ones(n)
     if i0 > 0:
@@ -337,7 +416,8 @@ def margin_taper(n, i0, i1):
     return w
 
 
-def mirror_extension(signed, theta_rad, entry_pos, exit_pos, reach):
+def mirror_extension(signed: np.ndarray, theta_rad: np.ndarray, entry_pos: float,
+                     exit_pos: float, reach: int) -> np.ndarray:
     """
     Odd mirror of the component about entry and exit, outside the bridge part.
 
@@ -352,6 +432,23 @@ def mirror_extension(signed, theta_rad, entry_pos, exit_pos, reach):
     band-pass then no longer rounds the shape off near the supports. Valid where the shape
     passes through zero at chainage 0 and L (supported ends; exact to all orders for a
     pinned end of a uniform beam, whose even derivatives vanish there).
+
+    Parameters
+    ----------
+    signed : ndarray
+        Signed component over the record.
+    theta_rad : ndarray
+        Carrier phase, rad.
+    entry_pos, exit_pos : float
+        Fractional sample positions of entry and exit.
+    reach : int
+        Samples mirrored on each side.
+
+    Returns
+    -------
+    ndarray
+        The extension (record length).
+
     """
     s = np.asarray(signed, dtype=np.float64)
     n = s.size
@@ -373,7 +470,8 @@ def mirror_extension(signed, theta_rad, entry_pos, exit_pos, reach):
     return out * np.cos(np.asarray(theta_rad))
 
 
-def sample_at_chainage(values, chainage_m, positions_m, i0, i1):
+def sample_at_chainage(values: np.ndarray, chainage_m: ArrayLike, positions_m: ArrayLike,
+                       i0: int, i1: int) -> Tuple[np.ndarray, np.ndarray]:
     """
     Sample ``values`` (per record sample) where the chainage equals ``positions_m``.
 
@@ -418,12 +516,25 @@ def sample_at_chainage(values, chainage_m, positions_m, i0, i1):
     return np.interp(at, np.arange(len(values), dtype=np.float64), values), at
 
 
-def normalise_shape(shape, *, lobe_level=0.5):
+def normalise_shape(shape: ArrayLike, *, lobe_level: float = 0.5) -> Tuple[np.ndarray, float]:
     """
     Scale to ``max |value| = 1``, first value with ``|value| >= lobe_level`` positive.
 
     Returns (normalised copy, scale) with ``normalised = shape / scale``; a zero shape is
     returned unchanged with scale 0.
+
+    Parameters
+    ----------
+    shape : array_like
+        Shape values.
+    lobe_level : float
+        Level (of the peak) of the first value whose sign is made positive.
+
+    Returns
+    -------
+    (ndarray, float)
+        Normalised copy and scale.
+
     """
     s = np.asarray(shape, dtype=np.float64)
     peak = float(np.max(np.abs(s))) if s.size else 0.0

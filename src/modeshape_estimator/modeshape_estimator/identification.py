@@ -55,9 +55,10 @@ coherent sum of ``z^2 exp(-2 i theta)``. It gives the mean frequency during the 
 vehicle at a node (``f0``, reported as ``unloaded_frequency_hz``; less robust on short
 passages) and the phase track used to recover the signs.
 """
-from typing import NamedTuple, Optional
+from typing import NamedTuple, Optional, Sequence, Tuple
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy import fft as sp_fft
 from scipy import optimize
 from scipy import signal
@@ -91,7 +92,7 @@ class PeakPick(NamedTuple):
     warnings: tuple
 
 
-def amplitude_spectrum(x, fs_hz, *, pad_factor=8):
+def amplitude_spectrum(x: ArrayLike, fs_hz: float, *, pad_factor: int = 8) -> 'Spectrum':
     """
     Hann-windowed, zero-padded amplitude spectrum of ``x`` (see the module notes).
 
@@ -125,8 +126,23 @@ def amplitude_spectrum(x, fs_hz, *, pad_factor=8):
     return Spectrum(freq, amp, fs_hz / n, fs_hz / nfft, n / fs_hz)
 
 
-def refine_peak(freq_hz, amplitude, k):
-    """Parabolic interpolation of ``log(amplitude)`` around bin ``k``: (frequency, amplitude)."""
+def refine_peak(freq_hz: np.ndarray, amplitude: np.ndarray, k: int) -> Tuple[float, float]:
+    """
+    Parabolic interpolation of ``log(amplitude)`` around bin ``k``: (frequency, amplitude).
+
+    Parameters
+    ----------
+    freq_hz, amplitude : ndarray
+        Spectrum bins (Hz) and amplitudes.
+    k : int
+        Bin of the maximum.
+
+    Returns
+    -------
+    (float, float)
+        Interpolated frequency (Hz) and amplitude (the bin's own at the spectrum's ends).
+
+    """
     if k <= 0 or k >= amplitude.size - 1:
         return float(freq_hz[k]), float(amplitude[k])
     a, b, c = np.log(np.maximum(amplitude[k - 1:k + 2], 1e-300))
@@ -203,8 +219,11 @@ def _pick_in_bands(spec, search_bands, *, exclude, merge_hz, min_snr):
                     tuple(o[2] for o in out), tuple(warnings))
 
 
-def pick_bridge_peaks(spec, n_modes, *, min_hz, max_hz, merge_hz, exclude=(),
-                      search_bands=None, min_snr=20.0, min_relative_amplitude=1e-4):
+def pick_bridge_peaks(spec: 'Spectrum', n_modes: int, *, min_hz: float, max_hz: float,
+                      merge_hz: float, exclude: Sequence[Tuple[float, float]] = (),
+                      search_bands: Optional[Sequence[Tuple[float, float]]] = None,
+                      min_snr: float = 20.0,
+                      min_relative_amplitude: float = 1e-4) -> 'PeakPick':
     """
     Pick the first ``n_modes`` bridge peaks in ``spec`` (see the module notes).
 
@@ -330,9 +349,11 @@ def _tone_precision_hz(x, fs_hz, f_hz):
     return float(np.sqrt(12.0 / ((2.0 * np.pi) ** 2 * rho * n * dur ** 2)))
 
 
-def vehicle_frequency(accel_m_s2, fs_hz, entry_index, exit_index, *, given_hz=None,
-                      min_hz, max_hz, min_off_bridge_cycles=1.0, short_cycles=0.25,
-                      short_precision=0.005):
+def vehicle_frequency(accel_m_s2: ArrayLike, fs_hz: float, entry_index: int,
+                      exit_index: int, *, given_hz: Optional[float] = None, min_hz: float,
+                      max_hz: float, min_off_bridge_cycles: float = 1.0,
+                      short_cycles: float = 0.25, short_precision: float = 0.005
+                      ) -> Tuple[Optional[float], Optional[str]]:
     """
     Return (vehicle frequency in Hz or None, source) for a passage record.
 
@@ -346,6 +367,27 @@ def vehicle_frequency(accel_m_s2, fs_hz, entry_index, exit_index, *, given_hz=No
     ``short_precision`` of its frequency (Cramer-Rao bound of the fit,
     :func:`_tone_precision_hz`: a clean free vibration, as on a smooth road); 'passage': the
     dominant peak of the bridge part (a guess: the caller should warn); or None.
+
+    Parameters
+    ----------
+    accel_m_s2 : array_like
+        The passage record (margins included), m/s^2.
+    fs_hz : float
+        Sample rate, Hz.
+    entry_index, exit_index : int
+        The bridge part of the record.
+    given_hz : float, optional
+        A known vehicle frequency, Hz (taken as is).
+    min_hz, max_hz : float
+        Search range, Hz.
+    min_off_bridge_cycles, short_cycles, short_precision : float
+        Acceptance of the off-bridge tone (see above).
+
+    Returns
+    -------
+    (float or None, str or None)
+        Frequency (Hz) and its source ('given', 'off_bridge', 'passage'), or (None, None).
+
     """
     if given_hz is not None:
         return float(given_hz), 'given'
@@ -401,7 +443,7 @@ class CarrierFit(NamedTuple):
     phase_rad: float           # phi at the first bridge sample (modulo pi)
     found: bool                # False: no line inside the search range (coarse kept)
 
-    def phase_track(self, weight_integral_s, fs_hz, i0):
+    def phase_track(self, weight_integral_s: np.ndarray, fs_hz: float, i0: int) -> np.ndarray:
         """
         Carrier phase (rad) at every record sample.
 
@@ -413,12 +455,27 @@ class CarrierFit(NamedTuple):
                 + self.phase_rad)
 
 
-def weight_integral(z, fs_hz, i0, i1):
+def weight_integral(z: np.ndarray, fs_hz: float, i0: int, i1: int) -> np.ndarray:
     """
     ``G(t) = int_0^t s^2 / max(s^2) dt`` (s) over the record, ``s = |z|`` on the bridge.
 
     Constant before entry (0) and after exit; the carrier model's frequency rises by
     ``shift_hz`` times ``s^2 / max(s^2)``.
+
+    Parameters
+    ----------
+    z : ndarray (complex)
+        Analytic signal of the component over the record.
+    fs_hz : float
+        Sample rate, Hz.
+    i0, i1 : int
+        The bridge part of the record.
+
+    Returns
+    -------
+    ndarray
+        ``G`` at every record sample, s.
+
     """
     w = np.abs(z[i0:i1]) ** 2
     peak = float(np.max(w)) if w.size else 0.0
@@ -439,8 +496,9 @@ def _coherent(yd, gd, shifts, pad, fs_d, search_hz):
     return mag, freq, allowed
 
 
-def fit_carrier(z, fs_hz, f_hz, search_hz, i0, i1, *, max_shift=0.05, weights=None,
-                polish=True):
+def fit_carrier(z: np.ndarray, fs_hz: float, f_hz: float, search_hz: float, i0: int, i1: int,
+                *, max_shift: float = 0.05, weights: Optional[np.ndarray] = None,
+                polish: bool = True) -> 'CarrierFit':
     """
     Fit the carrier of a band-passed component: frequency, its drift with the shape, phase.
 
@@ -599,23 +657,65 @@ def _refine(grid, dec, *, f_hz, max_shift, polish):
     return float(res.x * u_f), 0.0
 
 
-def exclusion_band(f_hz, half_width_hz):
-    """Return the (lo, hi) band of half-width ``half_width_hz`` around ``f_hz``."""
+def exclusion_band(f_hz: float, half_width_hz: float) -> Tuple[float, float]:
+    """
+    Return the (lo, hi) band of half-width ``half_width_hz`` around ``f_hz``.
+
+    Parameters
+    ----------
+    f_hz, half_width_hz : float
+        Centre and half-width, Hz.
+
+    Returns
+    -------
+    (float, float)
+        Band edges, Hz.
+
+    """
     return (f_hz - half_width_hz, f_hz + half_width_hz)
 
 
-def merge_distance_hz(n_modes, speed_m_s, length_m, resolution_hz):
+def merge_distance_hz(n_modes: int, speed_m_s: float, length_m: float,
+                      resolution_hz: float) -> float:
     """
     Merge distance of maxima of one mode: its shifted lines plus the Hann main lobe.
 
     The shifted lines of mode ``n`` sit ``n v / L`` apart; with ``n <= n_modes`` and the
     Hann lobe half-width ``2 / T`` on either side this is ``n_modes v / L + 2 / T``.
+
+    Parameters
+    ----------
+    n_modes : int
+        Highest mode sought.
+    speed_m_s, length_m : float
+        Vehicle speed (m/s) and bridge length (m).
+    resolution_hz : float
+        ``1 / T`` of the bridge part, Hz.
+
+    Returns
+    -------
+    float
+        Merge distance, Hz.
+
     """
     return n_modes * speed_m_s / length_m + 2.0 * resolution_hz
 
 
-def optional_float(x) -> Optional[float]:
-    """Return ``float(x)``, or None for None / nan."""
+def optional_float(x: Optional[float]) -> Optional[float]:
+    """
+    Return ``float(x)``, or None for None / nan.
+
+    Parameters
+    ----------
+    x : float or None
+        Value.
+
+    Returns
+    -------
+    float or None
+        ``float(x)``, None for None or nan.
+
+    """
     if x is None:
         return None
     x = float(x)

@@ -32,7 +32,7 @@ unknown keys, writers never rename.
 from dataclasses import dataclass, field
 import json
 import math
-from typing import Optional
+from typing import Any, Dict, Optional, Sequence
 
 from .errors import ResultFormatError
 
@@ -65,8 +65,28 @@ def _opt_float(v):
     return None if v is None else float(v)
 
 
-def find_mode(modes, n):
-    """Return the entry of ``modes`` whose ``mode`` is ``n``; KeyError naming the modes held."""
+def find_mode(modes: Sequence['ModeResult'], n: int) -> 'ModeResult':
+    """
+    Return the entry of ``modes`` whose ``mode`` is ``n``; KeyError naming the modes held.
+
+    Parameters
+    ----------
+    modes : sequence of ModeResult
+        Modes to search.
+    n : int
+        Mode number.
+
+    Returns
+    -------
+    ModeResult
+        The mode.
+
+    Raises
+    ------
+    KeyError
+        If no entry has mode ``n``.
+
+    """
     for m in modes:
         if m.mode == n:
             return m
@@ -81,12 +101,12 @@ class GapInfo:
     start_stamp_ns: int
     duration_s: float
 
-    def to_dict(self):
+    def to_dict(self) -> Dict[str, Any]:
         """Return the JSON object."""
         return {'start_stamp_ns': int(self.start_stamp_ns), 'duration_s': _f(self.duration_s)}
 
     @classmethod
-    def from_dict(cls, d):
+    def from_dict(cls, d: Dict[str, Any]):
         """Build from the JSON object."""
         return cls(int(_req(d, 'start_stamp_ns', 'gap')), float(_req(d, 'duration_s', 'gap')))
 
@@ -113,7 +133,7 @@ class PassageInfo:
     tilt_deg: Optional[float] = None
 
     @classmethod
-    def from_passage(cls, p):
+    def from_passage(cls, p) -> 'PassageInfo':
         """Summarise a :class:`~modeshape_estimator.passage.Passage`."""
         return cls(id=int(p.index), start_stamp_ns=int(p.start_stamp_ns),
                    end_stamp_ns=int(p.end_stamp_ns), samples=int(p.samples),
@@ -127,7 +147,7 @@ class PassageInfo:
                    direction=str(p.direction),
                    tilt_deg=_f(p.tilt_deg))
 
-    def to_dict(self):
+    def to_dict(self) -> Dict[str, Any]:
         """Return the JSON object."""
         return {'id': int(self.id), 'start_stamp_ns': int(self.start_stamp_ns),
                 'end_stamp_ns': int(self.end_stamp_ns), 'samples': int(self.samples),
@@ -142,7 +162,7 @@ class PassageInfo:
                 'direction': str(self.direction), 'tilt_deg': _f(self.tilt_deg)}
 
     @classmethod
-    def from_dict(cls, d):
+    def from_dict(cls, d: Dict[str, Any]):
         """Build from the JSON object."""
         w = 'passage'
         return cls(id=int(_req(d, 'id', w)), start_stamp_ns=int(_req(d, 'start_stamp_ns', w)),
@@ -185,7 +205,7 @@ class ModeResult:
     trusted: Optional[bool] = None                 # trust.mode_trust verdict
     trust: Optional[dict] = None                   # trust.Trust.to_dict()
 
-    def to_dict(self):
+    def to_dict(self) -> Dict[str, Any]:
         """Return the JSON object."""
         return {'mode': int(self.mode), 'frequency_hz': _f(self.frequency_hz),
                 'positions_m': _floats(self.positions_m), 'shape': _floats(self.shape),
@@ -204,7 +224,7 @@ class ModeResult:
                 'trusted': self.trusted, 'trust': self.trust}
 
     @classmethod
-    def from_dict(cls, d):
+    def from_dict(cls, d: Dict[str, Any]):
         """Build from the JSON object."""
         w = 'mode'
 
@@ -245,11 +265,11 @@ class EstimationResult:
     schema: str = SCHEMA
     spectrum: object = field(default=None, compare=False, repr=False)
 
-    def mode(self, n):
+    def mode(self, n: int) -> 'ModeResult':
         """Return the :class:`ModeResult` of mode number ``n``."""
         return find_mode(self.modes, n)
 
-    def to_dict(self):
+    def to_dict(self) -> Dict[str, Any]:
         """Return the JSON document as a dict."""
         return {'schema': self.schema, 'passage': self.passage.to_dict(),
                 'vehicle_frequency_hz': _f(self.vehicle_frequency_hz),
@@ -257,12 +277,12 @@ class EstimationResult:
                 'modes': [m.to_dict() for m in self.modes],
                 'warnings': [str(w) for w in self.warnings]}
 
-    def to_json(self, *, indent=None):
+    def to_json(self, *, indent: Optional[int] = None) -> str:
         """Serialise to JSON text (strict: no NaN)."""
         return json.dumps(self.to_dict(), indent=indent, allow_nan=False)
 
     @classmethod
-    def from_dict(cls, d):
+    def from_dict(cls, d: Dict[str, Any]):
         """Build from the JSON document (dict); checks the schema name."""
         schema = _req(d, 'schema', 'result')
         if schema != SCHEMA:
@@ -282,7 +302,7 @@ class EstimationResult:
             raise ResultFormatError(msg) from exc
 
     @classmethod
-    def from_json(cls, text):
+    def from_json(cls, text: str) -> 'EstimationResult':
         """Parse JSON text produced by :meth:`to_json`."""
         try:
             d = json.loads(text)
