@@ -36,7 +36,7 @@ from enum import StrEnum
 import sys
 import threading
 import time
-from typing import NamedTuple, Optional
+from typing import NamedTuple, Optional, Tuple
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point
@@ -107,8 +107,28 @@ class EstimatorNodeConfig:
             raise ConfigError(msg)
 
 
-def build_reference(spec: str, estimator_config):
-    """Return the ``reference`` argument of ``estimate`` for a ``reference`` parameter."""
+def build_reference(spec: str, estimator_config: EstimatorConfig):
+    """
+    Return the ``reference`` argument of ``estimate`` for a ``reference`` parameter.
+
+    Parameters
+    ----------
+    spec : str
+        ``none``, ``simply_supported`` or ``scenario:<name or YAML path>``.
+    estimator_config : EstimatorConfig
+        Bridge length and modes.
+
+    Returns
+    -------
+    ReferenceModes or None
+        The reference shapes (None for ``none``).
+
+    Raises
+    ------
+    ConfigError
+        If the scenario cannot be loaded.
+
+    """
     if spec == 'none':
         return None
     if spec == 'simply_supported':
@@ -184,8 +204,21 @@ class Job(NamedTuple):
     reference: object
 
 
-def imu_xyz(msg: Imu):
-    """Return ``(t_ns, (f_x, f_y, f_z))`` of one Imu message (specific force, m/s^2)."""
+def imu_xyz(msg: Imu) -> Tuple[int, Tuple[float, float, float]]:
+    """
+    Return the stamp and the three-axis specific force of one Imu message.
+
+    Parameters
+    ----------
+    msg : sensor_msgs.msg.Imu
+        The message.
+
+    Returns
+    -------
+    (int, (float, float, float))
+        Header stamp (ns) and ``linear_acceleration`` x, y, z (m/s^2).
+
+    """
     a = msg.linear_acceleration
     return stamp_to_ns(msg.header.stamp), (float(a.x), float(a.y), float(a.z))
 

@@ -16,9 +16,10 @@ of the accelerometer data behind its stamps (``imu_delay_s``) is taken off the I
 first; uncorrected, it shifts the shapes by ``v x delay``.
 """
 import math
-from typing import List, Optional
+from typing import List, Optional, Tuple
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import ConfigError, PassageError
 from .checks import as_stamps, check_order, MAX_ABS_M_S2
@@ -151,7 +152,7 @@ class PassageBuffer:
         return len(self._imu) if self._imu is not None else 0
 
     @property
-    def last_stamps_ns(self):
+    def last_stamps_ns(self) -> Tuple[Optional[int], Optional[int]]:
         """Return the last accepted (IMU, odometry) stamps, ns (None before the first)."""
         return self._imu_last, self._odom_last
 
@@ -160,7 +161,7 @@ class PassageBuffer:
         s = self._tracker.progress_m
         return None if s is None else float(np.clip(s / self.length_m, 0.0, 1.0))
 
-    def add_imu(self, t_ns, f_m_s2) -> List[Passage]:
+    def add_imu(self, t_ns: ArrayLike, f_m_s2: ArrayLike) -> List[Passage]:
         """
         Add IMU samples; return the passages they complete.
 
@@ -200,7 +201,7 @@ class PassageBuffer:
             self._imu_last = int(t[-1])
         return self._process()
 
-    def add_odom(self, t_ns, x_m, v_m_s) -> List[Passage]:
+    def add_odom(self, t_ns: ArrayLike, x_m: ArrayLike, v_m_s: ArrayLike) -> List[Passage]:
         """
         Add odometry samples; return the passages they complete.
 
@@ -333,7 +334,8 @@ class PassageBuffer:
             self._odom.start += max(k - 1, 0)
 
 
-def extract_passages(imu_t_ns, imu_f, odom_t_ns, odom_x_m, odom_v_m_s, *,
+def extract_passages(imu_t_ns: ArrayLike, imu_f: ArrayLike, odom_t_ns: ArrayLike,
+                     odom_x_m: ArrayLike, odom_v_m_s: ArrayLike, *,
                      bridge_length_m: float, config: Optional[PassageConfig] = None,
                      source: str = '') -> List[Passage]:
     """

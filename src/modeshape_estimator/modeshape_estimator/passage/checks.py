@@ -11,9 +11,10 @@ Checks of the raw samples of a crossing, and the vertical of a three-axis IMU.
   over the record - not the sensor's z axis; the tilt between the two is reported.
 """
 import math
-from typing import NamedTuple, Tuple
+from typing import NamedTuple, Optional, Tuple
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.interpolate import CubicSpline
 
 from ..errors import PassageError, TimeOrderError
@@ -28,7 +29,7 @@ SATURATION_RUN = 8
 MAX_ABS_M_S2 = 1e9
 
 
-def as_stamps(t_ns, name: str) -> np.ndarray:
+def as_stamps(t_ns: ArrayLike, name: str) -> np.ndarray:
     """
     Return stamps as int64 ns.
 
@@ -59,7 +60,7 @@ def as_stamps(t_ns, name: str) -> np.ndarray:
     return t.astype(np.int64)
 
 
-def check_order(t: np.ndarray, name: str, last=None) -> None:
+def check_order(t: np.ndarray, name: str, last: Optional[int] = None) -> None:
     """
     Raise if stamps go backwards.
 

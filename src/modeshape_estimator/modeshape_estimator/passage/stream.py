@@ -108,7 +108,7 @@ class LiveStream:
         self.reset()
         return FeedResult(closed, [epoch] * len(closed), [], 0)
 
-    def feed(self, *, imu=None, odom=None) -> FeedResult:
+    def feed(self, *, imu: Optional[tuple] = None, odom: Optional[tuple] = None) -> FeedResult:
         """
         Hand a batch of samples of both streams to the buffer.
 
