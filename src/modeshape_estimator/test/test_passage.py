@@ -445,3 +445,33 @@ def test_a_sample_slightly_out_of_order_is_dropped_not_a_new_stream():
     assert r.restarts == [] and r.dropped == 1
     (p,) = r.passages + stream.flush().passages
     assert p.ok and p.duplicates == 0
+
+
+def test_live_stream_without_jumps_cuts_what_the_offline_cutter_cuts():
+    rng = np.random.default_rng(11)
+    t_imu, t_odom, x, sp = drive(v=5.0)
+    f = signal_of(t_imu, t_imu[0], 10.0, 5.0)
+    span = int(t_imu[-1] - t_imu[0]) + NS
+    # two legs: forward, then the same drive back (chainage falling), 1 s apart
+    ti = np.concatenate([t_imu, t_imu + span])
+    to = np.concatenate([t_odom, t_odom + span])
+    xo = np.concatenate([x, L - x])
+    fi = np.concatenate([f, f])
+    so = np.concatenate([sp, sp])
+    offline = extract_passages(ti, fi, to, xo, so, bridge_length_m=L,
+                               config=PassageConfig(max_margin_s=2.0))
+    stream = make_stream()
+    live, i, j = [], 0, 0
+    while i < ti.size or j < to.size:
+        di, dj = int(rng.integers(1, 400)), int(rng.integers(1, 100))
+        r = stream.feed(imu=(ti[i:i + di], fi[i:i + di]),
+                        odom=(to[j:j + dj], xo[j:j + dj], so[j:j + dj]))
+        assert r.restarts == [] and r.dropped == 0
+        live += r.passages
+        i, j = i + di, j + dj
+    live += stream.flush().passages
+    assert [p.direction for p in offline] == ['forward', 'reverse']
+    assert [(p.status, p.direction, p.entry_ns, p.exit_ns) for p in live] == \
+        [(p.status, p.direction, p.entry_ns, p.exit_ns) for p in offline]
+    for a, b in zip(live, offline):
+        np.testing.assert_array_equal(a.accel_m_s2, b.accel_m_s2)
