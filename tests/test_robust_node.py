@@ -307,3 +307,13 @@ def test_a_slow_estimator_estimates_or_reports_every_passage(live, monkeypatch):
     assert d['passages_complete'] == '4' and len(n.results) == 2
     assert d['passages_estimated'] == '2' and d['passages_not_estimated'] == '2'
     assert [r['passage']['id'] for r in n.results] == [0, 1]
+
+
+def test_a_one_axis_imu_without_horizontal_axes_is_estimated(live):
+    t, f, ot, ox, ov = synthetic_drive()
+    nan_xy = np.column_stack([np.full_like(f, np.nan), np.full_like(f, np.nan), f])
+    n = live()
+    n.send(t, nan_xy, ot, ox, ov)
+    n.settle(1)
+    assert len(n.results) == 1 and n.results[0]['passage']['tilt_deg'] == 0.0
+    assert np.allclose([m['frequency_hz'] for m in n.results[0]['modes']], FREQS, rtol=2e-3)

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from enum import StrEnum
+import math
 import sys
 import threading
 import time
@@ -216,11 +217,15 @@ def imu_xyz(msg: Imu) -> Tuple[int, Tuple[float, float, float]]:
     Returns
     -------
     (int, (float, float, float))
-        Header stamp (ns) and ``linear_acceleration`` x, y, z (m/s^2).
+        Header stamp (ns) and ``linear_acceleration`` x, y, z (m/s^2); a horizontal axis
+        that is not finite (not measured by a one-axis sensor) is 0, a non-finite z is kept
+        (the sample is then dropped as a bad one).
 
     """
     a = msg.linear_acceleration
-    return stamp_to_ns(msg.header.stamp), (float(a.x), float(a.y), float(a.z))
+    x, y = float(a.x), float(a.y)
+    return stamp_to_ns(msg.header.stamp), (x if math.isfinite(x) else 0.0,
+                                           y if math.isfinite(y) else 0.0, float(a.z))
 
 
 class ModeShapeEstimatorNode(Node):
