@@ -260,12 +260,11 @@ def test_a_known_imu_delay_is_taken_off_the_stamps():
 # --- crossings in both directions ---------------------------------------------------------
 
 def test_reverse_crossing_enters_at_L_and_leaves_at_0():
-    v, fs = 5.0, 200.0
-    t_imu, t_odom, x, sp = drive(v=v, fs=fs)
+    t_imu, t_odom, x, sp = drive()          # 5 m/s, 200 Hz
     t0 = t_imu[0]
-    f = signal_of(t_imu, t0, 10.0, v)
-    (fwd,) = extract_passages(t_imu, f, t_odom, x, sp, bridge_length_m=L)
-    (rev,) = extract_passages(t_imu, f, t_odom, L - x, sp, bridge_length_m=L)
+    f = signal_of(t_imu, t0, 10.0, 5.0)
+    fwd, rev = (extract_passages(t_imu, f, t_odom, chain, sp, bridge_length_m=L)[0]
+                for chain in (x, L - x))
     assert rev.ok and rev.direction == 'reverse' and fwd.direction == 'forward'
     # x' = L - x crosses L at t = 2 s and 0 at t = 8 s: the same stamps as forward
     assert rev.entry_ns == t0 + 2 * NS and rev.exit_ns == t0 + 8 * NS
