@@ -11,7 +11,8 @@ import pytest
 
 from modeshape_estimator.errors import (EstimatorError, InsufficientDataError,
                                         PartialPassageError, VehicleMotionError)
-from modeshape_estimator.passage import extract_passages, PassageBuffer, PassageConfig
+from modeshape_estimator.passage import (extract_passages, PassageBuffer, PassageConfig,
+                                         WarningKind)
 from modeshape_estimator.pipeline import estimate, EstimatorConfig
 from modeshape_estimator.reference import simply_supported_reference
 from modeshape_estimator.result import EstimationResult
@@ -35,7 +36,8 @@ def test_clean_drive_gives_the_three_frequencies():
     r = estimate(one_passage(*synthetic_drive()), EstimatorConfig())
     assert [m.mode for m in r.modes] == [1, 2, 3]
     assert np.allclose([m.frequency_hz for m in r.modes], FREQS, rtol=2e-3)
-    assert not any('in g' in w or 'non-finite' in w for w in r.warnings)
+    kinds = {getattr(w, 'kind', None) for w in r.warnings}
+    assert not kinds & {WarningKind.UNITS, WarningKind.NON_FINITE}
 
 
 @pytest.mark.parametrize('bad', [np.nan, np.inf, -np.inf])
@@ -46,7 +48,8 @@ def test_non_finite_samples_are_dropped_and_reported(bad):
     f[i:i + 3] = bad
     p = one_passage(t, f, ot, ox, ov)
     assert np.all(np.isfinite(p.accel_m_s2))
-    assert any('3 non-finite' in w for w in p.warnings)
+    (w,) = [w for w in p.warnings if w.kind == WarningKind.NON_FINITE]
+    assert w.startswith('3 non-finite')
     assert len(p.gaps) == 1 and p.gaps[0].duration_s == pytest.approx(4e-3, abs=1e-6)
     r = estimate(p, EstimatorConfig())
     assert np.allclose([m.frequency_hz for m in r.modes], FREQS, rtol=2e-3)
@@ -106,7 +109,7 @@ def test_gap_longer_than_the_limit_makes_the_passage_unusable():
         estimate(p)
     # a larger limit accepts it, still with the gap reported
     p = one_passage(t[keep], f[keep], ot, ox, ov, max_gap_s=1.0, max_lost_fraction=0.1)
-    assert p.unusable == '' and any('gap' in w for w in p.warnings)
+    assert p.unusable == '' and WarningKind.GAPS in [w.kind for w in p.warnings]
 
 
 def test_many_short_gaps_above_the_loss_fraction_make_the_passage_unusable():
