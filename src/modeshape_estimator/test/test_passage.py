@@ -474,3 +474,17 @@ def test_live_stream_without_jumps_cuts_what_the_offline_cutter_cuts():
         [(p.status, p.direction, p.entry_ns, p.exit_ns) for p in offline]
     for a, b in zip(live, offline):
         np.testing.assert_array_equal(a.accel_m_s2, b.accel_m_s2)
+
+
+def test_a_jump_in_one_topic_still_hands_the_other_topic_s_old_samples_to_the_old_stream():
+    t_imu, t_odom, x, sp = drive(v=5.0)
+    f = np.full(t_imu.size, 9.81)
+    stream = make_stream()
+    k = t_imu.size - 600                     # the IMU of the first play lags by 3 s
+    first = stream.feed(imu=(t_imu[:k], f[:k]), odom=(t_odom, x, sp))
+    # one batch: the odometry already replays, the IMU still ends the first play first
+    again = stream.feed(odom=(t_odom, x, sp),
+                        imu=(np.concatenate([t_imu[k:], t_imu]), np.concatenate([f[k:], f])))
+    out = first.passages + again.passages + stream.flush().passages
+    assert len(again.restarts) == 1 and stream.dropped == 0
+    assert [(p.status, p.samples) for p in out] == [('complete', 1201), ('complete', 1201)]

@@ -8,9 +8,10 @@ partial, never mixed with the new samples - and starts a new buffer with the sam
 from the jump on. It reports the restart once (:class:`StreamRestart`), not per sample.
 
 The two topics jump at slightly different moments. After one stream jumped, samples of
-the other that still continue the old clock (not older than its last stamp, and ahead
-of the jumped stream) are leftovers of the old stream: they are dropped and counted until
-that stream jumps too.
+the other that still continue the old clock (not older than its last stamp, and less than
+the jump's size past it) are leftovers of the old stream: they are dropped and counted
+until that stream jumps too (a stream that goes on past that span never jumps: its
+samples are taken again).
 
 A stamp that goes back by less than ``min_jump_s`` is a sample out of order, not a new
 drive: it is dropped and counted.
@@ -86,7 +87,7 @@ class LiveStream:
         self.buffer = make_buffer()
         self.dropped = 0                    # samples dropped so far
         self.restarts = 0                   # new streams started so far
-        self._ceiling: Dict[str, int] = {}  # stream -> last stamp of the old stream
+        self._ceiling: Dict[str, tuple] = {}    # stream -> (its old last stamp, end of leftovers)
 
     def reset(self) -> None:
         """Start from an empty buffer (new settings), dropping what the old one held."""
@@ -130,15 +131,55 @@ class LiveStream:
             If the arrays are malformed (the buffer's own checks).
 
         """
-        out = FeedResult([], [], [], 0)
+        batch = {}
         for name, arrays in (('odom', odom), ('imu', imu)):
-            if arrays is None:
-                continue
-            arrays = (as_stamps(arrays[0], f'{name}_t_ns'),) + tuple(
-                np.asarray(a, dtype=np.float64) for a in arrays[1:])
-            out = self._stream(name, arrays, out)
+            if arrays is not None:
+                batch[name] = (as_stamps(arrays[0], f'{name}_t_ns'),) + tuple(
+                    np.asarray(a, dtype=np.float64) for a in arrays[1:])
+        out = FeedResult([], [], [], 0)
+        while batch:
+            batch, out = self._step(batch, out)
         self.dropped += out.dropped
         return out
+
+    def _step(self, batch, out: FeedResult):
+        """Feed both streams up to the first jump; restart there; return what is left."""
+        passages, epochs, restarts, dropped = out
+
+        def emit(got):
+            passages.extend(got)
+            epochs.extend([self.restarts] * len(got))
+        jumps = {}
+        for name in list(batch):
+            arrays = batch[name]
+            k = self._leftovers(name, arrays)
+            dropped += k
+            arrays = _take(arrays, slice(k, None))
+            while arrays[0].size:
+                last = self._last(name)
+                j = _first_back(arrays[0], last)
+                if j is None:
+                    emit(self._add(name, arrays))
+                    arrays = _take(arrays, slice(0, 0))
+                    break
+                emit(self._add(name, _take(arrays, slice(0, j))))
+                prev = int(arrays[0][j - 1]) if j > 0 else last
+                if prev - int(arrays[0][j]) < self.min_jump_ns:     # out of order: drop it
+                    dropped += 1
+                    arrays = _take(arrays, slice(j + 1, None))
+                    continue
+                jumps[name] = (prev, int(arrays[0][j]))
+                arrays = _take(arrays, slice(j, None))
+                break
+            batch[name] = arrays
+        if not jumps:
+            return {}, FeedResult(passages, epochs, restarts, dropped)
+        closed = self.buffer.finish()
+        emit(closed)
+        first = 'odom' if 'odom' in jumps else 'imu'
+        restarts.append(self._restart(first, *jumps[first], len(closed), jumped=set(jumps)))
+        rest = {n: a for n, a in batch.items() if a[0].size}
+        return rest, FeedResult(passages, epochs, restarts, dropped)
 
     def _last(self, name):
         imu_last, odom_last = self.buffer.last_stamps_ns
@@ -153,49 +194,20 @@ class LiveStream:
 
     def _leftovers(self, name, arrays) -> int:
         """Count the leading samples of ``name`` that still continue the old clock."""
-        ceiling = self._ceiling.get(name)
-        if ceiling is None:
+        if name not in self._ceiling:
             return 0
-        other = self._last('odom' if name == 'imu' else 'imu')
-        if other is not None and other >= ceiling:
-            del self._ceiling[name]     # the new stream caught up: these stamps are its own
-            return 0
-        old = arrays[0] >= ceiling
+        ceiling, limit = self._ceiling[name]
+        t = arrays[0]
+        old = (t >= ceiling) & (t < limit)
         k = old.size if old.all() else int(np.argmax(~old))     # leading run on the old clock
         if k < old.size:
-            del self._ceiling[name]     # this stream jumped too
+            del self._ceiling[name]     # this stream jumped too (or never will)
         return k
 
-    def _stream(self, name, arrays, out: FeedResult) -> FeedResult:
-        passages, epochs, restarts, dropped = out
-
-        def emit(got):
-            passages.extend(got)
-            epochs.extend([self.restarts] * len(got))
-        k = self._leftovers(name, arrays)
-        dropped += k
-        arrays = _take(arrays, slice(k, None))
-        while arrays[0].size:
-            last = self._last(name)
-            j = _first_back(arrays[0], last)
-            if j is None:
-                emit(self._add(name, arrays))
-                break
-            emit(self._add(name, _take(arrays, slice(0, j))))
-            prev = int(arrays[0][j - 1]) if j > 0 else last
-            if prev - int(arrays[0][j]) < self.min_jump_ns:     # out of order: drop it
-                dropped += 1
-                arrays = _take(arrays, slice(j + 1, None))
-                continue
-            closed = self.buffer.finish()
-            emit(closed)
-            restarts.append(self._restart(name, prev, int(arrays[0][j]), len(closed)))
-            arrays = _take(arrays, slice(j, None))
-        return FeedResult(passages, epochs, restarts, dropped)
-
-    def _restart(self, name, from_ns, to_ns, closed):
-        ceilings = {s: t for s, t in zip(('imu', 'odom'), self.buffer.last_stamps_ns)
-                    if s != name and t is not None}
+    def _restart(self, name, from_ns, to_ns, closed, *, jumped):
+        jump = from_ns - to_ns
+        ceilings = {s: (t, t + jump) for s, t in zip(('imu', 'odom'), self.buffer.last_stamps_ns)
+                    if s not in jumped and t is not None}
         self.buffer = self._make()
         self._ceiling = ceilings
         self.restarts += 1
