@@ -8,7 +8,8 @@ Document layout (keys in this order; ``null`` where a value is unknown)::
       "passage": {"id", "start_stamp_ns", "end_stamp_ns", "samples", "sample_rate_hz",
                   "speed_mean_m_s", "speed_std_m_s", "bridge_length_m",
                   "gaps": [{"start_stamp_ns", "duration_s"}], "source",
-                  "duplicates", "resampled", "margin_before_s", "margin_after_s"},
+                  "duplicates", "resampled", "margin_before_s", "margin_after_s",
+                  "direction", "tilt_deg"},
       "vehicle_frequency_hz", "vehicle_frequency_source",
       "modes": [{"mode", "frequency_hz", "positions_m": [], "shape": [], "envelope": [],
                  "mac", "paper_mac",
@@ -20,7 +21,10 @@ Document layout (keys in this order; ``null`` where a value is unknown)::
     }
 
 ``shape`` is signed with ``max |value| = 1`` (first lobe positive); ``envelope`` is the raw
-instantaneous amplitude in m/s^2 at the same positions. ``mac = (a.b)^2 / ((a.a)(b.b))``,
+instantaneous amplitude in m/s^2 at the same positions, in bridge chainage (0 at the
+chainage-0 support) whichever ``direction`` the passage crossed in (``forward``: chainage
+rising, ``reverse``: falling). ``tilt_deg`` is the angle between the measured gravity
+direction and the IMU's z axis (null for a single-axis input). ``mac = (a.b)^2 / ((a.a)(b.b))``,
 ``paper_mac = |a.b| / (|a| |b|)`` (seed paper Eq. 39); both null without a reference.
 Fields after ``paper_mac`` (and after ``source``) extend the schema; readers must ignore
 unknown keys, writers never rename.
@@ -28,7 +32,7 @@ unknown keys, writers never rename.
 from dataclasses import dataclass, field
 import json
 import math
-from typing import Optional
+from typing import Any, Dict, Optional, Sequence
 
 from .errors import ResultFormatError
 
@@ -61,8 +65,28 @@ def _opt_float(v):
     return None if v is None else float(v)
 
 
-def find_mode(modes, n):
-    """Return the entry of ``modes`` whose ``mode`` is ``n``; KeyError naming the modes held."""
+def find_mode(modes: Sequence['ModeResult'], n: int) -> 'ModeResult':
+    """
+    Return the entry of ``modes`` whose ``mode`` is ``n``; KeyError naming the modes held.
+
+    Parameters
+    ----------
+    modes : sequence of ModeResult
+        Modes to search.
+    n : int
+        Mode number.
+
+    Returns
+    -------
+    ModeResult
+        The mode.
+
+    Raises
+    ------
+    KeyError
+        If no entry has mode ``n``.
+
+    """
     for m in modes:
         if m.mode == n:
             return m
@@ -77,12 +101,12 @@ class GapInfo:
     start_stamp_ns: int
     duration_s: float
 
-    def to_dict(self):
+    def to_dict(self) -> Dict[str, Any]:
         """Return the JSON object."""
         return {'start_stamp_ns': int(self.start_stamp_ns), 'duration_s': _f(self.duration_s)}
 
     @classmethod
-    def from_dict(cls, d):
+    def from_dict(cls, d: Dict[str, Any]):
         """Build from the JSON object."""
         return cls(int(_req(d, 'start_stamp_ns', 'gap')), float(_req(d, 'duration_s', 'gap')))
 
@@ -105,9 +129,11 @@ class PassageInfo:
     resampled: bool = False
     margin_before_s: Optional[float] = None
     margin_after_s: Optional[float] = None
+    direction: str = 'forward'
+    tilt_deg: Optional[float] = None
 
     @classmethod
-    def from_passage(cls, p):
+    def from_passage(cls, p) -> 'PassageInfo':
         """Summarise a :class:`~modeshape_estimator.passage.Passage`."""
         return cls(id=int(p.index), start_stamp_ns=int(p.start_stamp_ns),
                    end_stamp_ns=int(p.end_stamp_ns), samples=int(p.samples),
@@ -117,9 +143,11 @@ class PassageInfo:
                               for g in p.gaps),
                    source=str(p.source), duplicates=int(p.duplicates),
                    resampled=bool(p.resampled), margin_before_s=_f(p.margin_before_s),
-                   margin_after_s=_f(p.margin_after_s))
+                   margin_after_s=_f(p.margin_after_s),
+                   direction=str(p.direction),
+                   tilt_deg=_f(p.tilt_deg))
 
-    def to_dict(self):
+    def to_dict(self) -> Dict[str, Any]:
         """Return the JSON object."""
         return {'id': int(self.id), 'start_stamp_ns': int(self.start_stamp_ns),
                 'end_stamp_ns': int(self.end_stamp_ns), 'samples': int(self.samples),
@@ -130,10 +158,11 @@ class PassageInfo:
                 'gaps': [g.to_dict() for g in self.gaps], 'source': self.source,
                 'duplicates': int(self.duplicates), 'resampled': bool(self.resampled),
                 'margin_before_s': _f(self.margin_before_s),
-                'margin_after_s': _f(self.margin_after_s)}
+                'margin_after_s': _f(self.margin_after_s),
+                'direction': str(self.direction), 'tilt_deg': _f(self.tilt_deg)}
 
     @classmethod
-    def from_dict(cls, d):
+    def from_dict(cls, d: Dict[str, Any]):
         """Build from the JSON object."""
         w = 'passage'
         return cls(id=int(_req(d, 'id', w)), start_stamp_ns=int(_req(d, 'start_stamp_ns', w)),
@@ -147,7 +176,9 @@ class PassageInfo:
                    source=str(_req(d, 'source', w)), duplicates=int(d.get('duplicates', 0)),
                    resampled=bool(d.get('resampled', False)),
                    margin_before_s=_opt_float(d.get('margin_before_s')),
-                   margin_after_s=_opt_float(d.get('margin_after_s')))
+                   margin_after_s=_opt_float(d.get('margin_after_s')),
+                   direction=str(d.get('direction', 'forward')),
+                   tilt_deg=_opt_float(d.get('tilt_deg')))
 
 
 @dataclass(frozen=True)
@@ -174,7 +205,7 @@ class ModeResult:
     trusted: Optional[bool] = None                 # trust.mode_trust verdict
     trust: Optional[dict] = None                   # trust.Trust.to_dict()
 
-    def to_dict(self):
+    def to_dict(self) -> Dict[str, Any]:
         """Return the JSON object."""
         return {'mode': int(self.mode), 'frequency_hz': _f(self.frequency_hz),
                 'positions_m': _floats(self.positions_m), 'shape': _floats(self.shape),
@@ -193,7 +224,7 @@ class ModeResult:
                 'trusted': self.trusted, 'trust': self.trust}
 
     @classmethod
-    def from_dict(cls, d):
+    def from_dict(cls, d: Dict[str, Any]):
         """Build from the JSON object."""
         w = 'mode'
 
@@ -234,11 +265,11 @@ class EstimationResult:
     schema: str = SCHEMA
     spectrum: object = field(default=None, compare=False, repr=False)
 
-    def mode(self, n):
+    def mode(self, n: int) -> 'ModeResult':
         """Return the :class:`ModeResult` of mode number ``n``."""
         return find_mode(self.modes, n)
 
-    def to_dict(self):
+    def to_dict(self) -> Dict[str, Any]:
         """Return the JSON document as a dict."""
         return {'schema': self.schema, 'passage': self.passage.to_dict(),
                 'vehicle_frequency_hz': _f(self.vehicle_frequency_hz),
@@ -246,12 +277,12 @@ class EstimationResult:
                 'modes': [m.to_dict() for m in self.modes],
                 'warnings': [str(w) for w in self.warnings]}
 
-    def to_json(self, *, indent=None):
+    def to_json(self, *, indent: Optional[int] = None) -> str:
         """Serialise to JSON text (strict: no NaN)."""
         return json.dumps(self.to_dict(), indent=indent, allow_nan=False)
 
     @classmethod
-    def from_dict(cls, d):
+    def from_dict(cls, d: Dict[str, Any]):
         """Build from the JSON document (dict); checks the schema name."""
         schema = _req(d, 'schema', 'result')
         if schema != SCHEMA:
@@ -271,7 +302,7 @@ class EstimationResult:
             raise ResultFormatError(msg) from exc
 
     @classmethod
-    def from_json(cls, text):
+    def from_json(cls, text: str) -> 'EstimationResult':
         """Parse JSON text produced by :meth:`to_json`."""
         try:
             d = json.loads(text)
