@@ -4,9 +4,10 @@ bridge_sim_node: the simulated bridge crossing, published paced over ROS 2.
 Each pass of a scenario is computed up front with :func:`bridge_sim.simulation.simulate`
 and then published at ``real_time_factor`` times real time:
 
-- ``/bridge_sim/imu`` (``sensor_msgs/Imu``, frame ``vehicle_imu``): ideal specific force
-  at the sensor (vertical acceleration of the first sprung mass plus gravity), one message
-  per simulation step;
+- ``/bridge_sim/imu`` (``sensor_msgs/Imu``, frame ``imu_frame_id``): ideal specific force
+  at the sensor (vertical acceleration of the sprung mass plus gravity), one message per
+  simulation step; a vehicle with several named accelerometers publishes
+  ``/bridge_sim/NAME/imu`` (frame ``NAME``) for each instead;
 - ``/bridge_sim/odom`` (``nav_msgs/Odometry``, frame ``bridge``): true chainage of the
   first axle and speed, at ``odom_rate_hz`` (every k-th step);
 - ``/clock`` (``rosgraph_msgs/Clock``): the simulation time, at ``clock_rate_hz``.
@@ -14,25 +15,17 @@ and then published at ``real_time_factor`` times real time:
 Stamps are simulation time (``start_time_s`` + time within the drive; passes follow each
 other without overlap). This node is the clock source, so it never uses sim time itself.
 
-Pacing and QoS: publishers are RELIABLE, KEEP_LAST ``qos_depth`` (default 10000: 10 s of
-the paper's 1 kHz stream; a RELIABLE writer drops what a reader has not acknowledged once
-its history is full, so the depth is how far a subscriber may lag); subscribers should use
-the same QoS (:func:`drive_qos`) with a depth of a few seconds of data. The node publishes in
-batches every ``publish_period_s`` of wall time, never more than ``min(qos_depth / 4, 500)``
-messages per batch; if it falls behind it slows down (it logs that once) instead of
-bursting.
-
-Lossless rate: on the paper's case (1 kHz steps) one simulated second is 1000 Imu + 100
-Odometry + 100 Clock messages, so ``real_time_factor`` 5 is about 6000 msg/s
-(:data:`MAX_LOSSLESS_MSG_S`), what the Python chain behind it takes with margin on a 2-core
-machine: measured (``tests/bench/bench_graph_rate.py`` and the whole drive graph with the
-estimator), the paper passage arrives complete at the estimator up to factor 7, where this
-node (about 8 % of a core per simulated second) starts to fall behind; vehicle_sensor_node
-(batched, EventsExecutor) needs about 5 % of a core per simulated second, the one-call-per-
-message node before it 40 % (lossless only up to 2-3). Other load on the machine lowers the
-limit, so the tests run at 1.0 and the demo at 1.5. Higher factors are accepted up to
-:data:`MAX_RTF`, with a warning; a subscriber that falls behind by more than its queue depth
-loses samples (the estimator reports them as gaps).
+Pacing (:class:`bridge_sim.pass_stream.Pacer`): every ``publish_period_s`` (1 ms) of wall
+time the samples whose time has come are published, so at 1 kHz and real time each sample
+leaves at its own millisecond (a best-effort reader of depth 5, as ``ros2 topic hz``, loses
+none). Flow control (:class:`driveby_ros.pacing.AckGate`): the publishers are RELIABLE,
+KEEP_LAST ``qos_depth``, and the node never has more than ``max_unacked`` samples out that
+a reliable subscriber has not acknowledged: it waits and slows down instead of overrunning
+a reader that falls behind. The real-time factor it achieved is in the progress lines and
+the last line; a pause of more than :data:`MAX_BATCH` samples (a stalled machine) also
+slows the stream down rather than bursting. Cost: about 1200 messages per simulated second
+on the paper's case (1000 Imu + 100 Odometry + 100 Clock); a reader that cannot keep up
+lowers the achieved factor, it loses nothing. Factors are accepted up to :data:`MAX_RTF`.
 """
 from __future__ import annotations
 
@@ -41,7 +34,6 @@ import sys
 import time
 
 from nav_msgs.msg import Odometry
-import numpy as np
 from rclpy.clock import Clock as RosClock, ClockType
 from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor
@@ -50,23 +42,27 @@ from rclpy.qos import QoSProfile
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu
 
-from bridge_sim.errors import BridgeSimError, ConfigError
+from bridge_sim.errors import ConfigError
+from bridge_sim.pass_stream import (  # noqa: F401 (public names of this module before)
+    messages_per_sim_second, Pacer, pass_stream, PassStream)
 from bridge_sim.scenario import load_scenario
 from bridge_sim.simulation import simulate
+from driveby_common.config import check_fields, param
 from driveby_common.errors import DrivebyError
 from driveby_ros.convert import clock_msg, imu_msg, odom_msg
-from driveby_ros.runtime import run_node
-from driveby_common.config import check_fields, param
+from driveby_ros.pacing import AckGate
 from driveby_ros.params import declare_config, watch_config
 from driveby_ros.qos import drive_qos
+from driveby_ros.runtime import run_node
+from vehicle_sensor.sensor_topics import imu_topic, TRUTH_PREFIX
 
 NODE_NAME = 'bridge_sim_node'
-MAX_LOSSLESS_MSG_S = 6000.0
-"""Total message rate (all three topics) that Python subscribers here take without loss."""
 MAX_RTF = 50.0
 """Largest accepted ``real_time_factor``."""
 MAX_BATCH = 500
-"""Most messages of a topic published in one batch (a catch-up after a stall)."""
+"""Most samples published in one tick (a catch-up after a stall)."""
+ACK_WAIT_S = 0.005
+"""Longest wait for acknowledgements within one tick when the window is full, s."""
 
 
 @dataclass(frozen=True)
@@ -99,15 +95,19 @@ class BridgeSimNodeConfig:
     start_time_s: float = param(1.0, 'Simulation time of the first sample in s (sim time 0 '
                                 'means "no clock yet" to ROS tools)', lo=0.0, hi=1.0e9,
                                 read_only=True)
-    publish_period_s: float = param(0.01, 'Wall-clock period of the publishing batches in s',
+    publish_period_s: float = param(0.001, 'Wall-clock period of the publishing tick in s '
+                                    '(each tick publishes the samples whose time has come)',
                                     lo=0.001, hi=1.0, read_only=True)
-    qos_depth: int = param(10000, 'History depth of the RELIABLE, KEEP_LAST publishers (how '
-                           'far a subscriber may lag without loss); at most a quarter of it, '
-                           'and at most 500, is published per batch', lo=8, hi=1_000_000,
-                           read_only=True)
-    wait_for_subscribers: int = param(0, 'Before publishing, wait until /bridge_sim/imu and '
-                                      '/bridge_sim/odom each have this many subscribers (0 = '
-                                      'start at once)', lo=0, hi=1000, read_only=True)
+    qos_depth: int = param(10000, 'History depth of the RELIABLE, KEEP_LAST publishers; at '
+                           'least twice max_unacked', lo=8, hi=1_000_000, read_only=True)
+    max_unacked: int = param(500, 'Most Imu samples out that a reliable subscriber has not '
+                             'acknowledged: the node waits (slows down) rather than publish '
+                             'more; 0 = no flow control (a slow reader may lose samples)',
+                             lo=0, hi=500_000, read_only=True)
+    wait_for_subscribers: int = param(1, 'Before publishing, wait until every Imu topic and '
+                                      '/bridge_sim/odom have this many subscribers (1: the '
+                                      'sensor node of the drive graph; 0 = start at once)',
+                                      lo=0, hi=1000, read_only=True)
     wait_timeout_s: float = param(30.0, 'Longest wait for subscribers in s; then the node '
                                   'starts anyway with a warning', lo=0.0, hi=3600.0,
                                   read_only=True)
@@ -122,6 +122,10 @@ class BridgeSimNodeConfig:
 
     def __post_init__(self):
         check_fields(self, ConfigError)
+        if 2 * self.max_unacked > self.qos_depth:
+            msg = (f'max_unacked={self.max_unacked} must be at most half of '
+                   f'qos_depth={self.qos_depth} (the history holds what is not acknowledged)')
+            raise ConfigError(msg)
 
 
 def scenario_overrides(config: BridgeSimNodeConfig) -> dict:
@@ -145,114 +149,9 @@ def load_node_scenario(config: BridgeSimNodeConfig):
     return load_scenario(config.scenario, **scenario_overrides(config))
 
 
-@dataclass(frozen=True)
-class PassStream:
-    """The samples of one pass, ready to publish (plain numpy, no messages)."""
-
-    t_ns: np.ndarray
-    """Stamps of every simulation step, int64 ns (sim time)."""
-    specific_force_m_s2: np.ndarray
-    """Ideal vertical specific force at the sensor (gravity included)."""
-    chainage_m: np.ndarray
-    """Chainage of the test vehicle's first axle (0 at the entry support)."""
-    speed_m_s: np.ndarray
-    odom_every: int
-    """Odometry is published for steps ``0, odom_every, 2 * odom_every, ...``."""
-    clock_every: int
-    length_m: float
-    """Bridge length (for progress)."""
-
-    @property
-    def end_ns(self) -> int:
-        """Stamp of the last sample."""
-        return int(self.t_ns[-1])
-
-
-def pass_stream(result, *, t0_ns: int, odom_rate_hz: float, clock_rate_hz: float,
-                length_m: float) -> PassStream:
-    """
-    Turn a :class:`~bridge_sim.simulation.SimulationResult` into a :class:`PassStream`.
-
-    ``t0_ns`` is the sim-time stamp given to ``result.time_s == 0``.
-    """
-    time_s = np.asarray(result.time_s, dtype=np.float64)
-    if time_s.ndim != 1 or time_s.size < 2:
-        msg = f'simulation result has {time_s.size} steps; need at least 2'
-        raise BridgeSimError(msg)
-    dt_s = float(np.median(np.diff(time_s)))
-    t_ns = t0_ns + np.round(time_s * 1e9).astype(np.int64)
-    force = np.asarray(result.specific_force_m_s2, dtype=np.float64)
-    chain = np.asarray(result.chainage_m, dtype=np.float64)[:, 0]
-    speed = np.broadcast_to(np.asarray(result.speed_m_s, dtype=np.float64), time_s.shape)
-    odom_every = max(1, int(round(1.0 / (odom_rate_hz * dt_s))))
-    clock_every = max(1, int(round(1.0 / (clock_rate_hz * dt_s))))
-    return PassStream(t_ns=t_ns, specific_force_m_s2=force,
-                      chainage_m=chain, speed_m_s=np.array(speed), odom_every=odom_every,
-                      clock_every=clock_every, length_m=float(length_m))
-
-
-def messages_per_sim_second(stream: PassStream) -> float:
-    """Total messages (Imu + Odometry + Clock) published per simulated second."""
-    dt_s = float(np.median(np.diff(stream.t_ns))) * 1e-9
-    return (1.0 + 1.0 / stream.odom_every + 1.0 / stream.clock_every) / dt_s
-
-
-class Pacer:
-    """
-    Decide how many samples are due at each wall-clock tick (no ROS, testable).
-
-    Sim time advances ``rtf`` times as fast as the wall clock from an anchor; at most
-    ``max_batch`` samples are released per tick. When the cap bites, the anchor moves so that
-    the stream slows down instead of bursting later.
-    """
-
-    def __init__(self, t_ns: np.ndarray, rtf: float, max_batch: int):
-        self.t_ns = t_ns
-        self.rtf = float(rtf)
-        self.max_batch = int(max_batch)
-        self.next_index = 0
-        self.behind = False
-        self._anchor_wall = None
-        self._anchor_sim_ns = None
-
-    def set_rtf(self, rtf: float, now_s: float) -> None:
-        """Change the factor from now on (re-anchors, no jump)."""
-        if self._anchor_wall is not None:
-            self._reanchor(now_s)
-        self.rtf = float(rtf)
-
-    def _reanchor(self, now_s: float) -> None:
-        self._anchor_wall = now_s
-        idx = min(self.next_index, self.t_ns.size - 1)
-        self._anchor_sim_ns = int(self.t_ns[idx]) - (
-            int(self.t_ns[idx] - self.t_ns[idx - 1]) if idx > 0 else 0)
-
-    def due(self, now_s: float) -> slice:
-        """Return the slice of samples to publish at wall time ``now_s`` (may be empty)."""
-        if self._anchor_wall is None:
-            self._anchor_wall = now_s
-            self._anchor_sim_ns = int(self.t_ns[0])
-        target_ns = self._anchor_sim_ns + int((now_s - self._anchor_wall) * self.rtf * 1e9)
-        stop = int(np.searchsorted(self.t_ns, target_ns, side='right'))
-        start = self.next_index
-        if stop - start > self.max_batch:
-            stop = start + self.max_batch
-            self.behind = True
-            self.next_index = stop
-            self._reanchor(now_s)
-        else:
-            self.next_index = max(stop, start)
-        return slice(start, self.next_index)
-
-    @property
-    def done(self) -> bool:
-        """Return True once every sample was released."""
-        return self.next_index >= self.t_ns.size
-
-
 class BridgeSimNode(Node):
     """
-    Publish the passes of a scenario paced on the wall clock.
+    Publish the passes of a scenario paced on the wall clock and on acknowledgements.
 
     Construct (parameters are declared and checked, the scenario is loaded), then call
     :meth:`start` with the QoS profile chosen by the caller and spin; ``done`` turns True
@@ -273,6 +172,7 @@ class BridgeSimNode(Node):
         self._warned_behind = False
         self._stream = None
         self._pacer = None
+        self._gate = None
         self._pass_index = 0
         self._t0_ns = int(round(self.config.start_time_s * 1e9))
         self._state = 'idle'
@@ -280,6 +180,10 @@ class BridgeSimNode(Node):
         self._settle_until = None
         self._last_progress = None
         self._published = 0
+        self._sim_done_s = 0.0      # sim time of the passes published completely
+        self._publish_started = None
+        self.achieved_rtf = 0.0
+        """Real-time factor achieved so far (simulated s per wall s of publishing)."""
         watch_config(self, BridgeSimNodeConfig, self._on_config, error_cls=ConfigError)
 
     # --- set-up ---
@@ -287,18 +191,23 @@ class BridgeSimNode(Node):
     def start(self, qos: QoSProfile) -> None:
         """Compute the first pass, create the publishers and start the publishing timer."""
         cfg = self.config
-        self._imu_pub = self.create_publisher(Imu, '/bridge_sim/imu', qos)
-        self._odom_pub = self.create_publisher(Odometry, '/bridge_sim/odom', qos)
-        self._clock_pub = self.create_publisher(Clock, '/clock', qos)
         self._max_batch = max(1, min(qos.depth // 4, MAX_BATCH))
         self._prepare_pass(0)
-        rate = messages_per_sim_second(self._stream) * cfg.real_time_factor
+        s = self._stream
+        self._imu_pubs = [self.create_publisher(Imu, imu_topic(TRUTH_PREFIX, name), qos)
+                          for name in s.sensor_names]
+        self._imu_frames = [name or cfg.imu_frame_id for name in s.sensor_names]
+        self._odom_pub = self.create_publisher(Odometry, '/bridge_sim/odom', qos)
+        self._clock_pub = self.create_publisher(Clock, '/clock', qos)
+        self._gate = AckGate(self._imu_pubs + [self._odom_pub, self._clock_pub],
+                             max(cfg.max_unacked, 1))
+        rate = messages_per_sim_second(s) * cfg.real_time_factor
         self.get_logger().info(
             f'scenario {cfg.scenario!r}: {cfg.passes} pass(es) of '
-            f'{(self._stream.end_ns - int(self._stream.t_ns[0])) * 1e-9:.2f} s sim time, '
-            f'bridge {self._stream.length_m:g} m, real_time_factor {cfg.real_time_factor:g} '
-            f'({rate:.0f} msg/s)')
-        self._check_rate(cfg.real_time_factor)
+            f'{(s.end_ns - int(s.t_ns[0])) * 1e-9:.2f} s sim time, bridge {s.length_m:g} m, '
+            f'{len(s.sensor_names)} accelerometer(s), real_time_factor '
+            f'{cfg.real_time_factor:g} ({rate:.0f} msg/s), at most {cfg.max_unacked} '
+            'samples unacknowledged')
         self._wait_started = time.monotonic()
         self._state = 'waiting' if cfg.wait_for_subscribers > 0 else 'publishing'
         self._timer = self.create_timer(cfg.publish_period_s, self._tick,
@@ -316,19 +225,10 @@ class BridgeSimNode(Node):
                                    odom_rate_hz=self.config.odom_rate_hz,
                                    clock_rate_hz=self.config.clock_rate_hz,
                                    length_m=length_m)
-        dt_ns = int(np.median(np.diff(self._stream.t_ns)))
-        self._t0_ns = self._stream.end_ns + dt_ns
+        self._t0_ns = self._stream.end_ns + self._stream.dt_ns
         self._pass_index = index
         self._pacer = Pacer(self._stream.t_ns, self.config.real_time_factor, self._max_batch)
-
-    def _check_rate(self, rtf: float) -> None:
-        rate = messages_per_sim_second(self._stream) * rtf
-        if rate > MAX_LOSSLESS_MSG_S:
-            self.get_logger().warning(
-                f'real_time_factor {rtf:g} gives {rate:.0f} msg/s, more than the '
-                f'{MAX_LOSSLESS_MSG_S:.0f} msg/s Python subscribers take without loss; '
-                f'lossless up to real_time_factor '
-                f'{MAX_LOSSLESS_MSG_S / messages_per_sim_second(self._stream):.2g}')
+        self._pass_offset = 0 if self._gate is None else self._gate.sent
 
     def _on_config(self, config: BridgeSimNodeConfig) -> None:
         old, self.config = self.config, config
@@ -336,8 +236,6 @@ class BridgeSimNode(Node):
             if self._pacer is not None:
                 self._pacer.set_rtf(config.real_time_factor, time.monotonic())
             self.get_logger().info(f'real_time_factor set to {config.real_time_factor:g}')
-            if self._stream is not None:
-                self._check_rate(config.real_time_factor)
 
     # --- publishing ---
 
@@ -349,15 +247,24 @@ class BridgeSimNode(Node):
         if self._state != 'publishing':
             return
         cfg = self.config
-        batch = self._pacer.due(now)
+        limit = None
+        if cfg.max_unacked > 0:
+            self._gate.keep_window(ACK_WAIT_S)
+            limit = self._gate.limit() - self._pass_offset
+        if self._publish_started is None:
+            self._publish_started = now
+        batch = self._pacer.due(now, limit)
         self._publish(batch)
+        self._gate.published(batch.stop - batch.start)
+        self.achieved_rtf = (self._sim_done_s + self._pacer.sim_released_s()) / max(
+            now - self._publish_started, 1e-9)
         if self._pacer.behind:
             self._pacer.behind = False
             if not self._warned_behind:
                 self._warned_behind = True
                 self.get_logger().warning(
                     f'cannot keep real_time_factor {cfg.real_time_factor:g}: more than '
-                    f'{self._max_batch} messages due per batch; slowing down')
+                    f'{self._max_batch} samples due in one tick; slowing down')
         if self._last_progress is None or now - self._last_progress >= cfg.progress_period_s:
             self._last_progress = now
             self._log_progress()
@@ -368,18 +275,16 @@ class BridgeSimNode(Node):
         cfg = self.config
         # the writers' own count: a subscriber is matched once this node's writer has
         # matched its reader (what it sees of the graph can be ahead of that)
-        count = min(self._imu_pub.get_subscription_count(),
-                    self._odom_pub.get_subscription_count())
+        count = min(p.get_subscription_count() for p in self._imu_pubs + [self._odom_pub])
+        topics = 'the Imu topic(s) and /bridge_sim/odom'
         if self._settle_until is None:
             if count >= cfg.wait_for_subscribers:
-                self.get_logger().info(f'{count} subscriber(s) on /bridge_sim/imu and '
-                                       '/bridge_sim/odom; starting')
+                self.get_logger().info(f'{count} subscriber(s) on {topics}; starting')
                 self._settle_until = now + cfg.settle_s
             elif now - self._wait_started > cfg.wait_timeout_s:
                 self.get_logger().warning(
-                    f'only {count} of {cfg.wait_for_subscribers} subscriber(s) on '
-                    f'/bridge_sim/imu and /bridge_sim/odom after {cfg.wait_timeout_s:g} s; '
-                    'starting anyway')
+                    f'only {count} of {cfg.wait_for_subscribers} subscriber(s) on {topics} '
+                    f'after {cfg.wait_timeout_s:g} s; starting anyway')
                 self._settle_until = now
         if self._settle_until is not None and now >= self._settle_until:
             self._state = 'publishing'
@@ -388,12 +293,13 @@ class BridgeSimNode(Node):
     def _publish(self, batch: slice) -> None:
         s = self._stream
         cfg = self.config
+        imu = list(zip(self._imu_pubs, self._imu_frames, s.forces_m_s2))
         for i in range(batch.start, batch.stop):
             t_ns = int(s.t_ns[i])
             if i % s.clock_every == 0:
                 self._clock_pub.publish(clock_msg(t_ns))
-            self._imu_pub.publish(imu_msg(t_ns, float(s.specific_force_m_s2[i]),
-                                          cfg.imu_frame_id))
+            for pub, frame, force in imu:
+                pub.publish(imu_msg(t_ns, float(force[i]), frame))
             if i % s.odom_every == 0:
                 self._odom_pub.publish(odom_msg(t_ns, float(s.chainage_m[i]),
                                                 float(s.speed_m_s[i]), cfg.odom_frame_id,
@@ -409,21 +315,26 @@ class BridgeSimNode(Node):
         self.get_logger().info(
             f'pass {self._pass_index + 1}/{self.config.passes}: chainage {x:7.2f} m of '
             f'{s.length_m:g} m ({pct:3.0f} %, {where}), sim time '
-            f'{s.t_ns[i] * 1e-9:.2f} s')
+            f'{s.t_ns[i] * 1e-9:.2f} s, real-time factor {self.achieved_rtf:.2f} '
+            f'(asked {self.config.real_time_factor:g}; {self._gate.waits} waits for '
+            'acknowledgements)')
 
     def _end_pass(self) -> None:
         s = self._stream
         if (s.t_ns.size - 1) % s.clock_every:      # the end of each pass is on /clock too
             self._clock_pub.publish(clock_msg(s.end_ns))
         self._log_progress()
+        self._sim_done_s += self._pacer.sim_released_s() + s.dt_ns * 1e-9
         if self._pass_index + 1 < self.config.passes:
             self._prepare_pass(self._pass_index + 1)
             return
         self._state = 'finished'
-        for pub in (self._imu_pub, self._odom_pub, self._clock_pub):
+        for pub in self._imu_pubs + [self._odom_pub, self._clock_pub]:
             pub.wait_for_all_acked(Duration(seconds=5.0))
         self.get_logger().info(
-            f'done: {self.config.passes} pass(es), {self._published} Imu messages published')
+            f'done: {self.config.passes} pass(es), {self._published} samples on '
+            f'{len(self._imu_pubs)} Imu topic(s) published, achieved real-time factor '
+            f'{self.achieved_rtf:.2f} (asked {self.config.real_time_factor:g})')
         self.done = True
 
 

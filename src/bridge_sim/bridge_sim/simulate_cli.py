@@ -12,7 +12,11 @@ seeds the bag holds the messages the nodes would publish.
 
 Topics written: ``/vehicle/imu``, ``/vehicle/odom`` (sensors), ``/bridge_sim/imu``,
 ``/bridge_sim/odom`` (truth; ``--no-truth`` leaves them out), ``/clock`` (``--clock``) and
-``/bridge_sim/scenario`` (the scenario YAML, so ``replay`` needs no flags).
+``/bridge_sim/scenario`` (the scenario YAML, so ``replay`` needs no flags). A vehicle with
+several named accelerometers gives ``/vehicle/NAME/imu`` (its own model, seed ``seed +
+index``, frame ``NAME``) and ``/bridge_sim/NAME/imu`` for each instead of the single Imu
+topics, as the nodes publish them. The input rate of the models is measured from the stamps
+by the node's own stream monitor (:class:`vehicle_sensor.stream_monitor.StreamMonitor`).
 """
 import argparse
 from dataclasses import dataclass
@@ -20,18 +24,21 @@ import math
 from pathlib import Path
 import sys
 import time
+from typing import NamedTuple
 
 import numpy as np
 import yaml
 
 from bridge_sim.errors import BridgeSimError
+from bridge_sim.pass_stream import pass_stream
 from driveby_common import drive_bag
 from driveby_common.errors import DrivebyError
+from vehicle_sensor.sensor_topics import imu_topic, SENSOR_PREFIX, TRUTH_PREFIX
 
 ROUGHNESS_CHOICES = ('none', 'A', 'B', 'C', 'D', 'E', 'F', 'G', 'H')
 #: vehicle_sensor_node parameters that only concern the live node (ignored here).
 NODE_ONLY_KEYS = ('input_rate_hz', 'rate_check_samples', 'gap_factor', 'qos_depth',
-                  'use_sim_time')
+                  'use_sim_time', 'accelerometers', 'jump_back_s', 'lag_warn_s', 'queue_s')
 
 
 class SimulateError(BridgeSimError):
@@ -130,10 +137,18 @@ class DriveArrays:
     imu_noise_var: float
     position_var: float
     speed_var: float
+    streams: tuple = ()
+    """One :class:`ImuStreamArrays` per accelerometer (the ``imu_*`` / ``truth_f_*`` fields
+    above are the first one's)."""
 
 
-def _every(rate_hz, dt_s):
-    return max(1, int(round(1.0 / (rate_hz * dt_s))))
+class ImuStreamArrays(NamedTuple):
+    """The truth and the sensor output of one accelerometer over the drive."""
+
+    name: str
+    truth_f_m_s2: np.ndarray
+    imu_t_ns: np.ndarray
+    imu_f_m_s2: np.ndarray
 
 
 def simulate_drive(scenario, sensor, *, passes=1, odom_rate_hz=100.0, clock_rate_hz=100.0,
@@ -144,79 +159,104 @@ def simulate_drive(scenario, sensor, *, passes=1, odom_rate_hz=100.0, clock_rate
     Pass ``k`` starts one time step after pass ``k - 1`` ended. With the scenario's
     ``redraw_per_pass`` each pass is simulated with ``pass_index=k`` (new roughness,
     traffic and ambient draws); otherwise every pass repeats the first, as
-    ``bridge_sim_node`` does.
+    ``bridge_sim_node`` does. Accelerometer ``k`` of the vehicle has the seed
+    ``sensor.seed + k``.
     Returns :class:`DriveArrays`.
     """
     from bridge_sim.simulation import simulate
-    from vehicle_sensor.accelerometer import Accelerometer, decimation_factor
     from vehicle_sensor.position import PositionSensor
 
     dt_s = float(scenario.dt_s)
-    input_rate_hz = 1.0 / dt_s
-    acc_cfg = sensor.accelerometer
-    k = decimation_factor(input_rate_hz, acc_cfg.output_rate_hz)
-    accel = Accelerometer(acc_cfg, k * acc_cfg.output_rate_hz, sensor.seed)
     position = PositionSensor(sensor.position, sensor.seed)
-    odom_every = _every(odom_rate_hz, dt_s)
-    clock_every = _every(clock_rate_hz, dt_s)
-    parts = {name: [] for name in DriveArrays.__dataclass_fields__ if 'var' not in name}
+    parts = {name: [] for name in DriveArrays.__dataclass_fields__
+             if 'var' not in name and name != 'streams'}
     t0_ns = int(round(start_time_s * 1e9))
-    result = None
+    result = models = None
     for index in range(passes):
         started = time.perf_counter()
         if result is None or scenario.redraw_per_pass:   # as bridge_sim_node: else repeat
             result = simulate(scenario, pass_index=index)
-        time_s = np.asarray(result.time_s, np.float64)
-        t_ns = t0_ns + np.round(time_s * 1e9).astype(np.int64)
-        f = np.asarray(result.specific_force_m_s2, np.float64)
-        x = np.asarray(result.chainage_m, np.float64)
-        x = x[:, 0] if x.ndim == 2 else x
-        v = np.broadcast_to(np.asarray(result.speed_m_s, np.float64), time_s.shape)
-        sel = slice(None, None, odom_every)
-        parts['truth_t_ns'].append(t_ns)
-        parts['truth_f_m_s2'].append(f)
-        parts['truth_odom_t_ns'].append(t_ns[sel])
-        parts['truth_x_m'].append(x[sel])
-        parts['truth_v_m_s'].append(np.array(v[sel]))
-        clock_t = t_ns[::clock_every]
-        if clock_t[-1] != t_ns[-1]:      # the node also stamps the end of each pass
-            clock_t = np.append(clock_t, t_ns[-1])
+        s = pass_stream(result, t0_ns=t0_ns, odom_rate_hz=odom_rate_hz,
+                        clock_rate_hz=clock_rate_hz, length_m=scenario.bridge.length_m)
+        if models is None:
+            models = _accelerometers(sensor, s)
+        sel = slice(None, None, s.odom_every)
+        parts['truth_t_ns'].append(s.t_ns)
+        parts['truth_f_m_s2'].append(s.forces_m_s2)
+        parts['truth_odom_t_ns'].append(s.t_ns[sel])
+        parts['truth_x_m'].append(s.chainage_m[sel])
+        parts['truth_v_m_s'].append(s.speed_m_s[sel])
+        clock_t = s.t_ns[::s.clock_every]
+        if clock_t[-1] != s.end_ns:      # the node also stamps the end of each pass
+            clock_t = np.append(clock_t, s.end_ns)
         parts['clock_t_ns'].append(clock_t)
-        t_out, f_out = accel.process(t_ns, f)
-        parts['imu_t_ns'].append(t_out)
-        parts['imu_f_m_s2'].append(f_out)
-        to, xo, vo = position.process(t_ns[sel], x[sel], np.array(v[sel]))
+        outs = [accel.process(s.t_ns, f) for accel, f in zip(models, s.forces_m_s2)]
+        parts['imu_t_ns'].append([o[0] for o in outs])
+        parts['imu_f_m_s2'].append([o[1] for o in outs])
+        to, xo, vo = position.process(s.t_ns[sel], s.chainage_m[sel], s.speed_m_s[sel])
         parts['odom_t_ns'].append(to)
         parts['odom_x_m'].append(xo)
         parts['odom_v_m_s'].append(vo)
         if progress is not None:
-            progress(index, passes, time_s.size, time_s[-1], time.perf_counter() - started)
-        t0_ns = int(t_ns[-1]) + int(round(dt_s * 1e9))
+            progress(index, passes, s.t_ns.size, float(result.time_s[-1]),
+                     time.perf_counter() - started)
+        t0_ns = s.end_ns + int(round(dt_s * 1e9))
+    return _drive_arrays(parts, s.sensor_names, sensor)
+
+
+def _accelerometers(sensor, stream):
+    """One model per accelerometer, at the input rate measured as the node measures it."""
+    from vehicle_sensor.accelerometer import Accelerometer, decimation_factor
+    from vehicle_sensor.stream_monitor import StreamMonitor
+
+    monitor = StreamMonitor(name='/bridge_sim/imu')
+    monitor.check(stream.t_ns)
+    rate_hz = monitor.rate_hz if monitor.rate_hz is not None else 1e9 / stream.dt_ns
+    acc_cfg = sensor.accelerometer
+    k = decimation_factor(rate_hz, acc_cfg.output_rate_hz)
+    return [Accelerometer(acc_cfg, k * acc_cfg.output_rate_hz, sensor.seed + i)
+            for i in range(len(stream.sensor_names))]
+
+
+def _drive_arrays(parts, names, sensor):
+    per_stream = ('truth_f_m_s2', 'imu_t_ns', 'imu_f_m_s2')
+    columns = {key: [np.concatenate([chunk[i] for chunk in parts[key]])
+                     for i in range(len(names))] for key in per_stream}
+    streams = tuple(ImuStreamArrays(name, *(columns[key][i] for key in per_stream))
+                    for i, name in enumerate(names))
+    flat = {name: np.concatenate(chunks) for name, chunks in parts.items()
+            if name not in per_stream}
     pos = sensor.position
     return DriveArrays(
-        **{name: np.concatenate(chunks) for name, chunks in parts.items()},
-        imu_noise_var=float(acc_cfg.measurement_variance_m2_s4),
+        **flat, **{key: columns[key][0] for key in per_stream},
+        imu_noise_var=float(sensor.accelerometer.measurement_variance_m2_s4),
         position_var=0.0 if pos.ideal else float(pos.noise_m) ** 2,
-        speed_var=0.0 if pos.ideal else float(pos.speed_noise_m_s) ** 2)
+        speed_var=0.0 if pos.ideal else float(pos.speed_noise_m_s) ** 2, streams=streams)
 
 
 def write_drive(path, drive, scenario_yaml, sensor, *, storage='mcap', truth=True,
                 clock=False, overwrite=False, custom_data=None):
     """Write :class:`DriveArrays` to a bag with ``driveby_common.drive_bag.DriveBagWriter``."""
-    imu_t = drive_bag.imu_template(frame_id=sensor.imu_frame_id,
-                                   noise_var=drive.imu_noise_var)
     odom_t = drive_bag.odometry_template(frame_id=sensor.odom_frame_id,
                                          child_frame_id=sensor.child_frame_id,
                                          position_var=drive.position_var,
                                          speed_var=drive.speed_var)
+    streams = drive.streams or (ImuStreamArrays('', drive.truth_f_m_s2, drive.imu_t_ns,
+                                                drive.imu_f_m_s2),)
+    frames = [stream.name or sensor.imu_frame_id for stream in streams]
     with drive_bag.DriveBagWriter(path, storage=storage, overwrite=overwrite,
                                   custom_data=custom_data) as bag:
-        bag.write_imu(drive.imu_t_ns, drive.imu_f_m_s2, template=imu_t)
+        for stream, frame in zip(streams, frames):
+            bag.write_imu(stream.imu_t_ns, stream.imu_f_m_s2,
+                          topic=imu_topic(SENSOR_PREFIX, stream.name),
+                          template=drive_bag.imu_template(frame_id=frame,
+                                                          noise_var=drive.imu_noise_var))
         bag.write_odometry(drive.odom_t_ns, drive.odom_x_m, drive.odom_v_m_s, template=odom_t)
         if truth:
-            bag.write_imu(drive.truth_t_ns, drive.truth_f_m_s2,
-                          topic=drive_bag.TRUTH_IMU_TOPIC,
-                          template=drive_bag.imu_template(frame_id=sensor.imu_frame_id))
+            for stream, frame in zip(streams, frames):
+                bag.write_imu(drive.truth_t_ns, stream.truth_f_m_s2,
+                              topic=imu_topic(TRUTH_PREFIX, stream.name),
+                              template=drive_bag.imu_template(frame_id=frame))
             bag.write_odometry(drive.truth_odom_t_ns, drive.truth_x_m, drive.truth_v_m_s,
                                topic=drive_bag.TRUTH_ODOM_TOPIC,
                                template=drive_bag.odometry_template(

@@ -9,13 +9,14 @@
     seed: -1                    # -1 = the scenario's seed
     passes: 1
     redraw_per_pass: false
-    real_time_factor: 1.0       # lossless up to about 5 on a 2-core machine (6000 msg/s)
+    real_time_factor: 1.0       # asked; slower readers lower the achieved one (logged)
     odom_rate_hz: 100.0
     clock_rate_hz: 100.0
     start_time_s: 1.0
-    publish_period_s: 0.01
-    qos_depth: 10000            # how far a subscriber may lag without loss (10 s at 1 kHz)
-    wait_for_subscribers: 0
+    publish_period_s: 0.001     # each 1 kHz sample at its own millisecond
+    qos_depth: 10000            # writer history (10 s at 1 kHz), >= 2 x max_unacked
+    max_unacked: 500            # flow control: wait for acknowledgements beyond this
+    wait_for_subscribers: 1     # the sensor node; 0 = start at once
     wait_timeout_s: 30.0
     settle_s: 0.5
     progress_period_s: 2.0

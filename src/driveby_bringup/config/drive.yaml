@@ -9,6 +9,7 @@
 /vehicle_sensor_node:
   ros__parameters:
     use_sim_time: true
+    accelerometers: ['']        # the scenario's accelerometer names, e.g. [front, rear]
     qos_depth: 5000             # publisher history = 5 s at 1 kHz: a busy subscriber catches up
 /modeshape_estimator_node:
   ros__parameters:

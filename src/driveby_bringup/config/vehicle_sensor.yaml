@@ -2,11 +2,15 @@
 # Doubles must be written with a decimal point (1000.0, not 1000): ROS parameters are typed.
 /vehicle_sensor_node:
   ros__parameters:
-    seed: 0
+    seed: 0                     # accelerometer k: seed + k
+    accelerometers: ['']        # [''] = one sensor; [front, rear] = /bridge_sim/front/imu ...
     input_rate_hz: 0.0          # 0 = measure from the first /bridge_sim/imu stamps
     rate_check_samples: 20
     gap_factor: 1.5
+    jump_back_s: 0.5            # a stamp this far back starts a new stream
+    lag_warn_s: 0.5
     qos_depth: 1000
+    queue_s: 0.0                # > 0: depth = queue_s x input_rate_hz (real vehicle)
     imu_frame_id: vehicle_imu
     odom_frame_id: bridge
     child_frame_id: vehicle

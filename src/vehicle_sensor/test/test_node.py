@@ -37,8 +37,12 @@ def test_yaml_declares_every_parameter_with_its_default():
     assert set(values) == set(specs)
     for name, value in values.items():
         # ROS parameters are typed: a double written as 1000 would be rejected
+        kind = specs[name].kind
+        if kind.endswith('[]'):
+            assert isinstance(value, list), name
+            value, kind = value[0], kind[:-2]
         assert type(value) is {'float': float, 'int': int, 'bool': bool,
-                               'str': str}[specs[name].kind], name
+                               'str': str}[kind], name
     assert build_config(VehicleSensorNodeConfig, values) == VehicleSensorNodeConfig()
 
 
@@ -88,8 +92,8 @@ class Graph:
         self.executor.add_node(self.aux)
         self.spin_until(lambda: (self.imu_pub.get_subscription_count() == 1
                                  and self.odom_pub.get_subscription_count() == 1
-                                 and self.node._imu_pub.get_subscription_count() == 1
-                                 and self.node._odom_pub.get_subscription_count() == 1))
+                                 and self.node.streams[0].out.pub.get_subscription_count() == 1
+                                 and self.node._odom_out.pub.get_subscription_count() == 1))
 
     def spin_until(self, done, timeout_s=10.0):
         deadline = time.monotonic() + timeout_s
@@ -112,8 +116,13 @@ def feed(graph, t_ns, f, x, v, batch=50):
             graph.imu_pub.publish(imu_msg(int(t_ns[i]), float(f[i]), 'sim'))
             graph.odom_pub.publish(odom_msg(int(t_ns[i]), float(x[i]), float(v[i])))
         last = int(t_ns[stop - 1])
-        graph.spin_until(lambda: graph.node._last_imu_ns == last
-                         and graph.node._last_odom_ns == last)
+        graph.spin_until(lambda: last_imu_ns(graph.node) == last
+                         and graph.node._odom_monitor.last_ns == last)
+
+
+def last_imu_ns(node):
+    """Newest accepted stamp of the node's (first) Imu input stream."""
+    return node.streams[0].monitor.last_ns
 
 
 def drive(n, rng):
@@ -173,11 +182,11 @@ def test_node_warns_on_gaps_and_drops_stale_stamps(ros_context):
     try:
         feed(graph, t[keep], f[keep], x[keep], v[keep])
         assert graph.node.gaps == 1
-        n_before = graph.node._accel._inputs
+        n_before = graph.node.streams[0].accel._inputs
         graph.imu_pub.publish(imu_msg(int(t[5]), 9.81))      # goes backwards: dropped
         graph.imu_pub.publish(imu_msg(int(t[-1]) + 500_000, 9.81))
-        graph.spin_until(lambda: graph.node._last_imu_ns == int(t[-1]) + 500_000)
-        assert graph.node._accel._inputs == n_before + 1
+        graph.spin_until(lambda: last_imu_ns(graph.node) == int(t[-1]) + 500_000)
+        assert graph.node.streams[0].accel._inputs == n_before + 1
         # run-time reconfiguration is checked against the measured input rate
         from rclpy.parameter import Parameter
         bad = graph.node.set_parameters([Parameter('accelerometer.output_rate_hz',
@@ -185,7 +194,7 @@ def test_node_warns_on_gaps_and_drops_stale_stamps(ros_context):
         assert not bad.successful and '2000 Hz / output rate 1500 Hz' in bad.reason
         ok = graph.node.set_parameters([Parameter('accelerometer.output_rate_hz',
                                                   value=500.0)])[0]
-        assert ok.successful and graph.node._accel.decimation == 4
+        assert ok.successful and graph.node.streams[0].accel.decimation == 4
     finally:
         graph.close()
 
@@ -282,7 +291,7 @@ def test_reconfiguration_applies_to_samples_received_after_it(ros_context):
         feed(graph, t[:100], f[:100], x[:100], v[:100])
         # received but not processed yet when the parameter changes: the old model's
         for i in range(100, 200):
-            graph.node._imu_raw.append(serialize_message(imu_msg(int(t[i]), float(f[i]))))
+            graph.node.streams[0].raw.append(serialize_message(imu_msg(int(t[i]), float(f[i]))))
         result = graph.node.set_parameters([Parameter('accelerometer.bias_ug', value=-800.0)])
         assert result[0].successful
         new_cfg = graph.node.config.accelerometer

@@ -1,30 +1,39 @@
 """
 vehicle_sensor_node: what the instrumented vehicle's real sensors would publish.
 
-Subscribes ``/bridge_sim/imu`` (ideal specific force) and ``/bridge_sim/odom`` (true
-chainage and speed) and publishes ``/vehicle/imu`` and ``/vehicle/odom`` through the
-accelerometer and position models, stamped with the sample instants (the input stamps of
-the kept samples, so ``use_sim_time`` needs nothing more). The same models with the same
-seed give bit-identical output offline (``Accelerometer.process`` on whole arrays).
+Subscribes the simulator's ideal topics and publishes what the sensors report, stamped with
+the sample instants (the input stamps of the kept samples, so ``use_sim_time`` needs nothing
+more): for each accelerometer of ``accelerometers`` one stream ``/bridge_sim/NAME/imu`` ->
+``/vehicle/NAME/imu`` (frame ``NAME``, its own model with seed ``seed + index``); the single
+sensor (``['']``, the default) keeps ``/bridge_sim/imu`` -> ``/vehicle/imu`` (frame
+``imu_frame_id``); and ``/bridge_sim/odom`` -> ``/vehicle/odom`` through the position model.
+The same models with the same seeds give bit-identical output offline (``simulate``).
 
-Throughput: the subscriptions are raw (a callback only keeps the serialised message), and
-every :data:`PROCESS_PERIOD_S` of wall time the samples received since the last time are
-decoded at once (:func:`driveby_common.drive_bag.decode_messages`), run through the models
-as one chunk (their output does not depend on the chunking) and published as serialised
-messages filled into a template (:func:`driveby_common.drive_bag.encode_imu`: the same
-bytes rclpy would serialise); the executor is rclpy's EventsExecutor
-(:func:`driveby_ros.runtime.make_executor`). Output lags input by up to one period.
+Throughput: the subscriptions are raw (a callback only keeps the serialised message); every
+:data:`PROCESS_PERIOD_S` of wall time the samples received meanwhile are decoded at once, run
+through the models as one chunk (their output does not depend on the chunking) and queued as
+serialised messages; a :data:`PUBLISH_PERIOD_S` tick publishes the queue spread evenly over
+the next period (:class:`driveby_ros.pacing.Spreader`), so each sample leaves close to its
+own time, not in bursts a best-effort reader of depth 5 would lose. Output lags input by up
+to two processing periods. The publishers keep at most half their history unacknowledged
+(:class:`driveby_ros.pacing.AckGate`): a reliable reader that falls behind holds the queue
+back (up to a history's worth, then the node publishes anyway and warns).
 
-The input rate is measured from the first ``rate_check_samples`` input stamps (median
-interval), or given by ``input_rate_hz`` and then checked against them: a mismatch over 1 %
-stops the node with a message (exit code 1). Input gaps (an interval over ``gap_factor``
-nominal periods) are logged as warnings; a stamp that does not increase is dropped with a
-warning. Sensor parameters (``accelerometer.*``, ``position.*``) can be changed at run time;
-the changed model restarts (filter state and random streams) from the samples received
-after the change.
+Stream checks (:class:`vehicle_sensor.stream_monitor.StreamMonitor`): the input rate is
+measured from the first ``rate_check_samples`` stamps (or given and checked: a mismatch over
+1 % stops the node, exit code 1); gaps are logged (throttled) with the samples lost, and the
+totals at every stream end; reordered stamps are dropped (throttled warning); a stamp going
+back by more than ``jump_back_s`` starts a new stream (one log line): the models restart as
+for a new drive, so a drive played twice gives the same output twice. The input's lag behind
+the node's clock (``/clock`` with ``use_sim_time``) is watched: over ``lag_warn_s`` a
+throttled warning says how far behind. Sensor parameters can be changed at run time; the
+changed model restarts (filter state and random streams) from the samples received after.
 """
 from dataclasses import dataclass
+import math
 import sys
+import time
+from typing import Tuple
 
 from nav_msgs.msg import Odometry
 import numpy as np
@@ -33,25 +42,31 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from sensor_msgs.msg import Imu
 
-from vehicle_sensor.accelerometer import Accelerometer, AccelerometerConfig, decimation_factor
+from driveby_common.config import check_fields, nested, param
 from driveby_common.drive_bag import (
     _IMU_ACC, _ODOM_POS, _ODOM_VEL, decode_messages, encode_imu, encode_odometry, IMU_TYPE,
     imu_template, ODOM_TYPE, odometry_template)
 from driveby_common.errors import DrivebyError
-from vehicle_sensor.errors import ConfigError, RateError
-from vehicle_sensor.position import PositionConfig, PositionSensor
-from driveby_ros.runtime import run_node
-from driveby_common.config import check_fields, nested, param
+from driveby_ros.pacing import AckGate, Spreader
 from driveby_ros.params import declare_config, watch_config
 from driveby_ros.qos import drive_qos
+from driveby_ros.runtime import run_node
+from vehicle_sensor.accelerometer import Accelerometer, AccelerometerConfig, decimation_factor
+from vehicle_sensor.errors import ConfigError
+from vehicle_sensor.position import PositionConfig, PositionSensor
+from vehicle_sensor.sensor_topics import (check_sensor_names, imu_topic, SENSOR_PREFIX,
+                                          TRUTH_PREFIX)
+from vehicle_sensor.stream_monitor import JUMP_BACK_S, RATE_TOLERANCE, StreamMonitor
 
 NODE_NAME = 'vehicle_sensor_node'
-RATE_TOLERANCE = 0.01
-"""Largest relative difference between a given and the measured input rate."""
+__all__ = ['RATE_TOLERANCE', 'VehicleSensorNode', 'VehicleSensorNodeConfig', 'main']
 PROCESS_PERIOD_S = 0.02
 """Wall-clock period of the processing of the samples received meanwhile, s (a model call
-costs about 0.1 ms whatever its size: 20 ms amortise it over 20 samples at 1 kHz and real
-time)."""
+costs about 0.1 ms whatever its size: 20 ms amortise it over 20 samples at 1 kHz)."""
+PUBLISH_PERIOD_S = 0.001
+"""Wall-clock period of the publishing tick, s (one sample per tick at 1 kHz, real time)."""
+THROTTLE_S = 5.0
+"""Shortest interval between two repeated warnings of one kind, s."""
 _IMU_Z = _IMU_ACC + 2
 """Column of ``linear_acceleration.z`` in the float64 block of a decoded Imu."""
 
@@ -60,8 +75,12 @@ _IMU_Z = _IMU_ACC + 2
 class VehicleSensorNodeConfig:
     """Parameters of ``vehicle_sensor_node`` (YAML: ``config/vehicle_sensor.yaml``)."""
 
-    seed: int = param(0, 'Seed of the sensor models (same seed, same output)', lo=0,
-                      read_only=True)
+    seed: int = param(0, 'Seed of the sensor models (same seed, same output); accelerometer '
+                      'k of accelerometers uses seed + k', lo=0, read_only=True)
+    accelerometers: Tuple[str, ...] = param(
+        ('',), "Names of the vehicle's accelerometers, one stream each: /bridge_sim/NAME/imu "
+        "-> /vehicle/NAME/imu (frame_id NAME); [''] = the single sensor, /bridge_sim/imu -> "
+        '/vehicle/imu', read_only=True)
     input_rate_hz: float = param(
         0.0, 'Rate of /bridge_sim/imu in Hz; 0 = measure it from the first stamps (a given '
         'rate is checked against them)', lo=0.0, hi=1.0e6, read_only=True)
@@ -71,10 +90,22 @@ class VehicleSensorNodeConfig:
     gap_factor: float = param(
         1.5, 'An input interval longer than this many nominal periods is logged as a gap',
         lo=1.01, hi=1.0e3)
+    jump_back_s: float = param(
+        JUMP_BACK_S, 'An input stamp this many s before the newest one starts a new stream '
+        '(models restart); a smaller step back drops the sample as out of order',
+        lo=1e-6, hi=1.0e6, read_only=True)
+    lag_warn_s: float = param(
+        0.5, "Warn (throttled) when the newest input stamp is this many s behind the node's "
+        'clock', lo=0.0, hi=1.0e6)
     qos_depth: int = param(
-        1000, 'History depth of the RELIABLE, KEEP_LAST subscriptions and publishers',
-        lo=1, hi=1_000_000, read_only=True)
-    imu_frame_id: str = param('vehicle_imu', 'frame_id of /vehicle/imu', read_only=True)
+        1000, 'History depth of the RELIABLE, KEEP_LAST subscriptions and publishers (when '
+        'queue_s is 0)', lo=1, hi=1_000_000, read_only=True)
+    queue_s: float = param(
+        0.0, 'History depth in seconds of input: depth = queue_s x input_rate_hz (needs '
+        'input_rate_hz > 0; for a driver that cannot slow down); 0 = use qos_depth',
+        lo=0.0, hi=3600.0, read_only=True)
+    imu_frame_id: str = param('vehicle_imu', 'frame_id of /vehicle/imu (single sensor)',
+                              read_only=True)
     odom_frame_id: str = param('bridge', 'frame_id of /vehicle/odom', read_only=True)
     child_frame_id: str = param('vehicle', 'child_frame_id of /vehicle/odom', read_only=True)
     accelerometer: AccelerometerConfig = nested(AccelerometerConfig, 'Accelerometer model')
@@ -82,6 +113,82 @@ class VehicleSensorNodeConfig:
 
     def __post_init__(self):
         check_fields(self, ConfigError)
+        check_sensor_names(self.accelerometers)
+        if self.queue_s > 0.0 and self.input_rate_hz <= 0.0:
+            msg = (f'queue_s={self.queue_s:g} needs input_rate_hz > 0 (given '
+                   f'{self.input_rate_hz:g}): the depth is queue_s x input_rate_hz')
+            raise ConfigError(msg)
+
+    @property
+    def depth(self) -> int:
+        """History depth of the topics (from ``queue_s`` or ``qos_depth``)."""
+        if self.queue_s > 0.0:
+            return max(1, math.ceil(self.queue_s * self.input_rate_hz))
+        return self.qos_depth
+
+
+class _Output:
+    """A publisher with its queue of serialised messages, spread and ack-gated."""
+
+    def __init__(self, pub, depth: int):
+        self.pub = pub
+        self.queue = []
+        self.spread = Spreader(PROCESS_PERIOD_S)
+        self.gate = AckGate([pub], max(1, depth // 2))
+
+    def push(self, datas, now: float) -> None:
+        self.queue.extend(datas)
+        self.spread.push(len(datas), now)
+
+    def publish_due(self, now: float) -> int:
+        """Publish what is due; return the queue length when a reader holds it back."""
+        if not self.gate.keep_window(0.0) and len(self.queue) < self.gate.window:
+            return len(self.queue)
+        n = min(self.spread.due(now), len(self.queue))
+        for data in self.queue[:n]:
+            self.pub.publish(data)
+        del self.queue[:n]
+        self.gate.published(n)
+        return 0
+
+    def flush(self) -> None:
+        self.publish_due(math.inf)
+
+
+class _ImuStream:
+    """One accelerometer: input topic, monitor, model, output."""
+
+    def __init__(self, node, index: int, name: str):
+        cfg = node.config
+        self.index = index
+        self.name = name
+        self.in_topic = imu_topic(TRUTH_PREFIX, name)
+        self.out_topic = imu_topic(SENSOR_PREFIX, name)
+        self.frame_id = name or cfg.imu_frame_id
+        self.seed = cfg.seed + index
+        self.raw = []
+        self.monitor = StreamMonitor(rate_hz=cfg.input_rate_hz,
+                                     check_samples=cfg.rate_check_samples,
+                                     gap_factor=cfg.gap_factor, jump_back_s=cfg.jump_back_s,
+                                     name=self.in_topic)
+        self.accel = None
+        self.rate_hz = None
+        self.template = None
+        self.pending = (np.empty(0, np.int64), np.empty(0, np.float64))
+        self.out = None
+        if cfg.input_rate_hz > 0.0:
+            self.set_rate(cfg, cfg.input_rate_hz)
+
+    def set_rate(self, cfg: VehicleSensorNodeConfig, rate_hz: float) -> None:
+        k = decimation_factor(rate_hz, cfg.accelerometer.output_rate_hz)
+        self.rate_hz = k * cfg.accelerometer.output_rate_hz
+        self.reset(cfg)
+
+    def reset(self, cfg: VehicleSensorNodeConfig) -> None:
+        """Restart the model (filter state, random streams) at the same rate."""
+        if self.rate_hz is not None:
+            self.accel = Accelerometer(cfg.accelerometer, self.rate_hz, self.seed)
+        self.template = None
 
 
 class VehicleSensorNode(Node):
@@ -90,57 +197,51 @@ class VehicleSensorNode(Node):
 
     Construct, then call :meth:`start` with the QoS profile chosen by the caller. Keyword
     arguments go to ``rclpy.node.Node`` (``context``, ``parameter_overrides``, ...).
-    Received messages are processed by a timer every :data:`PROCESS_PERIOD_S` (steady
-    clock), or at once by :meth:`process_pending`.
+    Received messages are processed every :data:`PROCESS_PERIOD_S` (steady clock), or at
+    once by :meth:`process_pending`; :meth:`flush` publishes every queued output at once.
     """
 
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
         self.config = declare_config(self, VehicleSensorNodeConfig, error_cls=ConfigError)
         cfg = self.config
-        self._rate_hz = None
-        self._accel = None
-        if cfg.input_rate_hz > 0.0:
-            self._set_rate(cfg.input_rate_hz)
+        self.streams = [_ImuStream(self, k, name) for k, name in enumerate(cfg.accelerometers)]
         self._position = PositionSensor(cfg.position, cfg.seed)
-        self._imu_raw = []          # serialised /bridge_sim/imu messages not processed yet
         self._odom_raw = []
-        self._first_t = np.empty(0, np.int64)   # the first samples, for the rate check
-        self._first_f = np.empty(0, np.float64)
-        self._rate_checked = False
-        self._last_imu_ns = None    # last accepted (processed) input stamps
-        self._last_odom_ns = None
+        self._odom_monitor = StreamMonitor(check_samples=3, gap_factor=cfg.gap_factor,
+                                           jump_back_s=cfg.jump_back_s, name='/bridge_sim/odom')
         self.gaps = 0
-        self._imu_pub = None
-        self._odom_pub = None
-        self._imu_template = None
+        """Input gaps on the Imu streams so far (all streams and accelerometers)."""
+        self.lag_s = 0.0
+        """Newest input stamp's lag behind the node's clock at the last processing, s."""
+        self._odom_out = None
         self._odom_template = self._make_odom_template()
+        self._processed_at = 0.0
         watch_config(self, VehicleSensorNodeConfig, self._on_config, error_cls=ConfigError,
                      check=self._check_config)
 
     def start(self, qos: QoSProfile) -> None:
         """Create the publishers, the raw subscriptions with ``qos`` and the timer."""
-        self._imu_pub = self.create_publisher(Imu, '/vehicle/imu', qos)
-        self._odom_pub = self.create_publisher(Odometry, '/vehicle/odom', qos)
-        self.create_subscription(Imu, '/bridge_sim/imu', self._imu_raw.append, qos, raw=True)
+        for s in self.streams:
+            s.out = _Output(self.create_publisher(Imu, s.out_topic, qos), qos.depth)
+            self.create_subscription(Imu, s.in_topic, s.raw.append, qos, raw=True)
+        self._odom_out = _Output(self.create_publisher(Odometry, '/vehicle/odom', qos),
+                                 qos.depth)
         self.create_subscription(Odometry, '/bridge_sim/odom', self._odom_raw.append, qos,
                                  raw=True)
-        self.create_timer(PROCESS_PERIOD_S, self.process_pending,
+        self.create_timer(PUBLISH_PERIOD_S, self._tick,
                           clock=RosClock(clock_type=ClockType.STEADY_TIME))
+        topics = ', '.join(s.out_topic for s in self.streams)
         self.get_logger().info(
-            f'publishing /vehicle/imu at {self.config.accelerometer.output_rate_hz:g} Hz and '
-            f'/vehicle/odom at {self.config.position.rate_hz:g} Hz (seed {self.config.seed})')
+            f'publishing {topics} at {self.config.accelerometer.output_rate_hz:g} Hz and '
+            f'/vehicle/odom at {self.config.position.rate_hz:g} Hz (seed {self.config.seed}, '
+            f'queue depth {qos.depth})')
 
     # --- configuration ---
 
-    def _set_rate(self, rate_hz: float) -> None:
-        k = decimation_factor(rate_hz, self.config.accelerometer.output_rate_hz)
-        self._rate_hz = k * self.config.accelerometer.output_rate_hz
-        self._accel = Accelerometer(self.config.accelerometer, self._rate_hz, self.config.seed)
-
-    def _make_imu_template(self) -> bytes:
-        return imu_template(frame_id=self.config.imu_frame_id,
-                            noise_var=self._accel.config.measurement_variance_m2_s4)
+    def _make_imu_template(self, s: _ImuStream) -> bytes:
+        return imu_template(frame_id=s.frame_id,
+                            noise_var=s.accel.config.measurement_variance_m2_s4)
 
     def _make_odom_template(self) -> bytes:
         pos = self.config.position
@@ -150,16 +251,20 @@ class VehicleSensorNode(Node):
             speed_var=0.0 if pos.ideal else pos.speed_noise_m_s ** 2)
 
     def _check_config(self, config: VehicleSensorNodeConfig) -> None:
-        if self._rate_hz is not None:
-            decimation_factor(self._rate_hz, config.accelerometer.output_rate_hz)
+        for s in self.streams:
+            if s.rate_hz is not None:
+                decimation_factor(s.rate_hz, config.accelerometer.output_rate_hz)
 
     def _on_config(self, config: VehicleSensorNodeConfig) -> None:
         # what arrived before the change goes through the models it arrived under
         self.process_pending()
         old, self.config = self.config, config
-        if config.accelerometer != old.accelerometer and self._rate_hz is not None:
-            self._accel = Accelerometer(config.accelerometer, self._rate_hz, config.seed)
-            self._imu_template = None
+        for s in self.streams:
+            s.monitor.gap_factor = config.gap_factor
+        if config.accelerometer != old.accelerometer:
+            for s in self.streams:
+                if s.rate_hz is not None:
+                    s.set_rate(config, s.rate_hz)
             self.get_logger().info('accelerometer reconfigured; its filter and random '
                                    'streams restart')
         if config.position != old.position:
@@ -169,111 +274,146 @@ class VehicleSensorNode(Node):
 
     # --- processing ---
 
+    def _tick(self) -> None:
+        now = time.monotonic()
+        if now - self._processed_at >= PROCESS_PERIOD_S:
+            self._processed_at = now
+            self.process_pending()
+        held = max(out.publish_due(now) for out in self._outputs())
+        if held:
+            self.get_logger().warning(
+                f'a subscriber of the sensor topics is behind: {held} messages held back '
+                'until it acknowledges', throttle_duration_sec=THROTTLE_S)
+
+    def _outputs(self):
+        return [s.out for s in self.streams] + [self._odom_out]
+
+    def flush(self) -> None:
+        """Publish every queued output message now."""
+        for out in self._outputs():
+            out.flush()
+
     def process_pending(self) -> None:
-        """Run the messages received since the last call through the models; publish."""
-        if self._imu_raw:
-            n = len(self._imu_raw)
-            datas = self._imu_raw[:n]
-            del self._imu_raw[:n]
-            self._process_imu(datas)
+        """Run the messages received since the last call through the models; queue them."""
+        now = time.monotonic()
+        newest = None
+        for s in self.streams:
+            if s.raw:
+                datas = s.raw[:]
+                del s.raw[:len(datas)]
+                self._process_imu(s, datas, now)
+                newest = s.monitor.last_ns
         if self._odom_raw:
-            n = len(self._odom_raw)
-            datas = self._odom_raw[:n]
-            del self._odom_raw[:n]
-            self._process_odom(datas)
+            datas = self._odom_raw[:]
+            del self._odom_raw[:len(datas)]
+            self._process_odom(datas, now)
+        if newest is not None:
+            self._check_lag(newest)
 
-    def _accept(self, t: np.ndarray, last_ns, topic: str) -> np.ndarray:
-        """Return the mask of stamps after every earlier one; warn about the others."""
-        floor = np.iinfo(np.int64).min if last_ns is None else last_ns
-        before = np.maximum.accumulate(np.concatenate(([floor], t[:-1])))
-        ok = t > before
-        if last_ns is None:
-            ok[0] = True
-        for i in np.flatnonzero(~ok):
+    def _check_lag(self, newest_ns: int) -> None:
+        clock_ns = self.get_clock().now().nanoseconds
+        if clock_ns <= 0:
+            return
+        self.lag_s = max(clock_ns - newest_ns, 0) * 1e-9
+        if self.lag_s > self.config.lag_warn_s:
             self.get_logger().warning(
-                f'{topic} stamp {int(t[i])} ns does not follow {int(before[i])} ns; '
-                'sample dropped')
-        return ok
+                f'input is {self.lag_s:.2f} s behind the clock (newest stamp '
+                f'{newest_ns * 1e-9:.3f} s, clock {clock_ns * 1e-9:.3f} s)',
+                throttle_duration_sec=THROTTLE_S)
 
-    def _process_imu(self, datas: list) -> None:
+    def _report(self, monitor: StreamMonitor, check, *, count_gaps: bool) -> None:
+        log = self.get_logger()
+        for t_ns, before_ns in check.dropped[:1]:
+            log.warning(f'{monitor.name} stamp {t_ns} ns does not follow {before_ns} ns; '
+                        f'sample dropped ({monitor.dropped} in this stream)',
+                        throttle_duration_sec=THROTTLE_S)
+        for gap in check.gaps[-1:]:
+            log.warning(
+                f'input gap on {monitor.name}: about {gap.missing} samples missing between '
+                f'{gap.start_ns * 1e-9:.6f} s and {gap.end_ns * 1e-9:.6f} s '
+                f'({monitor.gap_count} gap(s), {monitor.lost} samples lost in this stream)',
+                throttle_duration_sec=THROTTLE_S)
+        if count_gaps:
+            self.gaps += len(check.gaps)
+
+    def _restart(self, monitor: StreamMonitor, ended: str) -> None:
+        self.get_logger().warning(
+            f'{monitor.name}: stamp went back by more than {self.config.jump_back_s:g} s: a '
+            f'new stream (number {monitor.streams}); the models restart. The stream before: '
+            f'{ended}')
+
+    def _process_imu(self, s: _ImuStream, datas: list, now: float) -> None:
         t, doubles = decode_messages(IMU_TYPE, datas)
-        ok = self._accept(t, self._last_imu_ns, '/bridge_sim/imu')
-        if not ok.any():
-            return
-        t = t[ok]
-        f = doubles[ok, _IMU_Z]
-        prev_ns = self._last_imu_ns
-        self._last_imu_ns = int(t[-1])
-        if not self._rate_checked:
-            self._first_t = np.concatenate((self._first_t, t))
-            self._first_f = np.concatenate((self._first_f, f))
-            n_check = self.config.rate_check_samples
-            if self._first_t.size < n_check:
-                return
-            t, f = self._first_t, self._first_f
-            self._first_t, self._first_f = self._first_t[:0], self._first_f[:0]
-            self._check_rate(t[:n_check])
-            prev_ns = None
-        self._check_gaps(prev_ns, t)
-        self._publish_imu(*self._accel.process(t, f))
+        f = doubles[:, _IMU_Z]
+        start = 0
+        while start < t.size:
+            ended = s.monitor.summary()
+            check = s.monitor.check(t[start:])
+            if check.restarted:
+                self._restart(s.monitor, ended)
+                s.pending = s.pending[0][:0], s.pending[1][:0]
+                if self.config.input_rate_hz > 0.0:
+                    s.reset(self.config)
+                else:
+                    s.rate_hz = s.accel = None
+            seg = slice(start, start + check.stop)
+            start += check.stop
+            self._report(s.monitor, check, count_gaps=True)
+            tk, fk = t[seg][check.keep], f[seg][check.keep]
+            if s.monitor.rate_hz is None or check.measured_hz is not None:
+                tk = np.concatenate((s.pending[0], tk))
+                fk = np.concatenate((s.pending[1], fk))
+                s.pending = tk[:0], fk[:0]
+                if s.monitor.rate_hz is None:
+                    s.pending = tk, fk
+                    continue
+                if self.config.input_rate_hz == 0.0:
+                    s.set_rate(self.config, check.measured_hz)
+                self.get_logger().info(
+                    f'{s.in_topic}: input rate measured from stamps: '
+                    f'{check.measured_hz:.6g} Hz; decimation by {s.accel.decimation}')
+            self._queue_imu(s, *s.accel.process(tk, fk), now)
 
-    def _check_rate(self, t: np.ndarray) -> None:
-        measured_hz = 1e9 / float(np.median(np.diff(t)))
-        given = self.config.input_rate_hz
-        if given > 0.0 and abs(measured_hz - given) > RATE_TOLERANCE * given:
-            msg = (f'input_rate_hz={given:g} Hz but /bridge_sim/imu stamps give '
-                   f'{measured_hz:.6g} Hz (median of {t.size - 1} intervals); set '
-                   'input_rate_hz to 0.0 to use the measured rate')
-            raise RateError(msg)
-        if given == 0.0:
-            self._set_rate(measured_hz)
-            self.get_logger().info(f'input rate measured from stamps: {measured_hz:.6g} Hz; '
-                                   f'decimation by {self._accel.decimation}')
-        self._rate_checked = True
-
-    def _check_gaps(self, prev_ns, t: np.ndarray) -> None:
-        """Log every interval of ``t`` (from ``prev_ns`` if given) over ``gap_factor``."""
-        stamps = t if prev_ns is None else np.concatenate(([prev_ns], t))
-        period_ns = 1e9 / self._rate_hz
-        d = np.diff(stamps)
-        for i in np.flatnonzero(d > self.config.gap_factor * period_ns):
-            a, b = int(stamps[i]), int(stamps[i + 1])
-            missing = int(round((b - a) / period_ns)) - 1
-            self.gaps += 1
-            self.get_logger().warning(
-                f'input gap on /bridge_sim/imu: about {missing} samples missing between '
-                f'{a * 1e-9:.6f} s and {b * 1e-9:.6f} s (gap {self.gaps})')
-
-    def _publish_imu(self, t_out: np.ndarray, f_out: np.ndarray) -> None:
+    def _queue_imu(self, s: _ImuStream, t_out: np.ndarray, f_out: np.ndarray,
+                   now: float) -> None:
         if t_out.size == 0:
             return
-        if self._imu_template is None:
-            self._imu_template = self._make_imu_template()
-        publish = self._imu_pub.publish
-        for data in encode_imu(t_out, f_out, template=self._imu_template):
-            publish(data)
+        if s.template is None:
+            s.template = self._make_imu_template(s)
+        s.out.push(encode_imu(t_out, f_out, template=s.template), now)
 
-    def _process_odom(self, datas: list) -> None:
+    def _process_odom(self, datas: list, now: float) -> None:
         t, doubles = decode_messages(ODOM_TYPE, datas)
-        ok = self._accept(t, self._last_odom_ns, '/bridge_sim/odom')
-        if not ok.any():
-            return
-        t = t[ok]
-        self._last_odom_ns = int(t[-1])
-        t_out, x_out, v_out = self._position.process(t, doubles[ok, _ODOM_POS],
-                                                     doubles[ok, _ODOM_VEL])
-        if t_out.size == 0:
-            return
-        publish = self._odom_pub.publish
-        for data in encode_odometry(t_out, x_out, v_out, template=self._odom_template):
-            publish(data)
+        start = 0
+        while start < t.size:
+            ended = self._odom_monitor.summary()
+            check = self._odom_monitor.check(t[start:])
+            if check.restarted:
+                self._restart(self._odom_monitor, ended)
+                self._position = PositionSensor(self.config.position, self.config.seed)
+            seg = slice(start, start + check.stop)
+            start += check.stop
+            self._report(self._odom_monitor, check, count_gaps=False)
+            keep = np.flatnonzero(check.keep) + seg.start
+            t_out, x_out, v_out = self._position.process(t[keep], doubles[keep, _ODOM_POS],
+                                                         doubles[keep, _ODOM_VEL])
+            if t_out.size:
+                self._odom_out.push(encode_odometry(t_out, x_out, v_out,
+                                                    template=self._odom_template), now)
+
+    def report(self) -> None:
+        """Log the totals of the current input streams (samples, gaps, losses)."""
+        for monitor in [s.monitor for s in self.streams] + [self._odom_monitor]:
+            if monitor.streams:
+                self.get_logger().info(f'input {monitor.summary()}')
 
 
 def main(args=None) -> int:
     """Run the node until Ctrl-C or an external shutdown; return the exit code."""
     return run_node(NODE_NAME, VehicleSensorNode,
-                    lambda node: drive_qos(node.config.qos_depth), args=args,
-                    errors=((DrivebyError, 1, ''),))
+                    lambda node: drive_qos(node.config.depth), args=args,
+                    errors=((DrivebyError, 1, ''),),
+                    on_close=lambda node: node.report())
 
 
 if __name__ == '__main__':
