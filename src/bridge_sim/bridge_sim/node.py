@@ -100,9 +100,10 @@ class BridgeSimNodeConfig:
                                     lo=0.001, hi=1.0, read_only=True)
     qos_depth: int = param(10000, 'History depth of the RELIABLE, KEEP_LAST publishers; at '
                            'least twice max_unacked', lo=8, hi=1_000_000, read_only=True)
-    max_unacked: int = param(500, 'Most Imu samples out that a reliable subscriber has not '
+    max_unacked: int = param(5000, 'Most Imu samples out that a reliable subscriber has not '
                              'acknowledged: the node waits (slows down) rather than publish '
-                             'more; 0 = no flow control (a slow reader may lose samples)',
+                             'more (Fast DDS acknowledges in groups of about 1000 Imu '
+                             'messages: keep it well above); 0 = no flow control',
                              lo=0, hi=500_000, read_only=True)
     wait_for_subscribers: int = param(1, 'Before publishing, wait until every Imu topic and '
                                       '/bridge_sim/odom have this many subscribers (1: the '
@@ -199,8 +200,9 @@ class BridgeSimNode(Node):
         self._imu_frames = [name or cfg.imu_frame_id for name in s.sensor_names]
         self._odom_pub = self.create_publisher(Odometry, '/bridge_sim/odom', qos)
         self._clock_pub = self.create_publisher(Clock, '/clock', qos)
-        self._gate = AckGate(self._imu_pubs + [self._odom_pub, self._clock_pub],
-                             max(cfg.max_unacked, 1))
+        # the Imu writers carry the stream; the sparse odometry and clock are acknowledged
+        # only on the periodic heartbeat, which would throttle the stream for nothing
+        self._gate = AckGate(self._imu_pubs, max(cfg.max_unacked, 1))
         rate = messages_per_sim_second(s) * cfg.real_time_factor
         self.get_logger().info(
             f'scenario {cfg.scenario!r}: {cfg.passes} pass(es) of '

@@ -15,7 +15,7 @@
     start_time_s: 1.0
     publish_period_s: 0.001     # each 1 kHz sample at its own millisecond
     qos_depth: 10000            # writer history (10 s at 1 kHz), >= 2 x max_unacked
-    max_unacked: 500            # flow control: wait for acknowledgements beyond this
+    max_unacked: 5000           # flow control: wait for acknowledgements beyond this
     wait_for_subscribers: 1     # the sensor node; 0 = start at once
     wait_timeout_s: 30.0
     settle_s: 0.5

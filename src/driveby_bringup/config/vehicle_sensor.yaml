@@ -9,7 +9,7 @@
     gap_factor: 1.5
     jump_back_s: 0.5            # a stamp this far back starts a new stream
     lag_warn_s: 0.5
-    qos_depth: 1000
+    qos_depth: 5000             # 5 s at 1 kHz
     queue_s: 0.0                # > 0: depth = queue_s x input_rate_hz (real vehicle)
     imu_frame_id: vehicle_imu
     odom_frame_id: bridge

@@ -15,9 +15,10 @@ through the models as one chunk (their output does not depend on the chunking) a
 serialised messages; a :data:`PUBLISH_PERIOD_S` tick publishes the queue spread evenly over
 the next period (:class:`driveby_ros.pacing.Spreader`), so each sample leaves close to its
 own time, not in bursts a best-effort reader of depth 5 would lose. Output lags input by up
-to two processing periods. The publishers keep at most half their history unacknowledged
-(:class:`driveby_ros.pacing.AckGate`): a reliable reader that falls behind holds the queue
-back (up to a history's worth, then the node publishes anyway and warns).
+to two processing periods. The node cannot slow its input down (a real vehicle does not
+wait), so the queues are sized in time (``queue_s``, or ``qos_depth`` samples) and the
+acknowledgements of its publishers are watched (:class:`driveby_ros.pacing.AckGate`): more
+messages unacknowledged than the history holds gives a throttled warning.
 
 Stream checks (:class:`vehicle_sensor.stream_monitor.StreamMonitor`): the input rate is
 measured from the first ``rate_check_samples`` stamps (or given and checked: a mismatch over
@@ -98,7 +99,7 @@ class VehicleSensorNodeConfig:
         0.5, "Warn (throttled) when the newest input stamp is this many s behind the node's "
         'clock', lo=0.0, hi=1.0e6)
     qos_depth: int = param(
-        1000, 'History depth of the RELIABLE, KEEP_LAST subscriptions and publishers (when '
+        5000, 'History depth of the RELIABLE, KEEP_LAST subscriptions and publishers (when '
         'queue_s is 0)', lo=1, hi=1_000_000, read_only=True)
     queue_s: float = param(
         0.0, 'History depth in seconds of input: depth = queue_s x input_rate_hz (needs '
@@ -128,28 +129,29 @@ class VehicleSensorNodeConfig:
 
 
 class _Output:
-    """A publisher with its queue of serialised messages, spread and ack-gated."""
+    """A publisher with its queue of serialised messages, spread over the next period."""
 
     def __init__(self, pub, depth: int):
         self.pub = pub
+        self.depth = depth
         self.queue = []
         self.spread = Spreader(PROCESS_PERIOD_S)
-        self.gate = AckGate([pub], max(1, depth // 2))
+        self.gate = AckGate([pub], depth)
 
     def push(self, datas, now: float) -> None:
         self.queue.extend(datas)
         self.spread.push(len(datas), now)
 
     def publish_due(self, now: float) -> int:
-        """Publish what is due; return the queue length when a reader holds it back."""
-        if not self.gate.keep_window(0.0) and len(self.queue) < self.gate.window:
-            return len(self.queue)
+        """Publish what is due; return the messages not acknowledged beyond the history."""
         n = min(self.spread.due(now), len(self.queue))
         for data in self.queue[:n]:
             self.pub.publish(data)
         del self.queue[:n]
         self.gate.published(n)
-        return 0
+        if self.gate.in_flight * 2 >= self.depth:
+            self.gate.poll(0.0)
+        return max(self.gate.in_flight - self.depth, 0)
 
     def flush(self) -> None:
         self.publish_due(math.inf)
@@ -279,11 +281,12 @@ class VehicleSensorNode(Node):
         if now - self._processed_at >= PROCESS_PERIOD_S:
             self._processed_at = now
             self.process_pending()
-        held = max(out.publish_due(now) for out in self._outputs())
-        if held:
+        over = max(out.publish_due(now) for out in self._outputs())
+        if over:
             self.get_logger().warning(
-                f'a subscriber of the sensor topics is behind: {held} messages held back '
-                'until it acknowledges', throttle_duration_sec=THROTTLE_S)
+                f'a reliable subscriber of the sensor topics is behind: {over} messages more '
+                'than the history depth not acknowledged (it may lose samples; raise '
+                'qos_depth or queue_s)', throttle_duration_sec=THROTTLE_S)
 
     def _outputs(self):
         return [s.out for s in self.streams] + [self._odom_out]
