@@ -1,4 +1,4 @@
-"""bridge_sim_node's pacing and stream preparation, without ROS communication."""
+"""bridge_sim_node's pacing and stream preparation (bridge_sim.pass_stream), and the pace on DDS."""
 from types import SimpleNamespace
 
 from hypothesis import given, settings, strategies as st
@@ -16,7 +16,7 @@ def _stamps(n, t0_ns=1_000_000_000):
 @given(n=st.integers(2, 3000), rtf=st.floats(0.05, 20.0), max_batch=st.integers(1, 500),
        ticks=st.lists(st.floats(0.0, 0.2), min_size=1, max_size=200))
 def test_every_sample_released_once_in_order_within_the_batch_cap(n, rtf, max_batch, ticks):
-    from bridge_sim.node import Pacer
+    from bridge_sim.pass_stream import Pacer
     pacer = Pacer(_stamps(n), rtf, max_batch)
     now, released = 0.0, []
     for dt in ticks + [1e4] * (n // max_batch + 2):     # then enough time to finish
@@ -29,7 +29,7 @@ def test_every_sample_released_once_in_order_within_the_batch_cap(n, rtf, max_ba
 
 
 def test_sim_time_follows_the_wall_clock_times_rtf():
-    from bridge_sim.node import Pacer
+    from bridge_sim.pass_stream import Pacer
     t = _stamps(20001)
     pacer = Pacer(t, 4.0, max_batch=10_000)
     pacer.due(100.0)                       # anchors: sample 0 at wall 100 s
@@ -43,7 +43,7 @@ def test_sim_time_follows_the_wall_clock_times_rtf():
 
 
 def test_a_capped_stream_slows_down_instead_of_bursting():
-    from bridge_sim.node import Pacer
+    from bridge_sim.pass_stream import Pacer
     t = _stamps(10_000)
     pacer = Pacer(t, 10.0, max_batch=50)
     pacer.due(0.0)
@@ -54,7 +54,7 @@ def test_a_capped_stream_slows_down_instead_of_bursting():
 
 
 def test_changing_rtf_keeps_sim_time_continuous():
-    from bridge_sim.node import Pacer
+    from bridge_sim.pass_stream import Pacer
     t = _stamps(100_000)
     pacer = Pacer(t, 1.0, max_batch=100_000)
     pacer.due(0.0)
@@ -67,7 +67,7 @@ def test_changing_rtf_keeps_sim_time_continuous():
 
 
 def test_pass_stream_stamps_rates_and_message_budget():
-    from bridge_sim.node import messages_per_sim_second, pass_stream
+    from bridge_sim.pass_stream import messages_per_sim_second, pass_stream
     n = 5001
     time_s = np.arange(n) * 1e-3
     result = SimpleNamespace(time_s=time_s, chainage_m=(2.0 * time_s - 5.0)[:, None],
@@ -102,3 +102,78 @@ def test_node_config_rejects_bad_values_with_their_name():
         BridgeSimNodeConfig(real_time_factor=0.0)
     with pytest.raises(ConfigError, match='roughness'):
         BridgeSimNodeConfig(roughness='Q')
+
+
+def test_node_module_still_exports_the_stream_names():
+    import bridge_sim.node as node
+    import bridge_sim.pass_stream as ps
+    for name in ('Pacer', 'PassStream', 'pass_stream', 'messages_per_sim_second'):
+        assert getattr(node, name) is getattr(ps, name)
+
+
+@settings(max_examples=40, deadline=None)
+@given(n=st.integers(50, 3000), limits=st.lists(st.integers(0, 3000), min_size=1,
+                                                 max_size=50))
+def test_nothing_is_released_at_or_beyond_the_limit(n, limits):
+    from bridge_sim.pass_stream import Pacer
+    pacer = Pacer(_stamps(n), 1000.0, max_batch=10_000)
+    now, released = 0.0, []
+    assert pacer.due(now, limit=0) == slice(0, 0)    # anchors the clock, releases nothing
+    for limit in sorted(limits):
+        now += 1.0                           # far more than everything is due by the clock
+        batch = pacer.due(now, limit)
+        assert batch.stop <= max(limit, batch.start)
+        released.extend(range(batch.start, batch.stop))
+    assert released == list(range(len(released)))
+    assert len(released) == min(n, max(limits))
+
+
+def test_a_held_stream_slows_down_and_reports_the_achieved_factor():
+    from bridge_sim.pass_stream import Pacer
+    t = _stamps(10_000)
+    pacer = Pacer(t, 1.0, max_batch=10_000)
+    assert pacer.due(0.0) == slice(0, 1)     # sample 0 at once
+    b = pacer.due(2.0, limit=500)            # 2 s due, the subscribers allow 500 samples
+    assert (b.start, b.stop) == (1, 500) and pacer.held == 1
+    assert pacer.achieved_rtf(2.0) == pytest.approx(0.499)
+    b = pacer.due(2.1, limit=5000)           # released again: no burst of the backlog
+    assert b.stop - b.start == pytest.approx(100, abs=1)
+    assert pacer.next_due_s() == pytest.approx(2.1 + 0.001, abs=1e-6)
+    assert pacer.achieved_rtf(2.1) == pytest.approx(0.599 / 2.1)
+
+
+def _fake_result(n, names):
+    from bridge_sim.pass_stream import SensorTrace
+    time_s = np.arange(n) * 1e-3
+    chain = np.stack((2.0 * time_s - 5.0, 2.0 * time_s - 9.0), axis=1)
+    sensors = tuple(SensorTrace(name, 'body', chain[:, k % 2], 9.81 + k + np.sin(time_s))
+                    for k, name in enumerate(names))
+    return SimpleNamespace(time_s=time_s, chainage_m=chain, speed_m_s=np.full(n, 2.0),
+                           specific_force_m_s2=sensors[0].specific_force_m_s2,
+                           sensors=sensors)
+
+
+def test_pass_stream_keeps_every_accelerometer_and_the_front_axle_odometry():
+    from bridge_sim.pass_stream import messages_per_sim_second, pass_stream, sensor_traces
+    res = _fake_result(1001, ('front', 'rear'))
+    s = pass_stream(res, t0_ns=10**9, odom_rate_hz=100.0, clock_rate_hz=100.0, length_m=30.0)
+    assert s.sensor_names == ('front', 'rear')
+    for trace, force in zip(res.sensors, s.forces_m_s2):
+        np.testing.assert_array_equal(force, trace.specific_force_m_s2)
+    np.testing.assert_array_equal(s.chainage_m, res.chainage_m[:, 0])
+    assert messages_per_sim_second(s) == pytest.approx(2000 + 100 + 100)
+    # a result without sensors: one trace named '' at the front axle
+    plain = SimpleNamespace(**{k: v for k, v in vars(res).items() if k != 'sensors'})
+    (only,) = sensor_traces(plain)
+    assert only.name == '' and only.mount == 'body'
+    np.testing.assert_array_equal(only.chainage_m, res.chainage_m[:, 0])
+    np.testing.assert_array_equal(only.specific_force_m_s2, res.specific_force_m_s2)
+
+
+def test_pass_stream_refuses_a_trace_of_another_length():
+    from bridge_sim.errors import BridgeSimError
+    from bridge_sim.pass_stream import pass_stream, SensorTrace
+    res = _fake_result(100, ('front',))
+    res.sensors = (SensorTrace('front', 'body', res.chainage_m[:50, 0], np.ones(50)),)
+    with pytest.raises(BridgeSimError, match="sensor 'front'.*50.*100 steps"):
+        pass_stream(res, t0_ns=0, odom_rate_hz=100.0, clock_rate_hz=100.0, length_m=30.0)
