@@ -135,7 +135,7 @@ def test_a_held_stream_slows_down_and_reports_the_achieved_factor():
     assert pacer.due(0.0) == slice(0, 1)     # sample 0 at once
     b = pacer.due(2.0, limit=500)            # 2 s due, the subscribers allow 500 samples
     assert (b.start, b.stop) == (1, 500) and pacer.held == 1
-    assert pacer.achieved_rtf(2.0) == pytest.approx(0.499)
+    assert pacer.achieved_rtf(2.0) == pytest.approx(0.499 / 2.0)   # sim s per wall s
     b = pacer.due(2.1, limit=5000)           # released again: no burst of the backlog
     assert b.stop - b.start == pytest.approx(100, abs=1)
     assert pacer.next_due_s() == pytest.approx(2.1 + 0.001, abs=1e-6)
