@@ -62,7 +62,7 @@ OVERRIDES = {
 class Graph:
     """A feeder publishing simulator topics, the node under test, and a recorder."""
 
-    def __init__(self, ctx, overrides, tag):
+    def __init__(self, ctx, overrides, tag, names=('',)):
         from nav_msgs.msg import Odometry
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.node import Node
@@ -71,9 +71,12 @@ class Graph:
 
         from driveby_ros.qos import drive_qos as sensor_qos
         from vehicle_sensor.node import VehicleSensorNode
+        from vehicle_sensor.sensor_topics import imu_topic
 
-        topics = {t: f'/{tag}{t}' for t in ('/bridge_sim/imu', '/bridge_sim/odom',
-                                            '/vehicle/imu', '/vehicle/odom')}
+        imu_in = [imu_topic('/bridge_sim', n) for n in names]
+        imu_out = [imu_topic('/vehicle', n) for n in names]
+        topics = {t: f'/{tag}{t}' for t in imu_in + imu_out + ['/bridge_sim/odom',
+                                                              '/vehicle/odom']}
         remaps = ['--ros-args'] + sum((['-r', f'{a}:={b}'] for a, b in topics.items()), [])
         qos = sensor_qos(1000)
         self.node = VehicleSensorNode(
@@ -81,19 +84,21 @@ class Graph:
             parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
         self.node.start(qos)
         self.aux = Node('feeder_recorder', context=ctx)
-        self.imu_pub = self.aux.create_publisher(Imu, topics['/bridge_sim/imu'], qos)
+        self.imu_pubs = [self.aux.create_publisher(Imu, topics[t], qos) for t in imu_in]
+        self.imu_pub = self.imu_pubs[0]
         self.odom_pub = self.aux.create_publisher(Odometry, topics['/bridge_sim/odom'], qos)
-        self.imu_out, self.odom_out = [], []
-        self.aux.create_subscription(Imu, topics['/vehicle/imu'], self.imu_out.append, qos)
+        self.imu_outs = [[] for _ in names]
+        self.imu_out, self.odom_out = self.imu_outs[0], []
+        for topic, out in zip(imu_out, self.imu_outs):
+            self.aux.create_subscription(Imu, topics[topic], out.append, qos)
         self.aux.create_subscription(Odometry, topics['/vehicle/odom'], self.odom_out.append,
                                      qos)
         self.executor = SingleThreadedExecutor(context=ctx)
         self.executor.add_node(self.node)
         self.executor.add_node(self.aux)
-        self.spin_until(lambda: (self.imu_pub.get_subscription_count() == 1
-                                 and self.odom_pub.get_subscription_count() == 1
-                                 and self.node.streams[0].out.pub.get_subscription_count() == 1
-                                 and self.node._odom_out.pub.get_subscription_count() == 1))
+        writers = [s.out.pub for s in self.node.streams] + [self.node._odom_out.pub]
+        self.spin_until(lambda: all(p.get_subscription_count() == 1
+                                    for p in self.imu_pubs + [self.odom_pub] + writers))
 
     def spin_until(self, done, timeout_s=10.0):
         deadline = time.monotonic() + timeout_s
@@ -341,3 +346,77 @@ def test_executable_exits_with_code_1_on_rate_mismatch(ros_context):
             proc.wait()
     assert proc.returncode == 1
     assert 'input_rate_hz=4000 Hz but /bridge_sim/imu stamps give 2000 Hz' in out
+
+
+@pytest.mark.dds
+def test_a_drive_played_again_starts_a_new_stream_with_one_warning(ros_context, capfd):
+    from driveby_ros.convert import imu_arrays
+
+    rng = np.random.default_rng(4)
+    t, f, x, v = drive(600, rng)                 # 0.3 s of drive
+    graph = Graph(ros_context, dict(OVERRIDES, jump_back_s=0.1), f'vs{os.getpid()}j')
+    try:
+        n_first = Accelerometer(graph.node.config.accelerometer, FS_IN, seed=7).process(
+            t, f)[0].size
+        feed(graph, t, f, x, v)
+        graph.spin_until(lambda: len(graph.imu_out) == n_first)
+        feed(graph, t, f, x, v)                  # the same drive again: sim time jumps back
+        graph.spin_until(lambda: len(graph.imu_out) == 2 * n_first)
+        graph.executor.spin_once(timeout_sec=0.2)
+        t_got, f_got = imu_arrays(graph.imu_out)
+        # the models restarted as for a new drive: the same output twice
+        assert t_got.size == 2 * n_first
+        assert np.array_equal(t_got[:n_first], t_got[n_first:])
+        assert np.array_equal(f_got[:n_first], f_got[n_first:])
+        t_o = np.array([m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
+                        for m in graph.odom_out])
+        half = t_o.size // 2
+        assert t_o.size % 2 == 0 and np.array_equal(t_o[:half], t_o[half:])
+        assert graph.node.streams[0].monitor.streams == 2 and graph.node.gaps == 0
+    finally:
+        graph.close()
+    err = capfd.readouterr().err
+    assert err.count('a new stream') == 2, err           # one line for Imu, one for odom
+    assert 'sample dropped' not in err
+
+
+@pytest.mark.dds
+def test_each_named_accelerometer_has_its_stream_frame_and_seed(ros_context):
+    from driveby_ros.convert import imu_arrays, imu_msg
+
+    rng = np.random.default_rng(5)
+    t, f, x, v = drive(800, rng)
+    forces = (f, f + 0.3 * np.cos(t * 1e-9))
+    names = ('front', 'rear')
+    overrides = dict(OVERRIDES, accelerometers=list(names))
+    graph = Graph(ros_context, overrides, f'vs{os.getpid()}m', names=names)
+    try:
+        cfg = graph.node.config
+        expected = [Accelerometer(cfg.accelerometer, FS_IN, seed=7 + k).process(t, fk)
+                    for k, fk in enumerate(forces)]
+        for i in range(t.size):
+            for pub, fk in zip(graph.imu_pubs, forces):
+                pub.publish(imu_msg(int(t[i]), float(fk[i]), 'sim'))
+            if i % 50 == 49:
+                graph.spin_until(lambda: all(s.monitor.last_ns == int(t[i])
+                                             for s in graph.node.streams))
+        graph.spin_until(lambda: all(len(out) == e[0].size
+                                     for out, e in zip(graph.imu_outs, expected)))
+        for name, out, (t_exp, f_exp) in zip(names, graph.imu_outs, expected):
+            t_got, f_got = imu_arrays(out)
+            assert np.array_equal(t_got, t_exp) and np.array_equal(f_got, f_exp), name
+            assert {m.header.frame_id for m in out} == {name}
+        assert not np.array_equal(expected[0][1][:100] - forces[0][:200:2],
+                                  expected[1][1][:100] - forces[1][:200:2])   # own noise
+    finally:
+        graph.close()
+
+
+def test_accelerometer_names_are_checked():
+    with pytest.raises(ConfigError, match='accelerometers'):
+        VehicleSensorNodeConfig(accelerometers=('front', 'front'))
+    with pytest.raises(ConfigError, match='accelerometers'):
+        VehicleSensorNodeConfig(accelerometers=('', 'rear'))
+    with pytest.raises(ConfigError, match='queue_s=2 needs input_rate_hz'):
+        VehicleSensorNodeConfig(queue_s=2.0)
+    assert VehicleSensorNodeConfig(queue_s=2.0, input_rate_hz=1000.0).depth == 2000
