@@ -177,3 +177,134 @@ def test_pass_stream_refuses_a_trace_of_another_length():
     res.sensors = (SensorTrace('front', 'body', res.chainage_m[:50, 0], np.ones(50)),)
     with pytest.raises(BridgeSimError, match="sensor 'front'.*50.*100 steps"):
         pass_stream(res, t0_ns=0, odom_rate_hz=100.0, clock_rate_hz=100.0, length_m=30.0)
+
+
+# --- over DDS ---------------------------------------------------------------------------
+
+class Arrivals:
+    """Wall-clock arrival times of a topic's messages (a sensor-data QoS subscriber)."""
+
+    def __init__(self, probe, msg_type, topic):
+        from rclpy.qos import qos_profile_sensor_data     # best effort, keep last 5
+        import time
+        self.times = []
+        self.sub = probe.node.create_subscription(
+            msg_type, topic, lambda _data: self.times.append(time.monotonic()),
+            qos_profile_sensor_data, raw=True)
+
+    def rate_hz(self, start_s, stop_s, slice_s):
+        """
+        90th percentile over ``slice_s`` slices of ``[start_s, stop_s)`` of arrivals per s.
+
+        A best-effort reader of depth 5 loses what arrives while it is descheduled, which
+        on a busy machine (other processes on both cores) is part of most slices: lost
+        messages only lower a slice's count, and no slice can count more than the stream
+        sent (a catch-up burst beyond 5 is lost too), so a high percentile is the stream's
+        rate as long as some slices had the reader running. A stream in bursts (10 every
+        10 ms) cannot reach its rate in any slice: at most 5 of each burst arrive.
+        """
+        t = np.asarray(self.times)
+        edges = np.arange(start_s, stop_s + 1e-9, slice_s)
+        counts = np.histogram(t, bins=edges)[0]
+        return float(np.percentile(counts, 90, method='lower')) / slice_s
+
+
+def _start_sensor(graph):
+    from driveby_bringup.local_graph import config_file
+    graph.start('vehicle_sensor', 'vehicle_sensor_node', name='vehicle_sensor_node',
+                params_files=[config_file('driveby_bringup', 'vehicle_sensor.yaml'),
+                              config_file('driveby_bringup', 'drive.yaml')])
+
+
+def _start_sim(graph, **params):
+    from driveby_bringup.local_graph import config_file
+    graph.start('bridge_sim', 'bridge_sim_node', name='bridge_sim_node',
+                params_files=[config_file('driveby_bringup', 'bridge_sim.yaml'),
+                              config_file('driveby_bringup', 'drive.yaml')],
+                params=dict({'settle_s': 1.0, 'wait_timeout_s': 120.0}, **params))
+
+
+def _start_drive(graph, **sim_params):
+    _start_sensor(graph)
+    _start_sim(graph, **sim_params)
+
+
+@pytest.mark.dds
+def test_topics_arrive_at_their_nominal_rate_for_a_best_effort_depth_5_reader(graph,
+                                                                              ros_probe):
+    """What ``ros2 topic hz`` measures: arrivals per second at real time (RTF 1)."""
+    import time
+    from nav_msgs.msg import Odometry
+    from sensor_msgs.msg import Imu
+    nominal = {'/bridge_sim/imu': 1000.0, '/vehicle/imu': 1000.0,
+               '/bridge_sim/odom': 100.0, '/vehicle/odom': 50.0}
+    arrivals = {topic: Arrivals(ros_probe, Odometry if 'odom' in topic else Imu, topic)
+                for topic in nominal}
+    # waits for the sensor node and the probe on its topics (2 subscribers each)
+    _start_drive(graph, real_time_factor=1.0, wait_for_subscribers=2)
+    ros_probe.spin_until(lambda: all(len(a.times) > 0 for a in arrivals.values()), 120.0,
+                         'the first message on every topic', graph=graph,
+                         alive=['bridge_sim_node', 'vehicle_sensor_node'])
+    start = time.monotonic() + 1.0
+    ros_probe.spin_for(7.0)
+    graph.check_alive('bridge_sim_node', 'vehicle_sensor_node')
+    for topic, hz in nominal.items():
+        # Imu: 0.1 s slices (100 samples, +/- 1 at a boundary); odometry: the whole 5 s
+        # window (250-500 samples; five deep is 50-100 ms of it, which the probe keeps up)
+        slice_s = 0.1 if hz >= 500.0 else 5.0
+        measured = arrivals[topic].rate_hz(start, start + 5.0, slice_s)
+        assert measured == pytest.approx(hz, rel=0.02), (topic, measured)
+
+
+@pytest.mark.dds
+def test_simulator_waits_for_a_stalled_subscriber_and_loses_nothing(graph, ros_probe):
+    """A stopped sensor node acknowledges nothing: the simulator holds, then completes."""
+    import os
+    import signal
+    import time
+    from nav_msgs.msg import Odometry
+    from sensor_msgs.msg import Imu
+    from test_graph_drive import Collector
+    from driveby_ros.convert import imu_sample, odom_sample
+    window = 2000
+    imu = Collector(ros_probe, Imu, '/vehicle/imu', imu_sample, 30000)
+    truth = Collector(ros_probe, Imu, '/bridge_sim/imu', imu_sample, 30000)
+    odom = Collector(ros_probe, Odometry, '/vehicle/odom', odom_sample, 30000)
+    Collector(ros_probe, Odometry, '/bridge_sim/odom', odom_sample, 30000)
+    _start_sensor(graph)
+    ros_probe.spin_until(lambda: imu.matched >= 1, 60.0, 'the probe to match /vehicle/imu',
+                         graph=graph, alive=['vehicle_sensor_node'])
+    # the simulator waits for both readers (sensor node, probe) of its topics
+    _start_sim(graph, real_time_factor=2.0, wait_for_subscribers=2, max_unacked=window,
+               speed_m_s=4.0)
+    sensor = graph.processes['vehicle_sensor_node']
+    ros_probe.spin_until(lambda: truth.count > 1000, 120.0, '1000 truth samples',
+                         graph=graph, alive=['bridge_sim_node', 'vehicle_sensor_node'])
+    os.kill(sensor.pid, signal.SIGSTOP)
+    try:
+        ros_probe.spin_for(0.5)                      # what was sent before the stop lands
+        at_stop = truth.count
+        ros_probe.spin_for(3.0)                      # 6000 samples due at RTF 2
+        held = truth.count - at_stop
+    finally:
+        os.kill(sensor.pid, signal.SIGCONT)
+    print(f"held while stopped: {held} samples (window {window}, 6000 due)")
+    assert held <= window, held                      # never more than the window ahead
+    ros_probe.spin_until(lambda: graph.processes['bridge_sim_node'].returncode is not None,
+                         120.0, 'bridge_sim_node to finish', graph=graph,
+                         alive=['vehicle_sensor_node'])
+    assert graph.wait('bridge_sim_node', timeout_s=5.0) == 0
+    n = truth.count
+    ros_probe.spin_until(lambda: imu.count >= n, 30.0, f'{n} /vehicle/imu messages')
+    time.sleep(0.2)
+    t_truth = truth.arrays()[0]
+    t_imu = imu.arrays()[0]
+    # complete: every stamp of the pass, once, on both sides of the stalled reader
+    np.testing.assert_array_equal(np.diff(t_truth), 1_000_000)
+    np.testing.assert_array_equal(t_imu, t_truth)
+    assert odom.count > 0
+    out = graph.processes['bridge_sim_node'].output()
+    done = [line for line in out.splitlines() if 'achieved real-time factor' in line]
+    assert done, out
+    achieved = float(done[-1].split('achieved real-time factor ')[1].split()[0])
+    assert achieved < 2.0                            # it slowed down for the stalled reader

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import sys
+import threading
 import time
 
 from nav_msgs.msg import Odometry
@@ -185,6 +186,10 @@ class BridgeSimNode(Node):
         self._publish_started = None
         self.achieved_rtf = 0.0
         """Real-time factor achieved so far (simulated s per wall s of publishing)."""
+        self._lock = threading.Lock()       # the publishing thread's state
+        self._stop = threading.Event()
+        self._thread = None
+        self._error = None
         watch_config(self, BridgeSimNodeConfig, self._on_config, error_cls=ConfigError)
 
     # --- set-up ---
@@ -212,8 +217,42 @@ class BridgeSimNode(Node):
             'samples unacknowledged')
         self._wait_started = time.monotonic()
         self._state = 'waiting' if cfg.wait_for_subscribers > 0 else 'publishing'
-        self._timer = self.create_timer(cfg.publish_period_s, self._tick,
+        # publishing runs in its own thread that sleeps until the next sample is due: an
+        # executor timer at 1 kHz costs a fifth of a core and wakes late on a busy machine
+        # (measured: 440 ticks/s, bursts of 6 and more); the executor keeps the parameter
+        # services and passes the thread's failure on
+        self._thread = threading.Thread(target=self._run, name='bridge_sim_publisher',
+                                        daemon=True)
+        self._watch = self.create_timer(0.05, self._check_thread,
                                         clock=RosClock(clock_type=ClockType.STEADY_TIME))
+        self._thread.start()
+
+    def _run(self) -> None:
+        period = self.config.publish_period_s
+        try:
+            while not self._stop.is_set() and not self.done:
+                with self._lock:
+                    woke = time.monotonic()
+                    self._tick()
+                    due = self._pacer.next_due_s() if self._state == 'publishing' else None
+                wake = woke + max(period, 0.01) if due is None else max(due, woke + period)
+                delay = wake - time.monotonic()
+                if delay > 0.0:
+                    self._stop.wait(delay)
+        except Exception as exc:        # noqa: B902 - handed to the executor thread
+            self._error = exc
+
+    def _check_thread(self) -> None:
+        if self._error is not None:
+            error, self._error = self._error, None
+            raise error
+
+    def destroy_node(self) -> None:
+        """Stop the publishing thread, then destroy the node."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=10.0)
+        super().destroy_node()
 
     def _prepare_pass(self, index: int) -> None:
         if index == 0 or self.config.redraw_per_pass or self._result is None:
@@ -233,10 +272,11 @@ class BridgeSimNode(Node):
         self._pass_offset = 0 if self._gate is None else self._gate.sent
 
     def _on_config(self, config: BridgeSimNodeConfig) -> None:
-        old, self.config = self.config, config
-        if config.real_time_factor != old.real_time_factor:
-            if self._pacer is not None:
+        with self._lock:
+            old, self.config = self.config, config
+            if self._pacer is not None and config.real_time_factor != old.real_time_factor:
                 self._pacer.set_rtf(config.real_time_factor, time.monotonic())
+        if config.real_time_factor != old.real_time_factor:
             self.get_logger().info(f'real_time_factor set to {config.real_time_factor:g}')
 
     # --- publishing ---
