@@ -237,3 +237,42 @@ def test_redraw_per_pass_gives_new_roughness_each_crossing(tmp_path):
         second = load_scenario(scen, redraw_per_pass=not same)
         np.testing.assert_array_equal(
             rec.imu_z[half:], simulate(second, pass_index=0 if same else 1).specific_force_m_s2)
+
+
+def test_every_accelerometer_stream_is_written_with_its_own_seed(tmp_path, monkeypatch):
+    """A two-sensor result (the simulator's ``sensors``): one topic pair per accelerometer."""
+    from types import SimpleNamespace
+    import bridge_sim.simulation as simulation
+    from bridge_sim.pass_stream import SensorTrace
+    scenario = load_scenario('paper_2ms', **SHORT)
+    n = 1200
+    time_s = np.arange(n) * scenario.dt_s
+    chain = np.stack((8.0 * time_s - 1.0, 8.0 * time_s - 4.0), axis=1)
+    forces = (9.81 + np.sin(7.0 * time_s), 9.81 + 0.5 * np.cos(3.0 * time_s))
+    res = SimpleNamespace(time_s=time_s, chainage_m=chain, speed_m_s=np.full(n, 8.0),
+                          specific_force_m_s2=forces[0],
+                          sensors=(SensorTrace('front', 'body', chain[:, 0], forces[0]),
+                                   SensorTrace('rear', 'body', chain[:, 1], forces[1])))
+    monkeypatch.setattr(simulation, 'simulate', lambda sc, pass_index=0: res)
+    sensor = simulate_cli.load_sensor(None, seed=3)
+    drive = simulate_cli.simulate_drive(scenario, sensor)
+    out = simulate_cli.write_drive(tmp_path / 'two', drive, scenario.to_yaml(), sensor)
+    t_ns = 10**9 + np.round(time_s * 1e9).astype(np.int64)
+    for k, name in enumerate(('front', 'rear')):
+        truth = db.read_drive(out, imu_topic=f'/bridge_sim/{name}/imu',
+                              odom_topic='/bridge_sim/odom')
+        np.testing.assert_array_equal(truth.imu_t_ns, t_ns)
+        np.testing.assert_array_equal(truth.imu_z, forces[k])
+        rec = db.read_drive(out, imu_topic=f'/vehicle/{name}/imu')
+        t_exp, f_exp = Accelerometer(AccelerometerConfig(), 1000.0, seed=3 + k).process(
+            t_ns, forces[k])
+        np.testing.assert_array_equal(rec.imu_t_ns, t_exp)
+        np.testing.assert_array_equal(rec.imu_z, f_exp)
+    np.testing.assert_array_equal(truth.odom_x_m, chain[::10, 0])      # the front axle
+    from rclpy.serialization import deserialize_message
+    from sensor_msgs.msg import Imu
+    msgs = _raw(out)
+    assert '/vehicle/imu' not in msgs and '/bridge_sim/imu' not in msgs
+    assert '/bridge_sim/scenario' in msgs
+    for topic, frame in (('/vehicle/front/imu', 'front'), ('/bridge_sim/rear/imu', 'rear')):
+        assert deserialize_message(msgs[topic][0][1], Imu).header.frame_id == frame

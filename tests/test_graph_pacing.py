@@ -308,3 +308,46 @@ def test_simulator_waits_for_a_stalled_subscriber_and_loses_nothing(graph, ros_p
     assert done, out
     achieved = float(done[-1].split('achieved real-time factor ')[1].split()[0])
     assert achieved < 2.0                            # it slowed down for the stalled reader
+
+
+@pytest.mark.dds
+def test_each_accelerometer_of_the_result_gets_its_topic_and_frame(graph, ros_probe,
+                                                                  monkeypatch):
+    """bridge_sim_node in this process, fed a two-sensor result (the simulator's type)."""
+    import bridge_sim.node as node_module
+    from rclpy.parameter import Parameter
+    from sensor_msgs.msg import Imu
+    from driveby_ros.convert import imu_sample
+    from driveby_ros.qos import drive_qos
+    from test_graph_drive import Collector
+    res = _fake_result(1500, ('front', 'rear'))
+    monkeypatch.setattr(node_module, 'simulate', lambda scenario, pass_index=0: res)
+    topics = {'front': '/bridge_sim/front/imu', 'rear': '/bridge_sim/rear/imu'}
+    got = {name: Collector(ros_probe, Imu, topic, imu_sample, 5000)
+           for name, topic in topics.items()}
+    frames = {name: set() for name in topics}
+    for name, topic in topics.items():
+        ros_probe.node.create_subscription(
+            Imu, topic, lambda m, name=name: frames[name].add(m.header.frame_id),
+            drive_qos(5000))
+    sim = node_module.BridgeSimNode(
+        context=ros_probe.context,
+        parameter_overrides=[Parameter('real_time_factor', value=5.0),
+                             Parameter('wait_for_subscribers', value=2),
+                             Parameter('settle_s', value=0.2)])
+    ros_probe.executor.add_node(sim)
+    try:
+        sim.start(drive_qos(10000))
+        ros_probe.spin_until(lambda: sim.done, 60.0, 'the fake pass to be published')
+        ros_probe.spin_until(lambda: all(c.count == 1500 for c in got.values()), 10.0,
+                             '1500 samples on each accelerometer topic')
+        names = dict(sim.get_topic_names_and_types())
+        assert '/bridge_sim/front/imu' in names and '/bridge_sim/imu' not in names
+    finally:
+        ros_probe.executor.remove_node(sim)
+        sim.destroy_node()
+    for trace in res.sensors:
+        t_ns, f = got[trace.name].arrays()
+        np.testing.assert_array_equal(t_ns, 10**9 + 10**6 * np.arange(1500))
+        np.testing.assert_array_equal(f, trace.specific_force_m_s2)
+        assert frames[trace.name] == {trace.name}
