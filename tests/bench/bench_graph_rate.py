@@ -15,7 +15,9 @@ time of vehicle_sensor_node and bridge_sim_node per simulated second (``/proc``;
 whole core at factor 1, so 1 / that is the factor one core would sustain). The node under
 test is the current one and the one of commit :data:`BASELINE_COMMIT` (read with ``git
 show`` and started as a script with the same arguments); the ratio of their highest lossless
-factors is printed. Timings depend on the load of the 2 cores; nothing is asserted.
+factors is printed. First, bridge_sim_node's CPU cost of publishing every sample at its
+own millisecond against batches of 10 (``publish_period_s`` 0.001 against 0.01) is printed
+with its ratio. Timings depend on the load of the 2 cores; nothing is asserted.
 """
 from pathlib import Path
 import subprocess
@@ -76,8 +78,8 @@ def _baseline_script(folder):
     return path
 
 
-def run_once(rtf, baseline_script=None):
-    """Run one passage at ``rtf``; return a dict of the figures."""
+def run_once(rtf, baseline_script=None, sim_params=None):
+    """Run one passage at ``rtf`` (extra bridge_sim parameters); return the figures."""
     import numpy as np
     import rclpy
     from rclpy.event_handler import SubscriptionEventCallbacks
@@ -119,7 +121,8 @@ def run_once(rtf, baseline_script=None):
             sim = graph.start('bridge_sim', 'bridge_sim_node', name='bridge_sim_node',
                               params_files=[config_file('driveby_bringup', 'bridge_sim.yaml'),
                                             drive_yaml],
-                              params={'real_time_factor': float(rtf), 'settle_s': 1.0})
+                              params=dict({'real_time_factor': float(rtf), 'settle_s': 1.0},
+                                          **(sim_params or {})))
             deadline = time.monotonic() + 60.0
             cpu0, cpu1, sampled = None, [0.0, 0.0], 0.0
             arrival, seen = [], 0          # wall time of the first and the last arrival
@@ -184,9 +187,30 @@ def series(label, baseline_script=None):
     return best, float(np.median(cpu))
 
 
+def publishing_cost(rtf=2.0):
+    """
+    Print bridge_sim_node's CPU per simulated second publishing per sample and in batches.
+
+    The same passage at the same factor, once with ``publish_period_s`` 0.001 (every 1 kHz
+    sample at its own millisecond, the default) and once with 0.01 (batches of 10, the
+    former default); the ratio is the price of the even pace.
+    """
+    cost = {}
+    for period in (0.001, 0.01):
+        r = run_once(rtf, sim_params={'publish_period_s': period})
+        cost[period] = r['sim_cpu']
+        print(f'  publish_period_s {period:5.3f} at rtf {rtf:g} (achieved '
+              f'{r["achieved"]:5.2f}): bridge_sim_node {r["sim_cpu"]:.3f} core-s per sim-s, '
+              f'vehicle_sensor_node {r["sensor_cpu"]:.3f}, '
+              f'{"lossless" if r["lossless"] else "LOSSY"}', flush=True)
+    print(f'bridge_sim_node CPU, per-sample / batches of 10: '
+          f'{cost[0.001] / cost[0.01]:.2f} x')
+
+
 def main():
     """Run both series and print the highest lossless factors and their ratio."""
     print(f'{__doc__.splitlines()[0]}')
+    publishing_cost()
     with tempfile.TemporaryDirectory(prefix='bench_graph_rate_') as folder:
         script = _baseline_script(folder)
         current, cpu_current = series('current')

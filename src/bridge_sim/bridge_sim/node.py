@@ -374,8 +374,8 @@ class BridgeSimNode(Node):
         for pub in self._imu_pubs + [self._odom_pub, self._clock_pub]:
             pub.wait_for_all_acked(Duration(seconds=5.0))
         self.get_logger().info(
-            f'done: {self.config.passes} pass(es), {self._published} samples on '
-            f'{len(self._imu_pubs)} Imu topic(s) published, achieved real-time factor '
+            f'done: {self.config.passes} pass(es), {self._published} Imu messages published '
+            f'per topic ({len(self._imu_pubs)} topic(s)), achieved real-time factor '
             f'{self.achieved_rtf:.2f} (asked {self.config.real_time_factor:g})')
         self.done = True
 

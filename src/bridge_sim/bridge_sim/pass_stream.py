@@ -49,6 +49,7 @@ def sensor_traces(result) -> Tuple:
     -------
     tuple of SensorTrace
         ``(name, mount, chainage_m (N,), specific_force_m_s2 (N,))`` each, in m and m/s^2.
+
     """
     sensors = getattr(result, 'sensors', None)
     if sensors:
@@ -89,7 +90,7 @@ class PassStream:
 
     @property
     def dt_ns(self) -> int:
-        """Simulation step, ns (median interval)."""
+        """Return the simulation step, ns (median interval)."""
         return int(np.median(np.diff(self.t_ns)))
 
 
@@ -118,6 +119,7 @@ def pass_stream(result, *, t0_ns: int, odom_rate_hz: float, clock_rate_hz: float
     ------
     BridgeSimError
         Fewer than 2 steps, or a sensor trace of another length than ``time_s``.
+
     """
     time_s = np.asarray(result.time_s, dtype=np.float64)
     if time_s.ndim != 1 or time_s.size < 2:
@@ -172,6 +174,7 @@ class Pacer:
         Real-time factor (simulated seconds per wall second).
     max_batch : int
         Most samples released by one :meth:`due` call.
+
     """
 
     def __init__(self, t_ns: np.ndarray, rtf: float, max_batch: int):
@@ -212,6 +215,7 @@ class Pacer:
         -------
         slice
             ``start`` is the first unreleased sample; everything in it is released now.
+
         """
         if self._anchor_wall is None:
             self._anchor_wall = self._first_wall = now_s
@@ -242,7 +246,7 @@ class Pacer:
         return self._anchor_wall + ahead_ns * 1e-9 / self.rtf
 
     def sim_released_s(self) -> float:
-        """Simulated time released so far, s (from the first sample to the last released)."""
+        """Return the simulated time released so far, s (first sample to last released)."""
         if self.next_index == 0:
             return 0.0
         return (int(self.t_ns[self.next_index - 1]) - int(self.t_ns[0])) * 1e-9

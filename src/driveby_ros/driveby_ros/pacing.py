@@ -34,6 +34,7 @@ class AckGate:
     ------
     ValueError
         ``window`` below 1.
+
     """
 
     def __init__(self, publishers: Sequence, window: int):
@@ -68,6 +69,7 @@ class AckGate:
         ----------
         timeout_s : float
             Longest wait for the acknowledgements, s (0: look without waiting).
+
         """
         from rclpy.duration import Duration
 
@@ -94,6 +96,7 @@ class AckGate:
         -------
         bool
             False if the window is still full (the sender should hold back).
+
         """
         if self.in_flight * 2 < self.window:
             return True
@@ -114,6 +117,7 @@ class Spreader:
     ----------
     period_s : float
         Span over which one push is spread, s (> 0).
+
     """
 
     def __init__(self, period_s: float):

@@ -75,8 +75,8 @@ class Graph:
 
         imu_in = [imu_topic('/bridge_sim', n) for n in names]
         imu_out = [imu_topic('/vehicle', n) for n in names]
-        topics = {t: f'/{tag}{t}' for t in imu_in + imu_out + ['/bridge_sim/odom',
-                                                              '/vehicle/odom']}
+        names_all = imu_in + imu_out + ['/bridge_sim/odom', '/vehicle/odom']
+        topics = {t: f'/{tag}{t}' for t in names_all}
         remaps = ['--ros-args'] + sum((['-r', f'{a}:={b}'] for a, b in topics.items()), [])
         qos = sensor_qos(1000)
         self.node = VehicleSensorNode(

@@ -33,6 +33,7 @@ def imu_topic(prefix: str, name: str) -> str:
     -------
     str
         ``prefix + '/imu'`` or ``prefix + '/' + name + '/imu'``.
+
     """
     return f'{prefix}/imu' if not name else f'{prefix}/{name}/imu'
 
@@ -55,6 +56,7 @@ def check_sensor_names(names: Sequence[str]) -> Tuple[str, ...]:
     ConfigError
         Empty, a bad token (letters, digits, ``_``, starting with a letter), a repeated
         name, or ``''`` beside other names.
+
     """
     names = tuple(names)
     if names == ('',):

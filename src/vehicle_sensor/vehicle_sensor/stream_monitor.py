@@ -78,6 +78,7 @@ class StreamMonitor:
     ------
     ConfigError
         A parameter outside its range.
+
     """
 
     def __init__(self, *, rate_hz: float = 0.0, check_samples: int = 20,
@@ -136,6 +137,7 @@ class StreamMonitor:
         ------
         RateError
             A given rate differs from the measured one by more than the tolerance.
+
         """
         t = np.asarray(t_ns, dtype=np.int64)
         restarted = bool(t.size) and self.last_ns is not None and (
