@@ -1,4 +1,4 @@
-"""bridge_sim_node's pacing and stream preparation (bridge_sim.pass_stream), and the pace on DDS."""
+"""bridge_sim_node's pacing and stream preparation (bridge_sim.pass_stream), and its DDS pace."""
 from types import SimpleNamespace
 
 from hypothesis import given, settings, strategies as st
@@ -112,8 +112,8 @@ def test_node_module_still_exports_the_stream_names():
 
 
 @settings(max_examples=40, deadline=None)
-@given(n=st.integers(50, 3000), limits=st.lists(st.integers(0, 3000), min_size=1,
-                                                 max_size=50))
+@given(n=st.integers(50, 3000),
+       limits=st.lists(st.integers(0, 3000), min_size=1, max_size=50))
 def test_nothing_is_released_at_or_beyond_the_limit(n, limits):
     from bridge_sim.pass_stream import Pacer
     pacer = Pacer(_stamps(n), 1000.0, max_batch=10_000)
@@ -311,8 +311,8 @@ def test_simulator_waits_for_a_stalled_subscriber_and_loses_nothing(graph, ros_p
 
 
 @pytest.mark.dds
-def test_each_accelerometer_of_the_result_gets_its_topic_and_frame(graph, ros_probe,
-                                                                  monkeypatch):
+def test_each_accelerometer_of_the_result_gets_its_topic_and_frame(
+        graph, ros_probe, monkeypatch):
     """bridge_sim_node in this process, fed a two-sensor result (the simulator's type)."""
     import bridge_sim.node as node_module
     from rclpy.parameter import Parameter
