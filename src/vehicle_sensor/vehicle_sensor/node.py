@@ -345,24 +345,33 @@ class VehicleSensorNode(Node):
             f'new stream (number {monitor.streams}); the models restart. The stream before: '
             f'{ended}')
 
+    def _segments(self, monitor: StreamMonitor, t: np.ndarray, on_restart, *,
+                  count_gaps: bool):
+        """Yield ``(indices kept, check)`` per run of ``t`` up to a time jump back."""
+        start = 0
+        while start < t.size:
+            ended = monitor.summary()
+            check = monitor.check(t[start:])
+            if check.restarted:
+                self._restart(monitor, ended)
+                on_restart()
+            self._report(monitor, check, count_gaps=count_gaps)
+            yield np.flatnonzero(check.keep) + start, check
+            start += check.stop
+
+    def _restart_imu(self, s: _ImuStream) -> None:
+        s.pending = s.pending[0][:0], s.pending[1][:0]
+        if self.config.input_rate_hz > 0.0:
+            s.reset(self.config)
+        else:
+            s.rate_hz = s.accel = None
+
     def _process_imu(self, s: _ImuStream, datas: list, now: float) -> None:
         t, doubles = decode_messages(IMU_TYPE, datas)
         f = doubles[:, _IMU_Z]
-        start = 0
-        while start < t.size:
-            ended = s.monitor.summary()
-            check = s.monitor.check(t[start:])
-            if check.restarted:
-                self._restart(s.monitor, ended)
-                s.pending = s.pending[0][:0], s.pending[1][:0]
-                if self.config.input_rate_hz > 0.0:
-                    s.reset(self.config)
-                else:
-                    s.rate_hz = s.accel = None
-            seg = slice(start, start + check.stop)
-            start += check.stop
-            self._report(s.monitor, check, count_gaps=True)
-            tk, fk = t[seg][check.keep], f[seg][check.keep]
+        for keep, check in self._segments(s.monitor, t, lambda: self._restart_imu(s),
+                                          count_gaps=True):
+            tk, fk = t[keep], f[keep]
             if s.monitor.rate_hz is None or check.measured_hz is not None:
                 tk = np.concatenate((s.pending[0], tk))
                 fk = np.concatenate((s.pending[1], fk))
@@ -387,17 +396,10 @@ class VehicleSensorNode(Node):
 
     def _process_odom(self, datas: list, now: float) -> None:
         t, doubles = decode_messages(ODOM_TYPE, datas)
-        start = 0
-        while start < t.size:
-            ended = self._odom_monitor.summary()
-            check = self._odom_monitor.check(t[start:])
-            if check.restarted:
-                self._restart(self._odom_monitor, ended)
-                self._position = PositionSensor(self.config.position, self.config.seed)
-            seg = slice(start, start + check.stop)
-            start += check.stop
-            self._report(self._odom_monitor, check, count_gaps=False)
-            keep = np.flatnonzero(check.keep) + seg.start
+
+        def restart():
+            self._position = PositionSensor(self.config.position, self.config.seed)
+        for keep, _check in self._segments(self._odom_monitor, t, restart, count_gaps=False):
             t_out, x_out, v_out = self._position.process(t[keep], doubles[keep, _ODOM_POS],
                                                          doubles[keep, _ODOM_VEL])
             if t_out.size:
