@@ -16,6 +16,9 @@ documented lossless pace of the chain is about 5 on an idle 2-core machine, the 
 adds a subscriber), ``--scenario`` (default ``paper_8ms``: 5 s of 1 kHz samples per
 passage, so 100 passages take ~2 minutes at factor 4). Nothing is asserted: the exit code
 is 1 when a passage was lost or a node grew by 20 MB or more, so ``make bench`` shows it.
+Once bridge_sim_node has exited, the soak waits at most ``--linger`` s (default 30) for a
+new result: an estimator still waiting for passages that never come (lost) ends the run
+then, instead of at ``--timeout``. The simulator's achieved real-time factor is printed.
 """
 import argparse
 import json
@@ -38,7 +41,7 @@ def rss_mb(pid):
     return None
 
 
-def run(passes, rtf, scenario, timeout_s):
+def run(passes, rtf, scenario, timeout_s, linger_s=30.0):
     """Run the soak; return a dict of figures."""
     import rclpy
     from driveby_bringup.local_graph import config_file, LocalGraph
@@ -96,9 +99,16 @@ def run(passes, rtf, scenario, timeout_s):
             t_first = None
             last_sample = 0.0
             deadline = t_start + timeout_s
+            sim = graph.processes['bridge_sim_node']
+            quiet_since, seen = None, 0
             while graph.processes[est].returncode is None and time.monotonic() < deadline:
                 spin(0.1)
                 now = time.monotonic()
+                if sim.returncode is not None:      # the simulator is done: results may stop
+                    if quiet_since is None or len(results) != seen:
+                        quiet_since, seen = now, len(results)
+                    elif now - quiet_since > linger_s:
+                        break
                 if now - last_sample >= 1.0:
                     last_sample = now
                     for n, pid in pids.items():
@@ -114,6 +124,7 @@ def run(passes, rtf, scenario, timeout_s):
             spin(1.0)
             wall_s = time.monotonic() - t_start
             code = graph.processes[est].returncode
+            achieved = [ln.strip() for ln in sim.lines if 'achieved real-time factor' in ln]
         finally:
             node.destroy_node()
             rclpy.try_shutdown(context=context)
@@ -122,7 +133,8 @@ def run(passes, rtf, scenario, timeout_s):
                 if any('gap' in w or 'non-finite' in w for w in r['warnings']))
     return {'passes': passes, 'results': len(results), 'estimated': estimated[0],
             'with_gaps': gaps, 'with_loss_warnings': lossy, 'first_mb': first, 'peak_mb': peak,
-            'wall_s': wall_s, 'estimator_exit': code}
+            'wall_s': wall_s, 'estimator_exit': code,
+            'simulator': achieved[-1].split(']: ')[-1] if achieved else 'no final line'}
 
 
 def main(argv=None):
@@ -132,12 +144,15 @@ def main(argv=None):
     parser.add_argument('--rtf', type=float, default=4.0)
     parser.add_argument('--scenario', default='paper_8ms')
     parser.add_argument('--timeout', type=float, default=1800.0, help='wall-clock limit, s')
+    parser.add_argument('--linger', type=float, default=30.0,
+                        help='wait for a new result after the simulator exited, s')
     args = parser.parse_args([] if argv is None else argv)
-    f = run(args.passes, args.rtf, args.scenario, args.timeout)
+    f = run(args.passes, args.rtf, args.scenario, args.timeout, args.linger)
     print(f'soak: {args.passes} passes of {args.scenario} at real_time_factor {args.rtf:g}: '
           f'{f["results"]} results received, passages_estimated {f["estimated"]}, '
           f'{f["with_gaps"]} with gaps, {f["with_loss_warnings"]} with loss warnings; '
           f'estimator exit code {f["estimator_exit"]}; wall {f["wall_s"]:.1f} s')
+    print(f'  bridge_sim_node: {f["simulator"]}')
     worst = 0.0
     for n in NODES:
         a, b = f['first_mb'].get(n), f['peak_mb'].get(n)
