@@ -15,17 +15,21 @@ and then published at ``real_time_factor`` times real time:
 Stamps are simulation time (``start_time_s`` + time within the drive; passes follow each
 other without overlap). This node is the clock source, so it never uses sim time itself.
 
-Pacing (:class:`bridge_sim.pass_stream.Pacer`): every ``publish_period_s`` (1 ms) of wall
-time the samples whose time has come are published, so at 1 kHz and real time each sample
-leaves at its own millisecond (a best-effort reader of depth 5, as ``ros2 topic hz``, loses
-none). Flow control (:class:`driveby_ros.pacing.AckGate`): the publishers are RELIABLE,
-KEEP_LAST ``qos_depth``, and the node never has more than ``max_unacked`` samples out that
-a reliable subscriber has not acknowledged: it waits and slows down instead of overrunning
-a reader that falls behind. The real-time factor it achieved is in the progress lines and
-the last line; a pause of more than :data:`MAX_BATCH` samples (a stalled machine) also
-slows the stream down rather than bursting. Cost: about 1200 messages per simulated second
-on the paper's case (1000 Imu + 100 Odometry + 100 Clock); a reader that cannot keep up
-lowers the achieved factor, it loses nothing. Factors are accepted up to :data:`MAX_RTF`.
+Pacing (:class:`bridge_sim.pass_stream.Pacer`): a publishing thread sleeps until the next
+sample is due (at most every ``publish_period_s``, 1 ms) and publishes the samples whose
+time has come, so at 1 kHz and real time each sample leaves at its own millisecond (a
+best-effort reader of depth 5, as ``ros2 topic hz``, keeps up); an executor timer at 1 kHz
+cost more and woke late on a busy machine. The executor keeps the parameter services.
+
+Flow control (:class:`driveby_ros.pacing.AckGate`): the publishers are RELIABLE, KEEP_LAST
+``qos_depth``, and the node never has more than ``max_unacked`` Imu samples out that a
+reliable subscriber has not acknowledged: a subscriber process that stops acknowledging
+(stalled, starved of CPU) holds the stream back instead of being overrun by the writer's
+history. A subscriber acknowledges what its DDS layer received, not what its callbacks
+took: its own queue (reader depth) must hold the seconds its callbacks may lag, else the
+excess is lost there (and reported downstream as gaps). The achieved real-time factor is in
+the progress lines and the last line; a stall of more than :data:`MAX_BATCH` due samples
+also slows the stream down rather than bursting. Factors are accepted up to :data:`MAX_RTF`.
 """
 from __future__ import annotations
 
