@@ -16,8 +16,8 @@ documented lossless pace of the chain is about 5 on an idle 2-core machine, the 
 adds a subscriber), ``--scenario`` (default ``paper_8ms``: 5 s of 1 kHz samples per
 passage, so 100 passages take ~2 minutes at factor 4). Nothing is asserted: the exit code
 is 1 when a passage was lost or a node grew by 20 MB or more, so ``make bench`` shows it.
-Once bridge_sim_node has exited, the soak waits at most ``--linger`` s (default 30) for a
-new result: an estimator still waiting for passages that never come (lost) ends the run
+Once bridge_sim_node has exited, the soak waits at most ``--linger`` s (default 60) for a
+new result or diagnostics count: an estimator still waiting for passages that never come (lost) ends the run
 then, instead of at ``--timeout``. The simulator's achieved real-time factor is printed.
 """
 import argparse
@@ -41,7 +41,7 @@ def rss_mb(pid):
     return None
 
 
-def run(passes, rtf, scenario, timeout_s, linger_s=30.0):
+def run(passes, rtf, scenario, timeout_s, linger_s=60.0):
     """Run the soak; return a dict of figures."""
     import rclpy
     from driveby_bringup.local_graph import config_file, LocalGraph
@@ -105,8 +105,9 @@ def run(passes, rtf, scenario, timeout_s, linger_s=30.0):
                 spin(0.1)
                 now = time.monotonic()
                 if sim.returncode is not None:      # the simulator is done: results may stop
-                    if quiet_since is None or len(results) != seen:
-                        quiet_since, seen = now, len(results)
+                    progress = (len(results), estimated[0])
+                    if quiet_since is None or progress != seen:
+                        quiet_since, seen = now, progress
                     elif now - quiet_since > linger_s:
                         break
                 if now - last_sample >= 1.0:
@@ -144,7 +145,7 @@ def main(argv=None):
     parser.add_argument('--rtf', type=float, default=4.0)
     parser.add_argument('--scenario', default='paper_8ms')
     parser.add_argument('--timeout', type=float, default=1800.0, help='wall-clock limit, s')
-    parser.add_argument('--linger', type=float, default=30.0,
+    parser.add_argument('--linger', type=float, default=60.0,
                         help='wait for a new result after the simulator exited, s')
     args = parser.parse_args([] if argv is None else argv)
     f = run(args.passes, args.rtf, args.scenario, args.timeout, args.linger)
