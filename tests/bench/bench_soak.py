@@ -17,8 +17,9 @@ adds a subscriber), ``--scenario`` (default ``paper_8ms``: 5 s of 1 kHz samples 
 passage, so 100 passages take ~2 minutes at factor 4). Nothing is asserted: the exit code
 is 1 when a passage was lost or a node grew by 20 MB or more, so ``make bench`` shows it.
 Once bridge_sim_node has exited, the soak waits at most ``--linger`` s (default 60) for a
-new result or diagnostics count: an estimator still waiting for passages that never come (lost) ends the run
-then, instead of at ``--timeout``. The simulator's achieved real-time factor is printed.
+new result or diagnostics count: an estimator still waiting for passages that never come
+(lost) ends the run then, instead of at ``--timeout``. The simulator's achieved real-time
+factor is printed.
 """
 import argparse
 import json
@@ -100,7 +101,7 @@ def run(passes, rtf, scenario, timeout_s, linger_s=60.0):
             last_sample = 0.0
             deadline = t_start + timeout_s
             sim = graph.processes['bridge_sim_node']
-            quiet_since, seen = None, 0
+            quiet_since, seen = None, None
             while graph.processes[est].returncode is None and time.monotonic() < deadline:
                 spin(0.1)
                 now = time.monotonic()
