@@ -420,3 +420,20 @@ def test_accelerometer_names_are_checked():
     with pytest.raises(ConfigError, match='queue_s=2 needs input_rate_hz'):
         VehicleSensorNodeConfig(queue_s=2.0)
     assert VehicleSensorNodeConfig(queue_s=2.0, input_rate_hz=1000.0).depth == 2000
+
+
+@pytest.mark.dds
+def test_lag_behind_the_clock_is_measured_and_warned_once(ros_context, capfd):
+    rng = np.random.default_rng(6)
+    t, f, x, v = drive(400, rng)             # stamps near 1 s: far behind the system clock
+    graph = Graph(ros_context, {'use_sim_time': False}, f'vs{os.getpid()}l')
+    try:
+        feed(graph, t, f, x, v)              # 8 chunks, each processed apart
+        graph.node.process_pending()
+        lag_s = graph.node.lag_s
+        expected_s = time.time() - t[-1] * 1e-9
+    finally:
+        graph.close()
+    assert lag_s == pytest.approx(expected_s, abs=2.0)
+    err = capfd.readouterr().err
+    assert err.count('behind the clock') == 1, err       # throttled: one line, not eight
