@@ -15,10 +15,12 @@ through the models as one chunk (their output does not depend on the chunking) a
 serialised messages; a :data:`PUBLISH_PERIOD_S` tick publishes the queue spread evenly over
 the next period (:class:`driveby_ros.pacing.Spreader`), so each sample leaves close to its
 own time, not in bursts a best-effort reader of depth 5 would lose. Output lags input by up
-to two processing periods. The node cannot slow its input down (a real vehicle does not
-wait), so the queues are sized in time (``queue_s``, or ``qos_depth`` samples) and the
-acknowledgements of its publishers are watched (:class:`driveby_ros.pacing.AckGate`): more
-messages unacknowledged than the history holds gives a throttled warning.
+to two processing periods. Each publisher keeps at most half its history unacknowledged
+(:class:`driveby_ros.pacing.AckGate`): a reliable reader that stops acknowledging (its
+process stalled or busy) holds the output back in this node's queue, with a throttled
+warning, instead of being overrun by the writer's history; the queue drains once it
+acknowledges. The input cannot be slowed down (a real vehicle does not wait): its queue is
+sized in time (``queue_s``, or ``qos_depth`` samples) and its losses are measured.
 
 Stream checks (:class:`vehicle_sensor.stream_monitor.StreamMonitor`): the input rate is
 measured from the first ``rate_check_samples`` stamps (or given and checked: a mismatch over
@@ -129,29 +131,33 @@ class VehicleSensorNodeConfig:
 
 
 class _Output:
-    """A publisher with its queue of serialised messages, spread over the next period."""
+    """A publisher with its queue of serialised messages, spread and ack-gated."""
 
     def __init__(self, pub, depth: int):
         self.pub = pub
-        self.depth = depth
         self.queue = []
+        self.ready = 0          # released by the spreader, not published yet
         self.spread = Spreader(PROCESS_PERIOD_S)
-        self.gate = AckGate([pub], depth)
+        self.gate = AckGate([pub], max(1, depth // 2))
 
     def push(self, datas, now: float) -> None:
         self.queue.extend(datas)
         self.spread.push(len(datas), now)
 
     def publish_due(self, now: float) -> int:
-        """Publish what is due; return the messages not acknowledged beyond the history."""
-        n = min(self.spread.due(now), len(self.queue))
+        """Publish what is due; return the queue length while a reader holds it back."""
+        # look before publishing: what went out a tick ago had time to be acknowledged
+        if self.gate.in_flight and not self.gate.poll(0.0) and (
+                self.gate.in_flight >= self.gate.window):
+            return len(self.queue)
+        self.ready += self.spread.due(now)
+        n = min(self.ready, len(self.queue), self.gate.limit() - self.gate.sent)
         for data in self.queue[:n]:
             self.pub.publish(data)
         del self.queue[:n]
+        self.ready -= n
         self.gate.published(n)
-        if self.gate.in_flight * 2 >= self.depth:
-            self.gate.poll(0.0)
-        return max(self.gate.in_flight - self.depth, 0)
+        return 0
 
     def flush(self) -> None:
         self.publish_due(math.inf)
@@ -281,12 +287,12 @@ class VehicleSensorNode(Node):
         if now - self._processed_at >= PROCESS_PERIOD_S:
             self._processed_at = now
             self.process_pending()
-        over = max(out.publish_due(now) for out in self._outputs())
-        if over:
+        held = max(out.publish_due(now) for out in self._outputs())
+        if held:
             self.get_logger().warning(
-                f'a reliable subscriber of the sensor topics is behind: {over} messages more '
-                'than the history depth not acknowledged (it may lose samples; raise '
-                'qos_depth or queue_s)', throttle_duration_sec=THROTTLE_S)
+                f'a reliable subscriber of the sensor topics is behind: {held} messages held '
+                'back until it acknowledges (the output lags; nothing is dropped)',
+                throttle_duration_sec=THROTTLE_S)
 
     def _outputs(self):
         return [s.out for s in self.streams] + [self._odom_out]
