@@ -437,3 +437,28 @@ def test_lag_behind_the_clock_is_measured_and_warned_once(ros_context, capfd):
     assert lag_s == pytest.approx(expected_s, abs=2.0)
     err = capfd.readouterr().err
     assert err.count('behind the clock') == 1, err       # throttled: one line, not eight
+
+
+class _FakeWriter:
+    def __init__(self):
+        self.sent, self.acked = [], False
+
+    def publish(self, data):
+        self.sent.append(data)
+
+    def wait_for_all_acked(self, _timeout):
+        return self.acked
+
+
+def test_output_is_held_while_a_reader_does_not_acknowledge_and_then_drained():
+    from vehicle_sensor.node import _Output
+    writer = _FakeWriter()
+    out = _Output(writer, depth=10)              # at most 5 unacknowledged
+    out.push(list(range(8)), now=0.0)
+    assert out.publish_due(1.0) == 0 and writer.sent == [0, 1, 2, 3, 4]
+    assert out.publish_due(1.1) == 3 and len(writer.sent) == 5      # held, nothing dropped
+    writer.acked = True
+    assert out.publish_due(1.2) == 0 and writer.sent == list(range(8))
+    out.push([8, 9], now=2.0)
+    out.flush()
+    assert writer.sent == list(range(10)) and not out.queue
