@@ -218,7 +218,14 @@ def main():
             print(f'  baseline: git show {BASELINE_COMMIT} failed; no ratio')
             print(f'highest lossless real_time_factor: current {current:g}')
             return 0
-        baseline, cpu_baseline = series('baseline', script)
+        from driveby_bringup.local_graph import GraphError
+        try:
+            baseline, cpu_baseline = series('baseline', script)
+        except GraphError as exc:       # the old module no longer imports in this tree
+            print(f'  baseline ({BASELINE_COMMIT}) does not run here: '
+                  f'{str(exc).splitlines()[-1]}; no ratio')
+            print(f'highest lossless real_time_factor: current {current:g}')
+            return 0
     ratio = current / baseline if baseline else float('inf')
     print(f'highest lossless real_time_factor tried: current {current:g} (of at most '
           f'{RTFS["current"][-1]:g}), baseline ({BASELINE_COMMIT}) {baseline:g}: ratio '
