@@ -194,19 +194,20 @@ class Arrivals:
 
     def rate_hz(self, start_s, stop_s, slice_s):
         """
-        90th percentile over ``slice_s`` slices of ``[start_s, stop_s)`` of arrivals per s.
+        Most common count over ``slice_s`` slices of ``[start_s, stop_s)``, per second.
 
-        A best-effort reader of depth 5 loses what arrives while it is descheduled, which
-        on a busy machine (other processes on both cores) is part of most slices: lost
-        messages only lower a slice's count, and no slice can count more than the stream
-        sent (a catch-up burst beyond 5 is lost too), so a high percentile is the stream's
-        rate as long as some slices had the reader running. A stream in bursts (10 every
-        10 ms) cannot reach its rate in any slice: at most 5 of each burst arrive.
+        A best-effort reader of depth 5 loses what arrives while it is descheduled (on a
+        busy machine, part of some slices: counts below the rate), and a publisher that was
+        itself late catches up (counts above it); a slice with neither counts the stream's
+        pace exactly (+/- 1 at its edges), so the most common count is the rate while most
+        slices are clean. A stream in bursts (10 every 10 ms) cannot reach its rate in any
+        slice: at most 5 of each burst arrive.
         """
         t = np.asarray(self.times)
         edges = np.arange(start_s, stop_s + 1e-9, slice_s)
         counts = np.histogram(t, bins=edges)[0]
-        return float(np.percentile(counts, 90, method='lower')) / slice_s
+        values, occurrences = np.unique(counts, return_counts=True)
+        return float(values[np.argmax(occurrences)]) / slice_s
 
 
 def _start_sensor(graph):

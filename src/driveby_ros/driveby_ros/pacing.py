@@ -11,7 +11,7 @@ time and not in bursts that a best-effort reader of depth 5 (``ros2 topic hz``) 
 """
 from __future__ import annotations
 
-from typing import Sequence
+from typing import Optional, Sequence
 
 
 class AckGate:
@@ -133,10 +133,24 @@ class Spreader:
         """Items pushed and not released yet."""
         return self._queued
 
-    def push(self, n: int, now_s: float) -> None:
-        """Queue ``n`` items, spread evenly over ``(now_s, now_s + period_s]``."""
+    def push(self, n: int, now_s: float, period_s: Optional[float] = None) -> None:
+        """
+        Queue ``n`` items, spread evenly over ``(now_s, now_s + period)``.
+
+        Parameters
+        ----------
+        n : int
+            Number of items.
+        now_s : float
+            Wall time of the push, s.
+        period_s : float, optional
+            Span of this push, s (e.g. the time since the previous push, so that the output
+            keeps the input's pace); default the spreader's period.
+
+        """
+        period = self.period_s if period_s is None or not period_s > 0.0 else period_s
         if n > 0:
-            self._slots.append([float(now_s), float(now_s) + self.period_s, int(n), int(n)])
+            self._slots.append([float(now_s), float(now_s) + period, int(n), int(n)])
             self._queued += int(n)
 
     def due(self, now_s: float) -> int:

@@ -137,12 +137,16 @@ class _Output:
         self.pub = pub
         self.queue = []
         self.ready = 0          # released by the spreader, not published yet
+        self.pushed_at = -math.inf
         self.spread = Spreader(PROCESS_PERIOD_S)
         self.gate = AckGate([pub], max(1, depth // 2))
 
     def push(self, datas, now: float) -> None:
+        # over the time since the last push: the output keeps the input's pace
+        span = min(max(now - self.pushed_at, 0.5 * PROCESS_PERIOD_S), 2.0 * PROCESS_PERIOD_S)
+        self.pushed_at = now
         self.queue.extend(datas)
-        self.spread.push(len(datas), now)
+        self.spread.push(len(datas), now, span)
 
     def publish_due(self, now: float) -> int:
         """Publish what is due; return the queue length while a reader holds it back."""
