@@ -12,6 +12,7 @@ from modeshape_estimator.passage import extract_passages
 from modeshape_estimator.pipeline import estimate, EstimatorConfig
 from modeshape_estimator.reference import fe_reference, simply_supported_reference
 from modeshape_estimator.result import EstimationResult
+import numpy as np
 import pytest
 from driveby_common import drive_bag as db
 
@@ -54,7 +55,10 @@ def test_recorded_passage_replays_to_the_estimate_of_the_same_passage(drive, tmp
     assert code == 0, err
     got = EstimationResult.from_json((tmp_path / 'r.json').read_text())
     config = EstimatorConfig(bridge_length_m=30.0)
-    passages = extract_passages(a.imu_t_ns, a.imu_f_m_s2, a.odom_t_ns, a.odom_x_m,
+    # the bag holds the sensor's three axes (x, y zero): replay takes vertical from gravity
+    f_xyz = np.column_stack([np.zeros_like(a.imu_f_m_s2), np.zeros_like(a.imu_f_m_s2),
+                             a.imu_f_m_s2])
+    passages = extract_passages(a.imu_t_ns, f_xyz, a.odom_t_ns, a.odom_x_m,
                                 a.odom_v_m_s, bridge_length_m=30.0, config=config.passage,
                                 source=str(bag))
     assert len(passages) == 1 and passages[0].ok

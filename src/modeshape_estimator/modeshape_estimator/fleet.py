@@ -186,7 +186,7 @@ def replay_bag(path: Any, args: Any, config: Any, *,
     from .pipeline import estimate
     rec = drive_bag.read_drive(path, imu_topic=args.imu_topic, odom_topic=args.odom_topic)
     length_m, config, reference, ref_name = _bag_config(rec, path, args, config)
-    passages = extract_passages(rec.imu_t_ns, rec.imu_z, rec.odom_t_ns, rec.odom_x_m,
+    passages = extract_passages(rec.imu_t_ns, rec.imu_f, rec.odom_t_ns, rec.odom_x_m,
                                 rec.odom_v_m_s, bridge_length_m=length_m,
                                 config=config.passage, source=str(path))
     notes = [f'{path}: {rec.imu_t_ns.size} Imu samples at {rec.imu_rate_hz:.6g} Hz, '

@@ -37,8 +37,12 @@ def test_yaml_declares_every_parameter_with_its_default():
     assert set(values) == set(specs)
     for name, value in values.items():
         # ROS parameters are typed: a double written as 1000 would be rejected
+        kind = specs[name].kind
+        if kind.endswith('[]'):
+            assert isinstance(value, list), name
+            value, kind = value[0], kind[:-2]
         assert type(value) is {'float': float, 'int': int, 'bool': bool,
-                               'str': str}[specs[name].kind], name
+                               'str': str}[kind], name
     assert build_config(VehicleSensorNodeConfig, values) == VehicleSensorNodeConfig()
 
 
@@ -58,7 +62,7 @@ OVERRIDES = {
 class Graph:
     """A feeder publishing simulator topics, the node under test, and a recorder."""
 
-    def __init__(self, ctx, overrides, tag):
+    def __init__(self, ctx, overrides, tag, names=('',)):
         from nav_msgs.msg import Odometry
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.node import Node
@@ -67,9 +71,12 @@ class Graph:
 
         from driveby_ros.qos import drive_qos as sensor_qos
         from vehicle_sensor.node import VehicleSensorNode
+        from vehicle_sensor.sensor_topics import imu_topic
 
-        topics = {t: f'/{tag}{t}' for t in ('/bridge_sim/imu', '/bridge_sim/odom',
-                                            '/vehicle/imu', '/vehicle/odom')}
+        imu_in = [imu_topic('/bridge_sim', n) for n in names]
+        imu_out = [imu_topic('/vehicle', n) for n in names]
+        names_all = imu_in + imu_out + ['/bridge_sim/odom', '/vehicle/odom']
+        topics = {t: f'/{tag}{t}' for t in names_all}
         remaps = ['--ros-args'] + sum((['-r', f'{a}:={b}'] for a, b in topics.items()), [])
         qos = sensor_qos(1000)
         self.node = VehicleSensorNode(
@@ -77,19 +84,21 @@ class Graph:
             parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
         self.node.start(qos)
         self.aux = Node('feeder_recorder', context=ctx)
-        self.imu_pub = self.aux.create_publisher(Imu, topics['/bridge_sim/imu'], qos)
+        self.imu_pubs = [self.aux.create_publisher(Imu, topics[t], qos) for t in imu_in]
+        self.imu_pub = self.imu_pubs[0]
         self.odom_pub = self.aux.create_publisher(Odometry, topics['/bridge_sim/odom'], qos)
-        self.imu_out, self.odom_out = [], []
-        self.aux.create_subscription(Imu, topics['/vehicle/imu'], self.imu_out.append, qos)
+        self.imu_outs = [[] for _ in names]
+        self.imu_out, self.odom_out = self.imu_outs[0], []
+        for topic, out in zip(imu_out, self.imu_outs):
+            self.aux.create_subscription(Imu, topics[topic], out.append, qos)
         self.aux.create_subscription(Odometry, topics['/vehicle/odom'], self.odom_out.append,
                                      qos)
         self.executor = SingleThreadedExecutor(context=ctx)
         self.executor.add_node(self.node)
         self.executor.add_node(self.aux)
-        self.spin_until(lambda: (self.imu_pub.get_subscription_count() == 1
-                                 and self.odom_pub.get_subscription_count() == 1
-                                 and self.node._imu_pub.get_subscription_count() == 1
-                                 and self.node._odom_pub.get_subscription_count() == 1))
+        writers = [s.out.pub for s in self.node.streams] + [self.node._odom_out.pub]
+        self.spin_until(lambda: all(p.get_subscription_count() == 1
+                                    for p in self.imu_pubs + [self.odom_pub] + writers))
 
     def spin_until(self, done, timeout_s=10.0):
         deadline = time.monotonic() + timeout_s
@@ -112,8 +121,13 @@ def feed(graph, t_ns, f, x, v, batch=50):
             graph.imu_pub.publish(imu_msg(int(t_ns[i]), float(f[i]), 'sim'))
             graph.odom_pub.publish(odom_msg(int(t_ns[i]), float(x[i]), float(v[i])))
         last = int(t_ns[stop - 1])
-        graph.spin_until(lambda: graph.node._last_imu_ns == last
-                         and graph.node._last_odom_ns == last)
+        graph.spin_until(lambda: last_imu_ns(graph.node) == last
+                         and graph.node._odom_monitor.last_ns == last)
+
+
+def last_imu_ns(node):
+    """Newest accepted stamp of the node's (first) Imu input stream."""
+    return node.streams[0].monitor.last_ns
 
 
 def drive(n, rng):
@@ -173,11 +187,11 @@ def test_node_warns_on_gaps_and_drops_stale_stamps(ros_context):
     try:
         feed(graph, t[keep], f[keep], x[keep], v[keep])
         assert graph.node.gaps == 1
-        n_before = graph.node._accel._inputs
+        n_before = graph.node.streams[0].accel._inputs
         graph.imu_pub.publish(imu_msg(int(t[5]), 9.81))      # goes backwards: dropped
         graph.imu_pub.publish(imu_msg(int(t[-1]) + 500_000, 9.81))
-        graph.spin_until(lambda: graph.node._last_imu_ns == int(t[-1]) + 500_000)
-        assert graph.node._accel._inputs == n_before + 1
+        graph.spin_until(lambda: last_imu_ns(graph.node) == int(t[-1]) + 500_000)
+        assert graph.node.streams[0].accel._inputs == n_before + 1
         # run-time reconfiguration is checked against the measured input rate
         from rclpy.parameter import Parameter
         bad = graph.node.set_parameters([Parameter('accelerometer.output_rate_hz',
@@ -185,7 +199,7 @@ def test_node_warns_on_gaps_and_drops_stale_stamps(ros_context):
         assert not bad.successful and '2000 Hz / output rate 1500 Hz' in bad.reason
         ok = graph.node.set_parameters([Parameter('accelerometer.output_rate_hz',
                                                   value=500.0)])[0]
-        assert ok.successful and graph.node._accel.decimation == 4
+        assert ok.successful and graph.node.streams[0].accel.decimation == 4
     finally:
         graph.close()
 
@@ -282,7 +296,7 @@ def test_reconfiguration_applies_to_samples_received_after_it(ros_context):
         feed(graph, t[:100], f[:100], x[:100], v[:100])
         # received but not processed yet when the parameter changes: the old model's
         for i in range(100, 200):
-            graph.node._imu_raw.append(serialize_message(imu_msg(int(t[i]), float(f[i]))))
+            graph.node.streams[0].raw.append(serialize_message(imu_msg(int(t[i]), float(f[i]))))
         result = graph.node.set_parameters([Parameter('accelerometer.bias_ug', value=-800.0)])
         assert result[0].successful
         new_cfg = graph.node.config.accelerometer
@@ -332,3 +346,119 @@ def test_executable_exits_with_code_1_on_rate_mismatch(ros_context):
             proc.wait()
     assert proc.returncode == 1
     assert 'input_rate_hz=4000 Hz but /bridge_sim/imu stamps give 2000 Hz' in out
+
+
+@pytest.mark.dds
+def test_a_drive_played_again_starts_a_new_stream_with_one_warning(ros_context, capfd):
+    from driveby_ros.convert import imu_arrays
+
+    rng = np.random.default_rng(4)
+    t, f, x, v = drive(600, rng)                 # 0.3 s of drive
+    graph = Graph(ros_context, dict(OVERRIDES, jump_back_s=0.1), f'vs{os.getpid()}j')
+    try:
+        n_first = Accelerometer(graph.node.config.accelerometer, FS_IN, seed=7).process(
+            t, f)[0].size
+        feed(graph, t, f, x, v)
+        graph.spin_until(lambda: len(graph.imu_out) == n_first)
+        feed(graph, t, f, x, v)                  # the same drive again: sim time jumps back
+        graph.spin_until(lambda: len(graph.imu_out) == 2 * n_first)
+        graph.executor.spin_once(timeout_sec=0.2)
+        t_got, f_got = imu_arrays(graph.imu_out)
+        # the models restarted as for a new drive: the same output twice
+        assert t_got.size == 2 * n_first
+        assert np.array_equal(t_got[:n_first], t_got[n_first:])
+        assert np.array_equal(f_got[:n_first], f_got[n_first:])
+        t_o = np.array([m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
+                        for m in graph.odom_out])
+        half = t_o.size // 2
+        assert t_o.size % 2 == 0 and np.array_equal(t_o[:half], t_o[half:])
+        assert graph.node.streams[0].monitor.streams == 2 and graph.node.gaps == 0
+    finally:
+        graph.close()
+    err = capfd.readouterr().err
+    assert err.count('a new stream') == 2, err           # one line for Imu, one for odom
+    assert 'sample dropped' not in err
+
+
+@pytest.mark.dds
+def test_each_named_accelerometer_has_its_stream_frame_and_seed(ros_context):
+    from driveby_ros.convert import imu_arrays, imu_msg
+
+    rng = np.random.default_rng(5)
+    t, f, x, v = drive(800, rng)
+    forces = (f, f + 0.3 * np.cos(t * 1e-9))
+    names = ('front', 'rear')
+    overrides = dict(OVERRIDES, accelerometers=list(names))
+    graph = Graph(ros_context, overrides, f'vs{os.getpid()}m', names=names)
+    try:
+        cfg = graph.node.config
+        expected = [Accelerometer(cfg.accelerometer, FS_IN, seed=7 + k).process(t, fk)
+                    for k, fk in enumerate(forces)]
+        for i in range(t.size):
+            for pub, fk in zip(graph.imu_pubs, forces):
+                pub.publish(imu_msg(int(t[i]), float(fk[i]), 'sim'))
+            if i % 50 == 49:
+                graph.spin_until(lambda: all(s.monitor.last_ns == int(t[i])
+                                             for s in graph.node.streams))
+        graph.spin_until(lambda: all(len(out) == e[0].size
+                                     for out, e in zip(graph.imu_outs, expected)))
+        for name, out, (t_exp, f_exp) in zip(names, graph.imu_outs, expected):
+            t_got, f_got = imu_arrays(out)
+            assert np.array_equal(t_got, t_exp) and np.array_equal(f_got, f_exp), name
+            assert {m.header.frame_id for m in out} == {name}
+        assert not np.array_equal(expected[0][1][:100] - forces[0][:200:2],
+                                  expected[1][1][:100] - forces[1][:200:2])   # own noise
+    finally:
+        graph.close()
+
+
+def test_accelerometer_names_are_checked():
+    with pytest.raises(ConfigError, match='accelerometers'):
+        VehicleSensorNodeConfig(accelerometers=('front', 'front'))
+    with pytest.raises(ConfigError, match='accelerometers'):
+        VehicleSensorNodeConfig(accelerometers=('', 'rear'))
+    with pytest.raises(ConfigError, match='queue_s=2 needs input_rate_hz'):
+        VehicleSensorNodeConfig(queue_s=2.0)
+    assert VehicleSensorNodeConfig(queue_s=2.0, input_rate_hz=1000.0).depth == 2000
+
+
+@pytest.mark.dds
+def test_lag_behind_the_clock_is_measured_and_warned_once(ros_context, capfd):
+    rng = np.random.default_rng(6)
+    t, f, x, v = drive(400, rng)             # stamps near 1 s: far behind the system clock
+    graph = Graph(ros_context, {'use_sim_time': False}, f'vs{os.getpid()}l')
+    try:
+        feed(graph, t, f, x, v)              # 8 chunks, each processed apart
+        graph.node.process_pending()
+        lag_s = graph.node.lag_s
+        expected_s = time.time() - t[-1] * 1e-9
+    finally:
+        graph.close()
+    assert lag_s == pytest.approx(expected_s, abs=2.0)
+    err = capfd.readouterr().err
+    assert err.count('behind the clock') == 1, err       # throttled: one line, not eight
+
+
+class _FakeWriter:
+    def __init__(self):
+        self.sent, self.acked = [], False
+
+    def publish(self, data):
+        self.sent.append(data)
+
+    def wait_for_all_acked(self, _timeout):
+        return self.acked
+
+
+def test_output_is_held_while_a_reader_does_not_acknowledge_and_then_drained():
+    from vehicle_sensor.node import _Output
+    writer = _FakeWriter()
+    out = _Output(writer, depth=10)              # at most 5 unacknowledged
+    out.push(list(range(8)), now=0.0)
+    assert out.publish_due(1.0) == 0 and writer.sent == [0, 1, 2, 3, 4]
+    assert out.publish_due(1.1) == 3 and len(writer.sent) == 5      # held, nothing dropped
+    writer.acked = True
+    assert out.publish_due(1.2) == 0 and writer.sent == list(range(8))
+    out.push([8, 9], now=2.0)
+    out.flush()
+    assert writer.sent == list(range(10)) and not out.queue
