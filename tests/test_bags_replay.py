@@ -37,6 +37,11 @@ def drive(tmp_path_factory):
     return scenario, sensor, arrays, bag
 
 
+def _three_axes(f_z):
+    """The sensor's three axes as a bag holds them (x, y zero): replay finds vertical from g."""
+    return np.column_stack([np.zeros_like(f_z), np.zeros_like(f_z), f_z])
+
+
 def test_recorded_passage_replays_to_the_estimate_of_the_same_passage(drive, tmp_path):
     """Node path: messages as received (rclpy bytes) -> record_passage -> replay == estimate."""
     from rclpy.serialization import serialize_message
@@ -55,10 +60,7 @@ def test_recorded_passage_replays_to_the_estimate_of_the_same_passage(drive, tmp
     assert code == 0, err
     got = EstimationResult.from_json((tmp_path / 'r.json').read_text())
     config = EstimatorConfig(bridge_length_m=30.0)
-    # the bag holds the sensor's three axes (x, y zero): replay takes vertical from gravity
-    f_xyz = np.column_stack([np.zeros_like(a.imu_f_m_s2), np.zeros_like(a.imu_f_m_s2),
-                             a.imu_f_m_s2])
-    passages = extract_passages(a.imu_t_ns, f_xyz, a.odom_t_ns, a.odom_x_m,
+    passages = extract_passages(a.imu_t_ns, _three_axes(a.imu_f_m_s2), a.odom_t_ns, a.odom_x_m,
                                 a.odom_v_m_s, bridge_length_m=30.0, config=config.passage,
                                 source=str(bag))
     assert len(passages) == 1 and passages[0].ok
@@ -77,7 +79,7 @@ def test_simulated_bag_needs_no_flags(drive, tmp_path):
     got = EstimationResult.from_json((tmp_path / 'r.json').read_text())
     assert got.passage.bridge_length_m == scenario.bridge.length_m
     config = EstimatorConfig(bridge_length_m=scenario.bridge.length_m)
-    passage = extract_passages(a.imu_t_ns, a.imu_f_m_s2, a.odom_t_ns, a.odom_x_m,
+    passage = extract_passages(a.imu_t_ns, _three_axes(a.imu_f_m_s2), a.odom_t_ns, a.odom_x_m,
                                a.odom_v_m_s, bridge_length_m=30.0, source=str(bag))[0]
     want = estimate(passage, config, fe_reference(scenario, config.modes))
     assert got.to_dict() == json.loads(want.to_json())

@@ -67,12 +67,13 @@ def test_changing_rtf_keeps_sim_time_continuous():
 
 
 def test_pass_stream_stamps_rates_and_message_budget():
-    from bridge_sim.pass_stream import messages_per_sim_second, pass_stream
+    from bridge_sim.pass_stream import messages_per_sim_second, pass_stream, SensorTrace
     n = 5001
     time_s = np.arange(n) * 1e-3
+    force = 9.81 + np.sin(time_s)
     result = SimpleNamespace(time_s=time_s, chainage_m=(2.0 * time_s - 5.0)[:, None],
-                             speed_m_s=np.full(n, 2.0),
-                             specific_force_m_s2=9.81 + np.sin(time_s))
+                             speed_m_s=np.full(n, 2.0), specific_force_m_s2=force,
+                             sensors=(SensorTrace('', 'body', 2.0 * time_s - 5.0, force),))
     s = pass_stream(result, t0_ns=3_000_000_000, odom_rate_hz=100.0, clock_rate_hz=50.0,
                     length_m=30.0)
     np.testing.assert_array_equal(s.t_ns, 3_000_000_000 + DT_NS * np.arange(n))

@@ -10,7 +10,7 @@ import io
 import math
 
 from driveby_studies import sweep, sweep_cli, sweep_report
-from driveby_studies.engine import dask_client
+from driveby_common.engine import dask_client
 import pytest
 
 L_M, EI_NM2, M_KG_M = 30.0, 27.5e9 * 0.175, 1000.0

@@ -65,7 +65,7 @@ def pass_stream(result, *, t0_ns: int, odom_rate_hz: float, clock_rate_hz: float
     ----------
     result : SimulationResult
         ``time_s (N,)``, ``chainage_m (N, axles)``, ``speed_m_s``, the sensor traces
-        (:func:`sensor_traces`).
+        (``result.sensors``).
     t0_ns : int
         Sim-time stamp given to ``result.time_s == 0``, ns.
     odom_rate_hz, clock_rate_hz : float

@@ -1,10 +1,11 @@
 """
-Typed ROS 2 parameters declared from frozen configuration dataclasses.
+Typed configuration: frozen dataclasses whose fields carry their description and range.
 
-Every node of the project keeps its configuration in a frozen dataclass whose fields carry
-their own documentation and limits. This module turns such a class into ROS parameters with
-descriptors, validates values against the limits, and renders the parameters as a Markdown
-table for the README. It is the one place where that mapping lives.
+Every algorithm and node of the project keeps its configuration in a frozen dataclass whose
+fields carry their own documentation and limits. This module validates values against the
+limits, builds configs from flat or nested mappings (YAML, ROS parameters), and renders the
+fields as a Markdown table for the README; :mod:`driveby_ros.params` declares the same
+fields as ROS parameters. It is the one place where that mapping lives.
 
 Declaring a configuration class
 -------------------------------

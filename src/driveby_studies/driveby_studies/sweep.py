@@ -8,7 +8,7 @@ path as the ``simulate`` command), cuts the passages, estimates them (one pass:
 ``pipeline.estimate``; several: the many-passage ``multipass.combine_passages``) and
 scores the result against the FE modes of the scenario: one flat row of parameters and
 figures. :func:`run_sweep` maps :func:`run_case` over the cases with
-:func:`driveby_studies.engine.map_cases`, serially or on Dask; a case is a handful of
+:func:`driveby_common.engine.map_cases`, serially or on Dask; a case is a handful of
 numbers and a row a few dozen, so a worker holds one drive at a time. A drive that cannot
 be estimated is a row with its status and reason, not a stopped sweep.
 """
@@ -328,7 +328,7 @@ def run_sweep(cases: Sequence[DriveCase], *, client: Any = None,
     cases : sequence of DriveCase
         The drives.
     client, workers, scheduler
-        Where to run (:func:`driveby_studies.engine.map_cases`); none: serially here.
+        Where to run (:func:`driveby_common.engine.map_cases`); none: serially here.
     progress : bool or file-like
         Progress bar over the drives.
     batch : int

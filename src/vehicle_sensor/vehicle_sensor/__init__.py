@@ -1,1 +1,1 @@
-"""Sensor models and drive recordings of an instrumented vehicle."""
+"""Sensor models of the instrumented vehicle (accelerometer, position) and its node."""
