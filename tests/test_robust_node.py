@@ -164,6 +164,34 @@ def test_input_bag_is_written_before_estimation(live, tmp_path, monkeypatch):
                                                         'shapes.png', 'spectrum.png']
 
 
+def test_further_accelerometers_are_recorded_in_the_passage_bag(live, tmp_path):
+    """Every stream named in record_accelerometers lands in the input bag, same window."""
+    from rclpy.parameter import Parameter as P
+    t, f, ot, ox, ov = synthetic_drive()
+    n = live([Parameter('output_dir', value=str(tmp_path / 'out')),
+              P('record_accelerometers', value=['axle_front', 'axle_rear'])])
+    on_axle = {name: n.node._recorder(n.node._raw_extra[f'/vehicle/{name}/imu'])
+               for name in ('axle_front', 'axle_rear')}
+    for k, (name, record) in enumerate(on_axle.items()):
+        for data in db.encode_imu(t, f + k + 1.0):      # each axle's own signal
+            record(data)
+    n.send(t, f, ot, ox, ov)
+    n.settle(1)
+    bag = tmp_path / 'out' / 'passage_000' / 'input_bag'
+    rec = db.read_drive(bag)
+    for k, name in enumerate(on_axle):
+        stream = rec.imu_streams[f'/vehicle/{name}/imu']
+        # the same stamps as the estimated stream, and each axle's own values
+        np.testing.assert_array_equal(stream.t_ns, rec.imu_t_ns)
+        np.testing.assert_array_equal(stream.f_m_s2[:, 2], rec.imu_z + k + 1.0)
+
+
+def test_bad_accelerometer_name_to_record_is_refused():
+    from modeshape_estimator.errors import ConfigError
+    with pytest.raises(ConfigError, match="record_accelerometers=.*'front axle'"):
+        node_mod.EstimatorNodeConfig(record_accelerometers=('front axle',))
+
+
 def test_crash_while_writing_leaves_no_file_under_the_final_name(live, tmp_path, monkeypatch):
     def crash(result, path):
         Path(path).write_bytes(b'\x89PNG half')

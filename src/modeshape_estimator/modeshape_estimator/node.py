@@ -32,7 +32,7 @@ passage, so the last crossing of a recording is estimated without waiting for a 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from enum import StrEnum
+from driveby_common.kinds import StrEnum
 import math
 import sys
 import threading
@@ -60,7 +60,8 @@ from modeshape_estimator.passage import LiveStream, Passage, PassageBuffer
 from modeshape_estimator.pipeline import EstimatorConfig, estimate, make_passage_buffer
 from modeshape_estimator.reference import fe_reference, simply_supported_reference
 from modeshape_estimator.worker import EstimationWorker
-from driveby_common import drive_bag  # noqa: F401 - tests patch drive_bag.record_passage here
+from driveby_common import drive_bag  # tests patch drive_bag.record_passage here
+from driveby_common.bag.topics import imu_stream_topic, IMU_TYPE
 from driveby_ros.convert import odom_sample, stamp_to_ns
 from driveby_ros.runtime import run_node
 from driveby_common.config import check_fields, param
@@ -97,9 +98,18 @@ class EstimatorNodeConfig:
     marker_frame_id: str = param('bridge', 'frame_id of ~/mode_shapes', read_only=True)
     bag_storage: str = param('mcap', 'Storage of the recorded passage bags',
                              choices=('mcap', 'sqlite3'))
+    record_accelerometers: Tuple[str, ...] = param(
+        ('',), 'Further accelerometers recorded in each passage input bag (with output_dir): '
+        '/vehicle/NAME/imu for each NAME; [\'\'] = only the estimated IMU topic',
+        read_only=True)
 
     def __post_init__(self):
         check_fields(self, ConfigError)
+        try:
+            [imu_stream_topic(name) for name in self.record_accelerometers if name]
+        except drive_bag.DriveBagError as exc:
+            msg = f'record_accelerometers={list(self.record_accelerometers)!r}: {exc}'
+            raise ConfigError(msg) from None
         kind = self.reference.split(':', 1)[0]
         if kind not in ('none', 'simply_supported', 'scenario') or (
                 kind == 'scenario' and not self.reference[len('scenario:'):]):
@@ -199,7 +209,7 @@ class Job(NamedTuple):
     """One passage for the worker, with the settings it was cut under."""
 
     passage: Passage
-    raw: Optional[tuple]            # (imu, odom) raw messages of the record, or None
+    raw: Optional[tuple]            # (imu, odom, extra) raw messages of the record, or None
     estimator_config: EstimatorConfig
     node_config: EstimatorNodeConfig
     reference: object
@@ -251,6 +261,8 @@ class ModeShapeEstimatorNode(Node):
         self._stream = LiveStream(self._new_buffer)
         self._imu_in, self._odom_in = [], []
         self._raw_imu, self._raw_odom = RawLog(), RawLog()
+        self._raw_extra = {imu_stream_topic(name): RawLog()
+                           for name in self.config.record_accelerometers if name}
         self._last_imu_wall = None
         self._worker = EstimationWorker(self._process, on_failure=self._job_failed,
                                         on_dropped=self._job_dropped, on_done=self._job_done,
@@ -292,6 +304,9 @@ class ModeShapeEstimatorNode(Node):
                                                  raw=True)
         self._odom_sub = self.create_subscription(Odometry, '/vehicle/odom', self._on_odom,
                                                   qos, raw=True)
+        self._extra_subs = [self.create_subscription(Imu, topic, self._recorder(log), qos,
+                                                     raw=True)
+                            for topic, log in self._raw_extra.items()]
         self.create_timer(self.config.feed_period_s, self._feed, clock=steady)
         self.create_timer(self.config.diagnostics_period_s, self._publish_diagnostics,
                           clock=steady)
@@ -331,6 +346,14 @@ class ModeShapeEstimatorNode(Node):
         self._last_imu_wall = time.monotonic()
         if self.config.output_dir:
             self._raw_imu.append(self._recv_ns(), data, t_ns)
+
+    def _recorder(self, log: RawLog):
+        """Return the callback that keeps a further accelerometer's messages for the bag."""
+        def on_message(data: bytes) -> None:
+            if self.config.output_dir:
+                log.append(self._recv_ns(), data, stamp_to_ns(
+                    deserialize_message(data, Imu).header.stamp))
+        return on_message
 
     def _on_odom(self, data: bytes) -> None:
         t_ns, x, v = odom_sample(deserialize_message(data, Odometry))
@@ -380,17 +403,18 @@ class ModeShapeEstimatorNode(Node):
         return res.passages, res.epochs
 
     def _trim_raw(self) -> None:
+        logs = (self._raw_imu, self._raw_odom, *self._raw_extra.values())
         if not self.config.output_dir:
-            self._raw_imu.clear()
-            self._raw_odom.clear()
+            for log in logs:
+                log.clear()
             return
         last = self._raw_imu.last_stamp_ns()
         if self._buffer.state in ('on', 'after', 'partial') or last is None:
             return
         margin_s = self._buffer.config.max_margin_s
         keep_from = last - int((margin_s + 1.0) * 1e9)
-        self._raw_imu.trim_before(keep_from)
-        self._raw_odom.trim_before(keep_from)
+        for log in logs:
+            log.trim_before(keep_from)
 
     def _dispatch(self, passage: Passage, age: int = 0) -> None:
         """Hand a complete passage to the worker (``age``: streams since it was cut)."""
@@ -403,7 +427,9 @@ class ModeShapeEstimatorNode(Node):
         if self.config.output_dir:
             t0, t1 = raw_window(passage)
             raw = (self._raw_imu.window(t0, t1, epoch=self._raw_imu.epoch - age),
-                   self._raw_odom.window(t0, t1, epoch=self._raw_odom.epoch - age))
+                   self._raw_odom.window(t0, t1, epoch=self._raw_odom.epoch - age),
+                   [(topic, IMU_TYPE, log.window(t0, t1, epoch=log.epoch - age))
+                    for topic, log in self._raw_extra.items()])
         self._completed += 1
         self.get_logger().info(
             f'passage {passage.index}: {passage.samples} samples on the bridge at '
@@ -424,7 +450,7 @@ class ModeShapeEstimatorNode(Node):
             outputs.write_input(folder, job.raw[0], job.raw[1],
                                 imu_topic=self._imu_sub.topic_name,
                                 odom_topic=self._odom_sub.topic_name,
-                                storage=node_cfg.bag_storage)
+                                storage=node_cfg.bag_storage, extra=job.raw[2])
         result = estimate(passage, job.estimator_config, job.reference)
         self._last_error = ''       # this passage is estimated: an older error is history
         self._result_pub.publish(String(data=result.to_json()))

@@ -197,7 +197,7 @@ class PassageOutputs:
             return False
 
     def write_input(self, folder: Path, imu: Sequence, odom: Sequence, *, imu_topic: str,
-                    odom_topic: str, storage: str) -> bool:
+                    odom_topic: str, storage: str, extra: Sequence = ()) -> bool:
         """
         Record the raw messages of a passage as ``folder/input_bag``.
 
@@ -211,6 +211,8 @@ class PassageOutputs:
             Topic names to record them under.
         storage : str
             ``mcap`` or ``sqlite3``.
+        extra : sequence of (topic, msgtype, sequence of (int, bytes))
+            Further streams of the passage (other accelerometers), recorded as they are.
 
         Returns
         -------
@@ -220,7 +222,7 @@ class PassageOutputs:
         """
         return self._write('input bag', lambda: drive_bag.record_passage(
             folder / 'input_bag', imu, odom, imu_topic=imu_topic, odom_topic=odom_topic,
-            storage=storage, overwrite=True))
+            storage=storage, extra=extra, overwrite=True))
 
     def write_result(self, folder: Path, result) -> bool:
         """

@@ -9,7 +9,7 @@ direction it crossed the bridge in (:class:`Direction`) and typed warnings
 Estimators read this record only; how it is cut lives in the sibling modules.
 """
 from dataclasses import dataclass
-from enum import StrEnum
+from driveby_common.kinds import StrEnum
 from typing import NamedTuple, Optional
 
 import numpy as np

@@ -19,7 +19,7 @@ A chainage reset (the chainage jumps from beyond ``L`` back below 0: a new appro
 confirmed entry of the next crossing ends the record of the crossings still waiting for
 their exit margin, so two passages never share samples.
 """
-from enum import StrEnum
+from driveby_common.kinds import StrEnum
 import math
 from typing import Callable, NamedTuple, Optional
 
