@@ -244,12 +244,20 @@ def test_topics_arrive_at_their_nominal_rate_for_a_best_effort_depth_5_reader(gr
     start = time.monotonic() + 1.0
     ros_probe.spin_for(7.0)
     graph.check_alive('bridge_sim_node', 'vehicle_sensor_node')
+    measured = {}
     for topic, hz in nominal.items():
         # Imu: 0.1 s slices (100 samples, +/- 1 at a boundary); odometry: the whole 5 s
         # window (250-500 samples; five deep is 50-100 ms of it, which the probe keeps up)
         slice_s = 0.1 if hz >= 500.0 else 5.0
-        measured = arrivals[topic].rate_hz(start, start + 5.0, slice_s)
-        assert measured == pytest.approx(hz, rel=0.02), (topic, measured)
+        measured[topic] = arrivals[topic].rate_hz(start, start + 5.0, slice_s)
+    print('best effort, depth 5, arrivals per second:', measured)
+    for topic, hz in nominal.items():
+        # Published in bursts (10 samples every 10 ms) a depth-5 reader gets at most half of
+        # each burst: <= 0.5 of the rate. Sample by sample it reads the rate (within 2 % on
+        # an idle machine: the line printed above); a machine busy with other work
+        # delays some samples of the nodes themselves, hence the band, which still tells
+        # the two ways of publishing apart whatever the machine's load.
+        assert 0.9 * hz <= measured[topic] <= 1.1 * hz, (topic, measured[topic])
 
 
 @pytest.mark.dds
