@@ -185,10 +185,10 @@ def plan_drive(opts):
         fe_hz = [float(f) for f in BeamModel(scenario.bridge).modes(3).frequencies_hz]
     except BridgeSimError as exc:
         raise DemoError(str(exc)) from None
-    axle = scenario.vehicle.axles[0]       # the test vehicle's suspension, known to the user
-    vehicle_hz = round(math.sqrt(axle.stiffness_n_m / axle.mass_kg) / (2.0 * math.pi), 4)
+    # the test vehicle's lowest natural frequency on rigid ground, known to the user
+    vehicle_hz = round(float(scenario.vehicle.frequencies_hz()[0]), 4)
     crossing_s = (scenario.approach_m + scenario.bridge.length_m + scenario.exit_m) / opts.speed
-    names = list(getattr(scenario.vehicle, 'accelerometers', None) or [])
+    names = [a.name for a in getattr(scenario.vehicle, 'accelerometers', None) or ()]
     return Plan(name, sim_params, paper, scenario, fe_hz, vehicle_hz, crossing_s, names)
 
 
@@ -196,19 +196,28 @@ def _start_nodes(graph, opts, plan, wait):
     """Start the estimator and the sensor node, wait for them, then start the simulator."""
     from driveby_bringup.local_graph import config_file
     drive = config_file('driveby_bringup', 'drive.yaml')
+    est_params = {'max_passages': 1, 'output_dir': str(opts.out.resolve()),
+                  'reference': f'scenario:{plan.name}',
+                  'bridge_length_m': float(plan.scenario.bridge.length_m),
+                  'vehicle_frequency_hz': plan.vehicle_hz}
+    est_remaps, sensor_params, truth_imu = {}, {}, '/bridge_sim/imu'
+    if plan.accelerometers:
+        # several accelerometers: the estimator takes the first, every one is recorded
+        first = plan.accelerometers[0]
+        est_remaps = {'/vehicle/imu': f'/vehicle/{first}/imu'}
+        est_params['record_accelerometers'] = plan.accelerometers[1:] or ['']
+        sensor_params = {'accelerometers': plan.accelerometers}
+        truth_imu = f'/bridge_sim/{first}/imu'
     graph.start('modeshape_estimator', ESTIMATOR, name=ESTIMATOR,
                 params_files=[config_file('driveby_bringup', 'estimator.yaml'), drive],
-                params={'max_passages': 1, 'output_dir': str(opts.out.resolve()),
-                        'reference': f'scenario:{plan.name}',
-                        'bridge_length_m': float(plan.scenario.bridge.length_m),
-                        'vehicle_frequency_hz': plan.vehicle_hz})
-    sensor_params = {'accelerometers': plan.accelerometers} if plan.accelerometers else {}
+                params=est_params, remaps=est_remaps)
     graph.start('vehicle_sensor', 'vehicle_sensor_node', name='vehicle_sensor_node',
                 params_files=[config_file('driveby_bringup', 'vehicle_sensor.yaml'), drive,
                               config_file('driveby_bringup', f'sensor_{opts.sensor}.yaml')],
                 params=sensor_params)
-    wait(lambda node: (node.count_subscribers('/vehicle/imu') >= 1
-                       and node.count_subscribers('/bridge_sim/imu') >= 1),
+    est_imu = est_remaps.get('/vehicle/imu', '/vehicle/imu')
+    wait(lambda node: (node.count_subscribers(est_imu) >= 1
+                       and node.count_subscribers(truth_imu) >= 1),
          60.0, 'the estimator and the sensor node to subscribe',
          (ESTIMATOR, 'vehicle_sensor_node'))
     params = dict(plan.sim_params, real_time_factor=opts.rtf, settle_s=1.0)

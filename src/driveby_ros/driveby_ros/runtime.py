@@ -44,8 +44,10 @@ def run_node(name, node_cls, qos_of, *, errors=(), executor_factory=make_executo
     the executor down and the context last, in that order.
     """
     import signal
+    import sys
 
     import rclpy
+    from rclpy._rclpy_pybind11 import RCLError
     from rclpy.executors import ExternalShutdownException
     from rclpy.signals import SignalHandlerOptions
 
@@ -55,8 +57,13 @@ def run_node(name, node_cls, qos_of, *, errors=(), executor_factory=make_executo
     def on_signal(signum, _frame):
         stop.append(signum)
 
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except RCLError as exc:     # e.g. a malformed --ros-args rule: one line, exit code 2
+        reason = str(exc).split(', at ')[0]
+        print(f'{name}: cannot start: {reason}', file=sys.stderr)
+        return 2
     previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     executor = None
     code = 0

@@ -127,6 +127,11 @@ def _with_method(config, method, scenario, path):
     changes = {'method': method}
     if config.vehicle_mass_kg <= 0 and scenario is not None:
         axle = scenario.vehicle.axles[0]
+        if not hasattr(axle, 'stiffness_n_m'):
+            msg = (f'{path}: --method {method} needs a sprung-mass vehicle (give '
+                   f'vehicle_mass_kg and vehicle_stiffness_n_m); the scenario\'s vehicle is '
+                   f'{type(scenario.vehicle).__name__}')
+            raise ReplayError(msg)
         changes.update(vehicle_mass_kg=float(axle.mass_kg),
                        vehicle_stiffness_n_m=float(axle.stiffness_n_m),
                        vehicle_damping_n_s_m=float(axle.damping_n_s_m))

@@ -283,6 +283,20 @@ def test_executable_rejects_bad_parameter_with_exit_code_1():
 
 
 @pytest.mark.dds
+def test_malformed_ros_arguments_give_one_line_and_exit_code_2():
+    proc = start(['-p', "accelerometers:=[['a', 1.0]]"])     # a list of mixed types
+    try:
+        out, _ = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 2
+    assert 'vehicle_sensor_node: cannot start' in out and 'accelerometers' in out
+    assert 'Traceback' not in out
+
+
+@pytest.mark.dds
 def test_reconfiguration_applies_to_samples_received_after_it(ros_context):
     from rclpy.parameter import Parameter
     from rclpy.serialization import serialize_message
