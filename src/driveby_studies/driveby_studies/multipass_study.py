@@ -7,7 +7,6 @@ beside the single-passage paper method (``pipeline.estimate``) on every passage;
 summary table, the convergence plot and the JSON record that ``make reproduce`` writes.
 Simulation and estimation meet here, not in the estimator's library.
 """
-import concurrent.futures
 from dataclasses import dataclass
 import json
 import os
@@ -18,6 +17,7 @@ import numpy as np
 
 from bridge_sim.scenario import load_scenario
 from bridge_sim.simulation import simulate
+from driveby_common.engine import map_cases
 from modeshape_estimator.errors import EstimatorError, InsufficientDataError
 from modeshape_estimator.multipass import combine_passages, MultiPassConfig
 from modeshape_estimator.passage import extract_passages
@@ -219,8 +219,9 @@ def study_damped_traffic(*, seeds=tuple(range(10)), passes=50, scenario='paper_d
     :func:`combine_passages` (accuracy against the FE modes at the 21 nodes as a function of
     N), and the single-passage paper method (``pipeline.estimate``) on every passage.
     Prints :meth:`StudyResult.table`; with ``out_dir`` writes ``multipass_convergence.png``
-    and ``multipass_study.json`` there. Seeds run in ``jobs`` processes (default: one per
-    core). Returns the :class:`StudyResult`.
+    and ``multipass_study.json`` there. Seeds run as Dask tasks on a local cluster of
+    ``jobs`` processes (default: one per core; ``driveby_common.engine.map_cases``).
+    Returns the :class:`StudyResult`.
     """
     seeds = tuple(int(s) for s in seeds)
     if config is None:
@@ -235,12 +236,10 @@ def study_damped_traffic(*, seeds=tuple(range(10)), passes=50, scenario='paper_d
     mags = np.full((len(seeds), cfg.modes), np.nan)
     workers = max(1, min(len(seeds), os.cpu_count() or 1, int(jobs or os.cpu_count() or 1)))
     args = [(scenario, seed, int(passes), cfg, bool(single)) for seed in seeds]
-    if workers > 1:
-        with concurrent.futures.ProcessPoolExecutor(max_workers=workers) as pool:
-            outs = pool.map(_study_seed, args)
-            rows = _report_seeds(seeds, outs, verbose)
-    else:
-        rows = _report_seeds(seeds, map(_study_seed, args), verbose)
+    # one Dask task per seed on a local cluster of ``workers`` processes (serial for one)
+    outs = map_cases(_study_seed, args, workers=workers if workers > 1 else None,
+                     progress=False, label='seeds')
+    rows = _report_seeds(seeds, outs, verbose)
     for i, (c, s, b, g) in enumerate(rows):
         curves[i], singles[i], boot[i], mags[i] = c, s, b, g
     need = np.array([[_passes_to_target(curves[i, m], target) if np.all(np.isfinite(

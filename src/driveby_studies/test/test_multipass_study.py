@@ -15,3 +15,11 @@ def test_passes_to_target_and_plot(tmp_path):
     assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
     text = study.table()
     assert '0.9935' in text       # median over the two seeds at N = 3
+
+
+def test_seeds_on_a_local_dask_cluster_equal_the_serial_study():
+    from driveby_studies.multipass_study import study_damped_traffic
+    serial = study_damped_traffic(seeds=(0, 1), passes=2, verbose=False, jobs=1)
+    cluster = study_damped_traffic(seeds=(0, 1), passes=2, verbose=False, jobs=2)
+    for name in ('paper_mac_vs_n', 'single_paper_mac', 'passes_to_target'):
+        np.testing.assert_array_equal(getattr(cluster, name), getattr(serial, name))
