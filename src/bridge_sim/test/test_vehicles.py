@@ -9,7 +9,8 @@ from bridge_sim.vehicles import (registered_models, TwoAxleVehicle, vehicle_from
                                  VehicleModel)
 
 DEMO = ('van', 'van_joints', 'truck', 'truck_joints', 'paper_joints')
-TARGETS = ('truck_rough_a', 'truck_rough_b', 'truck_8ms', 'van_rough_a_4ms', 'van_8ms')
+TARGETS = ('truck_rough_a', 'truck_rough_b', 'truck_8ms', 'van_rough_a_4ms', 'van_rough_b_4ms',
+           'van_8ms')
 
 
 def test_models_are_registered_by_name():
