@@ -269,29 +269,30 @@ def test_executable_exits_cleanly_on_signal(sig):
                 proc.wait()
 
 
-@pytest.mark.dds
-def test_executable_rejects_bad_parameter_with_exit_code_1():
-    proc = start(['--params-file', str(YAML_PATH), '-p', 'accelerometer.range_g:=-1.0'])
+def run_to_exit(args, timeout_s=30):
+    """Run the executable with ``args`` until it exits; return (exit code, output)."""
+    proc = start(args)
     try:
-        out, _ = proc.communicate(timeout=30)
+        out, _ = proc.communicate(timeout=timeout_s)
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
-    assert proc.returncode == 1
+    return proc.returncode, out
+
+
+@pytest.mark.dds
+def test_executable_rejects_bad_parameter_with_exit_code_1():
+    code, out = run_to_exit(['--params-file', str(YAML_PATH), '-p',
+                             'accelerometer.range_g:=-1.0'])
+    assert code == 1
     assert "'accelerometer.range_g'" in out and '-1.0' in out and '[0.01, 10000.0]' in out
 
 
 @pytest.mark.dds
 def test_malformed_ros_arguments_give_one_line_and_exit_code_2():
-    proc = start(['-p', "accelerometers:=[['a', 1.0]]"])     # a list of mixed types
-    try:
-        out, _ = proc.communicate(timeout=30)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-    assert proc.returncode == 2
+    code, out = run_to_exit(['-p', "accelerometers:=[['a', 1.0]]"])  # mixed types
+    assert code == 2
     assert 'vehicle_sensor_node: cannot start' in out and 'accelerometers' in out
     assert 'Traceback' not in out
 
