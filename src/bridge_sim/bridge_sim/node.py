@@ -59,7 +59,7 @@ from driveby_ros.pacing import AckGate
 from driveby_ros.params import declare_config, watch_config
 from driveby_ros.qos import drive_qos
 from driveby_ros.runtime import run_node
-from vehicle_sensor.sensor_topics import imu_topic, TRUTH_PREFIX
+from driveby_common.bag.topics import accelerometer_topic
 
 NODE_NAME = 'bridge_sim_node'
 MAX_RTF = 50.0
@@ -204,7 +204,7 @@ class BridgeSimNode(Node):
         self._max_batch = max(1, min(qos.depth // 4, MAX_BATCH))
         self._prepare_pass(0)
         s = self._stream
-        self._imu_pubs = [self.create_publisher(Imu, imu_topic(TRUTH_PREFIX, name), qos)
+        self._imu_pubs = [self.create_publisher(Imu, accelerometer_topic(name, truth=True), qos)
                           for name in s.sensor_names]
         self._imu_frames = [name or cfg.imu_frame_id for name in s.sensor_names]
         self._odom_pub = self.create_publisher(Odometry, '/bridge_sim/odom', qos)

@@ -33,7 +33,7 @@ from bridge_sim.errors import BridgeSimError
 from bridge_sim.pass_stream import pass_stream
 from driveby_common import drive_bag
 from driveby_common.errors import DrivebyError
-from vehicle_sensor.sensor_topics import imu_topic, SENSOR_PREFIX, TRUTH_PREFIX
+from driveby_common.bag.topics import accelerometer_topic
 
 ROUGHNESS_CHOICES = ('none', 'A', 'B', 'C', 'D', 'E', 'F', 'G', 'H')
 #: vehicle_sensor_node parameters that only concern the live node (ignored here).
@@ -248,14 +248,14 @@ def write_drive(path, drive, scenario_yaml, sensor, *, storage='mcap', truth=Tru
                                   custom_data=custom_data) as bag:
         for stream, frame in zip(streams, frames):
             bag.write_imu(stream.imu_t_ns, stream.imu_f_m_s2,
-                          topic=imu_topic(SENSOR_PREFIX, stream.name),
+                          topic=accelerometer_topic(stream.name),
                           template=drive_bag.imu_template(frame_id=frame,
                                                           noise_var=drive.imu_noise_var))
         bag.write_odometry(drive.odom_t_ns, drive.odom_x_m, drive.odom_v_m_s, template=odom_t)
         if truth:
             for stream, frame in zip(streams, frames):
                 bag.write_imu(drive.truth_t_ns, stream.truth_f_m_s2,
-                              topic=imu_topic(TRUTH_PREFIX, stream.name),
+                              topic=accelerometer_topic(stream.name, truth=True),
                               template=drive_bag.imu_template(frame_id=frame))
             bag.write_odometry(drive.truth_odom_t_ns, drive.truth_x_m, drive.truth_v_m_s,
                                topic=drive_bag.TRUTH_ODOM_TOPIC,

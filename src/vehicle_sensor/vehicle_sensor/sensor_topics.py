@@ -8,14 +8,13 @@ A vehicle with one accelerometer (name ``''``) keeps ``/bridge_sim/imu`` and
 """
 from __future__ import annotations
 
-import re
 from typing import Sequence, Tuple
 
+from driveby_common.bag.topics import accelerometer_topic, is_sensor_name
 from vehicle_sensor.errors import ConfigError
 
 TRUTH_PREFIX = '/bridge_sim'
 SENSOR_PREFIX = '/vehicle'
-_NAME = re.compile(r'[A-Za-z][A-Za-z0-9_]*\Z')
 
 
 def imu_topic(prefix: str, name: str) -> str:
@@ -35,7 +34,10 @@ def imu_topic(prefix: str, name: str) -> str:
         ``prefix + '/imu'`` or ``prefix + '/' + name + '/imu'``.
 
     """
-    return f'{prefix}/imu' if not name else f'{prefix}/{name}/imu'
+    if prefix not in (TRUTH_PREFIX, SENSOR_PREFIX):
+        msg = f'{prefix=} must be {TRUTH_PREFIX!r} or {SENSOR_PREFIX!r}'
+        raise ConfigError(msg)
+    return accelerometer_topic(name, truth=prefix == TRUTH_PREFIX)
 
 
 def check_sensor_names(names: Sequence[str]) -> Tuple[str, ...]:
@@ -61,7 +63,7 @@ def check_sensor_names(names: Sequence[str]) -> Tuple[str, ...]:
     names = tuple(names)
     if names == ('',):
         return names
-    bad = [n for n in names if not _NAME.match(n)]
+    bad = [n for n in names if not is_sensor_name(n)]
     if not names or bad or len(set(names)) != len(names):
         msg = (f'accelerometers={list(names)!r}: give [\'\'] (one sensor) or distinct names '
                'of letters, digits and _ starting with a letter')

@@ -33,8 +33,9 @@ ODOM_CHILD_FRAME_ID = 'vehicle'
 
 STORAGES = ('mcap', 'sqlite3')
 
-_SENSOR_NAME = re.compile(r'[A-Za-z][A-Za-z0-9_]*')
-_STREAM_TOPIC = re.compile(r'/(vehicle|bridge_sim)/[A-Za-z][A-Za-z0-9_]*/imu')
+_NAME_PATTERN = r'[A-Za-z][A-Za-z0-9_]*'        # a ROS name token
+_SENSOR_NAME = re.compile(_NAME_PATTERN)
+_STREAM_TOPIC = re.compile(rf'/(vehicle|bridge_sim)/{_NAME_PATTERN}/imu')
 
 
 class BagTopic(NamedTuple):
@@ -70,11 +71,39 @@ def imu_stream_topic(name: str, *, truth: bool = False) -> str:
     """
     from driveby_common.errors import DriveBagError
 
-    if not isinstance(name, str) or not _SENSOR_NAME.fullmatch(name):
+    if not is_sensor_name(name):
         msg = (f'sensor {name=} is not a ROS name token (letters, digits and _, '
                'starting with a letter)')
         raise DriveBagError(msg)
     return f'/{"bridge_sim" if truth else "vehicle"}/{name}/imu'
+
+
+def is_sensor_name(name) -> bool:
+    """Return whether ``name`` is a valid accelerometer name (a ROS name token)."""
+    return isinstance(name, str) and bool(_SENSOR_NAME.fullmatch(name))
+
+
+def accelerometer_topic(name: str, *, truth: bool = False) -> str:
+    """
+    Return the Imu topic of accelerometer ``name``, ``''`` being the single sensor.
+
+    Parameters
+    ----------
+    name : str
+        ``''`` (the vehicle's one accelerometer: ``/vehicle/imu``, ``/bridge_sim/imu``) or a
+        sensor name (:func:`imu_stream_topic`).
+    truth : bool
+        The simulator's truth topic instead of the vehicle's.
+
+    Returns
+    -------
+    str
+        The topic name.
+
+    """
+    if not name:
+        return TRUTH_IMU_TOPIC if truth else IMU_TOPIC
+    return imu_stream_topic(name, truth=truth)
 
 
 def is_imu_stream_topic(topic: str) -> bool:
