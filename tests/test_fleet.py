@@ -12,7 +12,7 @@ from pathlib import Path
 import sys
 
 import cloudpickle
-from driveby_common.engine import CaseError, dask_client, EngineError, map_cases
+from driveby_common.engine import auto_batch, CaseError, dask_client, EngineError, map_cases
 from modeshape_estimator import replay_cli
 from modeshape_estimator.fleet import replay_fleet, ReplayOptions
 from modeshape_estimator.pipeline import EstimatorConfig
@@ -111,6 +111,27 @@ def test_map_cases_keeps_the_order_and_reports_a_failing_case(client):
     assert map_cases(_square_or_fail, cases, client=client, errors='capture', batch=4) == got
     with pytest.raises(ValueError, match='x=-3'):
         map_cases(_square_or_fail, cases, client=client)
+
+
+def test_auto_batch_keeps_every_worker_busy_to_the_end():
+    for n_cases in (0, 1, 31, 32, 200, 1000, 10 ** 6):
+        for n_workers in (1, 2, 100):
+            b = auto_batch(n_cases, n_workers)
+            tasks = -(-n_cases // b)
+            assert 1 <= b <= 50
+            # never fewer than 16 tasks a worker while batching; one case a task otherwise
+            assert b == 1 or tasks >= 16 * n_workers
+    got = map_cases(_square_or_fail, list(range(100)), workers=None)
+    assert got == [x * x for x in range(100)]
+
+
+def test_results_without_spectra_give_the_same_documents(fleet):
+    bags = [fleet / 'paper_8ms']
+    kept = replay_fleet(bags, ReplayOptions(), EstimatorConfig(), progress=False)
+    light = replay_fleet(bags, ReplayOptions(), EstimatorConfig(), progress=False,
+                         keep_spectra=False)
+    assert kept[0].results[0].spectrum is not None and light[0].results[0].spectrum is None
+    assert [r.to_dict() for r in kept[0].results] == [r.to_dict() for r in light[0].results]
 
 
 def _die_once(case):

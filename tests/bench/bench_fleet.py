@@ -12,6 +12,7 @@ task cost and overhead. Run with ``make bench`` or
 ``ros2_ws/run.sh python tests/bench/bench_fleet.py [--bags N] [--drives N]``.
 """
 import argparse
+import functools
 import importlib
 import os
 from pathlib import Path
@@ -21,7 +22,6 @@ import time
 
 GOAL_SPEEDUP = 1.7
 WORKERS = 2
-BATCH = 5
 CORES_PROJECTED = 100
 
 
@@ -97,7 +97,9 @@ def cpu_available(seconds=2.0):
 
 def bench_replay(client, root, n_bags):
     """Time the serial and the cluster replay of the fleet folder; return their ratio."""
-    from modeshape_estimator.fleet import replay_fleet, ReplayOptions
+    from driveby_common.engine import auto_batch
+    from modeshape_estimator import fleet
+    from modeshape_estimator.fleet import ReplayOptions
     from modeshape_estimator.pipeline import EstimatorConfig
     from modeshape_estimator.replay_cli import expand_bags
     t0 = time.perf_counter()
@@ -105,6 +107,8 @@ def bench_replay(client, root, n_bags):
     print(f'fleet of {n_bags} bags written in {time.perf_counter() - t0:.1f} s')
     bags = expand_bags([root])
     options, config = ReplayOptions(), EstimatorConfig()
+    # as ``replay`` without --plots: the results come back without their spectra
+    replay_fleet = functools.partial(fleet.replay_fleet, keep_spectra=False)
     replay_fleet(bags[:2], options, config, progress=False)          # warm this process
     replay_fleet(bags[:2 * WORKERS], options, config, client=client, progress=False)
     print(f'load average before: {_load()}')
@@ -112,7 +116,7 @@ def bench_replay(client, root, n_bags):
     serial = replay_fleet(bags, options, config, progress=False)
     t_serial, cpu_serial = time.perf_counter() - t0, time.process_time() - c0
     runs = {}
-    for batch in (1, BATCH):
+    for batch in (1, None):
         w0, c0, t0 = _worker_cpu_s(client), time.process_time(), time.perf_counter()
         parallel = replay_fleet(bags, options, config, client=client, progress=False,
                                 batch=batch)
@@ -126,7 +130,8 @@ def bench_replay(client, root, n_bags):
           f'CPU {cpu_serial:.2f} s ({cpu_serial / t_serial:.2f} of 1 core obtained)')
     for batch, (t_par, cpu_client, cpu_workers, same) in runs.items():
         ratio = t_serial / t_par
-        print(f'  {WORKERS} workers, batch {batch:<2} {t_par:7.2f} s   '
+        name = f'batch {batch}' if batch else f'batch auto ({auto_batch(n_bags, WORKERS)})'
+        print(f'  {WORKERS} workers, {name:<15} {t_par:6.2f} s   '
               f'{1e3 * t_par / n_bags:7.1f} ms/passage   speed-up {ratio:.2f} x (goal >= '
               f'{GOAL_SPEEDUP} x: {"met" if ratio >= GOAL_SPEEDUP else "NOT met"}); results '
               f'identical: {same}')

@@ -198,8 +198,40 @@ def _call_batch(fn: Callable, cases: list, start: int, capture: bool) -> list:
     return [_call(fn, case, start + k, capture) for k, case in enumerate(cases)]
 
 
+TASKS_PER_WORKER = 16
+MAX_AUTO_BATCH = 50
+
+
+def auto_batch(n_cases: int, n_workers: int) -> int:
+    """
+    Cases per task when none is given: about ``TASKS_PER_WORKER`` tasks per worker thread.
+
+    A task costs the scheduler and the worker a few milliseconds whatever it does; short
+    cases (a passage estimated in tens of milliseconds) are batched so that this stays a
+    small part of the run, while enough tasks remain that the workers finish together
+    (the last task of a worker is at most 1/16 of its share) and the progress bar moves.
+
+    Parameters
+    ----------
+    n_cases : int
+        Number of cases.
+    n_workers : int
+        Worker threads of the cluster.
+
+    Returns
+    -------
+    int
+        Between 1 and ``MAX_AUTO_BATCH``.
+
+    """
+    per_task = n_cases // max(1, TASKS_PER_WORKER * n_workers)
+    return max(1, min(MAX_AUTO_BATCH, per_task))
+
+
 def _distributed(client, fn, cases, capture, bar, retries, batch):
     from distributed import as_completed
+    if batch is None:
+        batch = auto_batch(len(cases), sum(client.nthreads().values()))
     starts = list(range(0, len(cases), batch))
     futures = client.map(_call_batch, [fn] * len(starts), [cases[i:i + batch] for i in starts],
                          starts, [capture] * len(starts), pure=False, retries=retries)
@@ -228,7 +260,7 @@ def _distributed(client, fn, cases, capture, bar, retries, batch):
 def map_cases(fn: Callable[[Any], Any], cases: Iterable[Any], *, client: Any = None,
               workers: Optional[int] = None, scheduler: Optional[str] = None,
               progress: Union[bool, TextIO] = True, errors: str = 'raise',
-              label: str = 'cases', retries: int = 0, batch: int = 1) -> list:
+              label: str = 'cases', retries: int = 0, batch: Optional[int] = None) -> list:
     """
     Return ``[fn(case) for case in cases]``, computed serially or as Dask tasks.
 
@@ -254,9 +286,10 @@ def map_cases(fn: Callable[[Any], Any], cases: Iterable[Any], *, client: Any = N
     retries : int
         Extra attempts of a task that raised (Dask only; a lost worker's tasks are rerun
         regardless).
-    batch : int
+    batch : int or None
         Cases per Dask task (>= 1): more than one spreads the scheduler's cost per task
-        over several short cases; a worker still runs them one after the other.
+        over several short cases; a worker still runs them one after the other. None:
+        :func:`auto_batch` of the number of cases and the cluster's worker threads.
 
     Returns
     -------
@@ -275,7 +308,8 @@ def map_cases(fn: Callable[[Any], Any], cases: Iterable[Any], *, client: Any = N
         msg = f'errors={errors!r} must be one of {ERROR_MODES}'
         raise EngineError(msg)
     _check_count('retries', retries, 0)
-    _check_count('batch', batch, 1)
+    if batch is not None:
+        _check_count('batch', batch, 1)
     cases = list(cases)
     capture = errors == 'capture'
     bar = Progress(len(cases), label=label, stream=progress_stream(progress))

@@ -319,7 +319,7 @@ def run_case(case: DriveCase) -> Dict[str, Any]:
 
 def run_sweep(cases: Sequence[DriveCase], *, client: Any = None,
               workers: Optional[int] = None, scheduler: Optional[str] = None,
-              progress: Any = True, batch: int = 1) -> List[Dict[str, Any]]:
+              progress: Any = True, batch: Optional[int] = None) -> List[Dict[str, Any]]:
     """
     Run every case (``batch`` per task, serially or on Dask); rows in the order of ``cases``.
 
@@ -331,8 +331,9 @@ def run_sweep(cases: Sequence[DriveCase], *, client: Any = None,
         Where to run (:func:`driveby_common.engine.map_cases`); none: serially here.
     progress : bool or file-like
         Progress bar over the drives.
-    batch : int
-        Drives per Dask task (spreads the scheduler's cost over several short drives).
+    batch : int or None
+        Drives per Dask task (spreads the scheduler's cost over several short drives;
+        None: :func:`driveby_common.engine.auto_batch`).
 
     Returns
     -------

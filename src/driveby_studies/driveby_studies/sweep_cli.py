@@ -98,8 +98,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--out', default='sweep_out', metavar='DIR',
                    help='output folder (default sweep_out)')
     p.add_argument('--no-plots', action='store_true', help='write no plots')
-    p.add_argument('--batch', type=int, default=1, metavar='N',
-                   help='drives per Dask task (default 1; more spread the scheduling cost)')
+    p.add_argument('--batch', type=int, default=None, metavar='N',
+                   help='drives per Dask task (default: about 16 tasks per worker, at most '
+                   '50 drives a task; more spread the scheduling cost)')
     where = p.add_mutually_exclusive_group()
     where.add_argument('--workers', type=int, metavar='N',
                        help='run on a local Dask cluster of N worker processes')

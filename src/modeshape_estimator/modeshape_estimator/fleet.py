@@ -234,6 +234,7 @@ class BagTask(NamedTuple):
     options: ReplayOptions
     config: Any
     each: bool = True
+    keep_spectra: bool = True
 
 
 def replay_task(task: BagTask) -> BagOutcome:
@@ -256,6 +257,9 @@ def replay_task(task: BagTask) -> BagOutcome:
     except (DrivebyError, ValueError) as exc:
         # ValueError: a config error of a lower layer not typed as ours
         return BagOutcome(str(task.path), error=str(exc))
+    if not task.keep_spectra:
+        # the spectrum (~0.2 MB a passage) is drawn by --plots only; the documents lack it
+        results = [dataclasses.replace(r, spectrum=None) for r in results]
     return BagOutcome(str(task.path), tuple(rows), tuple(results), tuple(notes),
                       tuple(complete) if not task.each else (), reference)
 
@@ -263,7 +267,7 @@ def replay_task(task: BagTask) -> BagOutcome:
 def replay_fleet(bags: Sequence[Any], options: ReplayOptions, config: Any, *,
                  each: bool = True, client: Any = None, workers: Optional[int] = None,
                  scheduler: Optional[str] = None, progress: Any = True,
-                 batch: int = 1) -> List[BagOutcome]:
+                 batch: Optional[int] = None, keep_spectra: bool = True) -> List[BagOutcome]:
     """
     Replay every bag (one task each), serially or on Dask; outcomes in the order of ``bags``.
 
@@ -281,8 +285,12 @@ def replay_fleet(bags: Sequence[Any], options: ReplayOptions, config: Any, *,
         Where to run (:func:`driveby_common.engine.map_cases`); none: serially here.
     progress : bool or file-like
         Progress bar over the bags.
-    batch : int
-        Bags per Dask task (a worker still reads and estimates one at a time).
+    batch : int or None
+        Bags per Dask task (a worker still reads and estimates one at a time; None:
+        :func:`driveby_common.engine.auto_batch`).
+    keep_spectra : bool
+        Keep each result's amplitude spectrum (for plots; False sends the results back
+        without it, a small fraction of their size; the result documents are the same).
 
     Returns
     -------
@@ -296,7 +304,7 @@ def replay_fleet(bags: Sequence[Any], options: ReplayOptions, config: Any, *,
         Bad ``workers`` or an unreachable scheduler.
 
     """
-    tasks = [BagTask(str(b), options, config, each) for b in bags]
+    tasks = [BagTask(str(b), options, config, each, keep_spectra) for b in bags]
     done = map_cases(replay_task, tasks, client=client, workers=workers, scheduler=scheduler,
                      progress=progress, errors='capture', label='bags', batch=batch)
     return [BagOutcome(t.path, error=f'{t.path}: {d.describe()}')

@@ -82,9 +82,10 @@ def build_parser():
     where.add_argument('--scheduler', metavar='ADDRESS',
                        help='estimate the bags on the Dask cluster at ADDRESS '
                        '(tcp://host:8786)')
-    parser.add_argument('--batch', type=int, default=1, metavar='N',
-                        help='bags per Dask task (default 1; more spread the scheduling '
-                        'cost over short passages)')
+    parser.add_argument('--batch', type=int, default=None, metavar='N',
+                        help='bags per Dask task (default: about 16 tasks per worker, at '
+                        'most 50 bags a task; batching spreads the scheduling cost over '
+                        'short passages)')
     return parser
 
 
@@ -240,7 +241,8 @@ def _replay_all(args, config, stderr):
     """Replay every bag (serially or on Dask); failed bags reported on ``stderr``."""
     outcomes = replay_fleet(expand_bags(args.bags), ReplayOptions.from_args(args), config,
                             each=not args.combine, workers=args.workers,
-                            scheduler=args.scheduler, batch=args.batch)
+                            scheduler=args.scheduler, batch=args.batch,
+                            keep_spectra=bool(args.plots))
     rows, results, notes, passages, reference, failed = [], [], [], [], None, []
     for o in outcomes:
         if o.error is not None:
