@@ -19,10 +19,11 @@ damping 2 %, modes 2-3 are not resolved by any method here (< 0.81).
 """
 from dataclasses import replace
 from pathlib import Path
-from typing import Optional, Sequence
+from typing import Any, Optional, Sequence
 
 from bridge_sim.scenario import load_scenario
 from bridge_sim.simulation import simulate
+from driveby_common.engine import map_cases
 from modeshape_estimator.errors import EstimatorError
 from modeshape_estimator.pipeline import estimate_shapes, paper_pipeline
 from modeshape_estimator.reference import paper_mac
@@ -52,7 +53,7 @@ def study_accuracy_table(*, speeds_m_s: Sequence[float] = (2.0, 4.0, 8.0, 16.0),
                          methods: Sequence[str] = ('paper', 'contact_ls', 'contact_fm'),
                          seeds: Sequence[int] = (0, 1, 2), scenario: str = 'paper_2ms',
                          n_modes: int = 3, grid_points: int = 21, band_factor: float = 1.0,
-                         margin_s: float = 1.0) -> list:
+                         margin_s: float = 1.0, client: Any = None) -> list:
     """
     Paper-MAC per mode for each method, speed and accelerometer noise density.
 
@@ -62,35 +63,48 @@ def study_accuracy_table(*, speeds_m_s: Sequence[float] = (2.0, 4.0, 8.0, 16.0),
     each density (one draw per seed). Coarse frequencies are those of the FE model (each
     method refines them); ``band_factor`` is passed to ``estimate_shapes`` (default 1,
     the setting for noisy sensors). The run starts and ends ``max(5 m, margin_s v)`` off
-    the bridge (see :func:`study_smooth`). Returns rows (dicts) with ``method, speed_m_s,
-    noise_ug_rthz, mode, median, worst, n``; :func:`format_table` prints them.
+    the bridge (see :func:`study_smooth`). Each speed is one task of
+    :func:`driveby_common.engine.map_cases` (on ``client``, a Dask client; None: here).
+    Returns rows (dicts) with ``method, speed_m_s, noise_ug_rthz, mode, median, worst, n``;
+    :func:`format_table` prints them.
     """
+    cases = [(scenario, float(v), damping_ratio, speed_variation, float(margin_s), n_modes,
+              grid_points, tuple(noise_ug_rthz), tuple(seeds), tuple(methods), band_factor)
+             for v in speeds_m_s]
     rows = []
-    for v in speeds_m_s:
-        off = max(5.0, float(margin_s) * float(v))
-        sc = load_scenario(scenario, speed_m_s=float(v), damping_ratio=damping_ratio,
-                           speed_variation=speed_variation, approach_m=off, exit_m=off)
-        sim = simulate(sc)
-        length = sc.bridge.length_m
-        pos = np.linspace(0.0, length, grid_points)
-        freqs, ref = fe_modes(sc, n_modes, pos)
-        veh = sc.vehicle.axles[0]
-        for nd in noise_ug_rthz:
-            macs = {m: [] for m in methods}
-            for seed in seeds:
-                acc = noisy_accel(sim, nd, seed)
-                p = simulated_passage(sim, accel_m_s2=acc)
-                for m in methods:
-                    try:
-                        out = estimate_shapes(m, p, veh, freqs, pos, band_factor=band_factor)
-                        macs[m].append([paper_mac(out.shapes[i], ref[i])
-                                        for i in range(n_modes)])
-                    except EstimatorError:
-                        macs[m].append([0.0] * n_modes)
+    for v, per_noise in zip(speeds_m_s, map_cases(_accuracy_speed, cases, client=client,
+                                                  progress=False, label='speeds')):
+        for nd, macs in zip(noise_ug_rthz, per_noise):
             for m in methods:
                 _summary(rows, dict(method=m, speed_m_s=float(v), noise_ug_rthz=float(nd)),
                          macs[m])
     return rows
+
+
+def _accuracy_speed(case):
+    """One speed of :func:`study_accuracy_table`: per noise density, {method: MAC rows}."""
+    (scenario, v, damping_ratio, speed_variation, margin_s, n_modes, grid_points, noises,
+     seeds, methods, band_factor) = case
+    off = max(5.0, margin_s * v)
+    sc = load_scenario(scenario, speed_m_s=v, damping_ratio=damping_ratio,
+                       speed_variation=speed_variation, approach_m=off, exit_m=off)
+    sim = simulate(sc)
+    pos = np.linspace(0.0, sc.bridge.length_m, grid_points)
+    freqs, ref = fe_modes(sc, n_modes, pos)
+    veh = sc.vehicle.axles[0]
+    out = []
+    for nd in noises:
+        macs = {m: [] for m in methods}
+        for seed in seeds:
+            p = simulated_passage(sim, accel_m_s2=noisy_accel(sim, nd, seed))
+            for m in methods:
+                try:
+                    est = estimate_shapes(m, p, veh, freqs, pos, band_factor=band_factor)
+                    macs[m].append([paper_mac(est.shapes[i], ref[i]) for i in range(n_modes)])
+                except EstimatorError:
+                    macs[m].append([0.0] * n_modes)
+        out.append(macs)
+    return out
 
 
 def study_roughness(*, seeds: Sequence[int] = range(10), speed_m_s: float = 2.0,
@@ -99,7 +113,7 @@ def study_roughness(*, seeds: Sequence[int] = range(10), speed_m_s: float = 2.0,
                                               'residual_fm'),
                     fusion_speeds_m_s: Sequence[float] = (2.0, 2.5, 3.0),
                     scenario: str = 'paper_rough_a', n_modes: int = 3,
-                    grid_points: int = 21) -> list:
+                    grid_points: int = 21, client: Any = None) -> list:
     """
     Paper-MAC per mode on rough roads (one road per seed), ideal sensor.
 
@@ -108,8 +122,10 @@ def study_roughness(*, seeds: Sequence[int] = range(10), speed_m_s: float = 2.0,
     ``fusion`` fuses ``contact_ls`` shapes of passages at ``fusion_speeds_m_s`` over the same
     road. ``paper`` is the pipeline's (``pipeline.paper_pipeline``: automatic peak picking,
     search bands around the FE frequencies where it fails); the others start from the FE
-    frequencies. Returns rows with ``method, spacing_m, peaks, mode, median, worst, n``
-    (``peaks``: 'auto k/n' = automatic picking worked on k of n roads, or 'given').
+    frequencies. Each road is one task of :func:`driveby_common.engine.map_cases` (on
+    ``client``; None: here). Returns rows with ``method, spacing_m, peaks, mode, median,
+    worst, n`` (``peaks``: 'auto k/n' = automatic picking worked on k of n roads, or
+    'given').
     """
     base = load_scenario(scenario, roughness=road_class)
     length = base.bridge.length_m
@@ -120,31 +136,11 @@ def study_roughness(*, seeds: Sequence[int] = range(10), speed_m_s: float = 2.0,
     axle = base.vehicle.axles[0]
     ax = axle.to_dict() if hasattr(axle, 'to_dict') else dict(as_vehicle(axle)._asdict())
     two = {'axles': [ax, ax], 'offsets_m': [0.0, float(spacing_m)]}
-    macs = {m: [] for m in methods}
-    auto = 0
-    for seed in seeds:
-        sc = load_scenario(base, seed=int(seed), speed_m_s=float(speed_m_s), vehicle=two)
-        p2 = simulated_passage(simulate(sc))
-        p1 = replace(p2, accel_m_s2=p2.accel_m_s2[:, 0], chainage_m=p2.chainage_m[:, 0])
-        for m in methods:
-            if m == 'paper':
-                res, picking = paper_pipeline(p1, freqs, pos)
-                auto += picking == 'auto'
-                macs[m].append([paper_mac(np.asarray(res.modes[i].shape), ref[i])
-                                for i in range(n_modes)])
-                continue
-            if m == 'fusion':
-                shapes = []
-                for v in fusion_speeds_m_s:
-                    pv = simulated_passage(simulate(
-                        load_scenario(base, seed=int(seed), speed_m_s=float(v))))
-                    shapes.append(estimate_shapes('contact_ls', pv, axle, freqs, pos).shapes)
-                fused = [fuse_shapes([s[i] for s in shapes]).mean for i in range(n_modes)]
-                macs[m].append([paper_mac(fused[i], ref[i]) for i in range(n_modes)])
-                continue
-            out = estimate_shapes(m, p2 if get_method(m).masses == 2 else p1, axle,
-                                  freqs, pos)
-            macs[m].append([paper_mac(out.shapes[i], ref[i]) for i in range(n_modes)])
+    cases = [(base, int(seed), float(speed_m_s), two, tuple(methods),
+              tuple(fusion_speeds_m_s), freqs, pos, ref, n_modes) for seed in seeds]
+    done = map_cases(_rough_road, cases, client=client, progress=False, label='roads')
+    macs = {m: [one[m] for one, _ in done] for m in methods}
+    auto = sum(picked for _, picked in done)
     rows = []
     n = len(macs[methods[0]])
     for m in methods:
@@ -153,35 +149,74 @@ def study_roughness(*, seeds: Sequence[int] = range(10), speed_m_s: float = 2.0,
     return rows
 
 
+def _rough_road(case):
+    """One road of :func:`study_roughness`: ({method: MACs}, automatic picking worked)."""
+    base, seed, speed_m_s, two, methods, fusion_speeds_m_s, freqs, pos, ref, n_modes = case
+    axle = base.vehicle.axles[0]
+    sc = load_scenario(base, seed=seed, speed_m_s=speed_m_s, vehicle=two)
+    p2 = simulated_passage(simulate(sc))
+    p1 = replace(p2, accel_m_s2=p2.accel_m_s2[:, 0], chainage_m=p2.chainage_m[:, 0])
+    macs, auto = {}, False
+    for m in methods:
+        if m == 'paper':
+            res, picking = paper_pipeline(p1, freqs, pos)
+            auto = picking == 'auto'
+            macs[m] = [paper_mac(np.asarray(res.modes[i].shape), ref[i])
+                       for i in range(n_modes)]
+        elif m == 'fusion':
+            shapes = []
+            for v in fusion_speeds_m_s:
+                pv = simulated_passage(simulate(
+                    load_scenario(base, seed=seed, speed_m_s=float(v))))
+                shapes.append(estimate_shapes('contact_ls', pv, axle, freqs, pos).shapes)
+            fused = [fuse_shapes([s[i] for s in shapes]).mean for i in range(n_modes)]
+            macs[m] = [paper_mac(fused[i], ref[i]) for i in range(n_modes)]
+        else:
+            out = estimate_shapes(m, p2 if get_method(m).masses == 2 else p1, axle,
+                                  freqs, pos)
+            macs[m] = [paper_mac(out.shapes[i], ref[i]) for i in range(n_modes)]
+    return macs, auto
+
+
 def study_smooth(*, speeds_m_s: Sequence[float] = (2.0, 4.0, 8.0, 16.0),
                  speed_variations: Sequence[float] = (0.0, 0.2),
                  methods: Sequence[str] = ('paper', 'speed', 'amplification', 'contact',
                                            'contact_ls'),
                  scenario: str = 'paper_2ms', n_modes: int = 3, grid_points: int = 21,
-                 margin_s: float = 1.0) -> list:
+                 margin_s: float = 1.0, client: Any = None) -> list:
     """
     Paper-MAC per mode on a smooth road with an ideal sensor, per speed and speed variation.
 
     The run starts and ends ``max(5 m, margin_s v)`` off the bridge: the paper baseline
     identifies the vehicle frequency from these margins (with the scenario's 5 m, 0.3 s at
     16 m/s, it cannot, takes bridge mode 1 for the vehicle and loses it: paper-MAC 0.008).
-    Rows: ``method, speed_m_s, speed_variation, mode, median, worst, n`` (one drive each, so
-    median = worst).
+    Each drive is one task of :func:`driveby_common.engine.map_cases` (on ``client``;
+    None: here). Rows: ``method, speed_m_s, speed_variation, mode, median, worst, n`` (one
+    drive each, so median = worst).
     """
+    cases = [(scenario, float(v), float(var), float(margin_s), grid_points, n_modes,
+              tuple(methods)) for var in speed_variations for v in speeds_m_s]
     rows = []
-    for var in speed_variations:
-        for v in speeds_m_s:
-            off = max(5.0, float(margin_s) * float(v))
-            sc = load_scenario(scenario, speed_m_s=float(v), speed_variation=float(var),
-                               approach_m=off, exit_m=off)
-            pos = np.linspace(0.0, sc.bridge.length_m, grid_points)
-            freqs, ref = fe_modes(sc, n_modes, pos)
-            p = simulated_passage(simulate(sc))
-            for m in methods:
-                out = estimate_shapes(m, p, sc.vehicle.axles[0], freqs, pos)
-                _summary(rows, dict(method=m, speed_m_s=float(v), speed_variation=float(var)),
-                         [[paper_mac(out.shapes[i], ref[i]) for i in range(n_modes)]])
+    for (_, v, var, *_), macs in zip(cases, map_cases(_smooth_drive, cases, client=client,
+                                                      progress=False, label='drives')):
+        for m in methods:
+            _summary(rows, dict(method=m, speed_m_s=v, speed_variation=var), [macs[m]])
     return rows
+
+
+def _smooth_drive(case):
+    """One drive of :func:`study_smooth`: {method: MACs}."""
+    scenario, v, var, margin_s, grid_points, n_modes, methods = case
+    off = max(5.0, margin_s * v)
+    sc = load_scenario(scenario, speed_m_s=v, speed_variation=var, approach_m=off, exit_m=off)
+    pos = np.linspace(0.0, sc.bridge.length_m, grid_points)
+    freqs, ref = fe_modes(sc, n_modes, pos)
+    p = simulated_passage(simulate(sc))
+    macs = {}
+    for m in methods:
+        out = estimate_shapes(m, p, sc.vehicle.axles[0], freqs, pos)
+        macs[m] = [paper_mac(out.shapes[i], ref[i]) for i in range(n_modes)]
+    return macs
 
 
 #: Methods compared with the paper in each study's summary ("ours": the best of them)
@@ -190,7 +225,8 @@ OURS = {'smooth': ('contact_ls',), 'rough': ('residual_fm', 'residual_ls', 'fusi
 
 
 def reproduce_studies(out: Optional[Path] = None, *, smooth: Optional[dict] = None,
-                      rough: Optional[dict] = None, accuracy: Optional[dict] = None) -> dict:
+                      rough: Optional[dict] = None, accuracy: Optional[dict] = None,
+                      client: Any = None) -> dict:
     """
     Run, print and (with ``out``) write the studies of the methods beyond the paper.
 
@@ -199,8 +235,8 @@ def reproduce_studies(out: Optional[Path] = None, *, smooth: Optional[dict] = No
     damping / speed / sensor-noise table. Each study gives ``out/methods_<key>.txt`` (all
     rows and the summary "paper's method vs ours", :func:`compare_table`) and
     ``out/methods_<key>.png`` (:func:`comparison_figure`). ``smooth``, ``rough`` and
-    ``accuracy`` are keyword arguments of the study functions (e.g. fewer seeds). Returns
-    ``{key: rows}``.
+    ``accuracy`` are keyword arguments of the study functions (e.g. fewer seeds); their
+    cases run on ``client`` (a Dask client; None: here). Returns ``{key: rows}``.
     """
     studies = [
         ('smooth', 'Smooth road, ideal sensor (paper-MAC, FE reference)', study_smooth,
@@ -212,7 +248,7 @@ def reproduce_studies(out: Optional[Path] = None, *, smooth: Optional[dict] = No
     ]
     done = {}
     for key, title, fn, kw, group in studies:
-        rows = fn(**(kw or {}))
+        rows = fn(**{'client': client, **(kw or {})})
         done[key] = rows
         text = (f'== methods: {title} ==\n{format_table(rows)}\n\n'
                 f"-- paper's method vs ours (ours: best of {', '.join(OURS[key])}) --\n"

@@ -210,7 +210,7 @@ def _report_seeds(seeds, outs, verbose):
 
 def study_damped_traffic(*, seeds=tuple(range(10)), passes=50, scenario='paper_damped_traffic',
                          config=None, target=0.99, single=True, out_dir=None, verbose=True,
-                         jobs=None):
+                         jobs=None, client=None):
     """
     Many passages over the damped paper bridge under traffic, against one passage.
 
@@ -220,8 +220,8 @@ def study_damped_traffic(*, seeds=tuple(range(10)), passes=50, scenario='paper_d
     N), and the single-passage paper method (``pipeline.estimate``) on every passage.
     Prints :meth:`StudyResult.table`; with ``out_dir`` writes ``multipass_convergence.png``
     and ``multipass_study.json`` there. Seeds run as Dask tasks on a local cluster of
-    ``jobs`` processes (default: one per core; ``driveby_common.engine.map_cases``).
-    Returns the :class:`StudyResult`.
+    ``jobs`` processes (default: one per core; ``driveby_common.engine.map_cases``), or on
+    ``client`` (a Dask client) when given. Returns the :class:`StudyResult`.
     """
     seeds = tuple(int(s) for s in seeds)
     if config is None:
@@ -237,8 +237,9 @@ def study_damped_traffic(*, seeds=tuple(range(10)), passes=50, scenario='paper_d
     workers = max(1, min(len(seeds), os.cpu_count() or 1, int(jobs or os.cpu_count() or 1)))
     args = [(scenario, seed, int(passes), cfg, bool(single)) for seed in seeds]
     # one Dask task per seed on a local cluster of ``workers`` processes (serial for one)
-    outs = map_cases(_study_seed, args, workers=workers if workers > 1 else None,
-                     progress=False, label='seeds')
+    local = workers if workers > 1 and client is None else None
+    outs = map_cases(_study_seed, args, client=client, workers=local, progress=False,
+                     label='seeds')
     rows = _report_seeds(seeds, outs, verbose)
     for i, (c, s, b, g) in enumerate(rows):
         curves[i], singles[i], boot[i], mags[i] = c, s, b, g
@@ -256,12 +257,15 @@ def study_damped_traffic(*, seeds=tuple(range(10)), passes=50, scenario='paper_d
     return study
 
 
-def reproduce_studies(out):
+def reproduce_studies(out, *, client=None):
     """
     ``make reproduce`` hook: the damped-traffic study (10 seeds x 50 passages).
 
     Writes ``multipass_convergence.png`` and ``multipass_study.json`` into ``out`` and
-    prints the table (many passages beside the single-passage paper method).
+    prints the table (many passages beside the single-passage paper method). The seeds
+    run on ``client`` (a Dask client) when given, else on a local cluster of one process
+    per core.
     """
-    print('\n== Damped bridge under traffic: many passages vs one (issue 9) ==', flush=True)
-    return study_damped_traffic(seeds=tuple(range(10)), passes=50, out_dir=out)
+    print('\n== Damped bridge under traffic: many passages vs one ==', flush=True)
+    return study_damped_traffic(seeds=tuple(range(10)), passes=50, out_dir=out,
+                                client=client)

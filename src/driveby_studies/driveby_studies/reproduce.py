@@ -12,17 +12,21 @@ the paper's and writes the counterparts of the paper's Figs. 5-12 as PNGs.
 Cases: 5.1 smooth road at 2 m/s (frequencies, Figs. 5-8); 5.2 speeds 2, 4, 8 m/s (Table 1,
 Fig. 9); 5.3 random traffic of Table 2 (Fig. 10); 5.4 ISO 8608 class A roughness (Figs.
 11-12). Then the studies beyond the paper (:mod:`.methods_study`, and the multi-passage
-study of ``driveby_studies.multipass_study`` where it is installed).
+study of ``driveby_studies.multipass_study`` where it is installed), their cases as Dask
+tasks on a local cluster (``--workers``, one process per core by default) or an existing
+one (``--scheduler``).
 """
 import argparse
 import importlib
+import os
 from pathlib import Path
 import sys
 import time
-from typing import Optional, Sequence
+from typing import Any, Optional, Sequence
 
 from bridge_sim.scenario import load_scenario
 from bridge_sim.simulation import simulate
+from driveby_common.engine import dask_client, EngineError
 from modeshape_estimator.envelope import band_component, PassBand
 from modeshape_estimator.identification import amplitude_spectrum
 from modeshape_estimator.passage import extract_passages
@@ -209,8 +213,12 @@ STUDIES = (('driveby_studies.methods_study', 'reproduce_studies'),
            ('driveby_studies.multipass_study', 'reproduce_studies'))
 
 
-def beyond_the_paper(out: Path) -> None:
-    """Run the studies beyond the paper (:data:`STUDIES`) whose modules are installed."""
+def beyond_the_paper(out: Path, *, client: Any = None) -> None:
+    """
+    Run the studies beyond the paper (:data:`STUDIES`) whose modules are installed.
+
+    Their cases are Dask tasks on ``client`` (None: run here, one after the other).
+    """
     for module, func in STUDIES:
         try:
             mod = importlib.import_module(module)
@@ -218,7 +226,7 @@ def beyond_the_paper(out: Path) -> None:
             print(f'  {module}: not installed, skipped', flush=True)
             continue
         t0 = time.monotonic()
-        getattr(mod, func)(out)
+        getattr(mod, func)(out, client=client)
         print(f'  {module}: {time.monotonic() - t0:.0f} s', flush=True)
 
 
@@ -229,6 +237,13 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     ap.add_argument('--out', default='out/reproduce', help='folder for the PNGs')
     ap.add_argument('--paper-only', action='store_true',
                     help="only the paper's four cases, not the studies beyond it")
+    where = ap.add_mutually_exclusive_group()
+    where.add_argument('--workers', type=int, default=os.cpu_count() or 1, metavar='N',
+                       help='run the studies beyond the paper as Dask tasks on a local '
+                       'cluster of N worker processes (default: one per core; 1: here, '
+                       'one after the other)')
+    where.add_argument('--scheduler', metavar='ADDRESS',
+                       help='run them on the Dask cluster at ADDRESS (tcp://host:8786)')
     args = ap.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -238,7 +253,15 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     case_traffic(out)
     case_roughness(out, smooth)
     if not args.paper_only:
-        beyond_the_paper(out)
+        if args.workers < 1:
+            ap.error(f'--workers={args.workers} must be >= 1 (worker processes)')
+        workers = args.workers if args.workers > 1 and args.scheduler is None else None
+        try:
+            with dask_client(workers=workers, scheduler=args.scheduler) as client:
+                beyond_the_paper(out, client=client)
+        except EngineError as exc:
+            print(f'reproduce: error: {exc}', file=sys.stderr)
+            return 2
     print(f'\nreproduce: done in {time.monotonic() - t0:.0f} s; figures in {out}/')
     return 0
 

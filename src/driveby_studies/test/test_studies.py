@@ -1,4 +1,4 @@
-"""The many-passage study's summary pieces: passes to a target and the convergence plot."""
+"""The studies of make reproduce: summary pieces, and their cases on Dask equal to the loop."""
 import numpy as np
 
 from driveby_studies.multipass_study import _passes_to_target, plot_convergence, StudyResult
@@ -23,3 +23,20 @@ def test_seeds_on_a_local_dask_cluster_equal_the_serial_study():
     cluster = study_damped_traffic(seeds=(0, 1), passes=2, verbose=False, jobs=2)
     for name in ('paper_mac_vs_n', 'single_paper_mac', 'passes_to_target'):
         np.testing.assert_array_equal(getattr(cluster, name), getattr(serial, name))
+
+
+def test_methods_studies_on_a_dask_cluster_equal_the_serial_run():
+    from driveby_common.engine import dask_client
+    from driveby_studies import methods_study as S
+    smooth = dict(speeds_m_s=(8.0, 16.0), speed_variations=(0.0,),
+                  methods=('paper', 'contact_ls'))
+    accuracy = dict(speeds_m_s=(8.0, 16.0), noise_ug_rthz=(10.0,), seeds=(0,),
+                    methods=('paper', 'contact_fm'))
+    serial = (S.study_smooth(**smooth), S.study_accuracy_table(**accuracy))
+    with dask_client(workers=2) as client:
+        cluster = (S.study_smooth(client=client, **smooth),
+                   S.study_accuracy_table(client=client, **accuracy))
+    assert cluster == serial
+    # one row per method, speed and mode, in the order of the loop over the cases
+    assert [(r['speed_m_s'], r['method'], r['mode']) for r in serial[0]] == [
+        (v, m, k) for v in (8.0, 16.0) for m in ('paper', 'contact_ls') for k in (1, 2, 3)]
