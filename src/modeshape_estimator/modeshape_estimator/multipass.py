@@ -83,7 +83,6 @@ kind). The shapes are normalised as the single-passage estimator's
 """
 from dataclasses import dataclass, fields
 import importlib
-import math
 from typing import NamedTuple, Optional
 
 import numpy as np
@@ -91,16 +90,17 @@ from driveby_common.config import check_fields, DictConfig, param
 
 from . import envelope as env
 from . import multipass_components as comp
+from . import multipass_partials as partials
 from . import multipass_shape as shp
-from .errors import ConfigError, InsufficientDataError
-from .multipass_components import averaged_spectrum
+from .errors import ConfigError
+from .multipass_partials import averaged_spectrum, RemotePassage
 from .multipass_shape import smear_width_m
 from .pipeline import EstimatorConfig
 from .reference import mac, paper_mac, ReferenceModes
 from .result import find_mode
 
-__all__ = ['MultiPassConfig', 'MultiPassMode', 'MultiPassResult', 'averaged_spectrum',
-           'combine_passages', 'smear_width_m']
+__all__ = ['MultiPassConfig', 'MultiPassMode', 'MultiPassResult', 'RemotePassage',
+           'averaged_spectrum', 'combine_passages', 'smear_width_m']
 
 #: names that moved to the studies package (simulation and estimation together); still
 #: reachable here, imported on first use (the library does not import the studies)
@@ -288,28 +288,6 @@ class MultiPassResult:
                 'passage_ids': list(self.passage_ids)}
 
 
-def _usable(passages):
-    """Return the complete passages (one bridge, one rate) and warnings of those skipped."""
-    warnings, ok = [], []
-    for i, p in enumerate(passages):
-        if getattr(p, 'ok', True) and p.entry_ns is not None and p.exit_ns is not None:
-            ok.append(p)
-        else:
-            warnings.append(f'passage {i} skipped: {getattr(p, "reason", "incomplete")}')
-    if not ok:
-        msg = 'combine_passages needs at least one complete passage'
-        raise InsufficientDataError(msg)
-    length = float(ok[0].bridge_length_m)
-    fs = float(ok[0].fs_hz)
-    for p in ok:
-        if not math.isclose(float(p.bridge_length_m), length, rel_tol=1e-6) or not \
-                math.isclose(float(p.fs_hz), fs, rel_tol=1e-6):
-            msg = (f'passages differ: bridge_length_m {p.bridge_length_m} vs {length}, '
-                   f'fs_hz {p.fs_hz} vs {fs}; combine passages of one bridge and rate')
-            raise ConfigError(msg)
-    return ok, warnings
-
-
 def _reference_rows(reference, positions):
     """Return the reference shapes at ``positions`` (a normalised row per mode) or None."""
     if reference is None:
@@ -342,33 +320,19 @@ class _ModeRows(NamedTuple):
         return raw, rms, lg
 
 
-def _mode_rows(ok, f_k, k, others, cfg, bins, spec, warnings):
-    """Components of mode ``k`` (at ``f_k`` Hz) over the passages; (rows, spectrum)."""
-    ys, band = [], None
-    for p in ok:
-        y, band = comp._band_passed(p, f_k, k, others, cfg)
-        ys.append(y)
-    if cfg.remove_repeated and len(ok) >= 3:
-        ys = comp._remove_repeated(ys, ok)
-    rows, times = [], []
-    for p, y in zip(ok, ys):
-        w, t = comp._demodulated(p, y, f_k, cfg, bins, band)
-        rows.append(w)
-        times.append(t)
-    w = comp._weighted(comp._carrier_correction(np.array(rows), np.array(times)),
-                       cfg.passage_weight)
-    if band is not None and band.limited_by:
+def _finished_rows(k, rows, times, band, spec, summaries, cfg, bins, warnings):
+    """Mode ``k``'s rows with the carrier corrected and weighted, and its smear width."""
+    w = comp._weighted(comp._carrier_correction(rows, times), cfg.passage_weight)
+    if band.limited_by:
         warnings.append(f'mode {k}: pass band clipped by the {band.limited_by}')
     eps_m = 0.0
-    if cfg.smear_correction and band is not None:
-        if spec is None:
-            spec = averaged_spectrum(ok)
-        fs = float(ok[0].fs_hz)
+    if cfg.smear_correction:
+        fs = summaries[0].fs_hz
         sos = env._bandpass_sos(int(cfg.filter_order), float(band.lo_hz),
                                 float(band.hi_hz), fs)
         eps_m = smear_width_m(sos, spec, fs, band.lo_hz, band.hi_hz,
-                              float(np.median([comp._speed(p) for p in ok])))
-    return _ModeRows(w, eps_m, cfg, bins), spec
+                              float(np.median([s.speed_m_s for s in summaries])))
+    return _ModeRows(w, eps_m, cfg, bins)
 
 
 def _grid_shape(rows, sel, positions):
@@ -437,11 +401,17 @@ def combine_passages(passages, config: Optional[MultiPassConfig] = None, referen
     """
     Combine passages under random excitation into signed mode shapes (module notes).
 
+    The work on each passage's samples is done by :mod:`.multipass_partials`, as maps over
+    the passages and reductions of what they give; for passages held by Dask workers
+    (``RemotePassage``, from ``fleet.replay_fleet`` on a cluster) those maps are tasks
+    there, and only the partial results come here. The result is the same either way.
+
     Parameters
     ----------
-    passages : sequence of Passage
+    passages : sequence of Passage or of RemotePassage
         Complete passages of one bridge (``passage.extract_passages``; several drives may
-        be concatenated). Incomplete ones are skipped with a warning.
+        be concatenated), here or on one Dask cluster. Incomplete ones are skipped with a
+        warning.
     config : MultiPassConfig, optional
         Defaults if None.
     reference : ReferenceModes or array_like, optional
@@ -458,28 +428,33 @@ def combine_passages(passages, config: Optional[MultiPassConfig] = None, referen
     InsufficientDataError
         If no passage is complete.
     ConfigError
-        If the passages differ in bridge length or sample rate.
+        If the passages differ in bridge length or sample rate, or mix the two kinds.
     IdentificationError
         If no bridge mode is found in the passage-averaged spectrum.
 
     """
     cfg = config if config is not None else MultiPassConfig()
-    ok, warnings = _usable(passages)
-    length = float(ok[0].bridge_length_m)
+    stages, handles = partials.stages_for(passages)
+    summaries = stages.gather(stages.map(partials.summarise, handles))
+    ok, warnings = partials.usable(summaries)
+    handles = [handles[i] for i in ok]
+    summaries = [summaries[i] for i in ok]
+    length = summaries[0].bridge_length_m
     positions = (np.linspace(0.0, length, cfg.grid_points) if positions_m is None
                  else np.asarray(positions_m, dtype=np.float64))
     bins = np.linspace(0.0, length, max(3, int(round(length / cfg.bin_m)) + 1))
-    freqs, fv = comp._frequencies(ok, cfg, warnings)
+    freqs, fv, spec = partials.frequencies(stages, handles, summaries, cfg, warnings)
+    bands, rows = partials.mode_rows(stages, handles, summaries, freqs, fv, cfg, bins)
     ref_rows = _reference_rows(reference, positions)
     rng = np.random.default_rng(cfg.seed)
-    n_p = len(ok)
+    n_p = len(summaries)
     boot_idx = rng.integers(0, n_p, (cfg.bootstrap, n_p)) if cfg.bootstrap else None
-    modes, spec = [], None
+    modes = []
     for k, f_k in enumerate(freqs, start=1):
-        others = [f for f in freqs if f != f_k] + ([fv] if fv is not None else [])
-        rows, spec = _mode_rows(ok, f_k, k, others, cfg, bins, spec, warnings)
+        mode = _finished_rows(k, *rows[k - 1], bands[k - 1], spec, summaries, cfg, bins,
+                              warnings)
         ref = ref_rows[k - 1] if ref_rows is not None and k <= ref_rows.shape[0] else None
-        modes.append(_one_mode(k, f_k, rows, n_p, positions, ref, boot_idx, warnings))
+        modes.append(_one_mode(k, f_k, mode, n_p, positions, ref, boot_idx, warnings))
     return MultiPassResult(n_passages=n_p, vehicle_frequency_hz=fv, modes=tuple(modes),
                            warnings=tuple(warnings),
-                           passage_ids=tuple(f'{p.source}#{p.index}' for p in ok))
+                           passage_ids=tuple(f'{s.source}#{s.index}' for s in summaries))

@@ -4,8 +4,10 @@ Per-passage components of the many-passage estimator, in the chainage domain.
 Each passage's record is tapered over its margins, band-passed around a mode, freed of
 what every passage repeats and of the support-crossing transients, demodulated with the
 mode's carrier and sampled at chainage bins; the rows are then weighted by the passage's
-level (:mod:`.multipass` describes the algorithm). Also the passage-averaged spectrum and
-the frequencies picked in it.
+level (:mod:`.multipass` describes the algorithm). Also each passage's power spectrum and
+the amplitude spectrum of their sum. Every function here reads one passage (or the rows
+of all passages, a few hundred numbers each): :mod:`.multipass_partials` maps them over
+the passages and reduces what they return.
 """
 import numpy as np
 from scipy import fft as sp_fft
@@ -13,76 +15,92 @@ from scipy import signal
 
 from . import envelope as env
 from . import identification as ident
-from .errors import ConfigError, IdentificationError
+from .errors import ConfigError
 
-__all__ = ['averaged_spectrum', 'margin_taper']
+__all__ = ['margin_taper', 'passage_power', 'power_spectrum', 'spectrum_length']
 
 
 def _bridge_part(p):
     return np.asarray(p.accel_m_s2, dtype=np.float64)[p.entry_index:p.exit_index]
 
 
-def averaged_spectrum(passages):
+def passage_power(p, nfft: int) -> np.ndarray:
     """
-    Return the passage-averaged amplitude spectrum of the bridge parts (a ``Spectrum``).
+    Return the one-sided power spectrum of a passage's bridge part at ``nfft`` points.
 
-    Each bridge part is Hann-windowed and zero-padded to one common FFT length (8 x the
-    longest); the powers are averaged and the square root taken, so a steady tone of
-    amplitude A in every passage shows A (as ``identification.amplitude_spectrum``).
+    The bridge part (``accel_m_s2[entry_index:exit_index]``, mean removed) is
+    Hann-windowed and zero-padded to ``nfft``; the amplitude is scaled so that a steady
+    tone of amplitude A shows A (as ``identification.amplitude_spectrum``) and squared.
+
+    Parameters
+    ----------
+    p : Passage
+        The passage.
+    nfft : int
+        FFT length, samples (at least the bridge part's length).
+
+    Returns
+    -------
+    ndarray
+        Power, (m/s^2)^2, shape ``(nfft // 2 + 1,)``.
+
     """
-    parts = [_bridge_part(p) for p in passages]
-    fs = float(passages[0].fs_hz)
-    n_max = max(x.size for x in parts)
-    n_min = min(x.size for x in parts)
-    nfft = sp_fft.next_fast_len(8 * n_max, real=True)
-    power = np.zeros(nfft // 2 + 1)
-    for x in parts:
-        w = signal.windows.hann(x.size, sym=False)
-        power += (2.0 * np.abs(sp_fft.rfft((x - x.mean()) * w, nfft)) / np.sum(w)) ** 2
-    amp = np.sqrt(power / len(parts))
-    return ident.Spectrum(np.arange(amp.size) * fs / nfft, amp, fs / n_min, fs / nfft,
-                          n_min / fs)
+    x = _bridge_part(p)
+    w = signal.windows.hann(x.size, sym=False)
+    return (2.0 * np.abs(sp_fft.rfft((x - x.mean()) * w, nfft)) / np.sum(w)) ** 2
+
+
+def spectrum_length(n_max: int) -> int:
+    """
+    Return the common FFT length of passages whose longest bridge part is ``n_max``.
+
+    Parameters
+    ----------
+    n_max : int
+        Samples of the longest bridge part.
+
+    Returns
+    -------
+    int
+        A fast real FFT length of at least 8 x ``n_max`` (zero padding for the peak
+        interpolation).
+
+    """
+    return sp_fft.next_fast_len(8 * int(n_max), real=True)
+
+
+def power_spectrum(power: np.ndarray, n_passages: int, fs_hz: float, nfft: int,
+                   n_min: int) -> 'ident.Spectrum':
+    """
+    Return the passage-averaged amplitude spectrum from the summed powers.
+
+    Parameters
+    ----------
+    power : ndarray
+        Sum over the passages of :func:`passage_power`, (m/s^2)^2.
+    n_passages : int
+        Number of passages summed.
+    fs_hz : float
+        Sample rate, Hz.
+    nfft : int
+        FFT length of the powers, samples.
+    n_min : int
+        Samples of the shortest bridge part (it sets the resolution).
+
+    Returns
+    -------
+    Spectrum
+        Amplitude ``sqrt(power / n_passages)``, m/s^2: a steady tone of amplitude A in
+        every passage shows A.
+
+    """
+    amp = np.sqrt(power / n_passages)
+    return ident.Spectrum(np.arange(amp.size) * fs_hz / nfft, amp, fs_hz / n_min,
+                          fs_hz / nfft, n_min / fs_hz)
 
 
 def _speed(p):
     return float(p.bridge_length_m) / ((p.exit_ns - p.entry_ns) / 1e9)
-
-
-def _frequencies(passages, cfg, warnings):
-    fs = float(passages[0].fs_hz)
-    length = float(passages[0].bridge_length_m)
-    max_hz = cfg.max_frequency_hz or 0.4 * fs
-    found = []
-    for p in passages:
-        fv, src = ident.vehicle_frequency(p.accel_m_s2, fs, p.entry_index, p.exit_index,
-                                          given_hz=cfg.vehicle_frequency_hz or None,
-                                          min_hz=cfg.min_frequency_hz, max_hz=max_hz)
-        if fv is not None and src != 'passage':
-            found.append(fv)
-        if cfg.vehicle_frequency_hz:
-            break
-    fv = float(np.median(found)) if found else None
-    if fv is None:
-        warnings.append('vehicle frequency unknown (no vehicle_frequency_hz, quiet margins):'
-                        ' not kept out of the bridge peaks')
-    given = cfg.given_frequencies
-    if given is not None:
-        return list(given), fv
-    spec = averaged_spectrum(passages)
-    speed = float(np.median([_speed(p) for p in passages]))
-    rate = speed / length
-    exclude = [] if fv is None else [ident.exclusion_band(fv, 2.0 * spec.resolution_hz + rate)]
-    picks = ident.pick_bridge_peaks(
-        spec, cfg.modes, min_hz=max(cfg.min_frequency_hz, (cfg.modes + 2) * rate),
-        max_hz=max_hz, merge_hz=ident.merge_distance_hz(cfg.modes, speed, length,
-                                                        spec.resolution_hz),
-        exclude=exclude, min_snr=cfg.min_snr, search_bands=cfg.search_bands,
-        min_relative_amplitude=cfg.min_relative_amplitude)
-    warnings.extend(picks.warnings)
-    if not picks.frequencies_hz:
-        msg = 'no bridge mode found in the passage-averaged spectrum'
-        raise IdentificationError(msg)
-    return list(picks.frequencies_hz), fv
 
 
 def margin_taper(n: int, i0: int, i1: int, *, phase: float = 0.5) -> np.ndarray:
@@ -128,41 +146,46 @@ def margin_taper(n: int, i0: int, i1: int, *, phase: float = 0.5) -> np.ndarray:
     return w
 
 
-def _band_passed(p, f_hz, k, others, cfg):
-    """Band-passed record of mode ``k`` around ``f_hz`` and its pass band."""
+def _pass_band(s, f_hz, k, others, cfg):
+    """Pass band of mode ``k`` around ``f_hz`` for the passage of summary ``s``."""
+    return env.pass_band(f_hz, k, s.speed_m_s, s.bridge_length_m, neighbours_hz=others,
+                         fs_hz=s.fs_hz, shift_factor=cfg.shift_factor,
+                         envelope_factor=cfg.envelope_factor,
+                         neighbour_fraction=cfg.neighbour_fraction)
+
+
+def _band_passed(p, band, cfg):
+    """Band-passed record of passage ``p`` in the pass band ``band``."""
     fs = float(p.fs_hz)
     x = np.asarray(p.accel_m_s2, dtype=np.float64)
     if cfg.taper_margins:
         x = x * margin_taper(x.size, p.entry_index, p.exit_index, phase=0.0)
-    band = env.pass_band(f_hz, k, _speed(p), float(p.bridge_length_m), neighbours_hz=others,
-                         fs_hz=fs, shift_factor=cfg.shift_factor,
-                         envelope_factor=cfg.envelope_factor,
-                         neighbour_fraction=cfg.neighbour_fraction)
     y, _, _ = env.band_component(x, fs, band, order=cfg.filter_order,
                                  settle_cycles=cfg.settle_cycles,
                                  margins=(p.entry_index, x.size - p.exit_index))
-    return y, band
+    return y
 
 
-def _remove_repeated(ys, passages):
+def _repeated_segment(y, entry_index, bounds):
     """
-    Subtract the part of the components that every passage repeats (mean over passages).
+    The part of component ``y`` that the passages share when aligned at entry.
 
-    Aligned at the entry sample: the test vehicle's own response (its free vibration set off
-    at entry, the transients at the supports) recurs with the same timing in passages at
-    one speed, while the response to random traffic has a random phase and averages out.
+    ``bounds`` = (samples before entry, samples from entry on) common to all passages.
+    The test vehicle's own response (its free vibration set off at entry, the transients
+    at the supports) recurs with the same timing in passages at one speed, while the
+    response to random traffic has a random phase: the mean of these segments over the
+    passages is what every passage repeats (``remove_repeated``).
     """
-    before = min(p.entry_index for p in passages)
-    after = min(y.size - p.entry_index for y, p in zip(ys, passages))
-    seg = np.array([y[p.entry_index - before:p.entry_index + after]
-                    for y, p in zip(ys, passages)])
-    mean = seg.mean(axis=0)
-    out = []
-    for y, p in zip(ys, passages):
-        y = y.copy()
-        y[p.entry_index - before:p.entry_index + after] -= mean
-        out.append(y)
-    return out
+    before, after = bounds
+    return y[entry_index - before:entry_index + after]
+
+
+def _without_repeated(y, entry_index, bounds, mean):
+    """Return a copy of ``y`` less the passages' ``mean`` segment (aligned at entry)."""
+    before, after = bounds
+    y = y.copy()
+    y[entry_index - before:entry_index + after] -= mean
+    return y
 
 
 def _support_transients(p, z, band, cfg):
