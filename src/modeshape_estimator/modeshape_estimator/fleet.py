@@ -11,6 +11,12 @@ notes). A bag that cannot be used, or a task that fails for any other reason, gi
 outcome with ``error`` set instead of stopping the batch, so the run reports it as an
 error document beside the other results. Outcomes come back in the order of the bags,
 so a parallel run gives the serial run's table and documents.
+
+For a many-passage combination (``each=False``) on a cluster the complete passages stay
+where their bag was read: each outcome carries a
+:class:`~modeshape_estimator.multipass.RemotePassage` per passage (a future and the bridge
+length), and ``multipass.combine_passages`` runs its per-passage stages as tasks on them,
+so that only small partial results, never the samples, come back to the client.
 """
 import dataclasses
 from typing import Any, List, NamedTuple, Optional, Sequence, Tuple
@@ -21,6 +27,7 @@ from driveby_common.errors import DrivebyError
 import yaml
 
 from .errors import EstimatorError
+from .multipass_partials import RemotePassage
 
 REFERENCES = ('scenario', 'simply_supported', 'none')
 
@@ -74,8 +81,9 @@ class BagOutcome(NamedTuple):
         One per estimated passage.
     notes : tuple of str
         Lines printed under the table.
-    passages : tuple of Passage
-        The complete passages (kept only when they are to be combined).
+    passages : tuple of Passage or of RemotePassage
+        The complete passages (kept only when they are to be combined; on a cluster,
+        handles of the passages its workers hold).
     reference : ReferenceModes or None
         Reference shapes used.
     error : str or None
@@ -280,14 +288,19 @@ def replay_fleet(bags: Sequence[Any], options: ReplayOptions, config: Any, *,
     config : EstimatorConfig
         Estimator parameters.
     each : bool
-        Estimate each passage (False: keep the complete passages for a combination).
+        Estimate each passage (False: keep the complete passages for a combination; with
+        ``client``, as :class:`~.multipass.RemotePassage` handles of passages that stay on
+        the workers while the client is open).
     client, workers, scheduler
         Where to run (:func:`driveby_common.engine.map_cases`); none: serially here.
+        ``each=False`` on a cluster takes ``client`` only (the passages must outlive the
+        call).
     progress : bool or file-like
         Progress bar over the bags.
     batch : int or None
         Bags per Dask task (a worker still reads and estimates one at a time; None:
-        :func:`driveby_common.engine.auto_batch`).
+        :func:`driveby_common.engine.auto_batch`). With ``each=False`` on a cluster every
+        bag is a task of its own (its passages stay on the worker that read it).
     keep_spectra : bool
         Keep each result's amplitude spectrum (for plots; False sends the results back
         without it, a small fraction of their size; the result documents are the same).
@@ -302,10 +315,58 @@ def replay_fleet(bags: Sequence[Any], options: ReplayOptions, config: Any, *,
     ------
     EngineError
         Bad ``workers`` or an unreachable scheduler.
+    ReplayError
+        ``each=False`` with ``workers`` or ``scheduler`` (give an open ``client``).
 
     """
     tasks = [BagTask(str(b), options, config, each, keep_spectra) for b in bags]
+    if not each and (workers is not None or scheduler is not None):
+        msg = (f'each=False with workers={workers!r} / scheduler={scheduler!r}: the passages '
+               f'stay on the workers while they are combined; give an open client= instead')
+        raise ReplayError(msg)
+    if not each and client is not None:
+        return _cut_on_cluster(client, tasks, progress)
     done = map_cases(replay_task, tasks, client=client, workers=workers, scheduler=scheduler,
                      progress=progress, errors='capture', label='bags', batch=batch)
-    return [BagOutcome(t.path, error=f'{t.path}: {d.describe()}')
-            if isinstance(d, CaseError) else d for t, d in zip(tasks, done)]
+    return [_outcome(t, d) for t, d in zip(tasks, done)]
+
+
+def _outcome(task, done):
+    """The outcome of ``task`` from what its run gave (a :class:`CaseError` if it failed)."""
+    if isinstance(done, CaseError):
+        return BagOutcome(task.path, error=f'{task.path}: {done.describe()}')
+    return done
+
+
+def _without_passages(outcome):
+    """The outcome less its passages, and their bridge lengths, m (runs on a worker)."""
+    return (outcome._replace(passages=()),
+            tuple(float(p.bridge_length_m) for p in outcome.passages))
+
+
+def _passage_at(outcome, j):
+    return outcome.passages[j]
+
+
+def _cut_on_cluster(client, tasks, progress):
+    """
+    Cut every bag in a task of its own; the outcomes come here, the passages stay there.
+
+    The task that reads a bag keeps its outcome (passages included) on its worker; a
+    second task there strips the passages (what :func:`map_cases` gathers, with its
+    progress bar and its failures captured), and one task per passage picks that passage
+    out of the held outcome, on the same worker: its future is the handle.
+    """
+    held = client.map(replay_task, tasks, pure=False)
+    done = map_cases(_without_passages, held, client=client, progress=progress,
+                     errors='capture', label='bags', batch=1)
+    out = []
+    for task, outcome, d in zip(tasks, held, done):
+        if isinstance(d, CaseError):
+            out.append(_outcome(task, d))
+            continue
+        light, lengths = d
+        out.append(light._replace(passages=tuple(
+            RemotePassage(client.submit(_passage_at, outcome, j, pure=False), length)
+            for j, length in enumerate(lengths))))
+    return out

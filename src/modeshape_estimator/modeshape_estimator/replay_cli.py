@@ -13,7 +13,9 @@ Many bags (a fleet folder, a glob) are replayed by :mod:`modeshape_estimator.fle
 task per bag: serially, on a local Dask cluster (``--workers N``) or on an existing one
 (``--scheduler ADDRESS``), with the same table and documents either way. A bag that cannot
 be used is reported (one line on stderr, an error document in ``--json``) and the others
-go on.
+go on. ``--combine`` on a cluster leaves each bag's passages on the worker that read it and
+combines them from per-passage partial results (``multipass.combine_passages``): the same
+output as the serial combination, without the samples coming back to this process.
 
 Exit codes: 0 when at least one passage was estimated, 1 when the bags hold no passage that
 could be estimated, 2 for a bad option or when no passage was estimated and a bag could not
@@ -26,6 +28,7 @@ from pathlib import Path
 import sys
 
 from driveby_common import drive_bag
+from driveby_common.engine import dask_client
 from driveby_common.errors import DrivebyError
 import yaml
 
@@ -121,7 +124,12 @@ def _fmt(value, spec):
 
 
 def combine(passages, config, reference, stdout):
-    """Many-passage estimate of ``passages``; print its table and return the result."""
+    """
+    Many-passage estimate of ``passages``; print its table and return the result.
+
+    ``passages`` are ``Passage`` objects or, from a cluster, ``RemotePassage`` handles of
+    passages its workers hold (the stages then run there).
+    """
     from .multipass import combine_passages, MultiPassConfig
     if not passages:
         msg = 'no complete passage to combine'
@@ -237,12 +245,13 @@ def _check_args(args):
         raise ReplayError(msg)
 
 
-def _replay_all(args, config, stderr):
-    """Replay every bag (serially or on Dask); failed bags reported on ``stderr``."""
+def _replay_all(args, config, stderr, *, client=None):
+    """Replay every bag (serially, on Dask, on ``client``); failed bags reported on ``stderr``."""
+    where = (dict(client=client) if client is not None else
+             dict(workers=args.workers, scheduler=args.scheduler))
     outcomes = replay_fleet(expand_bags(args.bags), ReplayOptions.from_args(args), config,
-                            each=not args.combine, workers=args.workers,
-                            scheduler=args.scheduler, batch=args.batch,
-                            keep_spectra=bool(args.plots))
+                            each=not args.combine, batch=args.batch,
+                            keep_spectra=bool(args.plots), **where)
     rows, results, notes, passages, reference, failed = [], [], [], [], None, []
     for o in outcomes:
         if o.error is not None:
@@ -258,6 +267,21 @@ def _replay_all(args, config, stderr):
     return rows, results, notes, passages, reference, failed
 
 
+def _combine_all(args, config, stdout, stderr):
+    """``--combine``: cut every bag (on a cluster the passages stay there) and combine."""
+    with dask_client(workers=args.workers, scheduler=args.scheduler) as client:
+        _, _, notes, passages, reference, failed = _replay_all(args, config, stderr,
+                                                               client=client)
+        for note in notes:
+            print(note, file=stdout)
+        if failed and not passages:
+            return 2
+        combined = combine(passages, config, reference, stdout)
+    if args.json:
+        _write_json(args.json, combined.to_dict())
+    return 0
+
+
 def main(argv=None, *, stdout=None, stderr=None):
     """Entry point of ``replay``; returns the exit code."""
     stdout = sys.stdout if stdout is None else stdout
@@ -266,16 +290,9 @@ def main(argv=None, *, stdout=None, stderr=None):
     try:
         _check_args(args)
         config = _load_config(args)
-        rows, results, notes, passages, reference, failed = _replay_all(args, config, stderr)
         if args.combine:
-            for note in notes:
-                print(note, file=stdout)
-            if failed and not passages:
-                return 2
-            combined = combine(passages, config, reference, stdout)
-            if args.json:
-                _write_json(args.json, combined.to_dict())
-            return 0
+            return _combine_all(args, config, stdout, stderr)
+        rows, results, notes, _, _, failed = _replay_all(args, config, stderr)
         print(format_table(rows), file=stdout)
         for note in notes:
             print(note, file=stdout)
