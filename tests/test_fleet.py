@@ -3,7 +3,9 @@ Batch replay and the task engine on a real Dask ``LocalCluster`` (2 worker proce
 
 The parallel run must give the serial run's table and documents byte for byte, report a
 bag that cannot be used as an error document without stopping the others, and survive a
-worker process that dies in the middle of a task (its task is rerun elsewhere).
+worker process that dies in the middle of a task (its task is rerun elsewhere). A
+many-passage combination on the cluster must give the serial one's output while only
+partial results, never the passages' samples, come back to the client.
 """
 import io
 import json
@@ -14,8 +16,12 @@ import sys
 import cloudpickle
 from driveby_common.engine import auto_batch, CaseError, dask_client, EngineError, map_cases
 from modeshape_estimator import replay_cli
-from modeshape_estimator.fleet import replay_fleet, ReplayOptions
+from modeshape_estimator.fleet import replay_fleet, ReplayError, ReplayOptions
+from modeshape_estimator.multipass import combine_passages, MultiPassConfig, RemotePassage
+from modeshape_estimator.multipass_components import spectrum_length
+from modeshape_estimator.passage import Passage
 from modeshape_estimator.pipeline import EstimatorConfig
+import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -38,6 +44,24 @@ def fleet(tmp_path_factory):
     root = tmp_path_factory.mktemp('fleet')
     for name in BAGS:
         (root / name).symlink_to(ROOT / 'bags' / name)
+    broken = root / 'zz_broken'
+    broken.mkdir()
+    (broken / 'metadata.yaml').write_text('rosbag2_bagfile_information: {version: 9}\n')
+    return root
+
+
+@pytest.fixture(scope='module')
+def traffic_fleet(tmp_path_factory):
+    """Three drives of two passes each over the damped bridge under random traffic + a broken bag."""
+    from bridge_sim import simulate_cli
+    from bridge_sim.scenario import load_scenario
+    root = tmp_path_factory.mktemp('traffic')
+    for i in range(3):
+        scenario = load_scenario('paper_damped_traffic', seed=i)
+        sensor = simulate_cli.load_sensor(None, seed=i)
+        drive = simulate_cli.simulate_drive(scenario, sensor, passes=2)
+        simulate_cli.write_drive(root / f'traffic_{i}', drive, scenario.to_yaml(), sensor,
+                                 truth=False)
     broken = root / 'zz_broken'
     broken.mkdir()
     (broken / 'metadata.yaml').write_text('rosbag2_bagfile_information: {version: 9}\n')
@@ -79,6 +103,79 @@ def test_combine_on_a_running_cluster_equals_the_serial_combination(fleet, clien
     assert code_p == 0 and out_p == out
     assert (tmp_path / 's.json').read_bytes() == (tmp_path / 'p.json').read_bytes()
     assert json.loads((tmp_path / 's.json').read_text())['n_passages'] == 3
+
+
+def test_combine_on_two_workers_equals_the_serial_combination(traffic_fleet, tmp_path):
+    code, out, err = _replay([traffic_fleet, '--combine', '--json', tmp_path / 's.json'])
+    code_p, out_p, err_p = _replay([traffic_fleet, '--combine', '--workers', 2,
+                                    '--json', tmp_path / 'p.json'])
+    assert (code, out, err) == (code_p, out_p, err_p)
+    assert (tmp_path / 's.json').read_bytes() == (tmp_path / 'p.json').read_bytes()
+    # the broken bag is reported and the six passages of the others are combined
+    assert code == 0 and err.count('replay: error: ') == 1 and 'zz_broken' in err
+    doc = json.loads((tmp_path / 's.json').read_text())
+    assert doc['n_passages'] == 6 and len(doc['passage_ids']) == 6
+    # the FE mode 1 of the damped bridge (paper Eq. 39 measure), from six passages only
+    assert doc['modes'][0]['mode'] == 1 and doc['modes'][0]['paper_mac'] > 0.9
+
+
+def _walk(value):
+    """Yield ``value`` and everything it holds (sequences, mappings, object attributes)."""
+    yield value
+    if isinstance(value, (list, tuple)):
+        items = value
+    elif isinstance(value, dict):
+        items = list(value.values())
+    elif hasattr(value, '__dict__') and not isinstance(value, type):
+        items = list(vars(value).values())
+    else:
+        return
+    for item in items:
+        yield from _walk(item)
+
+
+def test_combine_on_a_cluster_brings_back_partials_not_samples(traffic_fleet, client,
+                                                              monkeypatch):
+    from distributed import Client
+    bags = replay_cli.expand_bags([traffic_fleet])
+    cfg = MultiPassConfig(bootstrap=20)
+    received = []
+    gather = Client._gather
+
+    async def spy(self, futures, *args, **kwargs):
+        """Client._gather: what every result and gather of the client fetches."""
+        got = await gather(self, futures, *args, **kwargs)
+        received.append(got)
+        return got
+
+    monkeypatch.setattr(Client, '_gather', spy)
+    remote = replay_fleet(bags, ReplayOptions(), EstimatorConfig(), each=False,
+                          client=client, progress=False)
+    handles = [p for o in remote for p in o.passages]
+    assert len(handles) == 6 and all(isinstance(p, RemotePassage) for p in handles)
+    on_cluster = combine_passages(handles, cfg).to_dict()
+    monkeypatch.undo()
+    local = replay_fleet(bags, ReplayOptions(), EstimatorConfig(), each=False, progress=False)
+    passages = [p for o in local for p in o.passages]
+    assert on_cluster == combine_passages(passages, cfg).to_dict()
+    # no passage and no array of a record's length came back, only partial results
+    objects = list(_walk(received))
+    assert not any(isinstance(x, Passage) for x in objects)
+    records = {p.accel_m_s2.size for p in passages}
+    assert not any(isinstance(x, np.ndarray) and x.size in records for x in objects)
+    sample_bytes = sum(a.nbytes for p in passages for a in (p.accel_m_s2, p.chainage_m,
+                                                             p.speed_m_s))
+    got_bytes = len(cloudpickle.dumps(received))
+    # all of it but the one summed power spectrum (half the FFT length, float64) is small
+    n_max = max(p.exit_index - p.entry_index for p in passages)
+    spectrum_bytes = 8 * (spectrum_length(n_max) // 2 + 1)
+    assert got_bytes - spectrum_bytes < 0.02 * sample_bytes, (got_bytes, sample_bytes)
+
+
+def test_cut_for_a_combination_needs_an_open_client(fleet):
+    with pytest.raises(ReplayError, match='workers=2.*open client='):
+        replay_fleet([fleet / 'paper_8ms'], ReplayOptions(), EstimatorConfig(), each=False,
+                     workers=2)
 
 
 def test_fleet_outcomes_follow_the_bag_order_with_a_progress_bar(fleet, client):
