@@ -52,7 +52,7 @@ def fleet(tmp_path_factory):
 
 @pytest.fixture(scope='module')
 def traffic_fleet(tmp_path_factory):
-    """Three drives of two passes each over the damped bridge under random traffic + a broken bag."""
+    """Three drives of two passes over the damped bridge under random traffic; a broken bag."""
     from bridge_sim import simulate_cli
     from bridge_sim.scenario import load_scenario
     root = tmp_path_factory.mktemp('traffic')
@@ -135,7 +135,7 @@ def _walk(value):
 
 
 def test_combine_on_a_cluster_brings_back_partials_not_samples(traffic_fleet, client,
-                                                              monkeypatch):
+                                                               monkeypatch):
     from distributed import Client
     bags = replay_cli.expand_bags([traffic_fleet])
     cfg = MultiPassConfig(bootstrap=20)
@@ -163,8 +163,8 @@ def test_combine_on_a_cluster_brings_back_partials_not_samples(traffic_fleet, cl
     assert not any(isinstance(x, Passage) for x in objects)
     records = {p.accel_m_s2.size for p in passages}
     assert not any(isinstance(x, np.ndarray) and x.size in records for x in objects)
-    sample_bytes = sum(a.nbytes for p in passages for a in (p.accel_m_s2, p.chainage_m,
-                                                             p.speed_m_s))
+    sample_bytes = sum(a.nbytes for p in passages
+                       for a in (p.accel_m_s2, p.chainage_m, p.speed_m_s))
     got_bytes = len(cloudpickle.dumps(received))
     # all of it but the one summed power spectrum (half the FFT length, float64) is small
     n_max = max(p.exit_index - p.entry_index for p in passages)

@@ -5,11 +5,16 @@ Replay: a folder of ``--bags`` simulated drives (default 200, one passage each) 
 serially in this process and on a 2-worker ``LocalCluster``; goal >= 1.7x on 2 cores.
 Printed: per-passage cost, the scheduler overhead per task (empty tasks on the same
 cluster), the cluster start-up, and the machine's load (it may be shared).
+Combine: ``--combine-bags`` drives of two passes each over the damped bridge under random
+traffic (default 8, 16 passages) cut and combined by ``replay --combine``'s path, serially
+and on the same cluster (the passages stay on the workers): wall times, ratio, and the
+bytes that reach the client against the passages' raw sample bytes.
 Sweep: ``--drives`` drives (default 100; ``--drives 1000`` for the full size) of a Monte
 Carlo over speed and sensor on the same cluster: wall time, drives/s, mean task cost, the
 peak memory of each worker, and the projection to a 100-core cluster from the measured
 task cost and overhead. Run with ``make bench`` or
-``ros2_ws/run.sh python tests/bench/bench_fleet.py [--bags N] [--drives N]``.
+``ros2_ws/run.sh python tests/bench/bench_fleet.py [--bags N] [--combine-bags N]
+[--drives N]``.
 """
 import argparse
 import functools
@@ -143,6 +148,80 @@ def bench_replay(client, root, n_bags):
     return t_serial / t_par
 
 
+def make_traffic_fleet(root, n):
+    """Write ``n`` drives of two passes of ``paper_damped_traffic`` (own seeds)."""
+    from bridge_sim import simulate_cli
+    from bridge_sim.scenario import load_scenario
+    for i in range(n):
+        scenario = load_scenario('paper_damped_traffic', seed=i)
+        sensor = simulate_cli.load_sensor(None, seed=i)
+        drive = simulate_cli.simulate_drive(scenario, sensor, passes=2)
+        simulate_cli.write_drive(root / f'traffic_{i:03d}', drive, scenario.to_yaml(), sensor,
+                                 truth=False)
+
+
+def _combined(bags, client):
+    """Cut the bags and combine their passages as ``replay --combine`` does; the result."""
+    from modeshape_estimator import fleet
+    from modeshape_estimator.multipass import combine_passages, MultiPassConfig
+    from modeshape_estimator.pipeline import EstimatorConfig
+    outcomes = fleet.replay_fleet(bags, fleet.ReplayOptions(), EstimatorConfig(), each=False,
+                                  client=client, progress=False)
+    passages = [p for o in outcomes for p in o.passages]
+    return combine_passages(passages, MultiPassConfig(), outcomes[0].reference), passages
+
+
+class _Received:
+    """Count what the client fetches from the cluster (``Client._gather``), pickled bytes."""
+
+    def __enter__(self):
+        import cloudpickle
+        from distributed import Client
+        self.bytes, self._orig = 0, Client._gather
+        orig = self._orig
+
+        async def spy(client, futures, *args, **kwargs):
+            got = await orig(client, futures, *args, **kwargs)
+            self.bytes += len(cloudpickle.dumps(got))
+            return got
+
+        Client._gather = spy
+        return self
+
+    def __exit__(self, *exc):
+        from distributed import Client
+        Client._gather = self._orig
+
+
+def bench_combine(client, root, n_bags):
+    """Time the serial and the cluster combination of a traffic fleet; bytes to the client."""
+    from modeshape_estimator.replay_cli import expand_bags
+    t0 = time.perf_counter()
+    make_traffic_fleet(root, n_bags)
+    print(f'traffic fleet of {n_bags} bags written in {time.perf_counter() - t0:.1f} s')
+    bags = expand_bags([root])
+    _combined(bags[:3], None)                         # warm this process and the workers
+    _combined(bags[:3], client)
+    print(f'load average before: {_load()}')
+    t0 = time.perf_counter()
+    serial, passages = _combined(bags, None)
+    t_serial = time.perf_counter() - t0
+    with _Received() as received:
+        t0 = time.perf_counter()
+        parallel, _ = _combined(bags, client)
+        t_par = time.perf_counter() - t0
+    print(f'load average after: {_load()}')
+    raw = sum(a.nbytes for p in passages for a in (p.accel_m_s2, p.chainage_m, p.speed_m_s))
+    same = parallel.to_dict() == serial.to_dict()
+    print(f'combine {len(passages)} traffic passages ({n_bags} bags, read, cut and combined)')
+    print(f'  serial            {t_serial:8.2f} s')
+    print(f'  {WORKERS} workers         {t_par:8.2f} s   speed-up {t_serial / t_par:.2f} x; '
+          f'results identical: {same}')
+    print(f'  to the client     {received.bytes / 1e6:8.3f} MB against {raw / 1e6:.3f} MB of raw '
+          f'samples in the passages ({received.bytes / raw:.3f} of them)')
+    return t_serial / t_par
+
+
 def bench_sweep(client, n_drives):
     """Monte Carlo sweep of ``n_drives`` on the cluster; wall, drives/s, memory, projection."""
     from driveby_studies import sweep
@@ -179,6 +258,8 @@ def main():
     """Run both benchmarks on one 2-worker local cluster; print figures and ratios."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[1])
     p.add_argument('--bags', type=int, default=200, help='bags of the replay (default 200)')
+    p.add_argument('--combine-bags', type=int, default=8,
+                   help='traffic drives of two passes for the combination (default 8)')
     p.add_argument('--drives', type=int, default=100, help='drives of the sweep (default 100)')
     args = p.parse_args()
     from driveby_common.engine import dask_client
@@ -191,7 +272,10 @@ def main():
         print(f'cluster of {WORKERS} workers started in {time.perf_counter() - t0:.2f} s')
         _warm(client)
         with tempfile.TemporaryDirectory() as tmp:
-            bench_replay(client, Path(tmp), args.bags)
+            for name in ('replay', 'combine'):
+                (Path(tmp) / name).mkdir()
+            bench_replay(client, Path(tmp) / 'replay', args.bags)
+            bench_combine(client, Path(tmp) / 'combine', args.combine_bags)
         bench_sweep(client, args.drives)
     return 0
 

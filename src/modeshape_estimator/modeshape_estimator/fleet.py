@@ -14,8 +14,8 @@ so a parallel run gives the serial run's table and documents.
 
 For a many-passage combination (``each=False``) on a cluster the complete passages stay
 where their bag was read: each outcome carries a
-:class:`~modeshape_estimator.multipass.RemotePassage` per passage (a future and the bridge
-length), and ``multipass.combine_passages`` runs its per-passage stages as tasks on them,
+:class:`~modeshape_estimator.multipass.RemotePassage` per passage (a future and a small
+summary), and ``multipass.combine_passages`` runs its per-passage stages as tasks on them,
 so that only small partial results, never the samples, come back to the client.
 """
 import dataclasses
@@ -27,7 +27,7 @@ from driveby_common.errors import DrivebyError
 import yaml
 
 from .errors import EstimatorError
-from .multipass_partials import RemotePassage
+from .multipass_partials import RemotePassage, summarise
 
 REFERENCES = ('scenario', 'simply_supported', 'none')
 
@@ -332,16 +332,15 @@ def replay_fleet(bags: Sequence[Any], options: ReplayOptions, config: Any, *,
 
 
 def _outcome(task, done):
-    """The outcome of ``task`` from what its run gave (a :class:`CaseError` if it failed)."""
+    """Return the outcome of ``task`` from what its run gave (a :class:`CaseError`: failed)."""
     if isinstance(done, CaseError):
         return BagOutcome(task.path, error=f'{task.path}: {done.describe()}')
     return done
 
 
 def _without_passages(outcome):
-    """The outcome less its passages, and their bridge lengths, m (runs on a worker)."""
-    return (outcome._replace(passages=()),
-            tuple(float(p.bridge_length_m) for p in outcome.passages))
+    """Return the outcome less its passages, and their summaries (runs on a worker)."""
+    return outcome._replace(passages=()), tuple(summarise(p) for p in outcome.passages)
 
 
 def _passage_at(outcome, j):
@@ -353,9 +352,10 @@ def _cut_on_cluster(client, tasks, progress):
     Cut every bag in a task of its own; the outcomes come here, the passages stay there.
 
     The task that reads a bag keeps its outcome (passages included) on its worker; a
-    second task there strips the passages (what :func:`map_cases` gathers, with its
-    progress bar and its failures captured), and one task per passage picks that passage
-    out of the held outcome, on the same worker: its future is the handle.
+    second task there strips the passages and summarises them (what :func:`map_cases`
+    gathers, with its progress bar and its failures captured), and one task per passage
+    picks that passage out of the held outcome, on the same worker: its future is the
+    handle.
     """
     held = client.map(replay_task, tasks, pure=False)
     done = map_cases(_without_passages, held, client=client, progress=progress,
@@ -365,8 +365,8 @@ def _cut_on_cluster(client, tasks, progress):
         if isinstance(d, CaseError):
             out.append(_outcome(task, d))
             continue
-        light, lengths = d
+        light, summaries = d
         out.append(light._replace(passages=tuple(
-            RemotePassage(client.submit(_passage_at, outcome, j, pure=False), length)
-            for j, length in enumerate(lengths))))
+            RemotePassage(client.submit(_passage_at, outcome, j, pure=False), summary)
+            for j, summary in enumerate(summaries))))
     return out

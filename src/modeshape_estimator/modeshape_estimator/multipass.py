@@ -434,8 +434,7 @@ def combine_passages(passages, config: Optional[MultiPassConfig] = None, referen
 
     """
     cfg = config if config is not None else MultiPassConfig()
-    stages, handles = partials.stages_for(passages)
-    summaries = stages.gather(stages.map(partials.summarise, handles))
+    stages, handles, summaries = partials.stages_for(passages)
     ok, warnings = partials.usable(summaries)
     handles = [handles[i] for i in ok]
     summaries = [summaries[i] for i in ok]

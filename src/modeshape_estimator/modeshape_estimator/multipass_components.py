@@ -168,7 +168,7 @@ def _band_passed(p, band, cfg):
 
 def _repeated_segment(y, entry_index, bounds):
     """
-    The part of component ``y`` that the passages share when aligned at entry.
+    Return the segment of component ``y`` that the passages share when aligned at entry.
 
     ``bounds`` = (samples before entry, samples from entry on) common to all passages.
     The test vehicle's own response (its free vibration set off at entry, the transients

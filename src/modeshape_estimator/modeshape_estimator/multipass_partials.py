@@ -28,8 +28,8 @@ from . import identification as ident
 from . import multipass_components as comp
 from .errors import ConfigError, IdentificationError, InsufficientDataError
 
-__all__ = ['averaged_spectrum', 'DaskStages', 'LocalStages', 'mode_rows', 'PassageSummary',
-           'RemotePassage', 'stages_for', 'summarise']
+__all__ = ['averaged_spectrum', 'DaskStages', 'frequencies', 'LocalStages', 'mode_rows',
+           'PassageSummary', 'RemotePassage', 'stages_for', 'summarise', 'usable']
 
 
 class PassageSummary(NamedTuple):
@@ -72,13 +72,6 @@ class PassageSummary(NamedTuple):
     speed_m_s: float
 
 
-class RemotePassage(NamedTuple):
-    """A passage held by a Dask worker: its future and the bridge length it crosses, m."""
-
-    future: Any
-    bridge_length_m: float
-
-
 def summarise(p: Any) -> PassageSummary:
     """
     Return the :class:`PassageSummary` of a passage.
@@ -103,6 +96,39 @@ def summarise(p: Any) -> PassageSummary:
         speed_m_s=comp._speed(p) if usable else float('nan'))
 
 
+class RemotePassage(NamedTuple):
+    """
+    A passage held by a Dask worker: the future of the :class:`~.passage.Passage` there.
+
+    Attributes
+    ----------
+    future : distributed.Future
+        The passage, on the worker that cut it.
+    summary : PassageSummary
+        Its summary (:func:`summarise`, computed there).
+
+    """
+
+    future: Any
+    summary: PassageSummary
+
+    @property
+    def bridge_length_m(self) -> float:
+        """Bridge length the passage crosses, m."""
+        return self.summary.bridge_length_m
+
+
+#: sums of partials fold this many passages in one task (a chain of such tasks on Dask)
+FOLD_BLOCK = 16
+
+
+def _fold_block(fn, acc, items):
+    """``acc`` folded with ``items`` in their order: ``fn(... fn(acc, items[0]) ...)``."""
+    for x in items:
+        acc = fn(acc, x)
+    return acc
+
+
 class LocalStages:
     """The stages run here, one passage after the other (handles are the passages)."""
 
@@ -112,10 +138,7 @@ class LocalStages:
 
     def fold(self, fn: Callable, items: Sequence) -> Any:
         """Return ``fn(... fn(fn(None, items[0]), items[1]) ..., items[-1])``."""
-        acc = None
-        for x in items:
-            acc = fn(acc, x)
-        return acc
+        return _fold_block(fn, None, items)
 
     def gather(self, values: Sequence) -> list:
         """Return the values (already computed here)."""
@@ -141,10 +164,17 @@ class DaskStages:
         return self.client.map(fn, *items, pure=False, **constants)
 
     def fold(self, fn: Callable, items: Sequence) -> Any:
-        """Submit the fold of :meth:`LocalStages.fold` as a chain of tasks; its future."""
+        """
+        Submit the fold of :meth:`LocalStages.fold`; return the future of its result.
+
+        A chain of tasks, each folding the next ``FOLD_BLOCK`` items (fetched to its
+        worker) into the previous task's result: the same order as the serial fold, so
+        the same bits, with no more than a block of partials on one worker at a time.
+        """
         acc = None
-        for x in items:
-            acc = self.client.submit(fn, acc, x, pure=False)
+        for i in range(0, len(items), FOLD_BLOCK):
+            acc = self.client.submit(_fold_block, fn, acc, list(items[i:i + FOLD_BLOCK]),
+                                     pure=False)
         return acc
 
     def gather(self, values: Sequence) -> list:
@@ -152,9 +182,9 @@ class DaskStages:
         return self.client.gather(list(values))
 
 
-def stages_for(passages: Sequence) -> Tuple[Any, list]:
+def stages_for(passages: Sequence) -> Tuple[Any, list, List[PassageSummary]]:
     """
-    Return the backend that runs the stages on ``passages``, and the handles it maps over.
+    Return the backend that runs the stages on ``passages``, its handles and the summaries.
 
     Parameters
     ----------
@@ -163,7 +193,8 @@ def stages_for(passages: Sequence) -> Tuple[Any, list]:
 
     Returns
     -------
-    (LocalStages or DaskStages, list)
+    (LocalStages or DaskStages, list, list of PassageSummary)
+        The handles are the passages or their futures.
 
     Raises
     ------
@@ -173,17 +204,27 @@ def stages_for(passages: Sequence) -> Tuple[Any, list]:
     """
     remote = [isinstance(p, RemotePassage) for p in passages]
     if not any(remote):
-        return LocalStages(), list(passages)
+        return LocalStages(), list(passages), [summarise(p) for p in passages]
     if not all(remote):
         msg = (f'passages mix {sum(remote)} RemotePassage handle(s) (on a Dask cluster) with '
                f'{len(remote) - sum(remote)} Passage object(s); give one kind')
         raise ConfigError(msg)
-    return DaskStages(passages[0].future.client), [p.future for p in passages]
+    return (DaskStages(passages[0].future.client), [p.future for p in passages],
+            [p.summary for p in passages])
 
 
 def usable(summaries: Sequence[PassageSummary]) -> Tuple[List[int], List[str]]:
     """
-    Indices of the usable passages (one bridge, one rate) and warnings of those skipped.
+    Return the indices of the usable passages (one bridge, one rate), warnings of the others.
+
+    Parameters
+    ----------
+    summaries : sequence of PassageSummary
+        All passages, in order.
+
+    Returns
+    -------
+    (list of int, list of str)
 
     Raises
     ------
