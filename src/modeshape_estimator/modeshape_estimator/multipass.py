@@ -434,16 +434,16 @@ def combine_passages(passages, config: Optional[MultiPassConfig] = None, referen
 
     """
     cfg = config if config is not None else MultiPassConfig()
-    stages, handles, summaries = partials.stages_for(passages)
-    ok, warnings = partials.usable(summaries)
-    handles = [handles[i] for i in ok]
-    summaries = [summaries[i] for i in ok]
+    ps = partials.passage_set(passages)
+    ok, warnings = partials.usable(ps.summaries)
+    ps = ps.subset(ok)
+    summaries = ps.summaries
     length = summaries[0].bridge_length_m
     positions = (np.linspace(0.0, length, cfg.grid_points) if positions_m is None
                  else np.asarray(positions_m, dtype=np.float64))
     bins = np.linspace(0.0, length, max(3, int(round(length / cfg.bin_m)) + 1))
-    freqs, fv, spec = partials.frequencies(stages, handles, summaries, cfg, warnings)
-    bands, rows = partials.mode_rows(stages, handles, summaries, freqs, fv, cfg, bins)
+    freqs, fv, spec = partials.frequencies(ps, cfg, warnings)
+    bands, rows = partials.mode_rows(ps, freqs, fv, cfg, bins)
     ref_rows = _reference_rows(reference, positions)
     rng = np.random.default_rng(cfg.seed)
     n_p = len(summaries)

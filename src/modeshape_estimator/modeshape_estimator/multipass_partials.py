@@ -29,7 +29,8 @@ from . import multipass_components as comp
 from .errors import ConfigError, IdentificationError, InsufficientDataError
 
 __all__ = ['averaged_spectrum', 'DaskStages', 'frequencies', 'LocalStages', 'mode_rows',
-           'PassageSummary', 'RemotePassage', 'stages_for', 'summarise', 'usable']
+           'passage_set', 'PassageSet', 'PassageSummary', 'RemotePassage', 'summarise',
+           'usable']
 
 
 class PassageSummary(NamedTuple):
@@ -182,9 +183,34 @@ class DaskStages:
         return self.client.gather(list(values))
 
 
-def stages_for(passages: Sequence) -> Tuple[Any, list, List[PassageSummary]]:
+class PassageSet(NamedTuple):
     """
-    Return the backend that runs the stages on ``passages``, its handles and the summaries.
+    Passages to combine: where their stages run, the handles mapped over, their summaries.
+
+    Attributes
+    ----------
+    stages : LocalStages or DaskStages
+        Where the per-passage work runs.
+    handles : list
+        The passages, or their futures on the cluster.
+    summaries : list of PassageSummary
+        Their summaries, in the same order.
+
+    """
+
+    stages: Any
+    handles: list
+    summaries: list
+
+    def subset(self, indices: Sequence[int]) -> 'PassageSet':
+        """Return the set of the passages at ``indices`` (in that order)."""
+        return PassageSet(self.stages, [self.handles[i] for i in indices],
+                          [self.summaries[i] for i in indices])
+
+
+def passage_set(passages: Sequence) -> PassageSet:
+    """
+    Return the :class:`PassageSet` of ``passages``: here, or on the cluster that holds them.
 
     Parameters
     ----------
@@ -193,8 +219,7 @@ def stages_for(passages: Sequence) -> Tuple[Any, list, List[PassageSummary]]:
 
     Returns
     -------
-    (LocalStages or DaskStages, list, list of PassageSummary)
-        The handles are the passages or their futures.
+    PassageSet
 
     Raises
     ------
@@ -204,13 +229,13 @@ def stages_for(passages: Sequence) -> Tuple[Any, list, List[PassageSummary]]:
     """
     remote = [isinstance(p, RemotePassage) for p in passages]
     if not any(remote):
-        return LocalStages(), list(passages), [summarise(p) for p in passages]
+        return PassageSet(LocalStages(), list(passages), [summarise(p) for p in passages])
     if not all(remote):
         msg = (f'passages mix {sum(remote)} RemotePassage handle(s) (on a Dask cluster) with '
                f'{len(remote) - sum(remote)} Passage object(s); give one kind')
         raise ConfigError(msg)
-    return (DaskStages(passages[0].future.client), [p.future for p in passages],
-            [p.summary for p in passages])
+    return PassageSet(DaskStages(passages[0].future.client), [p.future for p in passages],
+                      [p.summary for p in passages])
 
 
 def usable(summaries: Sequence[PassageSummary]) -> Tuple[List[int], List[str]]:
@@ -327,19 +352,15 @@ def _vehicle_frequency(found, cfg, warnings):
     return fv
 
 
-def frequencies(stages: Any, handles: Sequence, summaries: Sequence[PassageSummary], cfg: Any,
+def frequencies(ps: PassageSet, cfg: Any,
                 warnings: List[str]) -> Tuple[list, Optional[float], Any]:
     """
     Bridge frequencies, vehicle frequency and passage-averaged spectrum (partials (b)).
 
     Parameters
     ----------
-    stages : LocalStages or DaskStages
-        Where the per-passage work runs.
-    handles : sequence
-        The usable passages (or their futures).
-    summaries : sequence of PassageSummary
-        Their summaries, in the same order.
+    ps : PassageSet
+        The usable passages.
     cfg : MultiPassConfig
         The combination's settings.
     warnings : list of str
@@ -357,11 +378,12 @@ def frequencies(stages: Any, handles: Sequence, summaries: Sequence[PassageSumma
         If no bridge mode is found in the passage-averaged spectrum.
 
     """
+    stages, summaries = ps.stages, ps.summaries
     s0 = summaries[0]
     max_hz = cfg.max_frequency_hz or 0.4 * s0.fs_hz
     given = cfg.given_frequencies
     nfft = _spectrum_length(summaries) if given is None or cfg.smear_correction else None
-    parts = stages.map(_spectral_part, handles, cfg=cfg, fs_hz=s0.fs_hz, max_hz=max_hz,
+    parts = stages.map(_spectral_part, ps.handles, cfg=cfg, fs_hz=s0.fs_hz, max_hz=max_hz,
                        nfft=nfft)
     (total,) = stages.gather([stages.fold(_add_spectral, parts)])
     fv = _vehicle_frequency(total.vehicle_hz, cfg, warnings)
@@ -415,20 +437,15 @@ def _rows(p, part, total, *, n_passages, freqs, bands, cfg, bins, bounds):
     return tuple(out)
 
 
-def mode_rows(stages: Any, handles: Sequence, summaries: Sequence[PassageSummary],
-              freqs: Sequence[float], fv: Optional[float], cfg: Any,
+def mode_rows(ps: PassageSet, freqs: Sequence[float], fv: Optional[float], cfg: Any,
               bins: np.ndarray) -> Tuple[tuple, list]:
     """
     Demodulated components of every mode and passage at the chainage bins (partials (c), (d)).
 
     Parameters
     ----------
-    stages : LocalStages or DaskStages
-        Where the per-passage work runs.
-    handles : sequence
-        The usable passages (or their futures).
-    summaries : sequence of PassageSummary
-        Their summaries, in the same order.
+    ps : PassageSet
+        The usable passages.
     freqs : sequence of float
         Bridge frequencies, Hz, one per mode.
     fv : float or None
@@ -446,6 +463,7 @@ def mode_rows(stages: Any, handles: Sequence, summaries: Sequence[PassageSummary
         and their times after entry, s.
 
     """
+    stages, handles, summaries = ps
     bands = [tuple(comp._pass_band(s, f_k, k, [f for f in freqs if f != f_k] +
                                    ([fv] if fv is not None else []), cfg)
                    for k, f_k in enumerate(freqs, start=1)) for s in summaries]

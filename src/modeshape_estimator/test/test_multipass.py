@@ -189,3 +189,30 @@ def test_config_shares_the_estimator_settings():
     for name in differ:
         assert mine[name].default != theirs[name].default, name
         assert 'on purpose' in mine[name].metadata['description'], name
+
+
+def test_summed_spectrum_of_steady_tones_shows_their_rms_amplitude(passages):
+    """Passage p a tone of amplitude A_p: the averaged spectrum peaks at sqrt(mean A_p^2)."""
+    from modeshape_estimator.multipass import averaged_spectrum
+    amps = np.array([0.5, 1.0, 2.0, 0.25])
+    f_hz = 7.3
+    tones = []
+    for a, p in zip(amps, passages):
+        t = np.arange(p.accel_m_s2.size) / p.fs_hz
+        tones.append(p.__class__(**{**p.__dict__,
+                                    'accel_m_s2': a * np.sin(2 * np.pi * f_hz * t + a)}))
+    spec = averaged_spectrum(tones)
+    k = int(np.argmax(spec.amplitude))
+    assert spec.freq_hz[k] == pytest.approx(f_hz, abs=spec.freq_hz[1])
+    # Hann window, 8x zero padding: the sampled peak is within 0.5 % of the true one
+    assert spec.amplitude[k] == pytest.approx(np.sqrt(np.mean(amps ** 2)), rel=5e-3)
+    assert spec.resolution_hz == pytest.approx(FS / (L / V * FS), rel=1e-2)
+
+
+def test_passages_here_and_on_a_cluster_are_not_mixed(passages):
+    from modeshape_estimator.multipass import RemotePassage
+    from modeshape_estimator.multipass_partials import summarise
+    remote = RemotePassage(None, summarise(passages[0]))
+    assert remote.bridge_length_m == L
+    with pytest.raises(ConfigError, match='mix 1 RemotePassage.*2 Passage'):
+        combine_passages([remote] + passages[1:3], config())
