@@ -14,9 +14,10 @@ so a parallel run gives the serial run's table and documents.
 
 For a many-passage combination (``each=False``) on a cluster the complete passages stay
 where their bag was read: each outcome carries a
-:class:`~modeshape_estimator.multipass.RemotePassage` per passage (a future and a small
-summary), and ``multipass.combine_passages`` runs its per-passage stages as tasks on them,
-so that only small partial results, never the samples, come back to the client.
+:class:`~modeshape_estimator.multipass.RemotePassage` per passage (the future of the
+outcome held there, the passage's position in it and a small summary), and
+``multipass.combine_passages`` runs its per-passage stages as tasks next to them, so
+that only small partial results, never the samples, come back to the client.
 """
 import dataclasses
 from typing import Any, List, NamedTuple, Optional, Sequence, Tuple
@@ -343,19 +344,14 @@ def _without_passages(outcome):
     return outcome._replace(passages=()), tuple(summarise(p) for p in outcome.passages)
 
 
-def _passage_at(outcome, j):
-    return outcome.passages[j]
-
-
 def _cut_on_cluster(client, tasks, progress):
     """
     Cut every bag in a task of its own; the outcomes come here, the passages stay there.
 
     The task that reads a bag keeps its outcome (passages included) on its worker; a
     second task there strips the passages and summarises them (what :func:`map_cases`
-    gathers, with its progress bar and its failures captured), and one task per passage
-    picks that passage out of the held outcome, on the same worker: its future is the
-    handle.
+    gathers, with its progress bar and its failures captured). A passage's handle is the
+    held outcome's future and its position in it.
     """
     held = client.map(replay_task, tasks, pure=False)
     done = map_cases(_without_passages, held, client=client, progress=progress,
@@ -367,6 +363,5 @@ def _cut_on_cluster(client, tasks, progress):
             continue
         light, summaries = d
         out.append(light._replace(passages=tuple(
-            RemotePassage(client.submit(_passage_at, outcome, j, pure=False), summary)
-            for j, summary in enumerate(summaries))))
+            RemotePassage(outcome, j, summary) for j, summary in enumerate(summaries))))
     return out

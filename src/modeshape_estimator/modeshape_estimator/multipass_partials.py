@@ -19,6 +19,7 @@ futures of passages that stay on the workers (:class:`RemotePassage`, what
 fold every sum in passage order, starting from the first passage, so a cluster gives the
 serial result bit for bit (a floating sum in another order would not).
 """
+import functools
 import math
 from typing import Any, Callable, List, NamedTuple, Optional, Sequence, Tuple
 
@@ -99,18 +100,22 @@ def summarise(p: Any) -> PassageSummary:
 
 class RemotePassage(NamedTuple):
     """
-    A passage held by a Dask worker: the future of the :class:`~.passage.Passage` there.
+    A passage held by a Dask worker, in an object there that holds passages.
 
     Attributes
     ----------
     future : distributed.Future
-        The passage, on the worker that cut it.
+        Future of the holder (a ``fleet.BagOutcome``: what reading one bag gave), on the
+        worker that cut it; its ``passages`` hold this passage at ``index``.
+    index : int
+        Position of the passage in the holder's ``passages``.
     summary : PassageSummary
         Its summary (:func:`summarise`, computed there).
 
     """
 
     future: Any
+    index: int
     summary: PassageSummary
 
     @property
@@ -119,7 +124,7 @@ class RemotePassage(NamedTuple):
         return self.summary.bridge_length_m
 
 
-#: sums of partials fold this many passages in one task (a chain of such tasks on Dask)
+#: a sum of partials folds this many Dask tasks' results in one task (a chain of them)
 FOLD_BLOCK = 16
 
 
@@ -146,9 +151,33 @@ class LocalStages:
         return list(values)
 
 
+class _Mapped(NamedTuple):
+    """What a Dask map gives: one future per group of passages, a list of their results."""
+
+    futures: list
+
+
+def _run_group(fn, holder, positions, args, constants):
+    """Run ``fn`` on each passage of a group (on the worker that holds them)."""
+    passages = holder.passages
+    return [fn(passages[j], *(a[i] for a in args), **constants)
+            for i, j in enumerate(positions)]
+
+
+def _fold_groups(fn, acc, groups):
+    for results in groups:
+        acc = _fold_block(fn, acc, results)
+    return acc
+
+
 class DaskStages:
     """
-    The stages as Dask tasks on the futures of passages (the handles); results stay remote.
+    The stages as Dask tasks next to the passages; results stay on the workers.
+
+    Passages that follow each other in one holder (the passages of one bag) form a group
+    and are mapped by one task on the worker that holds them; a map gives one future per
+    group (:class:`_Mapped`), which the next map over the same passages, a fold or a
+    gather takes as it is.
 
     Parameters
     ----------
@@ -160,26 +189,50 @@ class DaskStages:
     def __init__(self, client: Any) -> None:
         self.client = client
 
-    def map(self, fn: Callable, *items: Sequence, **constants: Any) -> list:
-        """Submit ``fn(*args, **constants)`` per element; return the futures."""
-        return self.client.map(fn, *items, pure=False, **constants)
+    @staticmethod
+    def _groups(handles):
+        """Return the runs of handles in one holder: (holder future, positions, slice)."""
+        groups, start = [], 0
+        for i in range(1, len(handles) + 1):
+            if i == len(handles) or handles[i].future.key != handles[start].future.key:
+                groups.append((handles[start].future,
+                               [h.index for h in handles[start:i]], slice(start, i)))
+                start = i
+        return groups
 
-    def fold(self, fn: Callable, items: Sequence) -> Any:
+    def map(self, fn: Callable, handles: Sequence[RemotePassage], *items: Any,
+            **constants: Any) -> _Mapped:
+        """
+        Submit ``fn(passage, *args, **constants)`` for each passage, a task per group.
+
+        ``items`` are per-passage lists or earlier maps over the same handles;
+        ``constants`` may hold futures (a fold's result), resolved on the worker.
+        """
+        futures = []
+        for g, (holder, positions, sl) in enumerate(self._groups(handles)):
+            args = [it.futures[g] if isinstance(it, _Mapped) else list(it[sl]) for it in items]
+            futures.append(self.client.submit(_run_group, fn, holder, positions, args,
+                                              constants, pure=False))
+        return _Mapped(futures)
+
+    def fold(self, fn: Callable, items: _Mapped) -> Any:
         """
         Submit the fold of :meth:`LocalStages.fold`; return the future of its result.
 
-        A chain of tasks, each folding the next ``FOLD_BLOCK`` items (fetched to its
-        worker) into the previous task's result: the same order as the serial fold, so
-        the same bits, with no more than a block of partials on one worker at a time.
+        A chain of tasks, each folding the results of the next ``FOLD_BLOCK`` groups
+        (fetched to its worker) into the previous task's result: the passage order of the
+        serial fold, so the same bits, with a bounded share of the partials on one worker.
         """
-        acc = None
-        for i in range(0, len(items), FOLD_BLOCK):
-            acc = self.client.submit(_fold_block, fn, acc, list(items[i:i + FOLD_BLOCK]),
+        acc, groups = None, items.futures
+        for i in range(0, len(groups), FOLD_BLOCK):
+            acc = self.client.submit(_fold_groups, fn, acc, groups[i:i + FOLD_BLOCK],
                                      pure=False)
         return acc
 
-    def gather(self, values: Sequence) -> list:
-        """Fetch the results of the futures ``values`` to this process."""
+    def gather(self, values: Any) -> list:
+        """Fetch the results of a map (flattened to one per passage) or of futures."""
+        if isinstance(values, _Mapped):
+            return [r for group in self.client.gather(values.futures) for r in group]
         return self.client.gather(list(values))
 
 
@@ -192,7 +245,7 @@ class PassageSet(NamedTuple):
     stages : LocalStages or DaskStages
         Where the per-passage work runs.
     handles : list
-        The passages, or their futures on the cluster.
+        The passages, or their :class:`RemotePassage` handles.
     summaries : list of PassageSummary
         Their summaries, in the same order.
 
@@ -234,7 +287,7 @@ def passage_set(passages: Sequence) -> PassageSet:
         msg = (f'passages mix {sum(remote)} RemotePassage handle(s) (on a Dask cluster) with '
                f'{len(remote) - sum(remote)} Passage object(s); give one kind')
         raise ConfigError(msg)
-    return PassageSet(DaskStages(passages[0].future.client), [p.future for p in passages],
+    return PassageSet(DaskStages(passages[0].future.client), list(passages),
                       [p.summary for p in passages])
 
 
@@ -408,26 +461,27 @@ def frequencies(ps: PassageSet, cfg: Any,
 
 
 class _Components(NamedTuple):
-    """Partial (c) of one passage: its band-passed component per mode, and their segments."""
+    """Partial (c) of one passage: its band-passed component per mode."""
 
     ys: tuple
-    segments: Optional[tuple]
+    entry_index: int
+
+    def segments(self, bounds):
+        """Return the segments aligned at entry (views, not sent along with ``ys``)."""
+        return tuple(comp._repeated_segment(y, self.entry_index, bounds) for y in self.ys)
 
 
-def _components(p, bands, *, cfg, bounds):
-    ys = tuple(comp._band_passed(p, band, cfg) for band in bands)
-    segments = (None if bounds is None else
-                tuple(comp._repeated_segment(y, p.entry_index, bounds) for y in ys))
-    return _Components(ys, segments)
+def _components(p, bands, *, cfg):
+    return _Components(tuple(comp._band_passed(p, band, cfg) for band in bands), p.entry_index)
 
 
-def _add_segments(acc, part):
+def _add_segments(acc, part, *, bounds):
     if acc is None:
-        return part.segments
-    return tuple(a + s for a, s in zip(acc, part.segments))
+        return part.segments(bounds)
+    return tuple(a + s for a, s in zip(acc, part.segments(bounds)))
 
 
-def _rows(p, part, total, *, n_passages, freqs, bands, cfg, bins, bounds):
+def _rows(p, part, *, total, n_passages, freqs, bands, cfg, bins, bounds):
     """Partial (d) of one passage: per mode (row at the bins, its times from entry, s)."""
     out = []
     for k, (y, f_k, band) in enumerate(zip(part.ys, freqs, bands)):
@@ -472,9 +526,10 @@ def mode_rows(ps: PassageSet, freqs: Sequence[float], fv: Optional[float], cfg: 
     if cfg.remove_repeated and n_p >= 3:
         bounds = (min(s.entry_index for s in summaries),
                   min(s.size - s.entry_index for s in summaries))
-    parts = stages.map(_components, handles, bands, cfg=cfg, bounds=bounds)
-    total = None if bounds is None else stages.fold(_add_segments, parts)
-    rows = stages.gather(stages.map(_rows, handles, parts, [total] * n_p, n_passages=n_p,
+    parts = stages.map(_components, handles, bands, cfg=cfg)
+    total = None if bounds is None else stages.fold(
+        functools.partial(_add_segments, bounds=bounds), parts)
+    rows = stages.gather(stages.map(_rows, handles, parts, total=total, n_passages=n_p,
                                     freqs=tuple(freqs), bands=bands[-1], cfg=cfg, bins=bins,
                                     bounds=bounds))
     return bands[-1], [(np.array([r[k][0] for r in rows]), np.array([r[k][1] for r in rows]))

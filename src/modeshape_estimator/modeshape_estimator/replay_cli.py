@@ -88,7 +88,8 @@ def build_parser():
     parser.add_argument('--batch', type=int, default=None, metavar='N',
                         help='bags per Dask task (default: about 16 tasks per worker, at '
                         'most 50 bags a task; batching spreads the scheduling cost over '
-                        'short passages)')
+                        'short passages; with --combine every bag is a task, its passages '
+                        'stay on its worker)')
     return parser
 
 

@@ -212,7 +212,7 @@ def test_summed_spectrum_of_steady_tones_shows_their_rms_amplitude(passages):
 def test_passages_here_and_on_a_cluster_are_not_mixed(passages):
     from modeshape_estimator.multipass import RemotePassage
     from modeshape_estimator.multipass_partials import summarise
-    remote = RemotePassage(None, summarise(passages[0]))
+    remote = RemotePassage(None, 0, summarise(passages[0]))
     assert remote.bridge_length_m == L
     with pytest.raises(ConfigError, match='mix 1 RemotePassage.*2 Passage'):
         combine_passages([remote] + passages[1:3], config())
