@@ -12,6 +12,7 @@ import json
 import os
 from pathlib import Path
 import sys
+from typing import NamedTuple
 
 import cloudpickle
 from driveby_common.engine import auto_batch, CaseError, dask_client, EngineError, map_cases
@@ -19,6 +20,7 @@ from modeshape_estimator import replay_cli
 from modeshape_estimator.fleet import replay_fleet, ReplayError, ReplayOptions
 from modeshape_estimator.multipass import combine_passages, MultiPassConfig, RemotePassage
 from modeshape_estimator.multipass_components import spectrum_length
+from modeshape_estimator.multipass_partials import DaskStages, LocalStages
 from modeshape_estimator.passage import Passage
 from modeshape_estimator.pipeline import EstimatorConfig
 import numpy as np
@@ -170,6 +172,42 @@ def test_combine_on_a_cluster_brings_back_partials_not_samples(traffic_fleet, cl
     n_max = max(p.exit_index - p.entry_index for p in passages)
     spectrum_bytes = 8 * (spectrum_length(n_max) // 2 + 1)
     assert got_bytes - spectrum_bytes < 0.02 * sample_bytes, (got_bytes, sample_bytes)
+
+
+class _Holder(NamedTuple):
+    """What holds passages on a worker (a bag's outcome); here numbers stand for them."""
+
+    passages: tuple
+
+
+def _value(p):
+    return p
+
+
+def _add(acc, x):
+    return x if acc is None else acc + x
+
+
+def test_dask_stages_sum_in_passage_order_as_the_serial_loop(client):
+    """Floating sums depend on their order: the cluster's must be the loop's, exactly."""
+    rng = np.random.default_rng(3)
+    values = list(rng.standard_normal(100) * 10.0 ** rng.integers(-8, 17, 100))
+    # holders of 1 to 4 consecutive values, more of them than one fold task takes
+    ends = [int(e) for e in np.cumsum(rng.integers(1, 5, 100)) if e < 100] + [100]
+    spans = list(zip([0] + ends[:-1], ends))
+    holders = client.scatter([_Holder(tuple(values[a:b])) for a, b in spans])
+    handles = [RemotePassage(h, j, None) for h, (a, b) in zip(holders, spans)
+               for j in range(b - a)]
+    stages = DaskStages(client)
+    mapped = stages.map(_value, handles)
+    assert stages.gather(mapped) == values
+    (got,) = stages.gather([stages.fold(_add, mapped)])
+    want = LocalStages().fold(_add, values)
+    loop = 0.0
+    for v in values:
+        loop += v
+    assert got == want == loop
+    assert sum(sorted(values)) != loop             # another order gives other bits here
 
 
 def test_cut_for_a_combination_needs_an_open_client(fleet):
