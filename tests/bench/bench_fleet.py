@@ -203,20 +203,24 @@ def bench_combine(client, root, n_bags):
     _combined(bags[:3], None)                         # warm this process and the workers
     _combined(bags[:3], client)
     print(f'load average before: {_load()}')
-    t0 = time.perf_counter()
+    c0, t0 = time.process_time(), time.perf_counter()
     serial, passages = _combined(bags, None)
-    t_serial = time.perf_counter() - t0
+    t_serial, cpu_serial = time.perf_counter() - t0, time.process_time() - c0
     with _Received() as received:
-        t0 = time.perf_counter()
+        w0, c0, t0 = _worker_cpu_s(client), time.process_time(), time.perf_counter()
         parallel, _ = _combined(bags, client)
-        t_par = time.perf_counter() - t0
+        t_par, cpu_client = time.perf_counter() - t0, time.process_time() - c0
+        cpu_workers = _worker_cpu_s(client) - w0
     print(f'load average after: {_load()}')
     raw = sum(a.nbytes for p in passages for a in (p.accel_m_s2, p.chainage_m, p.speed_m_s))
     same = parallel.to_dict() == serial.to_dict()
     print(f'combine {len(passages)} traffic passages ({n_bags} bags, read, cut and combined)')
-    print(f'  serial            {t_serial:8.2f} s')
+    print(f'  serial            {t_serial:8.2f} s   CPU {cpu_serial:.2f} s')
     print(f'  {WORKERS} workers         {t_par:8.2f} s   speed-up {t_serial / t_par:.2f} x; '
           f'results identical: {same}')
+    print(f'      CPU: workers {cpu_workers:.2f} s + client/scheduler {cpu_client:.2f} s '
+          f'(serial {cpu_serial:.2f} s); workers obtained {cpu_workers / t_par:.2f} of '
+          f'{WORKERS} cores')
     print(f'  to the client     {received.bytes / 1e6:8.3f} MB against {raw / 1e6:.3f} MB of raw '
           f'samples in the passages ({received.bytes / raw:.3f} of them)')
     return t_serial / t_par

@@ -13,9 +13,10 @@ results, each a map over the passages followed by a reduction:
     dozen complex numbers), which the caller finishes (carrier, weights, shape).
 
 The maps run on a backend: :class:`LocalStages` calls the functions here, on
-:class:`~.passage.Passage` objects; :class:`DaskStages` submits them as Dask tasks on
-futures of passages that stay on the workers (:class:`RemotePassage`, what
-``fleet.replay_fleet`` gives on a cluster), so only the partials reach the client. Both
+:class:`~.passage.Passage` objects; :class:`DaskStages` submits them as Dask tasks next to
+passages that stay on the workers (:class:`RemotePassage`, what ``fleet.replay_fleet``
+gives on a cluster: one task per run of passages held together), so only the partials
+reach the client. Both
 fold every sum in passage order, starting from the first passage, so a cluster gives the
 serial result bit for bit (a floating sum in another order would not).
 """
