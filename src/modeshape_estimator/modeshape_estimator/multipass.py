@@ -76,6 +76,13 @@ Algorithm (:func:`combine_passages`)
    accuracy (paper Eq. 39, ``|a.b| / (|a||b|)``, and MAC) against the reference, and against
    the all-passage estimate.
 
+Where it runs: steps 1-2 read every passage's samples but need from all passages together
+only small partial results (a summary per passage, the summed power spectrum, the summed
+segments aligned at entry, a row of the demodulated component per passage and mode);
+:mod:`.multipass_partials` computes them as maps over the passages and reductions in
+passage order, here or as Dask tasks next to passages held by the workers, with the same
+bits. Steps 3-6 work on the rows only.
+
 Assumptions: the passages cross the same bridge the same way (entry at chainage 0) at
 similar speeds, and the excitation is stationary over the passages (traffic of the same
 kind). The shapes are normalised as the single-passage estimator's
