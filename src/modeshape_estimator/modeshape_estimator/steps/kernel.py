@@ -10,7 +10,7 @@ import numpy as np
 
 from driveby_common.compiled import jit as _jit
 
-__all__ = ['fft_plan', 'g_rows', 'refine_kernel']
+__all__ = ['fft_plan', 'g_rows', 'kink_basis', 'refine_kernel']
 
 
 def fft_plan(nfft):
@@ -92,13 +92,75 @@ def g_rows(cols, gain_rev, tw_re, tw_im, r0, r1, u, uh):
         for c in range(m):
             out[i - r0, c] = xr[i, c] + 1j * xi[i, c]
     if u.shape[1] > 0:
-        out = out - u @ (uh @ out)
+        _project(out, u, uh)
     return out
 
 
 @_jit
-def _chol_solve(g, b):
-    """Solve ``g x = b`` for Hermitian ``g`` by Cholesky; (x, False) when not pos. def."""
+def _project(out, u, uh):
+    """Remove the span of the orthonormal columns ``u`` from ``out`` in place."""
+    rows, m = out.shape
+    p = u.shape[1]
+    t = np.zeros((p, m), dtype=np.complex128)
+    for i in range(rows):
+        for k in range(p):
+            w = uh[k, i]
+            for c in range(m):
+                t[k, c] += w * out[i, c]
+    for i in range(rows):
+        for k in range(p):
+            w = u[i, k]
+            for c in range(m):
+                out[i, c] -= w * t[k, c]
+
+
+@_jit
+def kink_basis(eg, wr):
+    """
+    Orthonormal basis of the kink columns ``eg`` and the data ``wr`` off their span.
+
+    Gram-Schmidt, each column orthogonalised twice (to working precision); a column whose
+    remainder is below ``1e-9`` of the largest column's norm adds nothing to the span and
+    is dropped. Returns (u, u^H, projected data); ``u`` has no columns when ``eg`` is zero.
+    """
+    rows, p = eg.shape
+    scale = 0.0
+    for k in range(p):
+        s = 0.0
+        for i in range(rows):
+            s += eg[i, k].real ** 2 + eg[i, k].imag ** 2
+        scale = max(scale, np.sqrt(s))
+    basis = np.empty((p, rows), dtype=np.complex128)     # u^H's conjugate, row by row
+    keep = 0
+    v = np.empty(rows, dtype=np.complex128)
+    for k in range(p):
+        for i in range(rows):
+            v[i] = eg[i, k]
+        for _ in range(2):
+            for j in range(keep):
+                z = 0.0j
+                for i in range(rows):
+                    z += basis[j, i].conjugate() * v[i]
+                for i in range(rows):
+                    v[i] -= z * basis[j, i]
+        s = 0.0
+        for i in range(rows):
+            s += v[i].real ** 2 + v[i].imag ** 2
+        s = np.sqrt(s)
+        if s > 1e-9 * scale:
+            for i in range(rows):
+                basis[keep, i] = v[i] / s
+            keep += 1
+    u = np.ascontiguousarray(basis[:keep].T)
+    uh = np.ascontiguousarray(basis[:keep].conj())
+    w = np.ascontiguousarray(wr).reshape((rows, 1)).copy()
+    _project(w, u, uh)
+    return u, uh, w[:, 0]
+
+
+@_jit
+def _chol_factor(g):
+    """Cholesky factor ``low`` of Hermitian ``g`` (``g = low low^H``); (low, False) if not PD."""
     m = g.shape[0]
     low = np.zeros((m, m), dtype=np.complex128)
     for j in range(m):
@@ -106,16 +168,21 @@ def _chol_solve(g, b):
         for k in range(j):
             s -= abs(low[j, k]) ** 2
         if not s > 0.0:
-            return b, False
+            return low, False
         low[j, j] = np.sqrt(s)
         for i in range(j + 1, m):
             z = g[i, j]
             for k in range(j):
                 z -= low[i, k] * low[j, k].conjugate()
             low[i, j] = z / low[j, j]
-    x = b.copy()
-    nc = b.shape[1]
-    for c in range(nc):
+    return low, True
+
+
+@_jit
+def _chol_apply(low, x):
+    """Solve ``low low^H y = x`` in place (every column of ``x``)."""
+    m = low.shape[0]
+    for c in range(x.shape[1]):
         for i in range(m):
             z = x[i, c]
             for k in range(i):
@@ -126,7 +193,45 @@ def _chol_solve(g, b):
             for k in range(i + 1, m):
                 z -= low[k, i].conjugate() * x[k, c]
             x[i, c] = z / low[i, i].real
+
+
+@_jit
+def _chol_solve(g, b):
+    """Solve ``g x = b`` for Hermitian ``g`` by Cholesky; (x, False) when not pos. def."""
+    low, ok = _chol_factor(g)
+    if not ok:
+        return b, False
+    x = b.copy()
+    _chol_apply(low, x)
     return x, True
+
+
+@_jit
+def _gram(base, x):
+    """``base^H x`` (the columns' inner products over the rows)."""
+    rows, p = base.shape
+    m = x.shape[1]
+    out = np.zeros((p, m), dtype=np.complex128)
+    for i in range(rows):
+        for k in range(p):
+            w = base[i, k].conjugate()
+            for c in range(m):
+                out[k, c] += w * x[i, c]
+    return out
+
+
+@_jit
+def _deflate(jac, base, low):
+    """Remove the span of ``base`` from ``jac`` in place (``low``: Cholesky of its Gram)."""
+    t = _gram(base, jac)
+    _chol_apply(low, t)
+    rows, p = base.shape
+    m = jac.shape[1]
+    for i in range(rows):
+        for k in range(p):
+            w = base[i, k]
+            for c in range(m):
+                jac[i, c] -= w * t[k, c]
 
 
 @_jit
@@ -134,9 +239,9 @@ def _state(c, a, wr, h, bm, pd, gain, tw_re, tw_im, r0, r1, u, uh):
     """
     Residual for shape ``c`` and drift ``a``, the step amplitudes solved exactly.
 
-    Returns (rss, residual, q, base, pm, phi, ph): ``base @ pm`` projects on the span of
-    the step columns (``pm = gram^-1 aq^H`` with ``base = aq``, or ``qq, qq^H`` when the
-    Gram matrix is not positive definite).
+    Returns (rss, residual, q, base, low, phi, ph): ``base`` spans the step columns and
+    ``low`` is the Cholesky factor of its Gram matrix (``base = aq``; or the orthonormal
+    ``qq`` of a QR and the identity when the Gram matrix is not positive definite).
     """
     n, nh = h.shape
     nc, na = c.size, a.size
@@ -157,24 +262,31 @@ def _state(c, a, wr, h, bm, pd, gain, tw_re, tw_im, r0, r1, u, uh):
         for k in range(nh):
             cols[i, k] = v * h[i, k]
     aq = g_rows(cols, gain, tw_re, tw_im, r0, r1, u, uh)
-    aqh = np.ascontiguousarray(aq.conj().T)
-    pm, ok = _chol_solve(aqh @ aq, aqh)
+    rows = aq.shape[0]
+    low, ok = _chol_factor(_gram(aq, aq))
     if ok:
-        q = pm @ wr
-        r = wr - aq @ q
-        base = aq
+        # the few step columns' Gram matrix is positive definite: normal equations
+        q = _gram(aq, wr.reshape((rows, 1)))
+        _chol_apply(low, q)
+        q = q[:, 0]
+        base, coef = aq, q
     else:
         qq, rq = np.linalg.qr(aq)
         base = np.ascontiguousarray(qq)
-        pm = np.ascontiguousarray(qq.conj().T)
-        coef = pm @ wr
+        low = np.eye(base.shape[1], dtype=np.complex128)
+        coef = _gram(base, wr.reshape((rows, 1)))[:, 0]
         eps = np.finfo(np.float64).eps * max(rq.shape[0], rq.shape[1])
         q = np.linalg.lstsq(rq, coef, rcond=eps)[0]
-        r = wr - base @ coef
+    r = wr.copy()
+    for i in range(rows):
+        z = 0.0j
+        for k in range(base.shape[1]):
+            z += base[i, k] * coef[k]
+        r[i] -= z
     rss = 0.0
-    for i in range(r.size):
+    for i in range(rows):
         rss += r[i].real ** 2 + r[i].imag ** 2
-    return rss, r, q, base, pm, phi, ph
+    return rss, r, q, base, low, phi, ph
 
 
 @_jit
@@ -183,7 +295,7 @@ def refine_kernel(c, a, wr, h, bm, pd, gain, tw_re, tw_im, r0, r1, u, uh, iters,
     n, nh = h.shape
     nc, na = c.size, a.size
     npar = nc + na
-    rss, r, q, base, pm, phi, ph = _state(c, a, wr, h, bm, pd, gain, tw_re, tw_im, r0, r1, u, uh)
+    rss, r, q, base, low, phi, ph = _state(c, a, wr, h, bm, pd, gain, tw_re, tw_im, r0, r1, u, uh)
     n_cols = nh                 # columns through G: the work of the refinement
     lam, nu_lam = 1e-3, 2.0
     cols = np.empty((n, npar), dtype=np.complex128)
@@ -200,7 +312,7 @@ def refine_kernel(c, a, wr, h, bm, pd, gain, tw_re, tw_im, r0, r1, u, uh, iters,
                 cols[i, nc + j] = v * pd[i, j]
         jac = g_rows(cols, gain, tw_re, tw_im, r0, r1, u, uh)
         n_cols += npar
-        jac = jac - base @ (pm @ jac)
+        _deflate(jac, base, low)
         # real parameters: Re(J^H J) = Jr^T Jr + Ji^T Ji, Re(J^H r) likewise
         m_r = jac.shape[0]
         js = np.empty((2 * m_r, npar))
@@ -230,18 +342,22 @@ def refine_kernel(c, a, wr, h, bm, pd, gain, tw_re, tw_im, r0, r1, u, uh, iters,
                 lam *= nu_lam
                 nu_lam *= 2.0
                 continue
+            # reduction the linear model predicts: below the tolerance, no trial of this
+            # or a larger damping can lower the residual by more
+            pred = 0.0
+            for k in range(npar):
+                pred += delta[k] * (jtr[k] + lam * d[k] * delta[k])
+            if not pred > tol * rss:
+                break
             c1 = c + delta[:nc]
             a1 = a + delta[nc:]
             got = _state(c1, a1, wr, h, bm, pd, gain, tw_re, tw_im, r0, r1, u, uh)
             n_cols += nh
             if got[0] < rss:
-                pred = 0.0
-                for k in range(npar):
-                    pred += delta[k] * (jtr[k] + lam * d[k] * delta[k])
                 rho = (rss - got[0]) / pred if pred > 0 else 1.0
                 improved = rss - got[0] > tol * rss
                 c, a = c1, a1
-                rss, r, q, base, pm, phi, ph = got
+                rss, r, q, base, low, phi, ph = got
                 lam = max(lam * max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3), 1e-9)
                 nu_lam = 2.0
                 break

@@ -15,7 +15,7 @@ from scipy import fft as sp_fft, interpolate, special
 
 from driveby_common.compiled import numba
 
-from .kernel import fft_plan, g_rows, refine_kernel
+from .kernel import fft_plan, g_rows, kink_basis, refine_kernel
 from ..envelope import tracked_phase
 
 __all__ = ['COMPILED', 'StepFit', 'StepMode', 'baseband_gain', 'spline_basis',
@@ -118,6 +118,8 @@ class StepMode:
         self._gain_col = self.gain[:, None]
         self._steps, self._impulses = {}, {}
         self._projectors, self._kink_cols, self._base = {}, {}, None
+        self._autocorr = self._bm_rows = None
+        self.h = None
         #: columns the compiled refinement has put through ``G`` (its work, for benchmarks)
         self.g_columns = 0
         nfft = self.gain.size
@@ -177,6 +179,8 @@ class StepMode:
             if len(self._projectors) < 256:
                 self._projectors[key] = got
         self.u, self.uh, self.wr = got
+        #: the constant and the band-limited unit steps at ``events`` (columns)
+        self.h = np.stack([np.ones(self.n)] + [self.step(t) for t in key], axis=1)
 
     def _kink_column(self, t_s):
         """``G`` of the band-limited impulse at ``t_s`` on the fitted window (cached)."""
@@ -196,17 +200,12 @@ class StepMode:
     def _projector(self, key):
         """Orthonormal basis of the kink columns for step times ``key`` and the data off it."""
         times = list(self.fixed_kinks) + (list(key) if self.kinks else [])
-        if not times:
-            return None, None, self.w[self.rows]
-        eg = np.stack([self._kink_column(t) for t in times], axis=1)
-        u, sv, _ = np.linalg.svd(eg, full_matrices=False)
-        u = u[:, sv > 1e-9 * sv[0]] if sv.size and sv[0] > 0 else None
-        u = u if u is None or u.shape[1] else None
-        if u is None:
-            return None, None, self.w[self.rows]
-        uh = np.ascontiguousarray(u.conj().T)
         wr = self.w[self.rows]
-        return u, uh, wr - u @ (uh @ wr)
+        if not times:
+            return None, None, wr
+        eg = np.stack([self._kink_column(t) for t in times], axis=1)
+        u, uh, wp = kink_basis(eg, np.ascontiguousarray(wr))
+        return (u, uh, wp) if u.shape[1] else (None, None, wr)
 
     def proj(self, x_rows):
         """Remove the span of the transient columns (rows of the fitted window)."""
@@ -252,7 +251,7 @@ class StepMode:
 
         """
         self.use(events)
-        h = np.stack([np.ones(self.n)] + [self.step(float(te)) for te in events], axis=1)
+        h = self.h
         c = np.array(fit.coef, dtype=np.float64)
         a = np.array(fit.drift, dtype=np.float64)
         if self.compiled and (compiled is None or compiled):
@@ -328,11 +327,15 @@ class StepMode:
                     lam *= nu_lam
                     nu_lam *= 2.0
                     continue
+                # reduction the linear model predicts: below the tolerance, no trial of
+                # this or a larger damping can lower the residual by more
+                pred = float(delta @ (jtr + lam * d * delta))
+                if not pred > tol * rss:
+                    break
                 c1, a1 = c + delta[:nc], a + delta[nc:]
                 got = self._state(h, c1, a1)
                 if got[0] < rss:
                     # gain ratio against the linear model's prediction (Nielsen's update)
-                    pred = float(delta @ (jtr + lam * d * delta))
                     rho = (rss - got[0]) / pred if pred > 0 else 1.0
                     improved = rss - got[0] > tol * rss
                     c, a = c1, a1
@@ -365,12 +368,13 @@ class StepMode:
         k = len(events)
         combos = [np.array([1.0] + [1.0 - 2.0 * ((j >> b) & 1) for b in range(k)])
                   for j in range(min(2 ** k, max_combos))]
-        out = []
-        bmr = self.bm[self.rows]
-        for sig in combos:
-            c = np.linalg.lstsq(bmr, (base * sig[seg])[self.rows], rcond=None)[0]
-            out.append(StepFit(c, self.a0.copy(), None, 0.0, None))
-        return out
+        if self._bm_rows is None:
+            self._bm_rows = self.bm[self.rows]
+        # one least-squares solve for every sign pattern (one right-hand side each)
+        rhs = (base[:, None] * np.stack(combos, axis=1)[seg])[self.rows]
+        coef = np.linalg.lstsq(self._bm_rows, rhs, rcond=None)[0]
+        return [StepFit(coef[:, j], self.a0.copy(), None, 0.0, None)
+                for j in range(len(combos))]
 
     def best_fit(self, events, fits=(), max_combos=16, iters=30, keep=2, screen=3,
                  tol=1e-9):
@@ -378,7 +382,9 @@ class StepMode:
         Return the best of the sign starts and the given fits, each refined jointly.
 
         Every start is refined for ``screen`` iterations first; only the ``keep`` lowest
-        residuals are refined to convergence (a wrong sign pattern stays far off).
+        residuals are refined to convergence (a wrong sign pattern stays far off: one
+        iteration ranks the starts as three do on ``paper_traffic`` seeds 0-5 and the
+        closed-form records of ``tests/test_events.py``).
         """
         tried = [self.refine(events, st, iters=screen)
                  for st in list(self.starts(events, max_combos)) + list(fits)]
@@ -406,12 +412,17 @@ class StepMode:
         b = (self.bm @ fit.coef) * ph * self.rows
         gr = self.G(fit.residual[:, None])[:, 0]
         num = np.cumsum((np.conj(b) * gr)[::-1])[::-1]
-        k = np.real(np.fft.ifft(self.gain ** 2))
-        m = min(self.n - 1, int(np.searchsorted(-np.abs(k[:self.n // 2]),
-                                                -1e-6 * abs(k[0]), side='right')) + 1)
+        if self._autocorr is None:
+            k = np.real(np.fft.ifft(self.gain ** 2))
+            m = min(self.n - 1, int(np.searchsorted(-np.abs(k[:self.n // 2]),
+                                                    -1e-6 * abs(k[0]), side='right')) + 1)
+            self._autocorr = k[:m + 1]
+        k = self._autocorr
+        m = k.size - 1
+        # cross[i] = sum over lags 1..m of k[lag] b[i + lag] (b zero past its end)
         cross = np.zeros(self.n, dtype=complex)
-        for lag in range(1, m + 1):
-            cross[:-lag] += k[lag] * b[lag:]
+        if m:
+            cross[:-1] = np.convolve(b, k[:0:-1])[m:m + self.n - 1]
         diag = k[0] * np.abs(b) ** 2 + 2.0 * np.real(np.conj(b) * cross)
         den = np.cumsum(diag[::-1])[::-1]
         idx = np.clip(np.searchsorted(self.t, np.asarray(cand_s), side='left'), 0, self.n - 1)

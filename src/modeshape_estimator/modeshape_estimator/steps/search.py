@@ -29,6 +29,13 @@ class _Search:
     trial_tol = 1e-5
     #: iterations of the trials of the final sweeps, which set the times' precision
     polish_iters = 10
+    #: starts refined to convergence when a set on the path is fitted (:meth:`thorough`),
+    #: the lowest after the screening iteration; the final fit (:meth:`polish`) refines
+    #: two. Measured on ``paper_traffic`` seeds 0-5: a fifth less work, every paper
+    #: measure the same to 1e-5.
+    thorough_keep = 1
+    #: ... after this many screening iterations of each start
+    thorough_screen = 1
 
     def __init__(self, modes, candidates_s, min_separation_s, model_floor, sign_starts):
         self.ms = [StepMode(**m) for m in modes]
@@ -60,9 +67,15 @@ class _Search:
 
     def thorough(self, evs, fits):
         """Criterion and fits for ``evs`` from the sign starts too (warm starts creep)."""
-        tr = [m.best_fit(evs, [f], max_combos=self.sign_starts, tol=1e-6)
-              for m, f in zip(self.ms, fits)]
-        return self.criterion(tr), tr
+        # a set met again (backward elimination back on a set of the forward path, its
+        # neighbours left where they were) keeps its fits
+        key = ('thorough',) + tuple(round(float(e), 6) for e in sorted(evs))
+        if key not in self.seen:
+            tr = [m.best_fit(evs, [f], max_combos=self.sign_starts, tol=1e-6,
+                             keep=self.thorough_keep, screen=self.thorough_screen)
+                  for m, f in zip(self.ms, fits)]
+            self.seen[key] = (self.criterion(tr), tr)
+        return self.seen[key]
 
     def search(self, others, t0, fits, rounds, span=None):
         """Search the time of one step, the others held: parabola through trials, narrowed."""
