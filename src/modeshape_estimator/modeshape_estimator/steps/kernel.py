@@ -92,26 +92,14 @@ def g_rows(cols, gain_rev, tw_re, tw_im, r0, r1, u, uh):
         for c in range(m):
             out[i - r0, c] = xr[i, c] + 1j * xi[i, c]
     if u.shape[1] > 0:
-        _project(out, u, uh)
+        out = _project(out, u, uh)
     return out
 
 
 @_jit
 def _project(out, u, uh):
-    """Remove the span of the orthonormal columns ``u`` from ``out`` in place."""
-    rows, m = out.shape
-    p = u.shape[1]
-    t = np.zeros((p, m), dtype=np.complex128)
-    for i in range(rows):
-        for k in range(p):
-            w = uh[k, i]
-            for c in range(m):
-                t[k, c] += w * out[i, c]
-    for i in range(rows):
-        for k in range(p):
-            w = u[i, k]
-            for c in range(m):
-                out[i, c] -= w * t[k, c]
+    """``out`` with the span of the orthonormal columns ``u`` removed (``uh = u^H``)."""
+    return out - u @ (uh @ out)
 
 
 @_jit
@@ -153,8 +141,7 @@ def kink_basis(eg, wr):
             keep += 1
     u = np.ascontiguousarray(basis[:keep].T)
     uh = np.ascontiguousarray(basis[:keep].conj())
-    w = np.ascontiguousarray(wr).reshape((rows, 1)).copy()
-    _project(w, u, uh)
+    w = _project(np.ascontiguousarray(wr).reshape((rows, 1)), u, uh)
     return u, uh, w[:, 0]
 
 
@@ -209,29 +196,15 @@ def _chol_solve(g, b):
 @_jit
 def _gram(base, x):
     """``base^H x`` (the columns' inner products over the rows)."""
-    rows, p = base.shape
-    m = x.shape[1]
-    out = np.zeros((p, m), dtype=np.complex128)
-    for i in range(rows):
-        for k in range(p):
-            w = base[i, k].conjugate()
-            for c in range(m):
-                out[k, c] += w * x[i, c]
-    return out
+    return np.ascontiguousarray(base.conj().T) @ x
 
 
 @_jit
 def _deflate(jac, base, low):
-    """Remove the span of ``base`` from ``jac`` in place (``low``: Cholesky of its Gram)."""
+    """``jac`` with the span of ``base`` removed (``low``: Cholesky factor of its Gram)."""
     t = _gram(base, jac)
     _chol_apply(low, t)
-    rows, p = base.shape
-    m = jac.shape[1]
-    for i in range(rows):
-        for k in range(p):
-            w = base[i, k]
-            for c in range(m):
-                jac[i, c] -= w * t[k, c]
+    return jac - base @ t
 
 
 @_jit
@@ -268,21 +241,16 @@ def _state(c, a, wr, h, bm, pd, gain, tw_re, tw_im, r0, r1, u, uh):
         # the few step columns' Gram matrix is positive definite: normal equations
         q = _gram(aq, wr.reshape((rows, 1)))
         _chol_apply(low, q)
-        q = q[:, 0]
+        q = np.ascontiguousarray(q[:, 0])
         base, coef = aq, q
     else:
         qq, rq = np.linalg.qr(aq)
         base = np.ascontiguousarray(qq)
         low = np.eye(base.shape[1], dtype=np.complex128)
-        coef = _gram(base, wr.reshape((rows, 1)))[:, 0]
+        coef = np.ascontiguousarray(_gram(base, wr.reshape((rows, 1)))[:, 0])
         eps = np.finfo(np.float64).eps * max(rq.shape[0], rq.shape[1])
         q = np.linalg.lstsq(rq, coef, rcond=eps)[0]
-    r = wr.copy()
-    for i in range(rows):
-        z = 0.0j
-        for k in range(base.shape[1]):
-            z += base[i, k] * coef[k]
-        r[i] -= z
+    r = wr - base @ coef
     rss = 0.0
     for i in range(rows):
         rss += r[i].real ** 2 + r[i].imag ** 2
@@ -312,7 +280,7 @@ def refine_kernel(c, a, wr, h, bm, pd, gain, tw_re, tw_im, r0, r1, u, uh, iters,
                 cols[i, nc + j] = v * pd[i, j]
         jac = g_rows(cols, gain, tw_re, tw_im, r0, r1, u, uh)
         n_cols += npar
-        _deflate(jac, base, low)
+        jac = _deflate(jac, base, low)
         # real parameters: Re(J^H J) = Jr^T Jr + Ji^T Ji, Re(J^H r) likewise
         m_r = jac.shape[0]
         js = np.empty((2 * m_r, npar))

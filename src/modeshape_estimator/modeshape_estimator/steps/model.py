@@ -120,6 +120,7 @@ class StepMode:
         self._projectors, self._kink_cols, self._base = {}, {}, None
         self._autocorr = self._bm_rows = None
         self.h = None
+        self._one = np.ones(self.n)
         #: columns the compiled refinement has put through ``G`` (its work, for benchmarks)
         self.g_columns = 0
         nfft = self.gain.size
@@ -134,6 +135,7 @@ class StepMode:
                                                   dtype=np.float64)
             self._r0 = int(np.argmax(self.rows)) if np.any(self.rows) else 0
             self._r1 = self._r0 + int(np.sum(self.rows))
+            self._no_kinks = np.zeros((self._r1 - self._r0, 0), dtype=complex)
         self.wr = self.w[self.rows]
         self.use([])
 
@@ -180,7 +182,7 @@ class StepMode:
                 self._projectors[key] = got
         self.u, self.uh, self.wr = got
         #: the constant and the band-limited unit steps at ``events`` (columns)
-        self.h = np.stack([np.ones(self.n)] + [self.step(t) for t in key], axis=1)
+        self.h = np.stack([self._one] + [self.step(t) for t in key], axis=1)
 
     def _kink_column(self, t_s):
         """``G`` of the band-limited impulse at ``t_s`` on the fitted window (cached)."""
@@ -255,21 +257,18 @@ class StepMode:
         c = np.array(fit.coef, dtype=np.float64)
         a = np.array(fit.drift, dtype=np.float64)
         if self.compiled and (compiled is None or compiled):
-            if self.u is None:
-                u = uh = np.zeros((int(self._r1 - self._r0), 0), dtype=complex)
-            else:
-                u, uh = np.ascontiguousarray(self.u), self.uh
+            # the kink basis and the data off it are contiguous (kernel.kink_basis)
+            u, uh = (self._no_kinks, self._no_kinks) if self.u is None else (self.u, self.uh)
             c, a, q, rss, r, n_cols = refine_kernel(
-                c, a, np.ascontiguousarray(self.wr, dtype=complex), h, self.bm_c, self.pd_c,
-                self._gain_rev, self._plan[1], self._plan[2], self._r0, self._r1, u, uh,
-                int(iters), float(tol))
+                c, a, self.wr, h, self.bm_c, self.pd_c, self._gain_rev, self._plan[1],
+                self._plan[2], self._r0, self._r1, u, uh, int(iters), float(tol))
             self.g_columns += int(n_cols)
         else:
             c, a, q, rss, r = self._refine_numpy(h, c, a, iters, tol)
         full = np.zeros(self.n, dtype=complex)
         full[self.rows] = r
         # scale: shape peak 1 (the shape / amplitude split is free)
-        s = float(np.max(np.abs(c))) or 1.0
+        s = float(np.abs(c).max(initial=0.0)) or 1.0
         return StepFit(c / s, a, q * s, float(rss), full)
 
     def _state(self, h, c, a):
