@@ -16,10 +16,11 @@ Benchmark of the estimator core (``make bench``; prints figures and ratios, asse
   first traffic estimate of the process (numba compile, or load from its disk cache) is
   timed apart and kept out of the medians; the same passage with the numpy path of the same
   iteration (``steps.model.COMPILED`` off) beside it.
-- "before": the same traffic passage with the step fit of commit ``BEFORE_COMMIT`` (its
-  self-contained ``events.py`` read with ``git show`` into a temporary module, used by this
-  benchmark only), its cost and its ratio to the paper passage measured in the same run;
-  skipped when git or the commit is not there.
+- "before": the same traffic passages with the step fit of commit ``BEFORE_COMMIT`` (its
+  ``steps`` package read with ``git show`` into a temporary package, used by this benchmark
+  only, behind today's ``events`` front door), its cost and its ratio to the paper passage
+  measured in the same run, beside today's and the goal (traffic passage at most
+  ``TRAFFIC_GOAL`` times the paper passage); skipped when git or the commit is not there.
 """
 import sys
 import time
@@ -27,36 +28,51 @@ import time
 import numpy as np
 
 GOAL_S = 0.050
-#: the commit whose step fit (events.py, one module then) is timed as "before": the search
-#: before its trial count was cut (two rounds per forward search, three per final search)
-BEFORE_COMMIT = '912f3e03f0a6cb3117c4dc181e280dff0ac579cd'
+#: the traffic passage (step fit) at most this many times the paper passage
+TRAFFIC_GOAL = 3.0
+#: the commit whose step fit (the ``steps`` package) is timed as "before": the search with
+#: three screening iterations of every start on the path and two starts refined
+BEFORE_COMMIT = 'bee0b5816d406a6cc49ff8bdf2f585531732d49a'
+_STEPS = 'src/modeshape_estimator/modeshape_estimator/steps'
 
 
-def _before_events():
-    """The step-fit module of ``BEFORE_COMMIT`` as a temporary module, or None."""
+def _before_events(tmp):
+    """
+    Today's ``events`` front door with the step fit of ``BEFORE_COMMIT``, or None.
+
+    The commit's ``steps`` package is written into the directory ``tmp`` (kept until the
+    benchmark ends: numba compiles from it) and imported as a subpackage of
+    ``modeshape_estimator`` (its relative imports resolve), never written into it.
+    """
+    import importlib
     import importlib.util
     import os
     import subprocess
-    import tempfile
+    import types
 
     import modeshape_estimator
+    from modeshape_estimator import events
     root = os.path.dirname(os.path.abspath(__file__))
+    pkg = os.path.join(tmp, 'steps')
+    os.makedirs(pkg, exist_ok=True)
     try:
-        src = subprocess.run(
-            ['git', 'show', f'{BEFORE_COMMIT}:src/modeshape_estimator/modeshape_estimator/'
-             'events.py'], cwd=root, capture_output=True, text=True, check=True).stdout
+        for name in ('__init__.py', 'kernel.py', 'model.py', 'search.py'):
+            src = subprocess.run(['git', 'show', f'{BEFORE_COMMIT}:{_STEPS}/{name}'], cwd=root,
+                                 capture_output=True, text=True, check=True).stdout
+            with open(os.path.join(pkg, name), 'w') as fh:
+                fh.write(src)
     except (OSError, subprocess.CalledProcessError):
         return None
-    with tempfile.TemporaryDirectory(prefix='bench_events_before_') as tmp:
-        path = os.path.join(tmp, 'events_before.py')
-        with open(path, 'w') as fh:
-            fh.write(src)
-        # a module of the package (its relative imports resolve), never written into it
-        name = f'{modeshape_estimator.__name__}._bench_events_before'
-        spec = importlib.util.spec_from_file_location(name, path)
-        mod = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(mod)
-    return mod
+    name = f'{modeshape_estimator.__name__}._bench_steps_before'
+    spec = importlib.util.spec_from_file_location(name, os.path.join(pkg, '__init__.py'),
+                                                  submodule_search_locations=[pkg])
+    package = importlib.util.module_from_spec(spec)
+    sys.modules[name] = package
+    spec.loader.exec_module(package)
+    front = types.ModuleType(f'{events.__name__}_before')
+    front.__dict__.update(vars(events))
+    front.fit_steps = importlib.import_module(f'{name}.search').fit_steps
+    return front
 
 
 def _times(fn, repeat, clock=time.perf_counter):
@@ -115,7 +131,8 @@ def _side_by_side(old, paper, cfg, seeds=range(6), repeat=3):
     before = np.median([r['before'] / r['paper'] for r in rows])
     print(f'  traffic / paper passage, median over seeds (CPU, least of {repeat} rounds '
           f'each, side by side): now {now:.2f}x, before ({BEFORE_COMMIT[:7]}) {before:.2f}x, '
-          f'traffic passage {before / now:.2f}x cheaper')
+          f'traffic passage {before / now:.2f}x cheaper; goal <= {TRAFFIC_GOAL:g}x: '
+          f'{"met" if now <= TRAFFIC_GOAL else "NOT met"}')
 
 
 def main():
@@ -184,7 +201,8 @@ def main():
     print(f'paper_traffic (seed 0), CPU: envelope alone median {tp[2] * 1e3:7.1f} ms; with the '
           f'step fit median {ts[2] * 1e3:7.1f} ms (ratio to the envelope alone '
           f'{ts[2] / tp[2]:.1f}x, to the paper passage {ts[2] / paper_cpu:.1f}x, to the 50 ms '
-          f'goal {ts[2] / GOAL_S:.1f}x)')
+          f'goal {ts[2] / GOAL_S:.1f}x); goal <= {TRAFFIC_GOAL:g}x the paper passage: '
+          f'{"met" if ts[2] / paper_cpu <= TRAFFIC_GOAL else "NOT met"}')
     te = _times(lambda: estimate(pt, cfg, None), 3)
     print(f'  traffic passage, estimate (wall; the cut adds < 1 ms): median '
           f'{te[1] * 1e3:7.1f} ms   ratio median/goal {te[1] / GOAL_S:.1f}')
@@ -210,11 +228,19 @@ def main():
     tn = _swapped(model, 'COMPILED', False, lambda: estimate(pt, cfg, None))
     print(f'  numpy path of the same step fit (steps.model.COMPILED off): median '
           f'{tn[1] * 1e3:7.1f} ms CPU   speed-up of the kernel {tn[1] / ts[2]:.2f}x')
-    old = _before_events()
-    if old is None:
-        print('  before: git or commit not available, not timed')
-        return 0
-    _side_by_side(old, p, cfg)
+    import tempfile
+    with tempfile.TemporaryDirectory(prefix='bench_steps_before_') as tmp:
+        old = _before_events(tmp)
+        if old is None:
+            print('  before: git or commit not available, not timed')
+            return 0
+        from modeshape_estimator import step_shapes
+        step_shapes.ev = old
+        try:
+            estimate(pt, cfg, None)         # the commit's kernel compiles here, untimed
+        finally:
+            step_shapes.ev = events
+        _side_by_side(old, p, cfg)
     return 0
 
 

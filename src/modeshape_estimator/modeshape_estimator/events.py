@@ -46,8 +46,9 @@ Levenberg-Marquardt on all parameters, more slowly (most fits from a sign start 
 the 30-iteration cap; eliminated, most converge in ~5). Fits of a set of steps start from
 every sign pattern of the segments between the steps (:meth:`_Mode.best_fit`): a step that
 nearly cancels the vibration turns the measured phase by ~pi, which a start from the
-tracked phase takes for a node. Every start is refined for three iterations, and the two
-lowest residuals to convergence.
+tracked phase takes for a node. In the final fit every start is refined for three
+iterations, and the two lowest residuals to convergence; a set on the search path (below)
+screens its starts for one iteration and refines the lowest.
 
 The steps are found jointly over the modes (one vehicle changes all modes at once):
 
@@ -55,7 +56,8 @@ The steps are found jointly over the modes (one vehicle changes all modes at onc
   residuals (linear score). It searches that time with the others held (parabolas,
   span halved per round, one round) and refits (from two sign patterns and the warm
   start). A trial of a search holds every mode's shape and drift at the warm start and
-  solves the step amplitudes only; a set of times met again is not refitted.
+  solves the step amplitudes only; a set of times met again (a trial, or a set of the
+  forward path that backward elimination comes back to) is not refitted.
 - Backward elimination from the longest set drops, one at a time, the step whose removal
   costs least, and re-places its neighbours.
 - Of all the sets visited, the one with the best Bayesian information criterion is kept:
@@ -85,18 +87,23 @@ passage with one vehicle on the deck is untouched: the nine Table-1 values stay
 - Closed-form records with steps in all three modes: one step (equal and unequal
   amplitudes), two steps, and a near-cancelling step (|Q| to a tenth). Every shape is
   >= 0.9999 and every step time within 0.01 s, with no spurious step.
-- Cost: ~260 refinements (:meth:`.steps.model.StepMode.refine`, ~9,000 columns
-  through ``G``) per ``paper_traffic`` passage, in a numba kernel
-  (:func:`.steps.kernel.refine_kernel`, radix-2 FFT for ``G``; ``pipeline`` pads to a
-  power of two). The cost is arithmetic (512-point FFTs and small dense algebra), so it
-  scales with the number of trials: the searches' parabolas and the sign starts. The
-  first call in a process compiles the kernel (seconds, once: the compiled code is cached
-  on disk, ``NUMBA_CACHE_DIR``). The phase-spread gate keeps all of it off the paper
-  passage (``tests/bench/bench_estimator.py`` prints both and their ratio). A
-  Gauss-Newton step over all the step times at once in place of the parabola searches
-  needs fewer fits, but the criterion is not quadratic over the search span (seeds 1, 2
-  and 8 fall below 0.999); fewer sign starts (one per set on the path, none on the backward
-  path, or 4 of 16 in the final fit) lose closed-form cases or seed 1.
+- Cost: ~220 refinements (:meth:`.steps.model.StepMode.refine`, ~5,500 columns
+  through ``G``; seed 1, three steps: ~280 and ~8,500) per ``paper_traffic`` passage, in a
+  numba kernel (:func:`.steps.kernel.refine_kernel`, radix-2 FFT for ``G``; ``pipeline``
+  pads to a power of two). The cost is arithmetic (512-point FFTs and small dense
+  algebra), so it scales with the number of trials: the searches' parabolas and the sign
+  starts. A Levenberg-Marquardt iteration stops without a trial where the reduction its
+  linear model predicts is below the tolerance. The first call in a process compiles the
+  kernel (seconds, once: the compiled code is cached on disk, ``NUMBA_CACHE_DIR``). The
+  phase-spread gate keeps all of it off the paper passage (``tests/bench/bench_estimator.py``
+  prints both and their ratio). A Gauss-Newton step over all the step times at once in
+  place of the parabola searches needs fewer fits, but the criterion is not quadratic over
+  the search span (seeds 1, 2 and 8 fall below 0.999); fewer sign starts (one per set on
+  the path, none on the backward path, or 4 of 16 in the final fit) or fewer screening
+  iterations in the final fit (the near-cancelling record's sign pattern ranks last after
+  one iteration, first after three) lose closed-form cases or seed 1; final-sweep trials
+  of one iteration, one final round, or the path searched at 6 baseband samples per Hz
+  lose up to 2e-3 on seeds 1 and 4.
 
 Known limits:
 

@@ -10,7 +10,12 @@ import numpy as np
 
 from driveby_common.compiled import jit as _jit
 
-__all__ = ['fft_plan', 'g_rows', 'kink_basis', 'refine_kernel']
+__all__ = ['GOOD_MODEL', 'fft_plan', 'g_rows', 'kink_basis', 'refine_kernel']
+
+#: gain ratio (actual over predicted reduction) of an accepted Levenberg-Marquardt step from
+#: which on the linear model is trusted to predict the next step (the classical trust-region
+#: threshold for a very successful step)
+GOOD_MODEL = 0.75
 
 
 def fft_plan(nfft):
@@ -258,6 +263,25 @@ def _state(c, a, wr, h, bm, pd, gain, tw_re, tw_im, r0, r1, u, uh):
 
 
 @_jit
+def _damped_step(jtj, jtr, d, lam):
+    """
+    Levenberg-Marquardt step ``(J^T J + lam D) delta = J^T r`` and the reduction of the
+    residual energy its linear model predicts; (delta, predicted, False) when the damped
+    matrix is not positive definite.
+    """
+    npar = jtr.size
+    damped = jtj.astype(np.complex128)
+    for k in range(npar):
+        damped[k, k] += lam * d[k]
+    sol, ok = _chol_solve(damped, jtr.astype(np.complex128).reshape((npar, 1)))
+    delta = sol[:, 0].real.copy()
+    pred = 0.0
+    for k in range(npar):
+        pred += delta[k] * (jtr[k] + lam * d[k] * delta[k])
+    return delta, pred, ok
+
+
+@_jit
 def refine_kernel(c, a, wr, h, bm, pd, gain, tw_re, tw_im, r0, r1, u, uh, iters, tol):
     """Levenberg-Marquardt of :meth:`.model.StepMode.refine`; (c, a, q, rss, residual, columns)."""
     n, nh = h.shape
@@ -298,23 +322,15 @@ def refine_kernel(c, a, wr, h, bm, pd, gain, tw_re, tw_im, r0, r1, u, uh, iters,
         for k in range(npar):
             d[k] = jtj[k, k] if jtj[k, k] > 0 else 1.0
         improved = False
+        rho = 0.0
         for _t in range(8):
-            damped = jtj.copy()
-            for k in range(npar):
-                damped[k, k] += lam * d[k]
-            # the damped normal matrix is symmetric positive definite: Cholesky
-            sol, ok = _chol_solve(damped.astype(np.complex128),
-                                  jtr.astype(np.complex128).reshape((npar, 1)))
-            delta = sol[:, 0].real.copy()
+            delta, pred, ok = _damped_step(jtj, jtr, d, lam)
             if not ok:
                 lam *= nu_lam
                 nu_lam *= 2.0
                 continue
             # reduction the linear model predicts: below the tolerance, no trial of this
             # or a larger damping can lower the residual by more
-            pred = 0.0
-            for k in range(npar):
-                pred += delta[k] * (jtr[k] + lam * d[k] * delta[k])
             if not pred > tol * rss:
                 break
             c1 = c + delta[:nc]
@@ -332,5 +348,16 @@ def refine_kernel(c, a, wr, h, bm, pd, gain, tw_re, tw_im, r0, r1, u, uh, iters,
             lam *= nu_lam
             nu_lam *= 2.0
         if not improved:
+            break
+        if rho < GOOD_MODEL:
+            continue
+        # the linear model predicted this step well: the next step predicted with this
+        # Jacobian from the new residual; below the tolerance the fit has converged (no
+        # new Jacobian for the last iteration)
+        for i in range(m_r):
+            rs[i] = r[i].real
+            rs[m_r + i] = r[i].imag
+        _, pred, ok = _damped_step(jtj, jst @ rs, d, lam)
+        if ok and not pred > tol * rss:
             break
     return c, a, q, rss, r, n_cols

@@ -15,7 +15,7 @@ from scipy import fft as sp_fft, interpolate, special
 
 from driveby_common.compiled import numba
 
-from .kernel import fft_plan, g_rows, kink_basis, refine_kernel
+from .kernel import fft_plan, g_rows, GOOD_MODEL, kink_basis, refine_kernel
 from ..envelope import tracked_phase
 
 __all__ = ['COMPILED', 'StepFit', 'StepMode', 'baseband_gain', 'spline_basis',
@@ -71,6 +71,20 @@ def baseband_gain(sos_gain_fn, carrier_hz, fs_b_hz, nfft):
     """Power gain of the band-pass at ``carrier + nu`` for the FFT frequencies ``nu``."""
     nu = np.fft.fftfreq(nfft, 1.0 / fs_b_hz)
     return np.asarray(sos_gain_fn(carrier_hz + nu), dtype=np.float64)
+
+
+def _damped_step(jtj, jtr, d, lam):
+    """
+    Levenberg-Marquardt step ``(J^T J + lam D) delta = J^T r`` and the reduction of the
+    residual energy its linear model predicts; None when the damped matrix is singular.
+    """
+    damped = jtj.copy()
+    damped[np.diag_indices_from(damped)] += lam * d
+    try:
+        delta = np.linalg.solve(damped, jtr)
+    except np.linalg.LinAlgError:
+        return None
+    return delta, float(delta @ (jtr + lam * d * delta))
 
 
 class StepMode:
@@ -315,20 +329,16 @@ class StepMode:
             jtr = (jh @ r).real
             d = np.diag(jtj).copy()
             d[d <= 0] = 1.0
-            diag = np.diag_indices_from(jtj)
-            improved = False
+            improved, rho = False, 0.0
             for _ in range(8):
-                try:
-                    damped = jtj.copy()
-                    damped[diag] += lam * d
-                    delta = np.linalg.solve(damped, jtr)
-                except np.linalg.LinAlgError:
+                step = _damped_step(jtj, jtr, d, lam)
+                if step is None:
                     lam *= nu_lam
                     nu_lam *= 2.0
                     continue
+                delta, pred = step
                 # reduction the linear model predicts: below the tolerance, no trial of
                 # this or a larger damping can lower the residual by more
-                pred = float(delta @ (jtr + lam * d * delta))
                 if not pred > tol * rss:
                     break
                 c1, a1 = c + delta[:nc], a + delta[nc:]
@@ -345,6 +355,14 @@ class StepMode:
                 lam *= nu_lam
                 nu_lam *= 2.0
             if not improved:
+                break
+            if rho < GOOD_MODEL:
+                continue
+            # the linear model predicted this step well: the next step predicted with this
+            # Jacobian from the new residual; below the tolerance the fit has converged (no
+            # new Jacobian for the last iteration)
+            step = _damped_step(jtj, (jh @ r).real, d, lam)
+            if step is not None and not step[1] > tol * rss:
                 break
         return c, a, q, rss, r
 
@@ -381,9 +399,7 @@ class StepMode:
         Return the best of the sign starts and the given fits, each refined jointly.
 
         Every start is refined for ``screen`` iterations first; only the ``keep`` lowest
-        residuals are refined to convergence (a wrong sign pattern stays far off: one
-        iteration ranks the starts as three do on ``paper_traffic`` seeds 0-5 and the
-        closed-form records of ``tests/test_events.py``).
+        residuals are refined to convergence (a wrong sign pattern stays far off).
         """
         tried = [self.refine(events, st, iters=screen)
                  for st in list(self.starts(events, max_combos)) + list(fits)]

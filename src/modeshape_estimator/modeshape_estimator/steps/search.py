@@ -29,13 +29,13 @@ class _Search:
     trial_tol = 1e-5
     #: iterations of the trials of the final sweeps, which set the times' precision
     polish_iters = 10
-    #: starts refined to convergence when a set on the path is fitted (:meth:`thorough`),
-    #: the lowest after the screening iteration; the final fit (:meth:`polish`) refines
-    #: two. Measured on ``paper_traffic`` seeds 0-5: a fifth less work, every paper
-    #: measure the same to 1e-5.
-    thorough_keep = 1
-    #: ... after this many screening iterations of each start
+    #: screening iterations of each start when a set on the path is fitted
+    #: (:meth:`thorough`), and the starts then refined to convergence (the lowest); the
+    #: final fit (:meth:`polish`) screens for three and refines two, which the
+    #: near-cancelling closed-form record needs. Measured on ``paper_traffic`` seeds 0-15:
+    #: a third less work, every paper measure the same to 1e-6.
     thorough_screen = 1
+    thorough_keep = 1
 
     def __init__(self, modes, candidates_s, min_separation_s, model_floor, sign_starts):
         self.ms = [StepMode(**m) for m in modes]
