@@ -265,9 +265,11 @@ def _state(c, a, wr, h, bm, pd, gain, tw_re, tw_im, r0, r1, u, uh):
 @_jit
 def _damped_step(jtj, jtr, d, lam):
     """
-    Levenberg-Marquardt step ``(J^T J + lam D) delta = J^T r`` and the reduction of the
-    residual energy its linear model predicts; (delta, predicted, False) when the damped
-    matrix is not positive definite.
+    Return the Levenberg-Marquardt step and the reduction its linear model predicts.
+
+    ``(J^T J + lam D) delta = J^T r``; the predicted reduction of the residual energy is
+    ``delta . (J^T r + lam D delta)``. (delta, predicted, False) when the damped matrix is
+    not positive definite.
     """
     npar = jtr.size
     damped = jtj.astype(np.complex128)

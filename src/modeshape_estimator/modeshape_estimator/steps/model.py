@@ -75,8 +75,10 @@ def baseband_gain(sos_gain_fn, carrier_hz, fs_b_hz, nfft):
 
 def _damped_step(jtj, jtr, d, lam):
     """
-    Levenberg-Marquardt step ``(J^T J + lam D) delta = J^T r`` and the reduction of the
-    residual energy its linear model predicts; None when the damped matrix is singular.
+    Return the Levenberg-Marquardt step and the reduction its linear model predicts.
+
+    ``(J^T J + lam D) delta = J^T r`` (numpy path of :func:`.kernel._damped_step`); None
+    when the damped matrix is singular.
     """
     damped = jtj.copy()
     damped[np.diag_indices_from(damped)] += lam * d
