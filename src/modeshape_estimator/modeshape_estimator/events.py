@@ -87,13 +87,15 @@ passage with one vehicle on the deck is untouched: the nine Table-1 values stay
 - Closed-form records with steps in all three modes: one step (equal and unequal
   amplitudes), two steps, and a near-cancelling step (|Q| to a tenth). Every shape is
   >= 0.9999 and every step time within 0.01 s, with no spurious step.
-- Cost: ~220 refinements (:meth:`.steps.model.StepMode.refine`, ~5,500 columns
-  through ``G``; seed 1, three steps: ~280 and ~8,500) per ``paper_traffic`` passage, in a
+- Cost: ~220 refinements (:meth:`.steps.model.StepMode.refine`, ~4,500 columns
+  through ``G``; seed 1, three steps: ~290 and ~7,900) per ``paper_traffic`` passage, in a
   numba kernel (:func:`.steps.kernel.refine_kernel`, radix-2 FFT for ``G``; ``pipeline``
   pads to a power of two). The cost is arithmetic (512-point FFTs and small dense
   algebra), so it scales with the number of trials: the searches' parabolas and the sign
   starts. A Levenberg-Marquardt iteration stops without a trial where the reduction its
-  linear model predicts is below the tolerance. The first call in a process compiles the
+  linear model predicts is below the tolerance, and a fit stops without a new Jacobian
+  where the last one (after a step it predicted well) predicts that much for the next
+  step. The first call in a process compiles the
   kernel (seconds, once: the compiled code is cached on disk, ``NUMBA_CACHE_DIR``). The
   phase-spread gate keeps all of it off the paper passage (``tests/bench/bench_estimator.py``
   prints both and their ratio). A Gauss-Newton step over all the step times at once in
