@@ -83,8 +83,7 @@ passage with one vehicle on the deck is untouched: the nine Table-1 values stay
 - ``paper_traffic`` seeds 0-5: the paper measure (18 values) has median 0.99996 and
   worst 0.99980 (seed 2 mode 2; seed 1 has three exits within 1.3 s, one nearly cancels
   mode 1's vibration: 0.99985-0.99989 for modes 1 and 3). All 18 are >= 0.999; the
-  envelope alone gives median
-  0.981, worst 0.62.
+  envelope alone gives median 0.981, worst 0.62.
 - Closed-form records with steps in all three modes: one step (equal and unequal
   amplitudes), two steps, and a near-cancelling step (|Q| to a tenth). Every shape is
   >= 0.9999 and every step time within 0.01 s, with no spurious step.
