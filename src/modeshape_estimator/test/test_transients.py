@@ -1,0 +1,129 @@
+"""Impulsive transients: contact operator, inverse, detection and removal on closed forms."""
+import numpy as np
+import pytest
+from scipy import signal
+
+from modeshape_estimator.errors import ConfigError
+from modeshape_estimator.transients import (body_acceleration, contact_acceleration,
+                                            detect_transients, remove_transients)
+
+FS = 1000.0
+F_V = 2.0           # sprung-mass frequency, Hz
+SPEED = 4.0         # m/s
+LENGTH = 30.0       # bridge, m
+MARGIN = 5.0        # approach and exit, m
+HEIGHT, BUMP = 0.01, 0.3    # bump height and length, m
+
+
+def _drive():
+    """Time (s), chainage (m), entry and exit indices of a constant-speed drive."""
+    t = np.arange(0.0, (LENGTH + 2 * MARGIN) / SPEED, 1.0 / FS)
+    x = SPEED * t - MARGIN
+    return t, x, int(np.searchsorted(x, 0.0)), int(np.searchsorted(x, LENGTH))
+
+
+def _bump_road(x):
+    """Raised-cosine bumps at both supports: elevation (m) and its second derivative (1/m)."""
+    z, d2 = np.zeros_like(x), np.zeros_like(x)
+    k = 2.0 * np.pi / BUMP
+    for xj in (0.0, LENGTH):
+        s = x - xj
+        inside = np.abs(s) < 0.5 * BUMP
+        z += np.where(inside, 0.5 * HEIGHT * (1.0 + np.cos(k * s)), 0.0)
+        d2 += np.where(inside, -0.5 * HEIGHT * k ** 2 * np.cos(k * s), 0.0)
+    return z, d2
+
+
+def _sprung_mass_accel(t, u):
+    """Body acceleration of an undamped sprung mass over the contact path u(t) (lsim)."""
+    w2 = (2.0 * np.pi * F_V) ** 2
+    # a = s^2 w^2 / (s^2 + w^2) u = w^2 u - w^4 / (s^2 + w^2) u
+    _, y, _ = signal.lsim(([w2 ** 2], [1.0, 0.0, w2]), u, t)
+    return w2 * u - y
+
+
+def _bridge_part(t, x, f_hz=5.0, amp=2e-3):
+    """A bridge-like component: amp sin(pi x / L) cos(2 pi f t) on the deck, zero off it."""
+    on = (x >= 0.0) & (x <= LENGTH)
+    return np.where(on, amp * np.sin(np.pi * x / LENGTH) * np.cos(2 * np.pi * f_hz * t), 0.0)
+
+
+def test_contact_operator_annihilates_free_vibration():
+    t = np.arange(0.0, 10.0, 1.0 / FS)
+    a = 1.5 * np.cos(2 * np.pi * F_V * t + 0.3)
+    u = contact_acceleration(a, FS, F_V)
+    # the central difference's own error: (pi f_v / fs)^2 / 3 of the amplitude
+    assert np.max(np.abs(u)) <= 1.5 * (np.pi * F_V / FS) ** 2
+
+
+def test_contact_acceleration_of_a_bump_is_the_road_curvature():
+    t, x, _, _ = _drive()
+    z, d2 = _bump_road(x)
+    a = _sprung_mass_accel(t, z)
+    u = contact_acceleration(a, FS, F_V)
+    truth = SPEED ** 2 * d2
+    peak = np.max(np.abs(truth))
+    assert peak == pytest.approx(0.5 * HEIGHT * (2 * np.pi / BUMP) ** 2 * SPEED ** 2)
+    # the curvature jumps at the bump's edges; the second difference smears a jump over the
+    # samples on either side of it
+    jump = np.abs(np.diff(truth, prepend=truth[0])) > 0.05 * peak
+    inner = ~np.convolve(jump, np.ones(5), mode='same').astype(bool)
+    assert np.max(np.abs(u - truth)[inner]) <= 0.02 * peak
+    far = np.ones(t.size, bool)
+    for xj in (0.0, LENGTH):
+        far &= np.abs(x - xj) > BUMP
+    assert np.max(np.abs(u[far])) <= 1e-3 * peak
+
+
+def test_body_acceleration_inverts_the_contact_operator_away_from_f_v():
+    rng = np.random.default_rng(3)
+    t = np.arange(0.0, 12.0, 1.0 / FS)
+    win = signal.windows.tukey(t.size, 0.3)
+    x = win * sum(rng.uniform(0.5, 1.0) * np.cos(2 * np.pi * f * t + rng.uniform(0, 6))
+                  for f in (4.5, 15.3, 34.3))
+    y = body_acceleration(contact_acceleration(x, FS, F_V), FS, F_V, notch_hz=0.2)
+    assert np.max(np.abs(y - x)) <= 1e-3 * np.max(np.abs(x))
+
+
+def test_body_acceleration_zeroes_the_band_around_f_v():
+    # a Hann-windowed tone 0.05 Hz off f_v: main lobe +/- 2 / 60 s, inside the zeroed band
+    t = np.arange(0.0, 60.0, 1.0 / FS)
+    tone = signal.windows.hann(t.size) * np.cos(2 * np.pi * (F_V + 0.05) * t)
+    y = body_acceleration(tone, FS, F_V, notch_hz=0.2)
+    assert np.max(np.abs(y)) <= 1e-2
+    with pytest.raises(ConfigError, match='notch_hz'):
+        body_acceleration(tone, FS, F_V, notch_hz=0.0)
+
+
+def test_no_transient_in_a_smooth_noisy_record():
+    t, x, i0, i1 = _drive()
+    rng = np.random.default_rng(7)
+    a = _bridge_part(t, x) + 1e-4 * rng.standard_normal(t.size)
+    assert detect_transients(a, FS, i0, i1, vehicle_hz=F_V) == []
+    cleaned = remove_transients(a, FS, i0, i1, x, vehicle_hz=F_V,
+                                exclusion_half_width_hz=0.4)
+    assert cleaned.transients == () and cleaned.notes == ()
+    assert cleaned.accel_m_s2 is not None and np.array_equal(cleaned.accel_m_s2, a)
+    with pytest.raises(ConfigError, match='vehicle_hz'):
+        detect_transients(a, FS, i0, i1, vehicle_hz=0.0)
+
+
+def test_bumps_found_where_they_are_and_removed_with_the_ringing():
+    t, x, i0, i1 = _drive()
+    z, _ = _bump_road(x)
+    bridge = _bridge_part(t, x)
+    a = _sprung_mass_accel(t, z) + bridge
+    ringing = np.max(np.abs(a[i0 + 200:i1 - 200]))
+    assert ringing > 100 * np.max(np.abs(bridge))        # the ringing dwarfs the bridge
+    cleaned = remove_transients(a, FS, i0, i1, x, vehicle_hz=F_V,
+                                exclusion_half_width_hz=0.4)
+    assert len(cleaned.transients) == 2
+    for tr, xj in zip(cleaned.transients, (0.0, LENGTH)):
+        # the cut covers the bump (+/- half its length) and a few samples more
+        assert tr.start_m <= xj - 0.5 * BUMP + 1e-9 and tr.end_m >= xj + 0.5 * BUMP - 1e-9
+        assert tr.end_m - tr.start_m <= BUMP + 10 * SPEED / FS
+    assert 'impulsive road transient' in cleaned.notes[0]
+    # in the bridge component's band (what the estimator looks at) the record is the bridge's
+    sos = signal.butter(4, [3.5, 6.5], btype='bandpass', fs=FS, output='sos')
+    err = signal.sosfiltfilt(sos, cleaned.accel_m_s2 - bridge)
+    assert np.max(np.abs(err[i0:i1])) <= 0.01 * np.max(np.abs(bridge))
