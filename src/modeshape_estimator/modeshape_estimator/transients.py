@@ -38,7 +38,9 @@ ringing by ``4^-8 ~ 1.5e-5``) that stands ``DETECT_SIGMAS`` (25) robust standard
 1.4-3 of its own; only an impulse reaches 25. A passage without such a sample is returned
 unchanged. The extent of each pulse is read in the contact acceleration, where it is sharp:
 the samples above ``max(GATE_SIGMAS (5) robust sigmas, GATE_FRACTION (1 %) of the pulse
-peak)``, widened by ``GATE_PAD`` samples.
+peak)``, widened by ``GATE_PAD`` samples. A pulse must be shorter than one period of the
+vehicle (an impulse to it); longer excursions (the free vibration of a damped bridge fading
+after entry) are left alone.
 
 Limits: the contact operator is that of one sprung mass without suspension damping; on a
 damped suspension the ringing left is about ``2 zeta f / f_v`` of it, and on a vehicle with
@@ -221,14 +223,20 @@ def body_acceleration(contact_m_s2: ArrayLike, fs_hz: float, vehicle_hz: float, 
     return sp_fft.irfft(sp_fft.rfft(u, nfft) * gain, nfft)[:n]
 
 
-def _pulse_extent(u, window, sigma_u, pad):
-    """The samples of one pulse in the contact acceleration ``u``, or None (no pulse)."""
+def _pulse_extent(u, window, sigma_u, pad, longest):
+    """
+    The samples of one pulse in the contact acceleration ``u``, or None.
+
+    None when nothing in the window stands out of the contact acceleration, or when what
+    does lasts longer than ``longest`` samples (not an impulse to the vehicle: e.g. the free
+    vibration of a damped bridge decaying after entry).
+    """
     lo, hi = window
     seg = np.abs(u[lo:hi + 1])
     if seg.size == 0:
         return None
     k = np.flatnonzero(seg > max(GATE_SIGMAS * sigma_u, GATE_FRACTION * float(seg.max())))
-    if k.size == 0:
+    if k.size == 0 or k[-1] - k[0] > longest:
         return None
     return max(lo + int(k[0]) - pad, 0), min(lo + int(k[-1]) + pad, u.size - 1)
 
@@ -275,7 +283,7 @@ def remove_transients(accel_m_s2: ArrayLike, fs_hz: float, entry_index: int, exi
     found = []
     for lo, hi in windows:
         ext = _pulse_extent(u, (max(lo - reach, 0), min(hi + reach, x.size - 1)), sigma_u,
-                            GATE_PAD)
+                            GATE_PAD, 2 * reach)
         if ext is not None:
             a, b = ext
             found.append(Transient(a, b, float(ch[a]), float(ch[b]),
