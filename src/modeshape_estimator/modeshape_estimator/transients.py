@@ -38,9 +38,10 @@ ringing by ``4^-8 ~ 1.5e-5``) that stands ``DETECT_SIGMAS`` (25) robust standard
 1.4-3 of its own; only an impulse reaches 25. A passage without such a sample is returned
 unchanged. The extent of each pulse is read in the contact acceleration, where it is sharp:
 the samples above ``max(GATE_SIGMAS (5) robust sigmas, GATE_FRACTION (1 %) of the pulse
-peak)``, widened by ``GATE_PAD`` samples. A pulse must be shorter than one period of the
-vehicle (an impulse to it); longer excursions (the free vibration of a damped bridge fading
-after entry) are left alone.
+peak)``, widened by ``GATE_PAD`` samples. A pulse must also stand ``DETECT_SIGMAS`` out of
+the contact acceleration (a road input; the vehicle's own transients, such as a wheel hop
+where the deck's slope changes at a support, do not) and be shorter than one period of the
+vehicle (an impulse to it; the free vibration of a damped bridge fading after entry is not).
 
 Limits: the contact operator is that of one sprung mass without suspension damping; on a
 damped suspension the ringing left is about ``2 zeta f / f_v`` of it, and on a vehicle with
@@ -227,16 +228,21 @@ def _pulse_extent(u, window, sigma_u, pad, longest):
     """
     The samples of one pulse in the contact acceleration ``u``, or None.
 
-    None when nothing in the window stands out of the contact acceleration, or when what
-    does lasts longer than ``longest`` samples (not an impulse to the vehicle: e.g. the free
-    vibration of a damped bridge decaying after entry).
+    None when the window's peak does not stand ``DETECT_SIGMAS`` robust sigmas (``sigma_u``)
+    out of the contact acceleration (a transient of the vehicle's own, not of the road: e.g.
+    a wheel hop set off where the deck's slope changes at a support), or when the pulse lasts
+    longer than ``longest`` samples (not an impulse to the vehicle: e.g. the free vibration
+    of a damped bridge decaying after entry).
     """
     lo, hi = window
     seg = np.abs(u[lo:hi + 1])
     if seg.size == 0:
         return None
-    k = np.flatnonzero(seg > max(GATE_SIGMAS * sigma_u, GATE_FRACTION * float(seg.max())))
-    if k.size == 0 or k[-1] - k[0] > longest:
+    peak = float(seg.max())
+    if not peak > DETECT_SIGMAS * sigma_u:
+        return None
+    k = np.flatnonzero(seg > max(GATE_SIGMAS * sigma_u, GATE_FRACTION * peak))
+    if k[-1] - k[0] > longest:
         return None
     return max(lo + int(k[0]) - pad, 0), min(lo + int(k[-1]) + pad, u.size - 1)
 
