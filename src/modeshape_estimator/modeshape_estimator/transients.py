@@ -247,6 +247,22 @@ def _pulse_extent(u, window, sigma_u, pad, longest):
     return max(lo + int(k[0]) - pad, 0), min(lo + int(k[-1]) + pad, u.size - 1)
 
 
+def _cut(u, a, b):
+    """
+    Replace ``u[a:b + 1]`` in place by the straight line with the same zeroth and first moments.
+
+    A bump starts and ends at zero height and slope, so its contact acceleration has zero
+    moments of order 0 and 1 (net changes of the contact velocity and position): the line
+    takes the bump out and keeps the slow part of what else the contact point did over the
+    cut (the deck's deflection under the wheel).
+    """
+    seg = u[a:b + 1]
+    s = np.arange(seg.size) - 0.5 * (seg.size - 1)
+    ss = float(np.sum(s * s))
+    slope = float(np.sum(seg * s)) / ss if ss > 0 else 0.0
+    u[a:b + 1] = float(np.mean(seg)) + slope * s
+
+
 def remove_transients(accel_m_s2: ArrayLike, fs_hz: float, entry_index: int, exit_index: int,
                       chainage_m: ArrayLike, *, vehicle_hz: Optional[float],
                       exclusion_half_width_hz: float) -> Cleaned:
@@ -297,7 +313,7 @@ def remove_transients(accel_m_s2: ArrayLike, fs_hz: float, entry_index: int, exi
     if not found:
         return Cleaned(x, (), ())
     for t in found:
-        u[t.start_index:t.end_index + 1] = 0.0
+        _cut(u, t.start_index, t.end_index)
     notch = NOTCH_FRACTION * exclusion_half_width_hz
     y = body_acceleration(u, fs_hz, vehicle_hz, notch_hz=notch)
     return Cleaned(y, tuple(found), (_note(found, vehicle_hz, notch, fs_hz),))

@@ -126,4 +126,21 @@ def test_bumps_found_where_they_are_and_removed_with_the_ringing():
     # in the bridge component's band (what the estimator looks at) the record is the bridge's
     sos = signal.butter(4, [3.5, 6.5], btype='bandpass', fs=FS, output='sos')
     err = signal.sosfiltfilt(sos, cleaned.accel_m_s2 - bridge)
-    assert np.max(np.abs(err[i0:i1])) <= 0.01 * np.max(np.abs(bridge))
+    assert np.max(np.abs(err[i0:i1])) <= 0.005 * np.max(np.abs(bridge))
+
+
+def test_the_cut_keeps_the_deck_deflection_under_the_bump():
+    # the contact point also follows the deck's deflection line (-d sin^2(pi x / L) on the
+    # deck, its curvature switched on at the support): the cut takes the bumps out and keeps
+    # the response to the deflection
+    t, x, i0, i1 = _drive()
+    z, _ = _bump_road(x)
+    on = (x >= 0.0) & (x <= LENGTH)
+    deck = np.where(on, -2e-3 * np.sin(np.pi * x / LENGTH) ** 2, 0.0)
+    a_deck = _sprung_mass_accel(t, deck)
+    cleaned = remove_transients(_sprung_mass_accel(t, z + deck), FS, i0, i1, x,
+                                vehicle_hz=F_V, exclusion_half_width_hz=0.4)
+    assert len(cleaned.transients) == 2
+    # the drive without bumps through the same band stop around f_v
+    same = body_acceleration(contact_acceleration(a_deck, FS, F_V), FS, F_V, notch_hz=0.2)
+    assert np.max(np.abs(cleaned.accel_m_s2 - same)) <= 0.05 * np.max(np.abs(same))
