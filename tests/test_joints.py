@@ -50,6 +50,21 @@ def drives():
     return {c: _estimate(*c) for c in cases}
 
 
+def test_a_wheel_hop_at_a_support_is_not_a_joint():
+    # a heavy two-axle truck on the smooth road: the deck's slope change at the exit support
+    # sets off its axle hop, a transient of the vehicle, not of the road
+    from bridge_sim import simulate_cli
+    from bridge_sim.scenario import load_scenario
+    from modeshape_estimator.passage import extract_passages
+    from modeshape_estimator.pipeline import estimate, EstimatorConfig
+    scenario = load_scenario('truck', seed=0)
+    drive = simulate_cli.simulate_drive(scenario, simulate_cli.load_sensor('ideal'), passes=1)
+    (p,) = [p for p in extract_passages(drive.imu_t_ns, drive.imu_f_m_s2, drive.odom_t_ns,
+                                        drive.odom_x_m, drive.odom_v_m_s,
+                                        bridge_length_m=30.0) if p.ok]
+    assert _removal_notes(estimate(p, EstimatorConfig(modes=3))) == []
+
+
 def _removal_notes(result):
     return [w for w in result.warnings if 'impulsive road transient' in w]
 

@@ -1,7 +1,9 @@
 """
 The paper's pipeline: frequencies and signed mode shapes of one passage (the baseline).
 
-Spectrum of the bridge part and peak picking (:mod:`.identification`), then per mode the
+Vehicle frequency, impulsive road transients (joint bumps) and the ringing they set off cut out
+of the record when a pulse stands out (:mod:`.transients`; the record is untouched otherwise),
+spectrum of the bridge part and peak picking (:mod:`.identification`), then per mode the
 band component (:mod:`.records`, :mod:`.envelope`), its shape in the chainage domain and
 its trust figure (:mod:`.trust`), and the step fit where traffic changed the free vibration
 (:mod:`.steps`). :func:`estimate_paper` is called by the front door,

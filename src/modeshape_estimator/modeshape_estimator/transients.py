@@ -226,7 +226,7 @@ def body_acceleration(contact_m_s2: ArrayLike, fs_hz: float, vehicle_hz: float, 
 
 def _pulse_extent(u, window, sigma_u, pad, longest):
     """
-    The samples of one pulse in the contact acceleration ``u``, or None.
+    Return the samples ``(first, last)`` of one pulse in the contact acceleration, or None.
 
     None when the window's peak does not stand ``DETECT_SIGMAS`` robust sigmas (``sigma_u``)
     out of the contact acceleration (a transient of the vehicle's own, not of the road: e.g.
@@ -321,8 +321,9 @@ def remove_transients(accel_m_s2: ArrayLike, fs_hz: float, entry_index: int, exi
 
 def _note(found: Sequence[Transient], vehicle_hz: float, notch_hz: float, fs_hz: float) -> str:
     """One warning sentence on what was removed."""
-    where = '; '.join(f'{t.start_m:.3g} to {t.end_m:.3g} m ({(t.end_index - t.start_index + 1) / fs_hz:.3g} s, '
-                      f'peak contact acceleration {t.peak_m_s2:.3g} m/s^2)' for t in found)
+    where = '; '.join(
+        f'{t.start_m:.3g} to {t.end_m:.3g} m ({(t.end_index - t.start_index + 1) / fs_hz:.3g} '
+        f's, peak contact acceleration {t.peak_m_s2:.3g} m/s^2)' for t in found)
     return (f'{len(found)} impulsive road transient(s) (expansion joints, bumps) cut out at '
             f'{where}; the vehicle\'s own ringing at {vehicle_hz:.4g} Hz removed with the '
             f'sprung-mass model (contact acceleration a + a\'\'/(2 pi f_v)^2) and the band '

@@ -43,7 +43,7 @@ def _sprung_mass_accel(t, u):
 
 
 def _bridge_part(t, x, f_hz=5.0, amp=2e-3):
-    """A bridge-like component: amp sin(pi x / L) cos(2 pi f t) on the deck, zero off it."""
+    """Return a bridge-like component: amp sin(pi x / L) cos(2 pi f t) on the deck, zero off it."""
     on = (x >= 0.0) & (x <= LENGTH)
     return np.where(on, amp * np.sin(np.pi * x / LENGTH) * np.cos(2 * np.pi * f_hz * t), 0.0)
 
