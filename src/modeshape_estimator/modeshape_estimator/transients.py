@@ -21,9 +21,11 @@ acceleration of its contact point is
 
 exactly, whatever the bridge does: the free vibration of the mass (the ringing) is annihilated,
 and a bump is a pulse of compact support (``v^2 z''(x)``, as long as the bump). There, in the
-contact acceleration, the pulse is cut out (set to zero: under the wheel at a support the
-deflection of a supported deck, hence its acceleration, is zero), and the record is brought
-back to the body through the sprung mass's transfer ``1 / (1 - (f / f_v)^2)``
+contact acceleration, the pulse is cut out: replaced by the straight line with the same
+moments of order 0 and 1 (:func:`_cut`; a bump starts and ends at zero height and slope, so
+its own moments are zero, and the slow part of the deck's deflection under the wheel
+stays; at a support that deflection is zero anyway). The record is then brought back to
+the body through the sprung mass's transfer ``1 / (1 - (f / f_v)^2)``
 (:func:`body_acceleration`, discrete form of the same operator, so that on a record without
 pulses the round trip returns the record). The transfer is infinite at ``f_v``: a narrow band
 around ``f_v`` (half the vehicle-frequency exclusion band, with a raised-cosine edge, inside
@@ -44,9 +46,11 @@ where the deck's slope changes at a support, do not) and be shorter than one per
 vehicle (an impulse to it; the free vibration of a damped bridge fading after entry is not).
 
 Limits: the contact operator is that of one sprung mass without suspension damping; on a
-damped suspension the ringing left is about ``2 zeta f / f_v`` of it, and on a vehicle with
-several degrees of freedom (two axles, pitch) only the mode at ``f_v`` is annihilated. What
-is removed is reported in the result's warnings.
+damped suspension (damping ratio ``zeta``) about ``2 zeta`` of the ringing is left, and on a
+vehicle with several degrees of freedom (two axles, pitch) only the mode at ``f_v`` is
+annihilated. On a noisy sensor (MEMS class) the second difference buries a joint's pulse in
+the noise: it is then not confirmed and nothing is removed. What is removed is reported in
+the result's warnings.
 """
 from typing import NamedTuple, Optional, Sequence, Tuple
 
