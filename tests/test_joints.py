@@ -8,7 +8,8 @@ removal of the bumps' pulses and of the ringing they set off, these drives give 
 peak at all. Compared: the paper's Eq. 39 measure at the 21 nodes against the FE modes,
 joints against the same drive without joints; the vehicle frequency against its closed form
 ``sqrt(k / m) / (2 pi)``; with a seismic-grade accelerometer, each mode within 0.01 of the
-ideal sensor's or flagged with the reason.
+ideal sensor's or flagged with the reason; with a damped suspension (5 %), its ratio and
+frequency recovered and the shapes again those of the drive without joints.
 """
 import math
 
@@ -19,9 +20,10 @@ SPEEDS = (2.0, 4.0, 8.0)
 HEIGHTS = (0.01, 0.005)         # bump heights, m
 SAME_AS_SMOOTH = 0.002          # |paper MAC with joints - without| per mode
 SEISMIC_TO_IDEAL = 0.01         # |paper MAC seismic - ideal| per mode, or flagged
+DAMPED = 0.05                   # damping ratio of a damped suspension
 
 
-def _estimate(speed, height, sensor):
+def _estimate(speed, height, sensor, zeta=0.0):
     from bridge_sim import simulate_cli
     from bridge_sim.scenario import load_scenario
     from modeshape_estimator.passage import extract_passages
@@ -31,6 +33,11 @@ def _estimate(speed, height, sensor):
     from vehicle_sensor.position import PositionConfig
     scenario = load_scenario('paper_joints', speed_m_s=speed, seed=0,
                              joints={'height_m': height, 'length_m': 0.3})
+    if zeta:
+        vehicle = scenario.vehicle.to_dict()
+        axle = dict(vehicle['axles'][0])
+        axle['damping_n_s_m'] = 2.0 * zeta * math.sqrt(axle['mass_kg'] * axle['stiffness_n_m'])
+        scenario = load_scenario(scenario, vehicle={**vehicle, 'axles': [axle]})
     setup = (simulate_cli.load_sensor('ideal') if sensor == 'ideal' else
              simulate_cli.SensorSetup(AccelerometerConfig.preset(sensor), PositionConfig(), 0))
     drive = simulate_cli.simulate_drive(scenario, setup, passes=1)
@@ -47,6 +54,7 @@ def _estimate(speed, height, sensor):
 def drives():
     cases = [(v, h, 'ideal') for v in SPEEDS for h in (0.0,) + HEIGHTS]
     cases += [(v, 0.01, 'seismic') for v in SPEEDS]
+    cases += [(v, h, 'ideal', DAMPED) for v in (2.0, 8.0) for h in (0.0, 0.01)]
     return {c: _estimate(*c) for c in cases}
 
 
@@ -85,6 +93,21 @@ def test_joints_give_the_shapes_of_the_drive_without_them(drives, speed, height)
     f_v = math.sqrt(axle['stiffness_n_m'] / axle['mass_kg']) / (2.0 * math.pi)
     assert joints.vehicle_frequency_hz == pytest.approx(f_v, rel=1e-3)
     assert joints.vehicle_frequency_source == 'off_bridge'
+
+
+@pytest.mark.parametrize('speed', (2.0, 8.0))
+def test_a_damped_suspension_is_fitted_and_its_ringing_removed(drives, speed):
+    _, smooth = drives[(speed, 0.0, 'ideal', DAMPED)]
+    scenario, joints = drives[(speed, 0.01, 'ideal', DAMPED)]
+    assert [m.mode for m in joints.modes] == [1, 2, 3] == [m.mode for m in smooth.modes]
+    for mj, ms in zip(joints.modes, smooth.modes):
+        assert abs(mj.paper_mac - ms.paper_mac) <= SAME_AS_SMOOTH, mj.mode
+    # the damped natural frequency sqrt(k / m) sqrt(1 - zeta^2) / (2 pi) and the ratio
+    axle = scenario.vehicle.to_dict()['axles'][0]
+    f_d = math.sqrt(axle['stiffness_n_m'] / axle['mass_kg'] * (1 - DAMPED ** 2)) / (2 * math.pi)
+    assert joints.vehicle_frequency_hz == pytest.approx(f_d, rel=1e-3)
+    (note,) = _removal_notes(joints)
+    assert f'damping ratio {DAMPED:.2g}' in note
 
 
 @pytest.mark.parametrize('speed', SPEEDS)

@@ -225,9 +225,8 @@ def _prepare(passage, cfg, reference, positions_m, warnings):
     fv, fv_src = ident.vehicle_frequency(
         x, fs, i0, i1, given_hz=cfg.vehicle_frequency_hz or None,
         min_hz=cfg.min_frequency_hz, max_hz=max_hz)
-    x, fv = _without_transients(passage, x, fv, fv_src, 2.0 * fs / (i1 - i0) + rate,
-                                min_hz=cfg.min_frequency_hz, max_hz=max_hz,
-                                warnings=warnings)
+    x, fv, fv_src = _without_transients(passage, x, fv, fv_src, 2.0 * fs / (i1 - i0) + rate,
+                                        warnings=warnings)
     spec = ident.amplitude_spectrum(x[i0:i1], fs)
     exclude = []
     if fv is not None and fv_src != 'passage':
@@ -260,33 +259,25 @@ def _prepare(passage, cfg, reference, positions_m, warnings):
     return ctx, _Search(spec, exclude, min_hz, max_hz, merge_hz, vehicle), fv, fv_src
 
 
-def _without_transients(passage, x, fv, fv_src, exclusion_hz, *, min_hz, max_hz, warnings):
+def _without_transients(passage, x, fv, fv_src, exclusion_hz, *, warnings):
     """
-    Record with impulsive road transients removed (:mod:`.transients`), and the vehicle frequency.
+    Record with impulsive road transients removed (:mod:`.transients`), vehicle frequency, source.
 
-    Only with a vehicle frequency known off the bridge (given or from the margins). When the
-    frequency came from the margins and a pulse reaches into them (a joint at a support), it
-    is identified again from the margins beyond the pulses (the free vibration alone).
+    Where pulses are cut, the vehicle model fitted to its free vibration beyond them gives
+    the frequency (source ``off_bridge``). A frequency that is only the strongest peak of the
+    passage (source ``passage``) serves as a first value, and nothing is cut unless that fit
+    succeeds.
     """
-    if fv is None or fv_src == 'passage':
-        return x, fv
-    fs, i0, i1 = float(passage.fs_hz), passage.entry_index, passage.exit_index
-    chainage = np.asarray(passage.chainage_m, dtype=np.float64)
-    cleaned = transients.remove_transients(x, fs, i0, i1, chainage, vehicle_hz=fv,
-                                           exclusion_half_width_hz=exclusion_hz)
-    if not cleaned.transients:
-        return x, fv
-    if fv_src == 'off_bridge':
-        mid = 0.5 * (i0 + i1)
-        e0 = min([i0] + [t.start_index for t in cleaned.transients if t.end_index < mid])
-        e1 = max([i1] + [t.end_index + 1 for t in cleaned.transients if t.start_index > mid])
-        f2, src2 = ident.vehicle_frequency(x, fs, e0, e1, min_hz=min_hz, max_hz=max_hz)
-        if src2 == 'off_bridge' and f2 != fv:
-            fv = f2
-            cleaned = transients.remove_transients(x, fs, i0, i1, chainage, vehicle_hz=fv,
-                                                   exclusion_half_width_hz=exclusion_hz)
+    if fv is None:
+        return x, fv, fv_src
+    cleaned = transients.remove_transients(
+        x, float(passage.fs_hz), passage.entry_index, passage.exit_index,
+        np.asarray(passage.chainage_m, dtype=np.float64), vehicle_hz=fv,
+        exclusion_half_width_hz=exclusion_hz)
+    if not cleaned.transients or (fv_src == 'passage' and not cleaned.fitted):
+        return x, fv, fv_src
     warnings.extend(cleaned.notes)
-    return (cleaned.accel_m_s2 if cleaned.transients else x), fv
+    return cleaned.accel_m_s2, cleaned.vehicle_hz, 'off_bridge' if cleaned.fitted else fv_src
 
 
 def _identify(ctx, search, reference):

@@ -59,10 +59,11 @@ from numpy.typing import ArrayLike
 from scipy import fft as sp_fft
 from scipy import signal
 
+from . import identification as ident
 from .errors import ConfigError
 
 __all__ = ['Cleaned', 'Transient', 'body_acceleration', 'contact_acceleration',
-           'detect_transients', 'remove_transients']
+           'detect_transients', 'fit_sprung_mass', 'remove_transients']
 
 #: High-pass corner of the detector in units of the vehicle frequency
 HIGHPASS_FACTOR = 4.0
@@ -74,6 +75,8 @@ GATE_SIGMAS = 5.0
 GATE_FRACTION = 0.01
 #: Samples added on each side of a pulse's extent (the second difference's reach)
 GATE_PAD = 2
+#: Time constants of a damped suspension's relative motion added after each pulse
+TAIL_TIME_CONSTANTS = 5.0
 #: Half-width of the band set to zero around f_v, as a fraction of the exclusion half-width
 NOTCH_FRACTION = 0.5
 
@@ -94,6 +97,9 @@ class Cleaned(NamedTuple):
     accel_m_s2: np.ndarray
     transients: Tuple[Transient, ...]
     notes: Tuple[str, ...]
+    vehicle_hz: Optional[float]     # frequency of the vehicle's free vibration, Hz
+    damping_ratio: float            # of the vehicle's suspension (0 when not fitted)
+    fitted: bool = False            # the vehicle model was fitted to its free vibration
 
 
 def _robust_sigma(x: np.ndarray) -> float:
@@ -151,12 +157,30 @@ def detect_transients(accel_m_s2: ArrayLike, fs_hz: float, entry_index: int,
     return [(int(g[0]), int(g[-1])) for g in np.split(over, split)]
 
 
-def contact_acceleration(accel_m_s2: ArrayLike, fs_hz: float, vehicle_hz: float) -> np.ndarray:
+def _relative_filter(fs_hz, vehicle_hz, damping_ratio):
     """
-    Contact-point acceleration ``a + a'' / (2 pi f_v)^2`` of an undamped sprung mass.
+    Discrete filter from the body acceleration ``a`` to ``e = u - y`` (contact minus body).
 
-    The second derivative is the central second difference; the two end samples repeat
-    their neighbours.
+    ``a = 2 zeta w e' + w^2 e`` (the suspension's force over the mass), bilinear transform;
+    ``(b, a)`` of ``scipy.signal.lfilter``, or None for the undamped ``e = a / w^2`` (also
+    when the lag ``2 zeta / w`` is shorter than a sample, which no sampled model resolves).
+    """
+    w = 2.0 * np.pi * vehicle_hz
+    if 2.0 * damping_ratio / w <= 1.0 / fs_hz:
+        return None         # a lag shorter than a sample: taken as undamped
+    return signal.bilinear([1.0], [2.0 * damping_ratio * w, w * w], fs=fs_hz)
+
+
+def contact_acceleration(accel_m_s2: ArrayLike, fs_hz: float, vehicle_hz: float, *,
+                         damping_ratio: float = 0.0) -> np.ndarray:
+    """
+    Contact-point acceleration ``u'' = a + e''`` of a sprung mass from its body acceleration.
+
+    ``e = u - y`` solves ``2 zeta w e' + w^2 e = a`` (``w = 2 pi f_v``): ``e = a / w^2``
+    without damping, so that ``u'' = a + a'' / w^2``; with damping, ``e`` is the causal
+    first-order response (bilinear transform) from the steady state of the first sample. The
+    second derivative is the central second difference; the two end samples repeat their
+    neighbours.
 
     Parameters
     ----------
@@ -166,6 +190,8 @@ def contact_acceleration(accel_m_s2: ArrayLike, fs_hz: float, vehicle_hz: float)
         Sample rate, Hz.
     vehicle_hz : float
         Natural frequency ``sqrt(k / m) / (2 pi)`` of the mass on its suspension, Hz.
+    damping_ratio : float
+        Damping ratio ``c / (2 sqrt(k m))`` of the suspension.
 
     Returns
     -------
@@ -174,23 +200,27 @@ def contact_acceleration(accel_m_s2: ArrayLike, fs_hz: float, vehicle_hz: float)
 
     """
     a = np.asarray(accel_m_s2, dtype=np.float64)
+    filt = _relative_filter(fs_hz, vehicle_hz, damping_ratio)
+    if filt is None:
+        e = a / (2.0 * np.pi * vehicle_hz) ** 2
+    else:       # started in the steady state of the first sample (the mass at rest there)
+        e = signal.lfilter(*filt, a, zi=signal.lfilter_zi(*filt) * a[0])[0] if a.size else a
     u = a.copy()
     if a.size >= 3:
-        gain = (fs_hz / (2.0 * np.pi * vehicle_hz)) ** 2
-        u[1:-1] += gain * (a[2:] - 2.0 * a[1:-1] + a[:-2])
+        u[1:-1] += fs_hz ** 2 * (e[2:] - 2.0 * e[1:-1] + e[:-2])
         u[0], u[-1] = u[1], u[-2]
     return u
 
 
 def body_acceleration(contact_m_s2: ArrayLike, fs_hz: float, vehicle_hz: float, *,
-                      notch_hz: float) -> np.ndarray:
+                      notch_hz: float, damping_ratio: float = 0.0) -> np.ndarray:
     """
     Body acceleration of the sprung mass driven by a contact acceleration (inverse operator).
 
     In the frequency domain (zero padded to twice the length), the inverse of the discrete
-    operator of :func:`contact_acceleration`, ``1 - (fs / (pi f_v))^2 sin^2(pi f / fs)``, is
-    applied; within ``notch_hz`` of ``f_v`` the output is zero, with a raised-cosine edge
-    over the next ``notch_hz / 2``.
+    operator of :func:`contact_acceleration` (without damping ``1 - (fs / (pi f_v))^2
+    sin^2(pi f / fs)``) is applied; within ``notch_hz`` of ``f_v`` the output is zero, with
+    a raised-cosine edge over the next ``notch_hz / 2``.
 
     Parameters
     ----------
@@ -202,6 +232,8 @@ def body_acceleration(contact_m_s2: ArrayLike, fs_hz: float, vehicle_hz: float, 
         Natural frequency of the sprung mass, Hz.
     notch_hz : float
         Half-width of the band around ``vehicle_hz`` set to zero, Hz (> 0).
+    damping_ratio : float
+        Damping ratio of the suspension.
 
     Returns
     -------
@@ -221,11 +253,69 @@ def body_acceleration(contact_m_s2: ArrayLike, fs_hz: float, vehicle_hz: float, 
     n = u.size
     nfft = sp_fft.next_fast_len(2 * n, real=True)
     f = np.arange(nfft // 2 + 1) * fs_hz / nfft
-    op = 1.0 - (fs_hz / (np.pi * vehicle_hz)) ** 2 * np.sin(np.pi * f / fs_hz) ** 2
+    filt = _relative_filter(fs_hz, vehicle_hz, damping_ratio)
+    rel = (np.full(f.size, (2.0 * np.pi * vehicle_hz) ** -2) if filt is None else
+           signal.freqz(*filt, worN=f, fs=fs_hz)[1])
+    op = 1.0 - 4.0 * fs_hz ** 2 * np.sin(np.pi * f / fs_hz) ** 2 * rel
     edge = np.clip((np.abs(f - vehicle_hz) - notch_hz) / (0.5 * notch_hz), 0.0, 1.0)
     keep = 0.5 - 0.5 * np.cos(np.pi * edge)
     gain = np.divide(keep, op, out=np.zeros_like(op), where=keep > 0)
     return sp_fft.irfft(sp_fft.rfft(u, nfft) * gain, nfft)[:n]
+
+
+def fit_sprung_mass(accel_m_s2: ArrayLike, fs_hz: float, segments: Sequence[Tuple[int, int]],
+                    *, vehicle_hz: float) -> Optional[Tuple[float, float]]:
+    """
+    Natural frequency and damping ratio of the sprung mass from its free vibration.
+
+    Off the bridge on a smooth road the body's acceleration solves ``a'' + 2 zeta w a' +
+    w^2 (a - g) = 0`` (``g``: the constant part of the specific force): a linear
+    least-squares fit of ``(2 zeta w, w^2, -w^2 g)`` to the central differences of the record
+    over ``segments`` (differences of the raw record: a filter's edge effects would bias a
+    fit on the short margins of a fast passage).
+
+    Parameters
+    ----------
+    accel_m_s2 : array_like
+        The record, m/s^2.
+    fs_hz : float
+        Sample rate, Hz.
+    segments : sequence of (int, int)
+        ``[first, last)`` sample ranges holding only the vehicle's free vibration.
+    vehicle_hz : float
+        A first value of the vehicle frequency, Hz (a fit further than 10 % from it is
+        rejected).
+
+    Returns
+    -------
+    (float, float) or None
+        ``(f_v`` in Hz, ``zeta)``, or None when the segments hold less than one period of
+        the free vibration or the fit is not a damped oscillator near ``vehicle_hz``.
+
+    """
+    x = np.asarray(accel_m_s2, dtype=np.float64)
+    if sum(b - a for a, b in segments) < fs_hz / vehicle_hz:
+        return None
+    rows, rhs = [], []
+    for a, b in segments:
+        seg = x[max(a, 1) - 1:min(b, x.size - 1) + 1]
+        if seg.size < 16:
+            continue
+        d1 = 0.5 * fs_hz * (seg[2:] - seg[:-2])
+        d2 = fs_hz ** 2 * (seg[2:] - 2.0 * seg[1:-1] + seg[:-2])
+        rows.append(np.column_stack([d1, seg[1:-1], np.ones(d1.size)]))
+        rhs.append(-d2)
+    if not rows:
+        return None
+    (p, q, _), *_ = np.linalg.lstsq(np.vstack(rows), np.concatenate(rhs), rcond=None)
+    if not q > 0:
+        return None
+    w = float(np.sqrt(q))
+    zeta = max(float(p) / (2.0 * w), 0.0)
+    f = w / (2.0 * np.pi)
+    if zeta >= 0.5 or abs(f - vehicle_hz) > 0.1 * vehicle_hz:
+        return None
+    return f, zeta
 
 
 def _pulse_extent(u, window, sigma_u, pad, longest):
@@ -267,11 +357,63 @@ def _cut(u, a, b):
     u[a:b + 1] = float(np.mean(seg)) + slope * s
 
 
+def _pulses(x, u, fs_hz, bridge, ch, windows, vehicle_hz, damping_ratio=0.0):
+    """
+    Return the pulses of the coarse ``windows``, their extents read in the contact acceleration.
+
+    With suspension damping the cut also takes ``TAIL_TIME_CONSTANTS`` time constants
+    ``2 zeta / w`` of the first-order relative motion after each pulse (the discrete model
+    of that motion is exact only to its sampling).
+    """
+    sigma_u = _robust_sigma(u[bridge[0]:bridge[1]])
+    reach = int(0.5 * fs_hz / vehicle_hz)
+    tail = int(np.ceil(TAIL_TIME_CONSTANTS * 2.0 * damping_ratio / (2.0 * np.pi * vehicle_hz)
+                       * fs_hz))
+    found = []
+    for lo, hi in windows:
+        ext = _pulse_extent(u, (max(lo - reach, 0), min(hi + reach, x.size - 1)), sigma_u,
+                            GATE_PAD, 2 * reach)
+        if ext is not None:
+            a, b = ext[0], min(ext[1] + tail, x.size - 1)
+            found.append(Transient(a, b, float(ch[a]), float(ch[b]),
+                                   float(np.max(np.abs(u[a:b + 1])))))
+    return found
+
+
+def _free_tone(x, fs_hz, bridge, found, vehicle_hz):
+    """
+    Frequency of the vehicle's free vibration in the margins beyond the pulses, Hz, or None.
+
+    :func:`~modeshape_estimator.identification.vehicle_frequency` (a least-squares sinusoid
+    fit) on margins that start and end where the pulses at the supports do.
+    """
+    mid = 0.5 * (bridge[0] + bridge[1])
+    e0 = min([bridge[0]] + [t.start_index for t in found if t.end_index < mid])
+    e1 = max([bridge[1]] + [t.end_index + 1 for t in found if t.start_index > mid])
+    f, src = ident.vehicle_frequency(x, fs_hz, e0, e1, min_hz=0.5 * vehicle_hz,
+                                     max_hz=2.0 * vehicle_hz)
+    return f if src == 'off_bridge' and abs(f - vehicle_hz) <= 0.1 * vehicle_hz else None
+
+
+def _free_segments(n, bridge, found, pad):
+    """Sample ranges ``[first, last)`` off the bridge and away from every pulse."""
+    taken = np.zeros(n, bool)
+    taken[bridge[0]:bridge[1]] = True
+    for t in found:
+        taken[max(t.start_index - pad, 0):t.end_index + pad + 1] = True
+    edges = np.flatnonzero(np.diff(np.concatenate([[1], taken.astype(np.int8), [1]])))
+    return [(int(a), int(b)) for a, b in zip(edges[0::2], edges[1::2])]
+
+
 def remove_transients(accel_m_s2: ArrayLike, fs_hz: float, entry_index: int, exit_index: int,
                       chainage_m: ArrayLike, *, vehicle_hz: Optional[float],
                       exclusion_half_width_hz: float) -> Cleaned:
     """
     Cut impulsive transients and the ringing they set off out of a passage record.
+
+    The sprung mass (natural frequency and damping ratio) is fitted to its free vibration
+    off the bridge beyond the pulses (:func:`fit_sprung_mass`); without enough of it the
+    given frequency and no damping are assumed.
 
     Parameters
     ----------
@@ -284,51 +426,57 @@ def remove_transients(accel_m_s2: ArrayLike, fs_hz: float, entry_index: int, exi
     chainage_m : array_like
         Chainage of each sample, m (for the report).
     vehicle_hz : float or None
-        Vehicle frequency, Hz (given or identified off the bridge); None: transients are
-        only reported.
+        Vehicle frequency, Hz (given or identified off the bridge); None: nothing is done.
     exclusion_half_width_hz : float
-        Half-width of the band around ``vehicle_hz`` kept out of the bridge peaks, Hz;
-        ``NOTCH_FRACTION`` of it is set to zero.
+        Half-width of the band around the vehicle frequency kept out of the bridge peaks,
+        Hz; ``NOTCH_FRACTION`` of it is set to zero.
 
     Returns
     -------
     Cleaned
-        The record (the input itself when no transient stands out) and what was removed.
+        The record (the input itself when no transient stands out), what was removed and
+        the vehicle model used.
 
     """
     x = np.asarray(accel_m_s2, dtype=np.float64)
     ch = np.asarray(chainage_m, dtype=np.float64)
+    unchanged = Cleaned(x, (), (), vehicle_hz, 0.0, False)
     if vehicle_hz is None or not vehicle_hz > 0:
-        return Cleaned(x, (), ())
+        return unchanged
     windows = detect_transients(x, fs_hz, entry_index, exit_index, vehicle_hz=vehicle_hz)
-    if not windows:
-        return Cleaned(x, (), ())
-    u = contact_acceleration(x, fs_hz, vehicle_hz)
-    sigma_u = _robust_sigma(u[entry_index:exit_index])
-    reach = int(0.5 * fs_hz / vehicle_hz)
-    found = []
-    for lo, hi in windows:
-        ext = _pulse_extent(u, (max(lo - reach, 0), min(hi + reach, x.size - 1)), sigma_u,
-                            GATE_PAD, 2 * reach)
-        if ext is not None:
-            a, b = ext
-            found.append(Transient(a, b, float(ch[a]), float(ch[b]),
-                                   float(np.max(np.abs(u[a:b + 1])))))
+    bridge = (entry_index, exit_index)
+    found = _pulses(x, contact_acceleration(x, fs_hz, vehicle_hz), fs_hz, bridge, ch, windows,
+                    vehicle_hz) if windows else []
     if not found:
-        return Cleaned(x, (), ())
+        return unchanged
+    free = _free_segments(x.size, bridge, found, int(0.5 * fs_hz / vehicle_hz))
+    model = fit_sprung_mass(x, fs_hz, free, vehicle_hz=vehicle_hz)
+    f_v, zeta = model if model is not None else (float(vehicle_hz), 0.0)
+    tone = _free_tone(x, fs_hz, bridge, found, vehicle_hz)
+    if model is not None and tone is not None:
+        # the sinusoid fit pins the frequency down better than differences of a noisy record
+        f_v = tone / float(np.sqrt(1.0 - zeta ** 2))
+    u = contact_acceleration(x, fs_hz, f_v, damping_ratio=zeta)
+    if model is not None:
+        found = _pulses(x, u, fs_hz, bridge, ch, windows, f_v, zeta) or found
     for t in found:
         _cut(u, t.start_index, t.end_index)
     notch = NOTCH_FRACTION * exclusion_half_width_hz
-    y = body_acceleration(u, fs_hz, vehicle_hz, notch_hz=notch)
-    return Cleaned(y, tuple(found), (_note(found, vehicle_hz, notch, fs_hz),))
+    y = body_acceleration(u, fs_hz, f_v, notch_hz=notch, damping_ratio=zeta)
+    f_ring = f_v * float(np.sqrt(1.0 - zeta ** 2))
+    return Cleaned(y, tuple(found), (_note(found, f_ring, zeta, model is not None, notch,
+                                           fs_hz),), f_ring, zeta, model is not None)
 
 
-def _note(found: Sequence[Transient], vehicle_hz: float, notch_hz: float, fs_hz: float) -> str:
+def _note(found: Sequence[Transient], vehicle_hz: float, zeta: float, fitted: bool,
+          notch_hz: float, fs_hz: float) -> str:
     """One warning sentence on what was removed."""
     where = '; '.join(
         f'{t.start_m:.3g} to {t.end_m:.3g} m ({(t.end_index - t.start_index + 1) / fs_hz:.3g} '
         f's, peak contact acceleration {t.peak_m_s2:.3g} m/s^2)' for t in found)
+    model = (f'fitted to its free vibration off the bridge: {vehicle_hz:.4g} Hz, damping '
+             f'ratio {zeta:.2g}' if fitted else
+             f'{vehicle_hz:.4g} Hz, undamped (too little free vibration off the bridge to fit)')
     return (f'{len(found)} impulsive road transient(s) (expansion joints, bumps) cut out at '
-            f'{where}; the vehicle\'s own ringing at {vehicle_hz:.4g} Hz removed with the '
-            f'sprung-mass model (contact acceleration a + a\'\'/(2 pi f_v)^2) and the band '
-            f'+/-{notch_hz:.3g} Hz around it set to zero')
+            f'{where}; the vehicle\'s own ringing removed with the sprung-mass model '
+            f'({model}) and the band +/-{notch_hz:.3g} Hz around it set to zero')

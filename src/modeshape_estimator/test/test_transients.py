@@ -5,7 +5,8 @@ from scipy import signal
 
 from modeshape_estimator.errors import ConfigError
 from modeshape_estimator.transients import (body_acceleration, contact_acceleration,
-                                            detect_transients, remove_transients)
+                                            detect_transients, fit_sprung_mass,
+                                            remove_transients)
 
 FS = 1000.0
 F_V = 2.0           # sprung-mass frequency, Hz
@@ -141,6 +142,44 @@ def test_the_cut_keeps_the_deck_deflection_under_the_bump():
     cleaned = remove_transients(_sprung_mass_accel(t, z + deck), FS, i0, i1, x,
                                 vehicle_hz=F_V, exclusion_half_width_hz=0.4)
     assert len(cleaned.transients) == 2
+    # the sprung mass fitted to its free vibration off the bridge: the one simulated
+    assert cleaned.fitted and cleaned.vehicle_hz == pytest.approx(F_V, rel=1e-4)
+    assert cleaned.damping_ratio < 1e-4
     # the drive without bumps through the same band stop around f_v
-    same = body_acceleration(contact_acceleration(a_deck, FS, F_V), FS, F_V, notch_hz=0.2)
-    assert np.max(np.abs(cleaned.accel_m_s2 - same)) <= 0.05 * np.max(np.abs(same))
+    f_v = cleaned.vehicle_hz
+    same = body_acceleration(contact_acceleration(a_deck, FS, f_v), FS, f_v, notch_hz=0.2)
+    # the cut keeps the slow part (below 1 Hz: within 1 %; zeroing the cuts instead loses
+    # ~10 %); above f_v the curvature's switching on at the supports is rounded off
+    err = cleaned.accel_m_s2 - same
+    slow = signal.butter(4, 1.0, fs=FS, output='sos')
+    assert np.max(np.abs(signal.sosfiltfilt(slow, err))) <= 0.01 * np.max(
+        np.abs(signal.sosfiltfilt(slow, same)))
+    assert np.max(np.abs(err)) <= 0.1 * np.max(np.abs(same))
+
+
+@pytest.mark.parametrize('zeta', [0.0, 0.05, 0.2])
+def test_sprung_mass_fitted_to_its_damped_free_vibration(zeta):
+    # closed form: a = g + A exp(-zeta w t) cos(w_d t + p), w_d = w sqrt(1 - zeta^2)
+    w = 2 * np.pi * F_V
+    t = np.arange(0.0, 0.8, 1.0 / FS)        # 1.6 periods, as after a fast exit
+    a = 9.81 + 1.5 * np.exp(-zeta * w * t) * np.cos(w * np.sqrt(1 - zeta ** 2) * t + 0.4)
+    f_v, z = fit_sprung_mass(a, FS, [(0, t.size)], vehicle_hz=1.05 * F_V)
+    assert f_v == pytest.approx(F_V, rel=1e-4)
+    assert z == pytest.approx(zeta, abs=1e-4)
+    # less than one period, or a frequency 10 % off the first value: no fit
+    assert fit_sprung_mass(a, FS, [(0, 300)], vehicle_hz=F_V) is None
+    assert fit_sprung_mass(a, FS, [(0, t.size)], vehicle_hz=1.2 * F_V) is None
+
+
+def test_damped_contact_operator_annihilates_the_damped_free_vibration():
+    zeta = 0.1
+    w = 2 * np.pi * F_V
+    t = np.arange(0.0, 5.0, 1.0 / FS)
+    a = 1.5 * np.exp(-zeta * w * t) * np.cos(w * np.sqrt(1 - zeta ** 2) * t)
+    u = contact_acceleration(a, FS, F_V, damping_ratio=zeta)
+    # the rigid road under the wheel once the lag's unknown initial state has died out
+    # (5 time constants 2 zeta / w); the bilinear lag is exact to O((w / fs)^2)
+    settled = int(np.ceil(5 * 2 * zeta / w * FS))
+    assert np.max(np.abs(u[settled:])) <= 50 * (w / FS) ** 2 * 1.5
+    undamped = contact_acceleration(a, FS, F_V)
+    assert np.max(np.abs(undamped[settled:])) >= 2 * zeta * 1.5 * 0.5
