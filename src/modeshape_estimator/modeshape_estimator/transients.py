@@ -42,8 +42,10 @@ unchanged. The extent of each pulse is read in the contact acceleration, where i
 the samples above ``max(GATE_SIGMAS (5) robust sigmas, GATE_FRACTION (1 %) of the pulse
 peak)``, widened by ``GATE_PAD`` samples. A pulse must also stand ``DETECT_SIGMAS`` out of
 the contact acceleration (a road input; the vehicle's own transients, such as a wheel hop
-where the deck's slope changes at a support, do not) and be shorter than one period of the
-vehicle (an impulse to it; the free vibration of a damped bridge fading after entry is not).
+where the deck's slope changes at a support, do not), be shorter than one period of the
+vehicle (an impulse to it; the free vibration of a damped bridge fading after entry is not)
+and sum to less than ``KINK_FRACTION`` of its absolute sum (a bump goes up and comes back
+down; a kink of the road's slope, as onto a deck deflected by traffic, is one-signed).
 
 Limits: the contact operator is that of one sprung mass without suspension damping; on a
 damped suspension (damping ratio ``zeta``) about ``2 zeta`` of the ringing is left, and on a
@@ -75,6 +77,8 @@ GATE_SIGMAS = 5.0
 GATE_FRACTION = 0.01
 #: Samples added on each side of a pulse's extent (the second difference's reach)
 GATE_PAD = 2
+#: A pulse whose sum exceeds this fraction of its absolute sum is a slope change, not a bump
+KINK_FRACTION = 0.5
 #: Time constants of a damped suspension's relative motion added after each pulse
 TAIL_TIME_CONSTANTS = 5.0
 #: Half-width of the band set to zero around f_v, as a fraction of the exclusion half-width
@@ -326,7 +330,9 @@ def _pulse_extent(u, window, sigma_u, pad, longest):
     out of the contact acceleration (a transient of the vehicle's own, not of the road: e.g.
     a wheel hop set off where the deck's slope changes at a support), or when the pulse lasts
     longer than ``longest`` samples (not an impulse to the vehicle: e.g. the free vibration
-    of a damped bridge decaying after entry).
+    of a damped bridge decaying after entry), or when it is mostly of one sign (a change of
+    the road's slope, e.g. onto a deck deflected by other traffic, not a bump: a bump rises
+    and comes back down, so its contact acceleration sums to about zero).
     """
     lo, hi = window
     seg = np.abs(u[lo:hi + 1])
@@ -336,9 +342,17 @@ def _pulse_extent(u, window, sigma_u, pad, longest):
     if not peak > DETECT_SIGMAS * sigma_u:
         return None
     k = np.flatnonzero(seg > max(GATE_SIGMAS * sigma_u, GATE_FRACTION * peak))
+    # the run around the peak; a bump's curvature crosses zero twice, below the level for
+    # up to ~0.06 of the bump's duration when it peaks 25 sigmas up: gaps up to a tenth of
+    # the longest pulse are bridged
+    runs = np.split(k, np.flatnonzero(np.diff(k) > max(2 * pad + 1, longest // 10)) + 1)
+    k = next(r for r in runs if r[0] <= int(np.argmax(seg)) <= r[-1])
     if k[-1] - k[0] > longest:
         return None
-    return max(lo + int(k[0]) - pad, 0), min(lo + int(k[-1]) + pad, u.size - 1)
+    a, b = max(lo + int(k[0]) - pad, 0), min(lo + int(k[-1]) + pad, u.size - 1)
+    if abs(float(np.sum(u[a:b + 1]))) > KINK_FRACTION * float(np.sum(np.abs(u[a:b + 1]))):
+        return None
+    return a, b
 
 
 def _cut(u, a, b):
