@@ -183,3 +183,16 @@ def test_damped_contact_operator_annihilates_the_damped_free_vibration():
     assert np.max(np.abs(u[settled:])) <= 50 * (w / FS) ** 2 * 1.5
     undamped = contact_acceleration(a, FS, F_V)
     assert np.max(np.abs(undamped[settled:])) >= 2 * zeta * 1.5 * 0.5
+
+
+def test_a_change_of_road_slope_is_no_bump():
+    # the road kinks upward by 2 % at 10 m (onto a deck deflected by traffic, say): an
+    # impulse of the contact acceleration of one sign, detected but not cut
+    t, x, i0, i1 = _drive()
+    kink = 0.02 * np.maximum(x - 10.0, 0.0)
+    a = _sprung_mass_accel(t, kink) + _bridge_part(t, x)
+    assert detect_transients(a, FS, i0, i1, vehicle_hz=F_V)
+    cleaned = remove_transients(a, FS, i0, i1, x, vehicle_hz=F_V,
+                                exclusion_half_width_hz=0.4)
+    assert cleaned.transients == ()
+    assert np.array_equal(cleaned.accel_m_s2, a)
