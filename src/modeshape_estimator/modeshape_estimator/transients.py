@@ -21,16 +21,16 @@ frequency ``f_v``, ``w = 2 pi f_v``) obeys ``a = 2 zeta w e' + w^2 e`` with ``e 
     u'' = a + a'' / (2 pi f_v)^2                              (:func:`contact_acceleration`)
 
 exactly, whatever the bridge does: the free vibration of the mass (the ringing) is
-annihilated, and a bump is a pulse of compact support (``v^2 z''(x)``, as long as the bump). There, in the
-contact acceleration, the pulse is cut out: replaced by the straight line with the same
-moments of order 0 and 1 (:func:`_cut`; a bump starts and ends at zero height and slope, so
-its own moments are zero, and the slow part of the deck's deflection under the wheel
-stays; at a support that deflection is zero anyway). The record is then brought back to
-the body through the sprung mass's transfer ``1 / (1 - (f / f_v)^2)``
+annihilated, and a bump is a pulse of compact support (``v^2 z''(x)``, as long as the bump).
+There, in the contact acceleration, the pulse is cut out: replaced by the straight line with
+the same moments of order 0 and 1 (:func:`_cut`; a bump starts and ends at zero height and
+slope, so its own moments are zero, and the slow part of the deck's deflection under the
+wheel stays; at a support that deflection is zero anyway). The record is then brought back
+to the body through the sprung mass's transfer ``1 / (1 - (f / f_v)^2)``
 (:func:`body_acceleration`, discrete form of the same operator, so that on a record without
-pulses the round trip returns the record). The transfer is infinite at ``f_v``: a narrow band
-around ``f_v`` (half the vehicle-frequency exclusion band, with a raised-cosine edge, inside
-that band) is set to zero. Nothing there is ever taken as a bridge peak; it holds the
+pulses the round trip returns the record). The transfer is infinite at ``f_v``: a narrow
+band around ``f_v`` (half the vehicle-frequency exclusion band, with a raised-cosine edge,
+inside that band) is set to zero. Nothing there is ever taken as a bridge peak; it holds the
 bridge's forced response to the ringing, which the drive without the bump does not have.
 ``f_v`` and ``zeta`` are fitted to the free vibration off the bridge beyond the pulses
 (:func:`fit_sprung_mass`, the frequency refined by a sinusoid fit), the identified vehicle
@@ -43,19 +43,20 @@ ringing by ``4^-8 ~ 1.5e-5``) that stands ``DETECT_SIGMAS`` (25) robust standard
 8 of them with probability 1e-15 per sample, and a steady bridge component peaks at about
 1.4-3 of its own; only an impulse reaches 25. A passage without such a sample is returned
 unchanged. The extent of each pulse is read in the contact acceleration, where it is sharp:
-the run of samples around its peak above ``max(GATE_SIGMAS (5) robust sigmas,
-GATE_FRACTION (1 %) of the peak)``, widened by ``GATE_PAD`` samples. A pulse must also stand
-``DETECT_SIGMAS`` out of the contact acceleration (a road input; the vehicle's own transients, such as a wheel hop
-where the deck's slope changes at a support, do not), be shorter than one period of the
-vehicle (an impulse to it; the free vibration of a damped bridge fading after entry is not)
-and sum to less than ``KINK_FRACTION`` of its absolute sum (a bump goes up and comes back
-down; a kink of the road's slope, as onto a deck deflected by traffic, is one-signed).
+the run of samples around its peak above ``max(GATE_SIGMAS (5) robust sigmas, GATE_FRACTION
+(1 %) of the peak)``, widened by ``GATE_PAD`` samples. A pulse must also stand
+``DETECT_SIGMAS`` out of the contact acceleration (a road input; the vehicle's own
+transients, such as a wheel hop where the deck's slope changes at a support, do not), be
+shorter than one period of the vehicle (an impulse to it; the free vibration of a damped
+bridge fading after entry is not) and sum to less than ``KINK_FRACTION`` of its absolute sum
+(a bump goes up and comes back down; a kink of the road's slope, as onto a deck deflected by
+traffic, is one-signed).
 
 Limits: the contact operator is that of one sprung mass; on a vehicle with several degrees
 of freedom (two axles, pitch, wheel hop) only the mode at ``f_v`` is annihilated. A bump
-longer than a vehicle period is no impulse and is left alone. On a noisy sensor (MEMS
-class) the second difference buries a joint's pulse in the noise: it is then not confirmed
-and nothing is removed. What is removed is reported in the result's warnings.
+longer than a vehicle period is no impulse and is left alone. On a noisy sensor (MEMS class)
+the second difference buries a joint's pulse in the noise: it is then not confirmed and
+nothing is removed. What is removed is reported in the result's warnings.
 """
 from typing import NamedTuple, Optional, Sequence, Tuple
 
