@@ -1,7 +1,9 @@
 """
 The paper's pipeline: frequencies and signed mode shapes of one passage (the baseline).
 
-Spectrum of the bridge part and peak picking (:mod:`.identification`), then per mode the
+Vehicle frequency, impulsive road transients (joint bumps) and the ringing they set off cut out
+of the record when a pulse stands out (:mod:`.transients`; the record is untouched otherwise),
+spectrum of the bridge part and peak picking (:mod:`.identification`), then per mode the
 band component (:mod:`.records`, :mod:`.envelope`), its shape in the chainage domain and
 its trust figure (:mod:`.trust`), and the step fit where traffic changed the free vibration
 (:mod:`.steps`). :func:`estimate_paper` is called by the front door,
@@ -16,6 +18,7 @@ from numpy.typing import ArrayLike
 
 from . import envelope as env
 from . import identification as ident
+from . import transients
 from .config import EstimatorConfig
 from .errors import ConfigError, IdentificationError, InsufficientDataError
 from .passage import Passage
@@ -218,11 +221,13 @@ def _prepare(passage, cfg, reference, positions_m, warnings):
     rate = speed / length
     positions = (np.linspace(0.0, length, cfg.grid_points) if positions_m is None
                  else np.asarray(positions_m, dtype=np.float64))
-    spec = ident.amplitude_spectrum(x[i0:i1], fs)
     max_hz = cfg.max_frequency_hz or 0.4 * fs
     fv, fv_src = ident.vehicle_frequency(
         x, fs, i0, i1, given_hz=cfg.vehicle_frequency_hz or None,
         min_hz=cfg.min_frequency_hz, max_hz=max_hz)
+    x, fv, fv_src = _without_transients(passage, x, fv, fv_src, 2.0 * fs / (i1 - i0) + rate,
+                                        warnings=warnings)
+    spec = ident.amplitude_spectrum(x[i0:i1], fs)
     exclude = []
     if fv is not None and fv_src != 'passage':
         exclude.append(ident.exclusion_band(fv, 2.0 * spec.resolution_hz + rate))
@@ -252,6 +257,27 @@ def _prepare(passage, cfg, reference, positions_m, warnings):
     ctx = _Context(cfg, speed, length, fs, {1: full}, fv if vehicle else None, positions,
                    ref_rows, ref_freq, {})
     return ctx, _Search(spec, exclude, min_hz, max_hz, merge_hz, vehicle), fv, fv_src
+
+
+def _without_transients(passage, x, fv, fv_src, exclusion_hz, *, warnings):
+    """
+    Record with impulsive road transients removed (:mod:`.transients`), vehicle frequency, source.
+
+    Where pulses are cut, the vehicle model fitted to its free vibration beyond them gives
+    the frequency (source ``off_bridge``). A frequency that is only the strongest peak of the
+    passage (source ``passage``) serves as a first value, and nothing is cut unless that fit
+    succeeds.
+    """
+    if fv is None:
+        return x, fv, fv_src
+    cleaned = transients.remove_transients(
+        x, float(passage.fs_hz), passage.entry_index, passage.exit_index,
+        np.asarray(passage.chainage_m, dtype=np.float64), vehicle_hz=fv,
+        exclusion_half_width_hz=exclusion_hz)
+    if not cleaned.transients or (fv_src == 'passage' and not cleaned.fitted):
+        return x, fv, fv_src
+    warnings.extend(cleaned.notes)
+    return cleaned.accel_m_s2, cleaned.vehicle_hz, 'off_bridge' if cleaned.fitted else fv_src
 
 
 def _identify(ctx, search, reference):
