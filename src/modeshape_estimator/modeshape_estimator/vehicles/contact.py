@@ -20,6 +20,12 @@ transfers grow as ``w^2``, so every output is low-passed (zero-phase, Butterwort
 magnitude) at a given band limit. The record is zero-padded to twice its length so that the
 FFT's wrap-around does not reach it; the pad is the record's mirror image, so that no step
 at its end (a vehicle still moving) is differentiated.
+
+The force of each wheel on the deck follows from the same balances and the masses alone:
+``P_i = W_i + m_a y_i'' - F_i``, ``W_i`` the static wheel load (body weight shared by the
+lever rule, plus the axle's), ``F_i`` the suspension force on axle ``i`` from the body's
+heave and pitch balance above. Springs and dampers do not enter, so the forcing of the
+bridge is measured, including what the dampers take out of it.
 """
 from __future__ import annotations
 
@@ -32,7 +38,7 @@ from scipy import fft
 from ..errors import ConfigError
 
 __all__ = ['AxleParams', 'TwoAxleParams', 'as_two_axle', 'body_point_acceleration',
-           'wheel_contact_acceleration']
+           'static_wheel_loads_n', 'wheel_contact_acceleration', 'wheel_forces_n']
 
 
 class AxleParams(NamedTuple):
@@ -231,3 +237,93 @@ def _axle_from_body(spec_b, w, susp, v):
                                              v.pitch_inertia_kg_m2 * heave_pitch[1]]))
     # F_i = susp_i (Y_i - B_i) in displacements, i.e. Y_i'' = B_i'' - w^2 F_i / susp_i
     return spec_b - (w ** 2)[:, None] * force.T / susp
+
+
+def static_wheel_loads_n(vehicle: Any, gravity_m_s2: float = 9.81) -> np.ndarray:
+    """
+    Static force of each wheel on a level deck (lever rule), N.
+
+    Parameters
+    ----------
+    vehicle : TwoAxleParams or anything :func:`as_two_axle` reads
+        The vehicle model.
+    gravity_m_s2 : float
+        Gravity, m/s^2.
+
+    Returns
+    -------
+    ndarray (2,)
+        Front and rear wheel load, N (down on the deck).
+
+    """
+    v = as_two_axle(vehicle)
+    a0, a1 = (a.position_m for a in v.axles)
+    share = np.array([-a1, a0]) / (a0 - a1)
+    return gravity_m_s2 * (v.body_mass_kg * share + np.array([a.mass_kg for a in v.axles]))
+
+
+def wheel_forces_n(body_accel_m_s2: ArrayLike, body_positions_m: Sequence[float],
+                   fs_hz: float, vehicle: Any, *,
+                   axle_accel_m_s2: Optional[ArrayLike] = None,
+                   gravity_m_s2: float = 9.81,
+                   lowpass_hz: Optional[float] = None) -> np.ndarray:
+    """
+    Force of each wheel on the deck from the accelerometers and the masses (module notes).
+
+    Parameters
+    ----------
+    body_accel_m_s2 : array_like (N, s)
+        Body accelerometers (gravity removed), m/s^2.
+    body_positions_m : sequence of float (s,)
+        Their positions ahead of the centre of gravity, m (one sensor: no pitch).
+    fs_hz : float
+        Sample rate, Hz.
+    vehicle : TwoAxleParams or anything :func:`as_two_axle` reads
+        The vehicle model.
+    axle_accel_m_s2 : array_like (N, 2), optional
+        Axle accelerometers (front, rear); None: the axle motion from the body's balance
+        (then low-passed at ``lowpass_hz``, default ``0.4 fs``).
+    gravity_m_s2 : float
+        Gravity, m/s^2.
+    lowpass_hz : float, optional
+        Band limit of the axle motion derived without axle accelerometers, Hz.
+
+    Returns
+    -------
+    ndarray (N, 2)
+        Front and rear wheel force, N, positive down on the deck.
+
+    Raises
+    ------
+    ConfigError
+        For a bad vehicle, sample rate or array shapes.
+
+    """
+    v = as_two_axle(vehicle)
+    arms = [a.position_m for a in v.axles]
+    hp = body_point_acceleration(body_accel_m_s2, body_positions_m, [0.0, 1.0])
+    heave, pitch = hp[:, 0], hp[:, 1] - hp[:, 0]
+    lever = np.stack([np.ones(2), np.array(arms)])
+    susp = np.linalg.solve(lever, -np.stack([v.body_mass_kg * heave,
+                                             v.pitch_inertia_kg_m2 * pitch])).T
+    if axle_accel_m_s2 is None:
+        if not fs_hz > 0:
+            msg = f'fs_hz={fs_hz} must be > 0'
+            raise ConfigError(msg)
+        b = body_point_acceleration(body_accel_m_s2, body_positions_m, arms)
+        n = b.shape[0]
+        nfft = fft.next_fast_len(2 * n)
+        f = fft.rfftfreq(nfft, 1.0 / fs_hz)
+        w = 2.0 * np.pi * f
+        stiff = np.array([a.suspension_stiffness_n_m + 1j * w * a.suspension_damping_n_s_m
+                          for a in v.axles]).T
+        spec = _axle_from_body(fft.rfft(_mirror(b - b[0], nfft), axis=0), w, stiff, v)
+        spec *= _lowpass_gain(f, lowpass_hz or 0.4 * fs_hz)[:, None]
+        y = fft.irfft(spec, nfft, axis=0)[:n]
+    else:
+        y = np.asarray(axle_accel_m_s2, dtype=np.float64)
+        if y.shape != susp.shape:
+            msg = f'axle accelerations of shape {y.shape} must be (N, 2) with N = {len(susp)}'
+            raise ConfigError(msg)
+    mass = np.array([a.mass_kg for a in v.axles])
+    return static_wheel_loads_n(v, gravity_m_s2) + mass * y - susp

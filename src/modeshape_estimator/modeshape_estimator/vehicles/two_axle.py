@@ -29,11 +29,15 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ..errors import ConfigError
-from ..pipeline import estimate_shapes, paper_pipeline
+from .. import identification as ident
+from ..passage import Passage
+from ..pipeline import estimate_shapes, PAPER_FALLBACK_BAND, paper_pipeline
 from ..shapes import ModeShapes, passage_from_arrays, VehicleParams
 from ..shapes.contact import band_limit_hz
 from ..shapes.residual import residual_signal
-from .contact import as_two_axle, body_point_acceleration, wheel_contact_acceleration
+from .contact import (as_two_axle, body_point_acceleration, wheel_contact_acceleration,
+                      wheel_forces_n)
+from .model_fit import fit_modes, shape_at, WheelRecord
 
 __all__ = ['METHODS', 'PASS_THROUGH', 'TwoAxleEstimate', 'WheelStreams', 'estimate_two_axle',
            'streams_from_simulation']
@@ -42,8 +46,8 @@ __all__ = ['METHODS', 'PASS_THROUGH', 'TwoAxleEstimate', 'WheelStreams', 'estima
 PASS_THROUGH = VehicleParams(1e-15, 1.0, 0.0)
 
 #: Shape methods that read only a contact signal (the force models need the sprung mass
-#: that loads the deck, which a two-axle vehicle is not)
-METHODS = ('contact', 'contact_ls', 'residual_ls')
+#: that loads the deck, which a two-axle vehicle is not), and the model-based fit
+METHODS = ('contact', 'contact_ls', 'residual_ls', 'model')
 
 
 class WheelStreams(NamedTuple):
@@ -86,6 +90,8 @@ class TwoAxleEstimate(NamedTuple):
     given_frequencies_hz: np.ndarray    # the coarse ones given (e.g. FE), Hz
     frequency_shift: np.ndarray         # identified / given - 1
     contact_m_s2: np.ndarray            # (N, 2) contact accelerations, front and rear
+    unloaded_frequencies_hz: Optional[np.ndarray] = None   # method 'model': the bridge alone
+    fits: tuple = ()                    # method 'model': one model_fit.ModeFit per mode
 
 
 def streams_from_simulation(sim: Any, *, axle_sensors: bool = True) -> WheelStreams:
@@ -161,7 +167,9 @@ def estimate_two_axle(streams: WheelStreams, vehicle: Any, *,
                       frequencies_hz: Sequence[float],
                       positions_m: Optional[ArrayLike] = None,
                       method: str = 'residual_ls',
-                      identify: Optional[str] = 'front') -> TwoAxleEstimate:
+                      identify: Optional[str] = 'front',
+                      search: float = 0.1,
+                      gravity_m_s2: float = 9.81) -> TwoAxleEstimate:
     """
     Estimate the bridge's mode shapes from a two-axle vehicle's accelerometers (module notes).
 
@@ -181,6 +189,11 @@ def estimate_two_axle(streams: WheelStreams, vehicle: Any, *,
     identify : {'front', 'residual'} or None
         Identify the coupled frequencies first, on the front wheel's contact signal or on
         the residual of the two wheels (road cancelled); None: use ``frequencies_hz``.
+    search : float
+        ``method='model'``: relative half-width of the unloaded frequency's search around
+        the loaded one (:func:`~.model_fit.fit_modes`).
+    gravity_m_s2 : float
+        ``method='model'``: gravity for the static wheel loads, m/s^2.
 
     Returns
     -------
@@ -210,13 +223,62 @@ def estimate_two_axle(streams: WheelStreams, vehicle: Any, *,
     if identify not in ('front', 'residual', None):
         msg = f"identify={identify!r} is not one of 'front', 'residual', None"
         raise ConfigError(msg)
-    if identify is not None:
-        sig = u[:, 0]
-        if identify == 'residual':
-            r, _, ok = residual_signal(u, passage.chainage_m, passage.fs_hz)
-            sig = np.where(ok, r, 0.0)
+    if identify is not None and method == 'model':
+        freqs = loaded_frequencies(u[:, 0] if identify == 'front' else
+                                   _residual(u, passage), passage, given)
+    elif identify is not None:
+        sig = u[:, 0] if identify == 'front' else _residual(u, passage)
         res = paper_pipeline(passage, given, pos, accel_m_s2=sig, auto=False, max_hz=lp)[0]
         if len(res.modes) == given.size:
             freqs = np.array([m.frequency_hz for m in res.modes])
+    if method == 'model':
+        return _model_estimate(streams, vehicle, u, freqs, given, pos,
+                               search=search, gravity_m_s2=gravity_m_s2)
     ms = estimate_shapes(method, passage, PASS_THROUGH, freqs, pos)
     return TwoAxleEstimate(ms, freqs, given, freqs / given - 1.0, u)
+
+
+def _residual(u, passage):
+    """Front minus rear wheel at the same chainage (the road cancelled), zero where unknown."""
+    r, _, ok = residual_signal(u, passage.chainage_m, passage.fs_hz)
+    return np.where(ok, r, 0.0)
+
+
+def loaded_frequencies(accel_m_s2: np.ndarray, passage: Passage,
+                       given_hz: np.ndarray) -> np.ndarray:
+    """
+    Return the spectral peaks of a contact signal over the crossing near ``given_hz``, Hz.
+
+    The strongest maximum within +/- ``PAPER_FALLBACK_BAND`` of each given frequency
+    (:func:`~modeshape_estimator.identification.pick_bridge_peaks` in search bands): the
+    loaded frequencies that start the model-based fit.
+    """
+    i0, i1 = passage.entry_index, passage.exit_index
+    spec = ident.amplitude_spectrum(accel_m_s2[i0:i1], passage.fs_hz)
+    speed = passage.bridge_length_m / max((i1 - i0) / passage.fs_hz, 1e-9)
+    merge = ident.merge_distance_hz(given_hz.size, speed, passage.bridge_length_m,
+                                    spec.resolution_hz)
+    bands = [(f * (1.0 - PAPER_FALLBACK_BAND), f * (1.0 + PAPER_FALLBACK_BAND))
+             for f in given_hz]
+    picks = ident.pick_bridge_peaks(spec, given_hz.size, min_hz=bands[0][0],
+                                    max_hz=bands[-1][1], merge_hz=merge, search_bands=bands)
+    return np.array(picks.frequencies_hz, dtype=np.float64)
+
+
+def _model_estimate(streams, vehicle, u, freqs, given, pos, *, search, gravity_m_s2):
+    """Fit the bridge model to both wheels (``method='model'``, :mod:`.model_fit`)."""
+    length = float(streams.bridge_length_m)
+    starts = np.array([np.sin((k + 1) * np.pi * pos / length) for k in range(given.size)])
+    force = wheel_forces_n(streams.body_accel_m_s2, streams.body_positions_m, streams.fs_hz,
+                           vehicle, axle_accel_m_s2=streams.axle_accel_m_s2,
+                           gravity_m_s2=gravity_m_s2)
+    rec = WheelRecord(float(streams.fs_hz), np.asarray(streams.chainage_m, dtype=np.float64),
+                      force, u, length)
+    fits = fit_modes(rec, freqs, starts, pos, search=search)
+    psi = np.array([shape_at(fit, pos, length) for fit in fits])
+    sign = np.where(np.sum(psi * starts, axis=1) < 0.0, -1.0, 1.0)[:, None]
+    peak = np.max(np.abs(psi), axis=1, keepdims=True)
+    shapes = sign * psi / np.where(peak > 0, peak, 1.0)
+    unloaded = np.array([fit.frequency_hz for fit in fits])
+    ms = ModeShapes('model', pos, unloaded, shapes, np.abs(psi))
+    return TwoAxleEstimate(ms, freqs, given, freqs / given - 1.0, u, unloaded, fits)

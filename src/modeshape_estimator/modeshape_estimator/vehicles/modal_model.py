@@ -1,0 +1,196 @@
+"""
+The bridge seen by a vehicle's wheels: modal oscillators driven by the measured wheel forces.
+
+In modal coordinates (deck displacement ``u`` up, wheel forces ``P_j`` down on the deck)
+one mode obeys
+
+    r'' + 2 zeta w r' + w^2 r = -sum_j psi(x_j(t)) P_j(t),   u_j(t) = psi(x_j(t)) r(t),
+
+with ``psi = phi / sqrt(M)`` the mass-normalised mode shape, the only scale the wheels can
+identify. The shape is a smooth basis, ``psi(x) = sum_a c_a B_a(x)`` with
+``B_a = sin(a pi x / L)`` (zero at the supports at both ends of the deck, any end slopes).
+
+The oscillator is integrated exactly for a forcing that is cubic between samples (the cubic
+through four neighbouring samples; Van Loan's augmented matrix exponential gives the
+step's weights), so the error is fourth order in ``w dt`` and the free vibration's frequency
+is exact at any step: a record can be fitted at a few samples per period of the highest
+mode. The step is one FIR (four taps) and one second-order recursion
+(:func:`scipy.signal.lfilter`), both vectorised over many forcing histories at once.
+
+:class:`BandOperator` turns a deck displacement history into what a band-limited
+measurement of its acceleration holds: the second derivative times a zero-phase band gain,
+evaluated with the record mirrored (even extension), exactly as
+:func:`~.contact.wheel_contact_acceleration` treats the measured record. Kinks of
+``u_j(t)`` (a wheel rolling onto a deck that already vibrates) then give the same smeared
+pulse in the model as in the measurement. No rclpy here.
+"""
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike
+from scipy import fft, signal
+
+from ..errors import ConfigError
+
+__all__ = ['band_gain', 'BandOperator', 'modal_response', 'oscillator_step', 'sine_basis']
+
+#: Order of the Butterworth magnitude of each band edge (the gain is zero-phase)
+BAND_ORDER = 16
+
+
+class OscillatorStep(NamedTuple):
+    """One sample step of a damped oscillator with cubic-interpolated forcing."""
+
+    taps: np.ndarray        # (4, 2): weights of g[k-1], g[k], g[k+1], g[k+2] on the state
+    transition: np.ndarray  # (2, 2): state transition over one step
+
+
+def oscillator_step(omega_rad_s: float, zeta: float, dt_s: float) -> OscillatorStep:
+    """
+    Return the exact step of ``r'' + 2 zeta w r' + w^2 r = -g`` for cubic ``g`` (notes).
+
+    Parameters
+    ----------
+    omega_rad_s : float
+        Natural circular frequency, rad/s.
+    zeta : float
+        Damping ratio.
+    dt_s : float
+        Sample step, s.
+
+    Returns
+    -------
+    OscillatorStep
+
+    """
+    w, h = float(omega_rad_s), float(dt_s)
+    if not (w > 0 and h > 0 and abs(zeta) < 1.0):
+        msg = f'need omega_rad_s > 0 (got {w}), dt_s > 0 (got {h}) and |zeta| < 1 (got {zeta})'
+        raise ConfigError(msg)
+    sigma, wd = zeta * w, w * np.sqrt(1.0 - zeta * zeta)
+    cos, sin = np.cos(wd * h), np.sin(wd * h)
+    phi = np.exp(-sigma * h) * np.array([[cos + sigma / wd * sin, sin / wd],
+                                         [-w * w / wd * sin, cos - sigma / wd * sin]])
+    a_inv = np.array([[-2.0 * zeta / w, -1.0 / (w * w)], [1.0, 0.0]])
+    b = np.array([0.0, -1.0])
+    # gamma_m = int_0^h exp(A (h - s)) b s^m / m! ds; by parts A gamma_m = gamma_{m-1} - b h^m / m!
+    gam = [a_inv @ ((phi - np.eye(2)) @ b)]
+    for m, fact in ((1, 1.0), (2, 2.0), (3, 6.0)):
+        gam.append(a_inv @ (gam[-1] - b * h ** m / fact))
+    gam = np.stack(gam, axis=1)                      # weights of g, g', g'', g''' at t_k
+    # derivatives at t_k of the cubic through g[k-1], g[k], g[k+1], g[k+2]
+    deriv = np.array([[0.0, 1.0, 0.0, 0.0],
+                      [-2.0 / (6 * h), -3.0 / (6 * h), 6.0 / (6 * h), -1.0 / (6 * h)],
+                      [1.0 / h ** 2, -2.0 / h ** 2, 1.0 / h ** 2, 0.0],
+                      [-1.0 / h ** 3, 3.0 / h ** 3, -3.0 / h ** 3, 1.0 / h ** 3]])
+    return OscillatorStep((gam @ deriv).T, phi)
+
+
+def modal_response(forcing: ArrayLike, omega_rad_s: float, zeta: float,
+                   dt_s: float) -> np.ndarray:
+    """
+    Response ``r`` of one mode at rest at the first sample to the forcing ``g`` (notes).
+
+    Parameters
+    ----------
+    forcing : array_like (..., N)
+        ``g(t)`` (N m^-1 kg^-1/2 for a mass-normalised shape) on a uniform clock, along the
+        last axis; any leading axes are independent histories.
+    omega_rad_s, zeta : float
+        Natural circular frequency (rad/s) and damping ratio.
+    dt_s : float
+        Sample step, s.
+
+    Returns
+    -------
+    ndarray (..., N)
+        ``r(t_k)``, zero at ``k = 0``.
+
+    """
+    g = np.asarray(forcing, dtype=np.float64)
+    n = g.shape[-1]
+    step = oscillator_step(omega_rad_s, zeta, dt_s)
+    # linear extrapolation one sample before and two after the record
+    gp = np.concatenate([2 * g[..., :1] - g[..., 1:2], g,
+                         2 * g[..., -1:] - g[..., -2:-1],
+                         3 * g[..., -1:] - 2 * g[..., -2:-1]], axis=-1)
+    v = sum(step.taps[i][:, None] * gp[..., None, i:i + n] for i in range(4))  # (..., 2, N)
+    phi = step.transition
+    den = [1.0, -np.trace(phi), np.linalg.det(phi)]
+    return (signal.lfilter([0.0, 1.0, -phi[1, 1]], den, v[..., 0, :], axis=-1)
+            + signal.lfilter([0.0, 0.0, phi[0, 1]], den, v[..., 1, :], axis=-1))
+
+
+def sine_basis(x_m: ArrayLike, length_m: float, size: int) -> np.ndarray:
+    """
+    Return ``sin(a pi x / L)``, ``a = 1..size``, zero off the deck.
+
+    Parameters
+    ----------
+    x_m : array_like
+        Chainages, m.
+    length_m : float
+        Deck length, m.
+    size : int
+        Number of basis functions.
+
+    Returns
+    -------
+    ndarray (size, ...)
+        One row per basis function.
+
+    """
+    x = np.asarray(x_m, dtype=np.float64)
+    on = (x >= 0.0) & (x <= length_m)
+    k = np.arange(1, size + 1).reshape((-1,) + (1,) * x.ndim)
+    return np.where(on, np.sin(k * np.pi * np.clip(x, 0.0, length_m) / length_m), 0.0)
+
+
+def band_gain(f_hz: ArrayLike, low_hz: float, high_hz: float) -> np.ndarray:
+    """Return the zero-phase band gain (Butterworth magnitudes per edge; low_hz 0: low-pass)."""
+    f = np.abs(np.asarray(f_hz, dtype=np.float64))
+    hi = 1.0 / np.sqrt(1.0 + (f / high_hz) ** (2 * BAND_ORDER))
+    if low_hz <= 0.0:
+        return hi
+    with np.errstate(divide='ignore'):
+        return hi / np.sqrt(1.0 + (low_hz / f) ** (2 * BAND_ORDER))
+
+
+class BandOperator:
+    """
+    Band-limited second derivative of records of ``n`` samples at ``fs_hz`` (notes).
+
+    Parameters
+    ----------
+    n : int
+        Samples per record.
+    fs_hz : float
+        Sample rate, Hz.
+    low_hz, high_hz : float
+        Band edges, Hz.
+
+    """
+
+    def __init__(self, n: int, fs_hz: float, low_hz: float, high_hz: float):
+        self.n = int(n)
+        self.nfft = fft.next_fast_len(2 * self.n, real=True)
+        f = fft.rfftfreq(self.nfft, 1.0 / fs_hz)
+        self.gain = band_gain(f, low_hz, high_hz)
+        self.accel_gain = -(2.0 * np.pi * f) ** 2 * self.gain
+
+    def _apply(self, x, gain):
+        x = np.asarray(x, dtype=np.float64)
+        pad = np.zeros(x.shape[:-1] + (self.nfft,))
+        pad[..., :self.n] = x
+        pad[..., self.n:2 * self.n] = x[..., ::-1]
+        return fft.irfft(fft.rfft(pad, axis=-1) * gain, self.nfft, axis=-1)[..., :self.n]
+
+    def accel(self, disp: ArrayLike) -> np.ndarray:
+        """Return the band-limited acceleration of displacement records (last axis: time)."""
+        return self._apply(disp, self.accel_gain)
+
+    def band(self, accel: ArrayLike) -> np.ndarray:
+        """Return the band-limited part of acceleration records (last axis: time)."""
+        return self._apply(accel, self.gain)

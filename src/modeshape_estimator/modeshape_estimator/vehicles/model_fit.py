@@ -1,0 +1,348 @@
+"""
+Model-based modal estimate: the known vehicle's measured wheel forces drive a bridge model.
+
+The wheels of a two-axle vehicle feel the deck under them, and their forces on it are
+known from the accelerometers and the masses (:func:`~.contact.wheel_forces_n`). Each
+bridge mode is then an oscillator of unknown frequency ``w``, damping ``zeta`` and
+mass-normalised shape ``psi = sum_a c_a sin(a pi x / L)`` driven by the measured forces
+(:mod:`.modal_model`), and is fitted by least squares to the contact-point accelerations of
+both wheels at once. The vehicle's mass and dampers enter through the measured forces, so
+the fitted ``w`` is the unloaded frequency, while the spectrum of the contact signal shows
+the loaded one (the coupled system's).
+
+Each mode is fitted in its own band, between the geometric means of its frequency and its
+neighbours' (the top edge a quarter of the last ratio above the top mode; the same
+zero-phase gain on the model and the measurement, so the edges bias nothing), at a rate of
+at least four times the band's upper edge.
+
+Basis size: a shape term ``sin(a pi x / L)`` crossed at speed ``v`` modulates the mode's
+carrier by ``a v / (2 L)`` Hz; it is resolved only while that sideband stays inside the
+band, ``a <= 2 L D / v`` with ``D`` the room from the loaded frequency to the nearer band
+edge. Within that, a beam's mode ``n`` has ``n`` half-waves plus end layers whose sine
+coefficients fall as ``a^-3`` (a clamped end), so ``2 n + 2`` terms hold it to ~1e-3; the
+basis size is the smaller of the two.
+
+Start: the loaded frequency has to move to the unloaded one, by up to ``search`` (a
+fraction, default 10 %) for a heavy vehicle. The residual is scanned on a grid of step
+``1 / T`` (``T`` the time the vehicle spends on the deck: one frequency resolution, well
+inside the basin of the fit, which is several resolutions wide) with the start shape and
+its best scale (closed form), and Levenberg-Marquardt (:func:`scipy.optimize.least_squares`)
+refines frequency, damping and shape coefficients from the best grid point.
+
+Trust per mode: the residual in the band relative to the measurement, the condition number
+of the column-scaled Jacobian, and the frequency's standard error from the Jacobian and the
+residual. No rclpy here.
+"""
+from __future__ import annotations
+
+from typing import NamedTuple, Optional, Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike
+from scipy import optimize
+
+from ..errors import ConfigError
+from .modal_model import BandOperator, modal_response, sine_basis
+
+__all__ = ['band_edges_hz', 'basis_size', 'fit_modes', 'ModeFit', 'WheelRecord']
+
+#: Decimated rate per band, in upper band edges (the edges fall as f^-16: what folds
+#: into the band is attenuated 1e-3 or more)
+RATE_PER_EDGE = 3.0
+#: Low-pass of the forcing before decimation, in upper band edges
+FORCING_EDGE = 1.25
+#: Step of the frequency scan, in frequency resolutions 1 / T (the fit's basin spans about
+#: one resolution)
+SCAN_STEP = 0.5
+
+#: Rounds of the linear shape update after the scan
+RESHAPE_ROUNDS = 3
+#: Relative step of the frequency and absolute step of the damping in the Jacobian
+_FD_OMEGA, _FD_ZETA = 1e-7, 1e-7
+
+
+class WheelRecord(NamedTuple):
+    """
+    What the fit reads: two wheels on one clock (SI units).
+
+    Attributes
+    ----------
+    fs_hz : float
+        Sample rate, Hz.
+    chainage_m : ndarray (N, 2)
+        Front and rear wheel chainage, m.
+    force_n : ndarray (N, 2)
+        Wheel forces on the deck, N, positive down.
+    contact_m_s2 : ndarray (N, 2)
+        Deck acceleration under each wheel, m/s^2 (band-limited above the fitted band).
+    length_m : float
+        Deck length, m.
+
+    """
+
+    fs_hz: float
+    chainage_m: np.ndarray
+    force_n: np.ndarray
+    contact_m_s2: np.ndarray
+    length_m: float
+
+
+class ModeFit(NamedTuple):
+    """One mode of the model-based fit (frequencies in Hz, shape coefficients in kg^-1/2)."""
+
+    mode: int
+    frequency_hz: float          # unloaded (the bridge alone)
+    loaded_frequency_hz: float   # the start: what the contact signal's spectrum shows
+    damping_ratio: float
+    coefficients: np.ndarray     # c_a of psi = sum c_a sin(a pi x / L)
+    residual: float              # |measured - model| / |measured| in the band
+    condition: float             # of the column-scaled Jacobian
+    frequency_std_hz: float      # standard error from the Jacobian and the residual
+    band_hz: tuple               # (low, high) edges of the fitted band
+
+
+def band_edges_hz(frequencies_hz: Sequence[float]) -> list:
+    """
+    Return the fitted band ``(low, high)`` of each mode, Hz (module notes).
+
+    Parameters
+    ----------
+    frequencies_hz : sequence of float
+        Ascending mode frequencies, Hz.
+
+    Returns
+    -------
+    list of (float, float)
+
+    """
+    f = [float(x) for x in frequencies_hz]
+    ratio = [b / a for a, b in zip(f, f[1:])] or [2.0]
+    edges = [f[0] / np.sqrt(ratio[0])] + [np.sqrt(a * b) for a, b in zip(f, f[1:])]
+    edges.append(f[-1] * ratio[-1] ** 0.25)
+    return list(zip(edges[:-1], edges[1:]))
+
+
+def basis_size(mode: int, frequency_hz: float, band_hz: tuple, speed_m_s: float,
+               length_m: float) -> int:
+    """
+    Return the number of sine terms one crossing resolves for ``mode`` (module notes).
+
+    Parameters
+    ----------
+    mode : int
+        Mode number (1 = lowest).
+    frequency_hz : float
+        Loaded frequency, Hz.
+    band_hz : (float, float)
+        Fitted band, Hz.
+    speed_m_s : float
+        Mean speed, m/s.
+    length_m : float
+        Deck length, m.
+
+    Returns
+    -------
+    int
+        At least ``mode``.
+
+    """
+    room = min(frequency_hz - band_hz[0], band_hz[1] - frequency_hz)
+    resolved = int(2.0 * length_m * room / max(speed_m_s, 1e-9))
+    return max(mode, min(2 * mode + 2, resolved))
+
+
+class _Band:
+    """One mode's problem: decimated forcing basis, wheel basis and measured band signal."""
+
+    def __init__(self, rec: WheelRecord, band: tuple, size: int):
+        fs = float(rec.fs_hz)
+        self.q = max(1, int(fs // (RATE_PER_EDGE * band[1])))
+        self.dt = self.q / fs
+        x = np.asarray(rec.chainage_m, dtype=np.float64).T           # (2, N)
+        basis = sine_basis(x, rec.length_m, size)                    # (K, 2, N)
+        force = np.asarray(rec.force_n, dtype=np.float64).T
+        full = BandOperator(x.shape[1], fs, 0.0, FORCING_EDGE * band[1])
+        self.forcing = full.band(np.einsum('kjn,jn->kn', basis, force))[:, ::self.q]
+        self.basis = basis[:, :, ::self.q]
+        meas = BandOperator(x.shape[1], fs, *band)
+        self.target = meas.band(np.asarray(rec.contact_m_s2, dtype=np.float64).T)[:, ::self.q]
+        self.op = BandOperator(self.target.shape[1], fs / self.q, *band)
+
+    def predict(self, theta: np.ndarray) -> np.ndarray:
+        """Band-limited contact accelerations (2, n) of the mode ``theta``."""
+        omega, zeta, c = 2.0 * np.pi * theta[0], theta[1], theta[2:]
+        r = modal_response(c @ self.forcing, omega, zeta, self.dt)
+        return self.op.accel(np.tensordot(c, self.basis, 1) * r)
+
+    def jacobian(self, theta: np.ndarray) -> np.ndarray:
+        """Jacobian of :meth:`predict` (flattened) by ``theta``: columns f, zeta, c."""
+        omega, zeta, c = 2.0 * np.pi * theta[0], theta[1], theta[2:]
+        g = c @ self.forcing
+        r = modal_response(g, omega, zeta, self.dt)
+        psi = np.tensordot(c, self.basis, 1)
+        dw = _FD_OMEGA * omega
+        r_w = (modal_response(g, omega + dw, zeta, self.dt) - r) * (2.0 * np.pi / dw)
+        r_z = (modal_response(g, omega, zeta + _FD_ZETA, self.dt) - r) / _FD_ZETA
+        resp = modal_response(self.forcing, omega, zeta, self.dt)       # (K, n)
+        cols = np.concatenate([np.stack([psi * r_w, psi * r_z]),
+                               self.basis * r + psi[None] * resp[:, None]])
+        return self.op.accel(cols).reshape(cols.shape[0], -1).T
+
+    def reshaped(self, theta: np.ndarray) -> np.ndarray:
+        """
+        Return ``theta`` with the shape that best fits the wheels given its modal history.
+
+        The deck under the wheels is linear in the shape once the modal coordinate ``r(t)``
+        is fixed, so that shape is one linear least-squares solve; it becomes the forcing's
+        shape of the next round (the model's version of reading the envelope).
+        """
+        omega, zeta, c = 2.0 * np.pi * theta[0], theta[1], theta[2:]
+        r = modal_response(c @ self.forcing, omega, zeta, self.dt)
+        cols = self.op.accel(self.basis * r)
+        a = cols.reshape(cols.shape[0], -1)
+        d = np.linalg.solve(a @ a.T, a @ self.target.ravel())
+        out = theta.copy()
+        out[2:] = d * np.sqrt(np.linalg.norm(c) / max(np.linalg.norm(d), 1e-300))
+        return out
+
+    def scaled(self, theta: np.ndarray) -> tuple:
+        """Return ``theta`` with the shape scaled to fit best, and the relative residual."""
+        y = self.predict(theta)
+        gain = float(np.sum(y * self.target) / max(np.sum(y * y), 1e-300))
+        out = theta.copy()
+        out[2:] *= np.sqrt(abs(gain))
+        fit = abs(gain) * y
+        return out, float(np.linalg.norm(fit - self.target) / np.linalg.norm(self.target))
+
+
+def _trust(band: _Band, sol) -> tuple:
+    """Residual, condition number and frequency standard error of a solution."""
+    jac = band.jacobian(sol.x)
+    norms = np.linalg.norm(jac, axis=0)
+    sv = np.linalg.svd(jac / np.where(norms > 0, norms, 1.0), compute_uv=False)
+    cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else np.inf
+    dof = max(1, jac.shape[0] - jac.shape[1])
+    sigma2 = float(np.sum(sol.fun ** 2)) / dof
+    try:
+        cov = np.linalg.pinv(jac.T @ jac) * sigma2
+        std = float(np.sqrt(max(cov[0, 0], 0.0)))
+    except np.linalg.LinAlgError:
+        std = np.inf
+    resid = float(np.linalg.norm(sol.fun) / np.linalg.norm(band.target))
+    return resid, cond, std
+
+
+def fit_mode(rec: WheelRecord, mode: int, loaded_hz: float, band: tuple,
+             start_coef: np.ndarray, *, search: float, crossing_s: float) -> ModeFit:
+    """
+    Fit one mode in its band (module notes); ``start_coef`` sets the start shape (any scale).
+
+    Parameters
+    ----------
+    rec : WheelRecord
+        The two wheels' record.
+    mode : int
+        Mode number (1 = lowest), for the result.
+    loaded_hz : float
+        Loaded frequency (the start), Hz.
+    band : (float, float)
+        Fitted band, Hz.
+    start_coef : ndarray (K,)
+        Start shape's sine coefficients (K = basis size).
+    search : float
+        Relative half-width of the frequency scan.
+    crossing_s : float
+        Time the vehicle spends on the deck, s (the scan's step is its inverse).
+
+    Returns
+    -------
+    ModeFit
+
+    """
+    prob = _Band(rec, band, len(start_coef))
+    step = SCAN_STEP / crossing_s
+    half = max(1, int(np.ceil(search * loaded_hz / step)))
+    best = None
+    for f in loaded_hz + step * np.arange(-half, half + 1):
+        theta, res = prob.scaled(np.r_[f, 0.0, start_coef])
+        if best is None or res < best[1]:
+            best = (theta, res)
+    for _ in range(RESHAPE_ROUNDS):
+        best = prob.scaled(prob.reshaped(best[0]))
+
+    def residual(theta):
+        return (prob.predict(theta) - prob.target).ravel()
+
+    sol = optimize.least_squares(residual, best[0], jac=prob.jacobian, method='lm',
+                                 x_scale='jac')
+    resid, cond, std = _trust(prob, sol)
+    return ModeFit(mode, float(sol.x[0]), float(loaded_hz), float(sol.x[1]),
+                   sol.x[2:].copy(), resid, cond, std, tuple(float(b) for b in band))
+
+
+def fit_modes(rec: WheelRecord, loaded_hz: Sequence[float], start_shapes: ArrayLike,
+              positions_m: ArrayLike, *, search: float = 0.1,
+              modes: Optional[Sequence[int]] = None) -> tuple:
+    """
+    Fit every mode to the two wheels' record (module notes).
+
+    Parameters
+    ----------
+    rec : WheelRecord
+        Forces and contact accelerations of both wheels, their chainages.
+    loaded_hz : sequence of float
+        Loaded (identified) frequencies, ascending, Hz: the start and the bands.
+    start_shapes : array_like (M, P)
+        Start shapes (e.g. the envelope estimate) at ``positions_m``, any scale and sign.
+    positions_m : array_like (P,)
+        Their chainages, m.
+    search : float
+        Relative half-width of the unloaded frequency's scan around the loaded one.
+    modes : sequence of int, optional
+        Mode numbers (default 1..M).
+
+    Returns
+    -------
+    tuple of ModeFit
+
+    Raises
+    ------
+    ConfigError
+        For frequencies that are not positive and ascending, shapes that do not match, a
+        search outside (0, 0.5], or a record in which the vehicle does not cross the deck.
+
+    """
+    f = np.asarray(loaded_hz, dtype=np.float64)
+    shapes = np.atleast_2d(np.asarray(start_shapes, dtype=np.float64))
+    pos = np.asarray(positions_m, dtype=np.float64)
+    if f.size == 0 or not np.all(f > 0) or np.any(np.diff(f) <= 0):
+        msg = f'loaded_hz={list(f)} must be positive and ascending'
+        raise ConfigError(msg)
+    if shapes.shape != (f.size, pos.size):
+        msg = f'start_shapes of shape {shapes.shape} must be ({f.size}, {pos.size})'
+        raise ConfigError(msg)
+    if not 0.0 < search <= 0.5:
+        msg = f'search={search} must be in (0, 0.5]'
+        raise ConfigError(msg)
+    x = np.asarray(rec.chainage_m, dtype=np.float64)
+    length = float(rec.length_m)
+    on = np.any((x >= 0.0) & (x <= length), axis=1)
+    if x.ndim != 2 or x.shape[1] != 2 or on.sum() < 2 or on[0] or on[-1]:
+        msg = ('the record must hold the whole crossing: both wheels off the deck at its '
+               'start and end')
+        raise ConfigError(msg)
+    crossing_s = on.sum() / float(rec.fs_hz)
+    speed = (length + abs(float(np.median(x[:, 0] - x[:, 1])))) / crossing_s
+    out = []
+    for k, (fk, band) in enumerate(zip(f, band_edges_hz(f))):
+        number = k + 1 if modes is None else int(modes[k])
+        size = basis_size(number, fk, band, speed, length)
+        coef = np.linalg.lstsq(sine_basis(pos, length, size).T, shapes[k], rcond=None)[0]
+        out.append(fit_mode(rec, number, float(fk), band, coef, search=search,
+                            crossing_s=crossing_s))
+    return tuple(out)
+
+
+def shape_at(fit: ModeFit, positions_m: ArrayLike, length_m: float) -> np.ndarray:
+    """Return ``psi`` of ``fit`` at ``positions_m`` (kg^-1/2)."""
+    return sine_basis(positions_m, length_m, len(fit.coefficients)).T @ fit.coefficients
