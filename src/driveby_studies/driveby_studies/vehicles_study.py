@@ -8,15 +8,19 @@ each). Methods: ``paper`` is :func:`modeshape_estimator.pipeline.paper_pipeline`
 single body sensor above the front axle (as a user gets it); the others are
 :func:`modeshape_estimator.vehicles.estimate_two_axle` with that shape method on the wheels'
 contact signals (``contact``: the front wheel, the paper's envelope; ``residual_ls``:
-front minus rear wheel, the road cancelled, frequencies identified on that residual). The
-table gives per case, method and mode the median and the worst MAC, and the identified
-coupled frequency's shift from the FE one (the heavy-vehicle effect).
+front minus rear wheel, the road cancelled, frequencies identified on that residual;
+``model``: the model-based fit, the bridge's modes driven by the measured wheel forces,
+fitted to both wheels at once, :mod:`modeshape_estimator.vehicles.model_fit`; on a rough
+road its loaded frequencies come from the front-minus-rear residual, the fit itself reads
+the contact signals, road included). The table gives per case, method and mode the median
+and the worst MAC, the identified loaded (coupled) frequency's shift from the FE one (the
+heavy-vehicle effect, ``shift_pct``) and, for ``model``, the unloaded frequency's
+(``unloaded_pct``).
 
-Measured (``--roads 10``): see the module's tests and the report of the change; with the
-vehicles' dampers the bridge's mode 1 decays along the crossing (the vehicle acts as a
-damper; the paper's envelope assumes a constant amplitude), which bounds mode 1 near 0.84
-on a smooth road at 2 m/s for every method; with an undamped vehicle the contact method
-reaches 1.0000 / 0.9999+ / 1.0000 (test ``test_two_axle_estimation``).
+With the vehicles' dampers the bridge's mode 1 decays along the crossing (the vehicle acts
+as a damper; the paper's envelope assumes a constant amplitude), which bounds mode 1 of
+the envelope methods on a smooth road at 2 m/s; the model-based fit reads that decay from
+the measured wheel forces (targets asserted in ``tests/test_vehicles_model.py``).
 
 Run: ``ros2_ws/run.sh python -m driveby_studies.vehicles_study [--roads N] [--methods ...]``.
 """
@@ -35,7 +39,7 @@ import numpy as np
 from .drives import fe_modes, simulated_passage
 from .tables import format_table
 
-__all__ = ['CASES', 'study_vehicles', 'main']
+__all__ = ['CASES', 'METHODS', 'study_vehicles', 'main']
 
 #: (label, scenario, rough) of the target cases
 CASES = (('truck 2 m/s smooth', 'truck', False), ('truck 8 m/s smooth', 'truck_8ms', False),
@@ -44,6 +48,9 @@ CASES = (('truck 2 m/s smooth', 'truck', False), ('truck 8 m/s smooth', 'truck_8
          ('truck 2 m/s class A', 'truck_rough_a', True))
 
 POSITIONS = np.linspace(0.0, 30.0, 21)
+
+#: Default methods of the study
+METHODS = ('paper', 'contact', 'residual_ls', 'model')
 
 
 def _paper(sim, freqs):
@@ -54,10 +61,11 @@ def _paper(sim, freqs):
     return [np.asarray(m.shape) for m in res.modes], [m.frequency_hz for m in res.modes]
 
 
-def _one_run(sim, methods, freqs, ref):
-    """Per method: (macs per mode, frequency shifts per mode); NaN where it failed."""
+def _one_run(sim, methods, freqs, ref, rough):
+    """Per method: (macs, loaded shifts, unloaded shifts) per mode; NaN where not known."""
     out = {}
     for method in methods:
+        unloaded = []
         try:
             if method == 'paper':
                 shapes, f = _paper(sim, freqs)
@@ -65,20 +73,31 @@ def _one_run(sim, methods, freqs, ref):
                 est = estimate_two_axle(streams_from_simulation(sim), sim.scenario.vehicle,
                                         frequencies_hz=freqs, positions_m=POSITIONS,
                                         method=method,
-                                        identify='residual' if method == 'residual_ls'
-                                        else 'front')
+                                        identify='residual' if method == 'residual_ls' or (
+                                            method == 'model' and rough) else 'front')
                 shapes, f = list(est.shapes.shapes), list(est.frequencies_hz)
+                if est.unloaded_frequencies_hz is not None:
+                    unloaded = list(est.unloaded_frequencies_hz)
         except DrivebyError:
             shapes, f = [], []
         macs = [paper_mac(s, r) if k < len(shapes) else np.nan
                 for k, (s, r) in enumerate(zip(shapes + [None] * len(ref), ref))]
-        shift = [f[k] / freqs[k] - 1.0 if k < len(f) else np.nan for k in range(len(ref))]
-        out[method] = (macs, shift)
+        out[method] = (macs, _shifts(f, freqs, len(ref)), _shifts(unloaded, freqs, len(ref)))
     return out
 
 
+def _shifts(found, freqs, n):
+    """Relative shifts of the found frequencies from ``freqs`` (NaN past the found ones)."""
+    return [found[k] / freqs[k] - 1.0 if k < len(found) else np.nan for k in range(n)]
+
+
+def _pct(values):
+    """Median of the finite values in %, or 'n/a'."""
+    return f'{100 * np.nanmedian(values):+.2f}' if np.any(np.isfinite(values)) else 'n/a'
+
+
 def study_vehicles(*, roads: int = 10,
-                   methods: Sequence[str] = ('paper', 'contact', 'residual_ls'),
+                   methods: Sequence[str] = METHODS,
                    cases: Optional[Sequence[tuple]] = None) -> list:
     """
     Run the target cases; return one row per case, method and mode.
@@ -95,8 +114,9 @@ def study_vehicles(*, roads: int = 10,
     Returns
     -------
     list of dict
-        Keys ``case``, ``method``, ``mode``, ``shift_pct`` (median identified shift, %),
-        ``median``, ``worst``, ``n`` (MAC over the roads).
+        Keys ``case``, ``method``, ``mode``, ``shift_pct`` (median identified loaded
+        frequency's shift, %), ``unloaded_pct`` (the model's unloaded frequency's, %, or
+        'n/a'), ``median``, ``worst``, ``n`` (MAC over the roads).
 
     """
     rows = []
@@ -104,15 +124,16 @@ def study_vehicles(*, roads: int = 10,
         base = load_scenario(name)
         freqs, ref = fe_modes(base, 3, POSITIONS)
         runs = [_one_run(simulate(replace(base, seed=s) if rough else base), methods,
-                         list(freqs), ref) for s in (range(roads) if rough else [0])]
+                         list(freqs), ref, rough) for s in (range(roads) if rough else [0])]
         for method in methods:
             macs = np.array([r[method][0] for r in runs])
             shifts = np.array([r[method][1] for r in runs])
+            unloaded = np.array([r[method][2] for r in runs])
             for k in range(ref.shape[0]):
                 ok = np.isfinite(macs[:, k])
                 rows.append(dict(case=label, method=method, mode=k + 1,
-                                 shift_pct=f'{100 * np.nanmedian(shifts[:, k]):+.2f}'
-                                 if np.any(np.isfinite(shifts[:, k])) else 'n/a',
+                                 shift_pct=_pct(shifts[:, k]),
+                                 unloaded_pct=_pct(unloaded[:, k]),
                                  median=float(np.median(macs[ok, k])) if ok.any() else 0.0,
                                  worst=float(np.min(np.where(ok, macs[:, k], 0.0))),
                                  n=int(macs.shape[0])))
@@ -123,7 +144,7 @@ def main(argv: Optional[Sequence[str]] = None) -> None:
     """Print the table (``--roads``, ``--methods``, ``--cases`` as scenario names)."""
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[1])
     ap.add_argument('--roads', type=int, default=10)
-    ap.add_argument('--methods', nargs='+', default=['paper', 'contact', 'residual_ls'])
+    ap.add_argument('--methods', nargs='+', default=list(METHODS))
     ap.add_argument('--cases', nargs='+', default=None)
     args = ap.parse_args(argv)
     cases = [c for c in CASES if args.cases is None or c[1] in args.cases]

@@ -46,10 +46,14 @@ from .modal_model import BandOperator, modal_response, sine_basis
 
 __all__ = ['band_edges_hz', 'basis_size', 'fit_modes', 'ModeFit', 'WheelRecord']
 
-#: Decimated rate per band, in upper band edges (the edges fall as f^-16: what folds
-#: into the band is attenuated 1e-3 or more)
+#: Rate of the fitted records per band, in upper band edges (the edges fall as f^-16:
+#: what folds into the band is attenuated 1e-3 or more)
 RATE_PER_EDGE = 3.0
-#: Low-pass of the forcing before decimation, in upper band edges
+#: Rate of the modal integration, in upper band edges: the forcing's cubic interpolation
+#: is then within ~3e-4 up to the band edge (its error grows as (w dt)^4)
+RESPONSE_RATE = 8.0
+#: Low-pass of the forcing before decimation, in upper band edges (what it removes drives
+#: the mode far from resonance: its response lies outside the band)
 FORCING_EDGE = 1.25
 #: Step of the frequency scan, in frequency resolutions 1 / T (the fit's basin spans about
 #: one resolution)
@@ -154,39 +158,61 @@ def basis_size(mode: int, frequency_hz: float, band_hz: tuple, speed_m_s: float,
 class _Band:
     """One mode's problem: decimated forcing basis, wheel basis and measured band signal."""
 
-    def __init__(self, rec: WheelRecord, band: tuple, size: int):
+    def __init__(self, rec: WheelRecord, band: tuple, size: int, rate_per_edge: float):
         fs = float(rec.fs_hz)
-        self.q = max(1, int(fs // (RATE_PER_EDGE * band[1])))
+        self.q = max(1, int(fs // (max(rate_per_edge, RESPONSE_RATE) * band[1])))
+        self.p = max(1, int(RESPONSE_RATE // rate_per_edge)) if self.q > 1 else max(
+            1, int(fs // (rate_per_edge * band[1])))
         self.dt = self.q / fs
+        out = self.q * self.p
         x = np.asarray(rec.chainage_m, dtype=np.float64).T           # (2, N)
         basis = sine_basis(x, rec.length_m, size)                    # (K, 2, N)
         force = np.asarray(rec.force_n, dtype=np.float64).T
-        full = BandOperator(x.shape[1], fs, 0.0, FORCING_EDGE * band[1])
-        self.forcing = full.band(np.einsum('kjn,jn->kn', basis, force))[:, ::self.q]
-        self.basis = basis[:, :, ::self.q]
+        forcing = np.einsum('kjn,jn->kn', basis, force)
+        if self.q > 1:          # anti-aliasing before decimation
+            forcing = BandOperator(x.shape[1], fs, 0.0, FORCING_EDGE * band[1]).band(forcing)
+        self.forcing = forcing[:, ::self.q]
+        self.basis = basis[:, :, ::out]
         meas = BandOperator(x.shape[1], fs, *band)
-        self.target = meas.band(np.asarray(rec.contact_m_s2, dtype=np.float64).T)[:, ::self.q]
-        self.op = BandOperator(self.target.shape[1], fs / self.q, *band)
+        self.target = meas.band(np.asarray(rec.contact_m_s2, dtype=np.float64).T)[:, ::out]
+        self.op = BandOperator(self.target.shape[1], fs / out, *band)
+
+    def _response(self, g, omega, zeta):
+        """Modal response at the response rate, taken at the output rate."""
+        return modal_response(g, omega, zeta, self.dt)[..., ::self.p]
 
     def predict(self, theta: np.ndarray) -> np.ndarray:
         """Band-limited contact accelerations (2, n) of the mode ``theta``."""
         omega, zeta, c = 2.0 * np.pi * theta[0], theta[1], theta[2:]
-        r = modal_response(c @ self.forcing, omega, zeta, self.dt)
+        r = self._response(c @ self.forcing, omega, zeta)
         return self.op.accel(np.tensordot(c, self.basis, 1) * r)
 
     def jacobian(self, theta: np.ndarray) -> np.ndarray:
         """Jacobian of :meth:`predict` (flattened) by ``theta``: columns f, zeta, c."""
         omega, zeta, c = 2.0 * np.pi * theta[0], theta[1], theta[2:]
         g = c @ self.forcing
-        r = modal_response(g, omega, zeta, self.dt)
+        r = self._response(g, omega, zeta)
         psi = np.tensordot(c, self.basis, 1)
         dw = _FD_OMEGA * omega
-        r_w = (modal_response(g, omega + dw, zeta, self.dt) - r) * (2.0 * np.pi / dw)
-        r_z = (modal_response(g, omega, zeta + _FD_ZETA, self.dt) - r) / _FD_ZETA
-        resp = modal_response(self.forcing, omega, zeta, self.dt)       # (K, n)
+        r_w = (self._response(g, omega + dw, zeta) - r) * (2.0 * np.pi / dw)
+        r_z = (self._response(g, omega, zeta + _FD_ZETA) - r) / _FD_ZETA
+        resp = self._response(self.forcing, omega, zeta)       # (K, n)
         cols = np.concatenate([np.stack([psi * r_w, psi * r_z]),
                                self.basis * r + psi[None] * resp[:, None]])
         return self.op.accel(cols).reshape(cols.shape[0], -1).T
+
+    def scan(self, freqs_hz: np.ndarray, coef: np.ndarray) -> np.ndarray:
+        """Relative residual of the undamped mode of shape ``coef`` at each frequency."""
+        g = coef @ self.forcing
+        psi = np.tensordot(coef, self.basis, 1)
+        target = self.target
+        norm2 = float(np.sum(target * target))
+        out = np.empty(len(freqs_hz))
+        for i, f in enumerate(freqs_hz):
+            y = self.op.accel(psi * self._response(g, 2.0 * np.pi * f, 0.0))
+            yy, yt = float(np.sum(y * y)), float(np.sum(y * target))
+            out[i] = 1.0 - yt * abs(yt) / max(yy * norm2, 1e-300)
+        return out
 
     def reshaped(self, theta: np.ndarray) -> np.ndarray:
         """
@@ -197,7 +223,7 @@ class _Band:
         shape of the next round (the model's version of reading the envelope).
         """
         omega, zeta, c = 2.0 * np.pi * theta[0], theta[1], theta[2:]
-        r = modal_response(c @ self.forcing, omega, zeta, self.dt)
+        r = self._response(c @ self.forcing, omega, zeta)
         cols = self.op.accel(self.basis * r)
         a = cols.reshape(cols.shape[0], -1)
         d = np.linalg.solve(a @ a.T, a @ self.target.ravel())
@@ -217,23 +243,21 @@ class _Band:
 
 def _trust(band: _Band, sol) -> tuple:
     """Residual, condition number and frequency standard error of a solution."""
-    jac = band.jacobian(sol.x)
+    jac = np.asarray(sol.jac)
     norms = np.linalg.norm(jac, axis=0)
-    sv = np.linalg.svd(jac / np.where(norms > 0, norms, 1.0), compute_uv=False)
-    cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else np.inf
+    scaled = jac / np.where(norms > 0, norms, 1.0)
+    eig = np.linalg.eigvalsh(scaled.T @ scaled)
+    cond = float(np.sqrt(eig[-1] / eig[0])) if eig[0] > 0 else np.inf
     dof = max(1, jac.shape[0] - jac.shape[1])
-    sigma2 = float(np.sum(sol.fun ** 2)) / dof
-    try:
-        cov = np.linalg.pinv(jac.T @ jac) * sigma2
-        std = float(np.sqrt(max(cov[0, 0], 0.0)))
-    except np.linalg.LinAlgError:
-        std = np.inf
+    cov = np.linalg.pinv(jac.T @ jac) * (float(np.sum(sol.fun ** 2)) / dof)
+    std = float(np.sqrt(max(cov[0, 0], 0.0)))
     resid = float(np.linalg.norm(sol.fun) / np.linalg.norm(band.target))
     return resid, cond, std
 
 
 def fit_mode(rec: WheelRecord, mode: int, loaded_hz: float, band: tuple,
-             start_coef: np.ndarray, *, search: float, crossing_s: float) -> ModeFit:
+             start_coef: np.ndarray, *, search: float, crossing_s: float,
+             rate_per_edge: float = RATE_PER_EDGE) -> ModeFit:
     """
     Fit one mode in its band (module notes); ``start_coef`` sets the start shape (any scale).
 
@@ -253,20 +277,20 @@ def fit_mode(rec: WheelRecord, mode: int, loaded_hz: float, band: tuple,
         Relative half-width of the frequency scan.
     crossing_s : float
         Time the vehicle spends on the deck, s (the scan's step is its inverse).
+    rate_per_edge : float
+        Rate of the fit in upper band edges (``inf``: the record's own rate).
 
     Returns
     -------
     ModeFit
 
     """
-    prob = _Band(rec, band, len(start_coef))
+    prob = _Band(rec, band, len(start_coef), rate_per_edge)
     step = SCAN_STEP / crossing_s
     half = max(1, int(np.ceil(search * loaded_hz / step)))
-    best = None
-    for f in loaded_hz + step * np.arange(-half, half + 1):
-        theta, res = prob.scaled(np.r_[f, 0.0, start_coef])
-        if best is None or res < best[1]:
-            best = (theta, res)
+    freqs = loaded_hz + step * np.arange(-half, half + 1)
+    f0 = freqs[int(np.argmin(prob.scan(freqs, start_coef)))]
+    best = prob.scaled(np.r_[f0, 0.0, start_coef])
     for _ in range(RESHAPE_ROUNDS):
         best = prob.scaled(prob.reshaped(best[0]))
 
@@ -282,7 +306,8 @@ def fit_mode(rec: WheelRecord, mode: int, loaded_hz: float, band: tuple,
 
 def fit_modes(rec: WheelRecord, loaded_hz: Sequence[float], start_shapes: ArrayLike,
               positions_m: ArrayLike, *, search: float = 0.1,
-              modes: Optional[Sequence[int]] = None) -> tuple:
+              modes: Optional[Sequence[int]] = None,
+              rate_per_edge: float = RATE_PER_EDGE) -> tuple:
     """
     Fit every mode to the two wheels' record (module notes).
 
@@ -300,6 +325,9 @@ def fit_modes(rec: WheelRecord, loaded_hz: Sequence[float], start_shapes: ArrayL
         Relative half-width of the unloaded frequency's scan around the loaded one.
     modes : sequence of int, optional
         Mode numbers (default 1..M).
+    rate_per_edge : float
+        Rate of the fit in upper band edges (``inf``: the record's own rate; the cubic
+        forcing's error grows as ``(w dt)^4``, ~1e-3 at the default).
 
     Returns
     -------
@@ -339,7 +367,7 @@ def fit_modes(rec: WheelRecord, loaded_hz: Sequence[float], start_shapes: ArrayL
         size = basis_size(number, fk, band, speed, length)
         coef = np.linalg.lstsq(sine_basis(pos, length, size).T, shapes[k], rcond=None)[0]
         out.append(fit_mode(rec, number, float(fk), band, coef, search=search,
-                            crossing_s=crossing_s))
+                            crossing_s=crossing_s, rate_per_edge=rate_per_edge))
     return tuple(out)
 
 

@@ -1,0 +1,61 @@
+"""
+Model-based two-axle estimate on simulated drives: Eq. 39 MAC and unloaded frequencies.
+
+Cases of the field-grade target: the paper's bridge (30 m, FE reference at its 21 nodes),
+ideal sensors, one passage on a smooth road, the 12 t truck and the 2.3 t van at 2 and
+8 m/s. Targets (the issue's): MAC (the paper's Eq. 39, a.b / (|a| |b|)) >= 0.99 for modes
+1-3 and the unloaded frequency within 1 % of the FE one. The truck weighs 0.8 of the deck's
+modal mass (15 t), so its loaded frequency of mode 1 sits well above the FE one (its body
+modes, 1.55 and 2.14 Hz, lie below it and repel it); the fit, driven by the measured wheel
+forces, still returns the unloaded one. Bounds of that shift: more than 2 % (a first-order
+estimate from the vehicle's apparent mass, ~1.6 t at 3.8 Hz, and the deck's modal mass
+gives ~5 %) for the truck and less than the van's 2.3 t share of it for the van.
+"""
+import numpy as np
+import pytest
+
+from bridge_sim.simulation import simulate
+from driveby_studies.drives import fe_modes
+from modeshape_estimator.reference import paper_mac
+from modeshape_estimator.vehicles import estimate_two_axle, streams_from_simulation
+
+POSITIONS = np.linspace(0.0, 30.0, 21)
+
+
+@pytest.fixture(scope='module', params=['truck', 'truck_8ms', 'van', 'van_8ms'])
+def case(request):
+    sim = simulate(request.param)
+    freqs, ref = fe_modes(sim.scenario, 3, POSITIONS)
+    est = estimate_two_axle(streams_from_simulation(sim), sim.scenario.vehicle,
+                            frequencies_hz=freqs, positions_m=POSITIONS, method='model')
+    return request.param, np.asarray(freqs), ref, est
+
+
+def test_shapes_and_unloaded_frequencies_reach_the_target(case):
+    name, freqs, ref, est = case
+    macs = [paper_mac(s, r) for s, r in zip(est.shapes.shapes, ref)]
+    assert min(macs) >= 0.99, (name, macs)
+    assert np.all(np.abs(est.unloaded_frequencies_hz / freqs - 1.0) < 0.01), name
+    assert np.array_equal(est.shapes.frequencies_hz, est.unloaded_frequencies_hz)
+    assert np.allclose(np.max(np.abs(est.shapes.shapes), axis=1), 1.0)
+
+
+def test_loaded_and_unloaded_frequencies_differ_as_the_vehicle_mass(case):
+    name, freqs, _, est = case
+    shift = est.fits[0].loaded_frequency_hz / freqs[0] - 1.0
+    if name.startswith('truck'):
+        assert shift > 0.02
+    else:
+        assert abs(shift) < 0.02
+    assert [f.loaded_frequency_hz for f in est.fits] == list(est.frequencies_hz)
+
+
+def test_trust_per_mode(case):
+    # the fit explains most of each band (residual below the signal), is well conditioned
+    # and its frequency's standard error is far inside the 1 % target
+    _, freqs, _, est = case
+    for fit, f in zip(est.fits, freqs):
+        assert 0.0 < fit.residual < 1.0
+        assert 1.0 <= fit.condition < 1e4
+        assert 0.0 < fit.frequency_std_hz < 1e-3 * f
+        assert fit.band_hz[0] < fit.loaded_frequency_hz < fit.band_hz[1]
