@@ -11,8 +11,8 @@ contact signals (``contact``: the front wheel, the paper's envelope; ``residual_
 front minus rear wheel, the road cancelled, frequencies identified on that residual;
 ``model``: the model-based fit, the bridge's modes driven by the measured wheel forces,
 fitted to both wheels at once, :mod:`modeshape_estimator.vehicles.model_fit`; on a rough
-road its loaded frequencies come from the front-minus-rear residual, the fit itself reads
-the contact signals, road included). The table gives per case, method and mode the median
+road the loaded frequencies come from the front-minus-rear residual and the fit reads the
+front wheel minus the rear one at the same chainage, the road cancelled). The table gives per case, method and mode the median
 and the worst MAC, the identified loaded (coupled) frequency's shift from the FE one (the
 heavy-vehicle effect, ``shift_pct``) and, for ``model``, the unloaded frequency's
 (``unloaded_pct``).
@@ -74,7 +74,8 @@ def _one_run(sim, methods, freqs, ref, rough):
                                         frequencies_hz=freqs, positions_m=POSITIONS,
                                         method=method,
                                         identify='residual' if method == 'residual_ls' or (
-                                            method == 'model' and rough) else 'front')
+                                            method == 'model' and rough) else 'front',
+                                        cancel_road=rough)
                 shapes, f = list(est.shapes.shapes), list(est.frequencies_hz)
                 if est.unloaded_frequencies_hz is not None:
                     unloaded = list(est.unloaded_frequencies_hz)

@@ -26,7 +26,7 @@ pulse in the model as in the measurement. No rclpy here.
 """
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import NamedTuple, Optional
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -176,21 +176,30 @@ class BandOperator:
     def __init__(self, n: int, fs_hz: float, low_hz: float, high_hz: float):
         self.n = int(n)
         self.nfft = fft.next_fast_len(2 * self.n, real=True)
-        f = fft.rfftfreq(self.nfft, 1.0 / fs_hz)
-        self.gain = band_gain(f, low_hz, high_hz)
-        self.accel_gain = -(2.0 * np.pi * f) ** 2 * self.gain
+        self.f_hz = fft.rfftfreq(self.nfft, 1.0 / fs_hz)
+        self.gain = band_gain(self.f_hz, low_hz, high_hz)
+        self.accel_gain = -(2.0 * np.pi * self.f_hz) ** 2 * self.gain
 
-    def _apply(self, x, gain):
+    def _apply(self, x, gain, advance_s):
         x = np.asarray(x, dtype=np.float64)
         pad = np.zeros(x.shape[:-1] + (self.nfft,))
         pad[..., :self.n] = x
         pad[..., self.n:2 * self.n] = x[..., ::-1]
-        return fft.irfft(fft.rfft(pad, axis=-1) * gain, self.nfft, axis=-1)[..., :self.n]
+        spec = fft.rfft(pad, axis=-1) * gain
+        if advance_s is not None:
+            spec = spec[..., 0, :] - spec[..., 1, :] * np.exp(2j * np.pi * self.f_hz * advance_s)
+        return fft.irfft(spec, self.nfft, axis=-1)[..., :self.n]
 
-    def accel(self, disp: ArrayLike) -> np.ndarray:
-        """Return the band-limited acceleration of displacement records (last axis: time)."""
-        return self._apply(disp, self.accel_gain)
+    def accel(self, disp: ArrayLike, *, advance_s: Optional[float] = None) -> np.ndarray:
+        """
+        Return the band-limited acceleration of displacement records (last axis: time).
 
-    def band(self, accel: ArrayLike) -> np.ndarray:
-        """Return the band-limited part of acceleration records (last axis: time)."""
-        return self._apply(accel, self.gain)
+        With ``advance_s`` the records come in pairs (axis -2: front, rear wheel) and the
+        result is the front one minus the rear one ``advance_s`` later: on a road that the
+        rear wheel meets ``advance_s`` after the front one, the road cancels.
+        """
+        return self._apply(disp, self.accel_gain, advance_s)
+
+    def band(self, accel: ArrayLike, *, advance_s: Optional[float] = None) -> np.ndarray:
+        """Return the band-limited part of acceleration records (``advance_s``: as accel)."""
+        return self._apply(accel, self.gain, advance_s)

@@ -158,8 +158,10 @@ def basis_size(mode: int, frequency_hz: float, band_hz: tuple, speed_m_s: float,
 class _Band:
     """One mode's problem: decimated forcing basis, wheel basis and measured band signal."""
 
-    def __init__(self, rec: WheelRecord, band: tuple, size: int, rate_per_edge: float):
+    def __init__(self, rec: WheelRecord, band: tuple, size: int, rate_per_edge: float,
+                 advance_s: Optional[float] = None):
         fs = float(rec.fs_hz)
+        self.advance = advance_s
         self.q = max(1, int(fs // (max(rate_per_edge, RESPONSE_RATE) * band[1])))
         self.p = max(1, int(RESPONSE_RATE // rate_per_edge)) if self.q > 1 else max(
             1, int(fs // (rate_per_edge * band[1])))
@@ -174,8 +176,9 @@ class _Band:
         self.forcing = forcing[:, ::self.q]
         self.basis = basis[:, :, ::out]
         meas = BandOperator(x.shape[1], fs, *band)
-        self.target = meas.band(np.asarray(rec.contact_m_s2, dtype=np.float64).T)[:, ::out]
-        self.op = BandOperator(self.target.shape[1], fs / out, *band)
+        self.target = meas.band(np.asarray(rec.contact_m_s2, dtype=np.float64).T,
+                                advance_s=advance_s)[..., ::out]
+        self.op = BandOperator(self.target.shape[-1], fs / out, *band)
 
     def _response(self, g, omega, zeta):
         """Modal response at the response rate, taken at the output rate."""
@@ -185,7 +188,7 @@ class _Band:
         """Band-limited contact accelerations (2, n) of the mode ``theta``."""
         omega, zeta, c = 2.0 * np.pi * theta[0], theta[1], theta[2:]
         r = self._response(c @ self.forcing, omega, zeta)
-        return self.op.accel(np.tensordot(c, self.basis, 1) * r)
+        return self.op.accel(np.tensordot(c, self.basis, 1) * r, advance_s=self.advance)
 
     def jacobian(self, theta: np.ndarray) -> np.ndarray:
         """Jacobian of :meth:`predict` (flattened) by ``theta``: columns f, zeta, c."""
@@ -199,7 +202,7 @@ class _Band:
         resp = self._response(self.forcing, omega, zeta)       # (K, n)
         cols = np.concatenate([np.stack([psi * r_w, psi * r_z]),
                                self.basis * r + psi[None] * resp[:, None]])
-        return self.op.accel(cols).reshape(cols.shape[0], -1).T
+        return self.op.accel(cols, advance_s=self.advance).reshape(cols.shape[0], -1).T
 
     def scan(self, freqs_hz: np.ndarray, coef: np.ndarray) -> np.ndarray:
         """Relative residual of the undamped mode of shape ``coef`` at each frequency."""
@@ -209,7 +212,8 @@ class _Band:
         norm2 = float(np.sum(target * target))
         out = np.empty(len(freqs_hz))
         for i, f in enumerate(freqs_hz):
-            y = self.op.accel(psi * self._response(g, 2.0 * np.pi * f, 0.0))
+            y = self.op.accel(psi * self._response(g, 2.0 * np.pi * f, 0.0),
+                              advance_s=self.advance)
             yy, yt = float(np.sum(y * y)), float(np.sum(y * target))
             out[i] = 1.0 - yt * abs(yt) / max(yy * norm2, 1e-300)
         return out
@@ -224,7 +228,7 @@ class _Band:
         """
         omega, zeta, c = 2.0 * np.pi * theta[0], theta[1], theta[2:]
         r = self._response(c @ self.forcing, omega, zeta)
-        cols = self.op.accel(self.basis * r)
+        cols = self.op.accel(self.basis * r, advance_s=self.advance)
         a = cols.reshape(cols.shape[0], -1)
         d = np.linalg.solve(a @ a.T, a @ self.target.ravel())
         out = theta.copy()
@@ -257,7 +261,8 @@ def _trust(band: _Band, sol) -> tuple:
 
 def fit_mode(rec: WheelRecord, mode: int, loaded_hz: float, band: tuple,
              start_coef: np.ndarray, *, search: float, crossing_s: float,
-             rate_per_edge: float = RATE_PER_EDGE) -> ModeFit:
+             rate_per_edge: float = RATE_PER_EDGE,
+             advance_s: Optional[float] = None) -> ModeFit:
     """
     Fit one mode in its band (module notes); ``start_coef`` sets the start shape (any scale).
 
@@ -279,13 +284,15 @@ def fit_mode(rec: WheelRecord, mode: int, loaded_hz: float, band: tuple,
         Time the vehicle spends on the deck, s (the scan's step is its inverse).
     rate_per_edge : float
         Rate of the fit in upper band edges (``inf``: the record's own rate).
+    advance_s : float, optional
+        Fit the front wheel minus the rear one this much later (the road cancelled).
 
     Returns
     -------
     ModeFit
 
     """
-    prob = _Band(rec, band, len(start_coef), rate_per_edge)
+    prob = _Band(rec, band, len(start_coef), rate_per_edge, advance_s)
     step = SCAN_STEP / crossing_s
     half = max(1, int(np.ceil(search * loaded_hz / step)))
     freqs = loaded_hz + step * np.arange(-half, half + 1)
@@ -307,7 +314,8 @@ def fit_mode(rec: WheelRecord, mode: int, loaded_hz: float, band: tuple,
 def fit_modes(rec: WheelRecord, loaded_hz: Sequence[float], start_shapes: ArrayLike,
               positions_m: ArrayLike, *, search: float = 0.1,
               modes: Optional[Sequence[int]] = None,
-              rate_per_edge: float = RATE_PER_EDGE) -> tuple:
+              rate_per_edge: float = RATE_PER_EDGE,
+              cancel_road: bool = False) -> tuple:
     """
     Fit every mode to the two wheels' record (module notes).
 
@@ -328,6 +336,10 @@ def fit_modes(rec: WheelRecord, loaded_hz: Sequence[float], start_shapes: ArrayL
     rate_per_edge : float
         Rate of the fit in upper band edges (``inf``: the record's own rate; the cubic
         forcing's error grows as ``(w dt)^4``, ~1e-3 at the default).
+    cancel_road : bool
+        Fit the front wheel's contact acceleration minus the rear wheel's when it reaches
+        the same chainage (``d / v`` later, at the mean speed): the road's profile, the
+        same for both wheels, cancels; the bridge's response does not.
 
     Returns
     -------
@@ -361,13 +373,18 @@ def fit_modes(rec: WheelRecord, loaded_hz: Sequence[float], start_shapes: ArrayL
         raise ConfigError(msg)
     crossing_s = on.sum() / float(rec.fs_hz)
     speed = (length + abs(float(np.median(x[:, 0] - x[:, 1])))) / crossing_s
+    advance = None
+    if cancel_road:
+        duration = (x.shape[0] - 1) / float(rec.fs_hz)
+        advance = abs(float(np.median(x[:, 0] - x[:, 1]))) * duration / (x[-1, 0] - x[0, 0])
     out = []
     for k, (fk, band) in enumerate(zip(f, band_edges_hz(f))):
         number = k + 1 if modes is None else int(modes[k])
         size = basis_size(number, fk, band, speed, length)
         coef = np.linalg.lstsq(sine_basis(pos, length, size).T, shapes[k], rcond=None)[0]
         out.append(fit_mode(rec, number, float(fk), band, coef, search=search,
-                            crossing_s=crossing_s, rate_per_edge=rate_per_edge))
+                            crossing_s=crossing_s, rate_per_edge=rate_per_edge,
+                            advance_s=advance))
     return tuple(out)
 
 

@@ -169,7 +169,8 @@ def estimate_two_axle(streams: WheelStreams, vehicle: Any, *,
                       method: str = 'residual_ls',
                       identify: Optional[str] = 'front',
                       search: float = 0.1,
-                      gravity_m_s2: float = 9.81) -> TwoAxleEstimate:
+                      gravity_m_s2: float = 9.81,
+                      cancel_road: bool = False) -> TwoAxleEstimate:
     """
     Estimate the bridge's mode shapes from a two-axle vehicle's accelerometers (module notes).
 
@@ -194,6 +195,9 @@ def estimate_two_axle(streams: WheelStreams, vehicle: Any, *,
         the loaded one (:func:`~.model_fit.fit_modes`).
     gravity_m_s2 : float
         ``method='model'``: gravity for the static wheel loads, m/s^2.
+    cancel_road : bool
+        ``method='model'``: fit the front minus the rear wheel at the same chainage (a
+        rough road cancels; constant speed assumed).
 
     Returns
     -------
@@ -232,8 +236,8 @@ def estimate_two_axle(streams: WheelStreams, vehicle: Any, *,
         if len(res.modes) == given.size:
             freqs = np.array([m.frequency_hz for m in res.modes])
     if method == 'model':
-        return _model_estimate(streams, vehicle, u, freqs, given, pos,
-                               search=search, gravity_m_s2=gravity_m_s2)
+        return _model_estimate(streams, vehicle, u, freqs, given, pos, search=search,
+                               gravity_m_s2=gravity_m_s2, cancel_road=cancel_road)
     ms = estimate_shapes(method, passage, PASS_THROUGH, freqs, pos)
     return TwoAxleEstimate(ms, freqs, given, freqs / given - 1.0, u)
 
@@ -265,7 +269,8 @@ def loaded_frequencies(accel_m_s2: np.ndarray, passage: Passage,
     return np.array(picks.frequencies_hz, dtype=np.float64)
 
 
-def _model_estimate(streams, vehicle, u, freqs, given, pos, *, search, gravity_m_s2):
+def _model_estimate(streams, vehicle, u, freqs, given, pos, *, search, gravity_m_s2,
+                    cancel_road):
     """Fit the bridge model to both wheels (``method='model'``, :mod:`.model_fit`)."""
     length = float(streams.bridge_length_m)
     starts = np.array([np.sin((k + 1) * np.pi * pos / length) for k in range(given.size)])
@@ -274,7 +279,7 @@ def _model_estimate(streams, vehicle, u, freqs, given, pos, *, search, gravity_m
                            gravity_m_s2=gravity_m_s2)
     rec = WheelRecord(float(streams.fs_hz), np.asarray(streams.chainage_m, dtype=np.float64),
                       force, u, length)
-    fits = fit_modes(rec, freqs, starts, pos, search=search)
+    fits = fit_modes(rec, freqs, starts, pos, search=search, cancel_road=cancel_road)
     psi = np.array([shape_at(fit, pos, length) for fit in fits])
     sign = np.where(np.sum(psi * starts, axis=1) < 0.0, -1.0, 1.0)[:, None]
     peak = np.max(np.abs(psi), axis=1, keepdims=True)
