@@ -26,6 +26,7 @@ pulse in the model as in the measurement. No rclpy here.
 """
 from __future__ import annotations
 
+import math
 from typing import NamedTuple, Optional
 
 import numpy as np
@@ -69,17 +70,22 @@ def oscillator_step(omega_rad_s: float, zeta: float, dt_s: float) -> OscillatorS
     if not (w > 0 and h > 0 and abs(zeta) < 1.0):
         msg = f'need omega_rad_s > 0 (got {w}), dt_s > 0 (got {h}) and |zeta| < 1 (got {zeta})'
         raise ConfigError(msg)
-    sigma, wd = zeta * w, w * np.sqrt(1.0 - zeta * zeta)
-    cos, sin = np.cos(wd * h), np.sin(wd * h)
-    phi = np.exp(-sigma * h) * np.array([[cos + sigma / wd * sin, sin / wd],
-                                         [-w * w / wd * sin, cos - sigma / wd * sin]])
-    a_inv = np.array([[-2.0 * zeta / w, -1.0 / (w * w)], [1.0, 0.0]])
-    b = np.array([0.0, -1.0])
+    # scalar arithmetic: called once per model evaluation, where numpy's overhead on 2 x 2
+    # arrays would dominate
+    sigma, wd = zeta * w, w * math.sqrt(1.0 - zeta * zeta)
+    decay = math.exp(-sigma * h)
+    cos, sin = decay * math.cos(wd * h), decay * math.sin(wd * h)
+    p11, p12 = cos + sigma / wd * sin, sin / wd
+    p21, p22 = -w * w / wd * sin, cos - sigma / wd * sin
+    i11, i12 = -2.0 * zeta / w, -1.0 / (w * w)      # A^-1 = [[i11, i12], [1, 0]], b = (0, -1)
     # gamma_m = int_0^h exp(A (h - s)) b s^m / m! ds; by parts A gamma_m = gamma_{m-1} - b h^m / m!
-    gam = [a_inv @ ((phi - np.eye(2)) @ b)]
+    v1, v2 = -p12, 1.0 - p22                        # (phi - I) b
+    gam = [(i11 * v1 + i12 * v2, v1)]
     for m, fact in ((1, 1.0), (2, 2.0), (3, 6.0)):
-        gam.append(a_inv @ (gam[-1] - b * h ** m / fact))
-    gam = np.stack(gam, axis=1)                      # weights of g, g', g'', g''' at t_k
+        v1, v2 = gam[-1][0], gam[-1][1] + h ** m / fact
+        gam.append((i11 * v1 + i12 * v2, v1))
+    gam = np.array(gam).T                            # weights of g, g', g'', g''' at t_k
+    phi = np.array([[p11, p12], [p21, p22]])
     # derivatives at t_k of the cubic through g[k-1], g[k], g[k+1], g[k+2]
     deriv = np.array([[0.0, 1.0, 0.0, 0.0],
                       [-2.0 / (6 * h), -3.0 / (6 * h), 6.0 / (6 * h), -1.0 / (6 * h)],
@@ -180,15 +186,22 @@ class BandOperator:
         self.gain = band_gain(self.f_hz, low_hz, high_hz)
         self.accel_gain = -(2.0 * np.pi * self.f_hz) ** 2 * self.gain
 
-    def _apply(self, x, gain, advance_s):
+    def spectrum(self, x: ArrayLike) -> np.ndarray:
+        """Return the spectra of the mirrored records ``x`` (last axis: time)."""
         x = np.asarray(x, dtype=np.float64)
         pad = np.zeros(x.shape[:-1] + (self.nfft,))
         pad[..., :self.n] = x
         pad[..., self.n:2 * self.n] = x[..., ::-1]
-        spec = fft.rfft(pad, axis=-1) * gain
+        return fft.rfft(pad, axis=-1)
+
+    def inverse(self, spec: np.ndarray, *, advance_s: Optional[float] = None) -> np.ndarray:
+        """Return the records of spectra ``spec`` (``advance_s``: as :meth:`accel`)."""
         if advance_s is not None:
             spec = spec[..., 0, :] - spec[..., 1, :] * np.exp(2j * np.pi * self.f_hz * advance_s)
         return fft.irfft(spec, self.nfft, axis=-1)[..., :self.n]
+
+    def _apply(self, x, gain, advance_s):
+        return self.inverse(self.spectrum(x) * gain, advance_s=advance_s)
 
     def accel(self, disp: ArrayLike, *, advance_s: Optional[float] = None) -> np.ndarray:
         """

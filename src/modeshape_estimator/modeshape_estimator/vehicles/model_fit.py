@@ -42,7 +42,7 @@ from numpy.typing import ArrayLike
 from scipy import optimize
 
 from ..errors import ConfigError
-from .modal_model import BandOperator, modal_response, sine_basis
+from .modal_model import band_gain, BandOperator, modal_response, sine_basis
 
 __all__ = ['band_edges_hz', 'basis_size', 'fit_modes', 'ModeFit', 'WheelRecord']
 
@@ -59,6 +59,10 @@ FORCING_EDGE = 1.25
 #: one resolution)
 SCAN_STEP = 0.5
 
+#: Margin on the shift of a higher mode extrapolated from the first (module notes)
+SHIFT_SAFETY = 3.0
+#: Relative tolerances of Levenberg-Marquardt on the cost and the parameters
+LM_TOL = 1e-7
 #: Rounds of the linear shape update after the scan
 RESHAPE_ROUNDS = 3
 #: Relative step of the frequency and absolute step of the damping in the Jacobian
@@ -155,29 +159,50 @@ def basis_size(mode: int, frequency_hz: float, band_hz: tuple, speed_m_s: float,
     return max(mode, min(2 * mode + 2, resolved))
 
 
+def _norm(x: np.ndarray) -> float:
+    """Euclidean norm of all elements (no BLAS call: cheap on a busy machine)."""
+    return float(np.sqrt(np.sum(np.square(x))))
+
+
+class _Spectra:
+    """The record at its own rate, as spectra that every band reads (one FFT each)."""
+
+    def __init__(self, rec: WheelRecord, size: int, advance_s: Optional[float]):
+        self.fs = float(rec.fs_hz)
+        self.advance = advance_s
+        x = np.asarray(rec.chainage_m, dtype=np.float64).T           # (2, N)
+        self.basis = sine_basis(x, rec.length_m, size)               # (K, 2, N)
+        force = np.asarray(rec.force_n, dtype=np.float64).T
+        self.op = BandOperator(x.shape[1], self.fs, 0.0, self.fs)
+        self.contact = self.op.spectrum(np.asarray(rec.contact_m_s2, dtype=np.float64).T)
+        self.force = self.op.spectrum(force)
+        self.forcing = self.op.spectrum(np.einsum('kjn,jn->kn', self.basis, force))
+
+
 class _Band:
     """One mode's problem: decimated forcing basis, wheel basis and measured band signal."""
 
-    def __init__(self, rec: WheelRecord, band: tuple, size: int, rate_per_edge: float,
-                 advance_s: Optional[float] = None):
-        fs = float(rec.fs_hz)
-        self.advance = advance_s
+    def __init__(self, spec: _Spectra, band: tuple, size: int, rate_per_edge: float):
+        fs, op = spec.fs, spec.op
+        self.advance = spec.advance
+        self.band = tuple(float(b) for b in band)
         self.q = max(1, int(fs // (max(rate_per_edge, RESPONSE_RATE) * band[1])))
-        self.p = max(1, int(RESPONSE_RATE // rate_per_edge)) if self.q > 1 else max(
-            1, int(fs // (rate_per_edge * band[1])))
+        self.p = max(1, int(fs / self.q // (rate_per_edge * band[1])))
         self.dt = self.q / fs
         out = self.q * self.p
-        x = np.asarray(rec.chainage_m, dtype=np.float64).T           # (2, N)
-        basis = sine_basis(x, rec.length_m, size)                    # (K, 2, N)
-        force = np.asarray(rec.force_n, dtype=np.float64).T
-        forcing = np.einsum('kjn,jn->kn', basis, force)
+        forcing = spec.forcing[:size]
         if self.q > 1:          # anti-aliasing before decimation
-            forcing = BandOperator(x.shape[1], fs, 0.0, FORCING_EDGE * band[1]).band(forcing)
-        self.forcing = forcing[:, ::self.q]
-        self.basis = basis[:, :, ::out]
-        meas = BandOperator(x.shape[1], fs, *band)
-        self.target = meas.band(np.asarray(rec.contact_m_s2, dtype=np.float64).T,
-                                advance_s=advance_s)[..., ::out]
+            forcing = forcing * band_gain(op.f_hz, 0.0, FORCING_EDGE * band[1])
+        self.forcing = op.inverse(forcing)[:, ::self.q]
+        self.basis = spec.basis[:size, :, ::out]
+        gain = band_gain(op.f_hz, *band)
+        self.target = op.inverse(spec.contact * gain, advance_s=self.advance)[..., ::out]
+        # the vehicle's apparent mass in the band: wheel force on deck acceleration, summed
+        # over the wheels (kg)
+        acc = op.inverse(spec.contact * gain)[:, ::out]
+        dyn = op.inverse(spec.force * gain)[:, ::out]
+        self.apparent_mass_kg = float(np.sum(np.abs(np.sum(dyn * acc, axis=1))
+                                             / np.maximum(np.sum(acc * acc, axis=1), 1e-300)))
         self.op = BandOperator(self.target.shape[-1], fs / out, *band)
 
     def _response(self, g, omega, zeta):
@@ -232,7 +257,7 @@ class _Band:
         a = cols.reshape(cols.shape[0], -1)
         d = np.linalg.solve(a @ a.T, a @ self.target.ravel())
         out = theta.copy()
-        out[2:] = d * np.sqrt(np.linalg.norm(c) / max(np.linalg.norm(d), 1e-300))
+        out[2:] = d * np.sqrt(_norm(c) / max(_norm(d), 1e-300))
         return out
 
     def scaled(self, theta: np.ndarray) -> tuple:
@@ -242,7 +267,7 @@ class _Band:
         out = theta.copy()
         out[2:] *= np.sqrt(abs(gain))
         fit = abs(gain) * y
-        return out, float(np.linalg.norm(fit - self.target) / np.linalg.norm(self.target))
+        return out, _norm(fit - self.target) / _norm(self.target)
 
 
 def _trust(band: _Band, sol) -> tuple:
@@ -255,46 +280,15 @@ def _trust(band: _Band, sol) -> tuple:
     dof = max(1, jac.shape[0] - jac.shape[1])
     cov = np.linalg.pinv(jac.T @ jac) * (float(np.sum(sol.fun ** 2)) / dof)
     std = float(np.sqrt(max(cov[0, 0], 0.0)))
-    resid = float(np.linalg.norm(sol.fun) / np.linalg.norm(band.target))
+    resid = _norm(sol.fun) / _norm(band.target)
     return resid, cond, std
 
 
-def fit_mode(rec: WheelRecord, mode: int, loaded_hz: float, band: tuple,
-             start_coef: np.ndarray, *, search: float, crossing_s: float,
-             rate_per_edge: float = RATE_PER_EDGE,
-             advance_s: Optional[float] = None) -> ModeFit:
-    """
-    Fit one mode in its band (module notes); ``start_coef`` sets the start shape (any scale).
-
-    Parameters
-    ----------
-    rec : WheelRecord
-        The two wheels' record.
-    mode : int
-        Mode number (1 = lowest), for the result.
-    loaded_hz : float
-        Loaded frequency (the start), Hz.
-    band : (float, float)
-        Fitted band, Hz.
-    start_coef : ndarray (K,)
-        Start shape's sine coefficients (K = basis size).
-    search : float
-        Relative half-width of the frequency scan.
-    crossing_s : float
-        Time the vehicle spends on the deck, s (the scan's step is its inverse).
-    rate_per_edge : float
-        Rate of the fit in upper band edges (``inf``: the record's own rate).
-    advance_s : float, optional
-        Fit the front wheel minus the rear one this much later (the road cancelled).
-
-    Returns
-    -------
-    ModeFit
-
-    """
-    prob = _Band(rec, band, len(start_coef), rate_per_edge, advance_s)
+def _fit_mode(prob: _Band, mode: int, loaded_hz: float, start_coef: np.ndarray,
+              half_width_hz: float, crossing_s: float) -> ModeFit:
+    """Scan, reshape and refine one mode (module notes)."""
     step = SCAN_STEP / crossing_s
-    half = max(1, int(np.ceil(search * loaded_hz / step)))
+    half = max(1, int(np.ceil(half_width_hz / step)))
     freqs = loaded_hz + step * np.arange(-half, half + 1)
     f0 = freqs[int(np.argmin(prob.scan(freqs, start_coef)))]
     best = prob.scaled(np.r_[f0, 0.0, start_coef])
@@ -305,10 +299,10 @@ def fit_mode(rec: WheelRecord, mode: int, loaded_hz: float, band: tuple,
         return (prob.predict(theta) - prob.target).ravel()
 
     sol = optimize.least_squares(residual, best[0], jac=prob.jacobian, method='lm',
-                                 x_scale='jac')
+                                 x_scale='jac', ftol=LM_TOL, xtol=LM_TOL)
     resid, cond, std = _trust(prob, sol)
     return ModeFit(mode, float(sol.x[0]), float(loaded_hz), float(sol.x[1]),
-                   sol.x[2:].copy(), resid, cond, std, tuple(float(b) for b in band))
+                   sol.x[2:].copy(), resid, cond, std, prob.band)
 
 
 def fit_modes(rec: WheelRecord, loaded_hz: Sequence[float], start_shapes: ArrayLike,
@@ -377,14 +371,22 @@ def fit_modes(rec: WheelRecord, loaded_hz: Sequence[float], start_shapes: ArrayL
     if cancel_road:
         duration = (x.shape[0] - 1) / float(rec.fs_hz)
         advance = abs(float(np.median(x[:, 0] - x[:, 1]))) * duration / (x[-1, 0] - x[0, 0])
-    out = []
-    for k, (fk, band) in enumerate(zip(f, band_edges_hz(f))):
-        number = k + 1 if modes is None else int(modes[k])
-        size = basis_size(number, fk, band, speed, length)
+    numbers = list(range(1, f.size + 1)) if modes is None else [int(m) for m in modes]
+    bands = band_edges_hz(f)
+    sizes = [basis_size(n, fk, b, speed, length) for n, fk, b in zip(numbers, f, bands)]
+    spectra = _Spectra(rec, max(sizes), advance)
+    out, coupling = [], None
+    for k, (fk, band, size, number) in enumerate(zip(f, bands, sizes, numbers)):
         coef = np.linalg.lstsq(sine_basis(pos, length, size).T, shapes[k], rcond=None)[0]
-        out.append(fit_mode(rec, number, float(fk), band, coef, search=search,
-                            crossing_s=crossing_s, rate_per_edge=rate_per_edge,
-                            advance_s=advance))
+        prob = _Band(spectra, band, size, rate_per_edge)
+        half = search * fk
+        if coupling is not None:
+            half = min(half, fk * SHIFT_SAFETY * coupling * prob.apparent_mass_kg
+                       + (number / 2.0 + 2.0) / crossing_s)
+        fit = _fit_mode(prob, number, float(fk), coef, half, crossing_s)
+        if coupling is None:
+            coupling = abs(fk / fit.frequency_hz - 1.0) / max(prob.apparent_mass_kg, 1e-300)
+        out.append(fit)
     return tuple(out)
 
 
