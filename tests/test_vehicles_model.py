@@ -59,3 +59,18 @@ def test_trust_per_mode(case):
         assert 1.0 <= fit.condition < 1e4
         assert 0.0 < fit.frequency_std_hz < 1e-3 * f
         assert fit.band_hz[0] < fit.loaded_frequency_hz < fit.band_hz[1]
+
+
+def test_wheel_forces_match_the_simulated_contact_forces():
+    # the simulator's tyre forces (static load plus spring and damper) against the forces
+    # from the accelerometers and the masses alone: the same balance, to rounding
+    from modeshape_estimator.vehicles import wheel_forces_n
+    sim = simulate('van')
+    st = streams_from_simulation(sim)
+    force = wheel_forces_n(st.body_accel_m_s2, st.body_positions_m, st.fs_hz,
+                           sim.scenario.vehicle, axle_accel_m_s2=st.axle_accel_m_s2,
+                           gravity_m_s2=sim.gravity_m_s2)
+    truth = np.asarray(sim.contact_force_n)
+    dynamic = truth - truth[0]
+    assert np.max(np.abs(force - truth)) < 1e-6 * np.max(np.abs(truth))
+    assert np.max(np.abs(dynamic)) > 1.0          # the check sees the dynamic part

@@ -12,10 +12,10 @@ front minus rear wheel, the road cancelled, frequencies identified on that resid
 ``model``: the model-based fit, the bridge's modes driven by the measured wheel forces,
 fitted to both wheels at once, :mod:`modeshape_estimator.vehicles.model_fit`; on a rough
 road the loaded frequencies come from the front-minus-rear residual and the fit reads the
-front wheel minus the rear one at the same chainage, the road cancelled). The table gives per case, method and mode the median
-and the worst MAC, the identified loaded (coupled) frequency's shift from the FE one (the
-heavy-vehicle effect, ``shift_pct``) and, for ``model``, the unloaded frequency's
-(``unloaded_pct``).
+front wheel minus the rear one at the same chainage, the road cancelled). The table gives
+per case, method and mode the median and the worst MAC, the identified loaded (coupled)
+frequency's shift from the FE one (the heavy-vehicle effect, ``shift_pct``) and, for
+``model``, the unloaded frequency's (``unloaded_pct``).
 
 With the vehicles' dampers the bridge's mode 1 decays along the crossing (the vehicle acts
 as a damper; the paper's envelope assumes a constant amplitude), which bounds mode 1 of

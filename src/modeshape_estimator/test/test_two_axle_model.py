@@ -27,7 +27,7 @@ MODES = ((3.8, 0.01, {1: 8e-3, 3: -8e-3 / 3}), (15.3, 0.02, {2: 6e-3, 4: -3e-3})
 
 
 def _psi(coef, x, order=0):
-    """psi and its derivatives along the deck (zero off it)."""
+    """Return psi or its derivative of ``order`` along the deck (zero off it)."""
     on = (x >= 0) & (x <= LENGTH)
     out = np.zeros_like(x)
     for a, c in coef.items():
@@ -39,13 +39,16 @@ def _psi(coef, x, order=0):
 def _synthetic(modes=MODES):
     t = np.arange(0.0, (LENGTH + WHEELBASE + 10.0) / SPEED, 1.0 / FS)
     x = np.stack([SPEED * t - 5.0, SPEED * t - 5.0 - WHEELBASE], axis=1)
+
     def p_of(tt):
         tt = np.asarray(tt)[..., None]
         return (np.array([5.0e4, 4.0e4]) + 600.0 * np.sin(2 * np.pi * 2.1 * tt)
                 + np.array([250.0, -150.0]) * np.sin(2 * np.pi * 7.3 * tt + 0.4))
 
     force = p_of(t)
+
     acc = np.zeros_like(x)
+
     for f_hz, zeta, coef in modes:
         w = 2 * np.pi * f_hz
 
@@ -93,8 +96,9 @@ def test_oscillator_step_is_fourth_order():
 
 def test_band_operator_differentiates_a_tone():
     # the second derivative of a tone is -(2 pi f)^2 times it: exact inside the band, and
-    # a tone outside the band keeps the edge's Butterworth gain, (20 / 60)^16. The record is mirrored about half a sample
-    # past each end, so a tone even about those points is its own extension
+    # a tone outside the band keeps the edge's Butterworth gain, (20 / 60)^16. The record
+    # is mirrored about half a sample past each end, so a tone even about those points is
+    # its own extension
     fs, n = 200.0, 4000
     t = (np.arange(n) + 0.5) / fs
     op = BandOperator(n, fs, 2.0, 20.0)

@@ -241,7 +241,7 @@ def _axle_from_body(spec_b, w, susp, v):
 
 def static_wheel_loads_n(vehicle: Any, gravity_m_s2: float = 9.81) -> np.ndarray:
     """
-    Static force of each wheel on a level deck (lever rule), N.
+    Return the static force of each wheel on a level deck (lever rule), N.
 
     Parameters
     ----------
@@ -268,7 +268,7 @@ def wheel_forces_n(body_accel_m_s2: ArrayLike, body_positions_m: Sequence[float]
                    gravity_m_s2: float = 9.81,
                    lowpass_hz: Optional[float] = None) -> np.ndarray:
     """
-    Force of each wheel on the deck from the accelerometers and the masses (module notes).
+    Return each wheel's force on the deck from the accelerometers and masses (module notes).
 
     Parameters
     ----------

@@ -11,10 +11,12 @@ identify. The shape is a smooth basis, ``psi(x) = sum_a c_a B_a(x)`` with
 ``B_a = sin(a pi x / L)`` (zero at the supports at both ends of the deck, any end slopes).
 
 The oscillator is integrated exactly for a forcing that is cubic between samples (the cubic
-through four neighbouring samples; Van Loan's augmented matrix exponential gives the
-step's weights), so the error is fourth order in ``w dt`` and the free vibration's frequency
-is exact at any step: a record can be fitted at a few samples per period of the highest
-mode. The step is one FIR (four taps) and one second-order recursion
+through four neighbouring samples), so the error is fourth order in ``w dt`` and the free
+vibration's frequency is exact at any step: a record can be fitted at a few samples per
+period of the highest mode. The step's weights are closed forms: the damped oscillator's
+transition matrix and the forcing's moments by parts, ``A gamma_m = gamma_{m-1} - b h^m /
+m!`` (what Van Loan's augmented matrix exponential gives). The step is one FIR (four taps)
+and one second-order recursion
 (:func:`scipy.signal.lfilter`), both vectorised over many forcing histories at once.
 
 :class:`BandOperator` turns a deck displacement history into what a band-limited

@@ -12,8 +12,13 @@ the loaded one (the coupled system's).
 
 Each mode is fitted in its own band, between the geometric means of its frequency and its
 neighbours' (the top edge a quarter of the last ratio above the top mode; the same
-zero-phase gain on the model and the measurement, so the edges bias nothing), at a rate of
-at least four times the band's upper edge.
+zero-phase gain on the model and the measurement, so the edges bias nothing). The
+oscillator is integrated at about eight samples per upper band edge (the forcing low-passed
+first) and compared at three or more; one fit models one mode, so another mode's forced
+response inside the band (to the vehicle's dynamic forces) is left in the residual.
+On a rough road (``cancel_road``) the fitted signal is the front wheel minus the rear one
+when it reaches the same chainage, ``d / v`` later (a spectral advance at the mean speed):
+the road's profile cancels, the bridge's response, at two other times, does not.
 
 Basis size: a shape term ``sin(a pi x / L)`` crossed at speed ``v`` modulates the mode's
 carrier by ``a v / (2 L)`` Hz; it is resolved only while that sideband stays inside the
@@ -23,11 +28,17 @@ coefficients fall as ``a^-3`` (a clamped end), so ``2 n + 2`` terms hold it to ~
 basis size is the smaller of the two.
 
 Start: the loaded frequency has to move to the unloaded one, by up to ``search`` (a
-fraction, default 10 %) for a heavy vehicle. The residual is scanned on a grid of step
-``1 / T`` (``T`` the time the vehicle spends on the deck: one frequency resolution, well
-inside the basin of the fit, which is several resolutions wide) with the start shape and
-its best scale (closed form), and Levenberg-Marquardt (:func:`scipy.optimize.least_squares`)
-refines frequency, damping and shape coefficients from the best grid point.
+fraction, default 10 %) for a heavy vehicle. The residual of the undamped mode with the
+start shape at its best scale (closed form) is scanned on a grid of step ``1 / (2 T)``
+(``T`` the time the vehicle spends on the deck; the fit's basin spans about one frequency
+resolution ``1 / T``), the shape is then updated linearly (:meth:`_Band.reshaped`), and
+Levenberg-Marquardt (:func:`scipy.optimize.least_squares`) refines frequency, damping and
+shape coefficients. The first mode is scanned over the whole ``search``; its fit gives the
+coupling, relative shift per kg of the vehicle's apparent mass in its band (wheel force
+over deck acceleration, measured), and a higher mode is scanned over three times the shift
+that coupling and its own band's apparent mass predict (first order, the modes of a uniform
+deck sharing one modal mass), plus the start's own uncertainty: ``(n / 2 + 2) / T``, the
+window's main lobe and the shape's sidebands.
 
 Trust per mode: the residual in the band relative to the measurement, the condition number
 of the column-scaled Jacobian, and the frequency's standard error from the Jacobian and the

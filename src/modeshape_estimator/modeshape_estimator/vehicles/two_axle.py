@@ -16,6 +16,12 @@ chainages and the vehicle model, and
    ``residual_ls`` (:mod:`modeshape_estimator.shapes.residual`): the rear wheel meets the
    road the front one met ``d / v`` earlier, so their residual keeps the bridge only.
 
+With ``method='model'`` steps 2-3 are replaced by the model-based fit (:mod:`.model_fit`):
+the loaded frequencies are the contact signal's spectral peaks near the given ones
+(:func:`loaded_frequencies`), and the bridge's modes, driven by the wheel forces measured
+through the vehicle model, are fitted to both wheels at once from half-sine shapes; it
+returns the unloaded frequencies beside the loaded ones and a per-mode trust.
+
 The shape methods of :mod:`modeshape_estimator.shapes` convert a sprung mass's
 acceleration to its contact acceleration first. Here the signal is a contact acceleration
 already, so they get :data:`PASS_THROUGH`, a sprung mass of vanishing mass, whose transfer
