@@ -108,30 +108,30 @@ def test_band_operator_differentiates_a_tone():
     assert np.allclose(op.band(y), y / np.sqrt(1.0 + 3.0 ** 32), rtol=0, atol=1e-12)
 
 
-def _fit_each(records, factor, **kw):
+def _errors(records, factor, **kw):
+    """Fit each mode from its own record; (frequency, damping, shape) errors per mode."""
     pos = np.linspace(0.0, LENGTH, 21)
-    fits = []
-    for k, (rec, (f_hz, _, _)) in enumerate(zip(records, MODES)):
-        # the band of mode k + 1 among the modes' (start) frequencies
-        loaded = [f * factor for f, _, _ in MODES]
-        starts = [np.sin((i + 1) * np.pi * pos / LENGTH) for i in range(len(MODES))]
-        fits.append(fit_modes(rec, loaded, starts, pos, **kw)[k])
-    return pos, fits
+    loaded = [f * factor for f, _, _ in MODES]
+    starts = [np.sin((i + 1) * np.pi * pos / LENGTH) for i in range(len(MODES))]
+    out = []
+    for k, (rec, (f_hz, zeta, coef)) in enumerate(zip(records, MODES)):
+        # mode k + 1 in its band among the modes' (start) frequencies
+        fit = fit_modes(rec, loaded, starts, pos, **kw)[k]
+        truth = _psi(coef, pos)
+        est = shape_at(fit, pos, LENGTH)
+        est *= np.sign(np.sum(est * truth))
+        out.append((abs(fit.frequency_hz / f_hz - 1.0), abs(fit.damping_ratio - zeta),
+                    np.max(np.abs(est - truth)) / np.max(np.abs(truth)), fit.residual))
+    return np.array(out)
 
 
 def test_synthetic_record_is_recovered(records):
     # fitted at the record's own rate from 0.5 % off (the scan kept within that: its
     # undamped start model is what a 1 % damped mode is fitted from): frequency and
     # damping to ~1e-6, shape at 21 points to ~1e-5 of its peak
-    pos, fits = _fit_each(records, 1.005, rate_per_edge=np.inf, search=0.005)
-    for fit, (f_hz, zeta, coef) in zip(fits, MODES):
-        truth = _psi(coef, pos)
-        est = shape_at(fit, pos, LENGTH)
-        est *= np.sign(np.sum(est * truth))
-        assert abs(fit.frequency_hz / f_hz - 1.0) < 1e-6
-        assert abs(fit.damping_ratio - zeta) < 1e-6
-        assert np.max(np.abs(est - truth)) < 1e-5 * np.max(np.abs(truth))
-        assert fit.residual < 1e-4
+    err = _errors(records, 1.005, rate_per_edge=np.inf, search=0.005)
+    assert np.all(err[:, 0] < 1e-6) and np.all(err[:, 1] < 1e-6)
+    assert np.all(err[:, 2] < 1e-5) and np.all(err[:, 3] < 1e-4)
 
 
 def test_synthetic_record_at_the_default_rate(records):
@@ -139,14 +139,8 @@ def test_synthetic_record_at_the_default_rate(records):
     # forcing's cubic interpolation (~3e-4 at the band edge), its anti-aliasing and the
     # decimation together are budgeted at 3e-3 in frequency, damping and shape, a third
     # of the 1 % frequency target
-    pos, fits = _fit_each(records, 0.995, search=0.005)
-    for fit, (f_hz, zeta, coef) in zip(fits, MODES):
-        truth = _psi(coef, pos)
-        est = shape_at(fit, pos, LENGTH)
-        est *= np.sign(np.sum(est * truth))
-        assert abs(fit.frequency_hz / f_hz - 1.0) < 3e-3
-        assert abs(fit.damping_ratio - zeta) < 3e-3
-        assert np.max(np.abs(est - truth)) < 1e-2 * np.max(np.abs(truth))
+    err = _errors(records, 0.995, search=0.005)
+    assert np.all(err[:, :3] < 3e-3)
 
 
 def test_bands_and_basis_size():

@@ -316,6 +316,32 @@ def _fit_mode(prob: _Band, mode: int, loaded_hz: float, start_coef: np.ndarray,
                    sol.x[2:].copy(), resid, cond, std, prob.band)
 
 
+def _checked(rec, loaded_hz, start_shapes, positions_m, search) -> tuple:
+    """Validated inputs of :func:`fit_modes` and the samples with a wheel on the deck."""
+    f = np.asarray(loaded_hz, dtype=np.float64)
+    shapes = np.atleast_2d(np.asarray(start_shapes, dtype=np.float64))
+    pos = np.asarray(positions_m, dtype=np.float64)
+    if f.size == 0 or not np.all(f > 0) or np.any(np.diff(f) <= 0):
+        msg = f'loaded_hz={list(f)} must be positive and ascending'
+        raise ConfigError(msg)
+    if shapes.shape != (f.size, pos.size):
+        msg = f'start_shapes of shape {shapes.shape} must be ({f.size}, {pos.size})'
+        raise ConfigError(msg)
+    if not 0.0 < search <= 0.5:
+        msg = f'search={search} must be in (0, 0.5]'
+        raise ConfigError(msg)
+    x = np.asarray(rec.chainage_m, dtype=np.float64)
+    if x.ndim != 2 or x.shape[1] != 2:
+        msg = f'chainage_m of shape {x.shape} must be (N, 2): front and rear wheel'
+        raise ConfigError(msg)
+    on = np.any((x >= 0.0) & (x <= float(rec.length_m)), axis=1)
+    if on.sum() < 2 or on[0] or on[-1]:
+        msg = ('the record must hold the whole crossing: both wheels off the deck at its '
+               'start and end')
+        raise ConfigError(msg)
+    return f, shapes, pos, on
+
+
 def fit_modes(rec: WheelRecord, loaded_hz: Sequence[float], start_shapes: ArrayLike,
               positions_m: ArrayLike, *, search: float = 0.1,
               modes: Optional[Sequence[int]] = None,
@@ -357,25 +383,9 @@ def fit_modes(rec: WheelRecord, loaded_hz: Sequence[float], start_shapes: ArrayL
         search outside (0, 0.5], or a record in which the vehicle does not cross the deck.
 
     """
-    f = np.asarray(loaded_hz, dtype=np.float64)
-    shapes = np.atleast_2d(np.asarray(start_shapes, dtype=np.float64))
-    pos = np.asarray(positions_m, dtype=np.float64)
-    if f.size == 0 or not np.all(f > 0) or np.any(np.diff(f) <= 0):
-        msg = f'loaded_hz={list(f)} must be positive and ascending'
-        raise ConfigError(msg)
-    if shapes.shape != (f.size, pos.size):
-        msg = f'start_shapes of shape {shapes.shape} must be ({f.size}, {pos.size})'
-        raise ConfigError(msg)
-    if not 0.0 < search <= 0.5:
-        msg = f'search={search} must be in (0, 0.5]'
-        raise ConfigError(msg)
+    f, shapes, pos, on = _checked(rec, loaded_hz, start_shapes, positions_m, search)
     x = np.asarray(rec.chainage_m, dtype=np.float64)
     length = float(rec.length_m)
-    on = np.any((x >= 0.0) & (x <= length), axis=1)
-    if x.ndim != 2 or x.shape[1] != 2 or on.sum() < 2 or on[0] or on[-1]:
-        msg = ('the record must hold the whole crossing: both wheels off the deck at its '
-               'start and end')
-        raise ConfigError(msg)
     crossing_s = on.sum() / float(rec.fs_hz)
     speed = (length + abs(float(np.median(x[:, 0] - x[:, 1])))) / crossing_s
     advance = None
