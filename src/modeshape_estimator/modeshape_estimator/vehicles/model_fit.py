@@ -317,7 +317,7 @@ def _fit_mode(prob: _Band, mode: int, loaded_hz: float, start_coef: np.ndarray,
 
 
 def _checked(rec, loaded_hz, start_shapes, positions_m, search) -> tuple:
-    """Validated inputs of :func:`fit_modes` and the samples with a wheel on the deck."""
+    """Return the checked inputs of :func:`fit_modes` and where a wheel is on the deck."""
     f = np.asarray(loaded_hz, dtype=np.float64)
     shapes = np.atleast_2d(np.asarray(start_shapes, dtype=np.float64))
     pos = np.asarray(positions_m, dtype=np.float64)
