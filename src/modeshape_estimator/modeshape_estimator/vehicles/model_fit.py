@@ -55,7 +55,7 @@ from scipy import optimize
 from ..errors import ConfigError
 from .modal_model import band_gain, BandOperator, modal_response, sine_basis
 
-__all__ = ['band_edges_hz', 'basis_size', 'fit_modes', 'ModeFit', 'WheelRecord']
+__all__ = ['band_edges_hz', 'basis_size', 'fit_modes', 'ModeFit', 'shape_at', 'WheelRecord']
 
 #: Rate of the fitted records per band, in upper band edges (the edges fall as f^-16:
 #: what folds into the band is attenuated 1e-3 or more)
@@ -69,13 +69,14 @@ FORCING_EDGE = 1.25
 #: Step of the frequency scan, in frequency resolutions 1 / T (the fit's basin spans about
 #: one resolution)
 SCAN_STEP = 0.5
-
 #: Margin on the shift of a higher mode extrapolated from the first (module notes)
 SHIFT_SAFETY = 3.0
 #: Relative tolerances of Levenberg-Marquardt on the cost and the parameters
 LM_TOL = 1e-7
 #: Rounds of the linear shape update after the scan
 RESHAPE_ROUNDS = 3
+#: Largest damping ratio the model takes (the optimiser's trials are clipped to it)
+ZETA_LIMIT = 0.5
 #: Relative step of the frequency and absolute step of the damping in the Jacobian
 _FD_OMEGA, _FD_ZETA = 1e-7, 1e-7
 
@@ -218,6 +219,9 @@ class _Band:
 
     def _response(self, g, omega, zeta):
         """Modal response at the response rate, taken at the output rate."""
+        # the optimiser may try any value: keep it to an oscillator (positive frequency,
+        # under-critical damping); the fit's optimum lies well inside
+        omega, zeta = max(omega, 1e-6), min(max(zeta, -ZETA_LIMIT), ZETA_LIMIT)
         return modal_response(g, omega, zeta, self.dt)[..., ::self.p]
 
     def predict(self, theta: np.ndarray) -> np.ndarray:
