@@ -135,8 +135,8 @@ def test_synthetic_record_is_recovered(records):
 
 
 def test_synthetic_record_at_the_default_rate(records):
-    # the default rates (integration at 8, fit at 4 samples per upper band edge): the
-    # forcing's cubic interpolation (~3e-4 at the band edge), its anti-aliasing and the
+    # the default rates (integration at 7, fit at 3 or more samples per upper band edge):
+    # the forcing's cubic interpolation (~1e-3 at the band edge), its anti-aliasing and the
     # decimation together are budgeted at 3e-3 in frequency, damping and shape, a third
     # of the 1 % frequency target
     err = _errors(records, 0.995, search=0.005)

@@ -13,7 +13,7 @@ the loaded one (the coupled system's).
 Each mode is fitted in its own band, between the geometric means of its frequency and its
 neighbours' (the top edge a quarter of the last ratio above the top mode; the same
 zero-phase gain on the model and the measurement, so the edges bias nothing). The
-oscillator is integrated at about eight samples per upper band edge (the forcing low-passed
+oscillator is integrated at seven or more samples per upper band edge (the forcing low-passed
 first) and compared at three or more; one fit models one mode, so another mode's forced
 response inside the band (to the vehicle's dynamic forces) is left in the residual.
 On a rough road (``cancel_road``) the fitted signal is the front wheel minus the rear one
@@ -61,8 +61,8 @@ __all__ = ['band_edges_hz', 'basis_size', 'fit_modes', 'ModeFit', 'shape_at', 'W
 #: what folds into the band is attenuated 1e-3 or more)
 RATE_PER_EDGE = 3.0
 #: Rate of the modal integration, in upper band edges: the forcing's cubic interpolation
-#: is then within ~3e-4 up to the band edge (its error grows as (w dt)^4)
-RESPONSE_RATE = 8.0
+#: is then within ~1e-3 up to the band edge (its error grows as (w dt)^4)
+RESPONSE_RATE = 7.0
 #: Low-pass of the forcing before decimation, in upper band edges (what it removes drives
 #: the mode far from resonance: its response lies outside the band)
 FORCING_EDGE = 1.25
