@@ -191,11 +191,14 @@ def estimate_two_axle(streams: WheelStreams, vehicle: Any, *,
     positions_m : array_like, optional
         Chainages of the shape samples, m (default 21 nodes from 0 to L).
     method : str
-        One of :data:`METHODS`: ``residual_ls`` uses both wheels (the road cancels), the
+        One of :data:`METHODS`: ``residual_ls`` uses both wheels (the road cancels),
+        ``model`` fits the bridge model to both wheels (module notes; its shapes'
+        ``amplitudes`` are ``|psi|``, kg^-1/2, and ``frequencies_hz`` the unloaded ones), the
         others the front wheel's contact signal.
     identify : {'front', 'residual'} or None
         Identify the coupled frequencies first, on the front wheel's contact signal or on
-        the residual of the two wheels (road cancelled); None: use ``frequencies_hz``.
+        the residual of the two wheels (road cancelled); None: use ``frequencies_hz``
+        (for ``model``: as the loaded frequencies that start the fit).
     search : float
         ``method='model'``: relative half-width of the unloaded frequency's search around
         the loaded one (:func:`~.model_fit.fit_modes`).
