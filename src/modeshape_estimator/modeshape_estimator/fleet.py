@@ -12,6 +12,11 @@ outcome with ``error`` set instead of stopping the batch, so the run reports it 
 error document beside the other results. Outcomes come back in the order of the bags,
 so a parallel run gives the serial run's table and documents.
 
+A two-axle test vehicle (the bag's scenario's ``vehicle:`` block, or ``vehicle`` of the
+options: a YAML file holding one) whose accelerometers are all in the bag is estimated from
+all of them with its model (:mod:`~modeshape_estimator.vehicles.from_record`); with a
+topic missing, each passage gets the single-sensor estimate and a warning naming it.
+
 For a many-passage combination (``each=False``) on a cluster the complete passages stay
 where their bag was read: each outcome carries a
 :class:`~modeshape_estimator.multipass.RemotePassage` per passage (the future of the
@@ -20,6 +25,7 @@ outcome held there, the passage's position in it and a small summary), and
 that only small partial results, never the samples, come back to the client.
 """
 import dataclasses
+from pathlib import Path
 from typing import Any, List, NamedTuple, Optional, Sequence, Tuple
 
 from driveby_common import drive_bag
@@ -52,6 +58,9 @@ class ReplayOptions:
         Shape estimation method (None: the configuration's).
     imu_topic, odom_topic : str
         Topics of the drive.
+    vehicle : str or None
+        A YAML file with the test vehicle's ``vehicle:`` block (or the block itself), in
+        place of the bag's scenario's (None: the scenario's, if any).
 
     """
 
@@ -60,11 +69,12 @@ class ReplayOptions:
     method: Optional[str] = None
     imu_topic: str = drive_bag.IMU_TOPIC
     odom_topic: str = drive_bag.ODOM_TOPIC
+    vehicle: Optional[str] = None
 
     @classmethod
     def from_args(cls, args: Any) -> 'ReplayOptions':
         """Return the options named like the fields of ``args`` (an argparse namespace)."""
-        return cls(**{f.name: getattr(args, f.name) for f in dataclasses.fields(cls)})
+        return cls(**{f.name: getattr(args, f.name, f.default) for f in dataclasses.fields(cls)})
 
 
 class BagOutcome(NamedTuple):
@@ -166,7 +176,55 @@ def _bag_config(rec, path, args, config):
     if args.method is not None and args.method != config.method:
         config = _with_method(config, args.method, scenario, path)
     reference, ref_name = _reference(args.reference, scenario, length_m, config.modes, path)
-    return length_m, config, reference, ref_name
+    return scenario, length_m, config, reference, ref_name
+
+
+def _vehicle_file(name):
+    """The vehicle model of a ``--vehicle`` file (a ``vehicle:`` block or a scenario)."""
+    from bridge_sim.errors import BridgeSimError
+    from bridge_sim.vehicles import vehicle_from_dict
+    try:
+        data = yaml.safe_load(Path(name).read_text())
+    except OSError as exc:
+        msg = f'--vehicle {name}: {exc.strerror or exc}'
+        raise ReplayError(msg) from None
+    except yaml.YAMLError as exc:
+        msg = f'--vehicle {name}: YAML does not parse ({str(exc).splitlines()[0]})'
+        raise ReplayError(msg) from None
+    if isinstance(data, dict) and isinstance(data.get('vehicle'), dict):
+        data = data['vehicle']
+    if not isinstance(data, dict):
+        msg = f'--vehicle {name}: expected a mapping (a vehicle: block or a scenario)'
+        raise ReplayError(msg)
+    try:
+        return vehicle_from_dict(data)
+    except BridgeSimError as exc:
+        msg = f'--vehicle {name}: {exc}'
+        raise ReplayError(msg) from None
+
+
+def _two_axle_setup(scenario, args):
+    """(setup of the two-axle vehicle or None, note for a --vehicle that is not one)."""
+    from .vehicles.from_record import two_axle_sensors
+    name = getattr(args, 'vehicle', None)
+    vehicle = (_vehicle_file(name) if name is not None else
+               scenario.vehicle if scenario is not None else None)
+    g = float(scenario.gravity_m_s2) if scenario is not None else 9.81
+    setup = None if vehicle is None else two_axle_sensors(vehicle, gravity_m_s2=g)
+    note = (f'--vehicle {name}: not a two-axle vehicle with named accelerometers; '
+            f'single-sensor estimate' if name is not None and setup is None else None)
+    return setup, note
+
+
+def _estimator(rec, scenario, args, config, reference):
+    """(function of a passage giving its EstimationResult, note or None) of one bag."""
+    from .pipeline import estimate
+    setup, note = _two_axle_setup(scenario, args)
+    if setup is None:
+        return (lambda p: estimate(p, config, reference)), note
+    from .vehicles.from_record import passage_estimate
+
+    return (lambda p: passage_estimate(p, rec.imu_streams, setup, config, reference)), note
 
 
 def replay_bag(path: Any, args: Any, config: Any, *,
@@ -197,15 +255,15 @@ def replay_bag(path: Any, args: Any, config: Any, *,
 
     """
     from .passage import extract_passages
-    from .pipeline import estimate
     rec = drive_bag.read_drive(path, imu_topic=args.imu_topic, odom_topic=args.odom_topic)
-    length_m, config, reference, ref_name = _bag_config(rec, path, args, config)
+    scenario, length_m, config, reference, ref_name = _bag_config(rec, path, args, config)
+    estimate, note = _estimator(rec, scenario, args, config, reference)
     passages = extract_passages(rec.imu_t_ns, rec.imu_f, rec.odom_t_ns, rec.odom_x_m,
                                 rec.odom_v_m_s, bridge_length_m=length_m,
                                 config=config.passage, source=str(path))
     notes = [f'{path}: {rec.imu_t_ns.size} Imu samples at {rec.imu_rate_hz:.6g} Hz, '
              f'{rec.odom_t_ns.size} odometry, bridge {length_m:g} m, reference: {ref_name}']
-    notes += [f'{path}: {w}' for w in rec.warnings]
+    notes += [f'{path}: {w}' for w in [*rec.warnings, *([note] if note else [])]]
     rows, results, complete = [], [], []
     for p in passages:
         if not p.ok:
@@ -216,7 +274,7 @@ def replay_bag(path: Any, args: Any, config: Any, *,
         if not each:
             continue
         try:
-            result = estimate(p, config, reference)
+            result = estimate(p)
         except EstimatorError as exc:
             rows.append((str(path), p.index, None, None, None, None, None,
                          f'not estimated: {exc}'))

@@ -7,7 +7,10 @@ crossing of the bridge in it is cut with
 :func:`~modeshape_estimator.pipeline.estimate` - the same core the live node runs. The
 bridge length and the reference modes come from the ``/bridge_sim/scenario`` message a
 simulated drive carries, unless flags say otherwise; a field recording needs
-``--bridge-length``.
+``--bridge-length``. A two-axle vehicle (the scenario's or ``--vehicle FILE.yaml``) whose
+accelerometers are all recorded is estimated from all of them with its model
+(:mod:`~modeshape_estimator.vehicles.from_record`); the main ``--imu-topic`` (one of them)
+gives the passage cut.
 
 Many bags (a fleet folder, a glob) are replayed by :mod:`modeshape_estimator.fleet`, one
 task per bag: serially, on a local Dask cluster (``--workers N``) or on an existing one
@@ -65,6 +68,11 @@ def build_parser():
                         'band-pass + Hilbert envelope); the contact methods take the '
                         "vehicle from the bag's scenario or from --config "
                         '(vehicle_mass_kg, vehicle_stiffness_n_m)')
+    parser.add_argument('--vehicle', metavar='FILE.yaml',
+                        help="the test vehicle (a scenario's vehicle: block, or a scenario); "
+                        "default: the bag's scenario's. A two_axle vehicle whose "
+                        'accelerometers are all in the bag is estimated from all of them '
+                        'with its model (loaded and unloaded frequencies)')
     parser.add_argument('--combine', action='store_true',
                         help='combine all complete passages of all bags into one many-passage '
                         'estimate (multipass.combine_passages: a damped bridge kept vibrating '
@@ -240,6 +248,9 @@ def _write_outputs(args, results, rows=(), failed=()):
 def _check_args(args):
     if args.bridge_length is not None and not args.bridge_length > 0:
         msg = f'--bridge-length={args.bridge_length} must be > 0 (metres)'
+        raise ReplayError(msg)
+    if args.vehicle is not None and not Path(args.vehicle).is_file():
+        msg = f'--vehicle {args.vehicle}: no such file (give a YAML file with a vehicle: block)'
         raise ReplayError(msg)
     if args.workers is not None and args.workers < 1:
         msg = f'--workers={args.workers} must be >= 1 (worker processes)'

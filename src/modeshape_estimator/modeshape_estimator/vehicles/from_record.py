@@ -1,0 +1,338 @@
+"""
+A recorded drive of a two-axle vehicle: its accelerometer streams to a passage's estimate.
+
+``replay`` cuts each crossing from one accelerometer stream (the main one) and the
+odometry, as for any vehicle; for a two-axle vehicle whose every accelerometer was recorded
+(``/vehicle/NAME/imu``, names, mounts and positions from the vehicle's ``accelerometers``),
+this module builds the :class:`~.two_axle.WheelStreams` of that crossing and replaces the
+single-sensor result by the model-based estimate of :func:`~.two_axle.estimate_two_axle`
+(``method='model'``):
+
+* clock: the passage's (uniform, IMU delay removed); every stream is interpolated onto it
+  (linearly: the streams of one vehicle share their stamps, so this is a copy when they do);
+* vertical: each three-axis stream is projected on its own measured gravity direction
+  (:func:`~modeshape_estimator.passage.checks.vertical_from_gravity`, as the passage code
+  does for the main stream), then gravity (the scenario's, 9.81 m/s^2 without one) is
+  subtracted;
+* chainage: the odometry's, interpolated by the passage, is the front wheel's; the rear
+  wheel is a wheelbase behind it.
+
+The fit starts from the paper's pipeline run on the front wheel's contact acceleration
+(:func:`start_result`: the coupled frequencies, mode numbers, grid and reference shapes).
+Each mode's ``frequency_hz`` is then the loaded frequency (what the contact signal's
+spectrum shows), ``unloaded_frequency_hz`` the fitted bridge alone, ``shape`` the fitted
+shape, ``envelope`` its ``|psi|`` (kg^-1/2), ``band_hz`` the fitted band, MACs against the
+reference, ``trusted`` / ``trust`` the fit's figures (:data:`FIT_TRUST`); the spectral
+fields (peak, SNR, amplitude, half-energy ratio, support level) stay those of the start.
+No rclpy here, and no bridge_sim: the vehicle is the model object given.
+"""
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, Mapping, NamedTuple, Optional, Sequence
+
+import numpy as np
+
+from driveby_common.bag.topics import accelerometer_topic
+
+from ..passage import Passage
+from ..passage.checks import vertical_from_gravity
+from ..errors import EstimatorError
+from ..passage.record import Direction, NS
+from ..reference import mac, paper_mac
+from ..pipeline import BASELINE_METHOD, estimate
+from ..result import EstimationResult
+from .contact import as_two_axle
+from .two_axle import contact_passage, estimate_two_axle, WheelStreams
+
+__all__ = ['FIT_TRUST', 'model_result', 'passage_estimate', 'SensorTopic', 'start_result', 'two_axle_sensors', 'TwoAxleSetup',
+           'wheel_streams']
+
+#: Limits of a trusted fitted mode: relative residual in its band, condition number of
+#: the scaled Jacobian, frequency standard error as a fraction of the frequency
+FIT_TRUST = {'residual': 0.5, 'condition': 1e4, 'frequency_std': 0.01}
+
+
+class SensorTopic(NamedTuple):
+    """One accelerometer of the vehicle and its topic."""
+
+    name: str
+    topic: str
+    mount: str                      # 'body' or 'axle'
+    position_m: Optional[float]     # body: ahead of the centre of gravity, m
+    axle: Optional[int]             # axle: its index (0 front)
+
+
+class TwoAxleSetup(NamedTuple):
+    """A two-axle vehicle model and the topics of its accelerometers."""
+
+    vehicle: Any
+    sensors: tuple                  # of SensorTopic
+    gravity_m_s2: float
+
+    @property
+    def topics(self) -> tuple:
+        """Topics of every accelerometer, in the vehicle's order."""
+        return tuple(s.topic for s in self.sensors)
+
+    def missing(self, streams: Mapping[str, Any]) -> tuple:
+        """Return the topics of ``streams`` (a record's ``imu_streams``) that are absent."""
+        return tuple(t for t in self.topics if t not in streams)
+
+
+def two_axle_sensors(vehicle: Any, *, gravity_m_s2: float = 9.81) -> Optional[TwoAxleSetup]:
+    """
+    Return the setup of a two-axle vehicle model, or None for another vehicle.
+
+    Parameters
+    ----------
+    vehicle : VehicleModel-like
+        A ``bridge_sim`` vehicle (``model_name``, ``axles``, ``accelerometers``).
+    gravity_m_s2 : float
+        Gravity of the drive, m/s^2 (subtracted from the vertical specific force).
+
+    Returns
+    -------
+    TwoAxleSetup or None
+        None unless the model is ``two_axle`` with two axles and named accelerometers
+        (without them the vehicle has the single sensor of any vehicle).
+
+    """
+    if getattr(vehicle, 'model_name', None) != 'two_axle':
+        return None
+    specs = tuple(getattr(vehicle, 'accelerometers', ()) or ())
+    if len(getattr(vehicle, 'axles', ())) != 2 or not specs:
+        return None
+    sensors = tuple(SensorTopic(s.name, accelerometer_topic(s.name), s.on,
+                                float(s.position_m) if s.on == 'body' else None,
+                                int(s.axle) if s.on == 'axle' else None) for s in specs)
+    return TwoAxleSetup(vehicle, sensors, float(gravity_m_s2))
+
+
+def _vertical_on(stream: Any, t_ns: np.ndarray, delay_ns: int, g: float) -> np.ndarray:
+    """Vertical acceleration (gravity removed) of one ImuStream at the stamps ``t_ns``."""
+    f = np.asarray(stream.f_m_s2, dtype=np.float64)
+    up = vertical_from_gravity(f).values if f.ndim == 2 else f
+    t = np.asarray(stream.t_ns, dtype=np.int64) - delay_ns
+    return np.interp(t_ns, t.astype(np.float64), up) - g
+
+
+def wheel_streams(passage: Passage, streams: Mapping[str, Any], setup: TwoAxleSetup, *,
+                  imu_delay_s: float = 0.0) -> WheelStreams:
+    """
+    Return the :class:`WheelStreams` of one forward passage (module notes).
+
+    Parameters
+    ----------
+    passage : Passage
+        A complete forward crossing cut from the main stream and the odometry.
+    streams : mapping of str to ImuStream
+        The record's ``imu_streams`` (every topic of ``setup`` present).
+    setup : TwoAxleSetup
+        The vehicle and its accelerometers.
+    imu_delay_s : float
+        Delay of the data behind its stamps, s (the passage cutter's ``imu_delay_s``).
+
+    Returns
+    -------
+    WheelStreams
+
+    Raises
+    ------
+    KeyError
+        If a topic of ``setup`` is not in ``streams`` (check :meth:`TwoAxleSetup.missing`).
+
+    """
+    n = passage.accel_m_s2.shape[0]
+    t_ns = passage.t0_ns + np.arange(n) * (NS / passage.fs_hz)
+    delay_ns = int(round(imu_delay_s * NS))
+    g = setup.gravity_m_s2
+    body, pos, axle = [], [], {}
+    for s in setup.sensors:
+        acc = _vertical_on(streams[s.topic], t_ns, delay_ns, g)
+        if s.mount == 'body':
+            body.append(acc)
+            pos.append(s.position_m)
+        else:
+            axle[s.axle] = acc
+    v = as_two_axle(setup.vehicle)
+    front = np.asarray(passage.chainage_m, dtype=np.float64)
+    wheelbase = v.axles[0].position_m - v.axles[1].position_m
+    return WheelStreams(float(passage.fs_hz),
+                        np.stack(body, axis=1) if body else np.zeros((n, 0)), tuple(pos),
+                        np.stack([axle[0], axle[1]], axis=1) if sorted(axle) == [0, 1]
+                        else None,
+                        np.stack([front, front - wheelbase], axis=1),
+                        np.asarray(passage.speed_m_s, dtype=np.float64),
+                        float(passage.bridge_length_m))
+
+
+def _fit_trust(fit: Any) -> dict:
+    """The fit's figures of one mode as the result's ``trust`` mapping."""
+    ok = (fit.residual < FIT_TRUST['residual'] and fit.condition < FIT_TRUST['condition']
+          and fit.frequency_std_hz < FIT_TRUST['frequency_std'] * fit.frequency_hz)
+    reason = ('model fit: residual, condition and frequency error within limits' if ok else
+              f'model fit: residual {fit.residual:.3g} (< {FIT_TRUST["residual"]}), '
+              f'condition {fit.condition:.3g} (< {FIT_TRUST["condition"]:g}) or frequency '
+              f'error {fit.frequency_std_hz:.3g} Hz (< {FIT_TRUST["frequency_std"]:g} f) '
+              f'out of limits')
+
+    def f(x):
+        return float(x) if np.isfinite(x) else None
+    return {'trusted': bool(ok), 'reason': reason, 'residual': f(fit.residual),
+            'condition': f(fit.condition), 'frequency_std_hz': f(fit.frequency_std_hz),
+            'damping_ratio': f(fit.damping_ratio)}
+
+
+def model_result(baseline: EstimationResult, streams: WheelStreams, setup: TwoAxleSetup,
+                 *, frequencies_hz: Optional[Sequence[float]] = None) -> EstimationResult:
+    """
+    Replace the modes of a single-sensor result by the two-axle model-based estimate.
+
+    Parameters
+    ----------
+    baseline : EstimationResult
+        The single-sensor estimate of the same passage (its frequencies start the fit, its
+        grid, mode numbers and reference shapes are kept).
+    streams : WheelStreams
+        The passage's accelerometers (:func:`wheel_streams`).
+    setup : TwoAxleSetup
+        The vehicle and its accelerometers.
+    frequencies_hz : sequence of float, optional
+        Coarse frequencies, Hz, one per mode of ``baseline`` (default: its frequencies).
+
+    Returns
+    -------
+    EstimationResult
+        Modes as in the module notes; a warning line names the estimate.
+
+    Raises
+    ------
+    EstimatorError
+        If the fit cannot be made (:func:`~.two_axle.estimate_two_axle`).
+
+    """
+    if not baseline.modes:
+        return baseline
+    given = (frequencies_hz if frequencies_hz is not None
+             else [m.frequency_hz for m in baseline.modes])
+    pos = np.asarray(baseline.modes[0].positions_m, dtype=np.float64)
+    est = estimate_two_axle(streams, setup.vehicle, frequencies_hz=given, positions_m=pos,
+                            method='model', gravity_m_s2=setup.gravity_m_s2)
+    modes = []
+    for k, m in enumerate(baseline.modes):
+        fit = est.fits[k]
+        shape = np.asarray(est.shapes.shapes[k], dtype=np.float64)
+        trust = _fit_trust(fit)
+        upd = dict(frequency_hz=float(fit.loaded_frequency_hz),
+                   unloaded_frequency_hz=float(fit.frequency_hz),
+                   frequency_shift_hz=float(fit.loaded_frequency_hz - fit.frequency_hz),
+                   shape=tuple(float(v) for v in shape),
+                   envelope=tuple(float(v) for v in est.shapes.amplitudes[k]),
+                   band_hz=tuple(float(b) for b in fit.band_hz),
+                   trusted=trust['trusted'], trust=trust)
+        if m.reference_shape is not None:
+            ref = np.asarray(m.reference_shape, dtype=np.float64)
+            upd.update(mac=mac(shape, ref), paper_mac=paper_mac(shape, ref))
+        modes.append(dataclasses.replace(m, **upd))
+    note = (f'two-axle model-based estimate from {len(setup.sensors)} accelerometers '
+            f'({", ".join(setup.topics)}): frequency_hz loaded, unloaded_frequency_hz the '
+            f'bridge alone, envelope |psi| in kg^-1/2')
+    return dataclasses.replace(baseline, modes=tuple(modes),
+                               warnings=tuple(baseline.warnings) + (note,))
+
+
+def _noted(result: EstimationResult, note: str) -> EstimationResult:
+    return dataclasses.replace(result, warnings=tuple(result.warnings) + (note,))
+
+
+def start_result(passage: Passage, streams: WheelStreams, setup: TwoAxleSetup, config: Any,
+                 reference: Any) -> EstimationResult:
+    """
+    Return the paper's pipeline on the passage with the front wheel's contact acceleration.
+
+    The vehicle's own modes removed (:func:`~.two_axle.contact_passage`), the pipeline finds
+    the coupled bridge frequencies that start the model fit. Only its frequencies, the
+    passage's summary, the grid and the reference shapes are kept, so the steps that
+    concern its own shapes are off (``support_check``, ``amplitude_steps``: on the short
+    margins of a crossing the support check rejects true bridge peaks of a contact signal).
+    Its warnings are marked as those of this start.
+
+    Parameters
+    ----------
+    passage : Passage
+        The crossing cut from the main stream.
+    streams : WheelStreams
+        Its accelerometers (:func:`wheel_streams`).
+    setup : TwoAxleSetup
+        The vehicle and its accelerometers.
+    config : EstimatorConfig
+        Estimator parameters.
+    reference : ReferenceModes or None
+        Reference shapes for MAC.
+
+    Returns
+    -------
+    EstimationResult
+
+    Raises
+    ------
+    EstimatorError
+        As :func:`~modeshape_estimator.pipeline.estimate`.
+
+    """
+    _, u = contact_passage(streams, setup.vehicle, 0.4 * streams.fs_hz)
+    cfg = dataclasses.replace(config, support_check=False, amplitude_steps=False,
+                              method=BASELINE_METHOD)
+    result = estimate(dataclasses.replace(passage, accel_m_s2=u[:, 0]), cfg, reference)
+    marked = tuple(f'start frequencies (paper pipeline on the front wheel\'s contact '
+                   f'signal): {w}' for w in result.warnings)
+    return dataclasses.replace(result, warnings=marked)
+
+
+def passage_estimate(passage: Passage, streams: Mapping[str, Any], setup: TwoAxleSetup,
+                     config: Any, reference: Any) -> EstimationResult:
+    """
+    Return the two-axle estimate of a passage, or the single-sensor one with a warning.
+
+    Parameters
+    ----------
+    passage : Passage
+        The complete crossing cut from the main stream.
+    streams : mapping of str to ImuStream
+        The record's ``imu_streams``.
+    setup : TwoAxleSetup
+        The vehicle and its accelerometers.
+    config : EstimatorConfig
+        Estimator parameters (``passage.imu_delay_s`` shifts every stream as the main one).
+    reference : ReferenceModes or None
+        Reference shapes for MAC.
+
+    Returns
+    -------
+    EstimationResult
+        :func:`model_result` of :func:`start_result`; the single-sensor estimate
+        (:func:`~modeshape_estimator.pipeline.estimate`) with a warning when topics are
+        missing, the crossing runs backwards or the two-axle estimate fails.
+
+    Raises
+    ------
+    EstimatorError
+        As :func:`~modeshape_estimator.pipeline.estimate`, when the fall-back is taken.
+
+    """
+    def single(note):
+        return _noted(estimate(passage, config, reference), f'{note}: single-sensor estimate')
+
+    missing = setup.missing(streams)
+    if missing:
+        return single(f'two-axle vehicle without the accelerometer topic(s) '
+                      f'{", ".join(missing)} in the bag')
+    if passage.direction != Direction.FORWARD:
+        return single(f'two-axle estimate needs a forward crossing (this one is '
+                      f'{passage.direction})')
+    try:
+        ws = wheel_streams(passage, streams, setup, imu_delay_s=config.passage.imu_delay_s)
+        return model_result(start_result(passage, ws, setup, config, reference), ws, setup)
+    except EstimatorError as exc:
+        return single(f'two-axle estimate failed ({exc})')

@@ -1,0 +1,128 @@
+"""
+``replay`` of two-axle drives: every accelerometer and the vehicle model, or a fall-back.
+
+Simulated drives of the paper's bridge (30 m, FE reference at 21 nodes) by the 12 t truck
+and the 2.3 t van at 8 m/s, ideal sensors, all four accelerometers recorded. Targets (those
+of the library estimate, ``tests/test_vehicles_model.py``): Eq. 39 MAC >= 0.99 per mode
+against the FE modes and the unloaded frequency within 1 % of the FE one. The truck weighs
+0.8 of the deck's modal mass, so its loaded mode 1 lies more than 2 % above the FE one (a
+first-order estimate from its apparent mass gives ~5 %). A bag without one of the streams
+gets exactly the single-sensor estimate of the same passage, with a warning naming the
+missing topic.
+"""
+import dataclasses
+import io
+import json
+
+from bridge_sim import simulate_cli
+from bridge_sim.scenario import load_scenario
+from driveby_common import drive_bag
+from modeshape_estimator import replay_cli
+from modeshape_estimator.passage import extract_passages
+from modeshape_estimator.pipeline import estimate, EstimatorConfig
+from modeshape_estimator.reference import fe_reference, paper_mac
+import numpy as np
+import pytest
+import yaml
+
+MAIN = '/vehicle/body_front/imu'
+NOTE = 'two-axle model-based estimate from 4 accelerometers'
+
+
+def _replay(*argv):
+    out, err = io.StringIO(), io.StringIO()
+    code = replay_cli.main([str(a) for a in argv], stdout=out, stderr=err)
+    return code, out.getvalue(), err.getvalue()
+
+
+def _write(folder, scenario, *, drop=(), scenario_yaml=None):
+    sensor = simulate_cli.load_sensor('ideal')
+    drive = simulate_cli.simulate_drive(scenario, sensor)
+    kept = tuple(s for s in drive.streams if s.name not in drop)
+    return simulate_cli.write_drive(folder, dataclasses.replace(drive, streams=kept),
+                                    scenario_yaml or scenario.to_yaml(), sensor)
+
+
+@pytest.fixture(scope='module', params=['truck_8ms', 'van_8ms'])
+def replayed(request, tmp_path_factory):
+    tmp = tmp_path_factory.mktemp(request.param)
+    scenario = load_scenario(request.param)
+    bag = _write(tmp / 'bag', scenario)
+    code, out, err = _replay(bag, '--imu-topic', MAIN, '--json', tmp / 'r.json')
+    return request.param, scenario, code, out, err, json.loads((tmp / 'r.json').read_text())
+
+
+def test_every_accelerometer_gives_the_fe_shapes_and_unloaded_frequencies(replayed):
+    name, scenario, code, out, err, doc = replayed
+    assert code == 0, err
+    fe = fe_reference(scenario, 3)
+    assert [m['mode'] for m in doc['modes']] == [1, 2, 3]
+    for m in doc['modes']:
+        k = m['mode']
+        truth = fe.shapes_at(np.asarray(m['positions_m']))[k - 1]
+        assert paper_mac(np.asarray(m['shape']), truth) >= 0.99, (name, k)
+        assert m['paper_mac'] >= 0.99, (name, k)
+        f_fe = fe.frequency_hz(k)
+        assert abs(m['unloaded_frequency_hz'] / f_fe - 1.0) < 0.01, (name, k)
+        assert m['frequency_shift_hz'] == pytest.approx(
+            m['frequency_hz'] - m['unloaded_frequency_hz'])
+    if name.startswith('truck'):
+        assert doc['modes'][0]['frequency_hz'] / fe.frequency_hz(1) - 1.0 > 0.02
+
+
+def test_the_estimate_says_what_it_used(replayed):
+    _, _, _, out, _, doc = replayed
+    assert any(w.startswith(NOTE) for w in doc['warnings'])
+    assert NOTE in out
+    for m in doc['modes']:
+        assert m['trust']['residual'] < 1.0 and m['trusted'] is True
+
+
+def test_a_missing_stream_falls_back_to_the_single_sensor_estimate(tmp_path):
+    scenario = load_scenario('truck_8ms')
+    bag = _write(tmp_path / 'bag', scenario, drop=('axle_rear',))
+    code, out, err = _replay(bag, '--imu-topic', MAIN, '--json', tmp_path / 'r.json')
+    assert code == 0, err
+    doc = json.loads((tmp_path / 'r.json').read_text())
+    assert NOTE not in out
+    assert any('/vehicle/axle_rear/imu' in w and 'single-sensor estimate' in w
+               for w in doc['warnings'])
+    rec = drive_bag.read_drive(bag, imu_topic=MAIN)
+    config = EstimatorConfig()
+    (passage,) = extract_passages(rec.imu_t_ns, rec.imu_f, rec.odom_t_ns, rec.odom_x_m,
+                                  rec.odom_v_m_s, bridge_length_m=30.0,
+                                  config=config.passage, source=str(bag))
+    alone = estimate(passage, config, fe_reference(scenario, 3)).to_dict()
+    assert json.loads(json.dumps(alone['modes'])) == doc['modes']
+    assert doc['warnings'][:-1] == alone['warnings']
+
+
+def test_vehicle_file_replaces_the_scenario_vehicle(tmp_path):
+    # the bag's scenario names the paper's sprung mass; --vehicle gives the van that drove
+    van = load_scenario('van_8ms')
+    text = yaml.safe_load(van.to_yaml())
+    file = tmp_path / 'van.yaml'
+    file.write_text(yaml.safe_dump({'vehicle': text['vehicle']}))
+    text['vehicle'] = yaml.safe_load(load_scenario('paper_8ms').to_yaml())['vehicle']
+    bag = _write(tmp_path / 'bag', van, scenario_yaml=yaml.safe_dump(text))
+    code, out, err = _replay(bag, '--imu-topic', MAIN)
+    assert code == 0 and NOTE not in out, err
+    code, out, err = _replay(bag, '--imu-topic', MAIN, '--vehicle', file, '--json',
+                             tmp_path / 'r.json')
+    assert code == 0 and NOTE in out, err
+    fe = fe_reference(van, 3)
+    for m in json.loads((tmp_path / 'r.json').read_text())['modes']:
+        assert abs(m['unloaded_frequency_hz'] / fe.frequency_hz(m['mode']) - 1.0) < 0.01
+
+
+@pytest.mark.parametrize('content, says', [(None, 'no such file'),
+                                           ('[1, 2]', 'expected a mapping'),
+                                           ('model: rocket', 'not a known vehicle model')])
+def test_a_bad_vehicle_file_is_one_line(tmp_path, content, says):
+    file = tmp_path / 'v.yaml'
+    if content is not None:
+        file.write_text(content)
+    bag = _write(tmp_path / 'bag', load_scenario('van_8ms'))
+    code, out, err = _replay(bag, '--imu-topic', MAIN, '--vehicle', file)
+    assert code == 2
+    assert says in err and len(err.strip().splitlines()) == 1, err
