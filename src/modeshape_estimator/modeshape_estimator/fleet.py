@@ -180,7 +180,7 @@ def _bag_config(rec, path, args, config):
 
 
 def _vehicle_file(name):
-    """The vehicle model of a ``--vehicle`` file (a ``vehicle:`` block or a scenario)."""
+    """Return the vehicle model of a ``--vehicle`` file (a ``vehicle:`` block or a scenario)."""
     from bridge_sim.errors import BridgeSimError
     from bridge_sim.vehicles import vehicle_from_dict
     try:
@@ -204,7 +204,7 @@ def _vehicle_file(name):
 
 
 def _two_axle_setup(scenario, args):
-    """(setup of the two-axle vehicle or None, note for a --vehicle that is not one)."""
+    """Return (two-axle setup or None, note for a ``--vehicle`` that is not one)."""
     from .vehicles.from_record import two_axle_sensors
     name = getattr(args, 'vehicle', None)
     vehicle = (_vehicle_file(name) if name is not None else
@@ -217,7 +217,7 @@ def _two_axle_setup(scenario, args):
 
 
 def _estimator(rec, scenario, args, config, reference):
-    """(function of a passage giving its EstimationResult, note or None) of one bag."""
+    """Return (passage -> EstimationResult function, note or None) of one bag."""
     from .pipeline import estimate
     setup, note = _two_axle_setup(scenario, args)
     if setup is None:

@@ -45,8 +45,8 @@ from ..result import EstimationResult
 from .contact import as_two_axle
 from .two_axle import contact_passage, estimate_two_axle, WheelStreams
 
-__all__ = ['FIT_TRUST', 'model_result', 'passage_estimate', 'SensorTopic', 'start_result', 'two_axle_sensors', 'TwoAxleSetup',
-           'wheel_streams']
+__all__ = ['FIT_TRUST', 'model_result', 'passage_estimate', 'SensorTopic', 'start_result',
+           'two_axle_sensors', 'TwoAxleSetup', 'wheel_streams']
 
 #: Limits of a trusted fitted mode: relative residual in its band, condition number of
 #: the scaled Jacobian, frequency standard error as a fraction of the frequency
@@ -168,7 +168,7 @@ def wheel_streams(passage: Passage, streams: Mapping[str, Any], setup: TwoAxleSe
 
 
 def _fit_trust(fit: Any) -> dict:
-    """The fit's figures of one mode as the result's ``trust`` mapping."""
+    """Return the fit's figures of one mode as the result's ``trust`` mapping."""
     ok = (fit.residual < FIT_TRUST['residual'] and fit.condition < FIT_TRUST['condition']
           and fit.frequency_std_hz < FIT_TRUST['frequency_std'] * fit.frequency_hz)
     reason = ('model fit: residual, condition and frequency error within limits' if ok else
