@@ -179,18 +179,43 @@ def _bag_config(rec, path, args, config):
     return scenario, length_m, config, reference, ref_name
 
 
+def read_yaml(option: str, path: Any) -> Any:
+    """
+    Return the contents of the YAML file given with a command-line option.
+
+    Parameters
+    ----------
+    option : str
+        The option (``'--config'``), named in the messages.
+    path : path-like
+        The file.
+
+    Returns
+    -------
+    object
+        The parsed document (None for an empty file).
+
+    Raises
+    ------
+    ReplayError
+        If the file cannot be read or is not YAML.
+
+    """
+    try:
+        return yaml.safe_load(Path(path).read_text())
+    except OSError as exc:
+        msg = f'{option} {path}: {exc.strerror or exc}'
+        raise ReplayError(msg) from None
+    except yaml.YAMLError as exc:
+        msg = f'{option} {path}: YAML does not parse ({str(exc).splitlines()[0]})'
+        raise ReplayError(msg) from None
+
+
 def _vehicle_file(name):
     """Return the vehicle model of a ``--vehicle`` file (a ``vehicle:`` block or a scenario)."""
     from bridge_sim.errors import BridgeSimError
     from bridge_sim.vehicles import vehicle_from_dict
-    try:
-        data = yaml.safe_load(Path(name).read_text())
-    except OSError as exc:
-        msg = f'--vehicle {name}: {exc.strerror or exc}'
-        raise ReplayError(msg) from None
-    except yaml.YAMLError as exc:
-        msg = f'--vehicle {name}: YAML does not parse ({str(exc).splitlines()[0]})'
-        raise ReplayError(msg) from None
+    data = read_yaml('--vehicle', name)
     if isinstance(data, dict) and isinstance(data.get('vehicle'), dict):
         data = data['vehicle']
     if not isinstance(data, dict):

@@ -33,10 +33,10 @@ import sys
 from driveby_common import drive_bag
 from driveby_common.engine import dask_client
 from driveby_common.errors import DrivebyError
-import yaml
 
 from .errors import EstimatorError
-from .fleet import REFERENCES, replay_bag, replay_fleet, ReplayError, ReplayOptions
+from .fleet import (read_yaml, REFERENCES, replay_bag, replay_fleet, ReplayError,
+                    ReplayOptions)
 from .pipeline import METHOD_CHOICES
 
 __all__ = ['build_parser', 'combine', 'expand_bags', 'format_table', 'main', 'replay_bag',
@@ -106,14 +106,7 @@ def _load_config(args):
     data = {}
     if args.config:
         path = Path(args.config)
-        try:
-            data = yaml.safe_load(path.read_text()) or {}
-        except OSError as exc:
-            msg = f'--config {path}: {exc.strerror or exc}'
-            raise ReplayError(msg) from None
-        except yaml.YAMLError as exc:
-            msg = f'--config {path}: YAML does not parse ({str(exc).splitlines()[0]})'
-            raise ReplayError(msg) from None
+        data = read_yaml('--config', path) or {}
         if not isinstance(data, dict):
             msg = f'--config {path}: expected a mapping'
             raise ReplayError(msg)
