@@ -126,3 +126,21 @@ def test_a_bad_vehicle_file_is_one_line(tmp_path, content, says):
     code, out, err = _replay(bag, '--imu-topic', MAIN, '--vehicle', file)
     assert code == 2
     assert says in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_a_stream_that_stops_early_falls_back_naming_it(tmp_path):
+    scenario = load_scenario('van_8ms')
+    sensor = simulate_cli.load_sensor('ideal')
+    drive = simulate_cli.simulate_drive(scenario, sensor)
+    half = drive.streams[3].imu_t_ns.size // 2       # axle_rear stops mid-way
+    cut = drive.streams[3]._replace(imu_t_ns=drive.streams[3].imu_t_ns[:half],
+                                    imu_f_m_s2=drive.streams[3].imu_f_m_s2[:half])
+    bag = simulate_cli.write_drive(tmp_path / 'bag', dataclasses.replace(
+        drive, streams=drive.streams[:3] + (cut,)), scenario.to_yaml(), sensor, truth=False)
+    code, out, err = _replay(bag, '--imu-topic', MAIN, '--json', tmp_path / 'r.json')
+    assert code == 0, err
+    doc = json.loads((tmp_path / 'r.json').read_text())
+    notes = [w for w in doc['warnings'] if 'two-axle estimate failed' in w]
+    assert NOTE not in out and len(notes) == 1, out
+    assert '/vehicle/axle_rear/imu leaves' in notes[0]
+    assert 'single-sensor estimate' in notes[0]

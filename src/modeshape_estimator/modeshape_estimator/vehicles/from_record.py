@@ -37,7 +37,7 @@ from driveby_common.bag.topics import accelerometer_topic
 
 from ..passage import Passage
 from ..passage.checks import vertical_from_gravity
-from ..errors import EstimatorError
+from ..errors import EstimatorError, PassageError
 from ..passage.record import Direction, NS
 from ..reference import mac, paper_mac
 from ..pipeline import BASELINE_METHOD, estimate
@@ -109,16 +109,27 @@ def two_axle_sensors(vehicle: Any, *, gravity_m_s2: float = 9.81) -> Optional[Tw
     return TwoAxleSetup(vehicle, sensors, float(gravity_m_s2))
 
 
-def _vertical_on(stream: Any, t_ns: np.ndarray, delay_ns: int, g: float) -> np.ndarray:
+def _vertical_on(stream: Any, t_ns: np.ndarray, delay_ns: int, g: float,
+                 max_gap_s: float) -> np.ndarray:
     """Vertical acceleration (gravity removed) of one ImuStream at the stamps ``t_ns``."""
     f = np.asarray(stream.f_m_s2, dtype=np.float64)
+    t = (np.asarray(stream.t_ns, dtype=np.int64) - delay_ns).astype(np.float64)
+    span = np.flatnonzero((t >= t_ns[0]) & (t <= t_ns[-1]))
+    edges = np.r_[t_ns[0], t[span], t_ns[-1]]
+    gap_s = float(np.max(np.diff(edges))) / NS
+    if gap_s > max_gap_s:
+        msg = (f'{stream.topic} leaves {gap_s:.3g} s of the passage without samples '
+               f'(at most max_gap_s={max_gap_s:g} s)')
+        raise PassageError(msg)
+    if not np.all(np.isfinite(f)):
+        msg = f'{stream.topic} holds non-finite samples (finite values needed)'
+        raise PassageError(msg)
     up = vertical_from_gravity(f).values if f.ndim == 2 else f
-    t = np.asarray(stream.t_ns, dtype=np.int64) - delay_ns
-    return np.interp(t_ns, t.astype(np.float64), up) - g
+    return np.interp(t_ns, t, up) - g
 
 
 def wheel_streams(passage: Passage, streams: Mapping[str, Any], setup: TwoAxleSetup, *,
-                  imu_delay_s: float = 0.0) -> WheelStreams:
+                  imu_delay_s: float = 0.0, max_gap_s: float = 0.5) -> WheelStreams:
     """
     Return the :class:`WheelStreams` of one forward passage (module notes).
 
@@ -132,6 +143,9 @@ def wheel_streams(passage: Passage, streams: Mapping[str, Any], setup: TwoAxleSe
         The vehicle and its accelerometers.
     imu_delay_s : float
         Delay of the data behind its stamps, s (the passage cutter's ``imu_delay_s``).
+    max_gap_s : float
+        Longest stretch of the passage a stream may leave without samples, s (the
+        cutter's ``max_gap_s``).
 
     Returns
     -------
@@ -141,6 +155,9 @@ def wheel_streams(passage: Passage, streams: Mapping[str, Any], setup: TwoAxleSe
     ------
     KeyError
         If a topic of ``setup`` is not in ``streams`` (check :meth:`TwoAxleSetup.missing`).
+    PassageError
+        If a stream leaves more than ``max_gap_s`` of the passage without samples, holds
+        non-finite values or measures no gravity.
 
     """
     n = passage.accel_m_s2.shape[0]
@@ -149,7 +166,7 @@ def wheel_streams(passage: Passage, streams: Mapping[str, Any], setup: TwoAxleSe
     g = setup.gravity_m_s2
     body, pos, axle = [], [], {}
     for s in setup.sensors:
-        acc = _vertical_on(streams[s.topic], t_ns, delay_ns, g)
+        acc = _vertical_on(streams[s.topic], t_ns, delay_ns, g, max_gap_s)
         if s.mount == 'body':
             body.append(acc)
             pos.append(s.position_m)
@@ -332,7 +349,8 @@ def passage_estimate(passage: Passage, streams: Mapping[str, Any], setup: TwoAxl
         return single(f'two-axle estimate needs a forward crossing (this one is '
                       f'{passage.direction})')
     try:
-        ws = wheel_streams(passage, streams, setup, imu_delay_s=config.passage.imu_delay_s)
+        ws = wheel_streams(passage, streams, setup, imu_delay_s=config.passage.imu_delay_s,
+                           max_gap_s=config.passage.max_gap_s)
         return model_result(start_result(passage, ws, setup, config, reference), ws, setup)
     except EstimatorError as exc:
         return single(f'two-axle estimate failed ({exc})')
