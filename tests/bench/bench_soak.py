@@ -19,10 +19,14 @@ is 1 when a passage was lost or a node grew by 20 MB or more, so ``make bench`` 
 Once bridge_sim_node has exited, the soak waits at most ``--linger`` s (default 60) for a
 new result or diagnostics count: an estimator still waiting for passages that never come
 (lost) ends the run then, instead of at ``--timeout``. The simulator's achieved real-time
-factor is printed.
+factor is printed, with the sensor node's input holds (back-pressure) and the load average.
+``--busy K`` keeps K cores busy with other processes (``python3 -c 'while True: pass'``)
+for the whole run: the chain then runs slower, and must still lose nothing.
 """
 import argparse
 import json
+import os
+import subprocess
 import sys
 import time
 
@@ -40,6 +44,19 @@ def rss_mb(pid):
     except OSError:
         return None
     return None
+
+
+def start_busy(count):
+    """Start ``count`` processes that each keep one core busy; return them."""
+    return [subprocess.Popen([sys.executable, '-c', 'while True: pass'])
+            for _ in range(count)]
+
+
+def stop_busy(procs):
+    """Stop the processes of :func:`start_busy` (each by its own handle)."""
+    for proc in procs:
+        proc.kill()
+        proc.wait()
 
 
 def run(passes, rtf, scenario, timeout_s, linger_s=60.0):
@@ -130,13 +147,17 @@ def run(passes, rtf, scenario, timeout_s, linger_s=60.0):
         finally:
             node.destroy_node()
             rclpy.try_shutdown(context=context)
+    # the sensor node logs its totals when it stops (the graph stopped it above)
+    held = [ln.strip() for ln in graph.processes['vehicle_sensor_node'].lines
+            if 'input held' in ln]
     gaps = sum(1 for r in results if r['passage']['gaps'])
     lossy = sum(1 for r in results
                 if any('gap' in w or 'non-finite' in w for w in r['warnings']))
     return {'passes': passes, 'results': len(results), 'estimated': estimated[0],
             'with_gaps': gaps, 'with_loss_warnings': lossy, 'first_mb': first, 'peak_mb': peak,
             'wall_s': wall_s, 'estimator_exit': code,
-            'simulator': achieved[-1].split(']: ')[-1] if achieved else 'no final line'}
+            'simulator': achieved[-1].split(']: ')[-1] if achieved else 'no final line',
+            'sensor': held[-1].split(']: ')[-1] if held else 'input never held'}
 
 
 def main(argv=None):
@@ -148,13 +169,24 @@ def main(argv=None):
     parser.add_argument('--timeout', type=float, default=1800.0, help='wall-clock limit, s')
     parser.add_argument('--linger', type=float, default=60.0,
                         help='wait for a new result after the simulator exited, s')
+    parser.add_argument('--busy', type=int, default=0, metavar='K',
+                        help='keep K cores busy with other processes during the run')
     args = parser.parse_args([] if argv is None else argv)
-    f = run(args.passes, args.rtf, args.scenario, args.timeout, args.linger)
-    print(f'soak: {args.passes} passes of {args.scenario} at real_time_factor {args.rtf:g}: '
+    load_before = os.getloadavg()[0]
+    busy = start_busy(args.busy)
+    try:
+        f = run(args.passes, args.rtf, args.scenario, args.timeout, args.linger)
+        load_after = os.getloadavg()[0]
+    finally:
+        stop_busy(busy)
+    print(f'soak: {args.passes} passes of {args.scenario} at real_time_factor {args.rtf:g} '
+          f'({args.busy} core(s) kept busy; load average {load_before:.2f} before, '
+          f'{load_after:.2f} at the end): '
           f'{f["results"]} results received, passages_estimated {f["estimated"]}, '
           f'{f["with_gaps"]} with gaps, {f["with_loss_warnings"]} with loss warnings; '
           f'estimator exit code {f["estimator_exit"]}; wall {f["wall_s"]:.1f} s')
     print(f'  bridge_sim_node: {f["simulator"]}')
+    print(f'  vehicle_sensor_node: {f["sensor"]}')
     worst = 0.0
     for n in NODES:
         a, b = f['first_mb'].get(n), f['peak_mb'].get(n)

@@ -23,17 +23,22 @@ cost more and woke late on a busy machine. The executor keeps the parameter serv
 
 Flow control (:class:`driveby_ros.pacing.AckGate`): the publishers are RELIABLE, KEEP_LAST
 ``qos_depth``, and the node never has more than ``max_unacked`` Imu samples out that a
-reliable subscriber has not acknowledged: a subscriber process that stops acknowledging
-(stalled, starved of CPU) holds the stream back instead of being overrun by the writer's
-history. A subscriber acknowledges what its DDS layer received, not what its callbacks
-took: its own queue (reader depth) must hold the seconds its callbacks may lag, else the
-excess is lost there (and reported downstream as gaps). The achieved real-time factor is in
-the progress lines and the last line; a stall of more than :data:`MAX_BATCH` due samples
-also slows the stream down rather than bursting. Factors are accepted up to :data:`MAX_RTF`.
+reliable subscriber has not acknowledged: a subscriber that stops acknowledging holds the
+stream back instead of being overrun by the writer's history. The drive graph's readers are
+KEEP_ALL (:func:`driveby_ros.qos.input_qos`, ``backpressure``): such a reader stops
+acknowledging once its application lags by its bounded history, and the sensor node stops
+taking input while its own readers hold its output back, so a slow estimator slows this
+node down too, and nothing is lost anywhere along the chain. (A KEEP_LAST reader
+acknowledges what its DDS layer queued, not what its callbacks took: one that lags by more
+than its depth loses the excess, reported downstream as gaps.) The achieved real-time factor
+is in the progress lines and the last line; a stall of more than :data:`MAX_BATCH` due
+samples also slows the stream down rather than bursting. Factors are accepted up to
+:data:`MAX_RTF`.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
+import math
 import sys
 import threading
 import time
@@ -55,7 +60,7 @@ from bridge_sim.simulation import simulate
 from driveby_common.config import check_fields, param
 from driveby_common.errors import DrivebyError
 from driveby_ros.convert import clock_msg, imu_msg, odom_msg
-from driveby_ros.pacing import AckGate
+from driveby_ros.pacing import AckGate, TickThread
 from driveby_ros.params import declare_config, watch_config
 from driveby_ros.qos import drive_qos
 from driveby_ros.runtime import run_node
@@ -191,9 +196,7 @@ class BridgeSimNode(Node):
         self.achieved_rtf = 0.0
         """Real-time factor achieved so far (simulated s per wall s of publishing)."""
         self._lock = threading.Lock()       # the publishing thread's state
-        self._stop = threading.Event()
         self._thread = None
-        self._error = None
         watch_config(self, BridgeSimNodeConfig, self._on_config, error_cls=ConfigError)
 
     # --- set-up ---
@@ -225,37 +228,25 @@ class BridgeSimNode(Node):
         # executor timer at 1 kHz costs a fifth of a core and wakes late on a busy machine
         # (measured: 440 ticks/s, bursts of 6 and more); the executor keeps the parameter
         # services and passes the thread's failure on
-        self._thread = threading.Thread(target=self._run, name='bridge_sim_publisher',
-                                        daemon=True)
-        self._watch = self.create_timer(0.05, self._check_thread,
+        self._thread = TickThread(self._tick_locked, period_s=cfg.publish_period_s,
+                                  idle_s=max(cfg.publish_period_s, 0.01),
+                                  name='bridge_sim_publisher')
+        self._watch = self.create_timer(0.05, self._thread.check,
                                         clock=RosClock(clock_type=ClockType.STEADY_TIME))
         self._thread.start()
 
-    def _run(self) -> None:
-        period = self.config.publish_period_s
-        try:
-            while not self._stop.is_set() and not self.done:
-                with self._lock:
-                    woke = time.monotonic()
-                    self._tick()
-                    due = self._pacer.next_due_s() if self._state == 'publishing' else None
-                wake = woke + max(period, 0.01) if due is None else max(due, woke + period)
-                delay = wake - time.monotonic()
-                if delay > 0.0:
-                    self._stop.wait(delay)
-        except Exception as exc:        # noqa: B902 - handed to the executor thread
-            self._error = exc
-
-    def _check_thread(self) -> None:
-        if self._error is not None:
-            error, self._error = self._error, None
-            raise error
+    def _tick_locked(self):
+        """Publish what is due; return when to run again (None: idle, inf: finished)."""
+        with self._lock:
+            self._tick()
+            if self.done:
+                return math.inf
+            return self._pacer.next_due_s() if self._state == 'publishing' else None
 
     def destroy_node(self) -> None:
         """Stop the publishing thread, then destroy the node."""
-        self._stop.set()
         if self._thread is not None:
-            self._thread.join(timeout=10.0)
+            self._thread.stop()
         super().destroy_node()
 
     def _prepare_pass(self, index: int) -> None:

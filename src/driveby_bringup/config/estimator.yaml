@@ -10,7 +10,9 @@
     vehicle_frequency_hz: 0.0   # 0 = identify it from the off-bridge margins
     reference: simply_supported # none, simply_supported or scenario:<name or YAML path>
     output_dir: ''              # '' = publish only; else a folder per passage
-    qos_depth: 5000
+    qos_depth: 5000             # KEEP_LAST depth when backpressure is false
+    backpressure: true          # the source waits (simulator, play); false: a real vehicle
+    lag_warn_s: 5.0             # warn when the input is this far behind the clock, s
     max_passages: 0             # 0 = run forever
     idle_flush_s: 3.0
     diagnostics_period_s: 1.0

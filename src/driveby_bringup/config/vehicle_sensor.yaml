@@ -11,6 +11,7 @@
     lag_warn_s: 0.5
     qos_depth: 5000             # 5 s at 1 kHz
     queue_s: 0.0                # > 0: depth = queue_s x input_rate_hz (real vehicle)
+    backpressure: true          # the source waits (simulator, play); false: a real vehicle
     imu_frame_id: vehicle_imu
     odom_frame_id: bridge
     child_frame_id: vehicle

@@ -1,5 +1,5 @@
 """
-Flow control of the drive publishers: acknowledgement windows and even spreading.
+Flow control of the drive publishers: acknowledgement windows, input holds, even spreading.
 
 A RELIABLE, KEEP_LAST writer drops what a reader has not acknowledged once its history is
 full; a publisher that can wait (the simulator) therefore keeps at most a window of
@@ -8,10 +8,19 @@ unacknowledged messages in flight (:class:`AckGate`, on rclpy's
 that processes its input in chunks (the sensor node) spreads each chunk's output evenly over
 the next processing period (:class:`Spreader`), so that every sample leaves close to its own
 time and not in bursts that a best-effort reader of depth 5 (``ros2 topic hz``) would lose.
+A node between a waiting source and a slow reader passes the wait on (:class:`Valve`): while
+its own output backlog is over a limit, its input callbacks wait instead of taking more, so
+its KEEP_ALL readers fill and stop acknowledging, and the source upstream waits in turn.
+The publishing of a paced node runs on a thread of its own (:class:`TickThread`) that sleeps
+until the next item is due: an executor timer at 1 kHz costs more and wakes late on a busy
+machine, and the executor stays free for the input callbacks (which may wait) and services.
 """
 from __future__ import annotations
 
-from typing import Optional, Sequence
+import math
+import threading
+import time
+from typing import Callable, Optional, Sequence, Tuple
 
 
 class AckGate:
@@ -169,3 +178,177 @@ class Spreader:
             self._slots.pop(0)
         self._queued -= released
         return released
+
+
+class Valve:
+    """
+    Let an input thread wait while an output backlog is at or over a limit.
+
+    The output side reports its backlog with :meth:`update` (any thread); the input side
+    calls :meth:`wait` before it takes the next message: it returns at once while the
+    backlog is under ``limit``, else when the backlog falls under it or after
+    ``timeout_s`` (so that a reader stalled for good still lets the node serve its
+    services and shut down). ``holds`` counts the waits and ``held_s`` their total time.
+
+    Parameters
+    ----------
+    limit : int
+        Backlog (items) at which the input waits, >= 1.
+
+    Raises
+    ------
+    ValueError
+        ``limit`` below 1.
+
+    """
+
+    def __init__(self, limit: int):
+        if int(limit) < 1:
+            msg = f'valve limit {limit} must be >= 1'
+            raise ValueError(msg)
+        self.limit = int(limit)
+        self.backlog = 0
+        self.holds = 0
+        self.held_s = 0.0
+        self._open = threading.Condition()
+
+    @property
+    def is_open(self) -> bool:
+        """Return True while the backlog is under the limit."""
+        return self.backlog < self.limit
+
+    def update(self, backlog: int) -> None:
+        """Set the output backlog (items); wake a waiting input once it is under the limit."""
+        with self._open:
+            self.backlog = int(backlog)
+            if self.is_open:
+                self._open.notify_all()
+
+    def wait(self, timeout_s: float) -> bool:
+        """
+        Wait until the backlog is under the limit, at most ``timeout_s``.
+
+        Parameters
+        ----------
+        timeout_s : float
+            Longest wait, s.
+
+        Returns
+        -------
+        bool
+            True if the backlog is under the limit (False: the wait timed out).
+
+        """
+        if self.is_open:
+            return True
+        start = time.monotonic()
+        with self._open:
+            self.holds += 1
+            opened = self._open.wait_for(lambda: self.is_open, timeout=max(timeout_s, 0.0))
+        self.held_s += time.monotonic() - start
+        return opened
+
+
+class TickThread:
+    """
+    Call ``tick()`` on a thread of its own, each time again at the wall time it returns.
+
+    ``tick()`` returns the monotonic time (s) at which it wants to run next (never sooner
+    than ``period_s`` after it started), None to run again after ``idle_s``, or ``math.inf``
+    when it has nothing more to do (the thread ends). An exception raised by ``tick`` ends
+    the thread; :meth:`check` (called from the node's executor, e.g. by a timer) raises it
+    there, so the node fails as if the executor had run the tick.
+
+    Parameters
+    ----------
+    tick : callable
+        ``tick() -> float | None``, see above.
+    period_s : float
+        Shortest interval between two ticks, s (> 0).
+    idle_s : float, optional
+        Interval when ``tick`` returns None, s; default ``period_s``.
+    name : str
+        Thread name.
+
+    Raises
+    ------
+    ValueError
+        ``period_s`` not > 0.
+
+    """
+
+    def __init__(self, tick: Callable[[], Optional[float]], *, period_s: float,
+                 idle_s: Optional[float] = None, name: str = 'tick'):
+        if not period_s > 0.0:
+            msg = f'tick period {period_s} s must be > 0'
+            raise ValueError(msg)
+        self.period_s = float(period_s)
+        self.idle_s = self.period_s if idle_s is None else float(idle_s)
+        self._tick = tick
+        self._stop = threading.Event()
+        self._error = None
+        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
+
+    def start(self) -> None:
+        """Start the thread."""
+        self._thread.start()
+
+    @property
+    def alive(self) -> bool:
+        """Return True while the thread runs."""
+        return self._thread.is_alive()
+
+    def _run(self) -> None:
+        try:
+            while not self._stop.is_set():
+                woke = time.monotonic()
+                due = self._tick()
+                if due is not None and math.isinf(due):
+                    return
+                wake = woke + self.idle_s if due is None else max(due, woke + self.period_s)
+                delay = wake - time.monotonic()
+                if delay > 0.0:
+                    self._stop.wait(delay)
+        except Exception as exc:        # noqa: B902 - handed to the executor by check()
+            self._error = exc
+
+    def check(self) -> None:
+        """Raise the exception that ended the thread, once (in the caller's thread)."""
+        if self._error is not None:
+            error, self._error = self._error, None
+            raise error
+
+    def stop(self, timeout_s: float = 10.0) -> None:
+        """Stop the thread and wait for it, at most ``timeout_s`` s."""
+        self._stop.set()
+        if self._thread.is_alive() and self._thread is not threading.current_thread():
+            self._thread.join(timeout=timeout_s)
+
+
+def input_lag(clock_ns: int, newest_ns: int,
+              warn_s: float) -> Tuple[Optional[float], Optional[str]]:
+    """
+    Return how far a node's newest input stamp is behind its clock, and a warning over it.
+
+    Parameters
+    ----------
+    clock_ns : int
+        The node's clock now (sim time with ``use_sim_time``), ns; 0 or less: no clock yet.
+    newest_ns : int
+        Stamp of the newest input sample taken, ns.
+    warn_s : float
+        Lag above which the warning text is returned, s.
+
+    Returns
+    -------
+    (float or None, str or None)
+        Lag (s, >= 0; None without a clock) and the warning (None at or under ``warn_s``).
+
+    """
+    if clock_ns <= 0:
+        return None, None
+    lag_s = max(clock_ns - newest_ns, 0) * 1e-9
+    if lag_s <= warn_s:
+        return lag_s, None
+    return lag_s, (f'input is {lag_s:.2f} s behind the clock (newest stamp '
+                   f'{newest_ns * 1e-9:.3f} s, clock {clock_ns * 1e-9:.3f} s)')

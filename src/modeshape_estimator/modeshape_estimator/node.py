@@ -4,7 +4,11 @@ modeshape_estimator_node: live mode-shape estimation from one vehicle accelerome
 Subscribes ``/vehicle/imu`` (``sensor_msgs/Imu``: the specific force's three axes; the
 vertical is the measured gravity direction, see :mod:`modeshape_estimator.passage`) and
 ``/vehicle/odom`` (``nav_msgs/Odometry`` in frame ``bridge``: chainage, speed) - remap them
-for a real vehicle - with RELIABLE, KEEP_LAST ``qos_depth``. Samples are cut into passages
+for a real vehicle - RELIABLE: KEEP_ALL with ``backpressure`` (the simulator or ``play``
+waits while this node lags: nothing is lost, the chain slows down; a full worker queue makes
+the feed wait too), else KEEP_LAST ``qos_depth`` (a source that cannot wait: what is lost
+shows as gaps in the passage). How far the input is behind the node's clock is on
+diagnostics (``input_lag_s``) and warned over ``lag_warn_s``. Samples are cut into passages
 by :class:`~modeshape_estimator.passage.LiveStream` (a stamp jumping back - a new drive, a bag
 played again - starts a new stream, logged once); each complete passage is estimated on an
 :class:`~modeshape_estimator.worker.EstimationWorker` thread (the executor keeps receiving
@@ -66,9 +70,12 @@ from driveby_ros.convert import odom_sample, stamp_to_ns
 from driveby_ros.runtime import run_node
 from driveby_common.config import check_fields, param
 from driveby_ros.params import declare_config, watch_config
-from driveby_ros.qos import drive_qos, latched_qos
+from driveby_ros.pacing import input_lag
+from driveby_ros.qos import drive_qos, input_qos, latched_qos  # noqa: F401 (drive_qos: tests)
 
 NODE_NAME = 'modeshape_estimator_node'
+SUBMIT_WAIT_S = 60.0
+"""With back-pressure, longest wait of the feed for a place in a full worker queue, s."""
 MODE_COLOURS = ((0.12, 0.47, 0.71), (1.0, 0.5, 0.05), (0.17, 0.63, 0.17), (0.84, 0.15, 0.16),
                 (0.58, 0.4, 0.74), (0.55, 0.34, 0.29))
 
@@ -82,8 +89,15 @@ class EstimatorNodeConfig:
         'or scenario:<name or YAML path> (FE modes of a bridge_sim scenario)')
     output_dir: str = param('', 'Folder for per-passage outputs (input bag, result.json, '
                             'shapes.png, spectrum.png); empty = write nothing')
-    qos_depth: int = param(2000, 'History depth of the RELIABLE, KEEP_LAST subscriptions',
-                           lo=1, hi=1_000_000, read_only=True)
+    qos_depth: int = param(2000, 'History depth of the RELIABLE, KEEP_LAST subscriptions '
+                           '(backpressure false)', lo=1, hi=1_000_000, read_only=True)
+    backpressure: bool = param(
+        True, 'The source waits for its readers (simulator, play): KEEP_ALL subscriptions, so '
+        'a lagging estimator slows the source down and loses nothing; false = a source that '
+        'cannot wait (a real vehicle): KEEP_LAST qos_depth, losses reported as gaps',
+        read_only=True)
+    lag_warn_s: float = param(5.0, "Warn (throttled) when the newest IMU stamp is this many s "
+                              "behind the node's clock", lo=0.0, hi=1.0e6)
     max_passages: int = param(0, 'Exit after this many complete passages (0 = run forever)',
                               lo=0, hi=1_000_000)
     idle_flush_s: float = param(3.0, 'Wall-clock seconds without IMU samples after which the '
@@ -273,6 +287,7 @@ class ModeShapeEstimatorNode(Node):
         self._last_warning = ''
         self._mode_trust = {}       # diagnostics keys of the last result's per-mode trust
         self._samples_in = 0
+        self._lag_s = None
         self._outputs = PassageOutputs(self.config.output_dir,
                                        log_error=self.get_logger().error)
 
@@ -374,9 +389,17 @@ class ModeShapeEstimatorNode(Node):
                 flushed = self._stream.flush()
                 got = (got[0] + flushed.passages, got[1] + flushed.epochs)
                 self._last_imu_wall = None
+        if imu:
+            self._check_lag(imu[-1][0])
         for passage, epoch in zip(*got):
             self._dispatch(passage, self._stream.restarts - epoch)
         self._trim_raw()
+
+    def _check_lag(self, newest_ns: int) -> None:
+        lag_s, warning = input_lag(self._recv_ns(), newest_ns, self.config.lag_warn_s)
+        self._lag_s = lag_s
+        if warning:
+            self.get_logger().warning(warning, throttle_duration_sec=THROTTLE_S)
 
     def _hand_over(self, imu, odom):
         """Hand the received samples to the stream; return (passages, epochs)."""
@@ -435,8 +458,9 @@ class ModeShapeEstimatorNode(Node):
             f'passage {passage.index}: {passage.samples} samples on the bridge at '
             f'{passage.fs_hz:g} Hz, speed {passage.speed_mean_m_s:.3f} m/s'
             f'{" (reverse)" if passage.direction == "reverse" else ""}; estimating')
+        wait_s = SUBMIT_WAIT_S if self.config.backpressure else 0.0
         if self._worker.submit(Job(passage, raw, self.estimator_config, self.config,
-                                   self.reference)):
+                                   self.reference), wait_s=wait_s):
             self._state = f'{NodeState.ESTIMATING} {passage.index}'
 
     # --- estimating (worker thread) ---
@@ -520,6 +544,7 @@ class ModeShapeEstimatorNode(Node):
             'progress_percent': '' if progress is None else f'{100.0 * progress:.1f}',
             'buffered_samples': str(buffered),
             'samples_received': str(self._samples_in),
+            'input_lag_s': '' if self._lag_s is None else f'{self._lag_s:.2f}',
             'passages_complete': str(self._completed),
             'passages_estimated': str(self._estimated),
             'passages_not_estimated': str(self._worker.reported),
@@ -558,7 +583,8 @@ def _close(node):
 def main(args=None) -> int:
     """Run the node; return 0 (Ctrl-C, or max_passages reached), 1 (failure), 2 (config)."""
     return run_node(NODE_NAME, ModeShapeEstimatorNode,
-                    lambda node: drive_qos(node.config.qos_depth), args=args,
+                    lambda node: input_qos(node.config.qos_depth,
+                                           backpressure=node.config.backpressure), args=args,
                     on_done=_finished, on_close=_close,
                     errors=((ConfigError, 2, 'invalid configuration: '),
                             (EstimatorError, 1, '')))

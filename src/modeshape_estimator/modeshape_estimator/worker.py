@@ -11,9 +11,14 @@ ways, and the count of each is kept:
 * *reported*: the job could not be run - the queue was full (the estimator cannot keep up
   with the passages) or the worker was closed before it got to it - and ``on_dropped`` is
   called with the job and the reason, so the caller can put it on diagnostics and the log.
+
+A caller whose input can wait (back-pressure: the source slows down when the node takes
+its input later) submits with ``wait_s``: a full queue then makes the caller wait for a
+free place, up to ``wait_s``, before the job is reported.
 """
 import queue
 import threading
+import time
 import traceback
 from typing import Any, Callable, Optional
 
@@ -69,7 +74,7 @@ class EstimationWorker:
         self._warm_up = warm_up
         self._queue = queue.Queue(maxsize=max_queued + 1)    # + the stop marker
         self._max_queued = max_queued
-        self._lock = threading.Lock()
+        self._lock = threading.Condition()     # notified when a place frees or on close
         self._closed = False
         self._thread = threading.Thread(target=self._run, name=name, daemon=True)
         self.processed = 0      # jobs run (including those whose process raised)
@@ -91,7 +96,7 @@ class EstimationWorker:
         """Start the thread."""
         self._thread.start()
 
-    def submit(self, job: Any) -> bool:
+    def submit(self, job: Any, *, wait_s: float = 0.0) -> bool:
         """
         Queue a job.
 
@@ -99,6 +104,8 @@ class EstimationWorker:
         ----------
         job : any
             Handed to ``process``.
+        wait_s : float
+            Longest wait for a free place when the queue is full, s (0: report at once).
 
         Returns
         -------
@@ -106,12 +113,19 @@ class EstimationWorker:
             True when queued; False when it was reported instead (queue full or closed).
 
         """
+        deadline = time.monotonic() + max(wait_s, 0.0)
         with self._lock:
+            while not self._closed and self._queue.qsize() >= self._max_queued:
+                left = deadline - time.monotonic()
+                if left <= 0.0:
+                    break
+                self._lock.wait(left)
             if self._closed:
                 reason = 'not estimated: the estimator is shutting down'
             elif self._queue.qsize() >= self._max_queued:
+                waited = f' after a wait of {wait_s:g} s' if wait_s > 0.0 else ''
                 reason = (f'not estimated: {self._max_queued} passage(s) already wait for the '
-                          f'estimator (it cannot keep up)')
+                          f'estimator (it cannot keep up){waited}')
             else:
                 self._queue.put_nowait(job)
                 return True
@@ -130,6 +144,8 @@ class EstimationWorker:
                 self._on_failure(None, f'warm-up failed ({type(exc).__name__}: {exc})')
         while True:
             job = self._queue.get()
+            with self._lock:
+                self._lock.notify_all()         # a place is free
             if job is _STOP:
                 return
             self.busy = True
@@ -168,6 +184,7 @@ class EstimationWorker:
                 return 0
             self._closed = True
             self._queue.put(_STOP)      # room kept for it: never blocks
+            self._lock.notify_all()
         if self._thread.is_alive():
             self._thread.join(timeout=timeout_s)
         left = 0

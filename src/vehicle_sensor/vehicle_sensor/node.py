@@ -15,12 +15,21 @@ through the models as one chunk (their output does not depend on the chunking) a
 serialised messages; a :data:`PUBLISH_PERIOD_S` tick publishes the queue spread evenly over
 the next period (:class:`driveby_ros.pacing.Spreader`), so each sample leaves close to its
 own time, not in bursts a best-effort reader of depth 5 would lose. Output lags input by up
-to two processing periods. Each publisher keeps at most half its history unacknowledged
+to two processing periods. Processing and publishing run on a thread of their own
+(:class:`driveby_ros.pacing.TickThread`); the executor runs the input callbacks and the
+parameter services.
+
+Flow control: each publisher keeps at most half its history unacknowledged
 (:class:`driveby_ros.pacing.AckGate`): a reliable reader that stops acknowledging (its
 process stalled or busy) holds the output back in this node's queue, with a throttled
 warning, instead of being overrun by the writer's history; the queue drains once it
-acknowledges. The input cannot be slowed down (a real vehicle does not wait): its queue is
-sized in time (``queue_s``, or ``qos_depth`` samples) and its losses are measured.
+acknowledges. With ``backpressure`` (the simulator or ``play`` is the source, which waits
+for its readers) the inputs are KEEP_ALL (:func:`driveby_ros.qos.input_qos`) and, while
+the output queue holds half a history, the input callbacks wait
+(:class:`driveby_ros.pacing.Valve`): the input readers fill, stop acknowledging, and the
+source waits in turn, so a slow reader of this node's output slows the whole chain down
+and nothing is lost or piled up here. Without it (a real vehicle does not wait) the input
+queue is sized in time (``queue_s``, or ``qos_depth`` samples) and its losses are measured.
 
 Stream checks (:class:`vehicle_sensor.stream_monitor.StreamMonitor`): the input rate is
 measured from the first ``rate_check_samples`` stamps (or given and checked: a mismatch over
@@ -35,8 +44,9 @@ changed model restarts (filter state and random streams) from the samples receiv
 from dataclasses import dataclass
 import math
 import sys
+import threading
 import time
-from typing import Tuple
+from typing import Optional, Tuple
 
 from nav_msgs.msg import Odometry
 import numpy as np
@@ -51,9 +61,9 @@ from driveby_common.bag import (
     odometry_template)
 from driveby_common.config import check_fields, nested, param
 from driveby_common.errors import DrivebyError
-from driveby_ros.pacing import AckGate, Spreader
+from driveby_ros.pacing import AckGate, input_lag, Spreader, TickThread, Valve
 from driveby_ros.params import declare_config, watch_config
-from driveby_ros.qos import drive_qos
+from driveby_ros.qos import drive_qos, input_qos
 from driveby_ros.runtime import run_node
 from vehicle_sensor.accelerometer import Accelerometer, AccelerometerConfig, decimation_factor
 from vehicle_sensor.errors import ConfigError
@@ -71,6 +81,10 @@ PUBLISH_PERIOD_S = 0.001
 """Wall-clock period of the publishing tick, s (one sample per tick at 1 kHz, real time)."""
 THROTTLE_S = 5.0
 """Shortest interval between two repeated warnings of one kind, s."""
+HOLD_WAIT_S = 0.5
+"""Longest wait of an input callback for the output to drain (back-pressure), s; then one
+more message is taken, so that the executor still serves the parameter services and a
+shutdown while a reader is stalled for good."""
 _IMU_Z = _IMU_ACC + 2
 """Column of ``linear_acceleration.z`` in the float64 block of a decoded Imu."""
 
@@ -108,6 +122,12 @@ class VehicleSensorNodeConfig:
         0.0, 'History depth in seconds of input: depth = queue_s x input_rate_hz (needs '
         'input_rate_hz > 0; for a driver that cannot slow down); 0 = use qos_depth',
         lo=0.0, hi=3600.0, read_only=True)
+    backpressure: bool = param(
+        True, 'The source waits for its readers (simulator, play): KEEP_ALL inputs, and the '
+        'input waits while a reader holds the output back, so the source slows down and '
+        'nothing is lost; false = a source that cannot wait (a real vehicle): KEEP_LAST '
+        'inputs of depth qos_depth or queue_s, losses measured and reported',
+        read_only=True)
     imu_frame_id: str = param('vehicle_imu', 'frame_id of /vehicle/imu (single sensor)',
                               read_only=True)
     odom_frame_id: str = param('bridge', 'frame_id of /vehicle/odom', read_only=True)
@@ -230,25 +250,69 @@ class VehicleSensorNode(Node):
         self._odom_out = None
         self._odom_template = self._make_odom_template()
         self._processed_at = 0.0
+        self._lock = threading.RLock()      # processing state: tick thread and executor
+        self._valve = None
+        self._thread = None
         watch_config(self, VehicleSensorNodeConfig, self._on_config, error_cls=ConfigError,
                      check=self._check_config)
 
-    def start(self, qos: QoSProfile) -> None:
-        """Create the publishers, the raw subscriptions with ``qos`` and the timer."""
+    def start(self, qos: QoSProfile, in_qos: Optional[QoSProfile] = None) -> None:
+        """
+        Create the publishers (``qos``), the raw subscriptions and the publishing thread.
+
+        Parameters
+        ----------
+        qos : rclpy.qos.QoSProfile
+            QoS of the publishers (RELIABLE, KEEP_LAST: the ack gates need a history).
+        in_qos : rclpy.qos.QoSProfile, optional
+            QoS of the subscriptions; default :func:`driveby_ros.qos.input_qos` of
+            ``qos.depth`` and the ``backpressure`` parameter.
+
+        """
+        cfg = self.config
+        if in_qos is None:
+            in_qos = input_qos(qos.depth, backpressure=cfg.backpressure)
+        if cfg.backpressure:
+            self._valve = Valve(max(1, qos.depth // 2))
         for s in self.streams:
             s.out = _Output(self.create_publisher(Imu, s.out_topic, qos), qos.depth)
-            self.create_subscription(Imu, s.in_topic, s.raw.append, qos, raw=True)
+            self.create_subscription(Imu, s.in_topic, self._receiver(s.raw), in_qos,
+                                     raw=True)
         self._odom_out = _Output(self.create_publisher(Odometry, '/vehicle/odom', qos),
                                  qos.depth)
-        self.create_subscription(Odometry, '/bridge_sim/odom', self._odom_raw.append, qos,
-                                 raw=True)
-        self.create_timer(PUBLISH_PERIOD_S, self._tick,
+        self.create_subscription(Odometry, '/bridge_sim/odom', self._receiver(self._odom_raw),
+                                 in_qos, raw=True)
+        self._thread = TickThread(self._tick, period_s=PUBLISH_PERIOD_S,
+                                  name='vehicle_sensor_publisher')
+        self.create_timer(0.05, self._thread.check,
                           clock=RosClock(clock_type=ClockType.STEADY_TIME))
+        self._thread.start()
         topics = ', '.join(s.out_topic for s in self.streams)
         self.get_logger().info(
-            f'publishing {topics} at {self.config.accelerometer.output_rate_hz:g} Hz and '
-            f'/vehicle/odom at {self.config.position.rate_hz:g} Hz (seed {self.config.seed}, '
-            f'queue depth {qos.depth})')
+            f'publishing {topics} at {cfg.accelerometer.output_rate_hz:g} Hz and '
+            f'/vehicle/odom at {cfg.position.rate_hz:g} Hz (seed {cfg.seed}, '
+            f'queue depth {qos.depth}, input '
+            + ('KEEP_ALL, back-pressure to the source)' if cfg.backpressure else
+               f'KEEP_LAST {in_qos.depth})'))
+
+    def _receiver(self, raw: list):
+        """Return the callback that keeps an input message (waiting while output is held)."""
+        valve = self._valve
+        if valve is None:
+            return raw.append
+
+        def on_message(data: bytes) -> None:
+            valve.wait(HOLD_WAIT_S)
+            raw.append(data)
+        return on_message
+
+    def destroy_node(self) -> None:
+        """Stop the publishing thread, then destroy the node."""
+        if self._thread is not None:
+            self._thread.stop()
+        if self._valve is not None:
+            self._valve.update(0)           # an input callback still waiting returns
+        super().destroy_node()
 
     # --- configuration ---
 
@@ -269,6 +333,10 @@ class VehicleSensorNode(Node):
                 decimation_factor(s.rate_hz, config.accelerometer.output_rate_hz)
 
     def _on_config(self, config: VehicleSensorNodeConfig) -> None:
+        with self._lock:
+            self._apply_config(config)
+
+    def _apply_config(self, config: VehicleSensorNodeConfig) -> None:
         # what arrived before the change goes through the models it arrived under
         self.process_pending()
         old, self.config = self.config, config
@@ -288,15 +356,19 @@ class VehicleSensorNode(Node):
     # --- processing ---
 
     def _tick(self) -> None:
-        now = time.monotonic()
-        if now - self._processed_at >= PROCESS_PERIOD_S:
-            self._processed_at = now
-            self.process_pending()
-        held = max(out.publish_due(now) for out in self._outputs())
+        with self._lock:
+            now = time.monotonic()
+            if now - self._processed_at >= PROCESS_PERIOD_S:
+                self._processed_at = now
+                self.process_pending()
+            held = max(out.publish_due(now) for out in self._outputs())
+            if self._valve is not None:
+                self._valve.update(max(len(out.queue) for out in self._outputs()))
         if held:
             self.get_logger().warning(
                 f'a reliable subscriber of the sensor topics is behind: {held} messages held '
-                'back until it acknowledges (the output lags; nothing is dropped)',
+                'back until it acknowledges (the output lags; nothing is dropped'
+                + ('; the input waits, so the source slows down)' if self._valve else ')'),
                 throttle_duration_sec=THROTTLE_S)
 
     def _outputs(self):
@@ -304,11 +376,16 @@ class VehicleSensorNode(Node):
 
     def flush(self) -> None:
         """Publish every queued output message now."""
-        for out in self._outputs():
-            out.flush()
+        with self._lock:
+            for out in self._outputs():
+                out.flush()
 
     def process_pending(self) -> None:
         """Run the messages received since the last call through the models; queue them."""
+        with self._lock:
+            self._process_received()
+
+    def _process_received(self) -> None:
         now = time.monotonic()
         newest = None
         for s in self.streams:
@@ -325,15 +402,12 @@ class VehicleSensorNode(Node):
             self._check_lag(newest)
 
     def _check_lag(self, newest_ns: int) -> None:
-        clock_ns = self.get_clock().now().nanoseconds
-        if clock_ns <= 0:
-            return
-        self.lag_s = max(clock_ns - newest_ns, 0) * 1e-9
-        if self.lag_s > self.config.lag_warn_s:
-            self.get_logger().warning(
-                f'input is {self.lag_s:.2f} s behind the clock (newest stamp '
-                f'{newest_ns * 1e-9:.3f} s, clock {clock_ns * 1e-9:.3f} s)',
-                throttle_duration_sec=THROTTLE_S)
+        lag_s, warning = input_lag(self.get_clock().now().nanoseconds, newest_ns,
+                                   self.config.lag_warn_s)
+        if lag_s is not None:
+            self.lag_s = lag_s
+        if warning:
+            self.get_logger().warning(warning, throttle_duration_sec=THROTTLE_S)
 
     def _report(self, monitor: StreamMonitor, check, *, count_gaps: bool) -> None:
         log = self.get_logger()
@@ -418,10 +492,14 @@ class VehicleSensorNode(Node):
                                                     template=self._odom_template), now)
 
     def report(self) -> None:
-        """Log the totals of the current input streams (samples, gaps, losses)."""
+        """Log the totals of the input streams (samples, gaps, losses) and of the holds."""
         for monitor in [s.monitor for s in self.streams] + [self._odom_monitor]:
             if monitor.streams:
                 self.get_logger().info(f'input {monitor.summary()}')
+        if self._valve is not None and self._valve.holds:
+            self.get_logger().info(
+                f'input held {self._valve.holds} time(s), {self._valve.held_s:.1f} s in '
+                'total, while a reader of the output was behind (back-pressure)')
 
 
 def main(args=None) -> int:
