@@ -580,11 +580,14 @@ def _close(node):
         node.close()
 
 
+def subscription_qos(node: ModeShapeEstimatorNode) -> QoSProfile:
+    """Return the QoS of the node's drive subscriptions (``backpressure``, ``qos_depth``)."""
+    return input_qos(node.config.qos_depth, backpressure=node.config.backpressure)
+
+
 def main(args=None) -> int:
     """Run the node; return 0 (Ctrl-C, or max_passages reached), 1 (failure), 2 (config)."""
-    return run_node(NODE_NAME, ModeShapeEstimatorNode,
-                    lambda node: input_qos(node.config.qos_depth,
-                                           backpressure=node.config.backpressure), args=args,
+    return run_node(NODE_NAME, ModeShapeEstimatorNode, subscription_qos, args=args,
                     on_done=_finished, on_close=_close,
                     errors=((ConfigError, 2, 'invalid configuration: '),
                             (EstimatorError, 1, '')))
