@@ -1,4 +1,7 @@
-"""AckGate and Spreader with stand-in publishers (no DDS)."""
+"""AckGate, Spreader, Valve, TickThread and the input QoS, without DDS."""
+import threading
+import time
+
 from hypothesis import given, settings, strategies as st
 import pytest
 
@@ -82,3 +85,117 @@ def test_spreader_spreads_one_push_evenly():
 def test_spreader_refuses_a_zero_period():
     with pytest.raises(ValueError, match='period 0'):
         Spreader(0.0)
+
+
+# --- Valve: an input waits while the output backlog is at its limit ----------------------
+
+def test_valve_is_open_under_the_limit_and_waits_at_it():
+    from driveby_ros.pacing import Valve
+    valve = Valve(10)
+    assert valve.wait(5.0) and valve.holds == 0          # open: no wait at all
+    valve.update(10)
+    assert not valve.is_open
+    t0 = time.monotonic()
+    assert not valve.wait(0.05)                          # still full after the timeout
+    assert time.monotonic() - t0 >= 0.05 and valve.holds == 1
+    assert valve.held_s >= 0.05
+
+
+def test_valve_wakes_the_waiting_input_when_the_backlog_drains():
+    from driveby_ros.pacing import Valve
+    valve = Valve(3)
+    valve.update(5)
+    opened = []
+    waiter = threading.Thread(target=lambda: opened.append(valve.wait(30.0)))
+    waiter.start()
+    time.sleep(0.05)
+    valve.update(3)                                      # at the limit: still closed
+    time.sleep(0.05)
+    assert waiter.is_alive() and not opened
+    valve.update(2)
+    waiter.join(timeout=5.0)
+    assert opened == [True] and valve.holds == 1
+
+
+def test_valve_refuses_a_zero_limit():
+    from driveby_ros.pacing import Valve
+    with pytest.raises(ValueError, match='valve limit 0'):
+        Valve(0)
+
+
+# --- TickThread: ticks at the times asked, errors passed on ------------------------------
+
+def test_tick_thread_runs_at_the_time_the_tick_asks_and_ends_on_inf():
+    import math
+    from driveby_ros.pacing import TickThread
+    times = []
+
+    def tick():
+        times.append(time.monotonic())
+        if len(times) == 5:
+            return math.inf
+        return times[-1] + 0.02                          # 20 ms from now
+    thread = TickThread(tick, period_s=0.001)
+    thread.start()
+    deadline = time.monotonic() + 10.0
+    while thread.alive and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert not thread.alive and len(times) == 5          # ended by inf, not by stop()
+    assert min(b - a for a, b in zip(times, times[1:])) >= 0.02
+
+
+def test_tick_thread_passes_its_exception_to_check_once():
+    from driveby_ros.pacing import TickThread
+
+    def tick():
+        raise RuntimeError('bad sample')
+    thread = TickThread(tick, period_s=0.001)
+    thread.start()
+    deadline = time.monotonic() + 10.0
+    while thread.alive and time.monotonic() < deadline:
+        time.sleep(0.01)
+    with pytest.raises(RuntimeError, match='bad sample'):
+        thread.check()
+    thread.check()                                        # raised once only
+    thread.stop()
+
+
+def test_tick_thread_idles_when_the_tick_returns_none_and_stops_on_request():
+    from driveby_ros.pacing import TickThread
+    calls = []
+    thread = TickThread(lambda: calls.append(time.monotonic()), period_s=0.001, idle_s=0.05)
+    thread.start()
+    deadline = time.monotonic() + 10.0
+    while len(calls) < 3 and time.monotonic() < deadline:
+        time.sleep(0.01)
+    thread.stop()
+    assert not thread.alive and len(calls) >= 3
+    # None: the next tick idle_s later, never after the 1 ms period
+    assert min(b - a for a, b in zip(calls, calls[1:])) >= 0.05
+    with pytest.raises(ValueError, match='tick period 0'):
+        TickThread(lambda: None, period_s=0.0)
+
+
+# --- input_lag ---------------------------------------------------------------------------
+
+def test_input_lag_is_the_clock_minus_the_newest_stamp_and_warns_over_the_limit():
+    from driveby_ros.pacing import input_lag
+    assert input_lag(0, 5, 1.0) == (None, None)           # no clock yet
+    lag, text = input_lag(12_500_000_000, 10_000_000_000, 3.0)
+    assert lag == pytest.approx(2.5) and text is None
+    lag, text = input_lag(12_500_000_000, 10_000_000_000, 2.0)
+    assert lag == pytest.approx(2.5) and '2.50 s behind the clock' in text
+    assert input_lag(1_000, 2_000, 0.0) == (0.0, None)    # input ahead of the clock: 0
+
+
+# --- the QoS of the drive readers --------------------------------------------------------
+
+def test_input_qos_is_keep_all_with_backpressure_and_keep_last_without():
+    from rclpy.qos import HistoryPolicy, ReliabilityPolicy
+    from driveby_ros.qos import input_qos
+    lossless = input_qos(100, backpressure=True)
+    assert lossless.history == HistoryPolicy.KEEP_ALL
+    assert lossless.reliability == ReliabilityPolicy.RELIABLE
+    lossy = input_qos(100, backpressure=False)
+    assert (lossy.history, lossy.depth) == (HistoryPolicy.KEEP_LAST, 100)
+    assert lossy.reliability == ReliabilityPolicy.RELIABLE

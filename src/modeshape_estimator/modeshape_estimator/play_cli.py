@@ -18,8 +18,11 @@ one), so an acknowledgement takes milliseconds instead of Fast DDS's default 3 s
 period. When waiting for acknowledgements makes it fall behind the schedule it warns once
 with the rate its subscribers did take (measured in that batch) and plays slower: a
 subscriber that is slower than ``--rate`` asks slows the player down instead of losing
-messages. (A subscriber with a KEEP_LAST history acknowledges a message when it is queued,
-not when its callback ran; one that lags by more than its depth still loses the oldest.)
+messages. The graph's nodes read with ``backpressure`` (KEEP_ALL readers with a bounded
+history, :func:`driveby_ros.qos.input_qos`): such a reader stops acknowledging while its
+application lags, so the player waits for the application, not only for its DDS layer. (A
+subscriber with a KEEP_LAST history acknowledges a message when it is queued, not when its
+callback ran; one that lags by more than its depth still loses the oldest.)
 
 Before the first message the player waits (``--wait-for-subscribers``, default
 :data:`DEFAULT_WAIT_S` s) until every played topic has a subscriber, or until some have and no

@@ -95,3 +95,29 @@ def test_a_bug_in_a_job_is_reported_with_its_traceback():
 def test_queue_bound_is_checked():
     with pytest.raises(ValueError, match='max_queued=0'):
         EstimationWorker(lambda j: None, on_failure=print, max_queued=0)
+
+
+def test_a_caller_that_can_wait_gets_a_place_instead_of_a_report():
+    log = Log()
+    w = slow_worker(log, delay_s=0.1, max_queued=1)
+    w.start()
+    # back-pressure: each submit waits for the place the running job frees
+    assert all(w.submit(k, wait_s=30.0) for k in range(4))
+    assert w.close(timeout_s=10.0) == 0
+    assert log.done == [0, 1, 2, 3] and not log.dropped and w.reported == 0
+
+
+def test_a_wait_that_runs_out_reports_the_job_with_the_wait():
+    gate = threading.Event()
+    log = Log()
+    w = EstimationWorker(lambda job: gate.wait(30.0), max_queued=1,
+                         on_failure=lambda j, t: log.add('failed', (j, t)),
+                         on_dropped=lambda j, t: log.add('dropped', (j, t)))
+    w.start()
+    # job 1 gets its place once the worker took job 0 (which then blocks): the queue is full
+    assert w.submit(0) and w.submit(1, wait_s=5.0)
+    assert not w.submit(2, wait_s=0.05)
+    assert [j for j, _ in log.dropped] == [2]
+    assert 'cannot keep up) after a wait of 0.05 s' in log.dropped[0][1]
+    gate.set()
+    assert w.close(timeout_s=10.0) == 0
