@@ -312,7 +312,7 @@ def test_a_slow_estimator_estimates_or_reports_every_passage(live, monkeypatch):
         return real_estimate(*args, **kwargs)
     monkeypatch.setattr(node_mod, 'estimate', slow_estimate)
     drive = synthetic_drive()
-    n = live()
+    n = live([Parameter('backpressure', value=False)])     # a source that cannot wait
     w = n.node._worker
     w._max_queued = 1                    # one passage may wait behind the running one
     for k in range(4):                   # four crossings arrive while the first is estimated
@@ -335,6 +335,37 @@ def test_a_slow_estimator_estimates_or_reports_every_passage(live, monkeypatch):
     assert d['passages_complete'] == '4' and len(n.results) == 2
     assert d['passages_estimated'] == '2' and d['passages_not_estimated'] == '2'
     assert [r['passage']['id'] for r in n.results] == [0, 1]
+
+
+def test_with_backpressure_a_full_worker_queue_makes_the_feed_wait(live, monkeypatch):
+    import threading
+    gate = threading.Event()
+    real_estimate = node_mod.estimate
+
+    def slow_estimate(*args, **kwargs):
+        assert gate.wait(60.0)
+        return real_estimate(*args, **kwargs)
+    monkeypatch.setattr(node_mod, 'estimate', slow_estimate)
+    drive = synthetic_drive()
+    n = live()                           # backpressure: the default
+    w = n.node._worker
+    w._max_queued = 1
+    n.send(*shifted(drive, 0))           # runs (held by the gate)
+    n.send(*shifted(drive, 1))           # waits in the queue
+    timer = threading.Timer(0.5, gate.set)
+    timer.start()
+    try:
+        n.send(*shifted(drive, 2))       # the feed waits for a place instead of reporting
+        n.send(*shifted(drive, 3))
+    finally:
+        timer.cancel()
+        gate.set()
+    deadline = time.monotonic() + 60.0
+    while w.processed < 4:
+        assert time.monotonic() < deadline
+        time.sleep(0.05)
+    assert w.reported == 0
+    assert [r['passage']['id'] for r in n.results] == [0, 1, 2, 3]
 
 
 def test_a_one_axis_imu_without_horizontal_axes_is_estimated(live):
