@@ -38,7 +38,8 @@ from driveby_common.bag.topics import accelerometer_topic
 ROUGHNESS_CHOICES = ('none', 'A', 'B', 'C', 'D', 'E', 'F', 'G', 'H')
 #: vehicle_sensor_node parameters that only concern the live node (ignored here).
 NODE_ONLY_KEYS = ('input_rate_hz', 'rate_check_samples', 'gap_factor', 'qos_depth',
-                  'use_sim_time', 'accelerometers', 'jump_back_s', 'lag_warn_s', 'queue_s')
+                  'use_sim_time', 'accelerometers', 'jump_back_s', 'lag_warn_s', 'queue_s',
+                  'backpressure')
 
 
 class SimulateError(BridgeSimError):
