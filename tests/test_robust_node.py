@@ -360,12 +360,12 @@ def test_with_backpressure_a_full_worker_queue_makes_the_feed_wait(live, monkeyp
     finally:
         timer.cancel()
         gate.set()
-    deadline = time.monotonic() + 60.0
-    while w.processed < 4:
-        assert time.monotonic() < deadline
-        time.sleep(0.05)
-    assert w.reported == 0
+    d = values(n.settle(4, timeout_s=60.0))
+    assert w.reported == 0 and d['passages_not_estimated'] == '0'
     assert [r['passage']['id'] for r in n.results] == [0, 1, 2, 3]
+    # how far behind: the node's (system) clock minus the newest stamp it took
+    newest_s = shifted(drive, 3)[0][-1] * 1e-9
+    assert float(d['input_lag_s']) == pytest.approx(time.time() - newest_s, abs=60.0)
 
 
 def test_a_one_axis_imu_without_horizontal_axes_is_estimated(live):
