@@ -477,3 +477,33 @@ def test_output_is_held_while_a_reader_does_not_acknowledge_and_then_drained():
     out.push([8, 9], now=2.0)
     out.flush()
     assert writer.sent == list(range(10)) and not out.queue
+
+
+@pytest.mark.dds
+@pytest.mark.parametrize('overrides, history, depth, waits', [
+    ({}, 'KEEP_ALL', None, True),                         # the drive graph: back-pressure
+    ({'backpressure': False, 'queue_s': 2.0, 'input_rate_hz': 1000.0}, 'KEEP_LAST', 2000,
+     False),                                              # a real vehicle: 2 s of input
+])
+def test_input_qos_follows_the_backpressure_parameter(ros_context, overrides, history, depth,
+                                                      waits):
+    from rclpy.parameter import Parameter
+    from rclpy.qos import HistoryPolicy
+
+    from driveby_ros.qos import drive_qos
+    from vehicle_sensor.node import VehicleSensorNode
+    node = VehicleSensorNode(
+        context=ros_context,
+        parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
+    try:
+        node.start(drive_qos(node.config.depth))
+        subs = [s for s in node.subscriptions if s.topic_name.startswith('/bridge_sim/')]
+        assert len(subs) == 2
+        for sub in subs:
+            assert sub.qos_profile.history == HistoryPolicy[history]
+            if depth is not None:
+                assert sub.qos_profile.depth == depth
+        # with back-pressure the input callbacks consult the valve; without, they only keep
+        assert (node._valve is not None) == waits
+    finally:
+        node.destroy_node()
