@@ -223,7 +223,7 @@ def test_play_publishes_every_message_byte_for_byte(tmp_path):
     executor.add_node(node)
     env = dict(os.environ)
     proc = subprocess.Popen([sys.executable, str(PLAY), str(path), '--rate', '4',
-                             '--wait-for-subscribers', '30', '--linger', '1', '--quiet'],
+                             '--wait-for-subscribers', '30', '--linger', '1'],
                             env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     try:
         deadline = time.monotonic() + 60
@@ -244,6 +244,11 @@ def test_play_publishes_every_message_byte_for_byte(tmp_path):
     clock = np.array([c.clock.sec * 10**9 + c.clock.nanosec for c in got['clock']])
     assert clock.size > 0 and np.all(np.diff(clock) > 0)
     assert clock[0] == t_ns[0] and clock[-1] <= t_ns[-1]
+    # the last line reports the rate achieved: never ahead of the schedule --rate asks for
+    last = err.decode().strip().splitlines()[-1]
+    assert 'published' in last and '(asked 4)' in last, last
+    achieved = float(last.split('achieved rate ')[1].split()[0])
+    assert 0.0 < achieved <= 4.0 * 1.01, last
 
 
 def test_play_rejects_bad_input_with_one_line(tmp_path):

@@ -388,8 +388,10 @@ def _run(args, node, selected, info):
     total = sum(t.message_count for t in selected)
     asked = _message_rate(selected, info.duration_ns) * args.rate
     last = [time.monotonic()]
+    played_ns = [0]
 
     def progress(count, elapsed_ns):
+        played_ns[0] = elapsed_ns
         now = time.monotonic()
         if now - last[0] > 2.0:
             last[0] = now
@@ -404,11 +406,14 @@ def _run(args, node, selected, info):
         _say(args, f'warning: a subscriber did not acknowledge within {timeout_s:g} s '
              '(--ack-timeout); going on, it may lose messages')
 
+    started = time.monotonic()
     done = play(node, stream, rate=args.rate, clock_hz=args.clock_hz, max_lag_s=args.max_lag,
                 ack_every=args.ack_every, ack_timeout_s=args.ack_timeout, on_slow=on_slow,
                 on_timeout=on_timeout, progress=progress)
     slow = f', slowed down {done.shifts} time(s)' if done.shifts else ''
-    _say(args, f'published {done.count} messages{slow}')
+    achieved = played_ns[0] * 1e-9 / max(time.monotonic() - started, 1e-9)
+    _say(args, f'published {done.count} messages{slow}; achieved rate {achieved:.2f} '
+         f'(asked {args.rate:g})')
     node.wait_for_acks(args.linger)
 
 
