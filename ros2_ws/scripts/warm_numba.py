@@ -62,8 +62,15 @@ def _covered(kernels):
     return ready
 
 
+def _warm_modal_model():
+    """Run the oscillator kernel of the model-based two-axle fit on a tiny forcing."""
+    from modeshape_estimator.vehicles import modal_model
+    modal_model.warm_up()
+
+
 WARM_UPS = {'bridge_sim.newmark': _warm_bridge_sim,
-            'modeshape_estimator.steps.kernel': _warm_events}
+            'modeshape_estimator.steps.kernel': _warm_events,
+            'modeshape_estimator.vehicles.modal_model': _warm_modal_model}
 
 
 def main():

@@ -15,9 +15,9 @@ through four neighbouring samples), so the error is fourth order in ``w dt`` and
 vibration's frequency is exact at any step: a record can be fitted at a few samples per
 period of the highest mode. The step's weights are closed forms: the damped oscillator's
 transition matrix and the forcing's moments by parts, ``A gamma_m = gamma_{m-1} - b h^m /
-m!`` (what Van Loan's augmented matrix exponential gives). The step is one FIR (four taps)
-and one second-order recursion
-(:func:`scipy.signal.lfilter`), both vectorised over many forcing histories at once.
+m!`` (what Van Loan's augmented matrix exponential gives). The step is four forcing taps
+and one second-order recursion, run
+together over many forcing histories by one compiled kernel (:func:`_oscillator_run`).
 
 :class:`BandOperator` turns a deck displacement history into what a band-limited
 measurement of its acceleration holds: the second derivative times a zero-phase band gain,
@@ -33,11 +33,13 @@ from typing import NamedTuple, Optional
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy import fft, signal
+from driveby_common.compiled import jit
+from scipy import fft
 
 from ..errors import ConfigError
 
-__all__ = ['band_gain', 'BandOperator', 'modal_response', 'oscillator_step', 'sine_basis']
+__all__ = ['band_gain', 'BandOperator', 'modal_response', 'oscillator_step', 'sine_basis',
+           'warm_up']
 
 #: Order of the Butterworth magnitude of each band edge (the gain is zero-phase)
 BAND_ORDER = 16
@@ -118,17 +120,51 @@ def modal_response(forcing: ArrayLike, omega_rad_s: float, zeta: float,
 
     """
     g = np.asarray(forcing, dtype=np.float64)
-    n = g.shape[-1]
+    if g.shape[-1] < 2:
+        msg = f'forcing needs >= 2 samples along its last axis, got shape {g.shape}'
+        raise ConfigError(msg)
     step = oscillator_step(omega_rad_s, zeta, dt_s)
-    # linear extrapolation one sample before and two after the record
-    gp = np.concatenate([2 * g[..., :1] - g[..., 1:2], g,
-                         2 * g[..., -1:] - g[..., -2:-1],
-                         3 * g[..., -1:] - 2 * g[..., -2:-1]], axis=-1)
-    v = sum(step.taps[i][:, None] * gp[..., None, i:i + n] for i in range(4))  # (..., 2, N)
-    phi = step.transition
-    den = [1.0, -np.trace(phi), np.linalg.det(phi)]
-    return (signal.lfilter([0.0, 1.0, -phi[1, 1]], den, v[..., 0, :], axis=-1)
-            + signal.lfilter([0.0, 0.0, phi[0, 1]], den, v[..., 1, :], axis=-1))
+    flat = np.ascontiguousarray(g.reshape(-1, g.shape[-1]))
+    out = np.empty_like(flat)
+    _oscillator_run(np.ascontiguousarray(step.taps), step.transition, flat, out)
+    return out.reshape(g.shape)
+
+
+@jit
+def _oscillator_run(taps, phi, g, out):
+    """
+    Run the step over each row of ``g`` (H, N) into ``out``: ``s_k+1 = phi s_k + v_k``.
+
+    ``v_k`` is the taps' sum over ``g[k-1] .. g[k+2]``, the forcing extrapolated linearly
+    one sample before and two after the record; ``out[:, k]`` is ``s_k[0]`` from rest.
+    """
+    rows, n = g.shape
+    for row in range(rows):
+        x = g[row]
+        ext1 = 2.0 * x[n - 1] - x[n - 2]
+        ext2 = 3.0 * x[n - 1] - 2.0 * x[n - 2]
+        s0, s1 = 0.0, 0.0
+        for k in range(n):
+            out[row, k] = s0
+            gm = x[k - 1] if k > 0 else 2.0 * x[0] - x[1]
+            g1 = x[k + 1] if k + 1 < n else ext1
+            g2 = x[k + 2] if k + 2 < n else (ext1 if k + 2 == n else ext2)
+            v0 = taps[0, 0] * gm + taps[1, 0] * x[k] + taps[2, 0] * g1 + taps[3, 0] * g2
+            v1 = taps[0, 1] * gm + taps[1, 1] * x[k] + taps[2, 1] * g1 + taps[3, 1] * g2
+            s0, s1 = phi[0, 0] * s0 + phi[0, 1] * s1 + v0, phi[1, 0] * s0 + phi[1, 1] * s1 + v1
+
+
+def warm_up() -> bool:
+    """
+    Compile (or load from the cache) the kernel of :func:`modal_response` on a tiny input.
+
+    Returns
+    -------
+    bool
+        True when the response of a tiny forcing is finite.
+
+    """
+    return bool(np.all(np.isfinite(modal_response(np.ones((2, 8)), 1.0, 0.01, 0.1))))
 
 
 def sine_basis(x_m: ArrayLike, length_m: float, size: int) -> np.ndarray:
@@ -152,8 +188,16 @@ def sine_basis(x_m: ArrayLike, length_m: float, size: int) -> np.ndarray:
     """
     x = np.asarray(x_m, dtype=np.float64)
     on = (x >= 0.0) & (x <= length_m)
-    k = np.arange(1, size + 1).reshape((-1,) + (1,) * x.ndim)
-    return np.where(on, np.sin(k * np.pi * np.clip(x, 0.0, length_m) / length_m), 0.0)
+    theta = np.pi * np.clip(x, 0.0, length_m) / length_m
+    out = np.empty((size,) + x.shape)
+    if size == 0:
+        return out
+    # sin((a + 1) t) = 2 cos(t) sin(a t) - sin((a - 1) t): one sine and one cosine per point
+    out[0] = np.where(on, np.sin(theta), 0.0)
+    twice_cos = 2.0 * np.cos(theta)
+    for a in range(1, size):
+        out[a] = twice_cos * out[a - 1] - (out[a - 2] if a > 1 else 0.0)
+    return out
 
 
 def band_gain(f_hz: ArrayLike, low_hz: float, high_hz: float) -> np.ndarray:

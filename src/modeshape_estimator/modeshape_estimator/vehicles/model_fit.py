@@ -50,7 +50,7 @@ from typing import NamedTuple, Optional, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy import optimize
+from scipy import fft, optimize
 
 from ..errors import ConfigError
 from .modal_model import band_gain, BandOperator, modal_response, sine_basis
@@ -176,19 +176,50 @@ def _norm(x: np.ndarray) -> float:
     return float(np.sqrt(np.sum(np.square(x))))
 
 
-class _Spectra:
-    """The record at its own rate, as spectra that every band reads (one FFT each)."""
+def _factors(fs_hz: float, high_hz: float, rate_per_edge: float) -> tuple:
+    """Decimation of the integration (``q``) and of the fit past it (``p``) for one band."""
+    q = max(1, int(fs_hz // (max(rate_per_edge, RESPONSE_RATE) * high_hz)))
+    return q, max(1, int(fs_hz / q // (rate_per_edge * high_hz)))
 
-    def __init__(self, rec: WheelRecord, size: int, advance_s: Optional[float]):
+
+class _Spectra:
+    """
+    The record at its own rate, as spectra that every band reads (one FFT each).
+
+    The transform length is a multiple of ``multiple`` (every band's decimation), so that a
+    band reads its records at its own rate from the spectrum's lowest bins (an inverse
+    transform that many times shorter; what lies above the new Nyquist rate is dropped, not
+    folded in).
+    """
+
+    def __init__(self, rec: WheelRecord, size: int, advance_s: Optional[float],
+                 multiple: int):
         self.fs = float(rec.fs_hz)
         self.advance = advance_s
         x = np.asarray(rec.chainage_m, dtype=np.float64).T           # (2, N)
+        self.n = x.shape[1]
         self.basis = sine_basis(x, rec.length_m, size)               # (K, 2, N)
         force = np.asarray(rec.force_n, dtype=np.float64).T
-        self.op = BandOperator(x.shape[1], self.fs, 0.0, self.fs)
+        self.op = BandOperator(self.n, self.fs, 0.0, self.fs)
+        if multiple > 1:
+            self.op.nfft = multiple * fft.next_fast_len(-(-2 * self.n // multiple), real=True)
+            self.op.f_hz = fft.rfftfreq(self.op.nfft, 1.0 / self.fs)
         self.contact = self.op.spectrum(np.asarray(rec.contact_m_s2, dtype=np.float64).T)
         self.force = self.op.spectrum(force)
         self.forcing = self.op.spectrum(np.einsum('kjn,jn->kn', self.basis, force))
+
+    def decimated(self, spec: np.ndarray, factor: int,
+                  advance_s: Optional[float] = None) -> np.ndarray:
+        """Return the records of spectra ``spec`` at every ``factor``-th sample."""
+        nfft = self.op.nfft
+        if factor == 1 or nfft % factor:
+            return self.op.inverse(spec, advance_s=advance_s)[..., ::factor]
+        if advance_s is not None:
+            spec = spec[..., 0, :] - spec[..., 1, :] * np.exp(
+                2j * np.pi * self.op.f_hz * advance_s)
+        short = nfft // factor
+        out = fft.irfft(spec[..., :short // 2 + 1], short, axis=-1)
+        return out[..., :-(-self.n // factor)] / factor
 
 
 class _Band:
@@ -198,21 +229,20 @@ class _Band:
         fs, op = spec.fs, spec.op
         self.advance = spec.advance
         self.band = tuple(float(b) for b in band)
-        self.q = max(1, int(fs // (max(rate_per_edge, RESPONSE_RATE) * band[1])))
-        self.p = max(1, int(fs / self.q // (rate_per_edge * band[1])))
+        self.q, self.p = _factors(fs, band[1], rate_per_edge)
         self.dt = self.q / fs
         out = self.q * self.p
         forcing = spec.forcing[:size]
         if self.q > 1:          # anti-aliasing before decimation
             forcing = forcing * band_gain(op.f_hz, 0.0, FORCING_EDGE * band[1])
-        self.forcing = op.inverse(forcing)[:, ::self.q]
+        self.forcing = spec.decimated(forcing, self.q)
         self.basis = spec.basis[:size, :, ::out]
         gain = band_gain(op.f_hz, *band)
-        self.target = op.inverse(spec.contact * gain, advance_s=self.advance)[..., ::out]
+        self.target = spec.decimated(spec.contact * gain, out, self.advance)
         # the vehicle's apparent mass in the band: wheel force on deck acceleration, summed
         # over the wheels (kg)
-        acc = op.inverse(spec.contact * gain)[:, ::out]
-        dyn = op.inverse(spec.force * gain)[:, ::out]
+        acc = spec.decimated(spec.contact * gain, out)
+        dyn = spec.decimated(spec.force * gain, out)
         self.apparent_mass_kg = float(np.sum(np.abs(np.sum(dyn * acc, axis=1))
                                              / np.maximum(np.sum(acc * acc, axis=1), 1e-300)))
         self.op = BandOperator(self.target.shape[-1], fs / out, *band)
@@ -250,13 +280,12 @@ class _Band:
         psi = np.tensordot(coef, self.basis, 1)
         target = self.target
         norm2 = float(np.sum(target * target))
-        out = np.empty(len(freqs_hz))
-        for i, f in enumerate(freqs_hz):
-            y = self.op.accel(psi * self._response(g, 2.0 * np.pi * f, 0.0),
-                              advance_s=self.advance)
-            yy, yt = float(np.sum(y * y)), float(np.sum(y * target))
-            out[i] = 1.0 - yt * abs(yt) / max(yy * norm2, 1e-300)
-        return out
+        # every trial at once: one batched transform
+        y = self.op.accel(np.stack([psi * self._response(g, 2.0 * np.pi * f, 0.0)
+                                    for f in freqs_hz]), advance_s=self.advance)
+        axes = tuple(range(1, y.ndim))
+        yy, yt = np.sum(y * y, axis=axes), np.sum(y * target, axis=axes)
+        return 1.0 - yt * np.abs(yt) / np.maximum(yy * norm2, 1e-300)
 
     def reshaped(self, theta: np.ndarray) -> np.ndarray:
         """
@@ -399,7 +428,10 @@ def fit_modes(rec: WheelRecord, loaded_hz: Sequence[float], start_shapes: ArrayL
     numbers = list(range(1, f.size + 1)) if modes is None else [int(m) for m in modes]
     bands = band_edges_hz(f)
     sizes = [basis_size(n, fk, b, speed, length) for n, fk, b in zip(numbers, f, bands)]
-    spectra = _Spectra(rec, max(sizes), advance)
+    multiple = int(np.lcm.reduce([np.prod(_factors(float(rec.fs_hz), b[1], rate_per_edge))
+                                  for b in bands]))
+    spectra = _Spectra(rec, max(sizes), advance,
+                       multiple if multiple <= x.shape[0] // 8 else 1)
     out, coupling = [], None
     for k, (fk, band, size, number) in enumerate(zip(f, bands, sizes, numbers)):
         coef = np.linalg.lstsq(sine_basis(pos, length, size).T, shapes[k], rcond=None)[0]
