@@ -235,9 +235,10 @@ class BandOperator:
     def spectrum(self, x: ArrayLike) -> np.ndarray:
         """Return the spectra of the mirrored records ``x`` (last axis: time)."""
         x = np.asarray(x, dtype=np.float64)
-        pad = np.zeros(x.shape[:-1] + (self.nfft,))
+        pad = np.empty(x.shape[:-1] + (self.nfft,))
         pad[..., :self.n] = x
         pad[..., self.n:2 * self.n] = x[..., ::-1]
+        pad[..., 2 * self.n:] = 0.0
         return fft.rfft(pad, axis=-1)
 
     def inverse(self, spec: np.ndarray, *, advance_s: Optional[float] = None) -> np.ndarray:

@@ -31,7 +31,8 @@ Start: the loaded frequency has to move to the unloaded one, by up to ``search``
 fraction, default 10 %) for a heavy vehicle. The residual of the undamped mode with the
 start shape at its best scale (closed form) is scanned on a grid of step ``1 / (2 T)``
 (``T`` the time the vehicle spends on the deck; the fit's basin spans about one frequency
-resolution ``1 / T``), the shape is then updated linearly (:meth:`_Band.reshaped`), and
+resolution ``1 / T``; every other point first, then the best one's two neighbours), the
+shape is then updated linearly (:meth:`_Band.reshaped`), and
 Levenberg-Marquardt (:func:`scipy.optimize.least_squares`) refines frequency, damping and
 shape coefficients. The first mode is scanned over the whole ``search``; its fit gives the
 coupling, relative shift per kg of the vehicle's apparent mass in its band (wheel force
@@ -333,8 +334,15 @@ def _fit_mode(prob: _Band, mode: int, loaded_hz: float, start_coef: np.ndarray,
     """Scan, reshape and refine one mode (module notes)."""
     step = SCAN_STEP / crossing_s
     half = max(1, int(np.ceil(half_width_hz / step)))
-    freqs = loaded_hz + step * np.arange(-half, half + 1)
-    f0 = freqs[int(np.argmin(prob.scan(freqs, start_coef)))]
+    # every other point of the grid, then the best one's two neighbours
+    grid = np.arange(-half, half + 1)
+    coarse = grid[grid % 2 == 0]
+    cost = prob.scan(loaded_hz + step * coarse, start_coef)
+    best = int(coarse[int(np.argmin(cost))])
+    near = np.array([i for i in (best - 1, best + 1) if abs(i) <= half])
+    cand = np.r_[best, near]
+    cost = np.r_[np.min(cost), prob.scan(loaded_hz + step * near, start_coef)]
+    f0 = loaded_hz + step * float(cand[int(np.argmin(cost))])
     best = prob.scaled(np.r_[f0, 0.0, start_coef])
     for _ in range(RESHAPE_ROUNDS):
         best = prob.scaled(prob.reshaped(best[0]))
