@@ -10,6 +10,12 @@ modes, 1.55 and 2.14 Hz, lie below it and repel it); the fit, driven by the meas
 forces, still returns the unloaded one. Bounds of that shift: more than 2 % (a first-order
 estimate from the vehicle's apparent mass, ~1.6 t at 3.8 Hz, and the deck's modal mass
 gives ~5 %) for the truck and less than the van's 2.3 t share of it for the van.
+
+ISO class A roads (the issue's targets, over seeded roads, one passage each, as
+``driveby_studies.vehicles_study`` runs them: loaded frequencies from the front-minus-rear
+residual, the fit on the front wheel minus the rear one at the same chainage): the van at
+4 m/s, worst MAC >= 0.95 / 0.9 / 0.8; the truck at 2 m/s, median >= 0.99 / 0.98 / 0.95,
+worst >= 0.95 / 0.9 / 0.8 and the unloaded frequencies within 1 % on every road.
 """
 import numpy as np
 import pytest
@@ -74,3 +80,32 @@ def test_wheel_forces_match_the_simulated_contact_forces():
     dynamic = truth - truth[0]
     assert np.max(np.abs(force - truth)) < 1e-6 * np.max(np.abs(truth))
     assert np.max(np.abs(dynamic)) > 1.0          # the check sees the dynamic part
+
+
+#: Issue targets on ISO class A roads, per mode 1-3: (median, worst) MAC bounds
+CLASS_A_TARGETS = {'van_rough_a_4ms': (None, (0.95, 0.9, 0.8)),
+                   'truck_rough_a': ((0.99, 0.98, 0.95), (0.95, 0.9, 0.8))}
+
+
+@pytest.fixture(scope='module')
+def class_a_rows():
+    # three seeded roads per case (the study's ten in docs), one passage each, the road
+    # cancelled between the wheels
+    from driveby_studies.vehicles_study import study_vehicles
+    cases = [(name, name, True) for name in CLASS_A_TARGETS]
+    return study_vehicles(roads=3, methods=('model',), cases=cases)
+
+
+def test_class_a_roads_reach_the_targets(class_a_rows):
+    for name, (median, worst) in CLASS_A_TARGETS.items():
+        rows = sorted((r for r in class_a_rows if r['case'] == name), key=lambda r: r['mode'])
+        assert [r['mode'] for r in rows] == [1, 2, 3] and all(r['n'] == 3 for r in rows)
+        assert all(r['worst'] >= w for r, w in zip(rows, worst)), (name, rows)
+        if median is not None:
+            assert all(r['median'] >= m for r, m in zip(rows, median)), (name, rows)
+
+
+def test_class_a_truck_frequencies_within_one_percent_on_every_road(class_a_rows):
+    rows = [r for r in class_a_rows if r['case'] == 'truck_rough_a']
+    assert len(rows) == 3
+    assert all(r['unloaded_worst_pct'] < 1.0 for r in rows), rows

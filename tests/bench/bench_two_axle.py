@@ -7,7 +7,8 @@ identification of the loaded frequencies, the fit of modes 1-3) and today's sing
 estimate of the same passage, ``pipeline.estimate(passage, EstimatorConfig())`` on the body
 sensor above the front axle, are timed alternately in one run; each is the median of
 ``REPEATS`` wall-clock times after one warm-up call, and their ratio is printed against the
-goal (``GOAL_RATIO``). The machine has 2 cores shared with other work: read ratios, not digits.
+goal (``GOAL_RATIO``), and a last line says whether every case meets it. The machine has
+2 cores shared with other work: read ratios, not digits.
 """
 import time
 
@@ -31,6 +32,7 @@ def main():
     from modeshape_estimator.pipeline import estimate, EstimatorConfig
     from modeshape_estimator.vehicles import estimate_two_axle, streams_from_simulation
     pos = np.linspace(0.0, 30.0, 21)
+    ratios = []
     print(f'{"case":>10}  {"single s":>9}  {"model s":>8}  {"ratio":>6}  goal <= {GOAL_RATIO:g}')
     for name in CASES:
         sim = simulate(name)
@@ -50,8 +52,11 @@ def main():
         times = np.array([(_timed(single), _timed(model)) for _ in range(REPEATS)])
         t_single, t_model = np.median(times, axis=0)
         ratio = t_model / t_single
+        ratios.append(ratio)
         flag = '' if ratio <= GOAL_RATIO else '  over the goal'
         print(f'{name:>10}  {t_single:9.3f}  {t_model:8.3f}  {ratio:6.2f}{flag}')
+    met = 'met' if max(ratios) <= GOAL_RATIO else 'NOT met'
+    print(f'goal <= {GOAL_RATIO:g}x: {met} (worst ratio {max(ratios):.2f})')
     return 0
 
 

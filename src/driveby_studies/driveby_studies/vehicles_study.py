@@ -15,7 +15,8 @@ road the loaded frequencies come from the front-minus-rear residual and the fit 
 front wheel minus the rear one at the same chainage, the road cancelled). The table gives
 per case, method and mode the median and the worst MAC, the identified loaded (coupled)
 frequency's shift from the FE one (the heavy-vehicle effect, ``shift_pct``) and, for
-``model``, the unloaded frequency's (``unloaded_pct``).
+``model``, the unloaded frequency's (``unloaded_pct``, the median; ``unloaded_worst_pct``,
+the largest magnitude over the roads).
 
 With the vehicles' dampers the bridge's mode 1 decays along the crossing (the vehicle acts
 as a damper; the paper's envelope assumes a constant amplitude), which bounds mode 1 of
@@ -97,6 +98,12 @@ def _pct(values):
     return f'{100 * np.nanmedian(values):+.2f}' if np.any(np.isfinite(values)) else 'n/a'
 
 
+def _worst_pct(values):
+    """Largest magnitude of the finite values in % (to 0.001), or NaN."""
+    ok = np.isfinite(values)
+    return round(float(100 * np.max(np.abs(values[ok]))), 3) if ok.any() else float('nan')
+
+
 def study_vehicles(*, roads: int = 10,
                    methods: Sequence[str] = METHODS,
                    cases: Optional[Sequence[tuple]] = None) -> list:
@@ -117,7 +124,8 @@ def study_vehicles(*, roads: int = 10,
     list of dict
         Keys ``case``, ``method``, ``mode``, ``shift_pct`` (median identified loaded
         frequency's shift, %), ``unloaded_pct`` (the model's unloaded frequency's, %, or
-        'n/a'), ``median``, ``worst``, ``n`` (MAC over the roads).
+        'n/a'), ``unloaded_worst_pct`` (its largest magnitude over the roads, %, or NaN),
+        ``median``, ``worst``, ``n`` (MAC over the roads).
 
     """
     rows = []
@@ -135,6 +143,7 @@ def study_vehicles(*, roads: int = 10,
                 rows.append(dict(case=label, method=method, mode=k + 1,
                                  shift_pct=_pct(shifts[:, k]),
                                  unloaded_pct=_pct(unloaded[:, k]),
+                                 unloaded_worst_pct=_worst_pct(unloaded[:, k]),
                                  median=float(np.median(macs[ok, k])) if ok.any() else 0.0,
                                  worst=float(np.min(np.where(ok, macs[:, k], 0.0))),
                                  n=int(macs.shape[0])))

@@ -170,3 +170,43 @@ def test_bad_input(records):
                           contact_m_s2=record.contact_m_s2[2000:])
     with pytest.raises(ConfigError, match='whole crossing'):
         fit_modes(cut, [3.8], starts, pos)
+
+
+def test_modal_response_is_linear_and_row_by_row():
+    # the oscillator is linear: the response of a sum is the sum of the responses, and each
+    # row of a stack of forcings is its own history
+    rng = np.random.default_rng(1)
+    g = rng.normal(size=(3, 2, 400))
+    w, zeta, dt = 2 * np.pi * 3.8, 0.02, 0.01
+    stacked = modal_response(g, w, zeta, dt)
+    assert stacked.shape == g.shape and np.all(stacked[..., 0] == 0.0)
+    assert np.allclose(stacked[1, 0], modal_response(g[1, 0], w, zeta, dt), rtol=0, atol=1e-14)
+    mix = modal_response(2.0 * g[0] - 0.5 * g[2], w, zeta, dt)
+    assert np.allclose(mix, 2.0 * stacked[0] - 0.5 * stacked[2], rtol=0, atol=1e-12)
+    with pytest.raises(ConfigError, match='2 samples'):
+        modal_response(np.ones(1), w, zeta, dt)
+
+
+def test_sine_basis_is_the_sines():
+    x = np.linspace(-2.0, 32.0, 3401)
+    k = np.arange(1, 13)[:, None]
+    truth = np.where((x >= 0) & (x <= 30.0), np.sin(k * np.pi * np.clip(x, 0, 30.0) / 30.0), 0)
+    assert np.allclose(sine_basis(x, 30.0, 12), truth, rtol=0, atol=1e-12)
+    assert sine_basis(x, 30.0, 0).shape == (0, x.size)
+
+
+def test_band_records_at_a_lower_rate_are_the_samples():
+    # a smooth record that starts and ends at rest (a windowed tone far below the lower
+    # rate's Nyquist frequency), read from the spectrum's lowest bins at every 6th sample:
+    # the same as taking every 6th sample
+    from modeshape_estimator.vehicles.model_fit import _Spectra
+    n, fs = 6001, 600.0
+    t = np.arange(n) / fs
+    tone = np.sin(np.pi * t / t[-1]) ** 4 * np.cos(2 * np.pi * 7.0 * t)
+    x = np.stack([np.linspace(-5.0, 40.0, n)] * 2, axis=1)
+    rec = WheelRecord(fs, x, np.ones((n, 2)), np.stack([tone, -tone], axis=1), 30.0)
+    spec = _Spectra(rec, 2, None, 6)
+    assert spec.op.nfft % 6 == 0
+    out = spec.decimated(spec.contact, 6)
+    assert out.shape == (2, -(-n // 6))
+    assert np.allclose(out, np.stack([tone, -tone])[:, ::6], rtol=0, atol=1e-9)

@@ -75,7 +75,7 @@ SHIFT_SAFETY = 3.0
 #: Relative tolerances of Levenberg-Marquardt on the cost and the parameters
 LM_TOL = 1e-7
 #: Rounds of the linear shape update after the scan
-RESHAPE_ROUNDS = 3
+RESHAPE_ROUNDS = 1
 #: Largest damping ratio the model takes (the optimiser's trials are clipped to it)
 ZETA_LIMIT = 0.5
 #: Relative step of the frequency and absolute step of the damping in the Jacobian
@@ -247,6 +247,7 @@ class _Band:
         self.apparent_mass_kg = float(np.sum(np.abs(np.sum(dyn * acc, axis=1))
                                              / np.maximum(np.sum(acc * acc, axis=1), 1e-300)))
         self.op = BandOperator(self.target.shape[-1], fs / out, *band)
+        self._last_jacobian = (None, None)
 
     def _response(self, g, omega, zeta):
         """Modal response at the response rate, taken at the output rate."""
@@ -263,6 +264,15 @@ class _Band:
 
     def jacobian(self, theta: np.ndarray) -> np.ndarray:
         """Jacobian of :meth:`predict` (flattened) by ``theta``: columns f, zeta, c."""
+        # the optimiser asks twice at its start and at its last point: the one before serves
+        key = np.asarray(theta, dtype=np.float64).tobytes()
+        if self._last_jacobian[0] == key:
+            return self._last_jacobian[1].copy()
+        jac = self._jacobian(theta)
+        self._last_jacobian = (key, jac)
+        return jac.copy()
+
+    def _jacobian(self, theta):
         omega, zeta, c = 2.0 * np.pi * theta[0], theta[1], theta[2:]
         g = c @ self.forcing
         r = self._response(g, omega, zeta)
