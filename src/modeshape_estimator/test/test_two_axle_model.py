@@ -195,18 +195,20 @@ def test_sine_basis_is_the_sines():
     assert sine_basis(x, 30.0, 0).shape == (0, x.size)
 
 
-def test_band_records_at_a_lower_rate_are_the_samples():
+@pytest.mark.parametrize('multiple, factor', [(6, 6), (1, 4)])
+def test_band_records_at_a_lower_rate_are_the_samples(multiple, factor):
     # a smooth record that starts and ends at rest (a windowed tone far below the lower
-    # rate's Nyquist frequency), read from the spectrum's lowest bins at every 6th sample:
-    # the same as taking every 6th sample
+    # rate's Nyquist frequency), read at every factor-th sample from the spectrum's lowest
+    # bins (a transform length that the factor divides) or in time (one it does not): the
+    # same as taking every factor-th sample
     from modeshape_estimator.vehicles.model_fit import _Spectra
     n, fs = 6001, 600.0
     t = np.arange(n) / fs
     tone = np.sin(np.pi * t / t[-1]) ** 4 * np.cos(2 * np.pi * 7.0 * t)
     x = np.stack([np.linspace(-5.0, 40.0, n)] * 2, axis=1)
     rec = WheelRecord(fs, x, np.ones((n, 2)), np.stack([tone, -tone], axis=1), 30.0)
-    spec = _Spectra(rec, 2, None, 6)
-    assert spec.op.nfft % 6 == 0
-    out = spec.decimated(spec.contact, 6)
-    assert out.shape == (2, -(-n // 6))
-    assert np.allclose(out, np.stack([tone, -tone])[:, ::6], rtol=0, atol=1e-9)
+    spec = _Spectra(rec, 2, None, multiple)
+    assert spec.op.nfft >= 2 * n and (spec.op.nfft % factor == 0) == (multiple == factor)
+    out = spec.decimated(spec.contact, factor)
+    assert out.shape == (2, -(-n // factor))
+    assert np.allclose(out, np.stack([tone, -tone])[:, ::factor], rtol=0, atol=1e-9)

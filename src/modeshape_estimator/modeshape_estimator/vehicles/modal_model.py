@@ -222,12 +222,16 @@ class BandOperator:
         Sample rate, Hz.
     low_hz, high_hz : float
         Band edges, Hz.
+    multiple : int
+        The transform length is a multiple of it (at least ``2 n``, mirror and zeros).
 
     """
 
-    def __init__(self, n: int, fs_hz: float, low_hz: float, high_hz: float):
+    def __init__(self, n: int, fs_hz: float, low_hz: float, high_hz: float, *,
+                 multiple: int = 1):
         self.n = int(n)
-        self.nfft = fft.next_fast_len(2 * self.n, real=True)
+        m = max(1, int(multiple))
+        self.nfft = m * fft.next_fast_len(-(-2 * self.n // m), real=True)
         self.f_hz = fft.rfftfreq(self.nfft, 1.0 / fs_hz)
         self.gain = band_gain(self.f_hz, low_hz, high_hz)
         self.accel_gain = -(2.0 * np.pi * self.f_hz) ** 2 * self.gain

@@ -201,10 +201,7 @@ class _Spectra:
         self.n = x.shape[1]
         self.basis = sine_basis(x, rec.length_m, size)               # (K, 2, N)
         force = np.asarray(rec.force_n, dtype=np.float64).T
-        self.op = BandOperator(self.n, self.fs, 0.0, self.fs)
-        if multiple > 1:
-            self.op.nfft = multiple * fft.next_fast_len(-(-2 * self.n // multiple), real=True)
-            self.op.f_hz = fft.rfftfreq(self.op.nfft, 1.0 / self.fs)
+        self.op = BandOperator(self.n, self.fs, 0.0, self.fs, multiple=multiple)
         self.contact = self.op.spectrum(np.asarray(rec.contact_m_s2, dtype=np.float64).T)
         self.force = self.op.spectrum(force)
         self.forcing = self.op.spectrum(np.einsum('kjn,jn->kn', self.basis, force))
@@ -446,6 +443,8 @@ def fit_modes(rec: WheelRecord, loaded_hz: Sequence[float], start_shapes: ArrayL
     numbers = list(range(1, f.size + 1)) if modes is None else [int(m) for m in modes]
     bands = band_edges_hz(f)
     sizes = [basis_size(n, fk, b, speed, length) for n, fk, b in zip(numbers, f, bands)]
+    # one transform length that every band's decimation divides (unless that pads the
+    # record by more than an eighth: then the bands decimate in time)
     multiple = int(np.lcm.reduce([np.prod(_factors(float(rec.fs_hz), b[1], rate_per_edge))
                                   for b in bands]))
     spectra = _Spectra(rec, max(sizes), advance,
