@@ -38,8 +38,8 @@ from scipy import fft
 
 from ..errors import ConfigError
 
-__all__ = ['band_gain', 'BandOperator', 'modal_response', 'oscillator_step', 'sine_basis',
-           'warm_up']
+__all__ = ['advanced', 'band_gain', 'BandOperator', 'modal_response', 'oscillator_step',
+           'sine_basis', 'warm_up']
 
 #: Order of the Butterworth magnitude of each band edge (the gain is zero-phase)
 BAND_ORDER = 16
@@ -210,6 +210,29 @@ def band_gain(f_hz: ArrayLike, low_hz: float, high_hz: float) -> np.ndarray:
         return hi / np.sqrt(1.0 + (low_hz / f) ** (2 * BAND_ORDER))
 
 
+def advanced(spec: np.ndarray, f_hz: np.ndarray, advance_s: Optional[float]) -> np.ndarray:
+    """
+    Return the front spectrum minus the rear one ``advance_s`` later (None: ``spec``).
+
+    Parameters
+    ----------
+    spec : ndarray (..., 2, F)
+        Spectra of front and rear records (axis -2), complex.
+    f_hz : ndarray (F,)
+        Their frequencies, Hz.
+    advance_s : float or None
+        Time by which the rear record lags the front one, s.
+
+    Returns
+    -------
+    ndarray (..., F), or ``spec`` itself for None
+
+    """
+    if advance_s is None:
+        return spec
+    return spec[..., 0, :] - spec[..., 1, :] * np.exp(2j * np.pi * f_hz * advance_s)
+
+
 class BandOperator:
     """
     Band-limited second derivative of records of ``n`` samples at ``fs_hz`` (notes).
@@ -247,9 +270,7 @@ class BandOperator:
 
     def inverse(self, spec: np.ndarray, *, advance_s: Optional[float] = None) -> np.ndarray:
         """Return the records of spectra ``spec`` (``advance_s``: as :meth:`accel`)."""
-        if advance_s is not None:
-            spec = spec[..., 0, :] - spec[..., 1, :] * np.exp(2j * np.pi * self.f_hz * advance_s)
-        return fft.irfft(spec, self.nfft, axis=-1)[..., :self.n]
+        return fft.irfft(advanced(spec, self.f_hz, advance_s), self.nfft, axis=-1)[..., :self.n]
 
     def _apply(self, x, gain, advance_s):
         return self.inverse(self.spectrum(x) * gain, advance_s=advance_s)

@@ -54,7 +54,7 @@ from numpy.typing import ArrayLike
 from scipy import fft, optimize
 
 from ..errors import ConfigError
-from .modal_model import band_gain, BandOperator, modal_response, sine_basis
+from .modal_model import advanced, band_gain, BandOperator, modal_response, sine_basis
 
 __all__ = ['band_edges_hz', 'basis_size', 'fit_modes', 'ModeFit', 'shape_at', 'WheelRecord']
 
@@ -206,17 +206,25 @@ class _Spectra:
         self.force = self.op.spectrum(force)
         self.forcing = self.op.spectrum(np.einsum('kjn,jn->kn', self.basis, force))
 
-    def decimated(self, spec: np.ndarray, factor: int,
+    def decimated(self, spec: np.ndarray, factor: int, *,
+                  band_hz: Optional[tuple] = None,
                   advance_s: Optional[float] = None) -> np.ndarray:
-        """Return the records of spectra ``spec`` at every ``factor``-th sample."""
+        """
+        Return the records of spectra ``spec`` at every ``factor``-th sample.
+
+        ``band_hz``: the zero-phase gain of that band (:func:`.band_gain`) applied first;
+        ``advance_s``: front minus rear record (:func:`.advanced`).
+        """
         nfft = self.op.nfft
-        if factor == 1 or nfft % factor:
-            return self.op.inverse(spec, advance_s=advance_s)[..., ::factor]
-        if advance_s is not None:
-            spec = spec[..., 0, :] - spec[..., 1, :] * np.exp(
-                2j * np.pi * self.op.f_hz * advance_s)
-        short = nfft // factor
-        out = fft.irfft(spec[..., :short // 2 + 1], short, axis=-1)
+        short = nfft // factor if factor > 1 and nfft % factor == 0 else nfft
+        bins = short // 2 + 1
+        f = self.op.f_hz[:bins]
+        part = spec[..., :bins]
+        if band_hz is not None:
+            part = part * band_gain(f, *band_hz)
+        out = fft.irfft(advanced(part, f, advance_s), short, axis=-1)
+        if short == nfft:
+            return out[..., :self.n:factor]
         return out[..., :-(-self.n // factor)] / factor
 
 
@@ -224,23 +232,21 @@ class _Band:
     """One mode's problem: decimated forcing basis, wheel basis and measured band signal."""
 
     def __init__(self, spec: _Spectra, band: tuple, size: int, rate_per_edge: float):
-        fs, op = spec.fs, spec.op
+        fs = spec.fs
         self.advance = spec.advance
         self.band = tuple(float(b) for b in band)
         self.q, self.p = _factors(fs, band[1], rate_per_edge)
         self.dt = self.q / fs
         out = self.q * self.p
-        forcing = spec.forcing[:size]
-        if self.q > 1:          # anti-aliasing before decimation
-            forcing = forcing * band_gain(op.f_hz, 0.0, FORCING_EDGE * band[1])
-        self.forcing = spec.decimated(forcing, self.q)
+        # anti-aliasing before decimation
+        self.forcing = spec.decimated(spec.forcing[:size], self.q, band_hz=(
+            (0.0, FORCING_EDGE * band[1]) if self.q > 1 else None))
         self.basis = spec.basis[:size, :, ::out]
-        gain = band_gain(op.f_hz, *band)
-        self.target = spec.decimated(spec.contact * gain, out, self.advance)
+        self.target = spec.decimated(spec.contact, out, band_hz=band, advance_s=self.advance)
         # the vehicle's apparent mass in the band: wheel force on deck acceleration, summed
         # over the wheels (kg)
-        acc = spec.decimated(spec.contact * gain, out)
-        dyn = spec.decimated(spec.force * gain, out)
+        acc = spec.decimated(spec.contact, out, band_hz=band)
+        dyn = spec.decimated(spec.force, out, band_hz=band)
         self.apparent_mass_kg = float(np.sum(np.abs(np.sum(dyn * acc, axis=1))
                                              / np.maximum(np.sum(acc * acc, axis=1), 1e-300)))
         self.op = BandOperator(self.target.shape[-1], fs / out, *band)
