@@ -5,17 +5,18 @@ ideal sensors, one passage each (the records as ``simulate`` writes them: 5 m ap
 exit). Per case, ``estimate_two_axle(..., method='model')`` (contact reconstruction,
 identification of the loaded frequencies, the fit of modes 1-3) and today's single-sensor
 estimate of the same passage, ``pipeline.estimate(passage, EstimatorConfig())`` on the body
-sensor above the front axle, are timed alternately in one run; each is the median of
-``REPEATS`` wall-clock times after one warm-up call, and their ratio is printed against the
-goal (``GOAL_RATIO``), and a last line says whether every case meets it. The machine has
-2 cores shared with other work: read ratios, not digits.
+sensor above the front axle, are timed alternately in one run, ``REPEATS`` pairs after one
+warm-up call each. The medians of both times and the median of the pairs' ratios (a load
+that changes during the run then moves both members of a pair) are printed against the goal
+(``GOAL_RATIO``), and a last line says whether every case meets it. The machine has 2 cores
+shared with other work: read ratios, not digits.
 """
 import time
 
 import numpy as np
 
 GOAL_RATIO = 3.0
-REPEATS = 5
+REPEATS = 9
 CASES = ('truck', 'truck_8ms', 'van', 'van_8ms')
 
 
@@ -51,7 +52,7 @@ def main():
         model()
         times = np.array([(_timed(single), _timed(model)) for _ in range(REPEATS)])
         t_single, t_model = np.median(times, axis=0)
-        ratio = t_model / t_single
+        ratio = float(np.median(times[:, 1] / times[:, 0]))
         ratios.append(ratio)
         flag = '' if ratio <= GOAL_RATIO else '  over the goal'
         print(f'{name:>10}  {t_single:9.3f}  {t_model:8.3f}  {ratio:6.2f}{flag}')

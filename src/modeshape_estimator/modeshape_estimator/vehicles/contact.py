@@ -151,7 +151,9 @@ def body_point_acceleration(body_accel_m_s2: ArrayLike, positions_m: Sequence[fl
     if p.size == 1 or np.ptp(p) == 0.0:
         return np.repeat(a.mean(axis=1)[:, None], len(at_m), axis=1)
     design = np.stack([np.ones_like(p), p], axis=1)
-    coef = np.linalg.lstsq(design, a.T, rcond=None)[0]          # (2, N): z'', theta''
+    # z'', theta'' (2, N): the design's pseudo-inverse applied sample by sample (numpy's
+    # loops; a multi-threaded LAPACK solve over N right-hand sides stalls on a busy core)
+    coef = np.einsum('ps,ns->pn', np.linalg.pinv(design), a)
     at = np.stack([np.ones(len(at_m)), np.asarray(at_m, dtype=np.float64)], axis=1)
     return (at @ coef).T
 
@@ -304,8 +306,8 @@ def wheel_forces_n(body_accel_m_s2: ArrayLike, body_positions_m: Sequence[float]
     hp = body_point_acceleration(body_accel_m_s2, body_positions_m, [0.0, 1.0])
     heave, pitch = hp[:, 0], hp[:, 1] - hp[:, 0]
     lever = np.stack([np.ones(2), np.array(arms)])
-    susp = np.linalg.solve(lever, -np.stack([v.body_mass_kg * heave,
-                                             v.pitch_inertia_kg_m2 * pitch])).T
+    susp = np.einsum('ij,jn->ni', np.linalg.inv(lever),
+                     -np.stack([v.body_mass_kg * heave, v.pitch_inertia_kg_m2 * pitch]))
     if axle_accel_m_s2 is None:
         if not fs_hz > 0:
             msg = f'fs_hz={fs_hz} must be > 0'

@@ -177,6 +177,21 @@ def _norm(x: np.ndarray) -> float:
     return float(np.sqrt(np.sum(np.square(x))))
 
 
+def _combine(coef: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """
+    Return ``sum_a coef[a] rows[a]``.
+
+    numpy's own loops: a multi-threaded BLAS call waits for a busy core, which costs more
+    than these sizes gain from it.
+    """
+    return np.einsum('k,k...->...', coef, rows)
+
+
+def _gram(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Return ``a.T @ b`` of two (m, p) and (m, q) matrices (no BLAS, as :func:`_combine`)."""
+    return np.einsum('mi,mj->ij', a, b)
+
+
 def _factors(fs_hz: float, high_hz: float, rate_per_edge: float) -> tuple:
     """Decimation of the integration (``q``) and of the fit past it (``p``) for one band."""
     q = max(1, int(fs_hz // (max(rate_per_edge, RESPONSE_RATE) * high_hz)))
@@ -262,8 +277,8 @@ class _Band:
     def predict(self, theta: np.ndarray) -> np.ndarray:
         """Band-limited contact accelerations (2, n) of the mode ``theta``."""
         omega, zeta, c = 2.0 * np.pi * theta[0], theta[1], theta[2:]
-        r = self._response(c @ self.forcing, omega, zeta)
-        return self.op.accel(np.tensordot(c, self.basis, 1) * r, advance_s=self.advance)
+        r = self._response(_combine(c, self.forcing), omega, zeta)
+        return self.op.accel(_combine(c, self.basis) * r, advance_s=self.advance)
 
     def jacobian(self, theta: np.ndarray) -> np.ndarray:
         """Jacobian of :meth:`predict` (flattened) by ``theta``: columns f, zeta, c."""
@@ -277,9 +292,9 @@ class _Band:
 
     def _jacobian(self, theta):
         omega, zeta, c = 2.0 * np.pi * theta[0], theta[1], theta[2:]
-        g = c @ self.forcing
+        g = _combine(c, self.forcing)
         r = self._response(g, omega, zeta)
-        psi = np.tensordot(c, self.basis, 1)
+        psi = _combine(c, self.basis)
         dw = _FD_OMEGA * omega
         r_w = (self._response(g, omega + dw, zeta) - r) * (2.0 * np.pi / dw)
         r_z = (self._response(g, omega, zeta + _FD_ZETA) - r) / _FD_ZETA
@@ -290,8 +305,8 @@ class _Band:
 
     def scan(self, freqs_hz: np.ndarray, coef: np.ndarray) -> np.ndarray:
         """Relative residual of the undamped mode of shape ``coef`` at each frequency."""
-        g = coef @ self.forcing
-        psi = np.tensordot(coef, self.basis, 1)
+        g = _combine(coef, self.forcing)
+        psi = _combine(coef, self.basis)
         target = self.target
         norm2 = float(np.sum(target * target))
         # every trial at once: one batched transform
@@ -310,10 +325,10 @@ class _Band:
         shape of the next round (the model's version of reading the envelope).
         """
         omega, zeta, c = 2.0 * np.pi * theta[0], theta[1], theta[2:]
-        r = self._response(c @ self.forcing, omega, zeta)
+        r = self._response(_combine(c, self.forcing), omega, zeta)
         cols = self.op.accel(self.basis * r, advance_s=self.advance)
-        a = cols.reshape(cols.shape[0], -1)
-        d = np.linalg.solve(a @ a.T, a @ self.target.ravel())
+        a = cols.reshape(cols.shape[0], -1).T
+        d = np.linalg.solve(_gram(a, a), _gram(a, self.target.reshape(-1, 1))[:, 0])
         out = theta.copy()
         out[2:] = d * np.sqrt(_norm(c) / max(_norm(d), 1e-300))
         return out
@@ -333,10 +348,10 @@ def _trust(band: _Band, sol) -> tuple:
     jac = np.asarray(sol.jac)
     norms = np.linalg.norm(jac, axis=0)
     scaled = jac / np.where(norms > 0, norms, 1.0)
-    eig = np.linalg.eigvalsh(scaled.T @ scaled)
+    eig = np.linalg.eigvalsh(_gram(scaled, scaled))
     cond = float(np.sqrt(eig[-1] / eig[0])) if eig[0] > 0 else np.inf
     dof = max(1, jac.shape[0] - jac.shape[1])
-    cov = np.linalg.pinv(jac.T @ jac) * (float(np.sum(sol.fun ** 2)) / dof)
+    cov = np.linalg.pinv(_gram(jac, jac)) * (float(np.sum(sol.fun ** 2)) / dof)
     std = float(np.sqrt(max(cov[0, 0], 0.0)))
     resid = _norm(sol.fun) / _norm(band.target)
     return resid, cond, std
