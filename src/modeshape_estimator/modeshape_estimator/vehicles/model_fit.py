@@ -31,7 +31,8 @@ Start: the loaded frequency has to move to the unloaded one, by up to ``search``
 fraction, default 10 %) for a heavy vehicle. The residual of the undamped mode with the
 start shape at its best scale (closed form) is scanned on a grid of step ``1 / (2 T)``
 (``T`` the time the vehicle spends on the deck; the fit's basin spans about one frequency
-resolution ``1 / T``), the shape is then updated linearly (:meth:`_Band.reshaped`), and
+resolution ``1 / T``; every other point first, then the best one's two neighbours), the
+shape is then updated linearly (:meth:`_Band.reshaped`), and
 Levenberg-Marquardt (:func:`scipy.optimize.least_squares`) refines frequency, damping and
 shape coefficients. The first mode is scanned over the whole ``search``; its fit gives the
 coupling, relative shift per kg of the vehicle's apparent mass in its band (wheel force
@@ -50,10 +51,10 @@ from typing import NamedTuple, Optional, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy import optimize
+from scipy import fft, optimize
 
 from ..errors import ConfigError
-from .modal_model import band_gain, BandOperator, modal_response, sine_basis
+from .modal_model import advanced, band_gain, BandOperator, modal_response, sine_basis
 
 __all__ = ['band_edges_hz', 'basis_size', 'fit_modes', 'ModeFit', 'shape_at', 'WheelRecord']
 
@@ -74,7 +75,7 @@ SHIFT_SAFETY = 3.0
 #: Relative tolerances of Levenberg-Marquardt on the cost and the parameters
 LM_TOL = 1e-7
 #: Rounds of the linear shape update after the scan
-RESHAPE_ROUNDS = 3
+RESHAPE_ROUNDS = 1
 #: Largest damping ratio the model takes (the optimiser's trials are clipped to it)
 ZETA_LIMIT = 0.5
 #: Relative step of the frequency and absolute step of the damping in the Jacobian
@@ -176,46 +177,95 @@ def _norm(x: np.ndarray) -> float:
     return float(np.sqrt(np.sum(np.square(x))))
 
 
-class _Spectra:
-    """The record at its own rate, as spectra that every band reads (one FFT each)."""
+def _combine(coef: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """
+    Return ``sum_a coef[a] rows[a]``.
 
-    def __init__(self, rec: WheelRecord, size: int, advance_s: Optional[float]):
+    numpy's own loops: a multi-threaded BLAS call waits for a busy core, which costs more
+    than these sizes gain from it.
+    """
+    return np.einsum('k,k...->...', coef, rows)
+
+
+def _gram(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Return ``a.T @ b`` of two (m, p) and (m, q) matrices (no BLAS, as :func:`_combine`)."""
+    return np.einsum('mi,mj->ij', a, b)
+
+
+def _factors(fs_hz: float, high_hz: float, rate_per_edge: float) -> tuple:
+    """Decimation of the integration (``q``) and of the fit past it (``p``) for one band."""
+    q = max(1, int(fs_hz // (max(rate_per_edge, RESPONSE_RATE) * high_hz)))
+    return q, max(1, int(fs_hz / q // (rate_per_edge * high_hz)))
+
+
+class _Spectra:
+    """
+    The record at its own rate, as spectra that every band reads (one FFT each).
+
+    The transform length is a multiple of ``multiple`` (every band's decimation), so that a
+    band reads its records at its own rate from the spectrum's lowest bins (an inverse
+    transform that many times shorter; what lies above the new Nyquist rate is dropped, not
+    folded in).
+    """
+
+    def __init__(self, rec: WheelRecord, size: int, advance_s: Optional[float],
+                 multiple: int):
         self.fs = float(rec.fs_hz)
         self.advance = advance_s
         x = np.asarray(rec.chainage_m, dtype=np.float64).T           # (2, N)
+        self.n = x.shape[1]
         self.basis = sine_basis(x, rec.length_m, size)               # (K, 2, N)
         force = np.asarray(rec.force_n, dtype=np.float64).T
-        self.op = BandOperator(x.shape[1], self.fs, 0.0, self.fs)
+        self.op = BandOperator(self.n, self.fs, 0.0, self.fs, multiple=multiple)
         self.contact = self.op.spectrum(np.asarray(rec.contact_m_s2, dtype=np.float64).T)
         self.force = self.op.spectrum(force)
         self.forcing = self.op.spectrum(np.einsum('kjn,jn->kn', self.basis, force))
+
+    def decimated(self, spec: np.ndarray, factor: int, *,
+                  band_hz: Optional[tuple] = None,
+                  advance_s: Optional[float] = None) -> np.ndarray:
+        """
+        Return the records of spectra ``spec`` at every ``factor``-th sample.
+
+        ``band_hz``: the zero-phase gain of that band (:func:`.band_gain`) applied first;
+        ``advance_s``: front minus rear record (:func:`.advanced`).
+        """
+        nfft = self.op.nfft
+        short = nfft // factor if factor > 1 and nfft % factor == 0 else nfft
+        bins = short // 2 + 1
+        f = self.op.f_hz[:bins]
+        part = spec[..., :bins]
+        if band_hz is not None:
+            part = part * band_gain(f, *band_hz)
+        out = fft.irfft(advanced(part, f, advance_s), short, axis=-1)
+        if short == nfft:
+            return out[..., :self.n:factor]
+        return out[..., :-(-self.n // factor)] / factor
 
 
 class _Band:
     """One mode's problem: decimated forcing basis, wheel basis and measured band signal."""
 
     def __init__(self, spec: _Spectra, band: tuple, size: int, rate_per_edge: float):
-        fs, op = spec.fs, spec.op
+        fs = spec.fs
         self.advance = spec.advance
         self.band = tuple(float(b) for b in band)
-        self.q = max(1, int(fs // (max(rate_per_edge, RESPONSE_RATE) * band[1])))
-        self.p = max(1, int(fs / self.q // (rate_per_edge * band[1])))
+        self.q, self.p = _factors(fs, band[1], rate_per_edge)
         self.dt = self.q / fs
         out = self.q * self.p
-        forcing = spec.forcing[:size]
-        if self.q > 1:          # anti-aliasing before decimation
-            forcing = forcing * band_gain(op.f_hz, 0.0, FORCING_EDGE * band[1])
-        self.forcing = op.inverse(forcing)[:, ::self.q]
+        # anti-aliasing before decimation
+        self.forcing = spec.decimated(spec.forcing[:size], self.q, band_hz=(
+            (0.0, FORCING_EDGE * band[1]) if self.q > 1 else None))
         self.basis = spec.basis[:size, :, ::out]
-        gain = band_gain(op.f_hz, *band)
-        self.target = op.inverse(spec.contact * gain, advance_s=self.advance)[..., ::out]
+        self.target = spec.decimated(spec.contact, out, band_hz=band, advance_s=self.advance)
         # the vehicle's apparent mass in the band: wheel force on deck acceleration, summed
         # over the wheels (kg)
-        acc = op.inverse(spec.contact * gain)[:, ::out]
-        dyn = op.inverse(spec.force * gain)[:, ::out]
+        acc = spec.decimated(spec.contact, out, band_hz=band)
+        dyn = spec.decimated(spec.force, out, band_hz=band)
         self.apparent_mass_kg = float(np.sum(np.abs(np.sum(dyn * acc, axis=1))
                                              / np.maximum(np.sum(acc * acc, axis=1), 1e-300)))
         self.op = BandOperator(self.target.shape[-1], fs / out, *band)
+        self._last_jacobian = (None, None)
 
     def _response(self, g, omega, zeta):
         """Modal response at the response rate, taken at the output rate."""
@@ -227,15 +277,24 @@ class _Band:
     def predict(self, theta: np.ndarray) -> np.ndarray:
         """Band-limited contact accelerations (2, n) of the mode ``theta``."""
         omega, zeta, c = 2.0 * np.pi * theta[0], theta[1], theta[2:]
-        r = self._response(c @ self.forcing, omega, zeta)
-        return self.op.accel(np.tensordot(c, self.basis, 1) * r, advance_s=self.advance)
+        r = self._response(_combine(c, self.forcing), omega, zeta)
+        return self.op.accel(_combine(c, self.basis) * r, advance_s=self.advance)
 
     def jacobian(self, theta: np.ndarray) -> np.ndarray:
         """Jacobian of :meth:`predict` (flattened) by ``theta``: columns f, zeta, c."""
+        # the optimiser asks twice at its start and at its last point: the one before serves
+        key = np.asarray(theta, dtype=np.float64).tobytes()
+        if self._last_jacobian[0] == key:
+            return self._last_jacobian[1].copy()
+        jac = self._jacobian(theta)
+        self._last_jacobian = (key, jac)
+        return jac.copy()
+
+    def _jacobian(self, theta):
         omega, zeta, c = 2.0 * np.pi * theta[0], theta[1], theta[2:]
-        g = c @ self.forcing
+        g = _combine(c, self.forcing)
         r = self._response(g, omega, zeta)
-        psi = np.tensordot(c, self.basis, 1)
+        psi = _combine(c, self.basis)
         dw = _FD_OMEGA * omega
         r_w = (self._response(g, omega + dw, zeta) - r) * (2.0 * np.pi / dw)
         r_z = (self._response(g, omega, zeta + _FD_ZETA) - r) / _FD_ZETA
@@ -246,17 +305,16 @@ class _Band:
 
     def scan(self, freqs_hz: np.ndarray, coef: np.ndarray) -> np.ndarray:
         """Relative residual of the undamped mode of shape ``coef`` at each frequency."""
-        g = coef @ self.forcing
-        psi = np.tensordot(coef, self.basis, 1)
+        g = _combine(coef, self.forcing)
+        psi = _combine(coef, self.basis)
         target = self.target
         norm2 = float(np.sum(target * target))
-        out = np.empty(len(freqs_hz))
-        for i, f in enumerate(freqs_hz):
-            y = self.op.accel(psi * self._response(g, 2.0 * np.pi * f, 0.0),
-                              advance_s=self.advance)
-            yy, yt = float(np.sum(y * y)), float(np.sum(y * target))
-            out[i] = 1.0 - yt * abs(yt) / max(yy * norm2, 1e-300)
-        return out
+        # every trial at once: one batched transform
+        y = self.op.accel(np.stack([psi * self._response(g, 2.0 * np.pi * f, 0.0)
+                                    for f in freqs_hz]), advance_s=self.advance)
+        axes = tuple(range(1, y.ndim))
+        yy, yt = np.sum(y * y, axis=axes), np.sum(y * target, axis=axes)
+        return 1.0 - yt * np.abs(yt) / np.maximum(yy * norm2, 1e-300)
 
     def reshaped(self, theta: np.ndarray) -> np.ndarray:
         """
@@ -267,10 +325,10 @@ class _Band:
         shape of the next round (the model's version of reading the envelope).
         """
         omega, zeta, c = 2.0 * np.pi * theta[0], theta[1], theta[2:]
-        r = self._response(c @ self.forcing, omega, zeta)
+        r = self._response(_combine(c, self.forcing), omega, zeta)
         cols = self.op.accel(self.basis * r, advance_s=self.advance)
-        a = cols.reshape(cols.shape[0], -1)
-        d = np.linalg.solve(a @ a.T, a @ self.target.ravel())
+        a = cols.reshape(cols.shape[0], -1).T
+        d = np.linalg.solve(_gram(a, a), _gram(a, self.target.reshape(-1, 1))[:, 0])
         out = theta.copy()
         out[2:] = d * np.sqrt(_norm(c) / max(_norm(d), 1e-300))
         return out
@@ -290,10 +348,10 @@ def _trust(band: _Band, sol) -> tuple:
     jac = np.asarray(sol.jac)
     norms = np.linalg.norm(jac, axis=0)
     scaled = jac / np.where(norms > 0, norms, 1.0)
-    eig = np.linalg.eigvalsh(scaled.T @ scaled)
+    eig = np.linalg.eigvalsh(_gram(scaled, scaled))
     cond = float(np.sqrt(eig[-1] / eig[0])) if eig[0] > 0 else np.inf
     dof = max(1, jac.shape[0] - jac.shape[1])
-    cov = np.linalg.pinv(jac.T @ jac) * (float(np.sum(sol.fun ** 2)) / dof)
+    cov = np.linalg.pinv(_gram(jac, jac)) * (float(np.sum(sol.fun ** 2)) / dof)
     std = float(np.sqrt(max(cov[0, 0], 0.0)))
     resid = _norm(sol.fun) / _norm(band.target)
     return resid, cond, std
@@ -304,8 +362,15 @@ def _fit_mode(prob: _Band, mode: int, loaded_hz: float, start_coef: np.ndarray,
     """Scan, reshape and refine one mode (module notes)."""
     step = SCAN_STEP / crossing_s
     half = max(1, int(np.ceil(half_width_hz / step)))
-    freqs = loaded_hz + step * np.arange(-half, half + 1)
-    f0 = freqs[int(np.argmin(prob.scan(freqs, start_coef)))]
+    # every other point of the grid, then the best one's two neighbours
+    grid = np.arange(-half, half + 1)
+    coarse = grid[grid % 2 == 0]
+    cost = prob.scan(loaded_hz + step * coarse, start_coef)
+    best = int(coarse[int(np.argmin(cost))])
+    near = np.array([i for i in (best - 1, best + 1) if abs(i) <= half])
+    cand = np.r_[best, near]
+    cost = np.r_[np.min(cost), prob.scan(loaded_hz + step * near, start_coef)]
+    f0 = loaded_hz + step * float(cand[int(np.argmin(cost))])
     best = prob.scaled(np.r_[f0, 0.0, start_coef])
     for _ in range(RESHAPE_ROUNDS):
         best = prob.scaled(prob.reshaped(best[0]))
@@ -399,7 +464,12 @@ def fit_modes(rec: WheelRecord, loaded_hz: Sequence[float], start_shapes: ArrayL
     numbers = list(range(1, f.size + 1)) if modes is None else [int(m) for m in modes]
     bands = band_edges_hz(f)
     sizes = [basis_size(n, fk, b, speed, length) for n, fk, b in zip(numbers, f, bands)]
-    spectra = _Spectra(rec, max(sizes), advance)
+    # one transform length that every band's decimation divides (unless that pads the
+    # record by more than an eighth: then the bands decimate in time)
+    multiple = int(np.lcm.reduce([np.prod(_factors(float(rec.fs_hz), b[1], rate_per_edge))
+                                  for b in bands]))
+    spectra = _Spectra(rec, max(sizes), advance,
+                       multiple if multiple <= x.shape[0] // 8 else 1)
     out, coupling = [], None
     for k, (fk, band, size, number) in enumerate(zip(f, bands, sizes, numbers)):
         coef = np.linalg.lstsq(sine_basis(pos, length, size).T, shapes[k], rcond=None)[0]
