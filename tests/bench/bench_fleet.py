@@ -2,7 +2,8 @@
 Benchmark of fleet replay and of a drive sweep on Dask, serial and parallel in one run.
 
 Replay: a folder of ``--bags`` simulated drives (default 200, one passage each) replayed
-serially in this process and on a 2-worker ``LocalCluster``; goal >= 1.7x on 2 cores.
+serially in this process and on a 2-worker ``LocalCluster`` (batch 1 and the default
+batch), in alternating pairs; goal >= 1.7x on 2 cores for the median pair.
 Printed: per-passage cost, the scheduler overhead per task (empty tasks on the same
 cluster), the cluster start-up, and the machine's load (it may be shared).
 Combine: ``--combine-bags`` drives of two passes each over the damped bridge under random
@@ -26,6 +27,7 @@ import tempfile
 import time
 
 GOAL_SPEEDUP = 1.7
+REPEATS = 3
 WORKERS = 2
 CORES_PROJECTED = 100
 
@@ -117,35 +119,44 @@ def bench_replay(client, root, n_bags):
     replay_fleet(bags[:2], options, config, progress=False)          # warm this process
     replay_fleet(bags[:2 * WORKERS], options, config, client=client, progress=False)
     print(f'load average before: {_load()}')
-    c0, t0 = time.process_time(), time.perf_counter()
-    serial = replay_fleet(bags, options, config, progress=False)
-    t_serial, cpu_serial = time.perf_counter() - t0, time.process_time() - c0
-    runs = {}
-    for batch in (1, None):
+
+    def timed(batch=False):
         w0, c0, t0 = _worker_cpu_s(client), time.process_time(), time.perf_counter()
-        parallel = replay_fleet(bags, options, config, client=client, progress=False,
-                                batch=batch)
-        runs[batch] = (time.perf_counter() - t0, time.process_time() - c0,
-                       _worker_cpu_s(client) - w0, _comparable(parallel) == _comparable(serial))
+        kw = {} if batch is False else dict(client=client, batch=batch)
+        got = replay_fleet(bags, options, config, progress=False, **kw)
+        return (got, time.perf_counter() - t0, time.process_time() - c0,
+                _worker_cpu_s(client) - w0)
+
+    # serial and parallel alternate, pair by pair: the machine's speed drifts between runs
+    pairs, runs = [], {}
+    for rep in range(REPEATS):
+        serial, t_serial, cpu_serial, _ = timed()
+        for batch in ((1, None) if rep == 0 else (None,)):
+            got, t_par, cpu_client, cpu_workers = timed(batch)
+            runs[batch] = (t_serial, t_par, cpu_client, cpu_workers,
+                           _comparable(got) == _comparable(serial))
+        pairs.append((t_serial, runs[None][1]))
     print(f'load average after: {_load()}')
     passages = sum(len(o.results) for o in serial)
     over = overhead_per_task_s(client, n_bags)
     print(f'replay {n_bags} bags ({passages} passages estimated)')
     print(f'  serial            {t_serial:8.2f} s   {1e3 * t_serial / n_bags:7.1f} ms/passage   '
           f'CPU {cpu_serial:.2f} s ({cpu_serial / t_serial:.2f} of 1 core obtained)')
-    for batch, (t_par, cpu_client, cpu_workers, same) in runs.items():
-        ratio = t_serial / t_par
+    for batch, (t_ser, t_par, cpu_client, cpu_workers, same) in runs.items():
         name = f'batch {batch}' if batch else f'batch auto ({auto_batch(n_bags, WORKERS)})'
         print(f'  {WORKERS} workers, {name:<15} {t_par:6.2f} s   '
-              f'{1e3 * t_par / n_bags:7.1f} ms/passage   speed-up {ratio:.2f} x (goal >= '
-              f'{GOAL_SPEEDUP} x: {"met" if ratio >= GOAL_SPEEDUP else "NOT met"}); results '
-              f'identical: {same}')
+              f'{1e3 * t_par / n_bags:7.1f} ms/passage   speed-up {t_ser / t_par:.2f} x; '
+              f'results identical: {same}')
         print(f'      CPU: workers {cpu_workers:.2f} s + client/scheduler {cpu_client:.2f} s; '
               f'workers obtained {cpu_workers / t_par:.2f} of {WORKERS} cores')
-    t_par = runs[1][0]
+    ratios = sorted(ts / tp for ts, tp in pairs)
+    ratio = ratios[len(ratios) // 2]
+    print(f'  default (auto batch), {REPEATS} alternating serial/parallel pairs: speed-ups '
+          f'{", ".join(f"{r:.2f}" for r in ratios)} x, median {ratio:.2f} x (goal >= '
+          f'{GOAL_SPEEDUP} x: {"met" if ratio >= GOAL_SPEEDUP else "NOT met"})')
     print(f'  scheduler overhead {1e3 * over:7.2f} ms/task (empty tasks), '
-          f'{100 * over * n_bags / t_par:.1f} % of the batch-1 parallel wall time')
-    return t_serial / t_par
+          f'{100 * over * n_bags / runs[1][1]:.1f} % of the batch-1 parallel wall time')
+    return ratio
 
 
 def make_traffic_fleet(root, n):
