@@ -15,6 +15,7 @@ from pathlib import Path
 import time
 
 from diagnostic_msgs.msg import DiagnosticStatus
+from driveby_ros.qos import drive_qos
 from modeshape_estimator import node as node_mod
 from modeshape_estimator.errors import ConfigError
 import numpy as np
@@ -37,7 +38,7 @@ class LiveNode:
         rclpy.init(context=self.context)
         self.node = node_mod.ModeShapeEstimatorNode(
             context=self.context, parameter_overrides=list(FAST) + list(overrides))
-        self.node.start(node_mod.drive_qos(100))
+        self.node.start(drive_qos(100))
         self.results, self.diagnostics = [], []
         self.node._result_pub.publish = lambda m: self.results.append(json.loads(m.data))
         self.node._marker_pub.publish = lambda m: None

@@ -18,6 +18,7 @@ sprung masses with ``residual_fm`` reach median 1.0000 / 0.9999 / 1.0000. With b
 damping 2 %, modes 2-3 are not resolved by any method here (< 0.81).
 """
 from dataclasses import replace
+from functools import partial
 from pathlib import Path
 from typing import Any, Optional, Sequence
 
@@ -68,12 +69,14 @@ def study_accuracy_table(*, speeds_m_s: Sequence[float] = (2.0, 4.0, 8.0, 16.0),
     Returns rows (dicts) with ``method, speed_m_s, noise_ug_rthz, mode, median, worst, n``;
     :func:`format_table` prints them.
     """
-    cases = [(scenario, float(v), damping_ratio, speed_variation, float(margin_s), n_modes,
-              grid_points, tuple(noise_ug_rthz), tuple(seeds), tuple(methods), band_factor)
-             for v in speeds_m_s]
+    one_speed = partial(_accuracy_speed, scenario=scenario, damping_ratio=damping_ratio,
+                        speed_variation=speed_variation, margin_s=float(margin_s),
+                        n_modes=n_modes, grid_points=grid_points, noises=tuple(noise_ug_rthz),
+                        seeds=tuple(seeds), methods=tuple(methods), band_factor=band_factor)
+    speeds = [float(v) for v in speeds_m_s]
     rows = []
-    for v, per_noise in zip(speeds_m_s, map_cases(_accuracy_speed, cases, client=client,
-                                                  progress=False, label='speeds')):
+    for v, per_noise in zip(speeds, map_cases(one_speed, speeds, client=client,
+                                              progress=False, label='speeds')):
         for nd, macs in zip(noise_ug_rthz, per_noise):
             for m in methods:
                 _summary(rows, dict(method=m, speed_m_s=float(v), noise_ug_rthz=float(nd)),
@@ -81,10 +84,9 @@ def study_accuracy_table(*, speeds_m_s: Sequence[float] = (2.0, 4.0, 8.0, 16.0),
     return rows
 
 
-def _accuracy_speed(case):
+def _accuracy_speed(v, *, scenario, damping_ratio, speed_variation, margin_s, n_modes,
+                    grid_points, noises, seeds, methods, band_factor):
     """One speed of :func:`study_accuracy_table`: per noise density, {method: MAC rows}."""
-    (scenario, v, damping_ratio, speed_variation, margin_s, n_modes, grid_points, noises,
-     seeds, methods, band_factor) = case
     off = max(5.0, margin_s * v)
     sc = load_scenario(scenario, speed_m_s=v, damping_ratio=damping_ratio,
                        speed_variation=speed_variation, approach_m=off, exit_m=off)
@@ -136,9 +138,11 @@ def study_roughness(*, seeds: Sequence[int] = range(10), speed_m_s: float = 2.0,
     axle = base.vehicle.axles[0]
     ax = axle.to_dict() if hasattr(axle, 'to_dict') else dict(as_vehicle(axle)._asdict())
     two = {'axles': [ax, ax], 'offsets_m': [0.0, float(spacing_m)]}
-    cases = [(base, int(seed), float(speed_m_s), two, tuple(methods),
-              tuple(fusion_speeds_m_s), freqs, pos, ref, n_modes) for seed in seeds]
-    done = map_cases(_rough_road, cases, client=client, progress=False, label='roads')
+    one_road = partial(_rough_road, base=base, speed_m_s=float(speed_m_s), two=two,
+                       methods=tuple(methods), fusion_speeds_m_s=tuple(fusion_speeds_m_s),
+                       freqs=freqs, pos=pos, ref=ref, n_modes=n_modes)
+    done = map_cases(one_road, [int(seed) for seed in seeds], client=client, progress=False,
+                     label='roads')
     macs = {m: [one[m] for one, _ in done] for m in methods}
     auto = sum(picked for _, picked in done)
     rows = []
@@ -149,9 +153,9 @@ def study_roughness(*, seeds: Sequence[int] = range(10), speed_m_s: float = 2.0,
     return rows
 
 
-def _rough_road(case):
+def _rough_road(seed, *, base, speed_m_s, two, methods, fusion_speeds_m_s, freqs, pos, ref,
+                n_modes):
     """One road of :func:`study_roughness`: ({method: MACs}, automatic picking worked)."""
-    base, seed, speed_m_s, two, methods, fusion_speeds_m_s, freqs, pos, ref, n_modes = case
     axle = base.vehicle.axles[0]
     sc = load_scenario(base, seed=seed, speed_m_s=speed_m_s, vehicle=two)
     p2 = simulated_passage(simulate(sc))
@@ -194,19 +198,20 @@ def study_smooth(*, speeds_m_s: Sequence[float] = (2.0, 4.0, 8.0, 16.0),
     None: here). Rows: ``method, speed_m_s, speed_variation, mode, median, worst, n`` (one
     drive each, so median = worst).
     """
-    cases = [(scenario, float(v), float(var), float(margin_s), grid_points, n_modes,
-              tuple(methods)) for var in speed_variations for v in speeds_m_s]
+    one_drive = partial(_smooth_drive, scenario=scenario, margin_s=float(margin_s),
+                        grid_points=grid_points, n_modes=n_modes, methods=tuple(methods))
+    cases = [(float(v), float(var)) for var in speed_variations for v in speeds_m_s]
     rows = []
-    for (_, v, var, *_), macs in zip(cases, map_cases(_smooth_drive, cases, client=client,
-                                                      progress=False, label='drives')):
+    for (v, var), macs in zip(cases, map_cases(one_drive, cases, client=client,
+                                               progress=False, label='drives')):
         for m in methods:
             _summary(rows, dict(method=m, speed_m_s=v, speed_variation=var), [macs[m]])
     return rows
 
 
-def _smooth_drive(case):
-    """One drive of :func:`study_smooth`: {method: MACs}."""
-    scenario, v, var, margin_s, grid_points, n_modes, methods = case
+def _smooth_drive(case, *, scenario, margin_s, grid_points, n_modes, methods):
+    """One drive of :func:`study_smooth` (``case``: speed, speed variation): {method: MACs}."""
+    v, var = case
     off = max(5.0, margin_s * v)
     sc = load_scenario(scenario, speed_m_s=v, speed_variation=var, approach_m=off, exit_m=off)
     pos = np.linspace(0.0, sc.bridge.length_m, grid_points)

@@ -263,9 +263,8 @@ def reproduce_studies(out, *, client=None):
 
     Writes ``multipass_convergence.png`` and ``multipass_study.json`` into ``out`` and
     prints the table (many passages beside the single-passage paper method). The seeds
-    run on ``client`` (a Dask client) when given, else on a local cluster of one process
-    per core.
+    run on ``client`` (a Dask client) when given, else here, one after the other.
     """
     print('\n== Damped bridge under traffic: many passages vs one ==', flush=True)
     return study_damped_traffic(seeds=tuple(range(10)), passes=50, out_dir=out,
-                                client=client)
+                                client=client, jobs=1 if client is None else None)

@@ -245,6 +245,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     where.add_argument('--scheduler', metavar='ADDRESS',
                        help='run them on the Dask cluster at ADDRESS (tcp://host:8786)')
     args = ap.parse_args(argv)
+    if args.workers < 1:
+        ap.error(f'--workers={args.workers} must be >= 1 (worker processes)')
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.monotonic()
@@ -253,8 +255,6 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     case_traffic(out)
     case_roughness(out, smooth)
     if not args.paper_only:
-        if args.workers < 1:
-            ap.error(f'--workers={args.workers} must be >= 1 (worker processes)')
         workers = args.workers if args.workers > 1 and args.scheduler is None else None
         try:
             with dask_client(workers=workers, scheduler=args.scheduler) as client:

@@ -71,7 +71,7 @@ from driveby_ros.runtime import run_node
 from driveby_common.config import check_fields, param
 from driveby_ros.params import declare_config, watch_config
 from driveby_ros.pacing import input_lag
-from driveby_ros.qos import drive_qos, input_qos, latched_qos  # noqa: F401 (drive_qos: tests)
+from driveby_ros.qos import input_qos, latched_qos
 
 NODE_NAME = 'modeshape_estimator_node'
 SUBMIT_WAIT_S = 60.0

@@ -463,19 +463,20 @@ def remove_transients(accel_m_s2: ArrayLike, fs_hz: float, entry_index: int, exi
         return unchanged
     windows = detect_transients(x, fs_hz, entry_index, exit_index, vehicle_hz=vehicle_hz)
     bridge = (entry_index, exit_index)
-    found = _pulses(x, contact_acceleration(x, fs_hz, vehicle_hz), fs_hz, bridge, ch, windows,
-                    vehicle_hz) if windows else []
+    u = contact_acceleration(x, fs_hz, vehicle_hz) if windows else None
+    found = _pulses(x, u, fs_hz, bridge, ch, windows, vehicle_hz) if windows else []
     if not found:
         return unchanged
     free = _free_segments(x.size, bridge, found, int(0.5 * fs_hz / vehicle_hz))
     model = fit_sprung_mass(x, fs_hz, free, vehicle_hz=vehicle_hz)
     f_v, zeta = model if model is not None else (float(vehicle_hz), 0.0)
-    tone = _free_tone(x, fs_hz, bridge, found, vehicle_hz)
-    if model is not None and tone is not None:
-        # the sinusoid fit pins the frequency down better than differences of a noisy record
-        f_v = tone / float(np.sqrt(1.0 - zeta ** 2))
-    u = contact_acceleration(x, fs_hz, f_v, damping_ratio=zeta)
     if model is not None:
+        tone = _free_tone(x, fs_hz, bridge, found, vehicle_hz)
+        if tone is not None:
+            # the sinusoid fit pins the frequency down better than differences of a noisy
+            # record
+            f_v = tone / float(np.sqrt(1.0 - zeta ** 2))
+        u = contact_acceleration(x, fs_hz, f_v, damping_ratio=zeta)
         found = _pulses(x, u, fs_hz, bridge, ch, windows, f_v, zeta) or found
     for t in found:
         _cut(u, t.start_index, t.end_index)

@@ -334,24 +334,21 @@ class VehicleSensorNode(Node):
 
     def _on_config(self, config: VehicleSensorNodeConfig) -> None:
         with self._lock:
-            self._apply_config(config)
-
-    def _apply_config(self, config: VehicleSensorNodeConfig) -> None:
-        # what arrived before the change goes through the models it arrived under
-        self.process_pending()
-        old, self.config = self.config, config
-        for s in self.streams:
-            s.monitor.gap_factor = config.gap_factor
-        if config.accelerometer != old.accelerometer:
+            # what arrived before the change goes through the models it arrived under
+            self.process_pending()
+            old, self.config = self.config, config
             for s in self.streams:
-                if s.rate_hz is not None:
-                    s.set_rate(config, s.rate_hz)
-            self.get_logger().info('accelerometer reconfigured; its filter and random '
-                                   'streams restart')
-        if config.position != old.position:
-            self._position = PositionSensor(config.position, config.seed)
-            self._odom_template = self._make_odom_template()
-            self.get_logger().info('position sensor reconfigured; it restarts')
+                s.monitor.gap_factor = config.gap_factor
+            if config.accelerometer != old.accelerometer:
+                for s in self.streams:
+                    if s.rate_hz is not None:
+                        s.set_rate(config, s.rate_hz)
+                self.get_logger().info('accelerometer reconfigured; its filter and random '
+                                       'streams restart')
+            if config.position != old.position:
+                self._position = PositionSensor(config.position, config.seed)
+                self._odom_template = self._make_odom_template()
+                self.get_logger().info('position sensor reconfigured; it restarts')
 
     # --- processing ---
 

@@ -260,7 +260,8 @@ class _Band:
         self.target = spec.decimated(spec.contact, out, band_hz=band, advance_s=self.advance)
         # the vehicle's apparent mass in the band: wheel force on deck acceleration, summed
         # over the wheels (kg)
-        acc = spec.decimated(spec.contact, out, band_hz=band)
+        acc = (self.target if self.advance is None else
+               spec.decimated(spec.contact, out, band_hz=band))
         dyn = spec.decimated(spec.force, out, band_hz=band)
         self.apparent_mass_kg = float(np.sum(np.abs(np.sum(dyn * acc, axis=1))
                                              / np.maximum(np.sum(acc * acc, axis=1), 1e-300)))
