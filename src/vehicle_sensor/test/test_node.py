@@ -373,10 +373,14 @@ def test_a_drive_played_again_starts_a_new_stream_with_one_warning(ros_context, 
     try:
         n_first = Accelerometer(graph.node.config.accelerometer, FS_IN, seed=7).process(
             t, f)[0].size
+        cfg = graph.node.config
+        n_odom = PositionSensor(cfg.position, cfg.seed).process(t, x, v)[0].size
         feed(graph, t, f, x, v)
-        graph.spin_until(lambda: len(graph.imu_out) == n_first)
+        graph.spin_until(lambda: (len(graph.imu_out), len(graph.odom_out)) == (n_first, n_odom))
         feed(graph, t, f, x, v)                  # the same drive again: sim time jumps back
-        graph.spin_until(lambda: len(graph.imu_out) == 2 * n_first)
+        # both outputs leave on the node's publishing thread: wait for each of them
+        graph.spin_until(lambda: (len(graph.imu_out), len(graph.odom_out))
+                         == (2 * n_first, 2 * n_odom))
         graph.executor.spin_once(timeout_sec=0.2)
         t_got, f_got = imu_arrays(graph.imu_out)
         # the models restarted as for a new drive: the same output twice
