@@ -213,19 +213,9 @@ def read_yaml(option: str, path: Any) -> Any:
 
 def _vehicle_file(name):
     """Return the vehicle model of a ``--vehicle`` file (a ``vehicle:`` block or a scenario)."""
-    from bridge_sim.errors import BridgeSimError
-    from bridge_sim.vehicles import vehicle_from_dict
-    data = read_yaml('--vehicle', name)
-    if isinstance(data, dict) and isinstance(data.get('vehicle'), dict):
-        data = data['vehicle']
-    if not isinstance(data, dict):
-        msg = f'--vehicle {name}: expected a mapping (a vehicle: block or a scenario)'
-        raise ReplayError(msg)
-    try:
-        return vehicle_from_dict(data)
-    except BridgeSimError as exc:
-        msg = f'--vehicle {name}: {exc}'
-        raise ReplayError(msg) from None
+    from .vehicles.vehicle_file import load_vehicle
+    return load_vehicle(name, what=f'--vehicle {name}', error_cls=ReplayError,
+                        allow_scenario=False).vehicle
 
 
 def _two_axle_setup(scenario, args):

@@ -1,5 +1,5 @@
 """
-modeshape_estimator_node: live mode-shape estimation from one vehicle accelerometer.
+modeshape_estimator_node: live mode-shape estimation from the vehicle's accelerometers.
 
 Subscribes ``/vehicle/imu`` (``sensor_msgs/Imu``: the specific force's three axes; the
 vertical is the measured gravity direction, see :mod:`modeshape_estimator.passage`) and
@@ -29,19 +29,29 @@ received, written *before* estimating, so nothing is lost if estimation fails),
 written is reported on ``/diagnostics`` and in the log; the node keeps estimating
 (:class:`~modeshape_estimator.outputs.PassageOutputs`).
 
+With ``vehicle`` naming a two-axle vehicle with named accelerometers (a vehicle YAML file
+as for ``replay --vehicle``, or ``scenario:<name or YAML path>``), the node subscribes every
+``/vehicle/NAME/imu`` of it (the QoS of the main one), keeps their messages for the span of
+the open passage, and estimates each complete passage with
+:func:`~modeshape_estimator.vehicles.from_record.passage_estimate` - the function ``replay``
+calls - from all of them; passages are cut on the first body accelerometer's stream, or on
+``/vehicle/imu`` when that is remapped (:mod:`modeshape_estimator.vehicles.live`). A stream
+missing from a passage, or one that stops, gives the single-sensor estimate with a warning
+naming it; ``/diagnostics`` says which estimate was made (``two_axle_estimate``,
+``two_axle_missing_streams``) beside each mode's trust, fit figures and unloaded frequency.
+
 A drive that ends (no IMU sample for ``idle_flush_s`` of wall time) closes the open
 passage, so the last crossing of a recording is estimated without waiting for a next one.
 ``max_passages`` > 0 makes the node exit (code 0) after that many complete passages.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
 from driveby_common.kinds import StrEnum
 import math
 import sys
 import threading
 import time
-from typing import NamedTuple, Optional, Tuple
+from typing import Mapping, NamedTuple, Optional, Tuple
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point
@@ -56,127 +66,32 @@ from sensor_msgs.msg import Imu
 from std_msgs.msg import ColorRGBA, String
 from visualization_msgs.msg import Marker, MarkerArray
 
-from bridge_sim.errors import BridgeSimError
 from modeshape_estimator import events
 from modeshape_estimator.errors import ConfigError, EstimatorError
+from modeshape_estimator.node_config import (build_reference, EstimatorNodeConfig,
+                                             mode_trust_values)
 from modeshape_estimator.outputs import PassageOutputs, raw_window, RawLog
 from modeshape_estimator.passage import LiveStream, Passage, PassageBuffer
 from modeshape_estimator.pipeline import EstimatorConfig, estimate, make_passage_buffer
-from modeshape_estimator.reference import fe_reference, simply_supported_reference
+from modeshape_estimator.vehicles import live
+from modeshape_estimator.vehicles.from_record import passage_estimate
 from modeshape_estimator.worker import EstimationWorker
-from driveby_common import drive_bag  # tests patch drive_bag.record_passage here
+from driveby_common import drive_bag  # noqa: F401  (tests patch drive_bag.record_passage here)
 from driveby_common.bag.topics import imu_stream_topic, IMU_TYPE
 from driveby_ros.convert import odom_sample, stamp_to_ns
 from driveby_ros.runtime import run_node
-from driveby_common.config import check_fields, param
 from driveby_ros.params import declare_config, watch_config
 from driveby_ros.pacing import input_lag
 from driveby_ros.qos import input_qos, latched_qos
+
+__all__ = ['build_reference', 'EstimatorNodeConfig', 'main', 'mode_trust_values',
+           'ModeShapeEstimatorNode', 'shape_markers']
 
 NODE_NAME = 'modeshape_estimator_node'
 SUBMIT_WAIT_S = 60.0
 """With back-pressure, longest wait of the feed for a place in a full worker queue, s."""
 MODE_COLOURS = ((0.12, 0.47, 0.71), (1.0, 0.5, 0.05), (0.17, 0.63, 0.17), (0.84, 0.15, 0.16),
                 (0.58, 0.4, 0.74), (0.55, 0.34, 0.29))
-
-
-@dataclass(frozen=True)
-class EstimatorNodeConfig:
-    """Parameters of the node itself (the estimator's own are ``EstimatorConfig``)."""
-
-    reference: str = param(
-        'simply_supported', 'Reference shapes for MAC: none, simply_supported (sin n pi x / L) '
-        'or scenario:<name or YAML path> (FE modes of a bridge_sim scenario)')
-    output_dir: str = param('', 'Folder for per-passage outputs (input bag, result.json, '
-                            'shapes.png, spectrum.png); empty = write nothing')
-    qos_depth: int = param(2000, 'History depth of the RELIABLE, KEEP_LAST subscriptions '
-                           '(backpressure false)', lo=1, hi=1_000_000, read_only=True)
-    backpressure: bool = param(
-        True, 'The source waits for its readers (simulator, play): KEEP_ALL subscriptions, so '
-        'a lagging estimator slows the source down and loses nothing; false = a source that '
-        'cannot wait (a real vehicle): KEEP_LAST qos_depth, losses reported as gaps',
-        read_only=True)
-    lag_warn_s: float = param(5.0, "Warn (throttled) when the newest IMU stamp is this many s "
-                              "behind the node's clock", lo=0.0, hi=1.0e6)
-    max_passages: int = param(0, 'Exit after this many complete passages (0 = run forever)',
-                              lo=0, hi=1_000_000)
-    idle_flush_s: float = param(3.0, 'Wall-clock seconds without IMU samples after which the '
-                                'drive counts as ended and an open passage is closed',
-                                lo=0.1, hi=3600.0)
-    feed_period_s: float = param(0.05, 'Wall-clock period of handing received samples to the '
-                                 'passage buffer, s', lo=0.001, hi=10.0, read_only=True)
-    diagnostics_period_s: float = param(1.0, 'Period of /diagnostics, wall-clock s',
-                                        lo=0.05, hi=3600.0, read_only=True)
-    shape_scale_m: float = param(1.0, 'Height in m of a unit mode shape on ~/mode_shapes',
-                                 lo=1e-6, hi=1e6)
-    marker_frame_id: str = param('bridge', 'frame_id of ~/mode_shapes', read_only=True)
-    bag_storage: str = param('mcap', 'Storage of the recorded passage bags',
-                             choices=('mcap', 'sqlite3'))
-    record_accelerometers: Tuple[str, ...] = param(
-        ('',), 'Further accelerometers recorded in each passage input bag (with output_dir): '
-        '/vehicle/NAME/imu for each NAME; [\'\'] = only the estimated IMU topic',
-        read_only=True)
-
-    def __post_init__(self):
-        check_fields(self, ConfigError)
-        try:
-            [imu_stream_topic(name) for name in self.record_accelerometers if name]
-        except drive_bag.DriveBagError as exc:
-            msg = f'record_accelerometers={list(self.record_accelerometers)!r}: {exc}'
-            raise ConfigError(msg) from None
-        kind = self.reference.split(':', 1)[0]
-        if kind not in ('none', 'simply_supported', 'scenario') or (
-                kind == 'scenario' and not self.reference[len('scenario:'):]):
-            msg = (f'reference={self.reference!r} must be none, simply_supported or '
-                   'scenario:<name or YAML path>')
-            raise ConfigError(msg)
-
-
-def build_reference(spec: str, estimator_config: EstimatorConfig):
-    """
-    Return the ``reference`` argument of ``estimate`` for a ``reference`` parameter.
-
-    Parameters
-    ----------
-    spec : str
-        ``none``, ``simply_supported`` or ``scenario:<name or YAML path>``.
-    estimator_config : EstimatorConfig
-        Bridge length and modes.
-
-    Returns
-    -------
-    ReferenceModes or None
-        The reference shapes (None for ``none``).
-
-    Raises
-    ------
-    ConfigError
-        If the scenario cannot be loaded.
-
-    """
-    if spec == 'none':
-        return None
-    if spec == 'simply_supported':
-        return simply_supported_reference(estimator_config.bridge_length_m,
-                                          estimator_config.modes)
-    try:
-        return fe_reference(spec[len('scenario:'):], estimator_config.modes)
-    except BridgeSimError as exc:
-        msg = f'reference={spec!r}: {exc}'
-        raise ConfigError(msg) from exc
-
-
-def mode_trust_values(result) -> dict:
-    """Diagnostics key/values of the per-mode trust of a result (``mode<k>_...``)."""
-    values = {}
-    for m in result.modes:
-        trust = m.trust or {}
-        values[f'mode{m.mode}_frequency_hz'] = f'{m.frequency_hz:.4f}'
-        values[f'mode{m.mode}_trusted'] = '' if m.trusted is None else str(bool(m.trusted))
-        snr = trust.get('snr_db')
-        values[f'mode{m.mode}_snr_db'] = '' if snr is None else f'{snr:.1f}'
-        values[f'mode{m.mode}_trust_reason'] = str(trust.get('reason', ''))
-    return values
 
 
 def shape_markers(result, *, frame_id: str = 'bridge', scale_m: float = 1.0,
@@ -224,6 +139,7 @@ class Job(NamedTuple):
 
     passage: Passage
     raw: Optional[tuple]            # (imu, odom, extra) raw messages of the record, or None
+    windows: Optional[Mapping]      # two-axle vehicle: topic -> raw messages of the passage
     estimator_config: EstimatorConfig
     node_config: EstimatorNodeConfig
     reference: object
@@ -270,13 +186,20 @@ class ModeShapeEstimatorNode(Node):
         watch_config(self, EstimatorNodeConfig, self._on_node_config, error_cls=ConfigError,
                      check=lambda c: build_reference(c.reference, self.estimator_config))
         self.reference = build_reference(self.config.reference, self.estimator_config)
+        self.vehicle, vehicle_note = live.live_vehicle(self.config.vehicle,
+                                                       error_cls=ConfigError)
+        self._imu_topic = self.resolve_topic_name(live.DEFAULT_IMU_TOPIC)
+        if self.vehicle is not None:    # cut on its first body accelerometer (vehicles.live)
+            self._imu_topic = live.main_topic(self.vehicle, self._imu_topic)
+        self._two_axle = {}         # diagnostics keys of the last two-axle passage
         self.done = False
         self._lock = threading.Lock()
         self._stream = LiveStream(self._new_buffer)
         self._imu_in, self._odom_in = [], []
         self._raw_imu, self._raw_odom = RawLog(), RawLog()
-        self._raw_extra = {imu_stream_topic(name): RawLog()
-                           for name in self.config.record_accelerometers if name}
+        extra = [imu_stream_topic(name) for name in self.config.record_accelerometers if name]
+        extra += self.vehicle.topics if self.vehicle is not None else []
+        self._raw_extra = {t: RawLog() for t in dict.fromkeys(extra) if t != self._imu_topic}
         self._last_imu_wall = None
         self._worker = EstimationWorker(self._process, on_failure=self._job_failed,
                                         on_dropped=self._job_dropped, on_done=self._job_done,
@@ -284,7 +207,7 @@ class ModeShapeEstimatorNode(Node):
         self._state = NodeState.WAITING.value
         self._completed = 0
         self._last_error = ''
-        self._last_warning = ''
+        self._last_warning = vehicle_note or ''
         self._mode_trust = {}       # diagnostics keys of the last result's per-mode trust
         self._samples_in = 0
         self._lag_s = None
@@ -309,13 +232,18 @@ class ModeShapeEstimatorNode(Node):
     def _output_error(self) -> str:
         return self._outputs.error
 
+    @property
+    def _keep_raw(self) -> bool:
+        """Raw IMU messages are kept: to record them, or for a two-axle estimate."""
+        return bool(self.config.output_dir) or self.vehicle is not None
+
     def start(self, qos: QoSProfile) -> None:
         """Create publishers, subscriptions (raw, to record them as received) and timers."""
         steady = RosClock(clock_type=ClockType.STEADY_TIME)
         self._result_pub = self.create_publisher(String, '~/result', latched_qos())
         self._marker_pub = self.create_publisher(MarkerArray, '~/mode_shapes', latched_qos())
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self._imu_sub = self.create_subscription(Imu, '/vehicle/imu', self._on_imu, qos,
+        self._imu_sub = self.create_subscription(Imu, self._imu_topic, self._on_imu, qos,
                                                  raw=True)
         self._odom_sub = self.create_subscription(Odometry, '/vehicle/odom', self._on_odom,
                                                   qos, raw=True)
@@ -329,7 +257,11 @@ class ModeShapeEstimatorNode(Node):
         self.get_logger().info(
             f'estimating modes {self._modes_text()} of a {self.estimator_config.bridge_length_m:g}'
             f' m bridge from {self._imu_sub.topic_name} and {self._odom_sub.topic_name}'
+            + (f' with the two-axle model of {len(self.vehicle.topics)} accelerometers '
+               f'({", ".join(self.vehicle.topics)})' if self.vehicle is not None else '')
             + (f'; writing to {self.config.output_dir}' if self.config.output_dir else ''))
+        if self._last_warning:
+            self.get_logger().warning(self._last_warning)
 
     def _modes_text(self) -> str:
         modes = getattr(self.estimator_config, 'modes', None)
@@ -359,13 +291,13 @@ class ModeShapeEstimatorNode(Node):
         t_ns, f = imu_xyz(deserialize_message(data, Imu))
         self._imu_in.append((t_ns, f))
         self._last_imu_wall = time.monotonic()
-        if self.config.output_dir:
+        if self._keep_raw:
             self._raw_imu.append(self._recv_ns(), data, t_ns)
 
     def _recorder(self, log: RawLog):
         """Return the callback that keeps a further accelerometer's messages for the bag."""
         def on_message(data: bytes) -> None:
-            if self.config.output_dir:
+            if self._keep_raw:
                 log.append(self._recv_ns(), data, stamp_to_ns(
                     deserialize_message(data, Imu).header.stamp))
         return on_message
@@ -427,7 +359,7 @@ class ModeShapeEstimatorNode(Node):
 
     def _trim_raw(self) -> None:
         logs = (self._raw_imu, self._raw_odom, *self._raw_extra.values())
-        if not self.config.output_dir:
+        if not self._keep_raw:
             for log in logs:
                 log.clear()
             return
@@ -446,20 +378,25 @@ class ModeShapeEstimatorNode(Node):
                        f'{" (" + passage.problem + ")" if passage.problem else ""}: '
                        f'{passage.reason or "not estimated"}')
             return
-        raw = None
-        if self.config.output_dir:
+        raw = windows = None
+        if self._keep_raw:
             t0, t1 = raw_window(passage)
-            raw = (self._raw_imu.window(t0, t1, epoch=self._raw_imu.epoch - age),
-                   self._raw_odom.window(t0, t1, epoch=self._raw_odom.epoch - age),
-                   [(topic, IMU_TYPE, log.window(t0, t1, epoch=log.epoch - age))
-                    for topic, log in self._raw_extra.items()])
+            imu = self._raw_imu.window(t0, t1, epoch=self._raw_imu.epoch - age)
+            extra = [(topic, IMU_TYPE, log.window(t0, t1, epoch=log.epoch - age))
+                     for topic, log in self._raw_extra.items()]
+            if self.config.output_dir:
+                raw = (imu, self._raw_odom.window(t0, t1, epoch=self._raw_odom.epoch - age),
+                       extra)
+            if self.vehicle is not None:
+                got = {self._imu_topic: imu, **{t: w for t, _, w in extra}}
+                windows = {t: got.get(t, []) for t in self.vehicle.topics}
         self._completed += 1
         self.get_logger().info(
             f'passage {passage.index}: {passage.samples} samples on the bridge at '
             f'{passage.fs_hz:g} Hz, speed {passage.speed_mean_m_s:.3f} m/s'
             f'{" (reverse)" if passage.direction == "reverse" else ""}; estimating')
         wait_s = SUBMIT_WAIT_S if self.config.backpressure else 0.0
-        if self._worker.submit(Job(passage, raw, self.estimator_config, self.config,
+        if self._worker.submit(Job(passage, raw, windows, self.estimator_config, self.config,
                                    self.reference), wait_s=wait_s):
             self._state = f'{NodeState.ESTIMATING} {passage.index}'
 
@@ -475,7 +412,7 @@ class ModeShapeEstimatorNode(Node):
                                 imu_topic=self._imu_sub.topic_name,
                                 odom_topic=self._odom_sub.topic_name,
                                 storage=node_cfg.bag_storage, extra=job.raw[2])
-        result = estimate(passage, job.estimator_config, job.reference)
+        result = self._estimate(job)
         self._last_error = ''       # this passage is estimated: an older error is history
         self._result_pub.publish(String(data=result.to_json()))
         self._marker_pub.publish(shape_markers(result, frame_id=node_cfg.marker_frame_id,
@@ -491,6 +428,16 @@ class ModeShapeEstimatorNode(Node):
         self._mode_trust = mode_trust_values(result)
         if folder is not None:      # each file written beside its name, then renamed
             outputs.write_result(folder, result)
+
+    def _estimate(self, job: Job):
+        """Estimate one passage: the two-axle model (as replay) or the single sensor."""
+        if job.windows is None:
+            return estimate(job.passage, job.estimator_config, job.reference)
+        streams = live.imu_streams(job.windows)
+        result = passage_estimate(job.passage, streams, self.vehicle, job.estimator_config,
+                                  job.reference)
+        self._two_axle = live.two_axle_values(result, self.vehicle, streams)
+        return result
 
     def _job_failed(self, job: Optional[Job], text: str) -> None:
         if job is None:         # the warm-up
@@ -555,6 +502,7 @@ class ModeShapeEstimatorNode(Node):
             'output_error': self._output_error,
             'last_warning': self._last_warning,
         }
+        values.update(self._two_axle)
         values.update(self._mode_trust)
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
         msg = DiagnosticArray()
