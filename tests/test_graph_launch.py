@@ -19,7 +19,8 @@ ROOT = Path(__file__).resolve().parents[1]
 SRC = ROOT / 'src'
 BRINGUP = SRC / 'driveby_bringup'
 LAUNCH_FILES = (BRINGUP / 'launch' / 'drive.launch.py',
-                BRINGUP / 'launch' / 'estimator.launch.py')
+                BRINGUP / 'launch' / 'estimator.launch.py',
+                BRINGUP / 'launch' / 'drive_truck.launch.py')
 COMMON_PARAMS = {'use_sim_time': bool}
 
 
@@ -197,6 +198,20 @@ def test_drive_launch_starts_the_three_nodes_with_sim_time(monkeypatch):
         assert {'use_sim_time': 'true'} in params, executable
         # package defaults first, then the drive's params_file (later files override)
         assert Path(params[0]).name != 'drive.yaml' and Path(params[1]).name == 'drive.yaml'
+
+
+def test_truck_launch_is_the_drive_with_the_truck_file(monkeypatch):
+    nodes = launched_nodes(LAUNCH_FILES[2], monkeypatch)
+    assert [n[1] for n in nodes] == [n[1] for n in launched_nodes(LAUNCH_FILES[0], monkeypatch)]
+    for _, executable, _, params, _ in nodes:
+        assert Path(params[1]).name == 'drive_truck.yaml', executable
+    sections = yaml_sections(params[1])
+    # the estimator's vehicle is the simulated one, whose four accelerometers are measured
+    from bridge_sim.scenario import load_scenario
+    scenario = load_scenario(sections['bridge_sim_node']['scenario'])
+    names = [a.name for a in scenario.vehicle.accelerometers]
+    assert sections['vehicle_sensor_node']['accelerometers'] == names
+    assert sections['modeshape_estimator_node']['vehicle'] == f'scenario:{scenario.name}'
 
 
 def test_estimator_launch_remaps_the_vehicle_topics(monkeypatch):

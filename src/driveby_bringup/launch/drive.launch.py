@@ -8,6 +8,7 @@ Each node first loads its defaults (``share/driveby_bringup/config/<node>.yaml``
 
     ros2 launch driveby_bringup drive.launch.py
     ros2 launch driveby_bringup drive.launch.py params_file:=/path/to/my_drive.yaml
+    ros2 launch driveby_bringup drive_truck.launch.py   # the two-axle truck (drive_truck.yaml)
 
 Without a ROS install, ``ros2_ws/scripts/demo.py`` (``make demo``) starts the same
 executables with the same YAML files (``driveby_bringup.local_graph``).
@@ -29,14 +30,19 @@ DRIVE_FILE = 'drive.yaml'
 
 
 def generate_launch_description():
-    """Declare the arguments and the three nodes."""
+    """Declare the arguments and the three nodes (the paper's drive by default)."""
+    return drive_description(DRIVE_FILE)
+
+
+def drive_description(drive_file):
+    """Return the launch description of the three nodes, ``drive_file`` the default drive."""
     params_file = LaunchConfiguration('params_file')
     use_sim_time = LaunchConfiguration('use_sim_time')
     actions = [
         DeclareLaunchArgument(
             'params_file',
             default_value=PathJoinSubstitution(
-                [FindPackageShare(BRINGUP), 'config', DRIVE_FILE]),
+                [FindPackageShare(BRINGUP), 'config', drive_file]),
             description='YAML with a section per node, applied after the package defaults'),
         DeclareLaunchArgument(
             'use_sim_time', default_value='true',
