@@ -200,24 +200,22 @@ def _start_nodes(graph, opts, plan, wait):
                   'reference': f'scenario:{plan.name}',
                   'bridge_length_m': float(plan.scenario.bridge.length_m),
                   'vehicle_frequency_hz': plan.vehicle_hz}
-    est_remaps, sensor_params, truth_imu = {}, {}, '/bridge_sim/imu'
+    sensor_params, est_imu, truth_imu = {}, ['/vehicle/imu'], ['/bridge_sim/imu']
     if plan.accelerometers:
-        # several accelerometers: the estimator takes the first, every one is recorded
-        first = plan.accelerometers[0]
-        est_remaps = {'/vehicle/imu': f'/vehicle/{first}/imu'}
-        est_params['record_accelerometers'] = plan.accelerometers[1:] or ['']
+        # several accelerometers: the estimator takes every one with the vehicle's model
+        # (vehicle parameter; a vehicle that is not two-axle gets the first one's estimate)
+        est_params['vehicle'] = f'scenario:{plan.name}'
         sensor_params = {'accelerometers': plan.accelerometers}
-        truth_imu = f'/bridge_sim/{first}/imu'
+        est_imu = [f'/vehicle/{n}/imu' for n in plan.accelerometers]
+        truth_imu = [f'/bridge_sim/{n}/imu' for n in plan.accelerometers]
     graph.start('modeshape_estimator', ESTIMATOR, name=ESTIMATOR,
                 params_files=[config_file('driveby_bringup', 'estimator.yaml'), drive],
-                params=est_params, remaps=est_remaps)
+                params=est_params)
     graph.start('vehicle_sensor', 'vehicle_sensor_node', name='vehicle_sensor_node',
                 params_files=[config_file('driveby_bringup', 'vehicle_sensor.yaml'), drive,
                               config_file('driveby_bringup', f'sensor_{opts.sensor}.yaml')],
                 params=sensor_params)
-    est_imu = est_remaps.get('/vehicle/imu', '/vehicle/imu')
-    wait(lambda node: (node.count_subscribers(est_imu) >= 1
-                       and node.count_subscribers(truth_imu) >= 1),
+    wait(lambda node: all(node.count_subscribers(t) >= 1 for t in est_imu + truth_imu),
          60.0, 'the estimator and the sensor node to subscribe',
          (ESTIMATOR, 'vehicle_sensor_node'))
     params = dict(plan.sim_params, real_time_factor=opts.rtf, settle_s=1.0)

@@ -142,8 +142,9 @@ def two_axle_values(result, setup: TwoAxleSetup, streams: Mapping[str, object]) 
     -------
     dict
         ``two_axle_estimate``: ``model (N accelerometers)``, ``single-sensor: <why>``
-        (the fall-back's warning, naming the stream) or ``none`` (no mode found); ``two_axle_missing_streams``: the
-        vehicle's topics without a message in the passage (comma-separated, or '').
+        (the fall-back's warning, naming the stream) or ``none`` (no mode found);
+        ``two_axle_missing_streams``: the vehicle's topics without a message in the
+        passage (comma-separated, or '').
 
     """
     warnings = [str(w) for w in result.warnings]
