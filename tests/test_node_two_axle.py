@@ -135,6 +135,10 @@ def test_live_two_axle_estimate_equals_replay_and_the_fe_modes(node, drive):
                           ('frequency_std_hz', 'frequency_std_hz')):
             assert float(v[f'mode{k}_{name}']) == pytest.approx(m['trust'][key], rel=1e-3)
     assert status.level != DiagnosticStatus.ERROR
+    # memory stays bounded: off the bridge each stream keeps the longest margin plus 1 s
+    keep = (n.node.estimator_config.passage.max_margin_s + 1.0) * got['passage']['sample_rate_hz']
+    logs = [n.node._raw_imu, *n.node._raw_extra.values()]
+    assert len(logs) == 4 and all(0 < len(log) <= keep + 1 for log in logs)
 
 
 def test_missing_stream_falls_back_and_is_named(node, drive):
