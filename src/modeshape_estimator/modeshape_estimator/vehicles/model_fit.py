@@ -304,17 +304,26 @@ class _Band:
                                self.basis * r + psi[None] * resp[:, None]])
         return self.op.accel(cols, advance_s=self.advance).reshape(cols.shape[0], -1).T
 
-    def scan(self, freqs_hz: np.ndarray, coef: np.ndarray) -> np.ndarray:
-        """Relative residual of the undamped mode of shape ``coef`` at each frequency."""
+    def scan_sums(self, freqs_hz: np.ndarray, coef: np.ndarray) -> tuple:
+        """
+        Return ``(y.y, y.t, t.t)`` of the undamped mode of shape ``coef`` at each frequency.
+
+        ``y`` the model, ``t`` the measured band signal: the sums that a scan over several
+        records adds up before it takes the best scale.
+        """
         g = _combine(coef, self.forcing)
         psi = _combine(coef, self.basis)
         target = self.target
-        norm2 = float(np.sum(target * target))
         # every trial at once: one batched transform
         y = self.op.accel(np.stack([psi * self._response(g, 2.0 * np.pi * f, 0.0)
                                     for f in freqs_hz]), advance_s=self.advance)
         axes = tuple(range(1, y.ndim))
-        yy, yt = np.sum(y * y, axis=axes), np.sum(y * target, axis=axes)
+        return (np.sum(y * y, axis=axes), np.sum(y * target, axis=axes),
+                float(np.sum(target * target)))
+
+    def scan(self, freqs_hz: np.ndarray, coef: np.ndarray) -> np.ndarray:
+        """Relative residual of the undamped mode of shape ``coef`` at each frequency."""
+        yy, yt, norm2 = self.scan_sums(freqs_hz, coef)
         return 1.0 - yt * np.abs(yt) / np.maximum(yy * norm2, 1e-300)
 
     def reshaped(self, theta: np.ndarray) -> np.ndarray:
@@ -325,14 +334,24 @@ class _Band:
         is fixed, so that shape is one linear least-squares solve; it becomes the forcing's
         shape of the next round (the model's version of reading the envelope).
         """
+        c = theta[2:]
+        d = np.linalg.solve(*self.shape_normal(theta))
+        out = theta.copy()
+        out[2:] = d * np.sqrt(_norm(c) / max(_norm(d), 1e-300))
+        return out
+
+    def shape_normal(self, theta: np.ndarray) -> tuple:
+        """
+        Return the normal equations ``(A^T A, A^T t)`` of the shape given the modal history.
+
+        ``A`` maps the shape coefficients to the band signal with the modal coordinate of
+        ``theta`` fixed (:meth:`reshaped`); records that share the shape add theirs.
+        """
         omega, zeta, c = 2.0 * np.pi * theta[0], theta[1], theta[2:]
         r = self._response(_combine(c, self.forcing), omega, zeta)
         cols = self.op.accel(self.basis * r, advance_s=self.advance)
         a = cols.reshape(cols.shape[0], -1).T
-        d = np.linalg.solve(_gram(a, a), _gram(a, self.target.reshape(-1, 1))[:, 0])
-        out = theta.copy()
-        out[2:] = d * np.sqrt(_norm(c) / max(_norm(d), 1e-300))
-        return out
+        return _gram(a, a), _gram(a, self.target.reshape(-1, 1))[:, 0]
 
     def scaled(self, theta: np.ndarray) -> tuple:
         """Return ``theta`` with the shape scaled to fit best, and the relative residual."""
