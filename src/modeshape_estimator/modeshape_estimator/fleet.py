@@ -242,14 +242,45 @@ def _two_axle_setup(scenario, args):
 
 
 def _estimator(rec, scenario, args, config, reference):
-    """Return (passage -> EstimationResult function, note or None) of one bag."""
+    """Return (passage -> EstimationResult function, note or None, two-axle setup) of a bag."""
     from .pipeline import estimate
     setup, note = _two_axle_setup(scenario, args)
     if setup is None:
-        return (lambda p: estimate(p, config, reference)), note
+        return (lambda p: estimate(p, config, reference)), note, None
     from .vehicles.from_record import passage_estimate
 
-    return (lambda p: passage_estimate(p, rec.imu_streams, setup, config, reference)), note
+    return ((lambda p: passage_estimate(p, rec.imu_streams, setup, config, reference)), note,
+            setup)
+
+
+def _to_combine(p, rec, setup, config, reference, notes, path):
+    """
+    Return what a many-passage combination takes of a complete passage.
+
+    A two-axle vehicle's passage with every accelerometer becomes a
+    :class:`~.vehicles.multipass.WheelPassage` (start frequencies from the paper's pipeline
+    on the front wheel's contact signal, as for one passage); otherwise, or when that
+    fails, the passage itself (with a note).
+    """
+    if setup is None:
+        return p
+    missing = setup.missing(rec.imu_streams)
+    if missing:
+        notes.append(f'{path}: passage {p.index}: without {", ".join(missing)}: '
+                     f'single-sensor passage')
+        return p
+    from .vehicles.from_record import start_result, wheel_streams
+    from .vehicles.multipass import recorded_passage
+    try:
+        ws = wheel_streams(p, rec.imu_streams, setup, imu_delay_s=config.passage.imu_delay_s,
+                           max_gap_s=config.passage.max_gap_s)
+        start = start_result(p, ws, setup, config, reference)
+        freqs = [m.frequency_hz for m in start.modes]
+        return recorded_passage(p, rec.imu_streams, setup, config, freqs)
+    except EstimatorError as exc:
+        notes.append(f'{path}: passage {p.index}: two-axle passage failed ({exc}): '
+                     f'single-sensor passage')
+        return p
 
 
 def replay_bag(path: Any, args: Any, config: Any, *,
@@ -282,7 +313,7 @@ def replay_bag(path: Any, args: Any, config: Any, *,
     from .passage import extract_passages
     rec = drive_bag.read_drive(path, imu_topic=args.imu_topic, odom_topic=args.odom_topic)
     scenario, length_m, config, reference, ref_name = _bag_config(rec, path, args, config)
-    estimate, note = _estimator(rec, scenario, args, config, reference)
+    estimate, note, setup = _estimator(rec, scenario, args, config, reference)
     passages = extract_passages(rec.imu_t_ns, rec.imu_f, rec.odom_t_ns, rec.odom_x_m,
                                 rec.odom_v_m_s, bridge_length_m=length_m,
                                 config=config.passage, source=str(path))
@@ -295,9 +326,10 @@ def replay_bag(path: Any, args: Any, config: Any, *,
             rows.append((str(path), p.index, None, None, None, None, None,
                          f'{p.status}: {p.reason}'))
             continue
-        complete.append(p)
         if not each:
+            complete.append(_to_combine(p, rec, setup, config, reference, notes, path))
             continue
+        complete.append(p)
         try:
             result = estimate(p)
         except EstimatorError as exc:
@@ -422,9 +454,17 @@ def _outcome(task, done):
     return done
 
 
+def _summary(p):
+    """Summary of a cut passage, or of a two-axle one (its main stream's, kind marked)."""
+    from .vehicles.multipass import WheelPassage
+    if isinstance(p, WheelPassage):
+        return summarise(p.passage)._replace(kind='two_axle')
+    return summarise(p)
+
+
 def _without_passages(outcome):
     """Return the outcome less its passages, and their summaries (runs on a worker)."""
-    return outcome._replace(passages=()), tuple(summarise(p) for p in outcome.passages)
+    return outcome._replace(passages=()), tuple(_summary(p) for p in outcome.passages)
 
 
 def _cut_on_cluster(client, tasks, progress):

@@ -59,6 +59,10 @@ class PassageSummary(NamedTuple):
         Samples of the bridge part (0 when not usable).
     speed_m_s : float
         Mean speed over the bridge, m/s (NaN when not usable).
+    kind : str
+        ``'single'`` (one accelerometer stream) or ``'two_axle'`` (a
+        :class:`~.vehicles.multipass.WheelPassage`: every accelerometer of a two-axle
+        vehicle, combined by :func:`~.vehicles.multipass.combine_two_axle`).
 
     """
 
@@ -73,6 +77,7 @@ class PassageSummary(NamedTuple):
     exit_index: int
     bridge_samples: int
     speed_m_s: float
+    kind: str = 'single'
 
 
 def summarise(p: Any) -> PassageSummary:

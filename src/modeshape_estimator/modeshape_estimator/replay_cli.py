@@ -18,13 +18,17 @@ task per bag: serially, on a local Dask cluster (``--workers N``) or on an exist
 be used is reported (one line on stderr, an error document in ``--json``) and the others
 go on. ``--combine`` on a cluster leaves each bag's passages on the worker that read it and
 combines them from per-passage partial results (``multipass.combine_passages``): the same
-output as the serial combination, without the samples coming back to this process.
+output as the serial combination, without the samples coming back to this process. For a
+two-axle vehicle whose every accelerometer is in the bags, ``--combine`` fits one bridge
+model to all its passages (:func:`~.vehicles.multipass.combine_two_axle`, the same partial
+sums on a cluster); its passages without one of the streams are left out, with a warning.
 
 Exit codes: 0 when at least one passage was estimated, 1 when the bags hold no passage that
 could be estimated, 2 for a bad option or when no passage was estimated and a bag could not
 be used (one line on stderr per such bag).
 """
 import argparse
+import dataclasses
 import glob
 import json
 from pathlib import Path
@@ -76,7 +80,9 @@ def build_parser():
     parser.add_argument('--combine', action='store_true',
                         help='combine all complete passages of all bags into one many-passage '
                         'estimate (multipass.combine_passages: a damped bridge kept vibrating '
-                        'by traffic) instead of estimating each passage alone')
+                        'by traffic; a two-axle vehicle with every accelerometer: one bridge '
+                        'model fitted to all its passages, vehicles.multipass) instead of '
+                        'estimating each passage alone')
     parser.add_argument('--json', metavar='FILE',
                         help='write the result document(s) (one passage: the '
                         'modeshape_estimator/result/v1 object; several: a list of them)')
@@ -140,6 +146,9 @@ def combine(passages, config, reference, stdout):
     if len(lengths) > 1:
         msg = f'--combine needs one bridge; the bags give lengths {lengths} m'
         raise ReplayError(msg)
+    two = [p for p in passages if _kind(p) == 'two_axle']
+    if two:
+        return _combine_two_axle(two, len(passages) - len(two), config, reference, stdout)
     mp_config = MultiPassConfig(modes=config.modes, grid_points=config.grid_points)
     result = combine_passages(passages, mp_config, reference)
     head = (f'{"mode":>4}  {"frequency_hz":>12}  {"MAC":>7}  {"paper_Eq39":>10}  '
@@ -150,6 +159,41 @@ def combine(passages, config, reference, stdout):
         print(f'{m.mode:>4}  {m.frequency_hz:>12.4f}  {_fmt(m.mac, "7.4f"):>7}  '
               f'{_fmt(m.paper_mac, "10.4f"):>10}  {m.n_passages:>8}', file=stdout)
     print(f'combined {result.n_passages} passage(s)', file=stdout)
+    for w in result.warnings:
+        print(f'combined: {w}', file=stdout)
+    return result
+
+
+def _kind(p):
+    """``'two_axle'`` for a two-axle vehicle's passage (here or on a worker), else 'single'."""
+    summary = getattr(p, 'summary', None)
+    if summary is not None:
+        return summary.kind
+    from .vehicles.multipass import WheelPassage
+    return 'two_axle' if isinstance(p, WheelPassage) else 'single'
+
+
+def _combine_two_axle(passages, skipped, config, reference, stdout):
+    """``--combine`` of a two-axle vehicle's passages: one model fitted to all of them."""
+    import numpy as np
+    from .vehicles.multipass import combine_two_axle
+    length = passages[0].bridge_length_m
+    result = combine_two_axle(passages, reference=reference,
+                              positions_m=np.linspace(0.0, length, config.grid_points))
+    if skipped:
+        result = dataclasses.replace(result, warnings=result.warnings + (
+            f'{skipped} passage(s) without every accelerometer of the two-axle vehicle '
+            f'left out',))
+    head = (f'{"mode":>4}  {"unloaded_hz":>12}  {"loaded_hz":>10}  {"MAC":>7}  '
+            f'{"paper_Eq39":>10}  {"passages":>8}')
+    print(head, file=stdout)
+    print('-' * len(head), file=stdout)
+    for m in result.modes:
+        print(f'{m.mode:>4}  {m.frequency_hz:>12.4f}  {m.loaded_frequency_hz:>10.4f}  '
+              f'{_fmt(m.mac, "7.4f"):>7}  {_fmt(m.paper_mac, "10.4f"):>10}  '
+              f'{m.n_passages:>8}', file=stdout)
+    print(f'combined {result.n_passages} two-axle passage(s) ({result.mirrored} in reverse): '
+          f'one bridge model fitted to all (vehicles.multipass)', file=stdout)
     for w in result.warnings:
         print(f'combined: {w}', file=stdout)
     return result

@@ -475,7 +475,10 @@ def _joint_set(passages):
 
 def _start(stages, handles, warnings):
     """Median loaded frequencies (the modes found in some passage), crossing time, speed."""
-    loaded = np.array(stages.gather(stages.map(_loaded, handles)))
+    found = stages.gather(stages.map(_loaded, handles))
+    loaded = np.full((len(found), max(f.size for f in found)), np.nan)
+    for row, f in zip(loaded, found):
+        row[:f.size] = f
     crossing = np.array(stages.gather(stages.map(_crossing, handles)))
     found = np.isfinite(loaded)
     n_modes = int(np.argmin(np.r_[found.any(axis=0), False]))
