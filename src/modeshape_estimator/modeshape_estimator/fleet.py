@@ -258,9 +258,12 @@ def _to_combine(p, rec, setup, config, reference, notes, path):
     Return what a many-passage combination takes of a complete passage.
 
     A two-axle vehicle's passage with every accelerometer becomes a
-    :class:`~.vehicles.multipass.WheelPassage` (start frequencies from the paper's pipeline
-    on the front wheel's contact signal, as for one passage); otherwise, or when that
-    fails, the passage itself (with a note).
+    :class:`~.vehicles.multipass.WheelPassage`; its loaded frequencies are picked in the
+    road-cancelled contact signal near coarse ones: the reference's (e.g. the scenario's FE
+    model) when it has them for every mode, else those of the paper's pipeline on the front
+    wheel's contact signal, as for one passage (on a rough road at low speed the road
+    hides the low modes there). Otherwise, or when that fails, the passage itself (with a
+    note).
     """
     if setup is None:
         return p
@@ -274,8 +277,10 @@ def _to_combine(p, rec, setup, config, reference, notes, path):
     try:
         ws = wheel_streams(p, rec.imu_streams, setup, imu_delay_s=config.passage.imu_delay_s,
                            max_gap_s=config.passage.max_gap_s)
-        start = start_result(p, ws, setup, config, reference)
-        freqs = [m.frequency_hz for m in start.modes]
+        freqs = [None if reference is None else reference.frequency_hz(k)
+                 for k in range(1, config.modes + 1)]
+        if None in freqs:
+            freqs = [m.frequency_hz for m in start_result(p, ws, setup, config, reference).modes]
         return recorded_passage(p, rec.imu_streams, setup, config, freqs)
     except EstimatorError as exc:
         notes.append(f'{path}: passage {p.index}: two-axle passage failed ({exc}): '
