@@ -4,7 +4,10 @@ Two-axle test vehicles: what the estimator reaches per target case, beside the p
 Cases (the paper's bridge, FE reference at 21 nodes, paper's Eq. 39, ideal sensors, one
 passage per road): the 12 t truck and the 2.3 t van on a smooth road at 2 and 8 m/s, the
 van on ISO class A at 4 m/s and the truck on class A at 2 m/s (several roads, one seed
-each). Methods: ``paper`` is :func:`modeshape_estimator.pipeline.paper_pipeline` on the
+each), and on class B at 2 m/s (one passage per road, and ``model_combined``: groups of
+10 passages, each over its own road draw, fitted together by
+:func:`modeshape_estimator.vehicles.multipass.combine_two_axle`; ``--roads`` groups).
+Methods: ``paper`` is :func:`modeshape_estimator.pipeline.paper_pipeline` on the
 single body sensor above the front axle (as a user gets it); the others are
 :func:`modeshape_estimator.vehicles.estimate_two_axle` with that shape method on the wheels'
 contact signals (``contact``: the front wheel, the paper's envelope; ``residual_ls``:
@@ -40,13 +43,18 @@ import numpy as np
 from .drives import fe_modes, simulated_passage
 from .tables import format_table
 
-__all__ = ['CASES', 'METHODS', 'study_vehicles', 'main']
+__all__ = ['CASES', 'COMBINED_CASES', 'METHODS', 'study_combined', 'study_vehicles', 'main']
 
 #: (label, scenario, rough) of the target cases
 CASES = (('truck 2 m/s smooth', 'truck', False), ('truck 8 m/s smooth', 'truck_8ms', False),
          ('van 2 m/s smooth', 'van', False), ('van 8 m/s smooth', 'van_8ms', False),
          ('van 4 m/s class A', 'van_rough_a_4ms', True),
-         ('truck 2 m/s class A', 'truck_rough_a', True))
+         ('truck 2 m/s class A', 'truck_rough_a', True),
+         ('truck 2 m/s class B', 'truck_rough_b', True))
+
+#: (label, scenario, passages per group) of the many-passage cases: each group combines
+#: that many passages, each over its own road draw (seeds ``n g .. n g + n - 1``)
+COMBINED_CASES = (('truck 2 m/s class B, 10 passages combined', 'truck_rough_b', 10),)
 
 POSITIONS = np.linspace(0.0, 30.0, 21)
 
@@ -150,6 +158,55 @@ def study_vehicles(*, roads: int = 10,
     return rows
 
 
+def study_combined(*, groups: int = 10, cases: Optional[Sequence[tuple]] = None) -> list:
+    """
+    Run the many-passage cases (:func:`modeshape_estimator.vehicles.multipass.combine_two_axle`).
+
+    Parameters
+    ----------
+    groups : int
+        Groups of passages per case (median and worst over the groups' estimates).
+    cases : sequence of (label, scenario, passages per group), optional
+        Default :data:`COMBINED_CASES`.
+
+    Returns
+    -------
+    list of dict
+        Rows as :func:`study_vehicles`, method ``model_combined``, ``n`` the groups.
+
+    """
+    from modeshape_estimator.vehicles.multipass import combine_two_axle, wheel_passage
+    rows = []
+    for label, name, per_group in cases or COMBINED_CASES:
+        base = load_scenario(name)
+        freqs, ref = fe_modes(base, 3, POSITIONS)
+        macs, loaded, unloaded = [], [], []
+        for g in range(groups):
+            wps = []
+            for seed in range(per_group * g, per_group * (g + 1)):
+                sim = simulate(replace(base, seed=seed))
+                wps.append(wheel_passage(streams_from_simulation(sim), sim.scenario.vehicle,
+                                         list(freqs), index=seed))
+            try:
+                modes = combine_two_axle(wps, positions_m=POSITIONS, reference=ref).modes
+            except DrivebyError:
+                modes = ()
+            macs.append([modes[k].paper_mac if k < len(modes) else np.nan
+                         for k in range(ref.shape[0])])
+            loaded.append(_shifts([m.loaded_frequency_hz for m in modes], freqs, ref.shape[0]))
+            unloaded.append(_shifts([m.frequency_hz for m in modes], freqs, ref.shape[0]))
+        macs, loaded, unloaded = np.array(macs), np.array(loaded), np.array(unloaded)
+        for k in range(ref.shape[0]):
+            ok = np.isfinite(macs[:, k])
+            rows.append(dict(case=label, method='model_combined', mode=k + 1,
+                             shift_pct=_pct(loaded[:, k]), unloaded_pct=_pct(unloaded[:, k]),
+                             unloaded_worst_pct=_worst_pct(unloaded[:, k]),
+                             median=float(np.median(macs[ok, k])) if ok.any() else 0.0,
+                             worst=float(np.min(np.where(ok, macs[:, k], 0.0))),
+                             n=int(macs.shape[0])))
+    return rows
+
+
 def main(argv: Optional[Sequence[str]] = None) -> None:
     """Print the table (``--roads``, ``--methods``, ``--cases`` as scenario names)."""
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[1])
@@ -158,7 +215,11 @@ def main(argv: Optional[Sequence[str]] = None) -> None:
     ap.add_argument('--cases', nargs='+', default=None)
     args = ap.parse_args(argv)
     cases = [c for c in CASES if args.cases is None or c[1] in args.cases]
-    print(format_table(study_vehicles(roads=args.roads, methods=args.methods, cases=cases)))
+    combined = [c for c in COMBINED_CASES if args.cases is None or c[1] in args.cases]
+    rows = study_vehicles(roads=args.roads, methods=args.methods, cases=cases) if cases else []
+    if combined and 'model' in args.methods:
+        rows += study_combined(groups=args.roads, cases=combined)
+    print(format_table(rows))
 
 
 if __name__ == '__main__':

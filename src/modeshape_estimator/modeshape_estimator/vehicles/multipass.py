@@ -50,7 +50,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ..errors import ConfigError, InsufficientDataError
-from ..multipass_partials import passage_set, summarise
+from ..multipass_partials import passage_set
 from ..reference import mac, paper_mac
 from ..shapes.contact import band_limit_hz
 from ..shapes.residual import residual_signal
@@ -293,9 +293,9 @@ def _band(probs, k, known):
     target = p.target
     for theta in known:
         theta = np.asarray(theta, dtype=np.float64)
-        c = theta[2:size + 2] if theta.size - 2 >= size else np.r_[theta[2:],
-                                                                    np.zeros(size + 2
-                                                                             - theta.size)]
+        c = np.zeros(size)
+        n = min(size, theta.size - 2)
+        c[:n] = theta[2:2 + n]
         target = target - p.predict(np.r_[theta[:2], c])
     out = copy.copy(p)
     out.target = target
@@ -380,7 +380,7 @@ class _Joint:
         return out
 
     def normal(self, k, theta):
-        """Summed ``(J^T J, J^T r, r^T r, t^T t, residuals)`` at ``theta``."""
+        """Return the summed ``(J^T J, J^T r, r^T r, t^T t, residuals)`` at ``theta``."""
         n = len(theta)
         t = self.total(_normal_part, k=k, known=self.known, theta=tuple(map(float, theta)))
         return t[:n * n].reshape(n, n), t[n * n:n * n + n], t[-3], t[-2], t[-1]
@@ -434,7 +434,7 @@ def _trust(normal):
 
 
 def _mode(k, number, theta, normal, loaded_hz, band, positions, length, n_p, ref):
-    """The :class:`CombinedMode` of a fitted ``theta``."""
+    """Return the :class:`CombinedMode` of a fitted ``theta``."""
     from .modal_model import sine_basis
     resid, cond, cov = _trust(normal)
     c = theta[2:]
@@ -519,6 +519,9 @@ def combine_two_axle(passages: Sequence, *, positions_m: Optional[ArrayLike] = N
         Rate of the fit in upper band edges (:func:`.model_fit.fit_modes`).
     cancel_road : bool
         Fit the front minus the rear wheel at the same chainage (a rough road cancels).
+    subtract_fitted : bool
+        Take the modes fitted before from each later mode's band (:func:`_band`; False:
+        each mode alone, as :func:`.model_fit.fit_modes`).
 
     Returns
     -------
