@@ -146,14 +146,18 @@ def _replay(*argv):
 
 @pytest.fixture(scope='module')
 def truck_bags(tmp_path_factory):
-    """Three drives of the truck over class B roads (one road draw each)."""
+    """Three drives of the truck over class B roads (one road draw each), and a fourth
+    whose bag lacks the rear axle's accelerometer."""
     from bridge_sim import simulate_cli
     root = tmp_path_factory.mktemp('trucks')
     sensor = simulate_cli.load_sensor('ideal')
-    for s in range(3):
+    for s in range(4):
         scenario = replace(load_scenario('truck_rough_b'), seed=s)
-        simulate_cli.write_drive(root / f'truck_{s}', simulate_cli.simulate_drive(
-            scenario, sensor), scenario.to_yaml(), sensor)
+        drive = simulate_cli.simulate_drive(scenario, sensor)
+        if s == 3:
+            drive = dataclasses.replace(drive, streams=tuple(
+                x for x in drive.streams if x.name != 'axle_rear'))
+        simulate_cli.write_drive(root / f'truck_{s}', drive, scenario.to_yaml(), sensor)
     return root
 
 
@@ -168,9 +172,13 @@ def test_replay_combine_of_two_axle_bags_is_the_in_process_combination(truck_bag
     outcomes = replay_fleet(bags, ReplayOptions(imu_topic=main), EstimatorConfig(),
                             each=False, progress=False)
     passages = [p for o in outcomes for p in o.passages]
-    assert len(passages) == 3 and all(isinstance(p, WheelPassage) for p in passages)
-    here = combine_two_axle(passages, positions_m=POS, reference=outcomes[0].reference)
+    # the bag without axle_rear gives a single-sensor passage, left out with a warning
+    assert [isinstance(p, WheelPassage) for p in passages] == [True, True, True, False]
+    here = combine_two_axle(passages[:3], positions_m=POS, reference=outcomes[0].reference)
+    warning = '1 passage(s) without every accelerometer of the two-axle vehicle left out'
+    here = dataclasses.replace(here, warnings=here.warnings + (warning,))
     assert json.loads(json.dumps(here.to_dict())) == doc
+    assert f'combined: {warning}' in out
     # FE shapes from three passages (the paper's Eq. 39), unloaded frequencies within 1 %
     fe = fe_reference(load_scenario('truck_rough_b'), 3)
     for m in here.modes:
