@@ -68,7 +68,7 @@ from scipy import signal
 from . import identification as ident
 from .errors import ConfigError
 
-__all__ = ['Cleaned', 'Transient', 'body_acceleration', 'contact_acceleration',
+__all__ = ['Cleaned', 'Transient', 'body_acceleration', 'contact_acceleration', 'cut_pulses',
            'detect_transients', 'fit_sprung_mass', 'remove_transients']
 
 #: High-pass corner of the detector in units of the vehicle frequency
@@ -396,6 +396,61 @@ def _pulses(x, u, fs_hz, bridge, ch, windows, vehicle_hz, damping_ratio=0.0):
             found.append(Transient(a, b, float(ch[a]), float(ch[b]),
                                    float(np.max(np.abs(u[a:b + 1])))))
     return found
+
+
+def cut_pulses(contact_m_s2: ArrayLike, fs_hz: float, entry_index: int, exit_index: int,
+               chainage_m: ArrayLike, *, longest: int, pad: int = GATE_PAD) -> tuple:
+    """
+    Cut road pulses (bumps) out of a contact-point acceleration whose vehicle is removed.
+
+    A sample standing ``DETECT_SIGMAS`` robust sigmas (bridge part) out of zero opens a
+    window (those closer than ``longest`` merged); each window's pulse is read and checked
+    as in :func:`remove_transients` (:func:`_pulse_extent`: a road input, shorter than
+    ``longest``, not one-signed), widened by ``pad`` samples and replaced by the straight
+    line with its moments of order 0 and 1 (:func:`_cut`).
+
+    Parameters
+    ----------
+    contact_m_s2 : array_like (N,)
+        Contact-point acceleration, m/s^2 (no vehicle ringing left in it).
+    fs_hz : float
+        Sample rate, Hz.
+    entry_index, exit_index : int
+        The bridge part of the record (the robust level is taken there).
+    chainage_m : array_like (N,)
+        Chainage of each sample, m (for the report).
+    longest : int
+        Longest pulse, samples.
+    pad : int
+        Samples added on each side of a pulse's extent.
+
+    Returns
+    -------
+    (ndarray, tuple of Transient)
+        The record (the input itself when nothing was cut) and the pulses cut.
+
+    """
+    u = np.asarray(contact_m_s2, dtype=np.float64)
+    ch = np.asarray(chainage_m, dtype=np.float64)
+    sigma = _robust_sigma(u[entry_index:exit_index])
+    over = np.flatnonzero(np.abs(u) > DETECT_SIGMAS * sigma) if sigma > 0 else []
+    if len(over) == 0:
+        return u, ()
+    windows = [(int(g[0]), int(g[-1]))
+               for g in np.split(over, np.flatnonzero(np.diff(over) > longest) + 1)]
+    found = []
+    for lo, hi in windows:
+        ext = _pulse_extent(u, (max(lo - longest // 2, 0), min(hi + longest // 2, u.size - 1)),
+                            sigma, pad, longest)
+        if ext is not None:
+            found.append(Transient(ext[0], ext[1], float(ch[ext[0]]), float(ch[ext[1]]),
+                                   float(np.max(np.abs(u[ext[0]:ext[1] + 1])))))
+    if not found:
+        return u, ()
+    u = u.copy()
+    for t in found:
+        _cut(u, t.start_index, t.end_index)
+    return u, tuple(found)
 
 
 def _free_tone(x, fs_hz, bridge, found, vehicle_hz):

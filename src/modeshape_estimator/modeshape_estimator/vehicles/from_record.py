@@ -42,6 +42,7 @@ from ..passage.record import Direction, NS
 from ..reference import mac, paper_mac
 from ..pipeline import BASELINE_METHOD, estimate
 from ..result import EstimationResult
+from .bumps import without_bumps
 from .contact import as_two_axle
 from .two_axle import contact_passage, estimate_two_axle, WheelStreams
 
@@ -256,7 +257,7 @@ def model_result(baseline: EstimationResult, streams: WheelStreams, setup: TwoAx
             f'({", ".join(setup.topics)}): frequency_hz loaded, unloaded_frequency_hz the '
             f'bridge alone, envelope |psi| in kg^-1/2')
     return dataclasses.replace(baseline, modes=tuple(modes),
-                               warnings=tuple(baseline.warnings) + (note,))
+                               warnings=tuple(baseline.warnings) + (note,) + est.transients)
 
 
 def _noted(result: EstimationResult, note: str) -> EstimationResult:
@@ -298,7 +299,8 @@ def start_result(passage: Passage, streams: WheelStreams, setup: TwoAxleSetup, c
         As :func:`~modeshape_estimator.pipeline.estimate`.
 
     """
-    _, u = contact_passage(streams, setup.vehicle, 0.4 * streams.fs_hz)
+    _, u, _ = without_bumps(*contact_passage(streams, setup.vehicle, 0.4 * streams.fs_hz),
+                            setup.vehicle, 0.4 * streams.fs_hz)
     cfg = dataclasses.replace(config, support_check=False, amplitude_steps=False,
                               method=BASELINE_METHOD)
     result = estimate(dataclasses.replace(passage, accel_m_s2=u[:, 0]), cfg, reference)

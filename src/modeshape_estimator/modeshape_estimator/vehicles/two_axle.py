@@ -41,6 +41,7 @@ from ..pipeline import estimate_shapes, PAPER_FALLBACK_BAND, paper_pipeline
 from ..shapes import ModeShapes, passage_from_arrays, VehicleParams
 from ..shapes.contact import band_limit_hz
 from ..shapes.residual import residual_signal
+from .bumps import without_bumps
 from .contact import (as_two_axle, body_point_acceleration, wheel_contact_acceleration,
                       wheel_forces_n)
 from .model_fit import fit_modes, shape_at, WheelRecord
@@ -98,6 +99,7 @@ class TwoAxleEstimate(NamedTuple):
     contact_m_s2: np.ndarray            # (N, 2) contact accelerations, front and rear
     unloaded_frequencies_hz: Optional[np.ndarray] = None   # method 'model': the bridge alone
     fits: tuple = ()                    # method 'model': one model_fit.ModeFit per mode
+    transients: tuple = ()              # notes on the road pulses cut (:mod:`.bumps`)
 
 
 def streams_from_simulation(sim: Any, *, axle_sensors: bool = True) -> WheelStreams:
@@ -231,7 +233,7 @@ def estimate_two_axle(streams: WheelStreams, vehicle: Any, *,
     pos = (np.linspace(0.0, length, 21) if positions_m is None
            else np.asarray(positions_m, dtype=np.float64))
     lp = band_limit_hz(streams.fs_hz, given)
-    passage, u = contact_passage(streams, vehicle, lp)
+    passage, u, cut = without_bumps(*contact_passage(streams, vehicle, lp), vehicle, lp)
     freqs = given
     if identify not in ('front', 'residual', None):
         msg = f"identify={identify!r} is not one of 'front', 'residual', None"
@@ -246,9 +248,10 @@ def estimate_two_axle(streams: WheelStreams, vehicle: Any, *,
             freqs = np.array([m.frequency_hz for m in res.modes])
     if method == 'model':
         return _model_estimate(streams, vehicle, u, freqs, given, pos, search=search,
-                               gravity_m_s2=gravity_m_s2, cancel_road=cancel_road)
+                               gravity_m_s2=gravity_m_s2,
+                               cancel_road=cancel_road)._replace(transients=cut)
     ms = estimate_shapes(method, passage, PASS_THROUGH, freqs, pos)
-    return TwoAxleEstimate(ms, freqs, given, freqs / given - 1.0, u)
+    return TwoAxleEstimate(ms, freqs, given, freqs / given - 1.0, u, transients=cut)
 
 
 def _residual(u, passage):
