@@ -128,7 +128,7 @@ def cut_wheel_bumps(contact_m_s2: np.ndarray, fs_hz: float, chainage_m: np.ndarr
         found.append(cut)
     if not any(found):
         return WheelBumps(u, tuple(found), ())
-    where = '; '.join(f'{("front", "rear")[j]} wheel {t.start_m:.3g} to {t.end_m:.3g} m '
+    where = '; '.join(f'{("front", "rear")[j]} wheel {t.start_m:.2f} to {t.end_m:.2f} m '
                       f'(peak {t.peak_m_s2:.3g} m/s^2)' for j, f in enumerate(found) for t in f)
     note = (f'{sum(map(len, found))} road pulse(s) (expansion joints, bumps) cut out of the '
             f'wheels\' contact accelerations: {where}')
