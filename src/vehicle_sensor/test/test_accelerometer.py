@@ -99,6 +99,21 @@ def test_filter_is_scipy_sosfilt_bit_for_bit():
     assert np.array_equal(y, expected)
 
 
+@pytest.mark.parametrize('fs_in', [1000.0, 4000.0])
+def test_group_delay_is_the_lag_of_a_ramp(fs_in):
+    # a unity-gain linear filter passes a ramp r t as r (t - tau), tau its group delay at
+    # zero frequency, once the start has died out
+    cfg = AccelerometerConfig(**CLEAN)
+    acc = Accelerometer(cfg, fs_in)
+    t = stamps(int(fs_in * 2), fs_in)
+    rate = 0.5                                              # m/s^3
+    t_out, y = acc.process(t, G + rate * t * 1e-9)
+    lag = (G + rate * t_out * 1e-9 - y) / rate
+    assert lag[t_out > 1e9] == pytest.approx(acc.group_delay_s, rel=1e-6)
+    assert 0.0 < acc.group_delay_s < 10.0 / cfg.output_rate_hz
+    assert Accelerometer(AccelerometerConfig(ideal=True), 1000.0).group_delay_s == 0.0
+
+
 def test_ideal_equal_rates_is_identity():
     rng = np.random.default_rng(1)
     t = stamps(500, 1000.0, t0_ns=123)

@@ -260,6 +260,21 @@ class Accelerometer:
         """Output data rate in Hz."""
         return self.config.output_rate_hz
 
+    @property
+    def group_delay_s(self) -> float:
+        """
+        Delay of the output behind its stamps at low frequency, s (0 without the filter).
+
+        The anti-alias low-pass's group delay as the frequency goes to zero (flat to ~1e-3
+        below a tenth of its cut-off): what a consumer sets as its ``imu_delay_s``.
+        """
+        if self.sos is None:
+            return 0.0
+        b, a = signal.sos2tf(self.sos)
+        low = 1e-3 * self.config.anti_alias_cutoff_ratio * self.config.output_rate_hz
+        return float(signal.group_delay((b, a), w=[low], fs=self.input_rate_hz)[1][0]
+                     / self.input_rate_hz)
+
     def process(self, t_ns: Any, f_m_s2: Any) -> Tuple[np.ndarray, np.ndarray]:
         """
         Process input samples and return the output samples they complete.
