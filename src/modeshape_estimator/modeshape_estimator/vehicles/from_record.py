@@ -22,7 +22,9 @@ The fit starts from the paper's pipeline run on the front wheel's contact accele
 Each mode's ``frequency_hz`` is then the loaded frequency (what the contact signal's
 spectrum shows), ``unloaded_frequency_hz`` the fitted bridge alone, ``shape`` the fitted
 shape, ``envelope`` its ``|psi|`` (kg^-1/2), ``band_hz`` the fitted band, MACs against the
-reference, ``trusted`` / ``trust`` the fit's figures (:data:`FIT_TRUST`); the spectral
+reference, ``trusted`` / ``trust`` the fit's figures (:data:`FIT_TRUST`) and the record's
+timing against the odometry (:func:`~.timing.timing_offset`: not trusted when the fit
+prefers the accelerometers more than half a sample off their stamps); the spectral
 fields (peak, SNR, amplitude, half-energy ratio, support level) stay those of the start.
 No rclpy here, and no bridge_sim: the vehicle is the model object given.
 """
@@ -44,6 +46,7 @@ from ..pipeline import BASELINE_METHOD, estimate
 from ..result import EstimationResult
 from .bumps import without_bumps
 from .contact import as_two_axle
+from .timing import timing_offset
 from .two_axle import contact_passage, estimate_two_axle, WheelStreams
 
 __all__ = ['FIT_TRUST', 'model_result', 'passage_estimate', 'SensorTopic', 'start_result',
@@ -185,8 +188,14 @@ def wheel_streams(passage: Passage, streams: Mapping[str, Any], setup: TwoAxleSe
                         float(passage.bridge_length_m))
 
 
-def _fit_trust(fit: Any) -> dict:
-    """Return the fit's figures of one mode as the result's ``trust`` mapping."""
+def _fit_trust(fit: Any, timing: Any = None) -> dict:
+    """
+    Return the fit's figures of one mode as the result's ``trust`` mapping.
+
+    ``timing``: a :class:`~.timing.TimingCheck` of the record; when the fit prefers the
+    accelerometers shifted by more than half a sample against the odometry, the mode is not
+    trusted and the reason gives the offset.
+    """
     ok = (fit.residual < FIT_TRUST['residual'] and fit.condition < FIT_TRUST['condition']
           and fit.frequency_std_hz < FIT_TRUST['frequency_std'] * fit.frequency_hz)
     reason = ('model fit: residual, condition and frequency error within limits' if ok else
@@ -194,12 +203,18 @@ def _fit_trust(fit: Any) -> dict:
               f'condition {fit.condition:.3g} (< {FIT_TRUST["condition"]:g}) or frequency '
               f'error {fit.frequency_std_hz:.3g} Hz (< {FIT_TRUST["frequency_std"]:g} f) '
               f'out of limits')
+    if timing is not None and not timing.consistent:
+        ok = False
+        reason += (f'; timing: the fit prefers the accelerometers {timing.offset_s * 1e3:.3g} '
+                   f'ms later than their stamps ({timing.offset_samples:.2g} samples; set '
+                   f'imu_delay_s to the sensor\'s delay)')
 
     def f(x):
         return float(x) if np.isfinite(x) else None
     return {'trusted': bool(ok), 'reason': reason, 'residual': f(fit.residual),
             'condition': f(fit.condition), 'frequency_std_hz': f(fit.frequency_std_hz),
-            'damping_ratio': f(fit.damping_ratio)}
+            'damping_ratio': f(fit.damping_ratio),
+            'timing_offset_s': None if timing is None else f(timing.offset_s)}
 
 
 def model_result(baseline: EstimationResult, streams: WheelStreams, setup: TwoAxleSetup,
@@ -237,11 +252,13 @@ def model_result(baseline: EstimationResult, streams: WheelStreams, setup: TwoAx
     pos = np.asarray(baseline.modes[0].positions_m, dtype=np.float64)
     est = estimate_two_axle(streams, setup.vehicle, frequencies_hz=given, positions_m=pos,
                             method='model', gravity_m_s2=setup.gravity_m_s2)
+    timing = timing_offset(streams, setup.vehicle, est.frequencies_hz, pos,
+                           residual=est.fits[-1].residual, gravity_m_s2=setup.gravity_m_s2)
     modes = []
     for k, m in enumerate(baseline.modes):
         fit = est.fits[k]
         shape = np.asarray(est.shapes.shapes[k], dtype=np.float64)
-        trust = _fit_trust(fit)
+        trust = _fit_trust(fit, timing)
         upd = dict(frequency_hz=float(fit.loaded_frequency_hz),
                    unloaded_frequency_hz=float(fit.frequency_hz),
                    frequency_shift_hz=float(fit.loaded_frequency_hz - fit.frequency_hz),

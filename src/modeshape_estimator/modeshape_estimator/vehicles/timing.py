@@ -1,0 +1,118 @@
+"""
+Timing of the accelerometers against the odometry, checked by the model-based fit itself.
+
+Why
+---
+The model of :mod:`.model_fit` drives each mode with the wheel forces: the static wheel
+loads at the odometry's chainages, on the odometry's clock, plus the dynamic forces and the
+deck's response measured by the accelerometers, on theirs. A delay ``tau`` of the
+accelerometer data behind its stamps (an anti-alias filter's group delay: 2.6 ms for the
+sensor presets at 1 kHz, :attr:`vehicle_sensor.accelerometer.Accelerometer.group_delay_s`)
+shifts the phase between the two by ``w tau``, so the highest mode suffers first (the
+12 t truck at 2 m/s, mode 3: paper MAC 0.997 at 1 ms, 0.85 at 3 ms), while its residual
+stays within the fixed limits of the trust. The passage cutter takes a known delay off the
+stamps (``imu_delay_s``); this module finds one that was not.
+
+How
+---
+The top mode's band residual is sharply least at the right timing (each sample off adds
+about a fifth of it on the smooth-road drives). The accelerometer streams are shifted
+against the chainage by one sample each way and the fit repeated (the same loaded
+frequencies); while a shift lowers the residual the walk goes on, up to
+``MAX_SHIFT_S``; the offset is the vertex of the parabola through the lowest residual and
+its neighbours, in samples (positive: the data lag their stamps). More than half a sample
+(the record's own resolution) means the stamps are off: :func:`timing_offset` says by how
+much. No rclpy here.
+"""
+from __future__ import annotations
+
+from typing import Any, NamedTuple, Optional, Sequence
+
+import numpy as np
+
+__all__ = ['MAX_SHIFT_S', 'TimingCheck', 'shifted', 'timing_offset']
+
+#: Longest walk of the timing check, s
+MAX_SHIFT_S = 0.02
+
+
+class TimingCheck(NamedTuple):
+    """What :func:`timing_offset` returns."""
+
+    offset_samples: float       # vertex of the top mode's residual, samples (+: data late)
+    offset_s: float             # the same in seconds
+    residuals: tuple            # (shift in samples, top mode's residual) tried
+    consistent: bool            # |offset| <= half a sample
+
+
+def shifted(streams: Any, samples: int) -> Any:
+    """
+    Return ``streams`` with every accelerometer read ``samples`` later (ends held).
+
+    ``out[n] = a[n + samples]``: data that lag their stamps by ``samples`` are realigned.
+    """
+    def move(a):
+        if a is None or samples == 0:
+            return a
+        out = np.empty_like(a)
+        if samples > 0:
+            out[:-samples], out[-samples:] = a[samples:], a[-1]
+        else:
+            out[-samples:], out[:-samples] = a[:samples], a[0]
+        return out
+    return streams._replace(body_accel_m_s2=move(streams.body_accel_m_s2),
+                            axle_accel_m_s2=move(streams.axle_accel_m_s2))
+
+
+def timing_offset(streams: Any, vehicle: Any, loaded_hz: Sequence[float],
+                  positions_m: Any, *, residual: Optional[float] = None,
+                  **fit_options: Any) -> TimingCheck:
+    """
+    Return the timing of the accelerometers against the chainage that the fit prefers.
+
+    Parameters
+    ----------
+    streams : WheelStreams
+        The accelerometers and the wheels' chainages.
+    vehicle : TwoAxleParams, mapping or TwoAxleVehicle-like
+        The vehicle model.
+    loaded_hz : sequence of float
+        The loaded frequencies of the fit (every refit starts there).
+    positions_m : array_like
+        Chainages of the shape samples, m.
+    residual : float, optional
+        The top mode's residual at the stamps given (refitted when None).
+    **fit_options
+        ``search``, ``gravity_m_s2``, ``cancel_road`` of
+        :func:`~.two_axle.estimate_two_axle` (as the fit was made).
+
+    Returns
+    -------
+    TimingCheck
+
+    """
+    from .two_axle import estimate_two_axle
+
+    def top(shift):
+        est = estimate_two_axle(shifted(streams, shift), vehicle, frequencies_hz=loaded_hz,
+                                positions_m=positions_m, method='model', identify=None,
+                                **fit_options)
+        return float(est.fits[-1].residual)
+
+    tried = {0: float(residual) if residual is not None else top(0)}
+    for step in (1, -1):
+        tried[step] = top(step)
+    best = min(tried, key=tried.get)
+    limit = max(1, int(MAX_SHIFT_S * float(streams.fs_hz)))
+    while best != 0 and abs(best) < limit:
+        nxt = best + int(np.sign(best))
+        tried[nxt] = top(nxt)
+        if tried[nxt] >= tried[best]:
+            break
+        best = nxt
+    lo, mid, hi = (tried.get(best + d) for d in (-1, 0, 1))
+    vertex = float(best)
+    if lo is not None and hi is not None and lo + hi - 2.0 * mid > 0:
+        vertex += 0.5 * (lo - hi) / (lo + hi - 2.0 * mid)
+    return TimingCheck(vertex, vertex / float(streams.fs_hz),
+                       tuple(sorted(tried.items())), abs(vertex) <= 0.5)

@@ -1,0 +1,109 @@
+"""
+Seismic-grade accelerometers on the two-axle vehicles: the ideal sensors' shapes, or a flag.
+
+The paper's bridge (FE reference at 21 nodes) crossed by the 12 t truck and the 2.3 t van
+on a smooth road at 2 and 8 m/s, the van on ISO class A at 4 m/s and the truck on class A at
+2 m/s (road seed 0), every accelerometer (two body, two axle) seen through
+``vehicle_sensor``'s model with the ``seismic`` preset (0.1 ug/sqrt(Hz), 50 ug bias, bias
+walk, 0.05 % scale error, 24 bits over +/- 2 g, its anti-alias low-pass), against the same
+drive with ideal sensors. The issue's target: each mode's paper MAC within 0.01 of the ideal
+sensors' value, or the mode not trusted with the reason.
+
+The anti-alias low-pass delays the data behind their stamps by its group delay
+(:attr:`~vehicle_sensor.accelerometer.Accelerometer.group_delay_s`, 2.6 ms at 1 kHz), which
+the passage cutter takes off the stamps when told (``imu_delay_s``). Taken off, every case
+is within 0.01 on the smooth roads. Left on, the fit's timing check
+(:func:`~modeshape_estimator.vehicles.timing.timing_offset`) finds that delay and no mode is
+trusted (the truck's mode 3 at 2 m/s would be 0.09 off, within the fixed limits of the fit).
+"""
+import numpy as np
+import pytest
+
+from bridge_sim.scenario import load_scenario
+from bridge_sim.simulation import simulate
+from driveby_studies.drives import fe_modes
+from modeshape_estimator.reference import paper_mac
+from modeshape_estimator.vehicles import estimate_two_axle, streams_from_simulation
+from modeshape_estimator.vehicles.from_record import _fit_trust
+from modeshape_estimator.vehicles.timing import timing_offset
+from vehicle_sensor.accelerometer import Accelerometer, AccelerometerConfig
+
+POSITIONS = np.linspace(0.0, 30.0, 21)
+SEISMIC_TO_IDEAL = 0.01         # |paper MAC seismic - ideal| per mode, or not trusted
+CASES = (('truck', False), ('truck_8ms', False), ('van', False), ('van_8ms', False),
+         ('van_rough_a_4ms', True), ('truck_rough_a', True))
+
+
+def _seismic(sim, streams, *, delay_off):
+    """The streams seen through the seismic preset (one seed per sensor), delay taken off."""
+    cfg = AccelerometerConfig.preset('seismic')
+    g = float(sim.gravity_m_s2)
+    t_ns = np.round(np.asarray(sim.time_s) * 1e9).astype(np.int64)
+    t = t_ns * 1e-9
+    delays = []
+
+    def sensed(accel, seed):
+        sensor = Accelerometer(cfg, input_rate_hz=streams.fs_hz, seed=seed)
+        stamps, f = sensor.process(t_ns, accel + g)
+        assert np.array_equal(stamps, t_ns)
+        delays.append(sensor.group_delay_s)
+        # as the passage cutter does with imu_delay_s: the values at their true times
+        return np.interp(t, t - sensor.group_delay_s, f) - g if delay_off else f - g
+    body = np.stack([sensed(a, k) for k, a in enumerate(streams.body_accel_m_s2.T)], axis=1)
+    axle = np.stack([sensed(a, 2 + k) for k, a in enumerate(streams.axle_accel_m_s2.T)],
+                    axis=1)
+    return streams._replace(body_accel_m_s2=body, axle_accel_m_s2=axle), delays[0]
+
+
+def _fit(streams, scenario, freqs, rough):
+    est = estimate_two_axle(streams, scenario.vehicle, frequencies_hz=freqs,
+                            positions_m=POSITIONS, method='model',
+                            identify='residual' if rough else 'front', cancel_road=rough)
+    timing = timing_offset(streams, scenario.vehicle, est.frequencies_hz, POSITIONS,
+                           residual=est.fits[-1].residual, cancel_road=rough)
+    return est, timing, [_fit_trust(fit, timing) for fit in est.fits]
+
+
+@pytest.fixture(scope='module', params=CASES, ids=[c[0] for c in CASES])
+def case(request):
+    name, rough = request.param
+    scenario = load_scenario(name)
+    sim = simulate(scenario)
+    freqs, ref = fe_modes(scenario, 3, POSITIONS)
+    streams = streams_from_simulation(sim)
+    out = {}
+    for label, st in (('ideal', streams),
+                      ('seismic', _seismic(sim, streams, delay_off=True)[0])):
+        est, timing, trust = _fit(st, scenario, freqs, rough)
+        out[label] = ([paper_mac(s, r) for s, r in zip(est.shapes.shapes, ref)], timing,
+                      trust)
+    return name, rough, sim, streams, freqs, ref, out
+
+
+def test_seismic_sensors_give_the_ideal_shapes_or_say_why_not(case):
+    name, rough, *_, out = case
+    ideal, _, _ = out['ideal']
+    seismic, timing, trust = out['seismic']
+    for k, (mi, ms, tr) in enumerate(zip(ideal, seismic, trust)):
+        if abs(ms - mi) > SEISMIC_TO_IDEAL:
+            assert not tr['trusted'], (name, k + 1, mi, ms, tr['reason'])
+            assert 'out of limits' in tr['reason'] or 'timing' in tr['reason']
+    if not rough:
+        # no escape on a smooth road: every mode within the target, the timing right
+        assert np.all(np.abs(np.array(seismic) - np.array(ideal)) <= SEISMIC_TO_IDEAL), name
+        assert timing.consistent and abs(timing.offset_samples) <= 0.5
+        assert out['ideal'][1].consistent
+
+
+def test_an_uncorrected_sensor_delay_is_found_and_flagged(case):
+    name, rough, sim, streams, freqs, _, _ = case
+    if rough:
+        pytest.skip('rough roads: the fit is already not trusted on its residual')
+    late, delay_s = _seismic(sim, streams, delay_off=False)
+    _, timing, trust = _fit(late, sim.scenario, freqs, rough)
+    # the anti-alias filter's group delay, to a tenth of a sample
+    assert timing.offset_s == pytest.approx(delay_s, abs=0.1 / streams.fs_hz), name
+    assert not timing.consistent
+    for tr in trust:
+        assert not tr['trusted'] and 'timing' in tr['reason']
+        assert tr['timing_offset_s'] == pytest.approx(timing.offset_s)
