@@ -5,7 +5,8 @@ Mode shapes from a two-axle test vehicle: every accelerometer and the vehicle mo
 chainages and the vehicle model, and
 
 1. reconstructs the contact-point acceleration under each wheel (road plus bridge,
-   :func:`~.contact.wheel_contact_acceleration`, the vehicle's own dynamics removed);
+   :func:`~.contact.wheel_contact_acceleration`, the vehicle's own dynamics removed) and
+   cuts road pulses out of it (expansion joints, :mod:`.bumps`);
 2. identifies the coupled bridge frequencies with the paper's pipeline run on the front
    wheel's contact signal, or on the residual of step 3 on a rough road (search bands
    around the given coarse frequencies, e.g. the FE model's). A heavy vehicle whose own
@@ -247,9 +248,8 @@ def estimate_two_axle(streams: WheelStreams, vehicle: Any, *,
         if len(res.modes) == given.size:
             freqs = np.array([m.frequency_hz for m in res.modes])
     if method == 'model':
-        return _model_estimate(streams, vehicle, u, freqs, given, pos, search=search,
-                               gravity_m_s2=gravity_m_s2,
-                               cancel_road=cancel_road)._replace(transients=cut)
+        return _model_estimate(streams, vehicle, u, freqs, given, pos, cut, search=search,
+                               gravity_m_s2=gravity_m_s2, cancel_road=cancel_road)
     ms = estimate_shapes(method, passage, PASS_THROUGH, freqs, pos)
     return TwoAxleEstimate(ms, freqs, given, freqs / given - 1.0, u, transients=cut)
 
@@ -281,7 +281,7 @@ def loaded_frequencies(accel_m_s2: np.ndarray, passage: Passage,
     return np.array(picks.frequencies_hz, dtype=np.float64)
 
 
-def _model_estimate(streams, vehicle, u, freqs, given, pos, *, search, gravity_m_s2,
+def _model_estimate(streams, vehicle, u, freqs, given, pos, cut, *, search, gravity_m_s2,
                     cancel_road):
     """Fit the bridge model to both wheels (``method='model'``, :mod:`.model_fit`)."""
     length = float(streams.bridge_length_m)
@@ -298,4 +298,4 @@ def _model_estimate(streams, vehicle, u, freqs, given, pos, *, search, gravity_m
     shapes = sign * psi / np.where(peak > 0, peak, 1.0)
     unloaded = np.array([fit.frequency_hz for fit in fits])
     ms = ModeShapes('model', pos, unloaded, shapes, np.abs(psi))
-    return TwoAxleEstimate(ms, freqs, given, freqs / given - 1.0, u, unloaded, fits)
+    return TwoAxleEstimate(ms, freqs, given, freqs / given - 1.0, u, unloaded, fits, cut)
