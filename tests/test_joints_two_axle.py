@@ -131,3 +131,32 @@ def test_a_bump_pulse_is_cut_and_a_kink_is_not():
     assert none == () and np.array_equal(same, bridge + kink)
     clean = bridge + 0.0
     assert cut_pulses(clean, fs, entry, exit_, x, longest=700)[0] is clean
+
+
+def test_replay_of_a_drive_over_joints_gives_the_fe_shapes(tmp_path):
+    # the recorded route (every accelerometer in the bag): the start frequencies come from
+    # the paper's pipeline on the front wheel's contact signal, where the deck's forced
+    # response to the truck's body ringing after the joint peaks near its bounce (1.5 Hz);
+    # the vehicle's lowest mode is kept out of the bridge peaks
+    import io
+    import json
+    from bridge_sim import simulate_cli
+    from modeshape_estimator import replay_cli
+    from modeshape_estimator.reference import fe_reference
+    scenario = load_scenario('truck_joints')
+    sensor = simulate_cli.load_sensor('ideal')
+    bag = simulate_cli.write_drive(tmp_path / 'bag', simulate_cli.simulate_drive(
+        scenario, sensor), scenario.to_yaml(), sensor)
+    err = io.StringIO()
+    code = replay_cli.main([str(bag), '--imu-topic', '/vehicle/body_front/imu', '--json',
+                            str(tmp_path / 'r.json')], stdout=io.StringIO(), stderr=err)
+    assert code == 0, err.getvalue()
+    doc = json.loads((tmp_path / 'r.json').read_text())
+    fe = fe_reference(scenario, 3)
+    assert [m['mode'] for m in doc['modes']] == [1, 2, 3]
+    for m in doc['modes']:
+        truth = fe.shapes_at(np.asarray(m['positions_m']))[m['mode'] - 1]
+        assert paper_mac(np.asarray(m['shape']), truth) >= 0.99, m['mode']
+        assert abs(m['unloaded_frequency_hz'] / fe.frequency_hz(m['mode']) - 1.0) < 0.01
+        assert m['trusted'], m['trust']['reason']
+    assert any(w.startswith('4 road pulse(s)') for w in doc['warnings'])

@@ -44,7 +44,7 @@ from ..passage.record import Direction, NS
 from ..reference import mac, paper_mac
 from ..pipeline import BASELINE_METHOD, estimate
 from ..result import EstimationResult
-from .bumps import without_bumps
+from .bumps import lowest_mode_hz, without_bumps
 from .contact import as_two_axle
 from .timing import timing_offset
 from .two_axle import contact_passage, estimate_two_axle, WheelStreams
@@ -291,7 +291,10 @@ def start_result(passage: Passage, streams: WheelStreams, setup: TwoAxleSetup, c
     passage's summary, the grid and the reference shapes are kept, so the steps that
     concern its own shapes are off (``support_check``, ``amplitude_steps``: on the short
     margins of a crossing the support check rejects true bridge peaks of a contact signal).
-    Its warnings are marked as those of this start.
+    The vehicle's lowest mode on a rigid road (:func:`~.bumps.lowest_mode_hz`, unless the
+    configuration gives a vehicle frequency) is kept out of the bridge peaks: the deck's
+    forced response to the body's ringing (after a joint) peaks there. Its warnings are
+    marked as those of this start.
 
     Parameters
     ----------
@@ -319,7 +322,8 @@ def start_result(passage: Passage, streams: WheelStreams, setup: TwoAxleSetup, c
     _, u, _ = without_bumps(*contact_passage(streams, setup.vehicle, 0.4 * streams.fs_hz),
                             setup.vehicle, 0.4 * streams.fs_hz)
     cfg = dataclasses.replace(config, support_check=False, amplitude_steps=False,
-                              method=BASELINE_METHOD)
+                              method=BASELINE_METHOD, vehicle_frequency_hz=(
+                                  config.vehicle_frequency_hz or lowest_mode_hz(setup.vehicle)))
     result = estimate(dataclasses.replace(passage, accel_m_s2=u[:, 0]), cfg, reference)
     marked = tuple(f'start frequencies (paper pipeline on the front wheel\'s contact '
                    f'signal): {w}' for w in result.warnings)
