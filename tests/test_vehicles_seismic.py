@@ -13,7 +13,7 @@ The anti-alias low-pass delays the data behind their stamps by its group delay
 (:attr:`~vehicle_sensor.accelerometer.Accelerometer.group_delay_s`, 2.6 ms at 1 kHz), which
 the passage cutter takes off the stamps when told (``imu_delay_s``). Taken off, every case
 is within 0.01 on the smooth roads. Left on, the fit's timing check
-(:func:`~modeshape_estimator.vehicles.timing.timing_offset`) finds that delay and no mode is
+(:func:`~modeshape_estimator.vehicles.from_record.record_timing`) finds that delay and no mode is
 trusted (the truck's mode 3 at 2 m/s would be 0.09 off, within the fixed limits of the fit).
 """
 import numpy as np
@@ -24,8 +24,7 @@ from bridge_sim.simulation import simulate
 from driveby_studies.drives import fe_modes
 from modeshape_estimator.reference import paper_mac
 from modeshape_estimator.vehicles import estimate_two_axle, streams_from_simulation
-from modeshape_estimator.vehicles.from_record import _fit_trust
-from modeshape_estimator.vehicles.timing import timing_offset
+from modeshape_estimator.vehicles.from_record import _fit_trust, record_timing
 from vehicle_sensor.accelerometer import Accelerometer, AccelerometerConfig
 
 POSITIONS = np.linspace(0.0, 30.0, 21)
@@ -59,8 +58,7 @@ def _fit(streams, scenario, freqs, rough):
     est = estimate_two_axle(streams, scenario.vehicle, frequencies_hz=freqs,
                             positions_m=POSITIONS, method='model',
                             identify='residual' if rough else 'front', cancel_road=rough)
-    timing = timing_offset(streams, scenario.vehicle, est.frequencies_hz, POSITIONS,
-                           residual=est.fits[-1].residual, cancel_road=rough)
+    timing = record_timing(est, streams, scenario.vehicle, POSITIONS, cancel_road=rough)
     return est, timing, [_fit_trust(fit, timing) for fit in est.fits]
 
 
@@ -91,7 +89,7 @@ def test_seismic_sensors_give_the_ideal_shapes_or_say_why_not(case):
     if not rough:
         # no escape on a smooth road: every mode within the target, the timing right
         assert np.all(np.abs(np.array(seismic) - np.array(ideal)) <= SEISMIC_TO_IDEAL), name
-        assert timing.consistent and abs(timing.offset_samples) <= 0.5
+        assert timing is not None and timing.consistent
         assert out['ideal'][1].consistent
 
 

@@ -46,11 +46,11 @@ from ..pipeline import BASELINE_METHOD, estimate
 from ..result import EstimationResult
 from .bumps import lowest_mode_hz, without_bumps
 from .contact import as_two_axle
-from .timing import timing_offset
+from .timing import INFORMATIVE_RESIDUAL, timing_offset
 from .two_axle import contact_passage, estimate_two_axle, WheelStreams
 
-__all__ = ['FIT_TRUST', 'model_result', 'passage_estimate', 'SensorTopic', 'start_result',
-           'two_axle_sensors', 'TwoAxleSetup', 'wheel_streams']
+__all__ = ['FIT_TRUST', 'model_result', 'passage_estimate', 'record_timing', 'SensorTopic',
+           'start_result', 'two_axle_sensors', 'TwoAxleSetup', 'wheel_streams']
 
 #: Limits of a trusted fitted mode: relative residual in its band, condition number of
 #: the scaled Jacobian, frequency standard error as a fraction of the frequency
@@ -217,6 +217,24 @@ def _fit_trust(fit: Any, timing: Any = None) -> dict:
             'timing_offset_s': None if timing is None else f(timing.offset_s)}
 
 
+def record_timing(est: Any, streams: WheelStreams, vehicle: Any, positions_m: Any,
+                  **fit_options: Any) -> Any:
+    """
+    Return the timing check of a model-based estimate, or None where it says nothing.
+
+    :func:`~.timing.timing_offset` from the estimate's loaded frequencies and top mode's
+    residual (``fit_options`` as the fit was made: ``gravity_m_s2``, ``cancel_road``,
+    ``search``); None when that residual is not below
+    :data:`~.timing.INFORMATIVE_RESIDUAL` (the model explains less than half of the band's
+    energy, e.g. a road not cancelled: the residual's least then does not mark the timing).
+    """
+    top = est.fits[-1].residual
+    if not top < INFORMATIVE_RESIDUAL:
+        return None
+    return timing_offset(streams, vehicle, est.frequencies_hz, positions_m, residual=top,
+                         **fit_options)
+
+
 def model_result(baseline: EstimationResult, streams: WheelStreams, setup: TwoAxleSetup,
                  *, frequencies_hz: Optional[Sequence[float]] = None) -> EstimationResult:
     """
@@ -252,8 +270,7 @@ def model_result(baseline: EstimationResult, streams: WheelStreams, setup: TwoAx
     pos = np.asarray(baseline.modes[0].positions_m, dtype=np.float64)
     est = estimate_two_axle(streams, setup.vehicle, frequencies_hz=given, positions_m=pos,
                             method='model', gravity_m_s2=setup.gravity_m_s2)
-    timing = timing_offset(streams, setup.vehicle, est.frequencies_hz, pos,
-                           residual=est.fits[-1].residual, gravity_m_s2=setup.gravity_m_s2)
+    timing = record_timing(est, streams, setup.vehicle, pos, gravity_m_s2=setup.gravity_m_s2)
     modes = []
     for k, m in enumerate(baseline.modes):
         fit = est.fits[k]

@@ -22,7 +22,10 @@ frequencies); while a shift lowers the residual the walk goes on, up to
 ``MAX_SHIFT_S``; the offset is the vertex of the parabola through the lowest residual and
 its neighbours, in samples (positive: the data lag their stamps). More than half a sample
 (the record's own resolution) means the stamps are off: :func:`timing_offset` says by how
-much. No rclpy here.
+much. Where the model leaves most of the top band unexplained (a residual of
+``INFORMATIVE_RESIDUAL`` or more: less than half of its energy explained, as with a rough
+road not cancelled) the residual's least does not mark the timing, and the check is not
+made (:func:`~.from_record.record_timing`). No rclpy here.
 """
 from __future__ import annotations
 
@@ -30,10 +33,13 @@ from typing import Any, NamedTuple, Optional, Sequence
 
 import numpy as np
 
-__all__ = ['MAX_SHIFT_S', 'TimingCheck', 'shifted', 'timing_offset']
+__all__ = ['INFORMATIVE_RESIDUAL', 'MAX_SHIFT_S', 'TimingCheck', 'shifted', 'timing_offset']
 
 #: Longest walk of the timing check, s
 MAX_SHIFT_S = 0.02
+#: Top mode's residual below which the check is made: the fit explains half of the band's
+#: energy or more
+INFORMATIVE_RESIDUAL = 0.5 ** 0.5
 
 
 class TimingCheck(NamedTuple):
