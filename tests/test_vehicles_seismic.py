@@ -3,8 +3,9 @@ Seismic-grade accelerometers on the two-axle vehicles: the ideal sensors' shapes
 
 The paper's bridge (FE reference at 21 nodes) crossed by the 12 t truck and the 2.3 t van
 on a smooth road at 2 and 8 m/s, the van on ISO class A at 4 m/s and the truck on class A at
-2 m/s (road seed 0), every accelerometer (two body, two axle) seen through
-``vehicle_sensor``'s model with the ``seismic`` preset (0.1 ug/sqrt(Hz), 50 ug bias, bias
+2 m/s (road seed 0), the truck over 10 mm joints at 2 m/s and the van over them at 8 m/s,
+every accelerometer (two body, two axle) seen through ``vehicle_sensor``'s model with the
+``seismic`` preset (0.1 ug/sqrt(Hz), 50 ug bias, bias
 walk, 0.05 % scale error, 24 bits over +/- 2 g, its anti-alias low-pass), against the same
 drive with ideal sensors. The issue's target: each mode's paper MAC within 0.01 of the ideal
 sensors' value, or the mode not trusted with the reason.
@@ -15,6 +16,8 @@ the passage cutter takes off the stamps when told (``imu_delay_s``). Taken off, 
 is within 0.01 on the smooth roads. Left on, the fit's timing check
 (:func:`~modeshape_estimator.vehicles.from_record.record_timing`) finds that delay and no mode is
 trusted (the truck's mode 3 at 2 m/s would be 0.09 off, within the fixed limits of the fit).
+The van's axles over the joints at 8 m/s exceed the preset's +/- 2 g: the clipped streams
+are named and no mode is trusted.
 """
 import numpy as np
 import pytest
@@ -24,13 +27,17 @@ from bridge_sim.simulation import simulate
 from driveby_studies.drives import fe_modes
 from modeshape_estimator.reference import paper_mac
 from modeshape_estimator.vehicles import estimate_two_axle, streams_from_simulation
-from modeshape_estimator.vehicles.from_record import _fit_trust, record_timing
+from modeshape_estimator.vehicles.from_record import (_fit_trust, record_timing,
+                                                      saturated_streams)
 from vehicle_sensor.accelerometer import Accelerometer, AccelerometerConfig
 
 POSITIONS = np.linspace(0.0, 30.0, 21)
 SEISMIC_TO_IDEAL = 0.01         # |paper MAC seismic - ideal| per mode, or not trusted
-CASES = (('truck', False), ('truck_8ms', False), ('van', False), ('van_8ms', False),
-         ('van_rough_a_4ms', True), ('truck_rough_a', True))
+#: (scenario, speed override or None, rough road)
+CASES = (('truck', None, False), ('truck_8ms', None, False), ('van', None, False),
+         ('van_8ms', None, False), ('van_rough_a_4ms', None, True),
+         ('truck_rough_a', None, True), ('truck_joints', None, False),
+         ('van_joints', 8.0, False))
 
 
 def _seismic(sim, streams, *, delay_off):
@@ -59,13 +66,14 @@ def _fit(streams, scenario, freqs, rough):
                             positions_m=POSITIONS, method='model',
                             identify='residual' if rough else 'front', cancel_road=rough)
     timing = record_timing(est, streams, scenario.vehicle, POSITIONS, cancel_road=rough)
-    return est, timing, [_fit_trust(fit, timing) for fit in est.fits]
+    clipped = saturated_streams(streams)
+    return est, timing, [_fit_trust(fit, timing, clipped) for fit in est.fits]
 
 
 @pytest.fixture(scope='module', params=CASES, ids=[c[0] for c in CASES])
 def case(request):
-    name, rough = request.param
-    scenario = load_scenario(name)
+    name, speed, rough = request.param
+    scenario = load_scenario(name, **({} if speed is None else {'speed_m_s': speed}))
     sim = simulate(scenario)
     freqs, ref = fe_modes(scenario, 3, POSITIONS)
     streams = streams_from_simulation(sim)
@@ -86,7 +94,12 @@ def test_seismic_sensors_give_the_ideal_shapes_or_say_why_not(case):
         if abs(ms - mi) > SEISMIC_TO_IDEAL:
             assert not tr['trusted'], (name, k + 1, mi, ms, tr['reason'])
             assert 'out of limits' in tr['reason'] or 'timing' in tr['reason']
-    if not rough:
+    if name == 'van_joints':
+        # the van's axles over a 10 mm joint at 8 m/s reach 2 g up, the seismic preset's
+        # range: clipped, and said so
+        assert all(not tr['trusted'] and 'saturated' in tr['reason'] for tr in trust)
+        assert trust[0]['saturated'] and not out['ideal'][2][0]['saturated']
+    elif not rough:
         # no escape on a smooth road: every mode within the target, the timing right
         assert np.all(np.abs(np.array(seismic) - np.array(ideal)) <= SEISMIC_TO_IDEAL), name
         assert timing is not None and timing.consistent
@@ -95,8 +108,9 @@ def test_seismic_sensors_give_the_ideal_shapes_or_say_why_not(case):
 
 def test_an_uncorrected_sensor_delay_is_found_and_flagged(case):
     name, rough, sim, streams, freqs, _, _ = case
-    if rough:
-        pytest.skip('rough roads: the fit is already not trusted on its residual')
+    if rough or name.endswith('joints'):
+        pytest.skip('the smooth drives only (rough roads: the fit is not trusted on its '
+                    'residual already)')
     late, delay_s = _seismic(sim, streams, delay_off=False)
     _, timing, trust = _fit(late, sim.scenario, freqs, rough)
     # the anti-alias filter's group delay, to a tenth of a sample

@@ -21,7 +21,7 @@ from ..errors import PassageError, TimeOrderError
 from .record import Gap, NS, PassageConfig
 
 __all__ = ['as_stamps', 'check_order', 'Clock', 'MAX_ABS_M_S2', 'sample_problem', 'SATURATION_RUN',
-           'uniform_clock', 'Vertical', 'vertical_from_gravity']
+           'saturated_run', 'uniform_clock', 'Vertical', 'vertical_from_gravity']
 
 #: Consecutive samples flat at the record's extreme that count as a saturated sensor.
 SATURATION_RUN = 8
@@ -212,21 +212,39 @@ def sample_problem(f_on: np.ndarray, f_all: np.ndarray, on_gaps, samples: int, f
     if hi == lo:
         return ('constant', f'the IMU signal is constant ({hi:.6g} m/s^2) on the bridge: '
                 'sensor stuck or not connected'), units
-    steps = np.abs(np.diff(f_on))
+    clip = saturated_run(f_on)
+    if clip is not None:
+        run, level = clip
+        return ('saturated', f'{run} consecutive IMU samples flat at {level:.6g} m/s^2 '
+                f'on the bridge: the sensor saturated (range limit); the bridge '
+                f'response is clipped'), units
+    return None, units
+
+
+def saturated_run(values: np.ndarray) -> Optional[Tuple[int, float]]:
+    """
+    Return ``(run, level)`` of a clipped record, or None.
+
+    A run of >= ``SATURATION_RUN`` samples flat at the record's extreme value, entered or
+    left with a step larger than twice the quantisation (the smallest change of the record):
+    a smooth peak that rests a few quantisation steps at its top is no clip.
+    """
+    f = np.asarray(values, dtype=np.float64)
+    steps = np.abs(np.diff(f))
+    if not np.any(steps > 0):
+        return None
     q = float(np.min(steps[steps > 0]))       # quantisation step (or smallest change)
-    for level in (hi, lo):
-        run, start = _longest_run(f_on == level)
+    for level in (float(np.max(f)), float(np.min(f))):
+        run, start = _longest_run(f == level)
         if run < SATURATION_RUN:
             continue
-        before = f_on[max(start - 3, 0):start + 1]
-        after = f_on[start + run - 1:start + run + 3]
+        before = f[max(start - 3, 0):start + 1]
+        after = f[start + run - 1:start + run + 3]
         approach = max(float(np.max(np.abs(np.diff(before)), initial=0.0)),
                        float(np.max(np.abs(np.diff(after)), initial=0.0)))
         if approach > 2.0 * q:
-            return ('saturated', f'{run} consecutive IMU samples flat at {level:.6g} m/s^2 '
-                    f'on the bridge: the sensor saturated (range limit); the bridge '
-                    f'response is clipped'), units
-    return None, units
+            return run, level
+    return None
 
 
 class Vertical(NamedTuple):

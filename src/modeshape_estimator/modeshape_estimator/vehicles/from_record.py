@@ -38,7 +38,7 @@ import numpy as np
 from driveby_common.bag.topics import accelerometer_topic
 
 from ..passage import Passage
-from ..passage.checks import vertical_from_gravity
+from ..passage.checks import saturated_run, vertical_from_gravity
 from ..errors import EstimatorError, PassageError
 from ..passage.record import Direction, NS
 from ..reference import mac, paper_mac
@@ -49,8 +49,9 @@ from .contact import as_two_axle
 from .timing import INFORMATIVE_RESIDUAL, timing_offset
 from .two_axle import contact_passage, estimate_two_axle, WheelStreams
 
-__all__ = ['FIT_TRUST', 'model_result', 'passage_estimate', 'record_timing', 'SensorTopic',
-           'start_result', 'two_axle_sensors', 'TwoAxleSetup', 'wheel_streams']
+__all__ = ['FIT_TRUST', 'model_result', 'passage_estimate', 'record_timing',
+           'saturated_streams', 'SensorTopic', 'start_result', 'two_axle_sensors',
+           'TwoAxleSetup', 'wheel_streams']
 
 #: Limits of a trusted fitted mode: relative residual in its band, condition number of
 #: the scaled Jacobian, frequency standard error as a fraction of the frequency
@@ -188,13 +189,28 @@ def wheel_streams(passage: Passage, streams: Mapping[str, Any], setup: TwoAxleSe
                         float(passage.bridge_length_m))
 
 
-def _fit_trust(fit: Any, timing: Any = None) -> dict:
+def saturated_streams(streams: WheelStreams) -> tuple:
+    """
+    Return the accelerometers of ``streams`` that clipped, as names ('body 0', 'axle 1').
+
+    :func:`~modeshape_estimator.passage.checks.saturated_run` on each stream: a clipped
+    sensor (its range exceeded, e.g. an axle over a joint) falsifies the wheel forces and
+    the contact accelerations.
+    """
+    cols = [('body', k, a) for k, a in enumerate(np.asarray(streams.body_accel_m_s2).T)]
+    if streams.axle_accel_m_s2 is not None:
+        cols += [('axle', k, a) for k, a in enumerate(np.asarray(streams.axle_accel_m_s2).T)]
+    return tuple(f'{mount} {k}' for mount, k, a in cols if saturated_run(a) is not None)
+
+
+def _fit_trust(fit: Any, timing: Any = None, clipped: Sequence[str] = ()) -> dict:
     """
     Return the fit's figures of one mode as the result's ``trust`` mapping.
 
     ``timing``: a :class:`~.timing.TimingCheck` of the record; when the fit prefers the
     accelerometers shifted by more than half a sample against the odometry, the mode is not
-    trusted and the reason gives the offset.
+    trusted and the reason gives the offset. ``clipped``: the accelerometers that saturated
+    (:func:`saturated_streams`); any makes the mode not trusted.
     """
     ok = (fit.residual < FIT_TRUST['residual'] and fit.condition < FIT_TRUST['condition']
           and fit.frequency_std_hz < FIT_TRUST['frequency_std'] * fit.frequency_hz)
@@ -208,13 +224,18 @@ def _fit_trust(fit: Any, timing: Any = None) -> dict:
         reason += (f'; timing: the fit prefers the accelerometers {timing.offset_s * 1e3:.3g} '
                    f'ms later than their stamps ({timing.offset_samples:.2g} samples; set '
                    f'imu_delay_s to the sensor\'s delay)')
+    if clipped:
+        ok = False
+        reason += (f'; saturated: accelerometer(s) {", ".join(clipped)} clipped at their '
+                   f'range, the wheel forces and contact accelerations are wrong there')
 
     def f(x):
         return float(x) if np.isfinite(x) else None
     return {'trusted': bool(ok), 'reason': reason, 'residual': f(fit.residual),
             'condition': f(fit.condition), 'frequency_std_hz': f(fit.frequency_std_hz),
             'damping_ratio': f(fit.damping_ratio),
-            'timing_offset_s': None if timing is None else f(timing.offset_s)}
+            'timing_offset_s': None if timing is None else f(timing.offset_s),
+            'saturated': list(clipped)}
 
 
 def record_timing(est: Any, streams: WheelStreams, vehicle: Any, positions_m: Any,
@@ -271,11 +292,12 @@ def model_result(baseline: EstimationResult, streams: WheelStreams, setup: TwoAx
     est = estimate_two_axle(streams, setup.vehicle, frequencies_hz=given, positions_m=pos,
                             method='model', gravity_m_s2=setup.gravity_m_s2)
     timing = record_timing(est, streams, setup.vehicle, pos, gravity_m_s2=setup.gravity_m_s2)
+    clipped = saturated_streams(streams)
     modes = []
     for k, m in enumerate(baseline.modes):
         fit = est.fits[k]
         shape = np.asarray(est.shapes.shapes[k], dtype=np.float64)
-        trust = _fit_trust(fit, timing)
+        trust = _fit_trust(fit, timing, clipped)
         upd = dict(frequency_hz=float(fit.loaded_frequency_hz),
                    unloaded_frequency_hz=float(fit.frequency_hz),
                    frequency_shift_hz=float(fit.loaded_frequency_hz - fit.frequency_hz),
