@@ -22,7 +22,9 @@ The fit starts from the paper's pipeline run on the front wheel's contact accele
 Each mode's ``frequency_hz`` is then the loaded frequency (what the contact signal's
 spectrum shows), ``unloaded_frequency_hz`` the fitted bridge alone, ``shape`` the fitted
 shape, ``envelope`` its ``|psi|`` (kg^-1/2), ``band_hz`` the fitted band, MACs against the
-reference, ``trusted`` / ``trust`` the fit's figures (:data:`FIT_TRUST`); the spectral
+reference, ``trusted`` / ``trust`` the fit's figures (:data:`FIT_TRUST`) and the record's
+timing against the odometry (:func:`~.timing.timing_offset`: not trusted when the fit
+prefers the accelerometers more than half a sample off their stamps); the spectral
 fields (peak, SNR, amplitude, half-energy ratio, support level) stay those of the start.
 No rclpy here, and no bridge_sim: the vehicle is the model object given.
 """
@@ -36,17 +38,20 @@ import numpy as np
 from driveby_common.bag.topics import accelerometer_topic
 
 from ..passage import Passage
-from ..passage.checks import vertical_from_gravity
+from ..passage.checks import saturated_run, vertical_from_gravity
 from ..errors import EstimatorError, PassageError
 from ..passage.record import Direction, NS
 from ..reference import mac, paper_mac
 from ..pipeline import BASELINE_METHOD, estimate
 from ..result import EstimationResult
+from .bumps import lowest_mode_hz, without_bumps
 from .contact import as_two_axle
+from .timing import INFORMATIVE_RESIDUAL, timing_offset
 from .two_axle import contact_passage, estimate_two_axle, WheelStreams
 
-__all__ = ['FIT_TRUST', 'model_result', 'passage_estimate', 'SensorTopic', 'start_result',
-           'two_axle_sensors', 'TwoAxleSetup', 'wheel_streams']
+__all__ = ['FIT_TRUST', 'model_result', 'passage_estimate', 'record_timing',
+           'saturated_streams', 'SensorTopic', 'start_result', 'two_axle_sensors',
+           'TwoAxleSetup', 'wheel_streams']
 
 #: Limits of a trusted fitted mode: relative residual in its band, condition number of
 #: the scaled Jacobian, frequency standard error as a fraction of the frequency
@@ -184,8 +189,29 @@ def wheel_streams(passage: Passage, streams: Mapping[str, Any], setup: TwoAxleSe
                         float(passage.bridge_length_m))
 
 
-def _fit_trust(fit: Any) -> dict:
-    """Return the fit's figures of one mode as the result's ``trust`` mapping."""
+def saturated_streams(streams: WheelStreams) -> tuple:
+    """
+    Return the accelerometers of ``streams`` that clipped, as names ('body 0', 'axle 1').
+
+    :func:`~modeshape_estimator.passage.checks.saturated_run` on each stream: a clipped
+    sensor (its range exceeded, e.g. an axle over a joint) falsifies the wheel forces and
+    the contact accelerations.
+    """
+    cols = [('body', k, a) for k, a in enumerate(np.asarray(streams.body_accel_m_s2).T)]
+    if streams.axle_accel_m_s2 is not None:
+        cols += [('axle', k, a) for k, a in enumerate(np.asarray(streams.axle_accel_m_s2).T)]
+    return tuple(f'{mount} {k}' for mount, k, a in cols if saturated_run(a) is not None)
+
+
+def _fit_trust(fit: Any, timing: Any = None, clipped: Sequence[str] = ()) -> dict:
+    """
+    Return the fit's figures of one mode as the result's ``trust`` mapping.
+
+    ``timing``: a :class:`~.timing.TimingCheck` of the record; when the fit prefers the
+    accelerometers shifted by more than half a sample against the odometry, the mode is not
+    trusted and the reason gives the offset. ``clipped``: the accelerometers that saturated
+    (:func:`saturated_streams`); any makes the mode not trusted.
+    """
     ok = (fit.residual < FIT_TRUST['residual'] and fit.condition < FIT_TRUST['condition']
           and fit.frequency_std_hz < FIT_TRUST['frequency_std'] * fit.frequency_hz)
     reason = ('model fit: residual, condition and frequency error within limits' if ok else
@@ -193,12 +219,41 @@ def _fit_trust(fit: Any) -> dict:
               f'condition {fit.condition:.3g} (< {FIT_TRUST["condition"]:g}) or frequency '
               f'error {fit.frequency_std_hz:.3g} Hz (< {FIT_TRUST["frequency_std"]:g} f) '
               f'out of limits')
+    if timing is not None and not timing.consistent:
+        ok = False
+        reason += (f'; timing: the fit prefers the accelerometers {timing.offset_s * 1e3:.3g} '
+                   f'ms later than their stamps ({timing.offset_samples:.2g} samples; set '
+                   f'imu_delay_s to the sensor\'s delay)')
+    if clipped:
+        ok = False
+        reason += (f'; saturated: accelerometer(s) {", ".join(clipped)} clipped at their '
+                   f'range, the wheel forces and contact accelerations are wrong there')
 
     def f(x):
         return float(x) if np.isfinite(x) else None
     return {'trusted': bool(ok), 'reason': reason, 'residual': f(fit.residual),
             'condition': f(fit.condition), 'frequency_std_hz': f(fit.frequency_std_hz),
-            'damping_ratio': f(fit.damping_ratio)}
+            'damping_ratio': f(fit.damping_ratio),
+            'timing_offset_s': None if timing is None else f(timing.offset_s),
+            'saturated': list(clipped)}
+
+
+def record_timing(est: Any, streams: WheelStreams, vehicle: Any, positions_m: Any,
+                  **fit_options: Any) -> Any:
+    """
+    Return the timing check of a model-based estimate, or None where it says nothing.
+
+    :func:`~.timing.timing_offset` from the estimate's loaded frequencies and top mode's
+    residual (``fit_options`` as the fit was made: ``gravity_m_s2``, ``cancel_road``,
+    ``search``); None when that residual is not below
+    :data:`~.timing.INFORMATIVE_RESIDUAL` (the model explains less than half of the band's
+    energy, e.g. a road not cancelled: the residual's least then does not mark the timing).
+    """
+    top = est.fits[-1].residual
+    if not top < INFORMATIVE_RESIDUAL:
+        return None
+    return timing_offset(streams, vehicle, est.frequencies_hz, positions_m, residual=top,
+                         **fit_options)
 
 
 def model_result(baseline: EstimationResult, streams: WheelStreams, setup: TwoAxleSetup,
@@ -236,11 +291,13 @@ def model_result(baseline: EstimationResult, streams: WheelStreams, setup: TwoAx
     pos = np.asarray(baseline.modes[0].positions_m, dtype=np.float64)
     est = estimate_two_axle(streams, setup.vehicle, frequencies_hz=given, positions_m=pos,
                             method='model', gravity_m_s2=setup.gravity_m_s2)
+    timing = record_timing(est, streams, setup.vehicle, pos, gravity_m_s2=setup.gravity_m_s2)
+    clipped = saturated_streams(streams)
     modes = []
     for k, m in enumerate(baseline.modes):
         fit = est.fits[k]
         shape = np.asarray(est.shapes.shapes[k], dtype=np.float64)
-        trust = _fit_trust(fit)
+        trust = _fit_trust(fit, timing, clipped)
         upd = dict(frequency_hz=float(fit.loaded_frequency_hz),
                    unloaded_frequency_hz=float(fit.frequency_hz),
                    frequency_shift_hz=float(fit.loaded_frequency_hz - fit.frequency_hz),
@@ -256,7 +313,7 @@ def model_result(baseline: EstimationResult, streams: WheelStreams, setup: TwoAx
             f'({", ".join(setup.topics)}): frequency_hz loaded, unloaded_frequency_hz the '
             f'bridge alone, envelope |psi| in kg^-1/2')
     return dataclasses.replace(baseline, modes=tuple(modes),
-                               warnings=tuple(baseline.warnings) + (note,))
+                               warnings=tuple(baseline.warnings) + (note,) + est.transients)
 
 
 def _noted(result: EstimationResult, note: str) -> EstimationResult:
@@ -273,7 +330,10 @@ def start_result(passage: Passage, streams: WheelStreams, setup: TwoAxleSetup, c
     passage's summary, the grid and the reference shapes are kept, so the steps that
     concern its own shapes are off (``support_check``, ``amplitude_steps``: on the short
     margins of a crossing the support check rejects true bridge peaks of a contact signal).
-    Its warnings are marked as those of this start.
+    The vehicle's lowest mode on a rigid road (:func:`~.bumps.lowest_mode_hz`, unless the
+    configuration gives a vehicle frequency) is kept out of the bridge peaks: the deck's
+    forced response to the body's ringing (after a joint) peaks there. Its warnings are
+    marked as those of this start.
 
     Parameters
     ----------
@@ -298,9 +358,11 @@ def start_result(passage: Passage, streams: WheelStreams, setup: TwoAxleSetup, c
         As :func:`~modeshape_estimator.pipeline.estimate`.
 
     """
-    _, u = contact_passage(streams, setup.vehicle, 0.4 * streams.fs_hz)
+    _, u, _ = without_bumps(*contact_passage(streams, setup.vehicle, 0.4 * streams.fs_hz),
+                            setup.vehicle, 0.4 * streams.fs_hz)
     cfg = dataclasses.replace(config, support_check=False, amplitude_steps=False,
-                              method=BASELINE_METHOD)
+                              method=BASELINE_METHOD, vehicle_frequency_hz=(
+                                  config.vehicle_frequency_hz or lowest_mode_hz(setup.vehicle)))
     result = estimate(dataclasses.replace(passage, accel_m_s2=u[:, 0]), cfg, reference)
     marked = tuple(f'start frequencies (paper pipeline on the front wheel\'s contact '
                    f'signal): {w}' for w in result.warnings)

@@ -5,7 +5,8 @@ Mode shapes from a two-axle test vehicle: every accelerometer and the vehicle mo
 chainages and the vehicle model, and
 
 1. reconstructs the contact-point acceleration under each wheel (road plus bridge,
-   :func:`~.contact.wheel_contact_acceleration`, the vehicle's own dynamics removed);
+   :func:`~.contact.wheel_contact_acceleration`, the vehicle's own dynamics removed) and
+   cuts road pulses out of it (expansion joints, :mod:`.bumps`);
 2. identifies the coupled bridge frequencies with the paper's pipeline run on the front
    wheel's contact signal, or on the residual of step 3 on a rough road (search bands
    around the given coarse frequencies, e.g. the FE model's). A heavy vehicle whose own
@@ -41,6 +42,7 @@ from ..pipeline import estimate_shapes, PAPER_FALLBACK_BAND, paper_pipeline
 from ..shapes import ModeShapes, passage_from_arrays, VehicleParams
 from ..shapes.contact import band_limit_hz
 from ..shapes.residual import residual_signal
+from .bumps import without_bumps
 from .contact import (as_two_axle, body_point_acceleration, wheel_contact_acceleration,
                       wheel_forces_n)
 from .model_fit import fit_modes, shape_at, WheelRecord
@@ -98,6 +100,7 @@ class TwoAxleEstimate(NamedTuple):
     contact_m_s2: np.ndarray            # (N, 2) contact accelerations, front and rear
     unloaded_frequencies_hz: Optional[np.ndarray] = None   # method 'model': the bridge alone
     fits: tuple = ()                    # method 'model': one model_fit.ModeFit per mode
+    transients: tuple = ()              # notes on the road pulses cut (:mod:`.bumps`)
 
 
 def streams_from_simulation(sim: Any, *, axle_sensors: bool = True) -> WheelStreams:
@@ -231,7 +234,7 @@ def estimate_two_axle(streams: WheelStreams, vehicle: Any, *,
     pos = (np.linspace(0.0, length, 21) if positions_m is None
            else np.asarray(positions_m, dtype=np.float64))
     lp = band_limit_hz(streams.fs_hz, given)
-    passage, u = contact_passage(streams, vehicle, lp)
+    passage, u, cut = without_bumps(*contact_passage(streams, vehicle, lp), vehicle, lp)
     freqs = given
     if identify not in ('front', 'residual', None):
         msg = f"identify={identify!r} is not one of 'front', 'residual', None"
@@ -245,10 +248,10 @@ def estimate_two_axle(streams: WheelStreams, vehicle: Any, *,
         if len(res.modes) == given.size:
             freqs = np.array([m.frequency_hz for m in res.modes])
     if method == 'model':
-        return _model_estimate(streams, vehicle, u, freqs, given, pos, search=search,
+        return _model_estimate(streams, vehicle, u, freqs, given, pos, cut, search=search,
                                gravity_m_s2=gravity_m_s2, cancel_road=cancel_road)
     ms = estimate_shapes(method, passage, PASS_THROUGH, freqs, pos)
-    return TwoAxleEstimate(ms, freqs, given, freqs / given - 1.0, u)
+    return TwoAxleEstimate(ms, freqs, given, freqs / given - 1.0, u, transients=cut)
 
 
 def _residual(u, passage):
@@ -278,7 +281,7 @@ def loaded_frequencies(accel_m_s2: np.ndarray, passage: Passage,
     return np.array(picks.frequencies_hz, dtype=np.float64)
 
 
-def _model_estimate(streams, vehicle, u, freqs, given, pos, *, search, gravity_m_s2,
+def _model_estimate(streams, vehicle, u, freqs, given, pos, cut, *, search, gravity_m_s2,
                     cancel_road):
     """Fit the bridge model to both wheels (``method='model'``, :mod:`.model_fit`)."""
     length = float(streams.bridge_length_m)
@@ -295,4 +298,4 @@ def _model_estimate(streams, vehicle, u, freqs, given, pos, *, search, gravity_m
     shapes = sign * psi / np.where(peak > 0, peak, 1.0)
     unloaded = np.array([fit.frequency_hz for fit in fits])
     ms = ModeShapes('model', pos, unloaded, shapes, np.abs(psi))
-    return TwoAxleEstimate(ms, freqs, given, freqs / given - 1.0, u, unloaded, fits)
+    return TwoAxleEstimate(ms, freqs, given, freqs / given - 1.0, u, unloaded, fits, cut)
