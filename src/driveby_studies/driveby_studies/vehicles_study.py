@@ -46,12 +46,14 @@ __all__ = ['CASES', 'METHODS', 'study_vehicles', 'main']
 CASES = (('truck 2 m/s smooth', 'truck', False), ('truck 8 m/s smooth', 'truck_8ms', False),
          ('van 2 m/s smooth', 'van', False), ('van 8 m/s smooth', 'van_8ms', False),
          ('van 4 m/s class A', 'van_rough_a_4ms', True),
-         ('truck 2 m/s class A', 'truck_rough_a', True))
+         ('truck 2 m/s class A', 'truck_rough_a', True),
+         ('van 4 m/s class B', 'van_rough_b_4ms', True),
+         ('truck 2 m/s class B', 'truck_rough_b', True))
 
 POSITIONS = np.linspace(0.0, 30.0, 21)
 
 #: Default methods of the study
-METHODS = ('paper', 'contact', 'residual_ls', 'model')
+METHODS = ('paper', 'contact', 'residual_ls', 'model', 'model_auto')
 
 
 def _paper(sim, freqs):
@@ -70,6 +72,11 @@ def _one_run(sim, methods, freqs, ref, rough):
         try:
             if method == 'paper':
                 shapes, f = _paper(sim, freqs)
+            elif method == 'model_auto':
+                est = estimate_two_axle(streams_from_simulation(sim), sim.scenario.vehicle,
+                                        positions_m=POSITIONS, method='model')
+                shapes, f = list(est.shapes.shapes), list(est.frequencies_hz)
+                unloaded = list(est.unloaded_frequencies_hz)
             else:
                 est = estimate_two_axle(streams_from_simulation(sim), sim.scenario.vehicle,
                                         frequencies_hz=freqs, positions_m=POSITIONS,

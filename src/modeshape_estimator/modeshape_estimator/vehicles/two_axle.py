@@ -34,13 +34,14 @@ from typing import Any, NamedTuple, Optional, Sequence
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..errors import ConfigError
+from ..errors import ConfigError, IdentificationError
 from .. import identification as ident
 from ..passage import Passage
 from ..pipeline import estimate_shapes, PAPER_FALLBACK_BAND, paper_pipeline
 from ..shapes import ModeShapes, passage_from_arrays, VehicleParams
 from ..shapes.contact import band_limit_hz
 from ..shapes.residual import residual_signal
+from .identify import auto_frequencies
 from .contact import (as_two_axle, body_point_acceleration, wheel_contact_acceleration,
                       wheel_forces_n)
 from .model_fit import fit_modes, shape_at, WheelRecord
@@ -98,6 +99,7 @@ class TwoAxleEstimate(NamedTuple):
     contact_m_s2: np.ndarray            # (N, 2) contact accelerations, front and rear
     unloaded_frequencies_hz: Optional[np.ndarray] = None   # method 'model': the bridge alone
     fits: tuple = ()                    # method 'model': one model_fit.ModeFit per mode
+    identification: Any = None          # identify 'auto': the identify.AutoFrequencies
 
 
 def streams_from_simulation(sim: Any, *, axle_sensors: bool = True) -> WheelStreams:
@@ -170,13 +172,14 @@ def contact_passage(streams: WheelStreams, vehicle: Any, lowpass_hz: float) -> t
 
 
 def estimate_two_axle(streams: WheelStreams, vehicle: Any, *,
-                      frequencies_hz: Sequence[float],
+                      frequencies_hz: Optional[Sequence[float]] = None,
+                      n_modes: int = 3,
                       positions_m: Optional[ArrayLike] = None,
                       method: str = 'residual_ls',
                       identify: Optional[str] = 'front',
                       search: float = 0.1,
                       gravity_m_s2: float = 9.81,
-                      cancel_road: bool = False) -> TwoAxleEstimate:
+                      cancel_road: Optional[bool] = None) -> TwoAxleEstimate:
     """
     Estimate the bridge's mode shapes from a two-axle vehicle's accelerometers (module notes).
 
@@ -186,8 +189,11 @@ def estimate_two_axle(streams: WheelStreams, vehicle: Any, *,
         The accelerometers and the wheels' chainages (:func:`streams_from_simulation`).
     vehicle : TwoAxleParams, mapping or TwoAxleVehicle-like
         The vehicle model (the scenario's ``vehicle:`` block).
-    frequencies_hz : sequence of float
-        Coarse bridge frequencies, Hz, one per mode, ascending (e.g. the FE model's).
+    frequencies_hz : sequence of float, optional
+        Coarse bridge frequencies, Hz, one per mode, ascending (e.g. the FE model's); None:
+        found with no search bands (``identify='auto'``, :func:`~.identify.auto_frequencies`).
+    n_modes : int
+        Number of modes found automatically (``frequencies_hz`` None).
     positions_m : array_like, optional
         Chainages of the shape samples, m (default 21 nodes from 0 to L).
     method : str
@@ -195,18 +201,23 @@ def estimate_two_axle(streams: WheelStreams, vehicle: Any, *,
         ``model`` fits the bridge model to both wheels (module notes; its shapes'
         ``amplitudes`` are ``|psi|``, kg^-1/2, and ``frequencies_hz`` the unloaded ones), the
         others the front wheel's contact signal.
-    identify : {'front', 'residual'} or None
+    identify : {'front', 'residual', 'auto'} or None
         Identify the coupled frequencies first, on the front wheel's contact signal or on
-        the residual of the two wheels (road cancelled); None: use ``frequencies_hz``
-        (for ``model``: as the loaded frequencies that start the fit).
+        the residual of the two wheels (road cancelled), in search bands around
+        ``frequencies_hz``; ``'auto'`` with no bands, the road's presence read from the data
+        and the vehicle's own modes kept out (:func:`~.identify.auto_frequencies`; the
+        default without ``frequencies_hz``; given ones are then only what the shifts are
+        reported against); None: use ``frequencies_hz`` (for ``model``: as the loaded
+        frequencies that start the fit).
     search : float
         ``method='model'``: relative half-width of the unloaded frequency's search around
         the loaded one (:func:`~.model_fit.fit_modes`).
     gravity_m_s2 : float
         ``method='model'``: gravity for the static wheel loads, m/s^2.
-    cancel_road : bool
+    cancel_road : bool, optional
         ``method='model'``: fit the front minus the rear wheel at the same chainage (a
-        rough road cancels; constant speed assumed).
+        rough road cancels; constant speed assumed); None: as the automatic identification
+        found (a road present), else False.
 
     Returns
     -------
@@ -220,23 +231,36 @@ def estimate_two_axle(streams: WheelStreams, vehicle: Any, *,
         If the record does not hold the crossing.
 
     """
+    if method not in METHODS:
+        msg = f'method={method!r} is not one of {", ".join(METHODS)} for a two-axle vehicle'
+        raise ConfigError(msg)
+    if identify not in ('front', 'residual', 'auto', None):
+        msg = f"identify={identify!r} is not one of 'front', 'residual', 'auto', None"
+        raise ConfigError(msg)
+    auto = None
+    if frequencies_hz is None or identify == 'auto':
+        identify = 'auto'
+        passage, u = contact_passage(streams, vehicle, 0.4 * streams.fs_hz)
+        auto = auto_frequencies(u, passage, vehicle, n_modes if frequencies_hz is None
+                                else len(frequencies_hz))
+        if frequencies_hz is not None and len(frequencies_hz) != auto.frequencies_hz.size:
+            msg = (f'found {auto.frequencies_hz.size} of {len(frequencies_hz)} modes '
+                   f'automatically ({list(np.round(auto.frequencies_hz, 4))} Hz)')
+            raise IdentificationError(msg)
+        frequencies_hz = auto.frequencies_hz if frequencies_hz is None else frequencies_hz
     given = np.array([float(f) for f in frequencies_hz])
     if given.size == 0 or not np.all(given > 0):
         msg = f'frequencies_hz={frequencies_hz!r} must hold positive values'
         raise ConfigError(msg)
-    if method not in METHODS:
-        msg = f'method={method!r} is not one of {", ".join(METHODS)} for a two-axle vehicle'
-        raise ConfigError(msg)
     length = float(streams.bridge_length_m)
     pos = (np.linspace(0.0, length, 21) if positions_m is None
            else np.asarray(positions_m, dtype=np.float64))
-    lp = band_limit_hz(streams.fs_hz, given)
+    freqs = auto.frequencies_hz if identify == 'auto' else given
+    lp = band_limit_hz(streams.fs_hz, np.r_[given, freqs])
     passage, u = contact_passage(streams, vehicle, lp)
-    freqs = given
-    if identify not in ('front', 'residual', None):
-        msg = f"identify={identify!r} is not one of 'front', 'residual', None"
-        raise ConfigError(msg)
-    if identify is not None and method == 'model':
+    if identify == 'auto':
+        cancel_road = auto.source == 'residual' if cancel_road is None else cancel_road
+    elif identify is not None and method == 'model':
         freqs = loaded_frequencies(u[:, 0] if identify == 'front' else
                                    _residual(u, passage), passage, given)
     elif identify is not None:
@@ -245,10 +269,12 @@ def estimate_two_axle(streams: WheelStreams, vehicle: Any, *,
         if len(res.modes) == given.size:
             freqs = np.array([m.frequency_hz for m in res.modes])
     if method == 'model':
-        return _model_estimate(streams, vehicle, u, freqs, given, pos, search=search,
-                               gravity_m_s2=gravity_m_s2, cancel_road=cancel_road)
-    ms = estimate_shapes(method, passage, PASS_THROUGH, freqs, pos)
-    return TwoAxleEstimate(ms, freqs, given, freqs / given - 1.0, u)
+        est = _model_estimate(streams, vehicle, u, freqs, given, pos, search=search,
+                              gravity_m_s2=gravity_m_s2, cancel_road=bool(cancel_road))
+    else:
+        est = TwoAxleEstimate(estimate_shapes(method, passage, PASS_THROUGH, freqs, pos),
+                              freqs, given, freqs / given - 1.0, u)
+    return est._replace(identification=auto)
 
 
 def _residual(u, passage):
