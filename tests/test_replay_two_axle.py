@@ -144,3 +144,31 @@ def test_a_stream_that_stops_early_falls_back_naming_it(tmp_path):
     assert NOTE not in out and len(notes) == 1, out
     assert '/vehicle/axle_rear/imu leaves' in notes[0]
     assert 'single-sensor estimate' in notes[0]
+
+
+def test_without_the_main_topic_the_first_body_accelerometer_is_chosen(tmp_path):
+    # a two-axle bag holds /vehicle/NAME/imu only: replay cuts the passages from the first
+    # body accelerometer of the vehicle (its order), says so, and gives the same estimate
+    # as --imu-topic naming that topic
+    scenario = load_scenario('van_8ms')
+    bag = _write(tmp_path / 'bag', scenario)
+    first = [a.name for a in scenario.vehicle.accelerometers if a.on == 'body'][0]
+    topic = f'/vehicle/{first}/imu'
+    code, out, err = _replay(bag, '--json', tmp_path / 'auto.json')
+    assert code == 0, err
+    doc = json.loads((tmp_path / 'auto.json').read_text())
+    chosen = [w for w in doc['warnings'] if w.startswith('no /vehicle/imu in the bag')]
+    assert len(chosen) == 1 and topic in chosen[0], doc['warnings']
+    assert NOTE in out
+    code, _, err = _replay(bag, '--imu-topic', topic, '--json', tmp_path / 'given.json')
+    assert code == 0, err
+    given = json.loads((tmp_path / 'given.json').read_text())
+    assert doc['modes'] == given['modes']
+    assert [w for w in doc['warnings'] if w not in chosen] == given['warnings']
+
+
+def test_a_named_missing_topic_is_still_one_line(tmp_path):
+    bag = _write(tmp_path / 'bag', load_scenario('van_8ms'))
+    code, _, err = _replay(bag, '--imu-topic', '/vehicle/nothing/imu')
+    assert code == 2 and '/vehicle/nothing/imu' in err
+    assert len(err.strip().splitlines()) == 1, err

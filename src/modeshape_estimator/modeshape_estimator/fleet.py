@@ -30,7 +30,7 @@ from typing import Any, List, NamedTuple, Optional, Sequence, Tuple
 
 from driveby_common import drive_bag
 from driveby_common.engine import CaseError, map_cases
-from driveby_common.errors import DrivebyError
+from driveby_common.errors import DrivebyError, MissingTopicError
 import yaml
 
 from .errors import EstimatorError
@@ -241,15 +241,84 @@ def _two_axle_setup(scenario, args):
     return setup, note
 
 
-def _estimator(rec, scenario, args, config, reference):
-    """Return (passage -> EstimationResult function, note or None) of one bag."""
+def _estimator(rec, scenario, args, config, reference, chosen=None):
+    """
+    Return (passage -> EstimationResult function, note or None) of one bag.
+
+    ``chosen`` (the main stream picked automatically, :func:`read_bag`) is added to every
+    result's warnings.
+    """
     from .pipeline import estimate
     setup, note = _two_axle_setup(scenario, args)
     if setup is None:
-        return (lambda p: estimate(p, config, reference)), note
-    from .vehicles.from_record import passage_estimate
+        run = (lambda p: estimate(p, config, reference))
+    else:
+        from .vehicles.from_record import passage_estimate
 
-    return (lambda p: passage_estimate(p, rec.imu_streams, setup, config, reference)), note
+        run = (lambda p: passage_estimate(p, rec.imu_streams, setup, config, reference))
+    if chosen is None:
+        return run, note
+
+    def noted(p):
+        result = run(p)
+        return dataclasses.replace(result, warnings=(chosen,) + tuple(result.warnings))
+    return noted, note
+
+
+def read_bag(path: Any, args: Any) -> Tuple[Any, Optional[str]]:
+    """
+    Read a bag's drive; without ``/vehicle/imu``, from a two-axle vehicle's body sensor.
+
+    When the main Imu topic is the default one and the bag lacks it, but the vehicle (the
+    bag's scenario, or ``--vehicle``) is a two-axle vehicle with named accelerometers whose
+    ``/vehicle/NAME/imu`` topics are recorded, the passages are cut from its first body
+    accelerometer in the vehicle's order (the estimate reads every stream anyway).
+
+    Parameters
+    ----------
+    path : path-like
+        The bag.
+    args : ReplayOptions or argparse.Namespace
+        Replay options (``imu_topic``, ``odom_topic``, ``vehicle``).
+
+    Returns
+    -------
+    (DriveRecord, str or None)
+        The record and, when the main stream was chosen so, a note naming it.
+
+    Raises
+    ------
+    DrivebyError
+        As :func:`driveby_common.drive_bag.read_drive` (its ``MissingTopicError`` when no
+        stream can be chosen).
+
+    """
+    try:
+        return drive_bag.read_drive(path, imu_topic=args.imu_topic,
+                                    odom_topic=args.odom_topic), None
+    except MissingTopicError:
+        if args.imu_topic != drive_bag.IMU_TOPIC:
+            raise
+        topic = _body_topic(path, args)
+        if topic is None:
+            raise
+    rec = drive_bag.read_drive(path, imu_topic=topic, odom_topic=args.odom_topic)
+    return rec, (f'no {drive_bag.IMU_TOPIC} in the bag: passages cut from {topic}, the '
+                 f'first body accelerometer of the two-axle vehicle')
+
+
+def _body_topic(path, args):
+    """The first recorded body accelerometer of the bag's two-axle vehicle, or None."""
+    streams = sorted(t.name for t in drive_bag.bag_topics(path)
+                     if t.name.startswith('/vehicle/') and t.message_count > 0
+                     and drive_bag.is_imu_stream_topic(t.name))
+    if not streams:
+        return None
+    rec = drive_bag.read_drive(path, imu_topic=streams[0], odom_topic=args.odom_topic)
+    setup, _ = _two_axle_setup(_scenario(rec.scenario_yaml, path), args)
+    body = [] if setup is None else [s.topic for s in setup.sensors
+                                     if s.mount == 'body' and s.topic in streams]
+    return body[0] if body else None
 
 
 def replay_bag(path: Any, args: Any, config: Any, *,
@@ -280,15 +349,16 @@ def replay_bag(path: Any, args: Any, config: Any, *,
 
     """
     from .passage import extract_passages
-    rec = drive_bag.read_drive(path, imu_topic=args.imu_topic, odom_topic=args.odom_topic)
+    rec, chosen = read_bag(path, args)
     scenario, length_m, config, reference, ref_name = _bag_config(rec, path, args, config)
-    estimate, note = _estimator(rec, scenario, args, config, reference)
+    estimate, note = _estimator(rec, scenario, args, config, reference, chosen)
     passages = extract_passages(rec.imu_t_ns, rec.imu_f, rec.odom_t_ns, rec.odom_x_m,
                                 rec.odom_v_m_s, bridge_length_m=length_m,
                                 config=config.passage, source=str(path))
     notes = [f'{path}: {rec.imu_t_ns.size} Imu samples at {rec.imu_rate_hz:.6g} Hz, '
              f'{rec.odom_t_ns.size} odometry, bridge {length_m:g} m, reference: {ref_name}']
-    notes += [f'{path}: {w}' for w in [*rec.warnings, *([note] if note else [])]]
+    notes += [f'{path}: {w}' for w in [*rec.warnings, *([note] if note else []),
+                                       *([chosen] if chosen else [])]]
     rows, results, complete = [], [], []
     for p in passages:
         if not p.ok:

@@ -10,7 +10,9 @@ simulated drive carries, unless flags say otherwise; a field recording needs
 ``--bridge-length``. A two-axle vehicle (the scenario's or ``--vehicle FILE.yaml``) whose
 accelerometers are all recorded is estimated from all of them with its model
 (:mod:`~modeshape_estimator.vehicles.from_record`); the main ``--imu-topic`` (one of them)
-gives the passage cut.
+gives the passage cut; without it and without ``/vehicle/imu`` in the bag, the vehicle's
+first recorded body accelerometer does (:func:`~modeshape_estimator.fleet.read_bag`, said in
+every result's warnings).
 
 Many bags (a fleet folder, a glob) are replayed by :mod:`modeshape_estimator.fleet`, one
 task per bag: serially, on a local Dask cluster (``--workers N``) or on an existing one
@@ -83,7 +85,8 @@ def build_parser():
     parser.add_argument('--plots', metavar='DIR',
                         help='write shapes.png and spectrum.png per passage into DIR')
     parser.add_argument('--imu-topic', default=drive_bag.IMU_TOPIC,
-                        help=f'sensor_msgs/Imu topic (default {drive_bag.IMU_TOPIC})')
+                        help=f'sensor_msgs/Imu topic (default {drive_bag.IMU_TOPIC}; without '
+                        f'it, a two-axle vehicle\'s first body accelerometer)')
     parser.add_argument('--odom-topic', default=drive_bag.ODOM_TOPIC,
                         help=f'nav_msgs/Odometry topic (default {drive_bag.ODOM_TOPIC})')
     where = parser.add_mutually_exclusive_group()

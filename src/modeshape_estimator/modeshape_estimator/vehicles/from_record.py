@@ -43,6 +43,8 @@ from ..reference import mac, paper_mac
 from ..pipeline import BASELINE_METHOD, estimate
 from ..result import EstimationResult
 from .contact import as_two_axle
+from ..identification import merge_distance_hz
+from .identify import auto_frequencies, road_cancelled
 from .two_axle import contact_passage, estimate_two_axle, WheelStreams
 
 __all__ = ['FIT_TRUST', 'model_result', 'passage_estimate', 'SensorTopic', 'start_result',
@@ -202,7 +204,8 @@ def _fit_trust(fit: Any) -> dict:
 
 
 def model_result(baseline: EstimationResult, streams: WheelStreams, setup: TwoAxleSetup,
-                 *, frequencies_hz: Optional[Sequence[float]] = None) -> EstimationResult:
+                 *, frequencies_hz: Optional[Sequence[float]] = None,
+                 identify: str = 'front') -> EstimationResult:
     """
     Replace the modes of a single-sensor result by the two-axle model-based estimate.
 
@@ -217,6 +220,10 @@ def model_result(baseline: EstimationResult, streams: WheelStreams, setup: TwoAx
         The vehicle and its accelerometers.
     frequencies_hz : sequence of float, optional
         Coarse frequencies, Hz, one per mode of ``baseline`` (default: its frequencies).
+    identify : {'front', 'auto'}
+        How the fit's loaded frequencies are found (:func:`~.two_axle.estimate_two_axle`):
+        in search bands around ``frequencies_hz`` on the front wheel's contact signal, or
+        with no bands (then the road, when the data show one, is cancelled in the fit).
 
     Returns
     -------
@@ -235,7 +242,8 @@ def model_result(baseline: EstimationResult, streams: WheelStreams, setup: TwoAx
              else [m.frequency_hz for m in baseline.modes])
     pos = np.asarray(baseline.modes[0].positions_m, dtype=np.float64)
     est = estimate_two_axle(streams, setup.vehicle, frequencies_hz=given, positions_m=pos,
-                            method='model', gravity_m_s2=setup.gravity_m_s2)
+                            method='model', gravity_m_s2=setup.gravity_m_s2,
+                            identify=identify)
     modes = []
     for k, m in enumerate(baseline.modes):
         fit = est.fits[k]
@@ -266,14 +274,19 @@ def _noted(result: EstimationResult, note: str) -> EstimationResult:
 def start_result(passage: Passage, streams: WheelStreams, setup: TwoAxleSetup, config: Any,
                  reference: Any) -> EstimationResult:
     """
-    Return the paper's pipeline on the passage with the front wheel's contact acceleration.
+    Return the paper's pipeline on the passage with a wheel's contact signal.
 
     The vehicle's own modes removed (:func:`~.two_axle.contact_passage`), the pipeline finds
-    the coupled bridge frequencies that start the model fit. Only its frequencies, the
-    passage's summary, the grid and the reference shapes are kept, so the steps that
-    concern its own shapes are off (``support_check``, ``amplitude_steps``: on the short
-    margins of a crossing the support check rejects true bridge peaks of a contact signal).
-    Its warnings are marked as those of this start.
+    the coupled bridge frequencies that start the model fit. Without ``search_bands_hz`` in
+    ``config`` they are found with no bands (:func:`~.identify.auto_frequencies`: the
+    vehicle's modes from its model kept out, the road's presence read from the data, up to
+    ``config.modes`` of them), and the pipeline runs on the signal they were found on (the
+    front wheel's contact signal, or the front-minus-rear residual on a road) inside one
+    lobe of each (``merge_distance_hz``); with bands, on the front wheel's contact signal in
+    those. Only its frequencies, the passage's summary, the grid and the reference shapes
+    are kept, so the steps that concern its own shapes are off (``support_check``,
+    ``amplitude_steps``: on the short margins of a crossing the support check rejects true
+    bridge peaks of a contact signal). Its warnings are marked as those of this start.
 
     Parameters
     ----------
@@ -295,15 +308,29 @@ def start_result(passage: Passage, streams: WheelStreams, setup: TwoAxleSetup, c
     Raises
     ------
     EstimatorError
-        As :func:`~modeshape_estimator.pipeline.estimate`.
+        As :func:`~modeshape_estimator.pipeline.estimate`, or
+        :class:`~modeshape_estimator.errors.IdentificationError` if no bridge peak is found.
 
     """
-    _, u = contact_passage(streams, setup.vehicle, 0.4 * streams.fs_hz)
+    wheels, u = contact_passage(streams, setup.vehicle, 0.4 * streams.fs_hz)
     cfg = dataclasses.replace(config, support_check=False, amplitude_steps=False,
                               method=BASELINE_METHOD)
-    result = estimate(dataclasses.replace(passage, accel_m_s2=u[:, 0]), cfg, reference)
-    marked = tuple(f'start frequencies (paper pipeline on the front wheel\'s contact '
-                   f'signal): {w}' for w in result.warnings)
+    signal, where = u[:, 0], 'the front wheel\'s contact signal'
+    notes = ()
+    if config.search_bands is None:
+        auto = auto_frequencies(u, wheels, setup.vehicle, config.modes,
+                                max_hz=config.max_frequency_hz or None)
+        duration = (wheels.exit_index - wheels.entry_index) / wheels.fs_hz
+        merge = merge_distance_hz(auto.frequencies_hz.size, wheels.bridge_length_m / duration,
+                                  wheels.bridge_length_m, 1.0 / duration)
+        cfg = dataclasses.replace(cfg, modes=auto.frequencies_hz.size, search_bands_hz=tuple(
+            x for f in auto.frequencies_hz for x in (f - merge, f + merge)))
+        if auto.source == 'residual':
+            signal, where = road_cancelled(u, wheels), 'the road-cancelled residual'
+        notes = auto.warnings
+    result = estimate(dataclasses.replace(passage, accel_m_s2=signal), cfg, reference)
+    marked = tuple(f'start frequencies (paper pipeline on {where}): {w}'
+                   for w in notes + tuple(result.warnings))
     return dataclasses.replace(result, warnings=marked)
 
 
@@ -351,6 +378,7 @@ def passage_estimate(passage: Passage, streams: Mapping[str, Any], setup: TwoAxl
     try:
         ws = wheel_streams(passage, streams, setup, imu_delay_s=config.passage.imu_delay_s,
                            max_gap_s=config.passage.max_gap_s)
-        return model_result(start_result(passage, ws, setup, config, reference), ws, setup)
+        return model_result(start_result(passage, ws, setup, config, reference), ws, setup,
+                            identify='front' if config.search_bands else 'auto')
     except EstimatorError as exc:
         return single(f'two-axle estimate failed ({exc})')

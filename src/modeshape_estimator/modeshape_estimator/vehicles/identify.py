@@ -47,7 +47,7 @@ from ..shapes.residual import residual_signal
 from .contact import as_two_axle
 
 __all__ = ['AutoFrequencies', 'auto_frequencies', 'H_FLOOR', 'residual_transfer',
-           'ROAD_RATIO', 'vehicle_bands', 'vehicle_modes', 'VehicleMode']
+           'road_cancelled', 'ROAD_RATIO', 'vehicle_bands', 'vehicle_modes', 'VehicleMode']
 
 #: Smallest residual transfer ``|H|`` undone (a zero's neighbourhood boosted at most 4x)
 H_FLOOR = 0.25
@@ -159,11 +159,32 @@ def residual_transfer(freq_hz: np.ndarray, speed_m_s: float, wheelbase_m: float)
     return 2.0 * np.abs(np.sin(np.pi * np.asarray(freq_hz) * wheelbase_m / speed_m_s))
 
 
+def road_cancelled(u: np.ndarray, passage: Passage) -> np.ndarray:
+    """
+    Return the front minus the rear wheel at the same chainage (the road cancelled).
+
+    Parameters
+    ----------
+    u : ndarray (N, 2)
+        Contact accelerations of the front and the rear wheel, m/s^2.
+    passage : Passage
+        Their passage (chainages (N, 2) of both wheels).
+
+    Returns
+    -------
+    ndarray (N,)
+        :func:`~modeshape_estimator.shapes.residual.residual_signal`, zero where the rear
+        wheel's record does not reach the front wheel's chainage.
+
+    """
+    r, _, ok = residual_signal(u, passage.chainage_m, passage.fs_hz)
+    return np.where(ok, r, 0.0)
+
+
 def _spectra(u, passage, wheelbase_m):
     """Front and residual spectra over the crossing, the speed and ``|H|`` on their grid."""
     i0, i1 = passage.entry_index, passage.exit_index
-    r, _, ok = residual_signal(u, passage.chainage_m, passage.fs_hz)
-    r = np.where(ok, r, 0.0)
+    r = road_cancelled(u, passage)
     front = ident.amplitude_spectrum(u[i0:i1, 0], passage.fs_hz)
     resid = ident.amplitude_spectrum(r[i0:i1], passage.fs_hz)
     speed = passage.bridge_length_m / max((i1 - i0) / passage.fs_hz, 1e-9)
