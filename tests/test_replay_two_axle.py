@@ -172,3 +172,32 @@ def test_a_named_missing_topic_is_still_one_line(tmp_path):
     code, _, err = _replay(bag, '--imu-topic', '/vehicle/nothing/imu')
     assert code == 2 and '/vehicle/nothing/imu' in err
     assert len(err.strip().splitlines()) == 1, err
+
+
+def test_a_backward_crossing_gives_the_fe_shapes_in_bridge_chainage(tmp_path):
+    # the truck's drive mirrored (odometry x -> L - x, speed negated): on this symmetric
+    # simply supported span it is the truck driving from chainage L to 0, the rear wheel a
+    # wheelbase above the front one; the two-axle estimate (not the single-sensor
+    # fall-back) gives the FE shapes at the bridge's chainages and the unloaded frequencies
+    scenario = load_scenario('truck_8ms')
+    length = scenario.bridge.length_m
+    sensor = simulate_cli.load_sensor('ideal')
+    drive = simulate_cli.simulate_drive(scenario, sensor)
+    back = dataclasses.replace(drive, odom_x_m=length - drive.odom_x_m,
+                               odom_v_m_s=-drive.odom_v_m_s,
+                               truth_x_m=length - drive.truth_x_m,
+                               truth_v_m_s=-drive.truth_v_m_s)
+    bag = simulate_cli.write_drive(tmp_path / 'bag', back, scenario.to_yaml(), sensor)
+    code, out, err = _replay(bag, '--json', tmp_path / 'r.json')
+    assert code == 0, err
+    doc = json.loads((tmp_path / 'r.json').read_text())
+    assert doc['passage']['direction'] == 'reverse'
+    assert NOTE in out and not any('single-sensor' in w for w in doc['warnings'])
+    fe = fe_reference(scenario, 3)
+    assert [m['mode'] for m in doc['modes']] == [1, 2, 3]
+    for m in doc['modes']:
+        x = np.asarray(m['positions_m'])
+        assert x[0] == 0.0 and x[-1] == pytest.approx(length)
+        truth = fe.shapes_at(x)[m['mode'] - 1]
+        assert paper_mac(np.asarray(m['shape']), truth) >= 0.99, m['mode']
+        assert abs(m['unloaded_frequency_hz'] / fe.frequency_hz(m['mode']) - 1.0) < 0.01

@@ -15,10 +15,15 @@ single-sensor result by the model-based estimate of :func:`~.two_axle.estimate_t
   does for the main stream), then gravity (the scenario's, 9.81 m/s^2 without one) is
   subtracted;
 * chainage: the odometry's, interpolated by the passage, is the front wheel's; the rear
-  wheel is a wheelbase behind it.
+  wheel is a wheelbase behind it. A reverse crossing (chainage falling) is estimated in its
+  travel chainage ``L - x`` and its shapes are reported in bridge chainage, each mode's sign
+  that of the forward estimate (positive on ``sin(n pi x / L)``).
 
-The fit starts from the paper's pipeline run on the front wheel's contact acceleration
-(:func:`start_result`: the coupled frequencies, mode numbers, grid and reference shapes).
+The fit starts from the paper's pipeline run on a wheel's contact acceleration
+(:func:`start_result`: the coupled frequencies, mode numbers, grid and reference shapes),
+its frequencies found with no search bands unless the configuration gives them
+(:func:`~.identify.auto_frequencies`: the vehicle's own modes kept out, the road cancelled
+when the data show one).
 Each mode's ``frequency_hz`` is then the loaded frequency (what the contact signal's
 spectrum shows), ``unloaded_frequency_hz`` the fitted bridge alone, ``shape`` the fitted
 shape, ``envelope`` its ``|psi|`` (kg^-1/2), ``band_hz`` the fitted band, MACs against the
@@ -133,12 +138,17 @@ def _vertical_on(stream: Any, t_ns: np.ndarray, delay_ns: int, g: float,
 def wheel_streams(passage: Passage, streams: Mapping[str, Any], setup: TwoAxleSetup, *,
                   imu_delay_s: float = 0.0, max_gap_s: float = 0.5) -> WheelStreams:
     """
-    Return the :class:`WheelStreams` of one forward passage (module notes).
+    Return the :class:`WheelStreams` of one passage (module notes), in travel chainage.
+
+    A reverse crossing (chainage falling) is given in the travel chainage ``L - x``, so
+    that both wheels run from 0 to ``L`` and the rear wheel trails the front one by the
+    wheelbase either way; its shapes are mapped back to bridge chainage by
+    :func:`model_result`.
 
     Parameters
     ----------
     passage : Passage
-        A complete forward crossing cut from the main stream and the odometry.
+        A complete crossing cut from the main stream and the odometry.
     streams : mapping of str to ImuStream
         The record's ``imu_streams`` (every topic of ``setup`` present).
     setup : TwoAxleSetup
@@ -176,6 +186,8 @@ def wheel_streams(passage: Passage, streams: Mapping[str, Any], setup: TwoAxleSe
             axle[s.axle] = acc
     v = as_two_axle(setup.vehicle)
     front = np.asarray(passage.chainage_m, dtype=np.float64)
+    if passage.direction == Direction.REVERSE:
+        front = float(passage.bridge_length_m) - front
     wheelbase = v.axles[0].position_m - v.axles[1].position_m
     return WheelStreams(float(passage.fs_hz),
                         np.stack(body, axis=1) if body else np.zeros((n, 0)), tuple(pos),
@@ -241,13 +253,17 @@ def model_result(baseline: EstimationResult, streams: WheelStreams, setup: TwoAx
     given = (frequencies_hz if frequencies_hz is not None
              else [m.frequency_hz for m in baseline.modes])
     pos = np.asarray(baseline.modes[0].positions_m, dtype=np.float64)
-    est = estimate_two_axle(streams, setup.vehicle, frequencies_hz=given, positions_m=pos,
-                            method='model', gravity_m_s2=setup.gravity_m_s2,
-                            identify=identify)
+    length = float(streams.bridge_length_m)
+    reverse = baseline.passage.direction == Direction.REVERSE
+    est = estimate_two_axle(streams, setup.vehicle, frequencies_hz=given,
+                            positions_m=length - pos if reverse else pos, method='model',
+                            gravity_m_s2=setup.gravity_m_s2, identify=identify)
     modes = []
     for k, m in enumerate(baseline.modes):
         fit = est.fits[k]
         shape = np.asarray(est.shapes.shapes[k], dtype=np.float64)
+        if reverse and np.sum(shape * np.sin(m.mode * np.pi * pos / length)) < 0.0:
+            shape = -shape          # the sign of the forward estimate, in bridge chainage
         trust = _fit_trust(fit)
         upd = dict(frequency_hz=float(fit.loaded_frequency_hz),
                    unloaded_frequency_hz=float(fit.frequency_hz),
@@ -355,9 +371,10 @@ def passage_estimate(passage: Passage, streams: Mapping[str, Any], setup: TwoAxl
     Returns
     -------
     EstimationResult
-        :func:`model_result` of :func:`start_result`; the single-sensor estimate
+        :func:`model_result` of :func:`start_result` (either direction, shapes in bridge
+        chainage); the single-sensor estimate
         (:func:`~modeshape_estimator.pipeline.estimate`) with a warning when topics are
-        missing, the crossing runs backwards or the two-axle estimate fails.
+        missing or the two-axle estimate fails.
 
     Raises
     ------
@@ -372,9 +389,6 @@ def passage_estimate(passage: Passage, streams: Mapping[str, Any], setup: TwoAxl
     if missing:
         return single(f'two-axle vehicle without the accelerometer topic(s) '
                       f'{", ".join(missing)} in the bag')
-    if passage.direction != Direction.FORWARD:
-        return single(f'two-axle estimate needs a forward crossing (this one is '
-                      f'{passage.direction})')
     try:
         ws = wheel_streams(passage, streams, setup, imu_delay_s=config.passage.imu_delay_s,
                            max_gap_s=config.passage.max_gap_s)
