@@ -11,11 +11,14 @@ forces, still returns the unloaded one. Bounds of that shift: more than 2 % (a f
 estimate from the vehicle's apparent mass, ~1.6 t at 3.8 Hz, and the deck's modal mass
 gives ~5 %) for the truck and less than the van's 2.3 t share of it for the van.
 
-ISO class A roads (the issue's targets, over seeded roads, one passage each, as
+ISO class A roads (the issue's targets, over ten seeded roads, one passage each, as
 ``driveby_studies.vehicles_study`` runs them: loaded frequencies from the front-minus-rear
 residual, the fit on the front wheel minus the rear one at the same chainage): the van at
 4 m/s, worst MAC >= 0.95 / 0.9 / 0.8; the truck at 2 m/s, median >= 0.99 / 0.98 / 0.95,
-worst >= 0.95 / 0.9 / 0.8 and the unloaded frequencies within 1 % on every road.
+worst >= 0.95 / 0.9 / 0.8 and the unloaded frequencies within 1 % on every road. The same
+targets with no frequencies given (``model_auto``: found with no search bands, the vehicle's
+own modes kept out, the road's presence read from the data,
+:mod:`modeshape_estimator.vehicles.identify`), on the smooth roads too.
 """
 import numpy as np
 import pytest
@@ -34,11 +37,23 @@ def case(request):
     freqs, ref = fe_modes(sim.scenario, 3, POSITIONS)
     est = estimate_two_axle(streams_from_simulation(sim), sim.scenario.vehicle,
                             frequencies_hz=freqs, positions_m=POSITIONS, method='model')
-    return request.param, np.asarray(freqs), ref, est
+    return request.param, np.asarray(freqs), ref, est, sim
+
+
+def test_with_no_frequencies_given_the_same_targets_are_reached(case):
+    # no FE input: the frequencies found with no search bands (the vehicle's own modes
+    # kept out, no road found on a smooth road), the unloaded ones within 1 % of the FE
+    name, freqs, ref, _, sim = case
+    auto = estimate_two_axle(streams_from_simulation(sim), sim.scenario.vehicle,
+                             positions_m=POSITIONS, method='model')
+    assert auto.identification.source == 'front', (name, auto.identification.road_ratio)
+    macs = [paper_mac(s, r) for s, r in zip(auto.shapes.shapes, ref)]
+    assert len(macs) == 3 and min(macs) >= 0.99, (name, macs)
+    assert np.all(np.abs(auto.unloaded_frequencies_hz / freqs - 1.0) < 0.01), name
 
 
 def test_shapes_and_unloaded_frequencies_reach_the_target(case):
-    name, freqs, ref, est = case
+    name, freqs, ref, est, _ = case
     macs = [paper_mac(s, r) for s, r in zip(est.shapes.shapes, ref)]
     assert min(macs) >= 0.99, (name, macs)
     assert np.all(np.abs(est.unloaded_frequencies_hz / freqs - 1.0) < 0.01), name
@@ -47,7 +62,7 @@ def test_shapes_and_unloaded_frequencies_reach_the_target(case):
 
 
 def test_loaded_and_unloaded_frequencies_differ_as_the_vehicle_mass(case):
-    name, freqs, _, est = case
+    name, freqs, _, est, _ = case
     shift = est.fits[0].loaded_frequency_hz / freqs[0] - 1.0
     if name.startswith('truck'):
         assert shift > 0.02
@@ -59,7 +74,7 @@ def test_loaded_and_unloaded_frequencies_differ_as_the_vehicle_mass(case):
 def test_trust_per_mode(case):
     # the fit explains most of each band (residual below the signal), is well conditioned
     # and its frequency's standard error is far inside the 1 % target
-    _, freqs, _, est = case
+    _, freqs, _, est, _ = case
     for fit, f in zip(est.fits, freqs):
         assert 0.0 < fit.residual < 1.0
         assert 1.0 <= fit.condition < 1e4
@@ -87,25 +102,35 @@ CLASS_A_TARGETS = {'van_rough_a_4ms': (None, (0.95, 0.9, 0.8)),
                    'truck_rough_a': ((0.99, 0.98, 0.95), (0.95, 0.9, 0.8))}
 
 
+#: Seeded roads per class A case, one passage each (the issue's ten)
+ROADS = 10
+
+
 @pytest.fixture(scope='module')
 def class_a_rows():
-    # three seeded roads per case (the study's ten in docs), one passage each, the road
-    # cancelled between the wheels
+    # the road cancelled between the wheels; 'model' from the FE frequencies in search
+    # bands, 'model_auto' with none given (the road's presence found from the data)
     from driveby_studies.vehicles_study import study_vehicles
     cases = [(name, name, True) for name in CLASS_A_TARGETS]
-    return study_vehicles(roads=3, methods=('model',), cases=cases)
+    return study_vehicles(roads=ROADS, methods=('model', 'model_auto'), cases=cases)
 
 
-def test_class_a_roads_reach_the_targets(class_a_rows):
+@pytest.mark.parametrize('method', ['model', 'model_auto'])
+def test_class_a_roads_reach_the_targets(class_a_rows, method):
     for name, (median, worst) in CLASS_A_TARGETS.items():
-        rows = sorted((r for r in class_a_rows if r['case'] == name), key=lambda r: r['mode'])
-        assert [r['mode'] for r in rows] == [1, 2, 3] and all(r['n'] == 3 for r in rows)
+        rows = sorted((r for r in class_a_rows if r['case'] == name and r['method'] == method),
+                      key=lambda r: r['mode'])
+        assert [r['mode'] for r in rows] == [1, 2, 3] and all(r['n'] == ROADS for r in rows)
         assert all(r['worst'] >= w for r, w in zip(rows, worst)), (name, rows)
         if median is not None:
             assert all(r['median'] >= m for r, m in zip(rows, median)), (name, rows)
 
 
-def test_class_a_truck_frequencies_within_one_percent_on_every_road(class_a_rows):
-    rows = [r for r in class_a_rows if r['case'] == 'truck_rough_a']
-    assert len(rows) == 3
-    assert all(r['unloaded_worst_pct'] < 1.0 for r in rows), rows
+@pytest.mark.parametrize('method', ['model', 'model_auto'])
+def test_class_a_frequencies_within_one_percent_on_every_road(class_a_rows, method):
+    # the unloaded frequencies of every road against the FE ones, found automatically
+    # (model_auto: no FE input) as well as from the FE bands
+    for name in CLASS_A_TARGETS:
+        rows = [r for r in class_a_rows if r['case'] == name and r['method'] == method]
+        assert len(rows) == 3
+        assert all(r['unloaded_worst_pct'] < 1.0 for r in rows), rows

@@ -3,8 +3,8 @@ Two-axle test vehicles: what the estimator reaches per target case, beside the p
 
 Cases (the paper's bridge, FE reference at 21 nodes, paper's Eq. 39, ideal sensors, one
 passage per road): the 12 t truck and the 2.3 t van on a smooth road at 2 and 8 m/s, the
-van on ISO class A at 4 m/s and the truck on class A at 2 m/s (several roads, one seed
-each). Methods: ``paper`` is :func:`modeshape_estimator.pipeline.paper_pipeline` on the
+van on ISO class A and B at 4 m/s and the truck on class A and B at 2 m/s (several roads,
+one seed each). Methods: ``paper`` is :func:`modeshape_estimator.pipeline.paper_pipeline` on the
 single body sensor above the front axle (as a user gets it); the others are
 :func:`modeshape_estimator.vehicles.estimate_two_axle` with that shape method on the wheels'
 contact signals (``contact``: the front wheel, the paper's envelope; ``residual_ls``:
@@ -12,7 +12,10 @@ front minus rear wheel, the road cancelled, frequencies identified on that resid
 ``model``: the model-based fit, the bridge's modes driven by the measured wheel forces,
 fitted to both wheels at once, :mod:`modeshape_estimator.vehicles.model_fit`; on a rough
 road the loaded frequencies come from the front-minus-rear residual and the fit reads the
-front wheel minus the rear one at the same chainage, the road cancelled). The table gives
+front wheel minus the rear one at the same chainage, the road cancelled); ``model_auto``:
+the same fit with no FE input, its start frequencies found with no search bands and the
+road's presence read from the data (:mod:`modeshape_estimator.vehicles.identify`; its
+shifts are still reported against the FE frequencies). The table gives
 per case, method and mode the median and the worst MAC, the identified loaded (coupled)
 frequency's shift from the FE one (the heavy-vehicle effect, ``shift_pct``) and, for
 ``model``, the unloaded frequency's (``unloaded_pct``, the median; ``unloaded_worst_pct``,

@@ -308,7 +308,7 @@ def read_bag(path: Any, args: Any) -> Tuple[Any, Optional[str]]:
 
 
 def _body_topic(path, args):
-    """The first recorded body accelerometer of the bag's two-axle vehicle, or None."""
+    """Return the first recorded body accelerometer of the bag's two-axle vehicle, or None."""
     streams = sorted(t.name for t in drive_bag.bag_topics(path)
                      if t.name.startswith('/vehicle/') and t.message_count > 0
                      and drive_bag.is_imu_stream_topic(t.name))

@@ -172,12 +172,9 @@ def contact_passage(streams: WheelStreams, vehicle: Any, lowpass_hz: float) -> t
 
 
 def estimate_two_axle(streams: WheelStreams, vehicle: Any, *,
-                      frequencies_hz: Optional[Sequence[float]] = None,
-                      n_modes: int = 3,
-                      positions_m: Optional[ArrayLike] = None,
-                      method: str = 'residual_ls',
-                      identify: Optional[str] = 'front',
-                      search: float = 0.1,
+                      frequencies_hz: Optional[Sequence[float]] = None, n_modes: int = 3,
+                      positions_m: Optional[ArrayLike] = None, method: str = 'residual_ls',
+                      identify: Optional[str] = 'front', search: float = 0.1,
                       gravity_m_s2: float = 9.81,
                       cancel_road: Optional[bool] = None) -> TwoAxleEstimate:
     """
@@ -191,9 +188,9 @@ def estimate_two_axle(streams: WheelStreams, vehicle: Any, *,
         The vehicle model (the scenario's ``vehicle:`` block).
     frequencies_hz : sequence of float, optional
         Coarse bridge frequencies, Hz, one per mode, ascending (e.g. the FE model's); None:
-        found with no search bands (``identify='auto'``, :func:`~.identify.auto_frequencies`).
+        ``n_modes`` found with ``identify='auto'``.
     n_modes : int
-        Number of modes found automatically (``frequencies_hz`` None).
+        Number of modes found without ``frequencies_hz``.
     positions_m : array_like, optional
         Chainages of the shape samples, m (default 21 nodes from 0 to L).
     method : str
@@ -202,22 +199,17 @@ def estimate_two_axle(streams: WheelStreams, vehicle: Any, *,
         ``amplitudes`` are ``|psi|``, kg^-1/2, and ``frequencies_hz`` the unloaded ones), the
         others the front wheel's contact signal.
     identify : {'front', 'residual', 'auto'} or None
-        Identify the coupled frequencies first, on the front wheel's contact signal or on
-        the residual of the two wheels (road cancelled), in search bands around
-        ``frequencies_hz``; ``'auto'`` with no bands, the road's presence read from the data
-        and the vehicle's own modes kept out (:func:`~.identify.auto_frequencies`; the
-        default without ``frequencies_hz``; given ones are then only what the shifts are
-        reported against); None: use ``frequencies_hz`` (for ``model``: as the loaded
-        frequencies that start the fit).
+        Identify the coupled frequencies in bands around ``frequencies_hz`` on the front
+        wheel's contact signal or the wheels' residual (road cancelled); 'auto' with no bands
+        (:func:`~.identify.auto_frequencies`); None: ``frequencies_hz`` start the fit.
     search : float
-        ``method='model'``: relative half-width of the unloaded frequency's search around
-        the loaded one (:func:`~.model_fit.fit_modes`).
+        ``method='model'``: relative half-width of the unloaded frequency's search
+        (:func:`~.model_fit.fit_modes`).
     gravity_m_s2 : float
         ``method='model'``: gravity for the static wheel loads, m/s^2.
     cancel_road : bool, optional
-        ``method='model'``: fit the front minus the rear wheel at the same chainage (a
-        rough road cancels; constant speed assumed); None: as the automatic identification
-        found (a road present), else False.
+        ``method='model'``: fit the front minus the rear wheel at the same chainage (a rough
+        road cancels; constant speed); None: if 'auto' found a road.
 
     Returns
     -------
@@ -228,46 +220,30 @@ def estimate_two_axle(streams: WheelStreams, vehicle: Any, *,
     ConfigError
         For a bad vehicle, streams, method or frequencies.
     EstimatorError
-        If the record does not hold the crossing.
+        If the record does not hold the crossing (IdentificationError: no peaks for 'auto').
 
     """
-    if method not in METHODS:
-        msg = f'method={method!r} is not one of {", ".join(METHODS)} for a two-axle vehicle'
-        raise ConfigError(msg)
-    if identify not in ('front', 'residual', 'auto', None):
-        msg = f"identify={identify!r} is not one of 'front', 'residual', 'auto', None"
+    if method not in METHODS or identify not in ('front', 'residual', 'auto', None):
+        msg = (f'method={method!r} / identify={identify!r} is not one of '
+               f'{", ".join(METHODS)} / front, residual, auto, None for a two-axle vehicle')
         raise ConfigError(msg)
     auto = None
     if frequencies_hz is None or identify == 'auto':
         identify = 'auto'
-        passage, u = contact_passage(streams, vehicle, 0.4 * streams.fs_hz)
-        auto = auto_frequencies(u, passage, vehicle, n_modes if frequencies_hz is None
-                                else len(frequencies_hz))
-        if frequencies_hz is not None and len(frequencies_hz) != auto.frequencies_hz.size:
-            msg = (f'found {auto.frequencies_hz.size} of {len(frequencies_hz)} modes '
-                   f'automatically ({list(np.round(auto.frequencies_hz, 4))} Hz)')
-            raise IdentificationError(msg)
-        frequencies_hz = auto.frequencies_hz if frequencies_hz is None else frequencies_hz
+        auto, frequencies_hz = _auto_start(streams, vehicle, frequencies_hz, n_modes)
     given = np.array([float(f) for f in frequencies_hz])
     if given.size == 0 or not np.all(given > 0):
         msg = f'frequencies_hz={frequencies_hz!r} must hold positive values'
         raise ConfigError(msg)
-    length = float(streams.bridge_length_m)
-    pos = (np.linspace(0.0, length, 21) if positions_m is None
+    pos = (np.linspace(0.0, float(streams.bridge_length_m), 21) if positions_m is None
            else np.asarray(positions_m, dtype=np.float64))
     freqs = auto.frequencies_hz if identify == 'auto' else given
     lp = band_limit_hz(streams.fs_hz, np.r_[given, freqs])
     passage, u = contact_passage(streams, vehicle, lp)
     if identify == 'auto':
         cancel_road = auto.source == 'residual' if cancel_road is None else cancel_road
-    elif identify is not None and method == 'model':
-        freqs = loaded_frequencies(u[:, 0] if identify == 'front' else
-                                   _residual(u, passage), passage, given)
     elif identify is not None:
-        sig = u[:, 0] if identify == 'front' else _residual(u, passage)
-        res = paper_pipeline(passage, given, pos, accel_m_s2=sig, auto=False, max_hz=lp)[0]
-        if len(res.modes) == given.size:
-            freqs = np.array([m.frequency_hz for m in res.modes])
+        freqs = _banded_frequencies(u, passage, given, pos, lp, identify, method)
     if method == 'model':
         est = _model_estimate(streams, vehicle, u, freqs, given, pos, search=search,
                               gravity_m_s2=gravity_m_s2, cancel_road=bool(cancel_road))
@@ -275,6 +251,29 @@ def estimate_two_axle(streams: WheelStreams, vehicle: Any, *,
         est = TwoAxleEstimate(estimate_shapes(method, passage, PASS_THROUGH, freqs, pos),
                               freqs, given, freqs / given - 1.0, u)
     return est._replace(identification=auto)
+
+
+def _auto_start(streams, vehicle, frequencies_hz, n_modes):
+    """Return (AutoFrequencies, the given frequencies or those found) of ``identify='auto'``."""
+    passage, u = contact_passage(streams, vehicle, 0.4 * streams.fs_hz)
+    n = n_modes if frequencies_hz is None else len(frequencies_hz)
+    auto = auto_frequencies(u, passage, vehicle, n)
+    if auto.frequencies_hz.size != n:
+        msg = (f'found {auto.frequencies_hz.size} of {n} modes automatically '
+               f'({list(np.round(auto.frequencies_hz, 4))} Hz)')
+        raise IdentificationError(msg)
+    return auto, auto.frequencies_hz if frequencies_hz is None else frequencies_hz
+
+
+def _banded_frequencies(u, passage, given, pos, lp, identify, method):
+    """Coupled frequencies in search bands around ``given`` ('front' or 'residual')."""
+    sig = u[:, 0] if identify == 'front' else _residual(u, passage)
+    if method == 'model':
+        return loaded_frequencies(sig, passage, given)
+    res = paper_pipeline(passage, given, pos, accel_m_s2=sig, auto=False, max_hz=lp)[0]
+    if len(res.modes) == given.size:
+        return np.array([m.frequency_hz for m in res.modes])
+    return given
 
 
 def _residual(u, passage):
