@@ -8,7 +8,9 @@ against the FE modes and the unloaded frequency within 1 % of the FE one. The tr
 0.8 of the deck's modal mass, so its loaded mode 1 lies more than 2 % above the FE one (a
 first-order estimate from its apparent mass gives ~5 %). A bag without one of the streams
 gets exactly the single-sensor estimate of the same passage, with a warning naming the
-missing topic.
+missing topic. Without ``--imu-topic`` (the bag has no ``/vehicle/imu``) the passages are
+cut from the vehicle's first body accelerometer; a crossing in the other direction and a
+class A road need no option and no FE input either.
 """
 import dataclasses
 import io
@@ -200,4 +202,25 @@ def test_a_backward_crossing_gives_the_fe_shapes_in_bridge_chainage(tmp_path):
         assert x[0] == 0.0 and x[-1] == pytest.approx(length)
         truth = fe.shapes_at(x)[m['mode'] - 1]
         assert paper_mac(np.asarray(m['shape']), truth) >= 0.99, m['mode']
+        assert abs(m['unloaded_frequency_hz'] / fe.frequency_hz(m['mode']) - 1.0) < 0.01
+
+
+def test_a_class_a_road_needs_no_option_and_no_fe_input(tmp_path):
+    # the truck on its ISO class A road, replayed with no option: the main stream chosen,
+    # the frequencies found with no bands on the road-cancelled residual (the road found
+    # in the data), the fit on the wheels' residual; the issue's class A worst-road MAC
+    # targets and the unloaded frequencies within 1 % of the FE ones
+    scenario = load_scenario('truck_rough_a')
+    bag = _write(tmp_path / 'bag', scenario)
+    code, out, err = _replay(bag, '--json', tmp_path / 'r.json')
+    assert code == 0, err
+    doc = json.loads((tmp_path / 'r.json').read_text())
+    assert NOTE in out
+    assert any('road-cancelled residual' in w and 'automatic frequencies' in w
+               for w in doc['warnings']), doc['warnings']
+    fe = fe_reference(scenario, 3)
+    assert [m['mode'] for m in doc['modes']] == [1, 2, 3]
+    for m, worst in zip(doc['modes'], (0.95, 0.9, 0.8)):
+        truth = fe.shapes_at(np.asarray(m['positions_m']))[m['mode'] - 1]
+        assert paper_mac(np.asarray(m['shape']), truth) >= worst, m['mode']
         assert abs(m['unloaded_frequency_hz'] / fe.frequency_hz(m['mode']) - 1.0) < 0.01
