@@ -8,7 +8,9 @@ against the FE modes and the unloaded frequency within 1 % of the FE one. The tr
 0.8 of the deck's modal mass, so its loaded mode 1 lies more than 2 % above the FE one (a
 first-order estimate from its apparent mass gives ~5 %). A bag without one of the streams
 gets exactly the single-sensor estimate of the same passage, with a warning naming the
-missing topic.
+missing topic. Without ``--imu-topic`` (the bag has no ``/vehicle/imu``) the passages are
+cut from the vehicle's first body accelerometer; a crossing in the other direction and a
+class A road need no option and no FE input either.
 """
 import dataclasses
 import io
@@ -144,3 +146,81 @@ def test_a_stream_that_stops_early_falls_back_naming_it(tmp_path):
     assert NOTE not in out and len(notes) == 1, out
     assert '/vehicle/axle_rear/imu leaves' in notes[0]
     assert 'single-sensor estimate' in notes[0]
+
+
+def test_without_the_main_topic_the_first_body_accelerometer_is_chosen(tmp_path):
+    # a two-axle bag holds /vehicle/NAME/imu only: replay cuts the passages from the first
+    # body accelerometer of the vehicle (its order), says so, and gives the same estimate
+    # as --imu-topic naming that topic
+    scenario = load_scenario('van_8ms')
+    bag = _write(tmp_path / 'bag', scenario)
+    first = [a.name for a in scenario.vehicle.accelerometers if a.on == 'body'][0]
+    topic = f'/vehicle/{first}/imu'
+    code, out, err = _replay(bag, '--json', tmp_path / 'auto.json')
+    assert code == 0, err
+    doc = json.loads((tmp_path / 'auto.json').read_text())
+    chosen = [w for w in doc['warnings'] if w.startswith('no /vehicle/imu in the bag')]
+    assert len(chosen) == 1 and topic in chosen[0], doc['warnings']
+    assert NOTE in out
+    code, _, err = _replay(bag, '--imu-topic', topic, '--json', tmp_path / 'given.json')
+    assert code == 0, err
+    given = json.loads((tmp_path / 'given.json').read_text())
+    assert doc['modes'] == given['modes']
+    assert [w for w in doc['warnings'] if w not in chosen] == given['warnings']
+
+
+def test_a_named_missing_topic_is_still_one_line(tmp_path):
+    bag = _write(tmp_path / 'bag', load_scenario('van_8ms'))
+    code, _, err = _replay(bag, '--imu-topic', '/vehicle/nothing/imu')
+    assert code == 2 and '/vehicle/nothing/imu' in err
+    assert len(err.strip().splitlines()) == 1, err
+
+
+def test_a_backward_crossing_gives_the_fe_shapes_in_bridge_chainage(tmp_path):
+    # the truck's drive mirrored (odometry x -> L - x, speed negated): on this symmetric
+    # simply supported span it is the truck driving from chainage L to 0, the rear wheel a
+    # wheelbase above the front one; the two-axle estimate (not the single-sensor
+    # fall-back) gives the FE shapes at the bridge's chainages and the unloaded frequencies
+    scenario = load_scenario('truck_8ms')
+    length = scenario.bridge.length_m
+    sensor = simulate_cli.load_sensor('ideal')
+    drive = simulate_cli.simulate_drive(scenario, sensor)
+    back = dataclasses.replace(drive, odom_x_m=length - drive.odom_x_m,
+                               odom_v_m_s=-drive.odom_v_m_s,
+                               truth_x_m=length - drive.truth_x_m,
+                               truth_v_m_s=-drive.truth_v_m_s)
+    bag = simulate_cli.write_drive(tmp_path / 'bag', back, scenario.to_yaml(), sensor)
+    code, out, err = _replay(bag, '--json', tmp_path / 'r.json')
+    assert code == 0, err
+    doc = json.loads((tmp_path / 'r.json').read_text())
+    assert doc['passage']['direction'] == 'reverse'
+    assert NOTE in out and not any('single-sensor' in w for w in doc['warnings'])
+    fe = fe_reference(scenario, 3)
+    assert [m['mode'] for m in doc['modes']] == [1, 2, 3]
+    for m in doc['modes']:
+        x = np.asarray(m['positions_m'])
+        assert x[0] == 0.0 and x[-1] == pytest.approx(length)
+        truth = fe.shapes_at(x)[m['mode'] - 1]
+        assert paper_mac(np.asarray(m['shape']), truth) >= 0.99, m['mode']
+        assert abs(m['unloaded_frequency_hz'] / fe.frequency_hz(m['mode']) - 1.0) < 0.01
+
+
+def test_a_class_a_road_needs_no_option_and_no_fe_input(tmp_path):
+    # the truck on its ISO class A road, replayed with no option: the main stream chosen,
+    # the frequencies found with no bands on the road-cancelled residual (the road found
+    # in the data), the fit on the wheels' residual; the issue's class A worst-road MAC
+    # targets and the unloaded frequencies within 1 % of the FE ones
+    scenario = load_scenario('truck_rough_a')
+    bag = _write(tmp_path / 'bag', scenario)
+    code, out, err = _replay(bag, '--json', tmp_path / 'r.json')
+    assert code == 0, err
+    doc = json.loads((tmp_path / 'r.json').read_text())
+    assert NOTE in out
+    assert any('road-cancelled residual' in w and 'automatic frequencies' in w
+               for w in doc['warnings']), doc['warnings']
+    fe = fe_reference(scenario, 3)
+    assert [m['mode'] for m in doc['modes']] == [1, 2, 3]
+    for m, worst in zip(doc['modes'], (0.95, 0.9, 0.8)):
+        truth = fe.shapes_at(np.asarray(m['positions_m']))[m['mode'] - 1]
+        assert paper_mac(np.asarray(m['shape']), truth) >= worst, m['mode']
+        assert abs(m['unloaded_frequency_hz'] / fe.frequency_hz(m['mode']) - 1.0) < 0.01

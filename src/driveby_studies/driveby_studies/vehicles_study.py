@@ -3,10 +3,10 @@ Two-axle test vehicles: what the estimator reaches per target case, beside the p
 
 Cases (the paper's bridge, FE reference at 21 nodes, paper's Eq. 39, ideal sensors, one
 passage per road): the 12 t truck and the 2.3 t van on a smooth road at 2 and 8 m/s, the
-van on ISO class A at 4 m/s and the truck on class A at 2 m/s (several roads, one seed
-each), and on class B at 2 m/s (one passage per road, and ``model_combined``: groups of
+van on ISO class A and B at 4 m/s and the truck on class A and B at 2 m/s (several roads,
+one seed each), and the truck on class B at 2 m/s with ``model_combined``: groups of
 10 passages, each over its own road draw, fitted together by
-:func:`modeshape_estimator.vehicles.multipass.combine_two_axle`; ``--roads`` groups).
+:func:`modeshape_estimator.vehicles.multipass.combine_two_axle` (``--roads`` groups).
 Methods: ``paper`` is :func:`modeshape_estimator.pipeline.paper_pipeline` on the
 single body sensor above the front axle (as a user gets it); the others are
 :func:`modeshape_estimator.vehicles.estimate_two_axle` with that shape method on the wheels'
@@ -15,7 +15,10 @@ front minus rear wheel, the road cancelled, frequencies identified on that resid
 ``model``: the model-based fit, the bridge's modes driven by the measured wheel forces,
 fitted to both wheels at once, :mod:`modeshape_estimator.vehicles.model_fit`; on a rough
 road the loaded frequencies come from the front-minus-rear residual and the fit reads the
-front wheel minus the rear one at the same chainage, the road cancelled). The table gives
+front wheel minus the rear one at the same chainage, the road cancelled); ``model_auto``:
+the same fit with no FE input, its start frequencies found with no search bands and the
+road's presence read from the data (:mod:`modeshape_estimator.vehicles.identify`; its
+shifts are still reported against the FE frequencies). The table gives
 per case, method and mode the median and the worst MAC, the identified loaded (coupled)
 frequency's shift from the FE one (the heavy-vehicle effect, ``shift_pct``) and, for
 ``model``, the unloaded frequency's (``unloaded_pct``, the median; ``unloaded_worst_pct``,
@@ -50,6 +53,7 @@ CASES = (('truck 2 m/s smooth', 'truck', False), ('truck 8 m/s smooth', 'truck_8
          ('van 2 m/s smooth', 'van', False), ('van 8 m/s smooth', 'van_8ms', False),
          ('van 4 m/s class A', 'van_rough_a_4ms', True),
          ('truck 2 m/s class A', 'truck_rough_a', True),
+         ('van 4 m/s class B', 'van_rough_b_4ms', True),
          ('truck 2 m/s class B', 'truck_rough_b', True))
 
 #: (label, scenario, passages per group) of the many-passage cases: each group combines
@@ -59,7 +63,7 @@ COMBINED_CASES = (('truck 2 m/s class B, 10 passages combined', 'truck_rough_b',
 POSITIONS = np.linspace(0.0, 30.0, 21)
 
 #: Default methods of the study
-METHODS = ('paper', 'contact', 'residual_ls', 'model')
+METHODS = ('paper', 'contact', 'residual_ls', 'model', 'model_auto')
 
 
 def _paper(sim, freqs):
@@ -78,6 +82,11 @@ def _one_run(sim, methods, freqs, ref, rough):
         try:
             if method == 'paper':
                 shapes, f = _paper(sim, freqs)
+            elif method == 'model_auto':
+                est = estimate_two_axle(streams_from_simulation(sim), sim.scenario.vehicle,
+                                        positions_m=POSITIONS, method='model')
+                shapes, f = list(est.shapes.shapes), list(est.frequencies_hz)
+                unloaded = list(est.unloaded_frequencies_hz)
             else:
                 est = estimate_two_axle(streams_from_simulation(sim), sim.scenario.vehicle,
                                         frequencies_hz=freqs, positions_m=POSITIONS,

@@ -15,10 +15,15 @@ single-sensor result by the model-based estimate of :func:`~.two_axle.estimate_t
   does for the main stream), then gravity (the scenario's, 9.81 m/s^2 without one) is
   subtracted;
 * chainage: the odometry's, interpolated by the passage, is the front wheel's; the rear
-  wheel is a wheelbase behind it.
+  wheel is a wheelbase behind it. A reverse crossing (chainage falling) is estimated in its
+  travel chainage ``L - x`` and its shapes are reported in bridge chainage, each mode's sign
+  that of the forward estimate (positive on ``sin(n pi x / L)``).
 
-The fit starts from the paper's pipeline run on the front wheel's contact acceleration
-(:func:`start_result`: the coupled frequencies, mode numbers, grid and reference shapes).
+The fit starts from the paper's pipeline run on a wheel's contact acceleration
+(:func:`start_result`: the coupled frequencies, mode numbers, grid and reference shapes),
+its frequencies found with no search bands unless the configuration gives them
+(:func:`~.identify.auto_frequencies`: the vehicle's own modes kept out, the road cancelled
+when the data show one).
 Each mode's ``frequency_hz`` is then the loaded frequency (what the contact signal's
 spectrum shows), ``unloaded_frequency_hz`` the fitted bridge alone, ``shape`` the fitted
 shape, ``envelope`` its ``|psi|`` (kg^-1/2), ``band_hz`` the fitted band, MACs against the
@@ -37,6 +42,7 @@ import numpy as np
 
 from driveby_common.bag.topics import accelerometer_topic
 
+from ..identification import merge_distance_hz
 from ..passage import Passage
 from ..passage.checks import saturated_run, vertical_from_gravity
 from ..errors import EstimatorError, PassageError
@@ -46,6 +52,7 @@ from ..pipeline import BASELINE_METHOD, estimate
 from ..result import EstimationResult
 from .bumps import lowest_mode_hz, without_bumps
 from .contact import as_two_axle
+from .identify import auto_frequencies, road_cancelled
 from .timing import INFORMATIVE_RESIDUAL, timing_offset
 from .two_axle import contact_passage, estimate_two_axle, WheelStreams
 
@@ -136,12 +143,17 @@ def _vertical_on(stream: Any, t_ns: np.ndarray, delay_ns: int, g: float,
 def wheel_streams(passage: Passage, streams: Mapping[str, Any], setup: TwoAxleSetup, *,
                   imu_delay_s: float = 0.0, max_gap_s: float = 0.5) -> WheelStreams:
     """
-    Return the :class:`WheelStreams` of one forward passage (module notes).
+    Return the :class:`WheelStreams` of one passage (module notes), in travel chainage.
+
+    A reverse crossing (chainage falling) is given in the travel chainage ``L - x``, so
+    that both wheels run from 0 to ``L`` and the rear wheel trails the front one by the
+    wheelbase either way; its shapes are mapped back to bridge chainage by
+    :func:`model_result`.
 
     Parameters
     ----------
     passage : Passage
-        A complete forward crossing cut from the main stream and the odometry.
+        A complete crossing cut from the main stream and the odometry.
     streams : mapping of str to ImuStream
         The record's ``imu_streams`` (every topic of ``setup`` present).
     setup : TwoAxleSetup
@@ -179,6 +191,8 @@ def wheel_streams(passage: Passage, streams: Mapping[str, Any], setup: TwoAxleSe
             axle[s.axle] = acc
     v = as_two_axle(setup.vehicle)
     front = np.asarray(passage.chainage_m, dtype=np.float64)
+    if passage.direction == Direction.REVERSE:
+        front = float(passage.bridge_length_m) - front
     wheelbase = v.axles[0].position_m - v.axles[1].position_m
     return WheelStreams(float(passage.fs_hz),
                         np.stack(body, axis=1) if body else np.zeros((n, 0)), tuple(pos),
@@ -257,7 +271,8 @@ def record_timing(est: Any, streams: WheelStreams, vehicle: Any, positions_m: An
 
 
 def model_result(baseline: EstimationResult, streams: WheelStreams, setup: TwoAxleSetup,
-                 *, frequencies_hz: Optional[Sequence[float]] = None) -> EstimationResult:
+                 *, frequencies_hz: Optional[Sequence[float]] = None,
+                 identify: str = 'front') -> EstimationResult:
     """
     Replace the modes of a single-sensor result by the two-axle model-based estimate.
 
@@ -272,6 +287,10 @@ def model_result(baseline: EstimationResult, streams: WheelStreams, setup: TwoAx
         The vehicle and its accelerometers.
     frequencies_hz : sequence of float, optional
         Coarse frequencies, Hz, one per mode of ``baseline`` (default: its frequencies).
+    identify : {'front', 'auto'}
+        How the fit's loaded frequencies are found (:func:`~.two_axle.estimate_two_axle`):
+        in search bands around ``frequencies_hz`` on the front wheel's contact signal, or
+        with no bands (then the road, when the data show one, is cancelled in the fit).
 
     Returns
     -------
@@ -289,14 +308,22 @@ def model_result(baseline: EstimationResult, streams: WheelStreams, setup: TwoAx
     given = (frequencies_hz if frequencies_hz is not None
              else [m.frequency_hz for m in baseline.modes])
     pos = np.asarray(baseline.modes[0].positions_m, dtype=np.float64)
-    est = estimate_two_axle(streams, setup.vehicle, frequencies_hz=given, positions_m=pos,
-                            method='model', gravity_m_s2=setup.gravity_m_s2)
-    timing = record_timing(est, streams, setup.vehicle, pos, gravity_m_s2=setup.gravity_m_s2)
+    length = float(streams.bridge_length_m)
+    reverse = baseline.passage.direction == Direction.REVERSE
+    fit_pos = length - pos if reverse else pos
+    est = estimate_two_axle(streams, setup.vehicle, frequencies_hz=given,
+                            positions_m=fit_pos, method='model',
+                            gravity_m_s2=setup.gravity_m_s2, identify=identify)
+    road = est.identification is not None and est.identification.source == 'residual'
+    timing = record_timing(est, streams, setup.vehicle, fit_pos,
+                           gravity_m_s2=setup.gravity_m_s2, cancel_road=road)
     clipped = saturated_streams(streams)
     modes = []
     for k, m in enumerate(baseline.modes):
         fit = est.fits[k]
         shape = np.asarray(est.shapes.shapes[k], dtype=np.float64)
+        if reverse and np.sum(shape * np.sin(m.mode * np.pi * pos / length)) < 0.0:
+            shape = -shape          # the sign of the forward estimate, in bridge chainage
         trust = _fit_trust(fit, timing, clipped)
         upd = dict(frequency_hz=float(fit.loaded_frequency_hz),
                    unloaded_frequency_hz=float(fit.frequency_hz),
@@ -323,10 +350,16 @@ def _noted(result: EstimationResult, note: str) -> EstimationResult:
 def start_result(passage: Passage, streams: WheelStreams, setup: TwoAxleSetup, config: Any,
                  reference: Any) -> EstimationResult:
     """
-    Return the paper's pipeline on the passage with the front wheel's contact acceleration.
+    Return the paper's pipeline on the passage with a wheel's contact signal.
 
     The vehicle's own modes removed (:func:`~.two_axle.contact_passage`), the pipeline finds
-    the coupled bridge frequencies that start the model fit. Only its frequencies, the
+    the coupled bridge frequencies that start the model fit. Without ``search_bands_hz`` in
+    ``config`` they are found with no bands (:func:`~.identify.auto_frequencies`: the
+    vehicle's modes from its model kept out, the road's presence read from the data, up to
+    ``config.modes`` of them), and the pipeline runs on the signal they were found on (the
+    front wheel's contact signal, or the front-minus-rear residual on a road) inside one
+    lobe of each (``merge_distance_hz``); with bands, on the front wheel's contact signal in
+    those. Road pulses (joints) are cut first (:mod:`.bumps`). Only its frequencies, the
     passage's summary, the grid and the reference shapes are kept, so the steps that
     concern its own shapes are off (``support_check``, ``amplitude_steps``: on the short
     margins of a crossing the support check rejects true bridge peaks of a contact signal).
@@ -355,17 +388,32 @@ def start_result(passage: Passage, streams: WheelStreams, setup: TwoAxleSetup, c
     Raises
     ------
     EstimatorError
-        As :func:`~modeshape_estimator.pipeline.estimate`.
+        As :func:`~modeshape_estimator.pipeline.estimate`, or
+        :class:`~modeshape_estimator.errors.IdentificationError` if no bridge peak is found.
 
     """
-    _, u, _ = without_bumps(*contact_passage(streams, setup.vehicle, 0.4 * streams.fs_hz),
-                            setup.vehicle, 0.4 * streams.fs_hz)
+    lp = 0.4 * streams.fs_hz
+    wheels, u, _ = without_bumps(*contact_passage(streams, setup.vehicle, lp), setup.vehicle,
+                                 lp)
     cfg = dataclasses.replace(config, support_check=False, amplitude_steps=False,
                               method=BASELINE_METHOD, vehicle_frequency_hz=(
                                   config.vehicle_frequency_hz or lowest_mode_hz(setup.vehicle)))
-    result = estimate(dataclasses.replace(passage, accel_m_s2=u[:, 0]), cfg, reference)
-    marked = tuple(f'start frequencies (paper pipeline on the front wheel\'s contact '
-                   f'signal): {w}' for w in result.warnings)
+    signal, where = u[:, 0], 'the front wheel\'s contact signal'
+    notes = ()
+    if config.search_bands is None:
+        auto = auto_frequencies(u, wheels, setup.vehicle, config.modes,
+                                max_hz=config.max_frequency_hz or None)
+        duration = (wheels.exit_index - wheels.entry_index) / wheels.fs_hz
+        merge = merge_distance_hz(auto.frequencies_hz.size, wheels.bridge_length_m / duration,
+                                  wheels.bridge_length_m, 1.0 / duration)
+        cfg = dataclasses.replace(cfg, modes=auto.frequencies_hz.size, search_bands_hz=tuple(
+            x for f in auto.frequencies_hz for x in (f - merge, f + merge)))
+        if auto.source == 'residual':
+            signal, where = road_cancelled(u, wheels), 'the road-cancelled residual'
+        notes = auto.warnings
+    result = estimate(dataclasses.replace(passage, accel_m_s2=signal), cfg, reference)
+    marked = tuple(f'start frequencies (paper pipeline on {where}): {w}'
+                   for w in notes + tuple(result.warnings))
     return dataclasses.replace(result, warnings=marked)
 
 
@@ -390,9 +438,10 @@ def passage_estimate(passage: Passage, streams: Mapping[str, Any], setup: TwoAxl
     Returns
     -------
     EstimationResult
-        :func:`model_result` of :func:`start_result`; the single-sensor estimate
+        :func:`model_result` of :func:`start_result` (either direction, shapes in bridge
+        chainage); the single-sensor estimate
         (:func:`~modeshape_estimator.pipeline.estimate`) with a warning when topics are
-        missing, the crossing runs backwards or the two-axle estimate fails.
+        missing or the two-axle estimate fails.
 
     Raises
     ------
@@ -407,12 +456,10 @@ def passage_estimate(passage: Passage, streams: Mapping[str, Any], setup: TwoAxl
     if missing:
         return single(f'two-axle vehicle without the accelerometer topic(s) '
                       f'{", ".join(missing)} in the bag')
-    if passage.direction != Direction.FORWARD:
-        return single(f'two-axle estimate needs a forward crossing (this one is '
-                      f'{passage.direction})')
     try:
         ws = wheel_streams(passage, streams, setup, imu_delay_s=config.passage.imu_delay_s,
                            max_gap_s=config.passage.max_gap_s)
-        return model_result(start_result(passage, ws, setup, config, reference), ws, setup)
+        return model_result(start_result(passage, ws, setup, config, reference), ws, setup,
+                            identify='front' if config.search_bands else 'auto')
     except EstimatorError as exc:
         return single(f'two-axle estimate failed ({exc})')

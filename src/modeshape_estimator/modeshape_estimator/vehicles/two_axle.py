@@ -7,8 +7,10 @@ chainages and the vehicle model, and
 1. reconstructs the contact-point acceleration under each wheel (road plus bridge,
    :func:`~.contact.wheel_contact_acceleration`, the vehicle's own dynamics removed) and
    cuts road pulses out of it (expansion joints, :mod:`.bumps`);
-2. identifies the coupled bridge frequencies with the paper's pipeline run on the front
-   wheel's contact signal, or on the residual of step 3 on a rough road (search bands
+2. identifies the coupled bridge frequencies: with no given frequencies (or
+   ``identify='auto'``) automatically, the vehicle's own modes kept out
+   (:func:`~.identify.auto_frequencies`); otherwise with the paper's pipeline run on the
+   front wheel's contact signal, or on the residual of step 3 on a rough road (search bands
    around the given coarse frequencies, e.g. the FE model's). A heavy vehicle whose own
    modes lie below a bridge mode raises it (the coupled modes repel): +4.7 % for mode 1
    under the 12 t truck on the paper's bridge; the shift from the given frequencies is
@@ -35,7 +37,7 @@ from typing import Any, NamedTuple, Optional, Sequence
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..errors import ConfigError
+from ..errors import ConfigError, IdentificationError
 from .. import identification as ident
 from ..passage import Passage
 from ..pipeline import estimate_shapes, PAPER_FALLBACK_BAND, paper_pipeline
@@ -43,6 +45,7 @@ from ..shapes import ModeShapes, passage_from_arrays, VehicleParams
 from ..shapes.contact import band_limit_hz
 from ..shapes.residual import residual_signal
 from .bumps import without_bumps
+from .identify import auto_frequencies
 from .contact import (as_two_axle, body_point_acceleration, wheel_contact_acceleration,
                       wheel_forces_n)
 from .model_fit import fit_modes, shape_at, WheelRecord
@@ -101,6 +104,7 @@ class TwoAxleEstimate(NamedTuple):
     unloaded_frequencies_hz: Optional[np.ndarray] = None   # method 'model': the bridge alone
     fits: tuple = ()                    # method 'model': one model_fit.ModeFit per mode
     transients: tuple = ()              # notes on the road pulses cut (:mod:`.bumps`)
+    identification: Any = None          # identify 'auto': the identify.AutoFrequencies
 
 
 def streams_from_simulation(sim: Any, *, axle_sensors: bool = True) -> WheelStreams:
@@ -173,13 +177,11 @@ def contact_passage(streams: WheelStreams, vehicle: Any, lowpass_hz: float) -> t
 
 
 def estimate_two_axle(streams: WheelStreams, vehicle: Any, *,
-                      frequencies_hz: Sequence[float],
-                      positions_m: Optional[ArrayLike] = None,
-                      method: str = 'residual_ls',
-                      identify: Optional[str] = 'front',
-                      search: float = 0.1,
+                      frequencies_hz: Optional[Sequence[float]] = None, n_modes: int = 3,
+                      positions_m: Optional[ArrayLike] = None, method: str = 'residual_ls',
+                      identify: Optional[str] = 'front', search: float = 0.1,
                       gravity_m_s2: float = 9.81,
-                      cancel_road: bool = False) -> TwoAxleEstimate:
+                      cancel_road: Optional[bool] = None) -> TwoAxleEstimate:
     """
     Estimate the bridge's mode shapes from a two-axle vehicle's accelerometers (module notes).
 
@@ -189,8 +191,11 @@ def estimate_two_axle(streams: WheelStreams, vehicle: Any, *,
         The accelerometers and the wheels' chainages (:func:`streams_from_simulation`).
     vehicle : TwoAxleParams, mapping or TwoAxleVehicle-like
         The vehicle model (the scenario's ``vehicle:`` block).
-    frequencies_hz : sequence of float
-        Coarse bridge frequencies, Hz, one per mode, ascending (e.g. the FE model's).
+    frequencies_hz : sequence of float, optional
+        Coarse bridge frequencies, Hz, one per mode, ascending (e.g. the FE model's); None:
+        ``n_modes`` found with ``identify='auto'``.
+    n_modes : int
+        Number of modes found without ``frequencies_hz``.
     positions_m : array_like, optional
         Chainages of the shape samples, m (default 21 nodes from 0 to L).
     method : str
@@ -198,18 +203,18 @@ def estimate_two_axle(streams: WheelStreams, vehicle: Any, *,
         ``model`` fits the bridge model to both wheels (module notes; its shapes'
         ``amplitudes`` are ``|psi|``, kg^-1/2, and ``frequencies_hz`` the unloaded ones), the
         others the front wheel's contact signal.
-    identify : {'front', 'residual'} or None
-        Identify the coupled frequencies first, on the front wheel's contact signal or on
-        the residual of the two wheels (road cancelled); None: use ``frequencies_hz``
-        (for ``model``: as the loaded frequencies that start the fit).
+    identify : {'front', 'residual', 'auto'} or None
+        Identify the coupled frequencies in bands around ``frequencies_hz`` on the front
+        wheel's contact signal or the wheels' residual (road cancelled); 'auto' with no bands
+        (:func:`~.identify.auto_frequencies`); None: ``frequencies_hz`` start the fit.
     search : float
-        ``method='model'``: relative half-width of the unloaded frequency's search around
-        the loaded one (:func:`~.model_fit.fit_modes`).
+        ``method='model'``: relative half-width of the unloaded frequency's search
+        (:func:`~.model_fit.fit_modes`).
     gravity_m_s2 : float
         ``method='model'``: gravity for the static wheel loads, m/s^2.
-    cancel_road : bool
-        ``method='model'``: fit the front minus the rear wheel at the same chainage (a
-        rough road cancels; constant speed assumed).
+    cancel_road : bool, optional
+        ``method='model'``: fit the front minus the rear wheel at the same chainage (a rough
+        road cancels; constant speed); None: if 'auto' found a road.
 
     Returns
     -------
@@ -220,38 +225,61 @@ def estimate_two_axle(streams: WheelStreams, vehicle: Any, *,
     ConfigError
         For a bad vehicle, streams, method or frequencies.
     EstimatorError
-        If the record does not hold the crossing.
+        If the record does not hold the crossing (IdentificationError: no peaks for 'auto').
 
     """
+    if method not in METHODS or identify not in ('front', 'residual', 'auto', None):
+        msg = (f'method={method!r} / identify={identify!r} is not one of '
+               f'{", ".join(METHODS)} / front, residual, auto, None for a two-axle vehicle')
+        raise ConfigError(msg)
+    auto = None
+    if frequencies_hz is None or identify == 'auto':
+        identify = 'auto'
+        auto, frequencies_hz = _auto_start(streams, vehicle, frequencies_hz, n_modes)
     given = np.array([float(f) for f in frequencies_hz])
     if given.size == 0 or not np.all(given > 0):
         msg = f'frequencies_hz={frequencies_hz!r} must hold positive values'
         raise ConfigError(msg)
-    if method not in METHODS:
-        msg = f'method={method!r} is not one of {", ".join(METHODS)} for a two-axle vehicle'
-        raise ConfigError(msg)
-    length = float(streams.bridge_length_m)
-    pos = (np.linspace(0.0, length, 21) if positions_m is None
+    pos = (np.linspace(0.0, float(streams.bridge_length_m), 21) if positions_m is None
            else np.asarray(positions_m, dtype=np.float64))
-    lp = band_limit_hz(streams.fs_hz, given)
+    freqs = auto.frequencies_hz if identify == 'auto' else given
+    lp = band_limit_hz(streams.fs_hz, np.r_[given, freqs])
     passage, u, cut = without_bumps(*contact_passage(streams, vehicle, lp), vehicle, lp)
-    freqs = given
-    if identify not in ('front', 'residual', None):
-        msg = f"identify={identify!r} is not one of 'front', 'residual', None"
-        raise ConfigError(msg)
-    if identify is not None and method == 'model':
-        freqs = loaded_frequencies(u[:, 0] if identify == 'front' else
-                                   _residual(u, passage), passage, given)
+    if identify == 'auto':
+        cancel_road = auto.source == 'residual' if cancel_road is None else cancel_road
     elif identify is not None:
-        sig = u[:, 0] if identify == 'front' else _residual(u, passage)
-        res = paper_pipeline(passage, given, pos, accel_m_s2=sig, auto=False, max_hz=lp)[0]
-        if len(res.modes) == given.size:
-            freqs = np.array([m.frequency_hz for m in res.modes])
+        freqs = _banded_frequencies(u, passage, given, pos, lp, identify, method)
     if method == 'model':
-        return _model_estimate(streams, vehicle, u, freqs, given, pos, cut, search=search,
-                               gravity_m_s2=gravity_m_s2, cancel_road=cancel_road)
-    ms = estimate_shapes(method, passage, PASS_THROUGH, freqs, pos)
-    return TwoAxleEstimate(ms, freqs, given, freqs / given - 1.0, u, transients=cut)
+        est = _model_estimate(streams, vehicle, u, freqs, given, pos, cut, search=search,
+                              gravity_m_s2=gravity_m_s2, cancel_road=bool(cancel_road))
+    else:
+        est = TwoAxleEstimate(estimate_shapes(method, passage, PASS_THROUGH, freqs, pos),
+                              freqs, given, freqs / given - 1.0, u, transients=cut)
+    return est._replace(identification=auto)
+
+
+def _auto_start(streams, vehicle, frequencies_hz, n_modes):
+    """Return (AutoFrequencies, the given frequencies or those found) of ``identify='auto'``."""
+    lp = 0.4 * streams.fs_hz
+    passage, u, _ = without_bumps(*contact_passage(streams, vehicle, lp), vehicle, lp)
+    n = n_modes if frequencies_hz is None else len(frequencies_hz)
+    auto = auto_frequencies(u, passage, vehicle, n)
+    if auto.frequencies_hz.size != n:
+        msg = (f'found {auto.frequencies_hz.size} of {n} modes automatically '
+               f'({list(np.round(auto.frequencies_hz, 4))} Hz)')
+        raise IdentificationError(msg)
+    return auto, auto.frequencies_hz if frequencies_hz is None else frequencies_hz
+
+
+def _banded_frequencies(u, passage, given, pos, lp, identify, method):
+    """Coupled frequencies in search bands around ``given`` ('front' or 'residual')."""
+    sig = u[:, 0] if identify == 'front' else _residual(u, passage)
+    if method == 'model':
+        return loaded_frequencies(sig, passage, given)
+    res = paper_pipeline(passage, given, pos, accel_m_s2=sig, auto=False, max_hz=lp)[0]
+    if len(res.modes) == given.size:
+        return np.array([m.frequency_hz for m in res.modes])
+    return given
 
 
 def _residual(u, passage):
