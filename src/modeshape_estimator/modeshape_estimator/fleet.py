@@ -25,7 +25,6 @@ outcome held there, the passage's position in it and a small summary), and
 that only small partial results, never the samples, come back to the client.
 """
 import dataclasses
-from pathlib import Path
 from typing import Any, List, NamedTuple, Optional, Sequence, Tuple
 
 from driveby_common import drive_bag
@@ -201,14 +200,8 @@ def read_yaml(option: str, path: Any) -> Any:
         If the file cannot be read or is not YAML.
 
     """
-    try:
-        return yaml.safe_load(Path(path).read_text())
-    except OSError as exc:
-        msg = f'{option} {path}: {exc.strerror or exc}'
-        raise ReplayError(msg) from None
-    except yaml.YAMLError as exc:
-        msg = f'{option} {path}: YAML does not parse ({str(exc).splitlines()[0]})'
-        raise ReplayError(msg) from None
+    from .vehicles.vehicle_file import read_yaml_file
+    return read_yaml_file(f'{option} {path}', path, ReplayError)
 
 
 def _vehicle_file(name):

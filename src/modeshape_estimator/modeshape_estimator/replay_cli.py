@@ -154,17 +154,22 @@ def combine(passages, config, reference, stdout):
         return _combine_two_axle(two, len(passages) - len(two), config, reference, stdout)
     mp_config = MultiPassConfig(modes=config.modes, grid_points=config.grid_points)
     result = combine_passages(passages, mp_config, reference)
-    head = (f'{"mode":>4}  {"frequency_hz":>12}  {"MAC":>7}  {"paper_Eq39":>10}  '
-            f'{"passages":>8}')
-    print(head, file=stdout)
-    print('-' * len(head), file=stdout)
-    for m in result.modes:
-        print(f'{m.mode:>4}  {m.frequency_hz:>12.4f}  {_fmt(m.mac, "7.4f"):>7}  '
-              f'{_fmt(m.paper_mac, "10.4f"):>10}  {m.n_passages:>8}', file=stdout)
+    _print_table(stdout, f'{"mode":>4}  {"frequency_hz":>12}  {"MAC":>7}  {"paper_Eq39":>10}  '
+                 f'{"passages":>8}',
+                 [f'{m.mode:>4}  {m.frequency_hz:>12.4f}  {_fmt(m.mac, "7.4f"):>7}  '
+                  f'{_fmt(m.paper_mac, "10.4f"):>10}  {m.n_passages:>8}' for m in result.modes])
     print(f'combined {result.n_passages} passage(s)', file=stdout)
     for w in result.warnings:
         print(f'combined: {w}', file=stdout)
     return result
+
+
+def _print_table(stdout, head, lines):
+    """Print a header, a rule and the lines."""
+    print(head, file=stdout)
+    print('-' * len(head), file=stdout)
+    for line in lines:
+        print(line, file=stdout)
 
 
 def _kind(p):
@@ -187,14 +192,11 @@ def _combine_two_axle(passages, skipped, config, reference, stdout):
         result = dataclasses.replace(result, warnings=result.warnings + (
             f'{skipped} passage(s) without every accelerometer of the two-axle vehicle '
             f'left out',))
-    head = (f'{"mode":>4}  {"unloaded_hz":>12}  {"loaded_hz":>10}  {"MAC":>7}  '
-            f'{"paper_Eq39":>10}  {"passages":>8}')
-    print(head, file=stdout)
-    print('-' * len(head), file=stdout)
-    for m in result.modes:
-        print(f'{m.mode:>4}  {m.frequency_hz:>12.4f}  {m.loaded_frequency_hz:>10.4f}  '
-              f'{_fmt(m.mac, "7.4f"):>7}  {_fmt(m.paper_mac, "10.4f"):>10}  '
-              f'{m.n_passages:>8}', file=stdout)
+    _print_table(stdout, f'{"mode":>4}  {"unloaded_hz":>12}  {"loaded_hz":>10}  {"MAC":>7}  '
+                 f'{"paper_Eq39":>10}  {"passages":>8}',
+                 [f'{m.mode:>4}  {m.frequency_hz:>12.4f}  {m.loaded_frequency_hz:>10.4f}  '
+                  f'{_fmt(m.mac, "7.4f"):>7}  {_fmt(m.paper_mac, "10.4f"):>10}  '
+                  f'{m.n_passages:>8}' for m in result.modes])
     print(f'combined {result.n_passages} two-axle passage(s) ({result.mirrored} in reverse): '
           f'one bridge model fitted to all (vehicles.multipass)', file=stdout)
     for w in result.warnings:

@@ -36,7 +36,7 @@ import numpy as np
 from scipy import fft, linalg
 
 from ..transients import cut_pulses
-from .contact import _lowpass_gain, as_two_axle
+from .contact import _lowpass_gain, rigid_ground_matrices
 
 __all__ = ['SETTLE_LEVEL', 'WheelBumps', 'cut_wheel_bumps', 'lowest_mode_hz',
            'settling_samples', 'without_bumps']
@@ -61,14 +61,7 @@ def lowest_mode_hz(vehicle: Any) -> float:
     suspension ``k_s`` between ``z + a_i theta`` and ``y_i``, tyre ``k_t`` from ``y_i`` to
     the ground (dampers left out).
     """
-    v = as_two_axle(vehicle)
-    mass = np.diag([v.body_mass_kg, v.pitch_inertia_kg_m2] + [a.mass_kg for a in v.axles])
-    stiff = np.zeros((4, 4))
-    for i, a in enumerate(v.axles):
-        link = np.zeros(4)
-        link[[0, 1, 2 + i]] = 1.0, a.position_m, -1.0       # suspension stretch
-        stiff += a.suspension_stiffness_n_m * np.outer(link, link)
-        stiff[2 + i, 2 + i] += a.tyre_stiffness_n_m
+    mass, _, stiff = rigid_ground_matrices(vehicle)
     w2 = linalg.eigh(stiff, mass, eigvals_only=True)
     return float(np.sqrt(max(w2[0], 0.0)) / (2.0 * np.pi))
 

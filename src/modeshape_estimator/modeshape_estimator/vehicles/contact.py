@@ -38,7 +38,8 @@ from scipy import fft
 from ..errors import ConfigError
 
 __all__ = ['AxleParams', 'TwoAxleParams', 'as_two_axle', 'body_point_acceleration',
-           'static_wheel_loads_n', 'wheel_contact_acceleration', 'wheel_forces_n']
+           'rigid_ground_matrices', 'static_wheel_loads_n', 'wheel_contact_acceleration',
+           'wheel_forces_n']
 
 
 class AxleParams(NamedTuple):
@@ -119,6 +120,30 @@ def as_two_axle(vehicle: Any) -> TwoAxleParams:
                f'dampings {damping} >= 0')
         raise ConfigError(msg)
     return v
+
+
+def rigid_ground_matrices(vehicle: Any) -> tuple:
+    """
+    Return the (M, C, K) of the vehicle on a rigid road (heave, pitch, front and rear axle).
+
+    Degrees of freedom body heave ``z``, pitch ``theta`` (nose up) and the axles ``y_i``;
+    suspension spring and damper between ``z + a_i theta`` and ``y_i``, tyre from ``y_i`` to
+    the ground.
+    """
+    v = as_two_axle(vehicle)
+    mass = np.diag([v.body_mass_kg, v.pitch_inertia_kg_m2] + [a.mass_kg for a in v.axles])
+
+    def matrix(susp, tyre):
+        out = np.zeros((4, 4))
+        for i, a in enumerate(v.axles):
+            link = np.zeros(4)
+            link[[0, 1, 2 + i]] = 1.0, a.position_m, -1.0       # suspension stretch
+            out += susp(a) * np.outer(link, link)
+            out[2 + i, 2 + i] += tyre(a)
+        return out
+    damp = matrix(lambda a: a.suspension_damping_n_s_m, lambda a: a.tyre_damping_n_s_m)
+    stiff = matrix(lambda a: a.suspension_stiffness_n_m, lambda a: a.tyre_stiffness_n_m)
+    return mass, damp, stiff
 
 
 def body_point_acceleration(body_accel_m_s2: ArrayLike, positions_m: Sequence[float],

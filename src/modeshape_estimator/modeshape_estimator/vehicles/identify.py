@@ -44,7 +44,7 @@ from .. import identification as ident
 from ..errors import ConfigError
 from ..passage import Passage
 from ..shapes.residual import residual_signal
-from .contact import as_two_axle
+from .contact import as_two_axle, rigid_ground_matrices
 
 __all__ = ['AutoFrequencies', 'auto_frequencies', 'H_FLOOR', 'residual_transfer',
            'road_cancelled', 'ROAD_RATIO', 'vehicle_bands', 'vehicle_modes', 'VehicleMode']
@@ -91,24 +91,7 @@ def vehicle_modes(vehicle: Any) -> tuple:
         ratio ``-Re lambda / |lambda|`` of each underdamped eigenvalue pair.
 
     """
-    v = as_two_axle(vehicle)
-    arm = np.array([a.position_m for a in v.axles])
-    mass = np.diag([v.body_mass_kg, v.pitch_inertia_kg_m2] + [a.mass_kg for a in v.axles])
-
-    def matrix(susp, tyre):
-        s, t = np.asarray(susp), np.asarray(tyre)
-        out = np.zeros((4, 4))
-        out[0, 0], out[0, 1], out[1, 1] = s.sum(), (s * arm).sum(), (s * arm ** 2).sum()
-        out[1, 0] = out[0, 1]
-        for i in range(2):
-            out[0, 2 + i] = out[2 + i, 0] = -s[i]
-            out[1, 2 + i] = out[2 + i, 1] = -s[i] * arm[i]
-            out[2 + i, 2 + i] = s[i] + t[i]
-        return out
-    stiff = matrix([a.suspension_stiffness_n_m for a in v.axles],
-                   [a.tyre_stiffness_n_m for a in v.axles])
-    damp = matrix([a.suspension_damping_n_s_m for a in v.axles],
-                  [a.tyre_damping_n_s_m for a in v.axles])
+    mass, damp, stiff = rigid_ground_matrices(vehicle)
     minv = np.linalg.inv(mass)
     state = np.block([[np.zeros((4, 4)), np.eye(4)], [-minv @ stiff, -minv @ damp]])
     lam = linalg.eigvals(state)

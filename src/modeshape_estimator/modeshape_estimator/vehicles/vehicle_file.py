@@ -24,7 +24,8 @@ class VehicleSpec(NamedTuple):
     gravity_m_s2: Optional[float]
 
 
-def _read(what: str, path: str, error_cls: Type[Exception]) -> Any:
+def read_yaml_file(what: str, path: Any, error_cls: Type[Exception]) -> Any:
+    """Return the parsed YAML file (None if empty); ``error_cls('WHAT: why')`` if it cannot."""
     try:
         return yaml.safe_load(Path(path).read_text())
     except OSError as exc:
@@ -75,7 +76,7 @@ def load_vehicle(spec: str, *, what: str, error_cls: Type[Exception],
             msg = f'{what}: {exc}'
             raise error_cls(msg) from None
         return VehicleSpec(scenario.vehicle, float(scenario.gravity_m_s2))
-    data = _read(what, spec, error_cls)
+    data = read_yaml_file(what, spec, error_cls)
     gravity = None
     if isinstance(data, dict) and isinstance(data.get('vehicle'), dict):
         gravity = data.get('gravity_m_s2')
