@@ -46,52 +46,37 @@ def g_rows(cols, gain_rev, tw_re, tw_im, r0, r1, u, uh):
     Radix-2 FFT of all columns at once (the innermost loop runs over the columns):
     decimation in frequency forward (output in bit-reversed order), the gain applied in
     that order (``gain_rev``, divided by the length), decimation in time back: no
-    permutation.
+    permutation. Two consecutive radix-2 stages run in one pass over the data
+    (:func:`_dif_pass`, :func:`_dit_pass`: the same operations, half the loads and
+    stores); only the rows ``r0:r1`` are kept.
     """
     n, m = cols.shape
     nfft = gain_rev.size
-    xr = np.zeros((nfft, m))
-    xi = np.zeros((nfft, m))
+    xr = np.empty((nfft, m))
+    xi = np.empty((nfft, m))
     for i in range(n):
         for c in range(m):
             xr[i, c] = cols[i, c].real
             xi[i, c] = cols[i, c].imag
+    xr[n:] = 0.0
+    xi[n:] = 0.0
     h = nfft // 2
-    while h >= 1:
-        for start in range(0, nfft, 2 * h):
-            for k in range(h):
-                i = start + k
-                j = i + h
-                wr, wi = tw_re[h + k], tw_im[h + k]
-                for c in range(m):
-                    ar, ai, br, bi = xr[i, c], xi[i, c], xr[j, c], xi[j, c]
-                    xr[i, c] = ar + br
-                    xi[i, c] = ai + bi
-                    dr, di = ar - br, ai - bi
-                    xr[j, c] = dr * wr - di * wi
-                    xi[j, c] = dr * wi + di * wr
-        h //= 2
+    while h >= 2:
+        _dif_pass(xr, xi, tw_re, tw_im, h)
+        h //= 4
+    if h == 1:
+        _dif_single(xr, xi, tw_re, tw_im, 1)
     for i in range(nfft):
         g = gain_rev[i]
         for c in range(m):
             xr[i, c] *= g
             xi[i, c] *= g
     h = 1
-    while h < nfft:
-        for start in range(0, nfft, 2 * h):
-            for k in range(h):
-                i = start + k
-                j = i + h
-                wr, wi = tw_re[h + k], tw_im[h + k]
-                for c in range(m):
-                    br = xr[j, c] * wr + xi[j, c] * wi
-                    bi = xi[j, c] * wr - xr[j, c] * wi
-                    ar, ai = xr[i, c], xi[i, c]
-                    xr[i, c] = ar + br
-                    xi[i, c] = ai + bi
-                    xr[j, c] = ar - br
-                    xi[j, c] = ai - bi
-        h *= 2
+    while 4 * h <= nfft:
+        _dit_pass(xr, xi, tw_re, tw_im, h)
+        h *= 4
+    if h < nfft:
+        _dit_single(xr, xi, tw_re, tw_im, h)
     out = np.empty((r1 - r0, m), dtype=np.complex128)
     for i in range(r0, r1):
         for c in range(m):
@@ -99,6 +84,124 @@ def g_rows(cols, gain_rev, tw_re, tw_im, r0, r1, u, uh):
     if u.shape[1] > 0:
         out = _project(out, u, uh)
     return out
+
+
+@_jit
+def _dif_single(xr, xi, tw_re, tw_im, h):
+    """One decimation-in-frequency stage of half-length ``h``, in place."""
+    nfft, m = xr.shape
+    for start in range(0, nfft, 2 * h):
+        for k in range(h):
+            i = start + k
+            j = i + h
+            wr, wi = tw_re[h + k], tw_im[h + k]
+            for c in range(m):
+                ar, ai, br, bi = xr[i, c], xi[i, c], xr[j, c], xi[j, c]
+                xr[i, c] = ar + br
+                xi[i, c] = ai + bi
+                dr, di = ar - br, ai - bi
+                xr[j, c] = dr * wr - di * wi
+                xi[j, c] = dr * wi + di * wr
+
+
+@_jit
+def _dif_pass(xr, xi, tw_re, tw_im, h):
+    """
+    The decimation-in-frequency stages of half-lengths ``h`` and ``h / 2`` in one pass.
+
+    The operations of :func:`_dif_single` for ``h`` then for ``h / 2``, on the four
+    elements they combine, held in registers in between.
+    """
+    nfft, m = xr.shape
+    q = h // 2
+    for start in range(0, nfft, 2 * h):
+        for k in range(q):
+            e0 = start + k
+            e1, e2, e3 = e0 + q, e0 + h, e0 + h + q
+            wr0, wi0 = tw_re[h + k], tw_im[h + k]
+            wr1, wi1 = tw_re[h + q + k], tw_im[h + q + k]
+            vr, vi = tw_re[q + k], tw_im[q + k]
+            for c in range(m):
+                # stage h: (e0, e2) and (e1, e3)
+                ar, ai, br, bi = xr[e0, c], xi[e0, c], xr[e2, c], xi[e2, c]
+                y0r, y0i = ar + br, ai + bi
+                dr, di = ar - br, ai - bi
+                y2r, y2i = dr * wr0 - di * wi0, dr * wi0 + di * wr0
+                ar, ai, br, bi = xr[e1, c], xi[e1, c], xr[e3, c], xi[e3, c]
+                y1r, y1i = ar + br, ai + bi
+                dr, di = ar - br, ai - bi
+                y3r, y3i = dr * wr1 - di * wi1, dr * wi1 + di * wr1
+                # stage h / 2: (e0, e1) and (e2, e3)
+                xr[e0, c] = y0r + y1r
+                xi[e0, c] = y0i + y1i
+                dr, di = y0r - y1r, y0i - y1i
+                xr[e1, c] = dr * vr - di * vi
+                xi[e1, c] = dr * vi + di * vr
+                xr[e2, c] = y2r + y3r
+                xi[e2, c] = y2i + y3i
+                dr, di = y2r - y3r, y2i - y3i
+                xr[e3, c] = dr * vr - di * vi
+                xi[e3, c] = dr * vi + di * vr
+
+
+@_jit
+def _dit_single(xr, xi, tw_re, tw_im, h):
+    """One decimation-in-time stage (inverse) of half-length ``h``, in place."""
+    nfft, m = xr.shape
+    for start in range(0, nfft, 2 * h):
+        for k in range(h):
+            i = start + k
+            j = i + h
+            wr, wi = tw_re[h + k], tw_im[h + k]
+            for c in range(m):
+                br = xr[j, c] * wr + xi[j, c] * wi
+                bi = xi[j, c] * wr - xr[j, c] * wi
+                ar, ai = xr[i, c], xi[i, c]
+                xr[i, c] = ar + br
+                xi[i, c] = ai + bi
+                xr[j, c] = ar - br
+                xi[j, c] = ai - bi
+
+
+@_jit
+def _dit_pass(xr, xi, tw_re, tw_im, h):
+    """
+    The decimation-in-time stages of half-lengths ``h`` and ``2 h`` in one pass.
+
+    The operations of :func:`_dit_single` for ``h`` then for ``2 h``, on the four elements
+    they combine, held in registers in between.
+    """
+    nfft, m = xr.shape
+    for start in range(0, nfft, 4 * h):
+        for k in range(h):
+            e0 = start + k
+            e1, e2, e3 = e0 + h, e0 + 2 * h, e0 + 3 * h
+            wr0, wi0 = tw_re[h + k], tw_im[h + k]
+            vr0, vi0 = tw_re[2 * h + k], tw_im[2 * h + k]
+            vr1, vi1 = tw_re[3 * h + k], tw_im[3 * h + k]
+            for c in range(m):
+                # stage h: (e0, e1) and (e2, e3)
+                ar, ai = xr[e0, c], xi[e0, c]
+                br = xr[e1, c] * wr0 + xi[e1, c] * wi0
+                bi = xi[e1, c] * wr0 - xr[e1, c] * wi0
+                y0r, y0i, y1r, y1i = ar + br, ai + bi, ar - br, ai - bi
+                ar, ai = xr[e2, c], xi[e2, c]
+                br = xr[e3, c] * wr0 + xi[e3, c] * wi0
+                bi = xi[e3, c] * wr0 - xr[e3, c] * wi0
+                y2r, y2i, y3r, y3i = ar + br, ai + bi, ar - br, ai - bi
+                # stage 2 h: (e0, e2) and (e1, e3)
+                br = y2r * vr0 + y2i * vi0
+                bi = y2i * vr0 - y2r * vi0
+                xr[e0, c] = y0r + br
+                xi[e0, c] = y0i + bi
+                xr[e2, c] = y0r - br
+                xi[e2, c] = y0i - bi
+                br = y3r * vr1 + y3i * vi1
+                bi = y3i * vr1 - y3r * vi1
+                xr[e1, c] = y1r + br
+                xi[e1, c] = y1i + bi
+                xr[e3, c] = y1r - br
+                xi[e3, c] = y1i - bi
 
 
 @_jit
