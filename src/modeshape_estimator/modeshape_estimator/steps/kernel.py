@@ -308,11 +308,59 @@ def _gram(base, x):
 
 
 @_jit
-def _deflate(jac, base, low):
-    """``jac`` with the span of ``base`` removed (``low``: Cholesky factor of its Gram)."""
-    t = _gram(base, jac)
-    _chol_apply(low, t)
-    return jac - base @ t
+def _forward(low, x):
+    """Solve ``low y = x`` in place (lower triangular ``low``, every column of ``x``)."""
+    m = low.shape[0]
+    for c in range(x.shape[1]):
+        for i in range(m):
+            z = x[i, c]
+            for k in range(i):
+                z -= low[i, k] * x[k, c]
+            x[i, c] = z / low[i, i]
+
+
+@_jit
+def _normal(raw, r, u, uh, base, low):
+    """
+    Normal equations of the projected Jacobian from its unprojected columns ``raw``.
+
+    ``J = P raw`` with ``P`` the projector off the kink basis ``u`` and the step columns
+    ``base`` (orthogonal to ``u``; ``low`` the Cholesky factor of their Gram matrix):
+    ``Re(J^H J) = Re(raw^H raw) - |u^H raw|^2 - |low^-1 base^H raw|^2`` and, the residual
+    ``r`` being orthogonal to both, ``Re(J^H r) = Re(raw^H r)``. No projected copy of the
+    Jacobian is formed. Returns (J^T J, J^T r, low^-1 base^H raw): the last projects a later
+    residual (:func:`_jtr`).
+    """
+    m_r, npar = raw.shape
+    js = np.empty((npar, 2 * m_r))
+    rs = np.empty(2 * m_r)
+    for i in range(m_r):
+        for k in range(npar):
+            js[k, i] = raw[i, k].real
+            js[k, m_r + i] = raw[i, k].imag
+        rs[i] = r[i].real
+        rs[m_r + i] = r[i].imag
+    jtj = js @ js.T
+    jtr = js @ rs
+    if u.shape[1] > 0:
+        tu = uh @ raw
+        jtj -= (np.ascontiguousarray(tu.conj().T) @ tu).real
+    tb = _gram(base, raw)
+    _forward(low, tb)
+    jtj -= (np.ascontiguousarray(tb.conj().T) @ tb).real
+    return jtj, jtr, tb
+
+
+@_jit
+def _jtr(raw, tb, base, low, r):
+    """``Re(J^H r)`` of the Jacobian of :func:`_normal` for a residual ``r`` off ``u`` only."""
+    m_r = raw.shape[0]
+    rc = np.ascontiguousarray(r).reshape((m_r, 1))
+    out = _gram(raw, rc)
+    tr = _gram(base, rc)
+    _forward(low, tr)
+    out -= np.ascontiguousarray(tb.conj().T) @ tr
+    return np.ascontiguousarray(out[:, 0].real)
 
 
 @_jit
@@ -407,22 +455,10 @@ def refine_kernel(c, a, wr, h, bm, pd, gain, tw_re, tw_im, r0, r1, u, uh, iters,
             v = 1j * phi[i] * bq
             for j in range(na):
                 cols[i, nc + j] = v * pd[i, j]
-        jac = g_rows(cols, gain, tw_re, tw_im, r0, r1, u, uh)
+        raw = g_rows(cols, gain, tw_re, tw_im, r0, r1, u[:, :0], uh[:0])
         n_cols += npar
-        jac = _deflate(jac, base, low)
-        # real parameters: Re(J^H J) = Jr^T Jr + Ji^T Ji, Re(J^H r) likewise
-        m_r = jac.shape[0]
-        js = np.empty((2 * m_r, npar))
-        rs = np.empty(2 * m_r)
-        for i in range(m_r):
-            for k in range(npar):
-                js[i, k] = jac[i, k].real
-                js[m_r + i, k] = jac[i, k].imag
-            rs[i] = r[i].real
-            rs[m_r + i] = r[i].imag
-        jst = np.ascontiguousarray(js.T)
-        jtj = jst @ js
-        jtr = jst @ rs
+        jtj, jtr, tb = _normal(raw, r, u, uh, base, low)
+        base_j, low_j = base, low
         d = np.empty(npar)
         for k in range(npar):
             d[k] = jtj[k, k] if jtj[k, k] > 0 else 1.0
@@ -459,10 +495,7 @@ def refine_kernel(c, a, wr, h, bm, pd, gain, tw_re, tw_im, r0, r1, u, uh, iters,
         # the linear model predicted this step well: the next step predicted with this
         # Jacobian from the new residual; below the tolerance the fit has converged (no
         # new Jacobian for the last iteration)
-        for i in range(m_r):
-            rs[i] = r[i].real
-            rs[m_r + i] = r[i].imag
-        _, pred, ok = _damped_step(jtj, jst @ rs, d, lam)
+        _, pred, ok = _damped_step(jtj, _jtr(raw, tb, base_j, low_j, r), d, lam)
         if ok and not pred > tol * rss:
             break
     return c, a, q, rss, r, n_cols
