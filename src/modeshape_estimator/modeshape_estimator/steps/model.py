@@ -193,12 +193,12 @@ class StepMode:
         self._events = key
         got = self._projectors.get(key)
         if got is None:
-            got = self._projector(key)
+            # the constant and the band-limited unit steps at ``events`` (columns)
+            got = self._projector(key) + (
+                np.stack([self._one] + [self.step(t) for t in key], axis=1),)
             if len(self._projectors) < 256:
                 self._projectors[key] = got
-        self.u, self.uh, self.wr = got
-        #: the constant and the band-limited unit steps at ``events`` (columns)
-        self.h = np.stack([self._one] + [self.step(t) for t in key], axis=1)
+        self.u, self.uh, self.wr, self.h = got
 
     def _kink_column(self, t_s):
         """``G`` of the band-limited impulse at ``t_s`` on the fitted window (cached)."""
@@ -282,7 +282,10 @@ class StepMode:
         else:
             c, a, q, rss, r = self._refine_numpy(h, c, a, iters, tol)
         full = np.zeros(self.n, dtype=complex)
-        full[self.rows] = r
+        if self.compiled:
+            full[self._r0:self._r1] = r         # the window's rows (contiguous)
+        else:
+            full[self.rows] = r
         # scale: shape peak 1 (the shape / amplitude split is free)
         s = float(np.abs(c).max(initial=0.0)) or 1.0
         return StepFit(c / s, a, q * s, float(rss), full)
