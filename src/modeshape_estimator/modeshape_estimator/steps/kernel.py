@@ -54,13 +54,16 @@ def g_rows(cols, gain_rev, tw_re, tw_im, r0, r1, u, uh):
     nfft = gain_rev.size
     xr = np.empty((nfft, m))
     xi = np.empty((nfft, m))
-    for i in range(n):
-        for c in range(m):
-            xr[i, c] = cols[i, c].real
-            xi[i, c] = cols[i, c].imag
-    xr[n:] = 0.0
-    xi[n:] = 0.0
-    h = nfft // 2
+    if nfft >= 4:
+        # the rows past the columns' end are zero: the first pass reads them as such
+        _dif_first(cols, xr, xi, tw_re, tw_im, nfft // 2)
+        h = nfft // 8
+    else:
+        for i in range(nfft):
+            for c in range(m):
+                xr[i, c] = cols[i, c].real if i < n else 0.0
+                xi[i, c] = cols[i, c].imag if i < n else 0.0
+        h = nfft // 2
     while h >= 2:
         _dif_pass(xr, xi, tw_re, tw_im, h)
         h //= 4
@@ -71,16 +74,20 @@ def g_rows(cols, gain_rev, tw_re, tw_im, r0, r1, u, uh):
         for c in range(m):
             xr[i, c] *= g
             xi[i, c] *= g
+    # back: pairs of stages, the last stage (half-length nfft / 2) alone, writing the rows
+    # kept only
+    stages = 0
+    while (1 << stages) < nfft:
+        stages += 1
     h = 1
+    if stages % 2 == 0 and nfft >= 4:
+        _dit_single(xr, xi, tw_re, tw_im, 1)
+        h = 2
     while 4 * h <= nfft:
         _dit_pass(xr, xi, tw_re, tw_im, h)
         h *= 4
-    if h < nfft:
-        _dit_single(xr, xi, tw_re, tw_im, h)
     out = np.empty((r1 - r0, m), dtype=np.complex128)
-    for i in range(r0, r1):
-        for c in range(m):
-            out[i - r0, c] = xr[i, c] + 1j * xi[i, c]
+    _dit_last(xr, xi, tw_re, tw_im, r0, r1, out)
     if u.shape[1] > 0:
         out = _project(out, u, uh)
     return out
@@ -202,6 +209,72 @@ def _dit_pass(xr, xi, tw_re, tw_im, h):
                 xi[e1, c] = y1i + bi
                 xr[e3, c] = y1r - br
                 xi[e3, c] = y1i - bi
+
+
+@_jit
+def _dif_first(cols, xr, xi, tw_re, tw_im, h):
+    """
+    :func:`_dif_pass` of half-length ``h = nfft / 2`` reading ``cols`` (zero past its rows).
+
+    The same operations where all four elements are in ``cols``; where some are past its
+    end, the terms that would add or subtract their zeros are left out.
+    """
+    n, m = cols.shape
+    nfft = 2 * h
+    q = h // 2
+    for k in range(q):
+        e0 = k
+        e1, e2, e3 = e0 + q, e0 + h, e0 + h + q
+        wr0, wi0 = tw_re[h + k], tw_im[h + k]
+        wr1, wi1 = tw_re[h + q + k], tw_im[h + q + k]
+        vr, vi = tw_re[q + k], tw_im[q + k]
+        in0, in1, in2, in3 = e0 < n, e1 < n, e2 < n, e3 < n
+        for c in range(m):
+            x0 = cols[e0, c] if in0 else 0j
+            x1 = cols[e1, c] if in1 else 0j
+            x2 = cols[e2, c] if in2 else 0j
+            x3 = cols[e3, c] if in3 else 0j
+            ar, ai, br, bi = x0.real, x0.imag, x2.real, x2.imag
+            y0r, y0i = ar + br, ai + bi
+            dr, di = ar - br, ai - bi
+            y2r, y2i = dr * wr0 - di * wi0, dr * wi0 + di * wr0
+            ar, ai, br, bi = x1.real, x1.imag, x3.real, x3.imag
+            y1r, y1i = ar + br, ai + bi
+            dr, di = ar - br, ai - bi
+            y3r, y3i = dr * wr1 - di * wi1, dr * wi1 + di * wr1
+            xr[e0, c] = y0r + y1r
+            xi[e0, c] = y0i + y1i
+            dr, di = y0r - y1r, y0i - y1i
+            xr[e1, c] = dr * vr - di * vi
+            xi[e1, c] = dr * vi + di * vr
+            xr[e2, c] = y2r + y3r
+            xi[e2, c] = y2i + y3i
+            dr, di = y2r - y3r, y2i - y3i
+            xr[e3, c] = dr * vr - di * vi
+            xi[e3, c] = dr * vi + di * vr
+
+
+@_jit
+def _dit_last(xr, xi, tw_re, tw_im, r0, r1, out):
+    """The last decimation-in-time stage (half-length ``nfft / 2``) into rows ``r0:r1``."""
+    nfft, m = xr.shape
+    h = nfft // 2
+    for k in range(h):
+        i = k
+        j = k + h
+        want_i = r0 <= i < r1
+        want_j = r0 <= j < r1
+        if not (want_i or want_j):
+            continue
+        wr, wi = tw_re[h + k], tw_im[h + k]
+        for c in range(m):
+            br = xr[j, c] * wr + xi[j, c] * wi
+            bi = xi[j, c] * wr - xr[j, c] * wi
+            ar, ai = xr[i, c], xi[i, c]
+            if want_i:
+                out[i - r0, c] = complex(ar + br, ai + bi)
+            if want_j:
+                out[j - r0, c] = complex(ar - br, ai - bi)
 
 
 @_jit
