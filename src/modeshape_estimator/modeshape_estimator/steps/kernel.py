@@ -114,7 +114,7 @@ def _dif_single(xr, xi, tw_re, tw_im, h):
 @_jit
 def _dif_pass(xr, xi, tw_re, tw_im, h):
     """
-    The decimation-in-frequency stages of half-lengths ``h`` and ``h / 2`` in one pass.
+    Run the decimation-in-frequency stages of half-lengths ``h`` and ``h / 2`` in one pass.
 
     The operations of :func:`_dif_single` for ``h`` then for ``h / 2``, on the four
     elements they combine, held in registers in between.
@@ -173,7 +173,7 @@ def _dit_single(xr, xi, tw_re, tw_im, h):
 @_jit
 def _dit_pass(xr, xi, tw_re, tw_im, h):
     """
-    The decimation-in-time stages of half-lengths ``h`` and ``2 h`` in one pass.
+    Run the decimation-in-time stages of half-lengths ``h`` and ``2 h`` in one pass.
 
     The operations of :func:`_dit_single` for ``h`` then for ``2 h``, on the four elements
     they combine, held in registers in between.
@@ -220,7 +220,6 @@ def _dif_first(cols, xr, xi, tw_re, tw_im, h):
     end, the terms that would add or subtract their zeros are left out.
     """
     n, m = cols.shape
-    nfft = 2 * h
     q = h // 2
     for k in range(q):
         e0 = k
@@ -256,7 +255,7 @@ def _dif_first(cols, xr, xi, tw_re, tw_im, h):
 
 @_jit
 def _dit_last(xr, xi, tw_re, tw_im, r0, r1, out):
-    """The last decimation-in-time stage (half-length ``nfft / 2``) into rows ``r0:r1``."""
+    """Run the last decimation-in-time stage (half-length ``nfft / 2``) into rows ``r0:r1``."""
     nfft, m = xr.shape
     h = nfft // 2
     for k in range(h):
@@ -395,7 +394,7 @@ def _forward(low, x):
 @_jit
 def _normal(raw, r, u, uh, base, low):
     """
-    Normal equations of the projected Jacobian from its unprojected columns ``raw``.
+    Return the normal equations of the projected Jacobian from its unprojected ``raw``.
 
     ``J = P raw`` with ``P`` the projector off the kink basis ``u`` and the step columns
     ``base`` (orthogonal to ``u``; ``low`` the Cholesky factor of their Gram matrix):
