@@ -391,10 +391,12 @@ class StepMode:
         combos = [np.array([1.0] + [1.0 - 2.0 * ((j >> b) & 1) for b in range(k)])
                   for j in range(min(2 ** k, max_combos))]
         if self._bm_rows is None:
-            self._bm_rows = self.bm[self.rows]
+            # the shape basis on the window is the same for every call: its pseudo-inverse
+            # once (the least-squares solution of every right-hand side)
+            self._bm_rows = np.linalg.pinv(self.bm[self.rows])
         # one least-squares solve for every sign pattern (one right-hand side each)
         rhs = (base[:, None] * np.stack(combos, axis=1)[seg])[self.rows]
-        coef = np.linalg.lstsq(self._bm_rows, rhs, rcond=None)[0]
+        coef = self._bm_rows @ rhs
         return [StepFit(coef[:, j], self.a0.copy(), None, 0.0, None)
                 for j in range(len(combos))]
 
