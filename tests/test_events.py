@@ -129,6 +129,26 @@ def test_radix2_band_pass_matches_the_dft():
     assert np.allclose(got, want - u @ (uh @ want), rtol=0, atol=1e-12 * np.abs(want).max())
 
 
+@pytest.mark.parametrize('n, nfft, r0, r1', [
+    (1, 2, 0, 1), (3, 4, 1, 3), (5, 8, 0, 5), (200, 256, 3, 190), (304, 512, 12, 292),
+    (512, 512, 0, 512), (100, 512, 40, 100)])
+def test_radix2_passes_match_the_dft(n, nfft, r0, r1):
+    # the compiled G runs two radix-2 stages per pass (an odd count leaves one alone), reads
+    # the columns as zero past their end and writes only the rows kept: every length, with
+    # columns shorter than half the length and longer, rows kept on either half
+    from modeshape_estimator import events as ev
+    rng = np.random.default_rng(n + nfft)
+    rev, tw_re, tw_im = ev._fft_plan(nfft)
+    gain = rng.random(nfft)
+    for m in (1, 4, 13):
+        cols = rng.standard_normal((n, m)) + 1j * rng.standard_normal((n, m))
+        want = np.fft.ifft(np.fft.fft(cols, nfft, axis=0) * gain[:, None], axis=0)[r0:r1]
+        none = np.zeros((r1 - r0, 0), dtype=complex)
+        got = ev._g_rows(cols, gain[rev] / nfft, tw_re, tw_im, r0, r1, none, none)
+        assert got.shape == (r1 - r0, m)
+        assert np.allclose(got, want, rtol=0, atol=1e-12 * np.abs(want).max())
+
+
 def test_compiled_refinement_matches_numpy():
     # one mode with a step, a drifting phase and kinks (closed form at baseband): the numba
     # kernel and the numpy path run the same Levenberg-Marquardt; both recover the shape

@@ -4,7 +4,11 @@ Compiled inner refinement of the step fit (numba): Levenberg-Marquardt with ``G`
 The same iteration as the numpy path of :meth:`.model.StepMode.refine`, with the band-pass
 ``G`` applied by a radix-2 FFT over all columns at once, so that a trial costs no Python
 call per array operation. Used where the FFT length is a power of two (the estimator pads
-to one); the numpy path runs elsewhere, and a test holds the two equal.
+to one); the numpy path runs elsewhere, and a test holds the two equal. Two differences of
+form, not of result: the FFT runs two radix-2 stages per pass over the data and keeps only
+the window's rows (:func:`g_rows`), and the normal equations are formed from the
+Jacobian's columns before the kink and step projections, the projections' Gram terms
+subtracted (:func:`_normal`), instead of from a projected copy.
 """
 import numpy as np
 
