@@ -91,8 +91,8 @@ passage with one vehicle on the deck is untouched: the nine Table-1 values stay
   through ``G``; seed 1, three steps: ~290 and ~7,900) per ``paper_traffic`` passage, in a
   numba kernel (:func:`.steps.kernel.refine_kernel`, radix-2 FFT for ``G``, two stages
   per pass; ``pipeline`` pads to a power of two). The cost is arithmetic (512-point FFTs
-  and small dense algebra), so it scales with the number of trials: the searches' parabolas and the sign
-  starts. A Levenberg-Marquardt iteration stops without a trial where the reduction its
+  and small dense algebra), so it scales with the number of trials: the searches'
+  parabolas and the sign starts. A Levenberg-Marquardt iteration stops without a trial where the reduction its
   linear model predicts is below the tolerance, and a fit stops without a new Jacobian
   where the last one (after a step it predicted well) predicts that much for the next
   step. The first call in a process compiles the
