@@ -87,25 +87,23 @@ passage with one vehicle on the deck is untouched: the nine Table-1 values stay
 - Closed-form records with steps in all three modes: one step (equal and unequal
   amplitudes), two steps, and a near-cancelling step (|Q| to a tenth). Every shape is
   >= 0.9999 and every step time within 0.01 s, with no spurious step.
-- Cost: ~220 refinements (:meth:`.steps.model.StepMode.refine`, ~4,500 columns
-  through ``G``; seed 1, three steps: ~290 and ~7,900) per ``paper_traffic`` passage, in a
-  numba kernel (:func:`.steps.kernel.refine_kernel`, radix-2 FFT for ``G``, two stages
-  per pass; ``pipeline`` pads to a power of two). The cost is arithmetic (512-point FFTs
-  and small dense algebra), so it scales with the number of trials: the searches'
-  parabolas and the sign starts. A Levenberg-Marquardt iteration stops without a trial where the reduction its
-  linear model predicts is below the tolerance, and a fit stops without a new Jacobian
-  where the last one (after a step it predicted well) predicts that much for the next
-  step. The first call in a process compiles the
+- Cost: ~220 refinements (:meth:`.steps.model.StepMode.refine`, ~4,500 columns through ``G``; seed
+  1, three steps: ~290 and ~7,900) per ``paper_traffic`` passage, in a numba kernel
+  (:func:`.steps.kernel.refine_kernel`, radix-2 FFT for ``G``, two stages per pass; ``pipeline``
+  pads to a power of two). The cost is arithmetic (512-point FFTs and small dense algebra), so it
+  scales with the number of trials: the searches' parabolas and the sign starts. A
+  Levenberg-Marquardt iteration stops without a trial where the reduction its linear model predicts
+  is below the tolerance, and a fit stops without a new Jacobian where the last one (after a step
+  it predicted well) predicts that much for the next step. The first call in a process compiles the
   kernel (seconds, once: the compiled code is cached on disk, ``NUMBA_CACHE_DIR``). The
   phase-spread gate keeps all of it off the paper passage (``tests/bench/bench_estimator.py``
-  prints both and their ratio). A Gauss-Newton step over all the step times at once in
-  place of the parabola searches needs fewer fits, but the criterion is not quadratic over
-  the search span (seeds 1, 2 and 8 fall below 0.999); fewer sign starts (one per set on
-  the path, none on the backward path, or 4 of 16 in the final fit) or fewer screening
-  iterations in the final fit (the near-cancelling record's sign pattern ranks last after
-  one iteration, first after three) lose closed-form cases or seed 1; final-sweep trials
-  of one iteration, one final round, or the path searched at 6 baseband samples per Hz
-  lose up to 2e-3 on seeds 1 and 4.
+  prints both and their ratio). A Gauss-Newton step over all the step times at once in place of the
+  parabola searches needs fewer fits, but the criterion is not quadratic over the search span
+  (seeds 1, 2 and 8 fall below 0.999); fewer sign starts (one per set on the path, none on the
+  backward path, or 4 of 16 in the final fit) or fewer screening iterations in the final fit (the
+  near-cancelling record's sign pattern ranks last after one iteration, first after three) lose
+  closed-form cases or seed 1; final-sweep trials of one iteration, one final round, or the path
+  searched at 6 baseband samples per Hz lose up to 2e-3 on seeds 1 and 4.
 
 Known limits:
 
