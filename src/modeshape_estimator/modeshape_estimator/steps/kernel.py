@@ -4,7 +4,11 @@ Compiled inner refinement of the step fit (numba): Levenberg-Marquardt with ``G`
 The same iteration as the numpy path of :meth:`.model.StepMode.refine`, with the band-pass
 ``G`` applied by a radix-2 FFT over all columns at once, so that a trial costs no Python
 call per array operation. Used where the FFT length is a power of two (the estimator pads
-to one); the numpy path runs elsewhere, and a test holds the two equal.
+to one); the numpy path runs elsewhere, and a test holds the two equal. Two differences of
+form, not of result: the FFT runs two radix-2 stages per pass over the data and keeps only
+the window's rows (:func:`g_rows`), and the normal equations are formed from the
+Jacobian's columns before the kink and step projections, the projections' Gram terms
+subtracted (:func:`_normal`), instead of from a projected copy.
 """
 import numpy as np
 
@@ -46,59 +50,234 @@ def g_rows(cols, gain_rev, tw_re, tw_im, r0, r1, u, uh):
     Radix-2 FFT of all columns at once (the innermost loop runs over the columns):
     decimation in frequency forward (output in bit-reversed order), the gain applied in
     that order (``gain_rev``, divided by the length), decimation in time back: no
-    permutation.
+    permutation. Two consecutive radix-2 stages run in one pass over the data
+    (:func:`_dif_pass`, :func:`_dit_pass`: the same operations, half the loads and
+    stores); only the rows ``r0:r1`` are kept.
     """
     n, m = cols.shape
     nfft = gain_rev.size
-    xr = np.zeros((nfft, m))
-    xi = np.zeros((nfft, m))
-    for i in range(n):
-        for c in range(m):
-            xr[i, c] = cols[i, c].real
-            xi[i, c] = cols[i, c].imag
-    h = nfft // 2
-    while h >= 1:
-        for start in range(0, nfft, 2 * h):
-            for k in range(h):
-                i = start + k
-                j = i + h
-                wr, wi = tw_re[h + k], tw_im[h + k]
-                for c in range(m):
-                    ar, ai, br, bi = xr[i, c], xi[i, c], xr[j, c], xi[j, c]
-                    xr[i, c] = ar + br
-                    xi[i, c] = ai + bi
-                    dr, di = ar - br, ai - bi
-                    xr[j, c] = dr * wr - di * wi
-                    xi[j, c] = dr * wi + di * wr
-        h //= 2
+    xr = np.empty((nfft, m))
+    xi = np.empty((nfft, m))
+    if nfft >= 4:
+        # the rows past the columns' end are zero: the first pass reads them as such
+        _dif_first(cols, xr, xi, tw_re, tw_im, nfft // 2)
+        h = nfft // 8
+    else:
+        for i in range(nfft):
+            for c in range(m):
+                xr[i, c] = cols[i, c].real if i < n else 0.0
+                xi[i, c] = cols[i, c].imag if i < n else 0.0
+        h = nfft // 2
+    while h >= 2:
+        _dif_pass(xr, xi, tw_re, tw_im, h)
+        h //= 4
+    if h == 1:
+        _dif_single(xr, xi, tw_re, tw_im, 1)
     for i in range(nfft):
         g = gain_rev[i]
         for c in range(m):
             xr[i, c] *= g
             xi[i, c] *= g
+    # back: pairs of stages, the last stage (half-length nfft / 2) alone, writing the rows
+    # kept only
+    stages = 0
+    while (1 << stages) < nfft:
+        stages += 1
     h = 1
-    while h < nfft:
-        for start in range(0, nfft, 2 * h):
-            for k in range(h):
-                i = start + k
-                j = i + h
-                wr, wi = tw_re[h + k], tw_im[h + k]
-                for c in range(m):
-                    br = xr[j, c] * wr + xi[j, c] * wi
-                    bi = xi[j, c] * wr - xr[j, c] * wi
-                    ar, ai = xr[i, c], xi[i, c]
-                    xr[i, c] = ar + br
-                    xi[i, c] = ai + bi
-                    xr[j, c] = ar - br
-                    xi[j, c] = ai - bi
-        h *= 2
+    if stages % 2 == 0 and nfft >= 4:
+        _dit_single(xr, xi, tw_re, tw_im, 1)
+        h = 2
+    while 4 * h <= nfft:
+        _dit_pass(xr, xi, tw_re, tw_im, h)
+        h *= 4
     out = np.empty((r1 - r0, m), dtype=np.complex128)
-    for i in range(r0, r1):
-        for c in range(m):
-            out[i - r0, c] = xr[i, c] + 1j * xi[i, c]
+    _dit_last(xr, xi, tw_re, tw_im, r0, r1, out)
     if u.shape[1] > 0:
         out = _project(out, u, uh)
     return out
+
+
+@_jit
+def _dif_single(xr, xi, tw_re, tw_im, h):
+    """One decimation-in-frequency stage of half-length ``h``, in place."""
+    nfft, m = xr.shape
+    for start in range(0, nfft, 2 * h):
+        for k in range(h):
+            i = start + k
+            j = i + h
+            wr, wi = tw_re[h + k], tw_im[h + k]
+            for c in range(m):
+                ar, ai, br, bi = xr[i, c], xi[i, c], xr[j, c], xi[j, c]
+                xr[i, c] = ar + br
+                xi[i, c] = ai + bi
+                dr, di = ar - br, ai - bi
+                xr[j, c] = dr * wr - di * wi
+                xi[j, c] = dr * wi + di * wr
+
+
+@_jit
+def _dif_pass(xr, xi, tw_re, tw_im, h):
+    """
+    Run the decimation-in-frequency stages of half-lengths ``h`` and ``h / 2`` in one pass.
+
+    The operations of :func:`_dif_single` for ``h`` then for ``h / 2``, on the four
+    elements they combine, held in registers in between.
+    """
+    nfft, m = xr.shape
+    q = h // 2
+    for start in range(0, nfft, 2 * h):
+        for k in range(q):
+            e0 = start + k
+            e1, e2, e3 = e0 + q, e0 + h, e0 + h + q
+            wr0, wi0 = tw_re[h + k], tw_im[h + k]
+            wr1, wi1 = tw_re[h + q + k], tw_im[h + q + k]
+            vr, vi = tw_re[q + k], tw_im[q + k]
+            for c in range(m):
+                # stage h: (e0, e2) and (e1, e3)
+                ar, ai, br, bi = xr[e0, c], xi[e0, c], xr[e2, c], xi[e2, c]
+                y0r, y0i = ar + br, ai + bi
+                dr, di = ar - br, ai - bi
+                y2r, y2i = dr * wr0 - di * wi0, dr * wi0 + di * wr0
+                ar, ai, br, bi = xr[e1, c], xi[e1, c], xr[e3, c], xi[e3, c]
+                y1r, y1i = ar + br, ai + bi
+                dr, di = ar - br, ai - bi
+                y3r, y3i = dr * wr1 - di * wi1, dr * wi1 + di * wr1
+                # stage h / 2: (e0, e1) and (e2, e3)
+                xr[e0, c] = y0r + y1r
+                xi[e0, c] = y0i + y1i
+                dr, di = y0r - y1r, y0i - y1i
+                xr[e1, c] = dr * vr - di * vi
+                xi[e1, c] = dr * vi + di * vr
+                xr[e2, c] = y2r + y3r
+                xi[e2, c] = y2i + y3i
+                dr, di = y2r - y3r, y2i - y3i
+                xr[e3, c] = dr * vr - di * vi
+                xi[e3, c] = dr * vi + di * vr
+
+
+@_jit
+def _dit_single(xr, xi, tw_re, tw_im, h):
+    """One decimation-in-time stage (inverse) of half-length ``h``, in place."""
+    nfft, m = xr.shape
+    for start in range(0, nfft, 2 * h):
+        for k in range(h):
+            i = start + k
+            j = i + h
+            wr, wi = tw_re[h + k], tw_im[h + k]
+            for c in range(m):
+                br = xr[j, c] * wr + xi[j, c] * wi
+                bi = xi[j, c] * wr - xr[j, c] * wi
+                ar, ai = xr[i, c], xi[i, c]
+                xr[i, c] = ar + br
+                xi[i, c] = ai + bi
+                xr[j, c] = ar - br
+                xi[j, c] = ai - bi
+
+
+@_jit
+def _dit_pass(xr, xi, tw_re, tw_im, h):
+    """
+    Run the decimation-in-time stages of half-lengths ``h`` and ``2 h`` in one pass.
+
+    The operations of :func:`_dit_single` for ``h`` then for ``2 h``, on the four elements
+    they combine, held in registers in between.
+    """
+    nfft, m = xr.shape
+    for start in range(0, nfft, 4 * h):
+        for k in range(h):
+            e0 = start + k
+            e1, e2, e3 = e0 + h, e0 + 2 * h, e0 + 3 * h
+            wr0, wi0 = tw_re[h + k], tw_im[h + k]
+            vr0, vi0 = tw_re[2 * h + k], tw_im[2 * h + k]
+            vr1, vi1 = tw_re[3 * h + k], tw_im[3 * h + k]
+            for c in range(m):
+                # stage h: (e0, e1) and (e2, e3)
+                ar, ai = xr[e0, c], xi[e0, c]
+                br = xr[e1, c] * wr0 + xi[e1, c] * wi0
+                bi = xi[e1, c] * wr0 - xr[e1, c] * wi0
+                y0r, y0i, y1r, y1i = ar + br, ai + bi, ar - br, ai - bi
+                ar, ai = xr[e2, c], xi[e2, c]
+                br = xr[e3, c] * wr0 + xi[e3, c] * wi0
+                bi = xi[e3, c] * wr0 - xr[e3, c] * wi0
+                y2r, y2i, y3r, y3i = ar + br, ai + bi, ar - br, ai - bi
+                # stage 2 h: (e0, e2) and (e1, e3)
+                br = y2r * vr0 + y2i * vi0
+                bi = y2i * vr0 - y2r * vi0
+                xr[e0, c] = y0r + br
+                xi[e0, c] = y0i + bi
+                xr[e2, c] = y0r - br
+                xi[e2, c] = y0i - bi
+                br = y3r * vr1 + y3i * vi1
+                bi = y3i * vr1 - y3r * vi1
+                xr[e1, c] = y1r + br
+                xi[e1, c] = y1i + bi
+                xr[e3, c] = y1r - br
+                xi[e3, c] = y1i - bi
+
+
+@_jit
+def _dif_first(cols, xr, xi, tw_re, tw_im, h):
+    """
+    :func:`_dif_pass` of half-length ``h = nfft / 2`` reading ``cols`` (zero past its rows).
+
+    The same operations where all four elements are in ``cols``; where some are past its
+    end, the terms that would add or subtract their zeros are left out.
+    """
+    n, m = cols.shape
+    q = h // 2
+    for k in range(q):
+        e0 = k
+        e1, e2, e3 = e0 + q, e0 + h, e0 + h + q
+        wr0, wi0 = tw_re[h + k], tw_im[h + k]
+        wr1, wi1 = tw_re[h + q + k], tw_im[h + q + k]
+        vr, vi = tw_re[q + k], tw_im[q + k]
+        in0, in1, in2, in3 = e0 < n, e1 < n, e2 < n, e3 < n
+        for c in range(m):
+            x0 = cols[e0, c] if in0 else 0j
+            x1 = cols[e1, c] if in1 else 0j
+            x2 = cols[e2, c] if in2 else 0j
+            x3 = cols[e3, c] if in3 else 0j
+            ar, ai, br, bi = x0.real, x0.imag, x2.real, x2.imag
+            y0r, y0i = ar + br, ai + bi
+            dr, di = ar - br, ai - bi
+            y2r, y2i = dr * wr0 - di * wi0, dr * wi0 + di * wr0
+            ar, ai, br, bi = x1.real, x1.imag, x3.real, x3.imag
+            y1r, y1i = ar + br, ai + bi
+            dr, di = ar - br, ai - bi
+            y3r, y3i = dr * wr1 - di * wi1, dr * wi1 + di * wr1
+            xr[e0, c] = y0r + y1r
+            xi[e0, c] = y0i + y1i
+            dr, di = y0r - y1r, y0i - y1i
+            xr[e1, c] = dr * vr - di * vi
+            xi[e1, c] = dr * vi + di * vr
+            xr[e2, c] = y2r + y3r
+            xi[e2, c] = y2i + y3i
+            dr, di = y2r - y3r, y2i - y3i
+            xr[e3, c] = dr * vr - di * vi
+            xi[e3, c] = dr * vi + di * vr
+
+
+@_jit
+def _dit_last(xr, xi, tw_re, tw_im, r0, r1, out):
+    """Run the last decimation-in-time stage (half-length ``nfft / 2``) into rows ``r0:r1``."""
+    nfft, m = xr.shape
+    h = nfft // 2
+    for k in range(h):
+        i = k
+        j = k + h
+        want_i = r0 <= i < r1
+        want_j = r0 <= j < r1
+        if not (want_i or want_j):
+            continue
+        wr, wi = tw_re[h + k], tw_im[h + k]
+        for c in range(m):
+            br = xr[j, c] * wr + xi[j, c] * wi
+            bi = xi[j, c] * wr - xr[j, c] * wi
+            ar, ai = xr[i, c], xi[i, c]
+            if want_i:
+                out[i - r0, c] = complex(ar + br, ai + bi)
+            if want_j:
+                out[j - r0, c] = complex(ar - br, ai - bi)
 
 
 @_jit
@@ -205,11 +384,59 @@ def _gram(base, x):
 
 
 @_jit
-def _deflate(jac, base, low):
-    """``jac`` with the span of ``base`` removed (``low``: Cholesky factor of its Gram)."""
-    t = _gram(base, jac)
-    _chol_apply(low, t)
-    return jac - base @ t
+def _forward(low, x):
+    """Solve ``low y = x`` in place (lower triangular ``low``, every column of ``x``)."""
+    m = low.shape[0]
+    for c in range(x.shape[1]):
+        for i in range(m):
+            z = x[i, c]
+            for k in range(i):
+                z -= low[i, k] * x[k, c]
+            x[i, c] = z / low[i, i]
+
+
+@_jit
+def _normal(raw, r, u, uh, base, low):
+    """
+    Return the normal equations of the projected Jacobian from its unprojected ``raw``.
+
+    ``J = P raw`` with ``P`` the projector off the kink basis ``u`` and the step columns
+    ``base`` (orthogonal to ``u``; ``low`` the Cholesky factor of their Gram matrix):
+    ``Re(J^H J) = Re(raw^H raw) - |u^H raw|^2 - |low^-1 base^H raw|^2`` and, the residual
+    ``r`` being orthogonal to both, ``Re(J^H r) = Re(raw^H r)``. No projected copy of the
+    Jacobian is formed. Returns (J^T J, J^T r, low^-1 base^H raw): the last projects a later
+    residual (:func:`_jtr`).
+    """
+    m_r, npar = raw.shape
+    js = np.empty((npar, 2 * m_r))
+    rs = np.empty(2 * m_r)
+    for i in range(m_r):
+        for k in range(npar):
+            js[k, i] = raw[i, k].real
+            js[k, m_r + i] = raw[i, k].imag
+        rs[i] = r[i].real
+        rs[m_r + i] = r[i].imag
+    jtj = js @ js.T
+    jtr = js @ rs
+    if u.shape[1] > 0:
+        tu = uh @ raw
+        jtj -= (np.ascontiguousarray(tu.conj().T) @ tu).real
+    tb = _gram(base, raw)
+    _forward(low, tb)
+    jtj -= (np.ascontiguousarray(tb.conj().T) @ tb).real
+    return jtj, jtr, tb
+
+
+@_jit
+def _jtr(raw, tb, base, low, r):
+    """``Re(J^H r)`` of the Jacobian of :func:`_normal` for a residual ``r`` off ``u`` only."""
+    m_r = raw.shape[0]
+    rc = np.ascontiguousarray(r).reshape((m_r, 1))
+    out = _gram(raw, rc)
+    tr = _gram(base, rc)
+    _forward(low, tr)
+    out -= np.ascontiguousarray(tb.conj().T) @ tr
+    return np.ascontiguousarray(out[:, 0].real)
 
 
 @_jit
@@ -304,22 +531,10 @@ def refine_kernel(c, a, wr, h, bm, pd, gain, tw_re, tw_im, r0, r1, u, uh, iters,
             v = 1j * phi[i] * bq
             for j in range(na):
                 cols[i, nc + j] = v * pd[i, j]
-        jac = g_rows(cols, gain, tw_re, tw_im, r0, r1, u, uh)
+        raw = g_rows(cols, gain, tw_re, tw_im, r0, r1, u[:, :0], uh[:0])
         n_cols += npar
-        jac = _deflate(jac, base, low)
-        # real parameters: Re(J^H J) = Jr^T Jr + Ji^T Ji, Re(J^H r) likewise
-        m_r = jac.shape[0]
-        js = np.empty((2 * m_r, npar))
-        rs = np.empty(2 * m_r)
-        for i in range(m_r):
-            for k in range(npar):
-                js[i, k] = jac[i, k].real
-                js[m_r + i, k] = jac[i, k].imag
-            rs[i] = r[i].real
-            rs[m_r + i] = r[i].imag
-        jst = np.ascontiguousarray(js.T)
-        jtj = jst @ js
-        jtr = jst @ rs
+        jtj, jtr, tb = _normal(raw, r, u, uh, base, low)
+        base_j, low_j = base, low
         d = np.empty(npar)
         for k in range(npar):
             d[k] = jtj[k, k] if jtj[k, k] > 0 else 1.0
@@ -356,10 +571,7 @@ def refine_kernel(c, a, wr, h, bm, pd, gain, tw_re, tw_im, r0, r1, u, uh, iters,
         # the linear model predicted this step well: the next step predicted with this
         # Jacobian from the new residual; below the tolerance the fit has converged (no
         # new Jacobian for the last iteration)
-        for i in range(m_r):
-            rs[i] = r[i].real
-            rs[m_r + i] = r[i].imag
-        _, pred, ok = _damped_step(jtj, jst @ rs, d, lam)
+        _, pred, ok = _damped_step(jtj, _jtr(raw, tb, base_j, low_j, r), d, lam)
         if ok and not pred > tol * rss:
             break
     return c, a, q, rss, r, n_cols
