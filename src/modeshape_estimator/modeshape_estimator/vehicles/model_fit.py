@@ -14,8 +14,12 @@ Each mode is fitted in its own band, between the geometric means of its frequenc
 neighbours' (the top edge a quarter of the last ratio above the top mode; the same
 zero-phase gain on the model and the measurement, so the edges bias nothing). The
 oscillator is integrated at seven or more samples per upper band edge (the forcing low-passed
-first) and compared at three or more; one fit models one mode, so another mode's forced
-response inside the band (to the vehicle's dynamic forces) is left in the residual.
+first) and compared at three or more. One fit models one mode; the modes are fitted in
+ascending order, and the responses of those already fitted (to the same measured forces,
+through this band's gain) are taken from each later band's target first
+(:meth:`_Band.without`): a lower mode's forced response inside a higher mode's band would
+otherwise be fitted as part of that mode's shape. A higher mode's response inside a lower
+band is left in the residual.
 On a rough road (``cancel_road``) the fitted signal is the front wheel minus the rear one
 when it reaches the same chainage, ``d / v`` later (a spectral advance at the mean speed):
 the road's profile cancels, the bridge's response, at two other times, does not.
@@ -47,6 +51,7 @@ residual. No rclpy here.
 """
 from __future__ import annotations
 
+import copy
 from typing import NamedTuple, Optional, Sequence
 
 import numpy as np
@@ -353,6 +358,29 @@ class _Band:
         a = cols.reshape(cols.shape[0], -1).T
         return _gram(a, a), _gram(a, self.target.reshape(-1, 1))[:, 0]
 
+    def without(self, known: Sequence) -> '_Band':
+        """
+        Return this problem with the response of the modes ``known`` taken from its target.
+
+        ``known``: the ``theta`` of the modes fitted before (their shapes cut or padded with
+        zeros to this band's basis). Another mode's forced response to the same wheel
+        forces inside this band would otherwise be fitted as part of this mode (module
+        notes); the forcing, basis and trust sums are this band's own.
+        """
+        if not known:
+            return self
+        size = self.basis.shape[0]
+        target = self.target
+        for theta in known:
+            theta = np.asarray(theta, dtype=np.float64)
+            c = np.zeros(size)
+            n = min(size, theta.size - 2)
+            c[:n] = theta[2:2 + n]
+            target = target - self.predict(np.r_[theta[:2], c])
+        out = copy.copy(self)
+        out.target = target
+        return out
+
     def scaled(self, theta: np.ndarray) -> tuple:
         """Return ``theta`` with the shape scaled to fit best, and the relative residual."""
         y = self.predict(theta)
@@ -435,7 +463,7 @@ def fit_modes(rec: WheelRecord, loaded_hz: Sequence[float], start_shapes: ArrayL
               positions_m: ArrayLike, *, search: float = 0.1,
               modes: Optional[Sequence[int]] = None,
               rate_per_edge: float = RATE_PER_EDGE,
-              cancel_road: bool = False) -> tuple:
+              cancel_road: bool = False, subtract_fitted: bool = True) -> tuple:
     """
     Fit every mode to the two wheels' record (module notes).
 
@@ -460,6 +488,9 @@ def fit_modes(rec: WheelRecord, loaded_hz: Sequence[float], start_shapes: ArrayL
         Fit the front wheel's contact acceleration minus the rear wheel's when it reaches
         the same chainage (``d / v`` later, at the mean speed): the road's profile, the
         same for both wheels, cancels; the bridge's response does not.
+    subtract_fitted : bool
+        Take the response of the modes fitted before from each later mode's band
+        (:meth:`_Band.without`; False: each mode alone).
 
     Returns
     -------
@@ -493,7 +524,9 @@ def fit_modes(rec: WheelRecord, loaded_hz: Sequence[float], start_shapes: ArrayL
     out, coupling = [], None
     for k, (fk, band, size, number) in enumerate(zip(f, bands, sizes, numbers)):
         coef = np.linalg.lstsq(sine_basis(pos, length, size).T, shapes[k], rcond=None)[0]
-        prob = _Band(spectra, band, size, rate_per_edge)
+        known = [np.r_[m.frequency_hz, m.damping_ratio, m.coefficients]
+                 for m in out] if subtract_fitted else []
+        prob = _Band(spectra, band, size, rate_per_edge).without(known)
         half = search * fk
         if coupling is not None:
             half = min(half, fk * SHIFT_SAFETY * coupling * prob.apparent_mass_kg

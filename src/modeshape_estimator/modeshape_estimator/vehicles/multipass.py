@@ -42,7 +42,6 @@ directions fit one shape. No rclpy here.
 """
 from __future__ import annotations
 
-import copy
 import dataclasses
 from typing import Any, NamedTuple, Optional, Sequence
 
@@ -277,55 +276,30 @@ def _crossing(wp: WheelPassage):
     return t, (float(rec.length_m) + abs(float(np.median(x[:, 0] - x[:, 1])))) / t
 
 
-def _band(probs, k, known):
-    """
-    Mode ``k``'s problem with the response of the modes fitted before taken from its target.
-
-    ``known``: their ``theta`` (the shape padded to this band's basis with zeros): another
-    mode's forced response to the same wheel forces inside this band would otherwise be
-    fitted as part of this mode, the same way in every passage (a bias that no number of
-    passages removes).
-    """
-    p = probs[k]
-    if not known:
-        return p
-    size = p.basis.shape[0]
-    target = p.target
-    for theta in known:
-        theta = np.asarray(theta, dtype=np.float64)
-        c = np.zeros(size)
-        n = min(size, theta.size - 2)
-        c[:n] = theta[2:2 + n]
-        target = target - p.predict(np.r_[theta[:2], c])
-    out = copy.copy(p)
-    out.target = target
-    return out
-
-
 def _apparent_mass(wp, probs, *, k):
     return probs[k].apparent_mass_kg
 
 
 def _scan_part(wp, probs, *, k, known, freqs, coef):
-    yy, yt, tt = _band(probs, k, known).scan_sums(np.asarray(freqs), np.asarray(coef))
+    yy, yt, tt = probs[k].without(known).scan_sums(np.asarray(freqs), np.asarray(coef))
     return np.r_[yy, yt, tt]
 
 
 def _fit_part(wp, probs, *, k, known, theta):
     """``y.y``, ``y.t``, ``t.t`` of the mode ``theta`` (its best common scale)."""
-    p = _band(probs, k, known)
+    p = probs[k].without(known)
     y = p.predict(np.asarray(theta))
     return np.array([np.sum(y * y), np.sum(y * p.target), np.sum(p.target * p.target)])
 
 
 def _shape_part(wp, probs, *, k, known, theta):
-    a, b = _band(probs, k, known).shape_normal(np.asarray(theta))
+    a, b = probs[k].without(known).shape_normal(np.asarray(theta))
     return np.concatenate([a.ravel(), b])
 
 
 def _normal_part(wp, probs, *, k, known, theta):
     """Gauss-Newton partial: ``J^T J``, ``J^T r``, ``r^T r``, ``t^T t``, residuals."""
-    p = _band(probs, k, known)
+    p = probs[k].without(known)
     theta = np.asarray(theta)
     r = (p.predict(theta) - p.target).ravel()
     jac = p.jacobian(theta)
@@ -520,8 +494,9 @@ def combine_two_axle(passages: Sequence, *, positions_m: Optional[ArrayLike] = N
     cancel_road : bool
         Fit the front minus the rear wheel at the same chainage (a rough road cancels).
     subtract_fitted : bool
-        Take the modes fitted before from each later mode's band (:func:`_band`; False:
-        each mode alone, as :func:`.model_fit.fit_modes`).
+        Take the modes fitted before from each later mode's band
+        (:meth:`.model_fit._Band.without`, as :func:`.model_fit.fit_modes` does; False:
+        each mode alone).
 
     Returns
     -------
