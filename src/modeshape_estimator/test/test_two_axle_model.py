@@ -8,8 +8,9 @@ wheel forces with a dynamic part; the deck acceleration under each wheel follows
 chain rule. The shapes have zero slope at both supports (``sin(a x) - sin(3 a x) / 3``-like
 pairs), so the contact acceleration is continuous when a wheel rolls on or off: the record
 is then smooth enough for the fit to be compared with the truth to ~1e-6. One mode per
-record: the fit models one mode per band, and another mode's forced response to the
-dynamic wheel forces inside that band is not modelled.
+record, except for the record of both modes whose bands each hold the other mode's forced
+response: the modes fitted before are taken from each later band, a higher mode's response
+in a lower band is left in its residual.
 """
 import numpy as np
 import pytest
@@ -36,14 +37,19 @@ def _psi(coef, x, order=0):
     return np.where(on, out, 0.0)
 
 
-def _synthetic(modes=MODES):
+#: Dynamic wheel forces of the records: (front N, rear N, Hz, phase rad) per tone
+TONES = ((600.0, 600.0, 2.1, 0.0), (250.0, -150.0, 7.3, 0.4))
+
+
+def _synthetic(modes=MODES, tones=TONES):
     t = np.arange(0.0, (LENGTH + WHEELBASE + 10.0) / SPEED, 1.0 / FS)
     x = np.stack([SPEED * t - 5.0, SPEED * t - 5.0 - WHEELBASE], axis=1)
 
     def p_of(tt):
         tt = np.asarray(tt)[..., None]
-        return (np.array([5.0e4, 4.0e4]) + 600.0 * np.sin(2 * np.pi * 2.1 * tt)
-                + np.array([250.0, -150.0]) * np.sin(2 * np.pi * 7.3 * tt + 0.4))
+        return np.array([5.0e4, 4.0e4]) + sum(
+            np.array([front, rear]) * np.sin(2 * np.pi * f_hz * tt + phase)
+            for front, rear, f_hz, phase in tones)
 
     force = p_of(t)
 
@@ -109,14 +115,18 @@ def test_band_operator_differentiates_a_tone():
 
 
 def _errors(records, factor, **kw):
-    """Fit each mode from its own record; (frequency, damping, shape) errors per mode."""
+    """
+    Fit each mode from its own record; (frequency, damping, shape) errors per mode.
+
+    A record holds one mode: the others' fits have nothing to take from its band.
+    """
     pos = np.linspace(0.0, LENGTH, 21)
     loaded = [f * factor for f, _, _ in MODES]
     starts = [np.sin((i + 1) * np.pi * pos / LENGTH) for i in range(len(MODES))]
     out = []
     for k, (rec, (f_hz, zeta, coef)) in enumerate(zip(records, MODES)):
         # mode k + 1 in its band among the modes' (start) frequencies
-        fit = fit_modes(rec, loaded, starts, pos, **kw)[k]
+        fit = fit_modes(rec, loaded, starts, pos, subtract_fitted=False, **kw)[k]
         truth = _psi(coef, pos)
         est = shape_at(fit, pos, LENGTH)
         est *= np.sign(np.sum(est * truth))
@@ -141,6 +151,49 @@ def test_synthetic_record_at_the_default_rate(records):
     # of the 1 % frequency target
     err = _errors(records, 0.995, search=0.005)
     assert np.all(err[:, :3] < 3e-3)
+
+
+#: Forces of the two-mode record: a tone near mode 1 and one inside mode 2's band (11 Hz,
+#: between the two modes: it drives mode 1 there, off resonance, about as much as mode 2)
+OVERLAP_TONES = ((600.0, 600.0, 3.4, 0.0), (250.0, -150.0, 11.0, 0.4))
+
+
+def _band_rms(rec, band):
+    """RMS of a record's contact accelerations in one fitted band (the fit's own gain)."""
+    from modeshape_estimator.vehicles.model_fit import _Band, _Spectra
+    return float(np.sqrt(np.mean(_Band(_Spectra(rec, 1, None, 1), band, 1, np.inf).target ** 2)))
+
+
+def test_a_lower_mode_inside_a_higher_band_is_taken_out_first():
+    # both modes in one record (superposed: the modal equations are linear), mode 1's
+    # forced response about as large as mode 2's in mode 2's band. With the modes fitted
+    # before taken from each band's target, mode 2 is held to the default-rate budget
+    # (3e-3) plus what the first fit passes on: mode 2's own response inside mode 1's band,
+    # left in that band's residual (``leak``), times mode 1's share of mode 2's band.
+    # Without it, mode 1's response is fitted as part of mode 2: its shape is biased
+    pos = np.linspace(0.0, LENGTH, 21)
+    alone = [_synthetic((m,), OVERLAP_TONES) for m in MODES]
+    both = alone[0]._replace(contact_m_s2=alone[0].contact_m_s2 + alone[1].contact_m_s2)
+    loaded = [f * 0.995 for f, _, _ in MODES]
+    bands = band_edges_hz(loaded)
+    share = _band_rms(alone[0], bands[1]) / _band_rms(alone[1], bands[1])
+    leak = _band_rms(alone[1], bands[0]) / _band_rms(alone[0], bands[0])
+    assert share > 0.5 and leak < 0.02, (share, leak)
+    starts = [np.sin((i + 1) * np.pi * pos / LENGTH) for i in range(len(MODES))]
+    truth = _psi(MODES[1][2], pos)
+    errors, firsts = [], []
+    for subtract in (True, False):
+        first, fit = fit_modes(both, loaded, starts, pos, search=0.005,
+                               subtract_fitted=subtract)
+        est = shape_at(fit, pos, LENGTH)
+        est *= np.sign(np.sum(est * truth))
+        errors.append((abs(fit.frequency_hz / MODES[1][0] - 1.0),
+                       np.max(np.abs(est - truth)) / np.max(np.abs(truth))))
+        firsts.append(first.coefficients)
+    budget = 3e-3 + 2.0 * leak * share
+    assert errors[0][0] < budget and errors[0][1] < budget, (errors, budget)
+    assert errors[1][1] > 3.0 * budget, (errors, budget)
+    assert np.array_equal(firsts[0], firsts[1])      # the first mode has nothing to take
 
 
 def test_bands_and_basis_size():
