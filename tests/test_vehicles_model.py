@@ -15,7 +15,8 @@ ISO class A roads (the issue's targets, over ten seeded roads, one passage each,
 ``driveby_studies.vehicles_study`` runs them: loaded frequencies from the front-minus-rear
 residual, the fit on the front wheel minus the rear one at the same chainage): the van at
 4 m/s, worst MAC >= 0.95 / 0.9 / 0.8; the truck at 2 m/s, median >= 0.99 / 0.98 / 0.95,
-worst >= 0.95 / 0.9 / 0.8 and the unloaded frequencies within 1 % on every road. The same
+worst >= 0.95 / 0.9 / 0.8 and the unloaded frequencies within 1 % on every road. On class B
+roads the van at 4 m/s and the truck at 2 m/s reach the truck's class A targets. The same
 targets with no frequencies given (``model_auto``: found with no search bands, the vehicle's
 own modes kept out, the road's presence read from the data,
 :mod:`modeshape_estimator.vehicles.identify`), on the smooth roads too.
@@ -97,28 +98,32 @@ def test_wheel_forces_match_the_simulated_contact_forces():
     assert np.max(np.abs(dynamic)) > 1.0          # the check sees the dynamic part
 
 
-#: Issue targets on ISO class A roads, per mode 1-3: (median, worst) MAC bounds
-CLASS_A_TARGETS = {'van_rough_a_4ms': (None, (0.95, 0.9, 0.8)),
-                   'truck_rough_a': ((0.99, 0.98, 0.95), (0.95, 0.9, 0.8))}
+#: Issue targets on ISO class A and B roads, per mode 1-3: (median, worst) MAC bounds
+ROUGH_TARGETS = {'van_rough_a_4ms': (None, (0.95, 0.9, 0.8)),
+                 'truck_rough_a': ((0.99, 0.98, 0.95), (0.95, 0.9, 0.8)),
+                 'van_rough_b_4ms': ((0.99, 0.98, 0.95), (0.95, 0.9, 0.8)),
+                 'truck_rough_b': ((0.99, 0.98, 0.95), (0.95, 0.9, 0.8))}
 
 
-#: Seeded roads per class A case, one passage each (the issue's ten)
+#: Seeded roads per rough case, one passage each (the issue's ten)
 ROADS = 10
 
 
 @pytest.fixture(scope='module')
-def class_a_rows():
+def rough_rows():
     # the road cancelled between the wheels; 'model' from the FE frequencies in search
-    # bands, 'model_auto' with none given (the road's presence found from the data)
+    # bands, 'model_auto' with none given (the road's presence found from the data). On
+    # class B the road drives mode 2 inside mode 3's band: the modes fitted before are
+    # taken from each later band (model_fit.fit_modes, subtract_fitted)
     from driveby_studies.vehicles_study import study_vehicles
-    cases = [(name, name, True) for name in CLASS_A_TARGETS]
+    cases = [(name, name, True) for name in ROUGH_TARGETS]
     return study_vehicles(roads=ROADS, methods=('model', 'model_auto'), cases=cases)
 
 
 @pytest.mark.parametrize('method', ['model', 'model_auto'])
-def test_class_a_roads_reach_the_targets(class_a_rows, method):
-    for name, (median, worst) in CLASS_A_TARGETS.items():
-        rows = sorted((r for r in class_a_rows if r['case'] == name and r['method'] == method),
+def test_rough_roads_reach_the_targets(rough_rows, method):
+    for name, (median, worst) in ROUGH_TARGETS.items():
+        rows = sorted((r for r in rough_rows if r['case'] == name and r['method'] == method),
                       key=lambda r: r['mode'])
         assert [r['mode'] for r in rows] == [1, 2, 3] and all(r['n'] == ROADS for r in rows)
         assert all(r['worst'] >= w for r, w in zip(rows, worst)), (name, rows)
@@ -127,10 +132,10 @@ def test_class_a_roads_reach_the_targets(class_a_rows, method):
 
 
 @pytest.mark.parametrize('method', ['model', 'model_auto'])
-def test_class_a_frequencies_within_one_percent_on_every_road(class_a_rows, method):
+def test_rough_frequencies_within_one_percent_on_every_road(rough_rows, method):
     # the unloaded frequencies of every road against the FE ones, found automatically
     # (model_auto: no FE input) as well as from the FE bands
-    for name in CLASS_A_TARGETS:
-        rows = [r for r in class_a_rows if r['case'] == name and r['method'] == method]
+    for name in ROUGH_TARGETS:
+        rows = [r for r in rough_rows if r['case'] == name and r['method'] == method]
         assert len(rows) == 3
         assert all(r['unloaded_worst_pct'] < 1.0 for r in rows), rows
