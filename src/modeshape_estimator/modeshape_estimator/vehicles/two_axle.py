@@ -181,7 +181,8 @@ def estimate_two_axle(streams: WheelStreams, vehicle: Any, *,
                       positions_m: Optional[ArrayLike] = None, method: str = 'residual_ls',
                       identify: Optional[str] = 'front', search: float = 0.1,
                       gravity_m_s2: float = 9.81,
-                      cancel_road: Optional[bool] = None) -> TwoAxleEstimate:
+                      cancel_road: Optional[bool] = None,
+                      subtract_fitted: Optional[bool] = None) -> TwoAxleEstimate:
     """
     Estimate the bridge's mode shapes from a two-axle vehicle's accelerometers (module notes).
 
@@ -215,6 +216,11 @@ def estimate_two_axle(streams: WheelStreams, vehicle: Any, *,
     cancel_road : bool, optional
         ``method='model'``: fit the front minus the rear wheel at the same chainage (a rough
         road cancels; constant speed); None: if 'auto' found a road.
+    subtract_fitted : bool, optional
+        ``method='model'``: take the modes fitted before from each later mode's band
+        (:func:`~.model_fit.fit_modes`); None: where the road is cancelled (on a smooth
+        road the fit and its timing check stay as they were validated, see
+        :func:`_model_estimate`).
 
     Returns
     -------
@@ -251,7 +257,9 @@ def estimate_two_axle(streams: WheelStreams, vehicle: Any, *,
         freqs = _banded_frequencies(u, passage, given, pos, lp, identify, method)
     if method == 'model':
         est = _model_estimate(streams, vehicle, u, freqs, given, pos, cut, search=search,
-                              gravity_m_s2=gravity_m_s2, cancel_road=bool(cancel_road))
+                              gravity_m_s2=gravity_m_s2, cancel_road=bool(cancel_road),
+                              subtract_fitted=(bool(cancel_road) if subtract_fitted is None
+                                               else bool(subtract_fitted)))
     else:
         est = TwoAxleEstimate(estimate_shapes(method, passage, PASS_THROUGH, freqs, pos),
                               freqs, given, freqs / given - 1.0, u, transients=cut)
@@ -310,8 +318,17 @@ def loaded_frequencies(accel_m_s2: np.ndarray, passage: Passage,
 
 
 def _model_estimate(streams, vehicle, u, freqs, given, pos, cut, *, search, gravity_m_s2,
-                    cancel_road):
-    """Fit the bridge model to both wheels (``method='model'``, :mod:`.model_fit`)."""
+                    cancel_road, subtract_fitted):
+    """
+    Fit the bridge model to both wheels (``method='model'``, :mod:`.model_fit`).
+
+    ``subtract_fitted`` by default only with the road cancelled: there a rough road drives
+    a lower mode inside a higher one's band, which the subtraction removes. The simulated
+    smooth-road drives' tyre dampers act on the deck velocity without ``v du/dx``
+    (``bridge_sim.coupled``), which leaves in the contact signal reconstructed from a damped
+    tyre an error of the lower modes' size in the higher bands; the timing check
+    (:mod:`.timing`) was calibrated on the fit without the subtraction.
+    """
     length = float(streams.bridge_length_m)
     starts = np.array([np.sin((k + 1) * np.pi * pos / length) for k in range(given.size)])
     force = wheel_forces_n(streams.body_accel_m_s2, streams.body_positions_m, streams.fs_hz,
@@ -319,7 +336,8 @@ def _model_estimate(streams, vehicle, u, freqs, given, pos, cut, *, search, grav
                            gravity_m_s2=gravity_m_s2)
     rec = WheelRecord(float(streams.fs_hz), np.asarray(streams.chainage_m, dtype=np.float64),
                       force, u, length)
-    fits = fit_modes(rec, freqs, starts, pos, search=search, cancel_road=cancel_road)
+    fits = fit_modes(rec, freqs, starts, pos, search=search, cancel_road=cancel_road,
+                     subtract_fitted=subtract_fitted)
     psi = np.array([shape_at(fit, pos, length) for fit in fits])
     sign = np.where(np.sum(psi * starts, axis=1) < 0.0, -1.0, 1.0)[:, None]
     peak = np.max(np.abs(psi), axis=1, keepdims=True)
