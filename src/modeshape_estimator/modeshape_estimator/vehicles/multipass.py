@@ -494,9 +494,8 @@ def combine_two_axle(passages: Sequence, *, positions_m: Optional[ArrayLike] = N
     cancel_road : bool
         Fit the front minus the rear wheel at the same chainage (a rough road cancels).
     subtract_fitted : bool
-        Take the modes fitted before from each later mode's band
-        (:meth:`.model_fit._Band.without`, as :func:`.model_fit.fit_modes` does; False:
-        each mode alone).
+        Take the modes fitted before from each later mode's band (as
+        :func:`.model_fit.fit_modes`; False: each mode alone).
 
     Returns
     -------

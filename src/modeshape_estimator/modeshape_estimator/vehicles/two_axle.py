@@ -217,10 +217,7 @@ def estimate_two_axle(streams: WheelStreams, vehicle: Any, *,
         ``method='model'``: fit the front minus the rear wheel at the same chainage (a rough
         road cancels; constant speed); None: if 'auto' found a road.
     subtract_fitted : bool, optional
-        ``method='model'``: take the modes fitted before from each later mode's band
-        (:func:`~.model_fit.fit_modes`); None: where the road is cancelled (on a smooth
-        road the fit and its timing check stay as they were validated, see
-        :func:`_model_estimate`).
+        ``method='model'``: :func:`~.model_fit.fit_modes`'s; None: as ``cancel_road``.
 
     Returns
     -------
@@ -234,18 +231,12 @@ def estimate_two_axle(streams: WheelStreams, vehicle: Any, *,
         If the record does not hold the crossing (IdentificationError: no peaks for 'auto').
 
     """
-    if method not in METHODS or identify not in ('front', 'residual', 'auto', None):
-        msg = (f'method={method!r} / identify={identify!r} is not one of '
-               f'{", ".join(METHODS)} / front, residual, auto, None for a two-axle vehicle')
-        raise ConfigError(msg)
+    _check_method(method, identify)
     auto = None
     if frequencies_hz is None or identify == 'auto':
         identify = 'auto'
         auto, frequencies_hz = _auto_start(streams, vehicle, frequencies_hz, n_modes)
-    given = np.array([float(f) for f in frequencies_hz])
-    if given.size == 0 or not np.all(given > 0):
-        msg = f'frequencies_hz={frequencies_hz!r} must hold positive values'
-        raise ConfigError(msg)
+    given = _given(frequencies_hz)
     pos = (np.linspace(0.0, float(streams.bridge_length_m), 21) if positions_m is None
            else np.asarray(positions_m, dtype=np.float64))
     freqs = auto.frequencies_hz if identify == 'auto' else given
@@ -258,12 +249,26 @@ def estimate_two_axle(streams: WheelStreams, vehicle: Any, *,
     if method == 'model':
         est = _model_estimate(streams, vehicle, u, freqs, given, pos, cut, search=search,
                               gravity_m_s2=gravity_m_s2, cancel_road=bool(cancel_road),
-                              subtract_fitted=(bool(cancel_road) if subtract_fitted is None
-                                               else bool(subtract_fitted)))
+                              subtract_fitted=subtract_fitted)
     else:
         est = TwoAxleEstimate(estimate_shapes(method, passage, PASS_THROUGH, freqs, pos),
                               freqs, given, freqs / given - 1.0, u, transients=cut)
     return est._replace(identification=auto)
+
+
+def _given(frequencies_hz):
+    given = np.array([float(f) for f in frequencies_hz])
+    if given.size == 0 or not np.all(given > 0):
+        msg = f'frequencies_hz={frequencies_hz!r} must hold positive values'
+        raise ConfigError(msg)
+    return given
+
+
+def _check_method(method, identify):
+    if method not in METHODS or identify not in ('front', 'residual', 'auto', None):
+        msg = (f'method={method!r} / identify={identify!r} is not one of '
+               f'{", ".join(METHODS)} / front, residual, auto, None for a two-axle vehicle')
+        raise ConfigError(msg)
 
 
 def _auto_start(streams, vehicle, frequencies_hz, n_modes):
@@ -322,7 +327,7 @@ def _model_estimate(streams, vehicle, u, freqs, given, pos, cut, *, search, grav
     """
     Fit the bridge model to both wheels (``method='model'``, :mod:`.model_fit`).
 
-    ``subtract_fitted`` by default only with the road cancelled: there a rough road drives
+    ``subtract_fitted`` None: only with the road cancelled, where a rough road drives
     a lower mode inside a higher one's band, which the subtraction removes. The simulated
     smooth-road drives' tyre dampers act on the deck velocity without ``v du/dx``
     (``bridge_sim.coupled``), which leaves in the contact signal reconstructed from a damped
@@ -337,7 +342,8 @@ def _model_estimate(streams, vehicle, u, freqs, given, pos, cut, *, search, grav
     rec = WheelRecord(float(streams.fs_hz), np.asarray(streams.chainage_m, dtype=np.float64),
                       force, u, length)
     fits = fit_modes(rec, freqs, starts, pos, search=search, cancel_road=cancel_road,
-                     subtract_fitted=subtract_fitted)
+                     subtract_fitted=cancel_road if subtract_fitted is None
+                     else bool(subtract_fitted))
     psi = np.array([shape_at(fit, pos, length) for fit in fits])
     sign = np.where(np.sum(psi * starts, axis=1) < 0.0, -1.0, 1.0)[:, None]
     peak = np.max(np.abs(psi), axis=1, keepdims=True)
