@@ -181,7 +181,8 @@ def estimate_two_axle(streams: WheelStreams, vehicle: Any, *,
                       positions_m: Optional[ArrayLike] = None, method: str = 'residual_ls',
                       identify: Optional[str] = 'front', search: float = 0.1,
                       gravity_m_s2: float = 9.81,
-                      cancel_road: Optional[bool] = None) -> TwoAxleEstimate:
+                      cancel_road: Optional[bool] = None,
+                      subtract_fitted: Optional[bool] = None) -> TwoAxleEstimate:
     """
     Estimate the bridge's mode shapes from a two-axle vehicle's accelerometers (module notes).
 
@@ -215,6 +216,8 @@ def estimate_two_axle(streams: WheelStreams, vehicle: Any, *,
     cancel_road : bool, optional
         ``method='model'``: fit the front minus the rear wheel at the same chainage (a rough
         road cancels; constant speed); None: if 'auto' found a road.
+    subtract_fitted : bool, optional
+        ``method='model'``: :func:`~.model_fit.fit_modes`'s; None: as ``cancel_road``.
 
     Returns
     -------
@@ -228,18 +231,12 @@ def estimate_two_axle(streams: WheelStreams, vehicle: Any, *,
         If the record does not hold the crossing (IdentificationError: no peaks for 'auto').
 
     """
-    if method not in METHODS or identify not in ('front', 'residual', 'auto', None):
-        msg = (f'method={method!r} / identify={identify!r} is not one of '
-               f'{", ".join(METHODS)} / front, residual, auto, None for a two-axle vehicle')
-        raise ConfigError(msg)
+    _check_method(method, identify)
     auto = None
     if frequencies_hz is None or identify == 'auto':
         identify = 'auto'
         auto, frequencies_hz = _auto_start(streams, vehicle, frequencies_hz, n_modes)
-    given = np.array([float(f) for f in frequencies_hz])
-    if given.size == 0 or not np.all(given > 0):
-        msg = f'frequencies_hz={frequencies_hz!r} must hold positive values'
-        raise ConfigError(msg)
+    given = _given(frequencies_hz)
     pos = (np.linspace(0.0, float(streams.bridge_length_m), 21) if positions_m is None
            else np.asarray(positions_m, dtype=np.float64))
     freqs = auto.frequencies_hz if identify == 'auto' else given
@@ -251,11 +248,27 @@ def estimate_two_axle(streams: WheelStreams, vehicle: Any, *,
         freqs = _banded_frequencies(u, passage, given, pos, lp, identify, method)
     if method == 'model':
         est = _model_estimate(streams, vehicle, u, freqs, given, pos, cut, search=search,
-                              gravity_m_s2=gravity_m_s2, cancel_road=bool(cancel_road))
+                              gravity_m_s2=gravity_m_s2, cancel_road=bool(cancel_road),
+                              subtract_fitted=subtract_fitted)
     else:
         est = TwoAxleEstimate(estimate_shapes(method, passage, PASS_THROUGH, freqs, pos),
                               freqs, given, freqs / given - 1.0, u, transients=cut)
     return est._replace(identification=auto)
+
+
+def _given(frequencies_hz):
+    given = np.array([float(f) for f in frequencies_hz])
+    if given.size == 0 or not np.all(given > 0):
+        msg = f'frequencies_hz={frequencies_hz!r} must hold positive values'
+        raise ConfigError(msg)
+    return given
+
+
+def _check_method(method, identify):
+    if method not in METHODS or identify not in ('front', 'residual', 'auto', None):
+        msg = (f'method={method!r} / identify={identify!r} is not one of '
+               f'{", ".join(METHODS)} / front, residual, auto, None for a two-axle vehicle')
+        raise ConfigError(msg)
 
 
 def _auto_start(streams, vehicle, frequencies_hz, n_modes):
@@ -310,8 +323,17 @@ def loaded_frequencies(accel_m_s2: np.ndarray, passage: Passage,
 
 
 def _model_estimate(streams, vehicle, u, freqs, given, pos, cut, *, search, gravity_m_s2,
-                    cancel_road):
-    """Fit the bridge model to both wheels (``method='model'``, :mod:`.model_fit`)."""
+                    cancel_road, subtract_fitted):
+    """
+    Fit the bridge model to both wheels (``method='model'``, :mod:`.model_fit`).
+
+    ``subtract_fitted`` None: only with the road cancelled, where a rough road drives
+    a lower mode inside a higher one's band, which the subtraction removes. The simulated
+    smooth-road drives' tyre dampers act on the deck velocity without ``v du/dx``
+    (``bridge_sim.coupled``), which leaves in the contact signal reconstructed from a damped
+    tyre an error of the lower modes' size in the higher bands; the timing check
+    (:mod:`.timing`) was calibrated on the fit without the subtraction.
+    """
     length = float(streams.bridge_length_m)
     starts = np.array([np.sin((k + 1) * np.pi * pos / length) for k in range(given.size)])
     force = wheel_forces_n(streams.body_accel_m_s2, streams.body_positions_m, streams.fs_hz,
@@ -319,7 +341,9 @@ def _model_estimate(streams, vehicle, u, freqs, given, pos, cut, *, search, grav
                            gravity_m_s2=gravity_m_s2)
     rec = WheelRecord(float(streams.fs_hz), np.asarray(streams.chainage_m, dtype=np.float64),
                       force, u, length)
-    fits = fit_modes(rec, freqs, starts, pos, search=search, cancel_road=cancel_road)
+    fits = fit_modes(rec, freqs, starts, pos, search=search, cancel_road=cancel_road,
+                     subtract_fitted=cancel_road if subtract_fitted is None
+                     else bool(subtract_fitted))
     psi = np.array([shape_at(fit, pos, length) for fit in fits])
     sign = np.where(np.sum(psi * starts, axis=1) < 0.0, -1.0, 1.0)[:, None]
     peak = np.max(np.abs(psi), axis=1, keepdims=True)
