@@ -27,8 +27,7 @@ from bridge_sim.simulation import simulate
 from driveby_studies.drives import fe_modes
 from modeshape_estimator.reference import paper_mac
 from modeshape_estimator.vehicles import estimate_two_axle, streams_from_simulation
-from modeshape_estimator.vehicles.from_record import (_fit_trust, record_timing,
-                                                      saturated_streams)
+from modeshape_estimator.vehicles.from_record import model_fit_checked
 from vehicle_sensor.accelerometer import Accelerometer, AccelerometerConfig
 
 POSITIONS = np.linspace(0.0, 30.0, 21)
@@ -65,9 +64,8 @@ def _fit(streams, scenario, freqs, rough):
     est = estimate_two_axle(streams, scenario.vehicle, frequencies_hz=freqs,
                             positions_m=POSITIONS, method='model',
                             identify='residual' if rough else 'front', cancel_road=rough)
-    timing = record_timing(est, streams, scenario.vehicle, POSITIONS, cancel_road=rough)
-    clipped = saturated_streams(streams)
-    return est, timing, [_fit_trust(fit, timing, clipped) for fit in est.fits]
+    checked = model_fit_checked(est, streams, scenario.vehicle, POSITIONS, cancel_road=rough)
+    return checked.estimate, checked.timing, checked.trust
 
 
 @pytest.fixture(scope='module', params=CASES, ids=[c[0] for c in CASES])

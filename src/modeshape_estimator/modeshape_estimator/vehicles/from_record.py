@@ -53,17 +53,13 @@ from ..result import EstimationResult
 from .bumps import lowest_mode_hz, without_bumps
 from .contact import as_two_axle
 from .identify import auto_frequencies, road_cancelled
-from .timing import INFORMATIVE_RESIDUAL, timing_offset
+from .fit_trust import FIT_TRUST, fit_trust, mode_checks
+from .timing import corrected_estimate, INFORMATIVE_RESIDUAL, timing_offset
 from .two_axle import contact_passage, estimate_two_axle, WheelStreams
 
-__all__ = ['FIT_TRUST', 'model_result', 'passage_estimate', 'record_timing',
+__all__ = ['FIT_TRUST', 'model_fit_checked', 'model_result', 'passage_estimate', 'record_timing',
            'saturated_streams', 'SensorTopic', 'start_result', 'two_axle_sensors',
            'TwoAxleSetup', 'wheel_streams']
-
-#: Limits of a trusted fitted mode: relative residual in its band, condition number of
-#: the scaled Jacobian, frequency standard error as a fraction of the frequency
-FIT_TRUST = {'residual': 0.5, 'condition': 1e4, 'frequency_std': 0.01}
-
 
 class SensorTopic(NamedTuple):
     """One accelerometer of the vehicle and its topic."""
@@ -217,41 +213,6 @@ def saturated_streams(streams: WheelStreams) -> tuple:
     return tuple(f'{mount} {k}' for mount, k, a in cols if saturated_run(a) is not None)
 
 
-def _fit_trust(fit: Any, timing: Any = None, clipped: Sequence[str] = ()) -> dict:
-    """
-    Return the fit's figures of one mode as the result's ``trust`` mapping.
-
-    ``timing``: a :class:`~.timing.TimingCheck` of the record; when the fit prefers the
-    accelerometers shifted by more than half a sample against the odometry, the mode is not
-    trusted and the reason gives the offset. ``clipped``: the accelerometers that saturated
-    (:func:`saturated_streams`); any makes the mode not trusted.
-    """
-    ok = (fit.residual < FIT_TRUST['residual'] and fit.condition < FIT_TRUST['condition']
-          and fit.frequency_std_hz < FIT_TRUST['frequency_std'] * fit.frequency_hz)
-    reason = ('model fit: residual, condition and frequency error within limits' if ok else
-              f'model fit: residual {fit.residual:.3g} (< {FIT_TRUST["residual"]}), '
-              f'condition {fit.condition:.3g} (< {FIT_TRUST["condition"]:g}) or frequency '
-              f'error {fit.frequency_std_hz:.3g} Hz (< {FIT_TRUST["frequency_std"]:g} f) '
-              f'out of limits')
-    if timing is not None and not timing.consistent:
-        ok = False
-        reason += (f'; timing: the fit prefers the accelerometers {timing.offset_s * 1e3:.3g} '
-                   f'ms later than their stamps ({timing.offset_samples:.2g} samples; set '
-                   f'imu_delay_s to the sensor\'s delay)')
-    if clipped:
-        ok = False
-        reason += (f'; saturated: accelerometer(s) {", ".join(clipped)} clipped at their '
-                   f'range, the wheel forces and contact accelerations are wrong there')
-
-    def f(x):
-        return float(x) if np.isfinite(x) else None
-    return {'trusted': bool(ok), 'reason': reason, 'residual': f(fit.residual),
-            'condition': f(fit.condition), 'frequency_std_hz': f(fit.frequency_std_hz),
-            'damping_ratio': f(fit.damping_ratio),
-            'timing_offset_s': None if timing is None else f(timing.offset_s),
-            'saturated': list(clipped)}
-
-
 def record_timing(est: Any, streams: WheelStreams, vehicle: Any, positions_m: Any,
                   **fit_options: Any) -> Any:
     """
@@ -268,6 +229,60 @@ def record_timing(est: Any, streams: WheelStreams, vehicle: Any, positions_m: An
         return None
     return timing_offset(streams, vehicle, est.frequencies_hz, positions_m, residual=top,
                          **fit_options)
+
+
+class CheckedFit(NamedTuple):
+    """What :func:`model_fit_checked` returns."""
+
+    estimate: Any           # TwoAxleEstimate (refitted at the timing found, if it was)
+    streams: WheelStreams   # the streams it was fitted on
+    timing: Any             # TimingCheck or None
+    trust: tuple            # one trust mapping per mode (:func:`~.fit_trust.fit_trust`)
+
+
+def model_fit_checked(est: Any, streams: WheelStreams, vehicle: Any, positions_m: Any, *,
+                      gravity_m_s2: float = 9.81,
+                      cancel_road: Optional[bool] = None) -> CheckedFit:
+    """
+    Return a model-based estimate with its timing corrected and every mode's trust.
+
+    :func:`record_timing` checks the accelerometers' timing against the odometry; an offset
+    found (more than half a sample, inside the walk) is corrected: the estimate refitted
+    with the streams shifted by it (:func:`~.timing.corrected_estimate`). The trust of each
+    mode (:func:`~.fit_trust.fit_trust`) is then judged on that fit: its independent shape
+    estimates (:func:`~.fit_trust.mode_checks`), its condition and frequency error, the
+    timing and the clipped streams (:func:`saturated_streams`).
+
+    Parameters
+    ----------
+    est : TwoAxleEstimate
+        The estimate (``method='model'``) of ``streams``.
+    streams : WheelStreams
+        Its accelerometers.
+    vehicle : TwoAxleParams, mapping or TwoAxleVehicle-like
+        The vehicle model.
+    positions_m : array_like
+        Chainages of the shapes, m.
+    gravity_m_s2 : float
+        Gravity of the static wheel loads, m/s^2.
+    cancel_road : bool, optional
+        Whether the fit cancelled the road (None: as its automatic identification found).
+
+    Returns
+    -------
+    CheckedFit
+
+    """
+    if cancel_road is None:
+        cancel_road = est.identification is not None and est.identification.source == 'residual'
+    opts = dict(gravity_m_s2=gravity_m_s2, cancel_road=bool(cancel_road))
+    timing = record_timing(est, streams, vehicle, positions_m, **opts)
+    est, streams, timing = corrected_estimate(est, streams, vehicle, timing, positions_m,
+                                              **opts)
+    checks = mode_checks(streams, vehicle, est, positions_m, **opts)
+    clipped = saturated_streams(streams)
+    trust = tuple(fit_trust(f, c, timing, clipped) for f, c in zip(est.fits, checks))
+    return CheckedFit(est, streams, timing, trust)
 
 
 def model_result(baseline: EstimationResult, streams: WheelStreams, setup: TwoAxleSetup,
@@ -314,17 +329,16 @@ def model_result(baseline: EstimationResult, streams: WheelStreams, setup: TwoAx
     est = estimate_two_axle(streams, setup.vehicle, frequencies_hz=given,
                             positions_m=fit_pos, method='model',
                             gravity_m_s2=setup.gravity_m_s2, identify=identify)
-    road = est.identification is not None and est.identification.source == 'residual'
-    timing = record_timing(est, streams, setup.vehicle, fit_pos,
-                           gravity_m_s2=setup.gravity_m_s2, cancel_road=road)
-    clipped = saturated_streams(streams)
+    checked = model_fit_checked(est, streams, setup.vehicle, fit_pos,
+                                gravity_m_s2=setup.gravity_m_s2)
+    est, timing = checked.estimate, checked.timing
     modes = []
     for k, m in enumerate(baseline.modes):
         fit = est.fits[k]
         shape = np.asarray(est.shapes.shapes[k], dtype=np.float64)
         if reverse and np.sum(shape * np.sin(m.mode * np.pi * pos / length)) < 0.0:
             shape = -shape          # the sign of the forward estimate, in bridge chainage
-        trust = _fit_trust(fit, timing, clipped)
+        trust = checked.trust[k]
         upd = dict(frequency_hz=float(fit.loaded_frequency_hz),
                    unloaded_frequency_hz=float(fit.frequency_hz),
                    frequency_shift_hz=float(fit.loaded_frequency_hz - fit.frequency_hz),
@@ -339,6 +353,9 @@ def model_result(baseline: EstimationResult, streams: WheelStreams, setup: TwoAx
     note = (f'two-axle model-based estimate from {len(setup.sensors)} accelerometers '
             f'({", ".join(setup.topics)}): frequency_hz loaded, unloaded_frequency_hz the '
             f'bridge alone, envelope |psi| in kg^-1/2')
+    if timing is not None and timing.corrected:
+        note += (f'; accelerometer timing corrected by {timing.offset_s * 1e3:.3g} ms against '
+                 f'the odometry (set imu_delay_s={timing.offset_s:.4g})')
     return dataclasses.replace(baseline, modes=tuple(modes),
                                warnings=tuple(baseline.warnings) + (note,) + est.transients)
 

@@ -33,7 +33,8 @@ from typing import Any, NamedTuple, Optional, Sequence
 
 import numpy as np
 
-__all__ = ['INFORMATIVE_RESIDUAL', 'MAX_SHIFT_S', 'TimingCheck', 'shifted', 'timing_offset']
+__all__ = ['corrected_estimate', 'INFORMATIVE_RESIDUAL', 'MAX_SHIFT_S', 'TimingCheck', 'shifted',
+           'timing_offset']
 
 #: Longest walk of the timing check, s
 MAX_SHIFT_S = 0.02
@@ -49,22 +50,30 @@ class TimingCheck(NamedTuple):
     offset_s: float             # the same in seconds
     residuals: tuple            # (shift in samples, top mode's residual) tried
     consistent: bool            # |offset| <= half a sample
+    bracketed: bool = True      # the least lies inside the walk (not at MAX_SHIFT_S)
+    corrected: bool = False     # the estimate was refitted at the offset
 
 
-def shifted(streams: Any, samples: int) -> Any:
+def shifted(streams: Any, samples: float) -> Any:
     """
     Return ``streams`` with every accelerometer read ``samples`` later (ends held).
 
-    ``out[n] = a[n + samples]``: data that lag their stamps by ``samples`` are realigned.
+    ``out[n] = a[n + samples]``: data that lag their stamps by ``samples`` are realigned; a
+    fractional shift interpolates linearly (its gain ``1 - s (1 - s) (1 - cos w dt)`` differs
+    from 1 by less than 2e-3 below 0.02 fs, where the bridge modes lie).
     """
     def move(a):
         if a is None or samples == 0:
             return a
+        if float(samples) != int(samples):
+            n = np.arange(a.shape[0], dtype=np.float64)
+            return np.stack([np.interp(n + float(samples), n, col) for col in a.T], axis=1)
+        k = int(samples)
         out = np.empty_like(a)
-        if samples > 0:
-            out[:-samples], out[-samples:] = a[samples:], a[-1]
+        if k > 0:
+            out[:-k], out[-k:] = a[k:], a[-1]
         else:
-            out[-samples:], out[:-samples] = a[:samples], a[0]
+            out[-k:], out[:-k] = a[:k], a[0]
         return out
     return streams._replace(body_accel_m_s2=move(streams.body_accel_m_s2),
                             axle_accel_m_s2=move(streams.axle_accel_m_s2))
@@ -121,4 +130,46 @@ def timing_offset(streams: Any, vehicle: Any, loaded_hz: Sequence[float],
     if lo is not None and hi is not None and lo + hi - 2.0 * mid > 0:
         vertex += 0.5 * (lo - hi) / (lo + hi - 2.0 * mid)
     return TimingCheck(vertex, vertex / float(streams.fs_hz),
-                       tuple(sorted(tried.items())), abs(vertex) <= 0.5)
+                       tuple(sorted(tried.items())), abs(vertex) <= 0.5, abs(best) < limit)
+
+
+def corrected_estimate(est: Any, streams: Any, vehicle: Any, timing: Optional[TimingCheck],
+                       positions_m: Any, **fit_options: Any) -> tuple:
+    """
+    Return the estimate, its streams and its timing, refitted at an offset that was found.
+
+    Parameters
+    ----------
+    est : TwoAxleEstimate
+        The model-based estimate at the stamps given.
+    streams : WheelStreams
+        Its accelerometers.
+    vehicle : TwoAxleParams, mapping or TwoAxleVehicle-like
+        The vehicle model.
+    timing : TimingCheck or None
+        :func:`timing_offset` of ``est`` (None: not checked).
+    positions_m : array_like
+        Chainages of the shape samples, m.
+    **fit_options
+        As :func:`timing_offset`.
+
+    Returns
+    -------
+    (TwoAxleEstimate, WheelStreams, TimingCheck or None)
+        Unchanged unless the offset is more than half a sample and bracketed by the walk:
+        then the fit at the same loaded frequencies with the streams :func:`shifted` by
+        the offset (fractional), its identification and road notes kept, and the timing
+        marked ``corrected``.
+
+    """
+    from .two_axle import estimate_two_axle
+    if timing is None or timing.consistent or not timing.bracketed:
+        return est, streams, timing
+    moved = shifted(streams, timing.offset_samples)
+    again = estimate_two_axle(moved, vehicle, frequencies_hz=est.frequencies_hz,
+                              positions_m=positions_m, method='model', identify=None,
+                              **fit_options)
+    again = again._replace(given_frequencies_hz=est.given_frequencies_hz,
+                           frequency_shift=est.frequency_shift, transients=est.transients,
+                           identification=est.identification)
+    return again, moved, timing._replace(corrected=True)
