@@ -122,7 +122,9 @@ def build_reference(spec: str, estimator_config: EstimatorConfig):
 
 #: (trust key, diagnostics name) of the figures of a model-based (two-axle) fit
 FIT_KEYS = (('residual', 'fit_residual'), ('condition', 'fit_condition'),
-            ('frequency_std_hz', 'frequency_std_hz'))
+            ('frequency_std_hz', 'frequency_std_hz'), ('least_snr_db', 'least_snr_db'),
+            ('band_agreement', 'band_agreement'), ('agreement_limit', 'agreement_limit'),
+            ('timing_offset_s', 'timing_offset_s'))
 
 
 def mode_trust_values(result) -> dict:
@@ -131,7 +133,9 @@ def mode_trust_values(result) -> dict:
 
     Every mode: ``frequency_hz``, ``trusted``, ``snr_db``, ``trust_reason``; with an
     unloaded frequency ``unloaded_frequency_hz``; a two-axle model fit adds its
-    ``fit_residual``, ``fit_condition`` and ``frequency_std_hz`` (:data:`FIT_KEYS`).
+    ``fit_residual``, ``fit_condition``, ``frequency_std_hz``, ``least_snr_db``,
+    ``band_agreement``, ``agreement_limit`` and ``timing_offset_s`` (:data:`FIT_KEYS`,
+    :func:`~.vehicles.fit_trust.fit_trust`).
     """
     values = {}
     for m in result.modes:

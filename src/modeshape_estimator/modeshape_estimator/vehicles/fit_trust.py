@@ -1,42 +1,54 @@
 """
-Trust of a model-based two-axle fit: independent estimates of each shape, and its SNR.
+Trust of a model-based two-axle fit: each shape's SNR and two independent estimates of it.
 
 Why
 ---
 The fit's relative residual in a mode's band (:class:`~.model_fit.ModeFit`) says how much of
 the band the model explains, not how good the shape is: on an ISO class A road the road's
 residue left after the wheels' cancellation fills the band (residual ~0.99) while the shape
-is within MAC 0.98 of the FE one, since the residue is not coherent with the mode. A shape
-error is bounded instead by the disagreement of two estimates of the same shape whose
-errors are independent.
+is within MAC 0.98 of the FE one, since that residue lies off the mode's lobe. What bounds
+a shape's error is the disturbance where the shape's information lies, and the
+disagreement of two estimates whose errors are independent. The residual is reported, not
+judged.
 
 How
 ---
 With the fitted mode's history ``r(t)`` fixed (its frequency, damping and the forcing of its
 shape by the measured wheel forces, :mod:`.modal_model`), the deck under the wheels is
 linear in the shape coefficients, so a shape is one linear least-squares solve over any
-part of the data (:func:`split_shapes`). The two parts: the fit's signal (both wheels, or
-their road-cancelled difference) in the band below the loaded frequency, and in the band
-above it. A shape term ``sin(a pi v t / L)`` moves the mode's carrier into two sidebands
-``f +/- a v / (2 L)``, one in each half, so each half holds the whole shape, while a
-stationary disturbance (road residue, sensor noise) is uncorrelated between disjoint
-frequency bands. (The front wheel alone against the rear one is no such pair: each alone
-leaves the shape ill-determined, MAC ~0.9 between them for a shape within 0.999 of the FE
-one on a smooth road, and on a road they share its profile.)
+part of the data. A shape term ``sin(a pi v t / L)`` crossed at speed ``v`` moves the mode's
+carrier ``f`` into two sidebands ``f +/- a v / (2 L)``; with ``K`` terms and the crossing's
+window (``T`` on the deck, main lobe ``2 / T``) the shape lies in the lobe
+``|f' - f| <= K v / (2 L) + 2 / T`` (:func:`lobe_half_width_hz`).
 
-Two estimates with independent errors of equal size, each from half of the data, differ by
-the angle ``2 theta`` when the estimate from all of it is ``theta`` off (each half errs
-``sqrt(2) theta``, and their errors add in quadrature). A user who needs the Eq. 39 MAC
-``cos theta >= m`` (:data:`SHAPE_MAC_TARGET`) therefore needs the halves to agree to
-``cos 2 theta = 2 m^2 - 1`` (:func:`agreement_limit`). Any split below it makes the mode
-not trusted; so do the fit's condition number and frequency error (:data:`FIT_TRUST`).
+* **SNR** (``snr_db``): the fitted mode's energy in its lobe over the fit's residual there
+  (the fit's signal, both wheels or their road-cancelled difference, while a wheel is on
+  the deck), the residual scaled to an unbiased noise estimate by ``n / (n - K - 2)``
+  (``n = 2 B T`` independent samples in the lobe, ``B`` its width, ``K + 2`` fitted
+  parameters). ``K`` coefficients fitted to ``n`` samples at power ratio ``S`` err by
+  ``|dc|^2 / |c|^2 = K / (n S)``; the Eq. 39 MAC ``cos theta >= m`` (the user's target,
+  :data:`SHAPE_MAC_TARGET`) allows ``tan^2 theta = (1 - m^2) / m^2``, so the least SNR is
+  ``K m^2 / (n (1 - m^2))`` (:func:`least_snr`, ``least_snr_db``).
+* **band halves** (``band_agreement``): the shape solved from the fit's signal in the band
+  below the loaded frequency and from the band above it (:func:`_split_shapes`). Each half
+  holds one sideband of every term, so the whole shape, while a stationary disturbance
+  (road residue, sensor noise) is uncorrelated between disjoint frequency bands. Two
+  estimates with independent errors of equal size, each from half of the data, differ by
+  ``2 theta`` when the estimate from all of it is ``theta`` off (each errs
+  ``sqrt(2) theta``; their errors add in quadrature), so the target needs them to agree to
+  ``cos 2 theta = 2 m^2 - 1`` (:func:`agreement_limit`). (The front wheel alone against the
+  rear one is no such pair: each alone leaves the shape ill-determined, MAC ~0.9 between
+  them for a shape within 0.999 of the FE one on a smooth road, and on a road the two
+  share its profile.)
 
-The SNR (``snr_db``) is the fitted mode's mean power in its band while a wheel is on the
-deck over the mean power of the same band-limited signal (the same wheels, the same
-cancellation) while both wheels are off the deck (noise plus road, measured from the
-record, away from the crossing by twice the band's impulse-response length
-``1 / bandwidth``). It is reported, not a limit: the disturbance is not white, so its
-power does not give the shape's error (the split does). No rclpy here.
+Either below its limit makes the mode not trusted; so do the fit's condition number and
+frequency error (:data:`FIT_TRUST`; the fit's own standard error, ``band_frequency_std_hz``,
+takes its residual as white over the whole band, while the frequency's information lies in
+the lobe: ``frequency_std_hz`` is the Cramer-Rao bound of a carrier at the lobe's SNR ``S``
+over ``B`` and ``T``, ``sqrt(3 / (2 pi^2 S B T^3))``), a timing offset that was not corrected
+(:mod:`.timing`) and a clipped accelerometer. Neither split catches an error that both
+halves share (a bias, e.g. an unknown delay on a road-cancelled fit, where the timing check
+is not made). No rclpy here.
 """
 from __future__ import annotations
 
@@ -48,11 +60,11 @@ from ..reference import paper_mac
 from .contact import wheel_forces_n
 from .modal_model import band_gain, BandOperator, modal_response, sine_basis
 
-__all__ = ['agreement_limit', 'FIT_TRUST', 'fit_trust', 'mode_checks', 'ModeChecks',
-           'SHAPE_MAC_TARGET', 'split_shapes']
+__all__ = ['agreement_limit', 'FIT_TRUST', 'fit_trust', 'least_snr', 'lobe_half_width_hz',
+           'mode_checks', 'ModeChecks', 'SHAPE_MAC_TARGET']
 
-#: Eq. 39 MAC against the true shape that a trusted mode is to reach (the field-grade
-#: target of the issue)
+#: Eq. 39 MAC against the true shape that a trusted mode is to reach (the least of the
+#: issue's median targets: mode 3 of the truck on class A roads)
 SHAPE_MAC_TARGET = 0.95
 #: Limits of a trusted fitted mode kept from the fit itself: condition number of the
 #: scaled Jacobian, frequency standard error as a fraction of the frequency
@@ -87,6 +99,7 @@ class ModeChecks(NamedTuple):
     band_agreement: float               # MAC lower vs upper band half
     snr_db: float                       # fitted mode over its residual in its lobe, dB
     least_snr_db: float                 # the least for the target (:func:`least_snr`), dB
+    frequency_std_hz: float             # the frequency's error at that SNR (Cramer-Rao), Hz
 
 
 class _Record(NamedTuple):
@@ -130,7 +143,7 @@ def _solve(cols: np.ndarray, target: np.ndarray) -> np.ndarray:
     return np.linalg.lstsq(a, target.ravel(), rcond=None)[0]
 
 
-def split_shapes(rec: _Record, fit: Any, positions_m: Any) -> tuple:
+def _split_shapes(rec: _Record, fit: Any, positions_m: Any) -> tuple:
     """
     Return the shapes of one fitted mode from its band below and above the mode (notes).
 
@@ -192,7 +205,7 @@ def least_snr(size: int, half_width_hz: float, on_s: float,
 
 
 def _on_deck(rec: _Record) -> np.ndarray:
-    """Samples of the fit's signal that hold a wheel on the deck."""
+    """Return the samples of the fit's signal that hold a wheel on the deck."""
     on = np.any((rec.x >= 0.0) & (rec.x <= rec.length), axis=0)
     if rec.advance is not None:      # the rear wheel's record advance_s later is used too
         lag = int(round(rec.advance * rec.fs))
@@ -222,9 +235,11 @@ def _snr(rec: _Record, fit: Any) -> tuple:
     def energy(x):
         return float(np.sum(np.abs(np.fft.rfft(np.where(on, x, 0.0), axis=-1)[..., lobe]) ** 2))
     power, rest = energy(model), energy(target - model)
-    if dof <= 0 or not power > 0:
-        return 0.0, least
-    return (power / (rest * samples / dof) if rest > 0 else np.inf), least
+    snr = 0.0 if dof <= 0 or not power > 0 else (
+        power / (rest * samples / dof) if rest > 0 else np.inf)
+    # Cramer-Rao: a carrier at power ratio S in a band B over T, sqrt(3 / (2 pi^2 S B T^3))
+    std = float(np.sqrt(3.0 / (2.0 * np.pi ** 2 * max(snr, 1e-300) * 2.0 * half * on_s ** 3)))
+    return snr, least, std
 
 
 def mode_checks(streams: Any, vehicle: Any, est: Any, positions_m: Any, *,
@@ -255,9 +270,10 @@ def mode_checks(streams: Any, vehicle: Any, est: Any, positions_m: Any, *,
     rec = _record(streams, vehicle, est.contact_m_s2, gravity_m_s2, cancel_road)
     out = []
     for fit in est.fits:
-        band = paper_mac(*split_shapes(rec, fit, positions_m))
-        snr, least = _snr(rec, fit)
-        out.append(ModeChecks(band, 10.0 * np.log10(max(snr, 1e-30)), 10.0 * np.log10(least)))
+        band = paper_mac(*_split_shapes(rec, fit, positions_m))
+        snr, least, std = _snr(rec, fit)
+        out.append(ModeChecks(band, 10.0 * np.log10(max(snr, 1e-30)), 10.0 * np.log10(least),
+                              std))
     return tuple(out)
 
 
@@ -266,8 +282,7 @@ def _finite(x):
 
 
 def fit_trust(fit: Any, checks: Optional[ModeChecks] = None, timing: Any = None,
-              clipped: Sequence[str] = (), *,
-              target: float = SHAPE_MAC_TARGET) -> dict:
+              clipped: Sequence[str] = ()) -> dict:
     """
     Return the trust mapping of one fitted mode (the result's ``trust``).
 
@@ -276,15 +291,14 @@ def fit_trust(fit: Any, checks: Optional[ModeChecks] = None, timing: Any = None,
     fit : ModeFit
         The fitted mode.
     checks : ModeChecks, optional
-        Its split agreements and SNR (:func:`mode_checks`; None: not judged on them).
+        Its SNR and band-halves agreement (:func:`mode_checks`; None: not judged on them),
+        against their limits for :data:`SHAPE_MAC_TARGET`.
     timing : TimingCheck, optional
         The record's timing (:func:`~.timing.timing_offset`): an offset that was not
         corrected (``corrected`` False, beyond half a sample) makes the mode not trusted;
         a corrected one is said in the reason.
     clipped : sequence of str
         Accelerometers that saturated: any makes the mode not trusted.
-    target : float
-        Eq. 39 MAC the user needs (:func:`agreement_limit`).
 
     Returns
     -------
@@ -295,12 +309,14 @@ def fit_trust(fit: Any, checks: Optional[ModeChecks] = None, timing: Any = None,
         ``timing_offset_s`` / ``timing_corrected`` and ``saturated``.
 
     """
+    target = SHAPE_MAC_TARGET
     limit = agreement_limit(target)
     bad = []
+    std = fit.frequency_std_hz if checks is None else checks.frequency_std_hz
     if not (fit.condition < FIT_TRUST['condition']
-            and fit.frequency_std_hz < FIT_TRUST['frequency_std'] * fit.frequency_hz):
+            and std < FIT_TRUST['frequency_std'] * fit.frequency_hz):
         bad.append(f'model fit: condition {fit.condition:.3g} (< {FIT_TRUST["condition"]:g}) '
-                   f'or frequency error {fit.frequency_std_hz:.3g} Hz '
+                   f'or frequency error {std:.3g} Hz '
                    f'(< {FIT_TRUST["frequency_std"]:g} f) out of limits')
     if checks is not None:
         if not checks.snr_db >= checks.least_snr_db:
@@ -319,17 +335,20 @@ def fit_trust(fit: Any, checks: Optional[ModeChecks] = None, timing: Any = None,
         bad.append(f'saturated: accelerometer(s) {", ".join(clipped)} clipped at their '
                    f'range, the wheel forces and contact accelerations are wrong there')
     reason = '; '.join(bad) if bad else (
-        'model fit: condition and frequency error within limits'
-        + ('' if checks is None else f', independent shape estimates agree (>= {limit:.3g})'))
+        'model fit: condition and frequency error within limits' + ('' if checks is None else (
+            f'; SNR {checks.snr_db:.3g} dB (>= {checks.least_snr_db:.3g}) and band halves '
+            f'agree (MAC {checks.band_agreement:.3g} >= {limit:.3g}) for MAC {target:g}')))
     if corrected:
         reason += (f'; accelerometer timing corrected by {timing.offset_s * 1e3:.3g} ms '
                    f'against the odometry; set imu_delay_s={timing.offset_s:.4g}')
-    return {'trusted': not bad, 'least_snr_db': None if checks is None else checks.least_snr_db, 'reason': reason, 'residual': _finite(fit.residual),
+    return {'trusted': not bad, 'reason': reason, 'residual': _finite(fit.residual),
             'condition': _finite(fit.condition),
-            'frequency_std_hz': _finite(fit.frequency_std_hz),
+            'frequency_std_hz': _finite(std),
+            'band_frequency_std_hz': _finite(fit.frequency_std_hz),
             'damping_ratio': _finite(fit.damping_ratio),
             'band_agreement': None if checks is None else _finite(checks.band_agreement),
             'agreement_limit': limit,
             'snr_db': None if checks is None else _finite(checks.snr_db),
+            'least_snr_db': None if checks is None else _finite(checks.least_snr_db),
             'timing_offset_s': None if timing is None else _finite(timing.offset_s),
             'timing_corrected': corrected, 'saturated': list(clipped)}

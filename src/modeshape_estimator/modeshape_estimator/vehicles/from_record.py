@@ -27,10 +27,12 @@ when the data show one).
 Each mode's ``frequency_hz`` is then the loaded frequency (what the contact signal's
 spectrum shows), ``unloaded_frequency_hz`` the fitted bridge alone, ``shape`` the fitted
 shape, ``envelope`` its ``|psi|`` (kg^-1/2), ``band_hz`` the fitted band, MACs against the
-reference, ``trusted`` / ``trust`` the fit's figures (:data:`FIT_TRUST`) and the record's
-timing against the odometry (:func:`~.timing.timing_offset`: not trusted when the fit
-prefers the accelerometers more than half a sample off their stamps); the spectral
-fields (peak, SNR, amplitude, half-energy ratio, support level) stay those of the start.
+reference, ``trusted`` / ``trust`` the mode's trust (:func:`model_fit_checked`: the
+accelerometers' timing against the odometry checked and an offset found corrected by
+refitting, :mod:`.timing`; each mode's SNR in its lobe and the agreement of two
+independent estimates of its shape against limits derived from the target MAC,
+:mod:`.fit_trust`; the fit's condition and frequency error; clipped streams); the spectral
+fields (peak, amplitude, half-energy ratio, support level) stay those of the start.
 No rclpy here, and no bridge_sim: the vehicle is the model object given.
 """
 from __future__ import annotations
@@ -57,9 +59,10 @@ from .fit_trust import FIT_TRUST, fit_trust, mode_checks
 from .timing import corrected_estimate, INFORMATIVE_RESIDUAL, timing_offset
 from .two_axle import contact_passage, estimate_two_axle, WheelStreams
 
-__all__ = ['FIT_TRUST', 'model_fit_checked', 'model_result', 'passage_estimate', 'record_timing',
-           'saturated_streams', 'SensorTopic', 'start_result', 'two_axle_sensors',
+__all__ = ['CheckedFit', 'FIT_TRUST', 'model_fit_checked', 'model_result', 'passage_estimate',
+           'record_timing', 'saturated_streams', 'SensorTopic', 'start_result', 'two_axle_sensors',
            'TwoAxleSetup', 'wheel_streams']
+
 
 class SensorTopic(NamedTuple):
     """One accelerometer of the vehicle and its topic."""
