@@ -14,11 +14,14 @@ The anti-alias low-pass delays the data behind their stamps by its group delay
 (:attr:`~vehicle_sensor.accelerometer.Accelerometer.group_delay_s`, 2.6 ms at 1 kHz), which
 the passage cutter takes off the stamps when told (``imu_delay_s``). Taken off, every case
 is within 0.01 on the smooth roads. Left on, the fit's timing check
-(:func:`~modeshape_estimator.vehicles.from_record.record_timing`) finds that delay and no mode is
-trusted (the truck's mode 3 at 2 m/s would be 0.09 off, within the fixed limits of the fit).
+(:func:`~modeshape_estimator.vehicles.from_record.model_fit_checked`) finds that delay on
+the smooth roads and refits at it: each mode within 0.01 of the ideal sensors again, the
+correction said in the trust (the truck's mode 3 at 2 m/s would be 0.09 off uncorrected).
 The van's axles over the joints at 8 m/s exceed the preset's +/- 2 g: the clipped streams
 are named and no mode is trusted.
 """
+import functools
+
 import numpy as np
 import pytest
 
@@ -68,9 +71,13 @@ def _fit(streams, scenario, freqs, rough):
     return checked.estimate, checked.timing, checked.trust
 
 
-@pytest.fixture(scope='module', params=CASES, ids=[c[0] for c in CASES])
-def case(request):
-    name, speed, rough = request.param
+#: The smooth-road drives without joints (on a road the fit cancels, the timing check is
+#: not made: the model explains less than half of the band there)
+SMOOTH = tuple(c for c in CASES if not c[2] and not c[0].endswith('joints'))
+
+
+@functools.lru_cache(maxsize=None)
+def _case(name, speed, rough):
     scenario = load_scenario(name, **({} if speed is None else {'speed_m_s': speed}))
     sim = simulate(scenario)
     freqs, ref = fe_modes(scenario, 3, POSITIONS)
@@ -84,6 +91,15 @@ def case(request):
     return name, rough, sim, streams, freqs, ref, out
 
 
+@pytest.fixture(scope='module', params=CASES, ids=[c[0] for c in CASES])
+def case(request):
+    return _case(*request.param)
+
+
+#: Words of the reasons of an untrusted mode (:func:`~.fit_trust.fit_trust`)
+REASONS = ('out of limits', 'disagree', 'SNR', 'timing', 'saturated')
+
+
 def test_seismic_sensors_give_the_ideal_shapes_or_say_why_not(case):
     name, rough, *_, out = case
     ideal, _, _ = out['ideal']
@@ -91,7 +107,7 @@ def test_seismic_sensors_give_the_ideal_shapes_or_say_why_not(case):
     for k, (mi, ms, tr) in enumerate(zip(ideal, seismic, trust)):
         if abs(ms - mi) > SEISMIC_TO_IDEAL:
             assert not tr['trusted'], (name, k + 1, mi, ms, tr['reason'])
-            assert 'out of limits' in tr['reason'] or 'timing' in tr['reason']
+            assert any(w in tr['reason'] for w in REASONS), tr['reason']
     if name == 'van_joints':
         # the van's axles over a 10 mm joint at 8 m/s reach 2 g up, the seismic preset's
         # range: clipped, and said so
@@ -100,20 +116,22 @@ def test_seismic_sensors_give_the_ideal_shapes_or_say_why_not(case):
     elif not rough:
         # no escape on a smooth road: every mode within the target, the timing right
         assert np.all(np.abs(np.array(seismic) - np.array(ideal)) <= SEISMIC_TO_IDEAL), name
-        assert timing is not None and timing.consistent
+        assert timing is not None and timing.consistent and not timing.corrected
         assert out['ideal'][1].consistent
 
 
-def test_an_uncorrected_sensor_delay_is_found_and_flagged(case):
-    name, rough, sim, streams, freqs, _, _ = case
-    if rough or name.endswith('joints'):
-        pytest.skip('the smooth drives only (rough roads: the fit is not trusted on its '
-                    'residual already)')
+@pytest.mark.parametrize('spec', SMOOTH, ids=[c[0] for c in SMOOTH])
+def test_an_unknown_sensor_delay_is_found_and_corrected(spec):
+    name, rough, sim, streams, freqs, ref, out = _case(*spec)
     late, delay_s = _seismic(sim, streams, delay_off=False)
-    _, timing, trust = _fit(late, sim.scenario, freqs, rough)
-    # the anti-alias filter's group delay, to a tenth of a sample
+    est, timing, trust = _fit(late, sim.scenario, freqs, rough)
+    # the anti-alias filter's group delay, to a tenth of a sample, and the fit made there
     assert timing.offset_s == pytest.approx(delay_s, abs=0.1 / streams.fs_hz), name
-    assert not timing.consistent
-    for tr in trust:
-        assert not tr['trusted'] and 'timing' in tr['reason']
+    assert not timing.consistent and timing.corrected
+    macs = [paper_mac(s, r) for s, r in zip(est.shapes.shapes, ref)]
+    ideal, _, ideal_trust = out['ideal']
+    assert np.all(np.abs(np.array(macs) - np.array(ideal)) <= SEISMIC_TO_IDEAL), (name, macs)
+    for tr, it in zip(trust, ideal_trust):
+        assert tr['trusted'] == it['trusted'] and tr['timing_corrected']
+        assert 'timing corrected' in tr['reason'] and 'imu_delay_s=' in tr['reason']
         assert tr['timing_offset_s'] == pytest.approx(timing.offset_s)

@@ -59,8 +59,9 @@ def shifted(streams: Any, samples: float) -> Any:
     Return ``streams`` with every accelerometer read ``samples`` later (ends held).
 
     ``out[n] = a[n + samples]``: data that lag their stamps by ``samples`` are realigned; a
-    fractional shift interpolates linearly (its gain ``1 - s (1 - s) (1 - cos w dt)`` differs
-    from 1 by less than 2e-3 below 0.02 fs, where the bridge modes lie).
+    fractional shift ``s`` interpolates linearly (a sine errs by at most
+    ``s (1 - s) (w dt)^2 / 2`` of its amplitude: below 2e-3 under 0.02 fs, where the bridge
+    modes lie).
     """
     def move(a):
         if a is None or samples == 0:
