@@ -22,7 +22,7 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from driveby_common import drive_bag as db
 from driveby_common.bag.records import ImuStream
 from modeshape_estimator.errors import ConfigError
-from modeshape_estimator.node_config import EstimatorNodeConfig
+from modeshape_estimator.node_config import EstimatorNodeConfig, FIT_KEYS
 from modeshape_estimator.passage import extract_passages
 from modeshape_estimator.pipeline import estimate
 from modeshape_estimator.reference import fe_reference, paper_mac
@@ -131,9 +131,16 @@ def test_live_two_axle_estimate_equals_replay_and_the_fe_modes(node, drive):
         assert v[f'mode{k}_trust_reason'] == m['trust']['reason']
         assert float(v[f'mode{k}_unloaded_frequency_hz']) == pytest.approx(
             m['unloaded_frequency_hz'], abs=1e-4)
-        for key, name in (('residual', 'fit_residual'), ('condition', 'fit_condition'),
-                          ('frequency_std_hz', 'frequency_std_hz')):
-            assert float(v[f'mode{k}_{name}']) == pytest.approx(m['trust'][key], rel=1e-3)
+        for key, name in FIT_KEYS:      # every figure of the fit's trust, as in result.json
+            assert key in m['trust'], key
+            want = m['trust'][key]
+            got_value = v[f'mode{k}_{name}']
+            if want is None:
+                assert got_value == '', name
+            else:
+                assert float(got_value) == pytest.approx(want, rel=1e-3, abs=1e-12), name
+        assert float(v[f'mode{k}_snr_db']) == pytest.approx(m['trust']['snr_db'], abs=0.051)
+        assert m['trusted'] is True
     assert status.level != DiagnosticStatus.ERROR
     # memory stays bounded: off the bridge each stream keeps the longest margin plus 1 s
     keep = (n.node.estimator_config.passage.max_margin_s + 1.0) * got['passage']['sample_rate_hz']

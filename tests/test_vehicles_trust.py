@@ -3,8 +3,8 @@ Trust of the two-axle model-based estimate: said where the shape is right, refus
 
 The limits of :mod:`modeshape_estimator.vehicles.fit_trust` are derived from the target
 MAC: the band halves' agreement ``2 m^2 - 1`` (two half-data estimates with independent
-errors) and the least lobe SNR ``K m^2 / (n (1 - m^2))`` (least squares of ``K``
-coefficients on ``n`` samples). Both derivations are checked here on synthetic draws
+errors) and the least lobe SNR ``chi2_K(p) m^2 / (n (1 - m^2))`` (least squares of ``K``
+coefficients on ``n`` samples, the target met with probability ``p``). Both derivations are checked here on synthetic draws
 (geometry and least squares alone), then the trust against the FE truth on simulated drives:
 the paper's bridge, the 12 t truck smooth at 2 m/s, over 10 mm joints and on ISO class A
 (seed 0) at 2 m/s, the 2.3 t van on class A at 4 m/s. Every mode the trust passes is within
@@ -22,7 +22,7 @@ from bridge_sim.simulation import simulate
 from driveby_studies.drives import fe_modes
 from modeshape_estimator.reference import paper_mac
 from modeshape_estimator.vehicles import estimate_two_axle, streams_from_simulation
-from modeshape_estimator.vehicles.fit_trust import (agreement_limit, least_snr,
+from modeshape_estimator.vehicles.fit_trust import (agreement_limit, CONFIDENCE, least_snr,
                                                     SHAPE_MAC_TARGET)
 from modeshape_estimator.vehicles.from_record import model_fit_checked
 from modeshape_estimator.vehicles.timing import shifted
@@ -43,21 +43,22 @@ def test_half_data_agreement_limit_matches_the_full_estimates_mac():
         assert agreement_limit(full) == pytest.approx(between, abs=0.01), sigma
 
 
-def test_least_snr_gives_the_target_mac_to_least_squares():
-    # K coefficients fitted to n = 2 B T white-noise samples at the least SNR: the mean MAC
-    # of the estimate to the truth is the target
+@pytest.mark.parametrize('size', [4, 8])
+def test_least_snr_gives_the_target_mac_to_least_squares(size):
+    # K coefficients fitted to n = 2 B T white-noise samples at the least SNR: the target
+    # MAC is met by the stated share of the draws
     rng = np.random.default_rng(2)
-    size, half_hz, on_s = 6, 2.0, 50.0
+    half_hz, on_s = 2.0, 100.0
     n = int(2 * (2 * half_hz) * on_s)
     snr = least_snr(size, half_hz, on_s)
     macs = []
-    for _ in range(400):
-        a = rng.standard_normal((n, size))
+    for _ in range(1000):
+        a = np.linalg.qr(rng.standard_normal((n, size)))[0] * np.sqrt(n)
         c = rng.standard_normal(size)
         y = a @ c
         noise = np.sqrt(np.mean(y ** 2) / snr) * rng.standard_normal(n)
         macs.append(paper_mac(np.linalg.lstsq(a, y + noise, rcond=None)[0], c))
-    assert np.mean(macs) == pytest.approx(SHAPE_MAC_TARGET, abs=0.01)
+    assert np.mean(np.array(macs) >= SHAPE_MAC_TARGET) == pytest.approx(CONFIDENCE, abs=0.02)
 
 
 def test_a_fractional_shift_reads_the_data_later():

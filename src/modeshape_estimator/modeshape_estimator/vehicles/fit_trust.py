@@ -26,9 +26,11 @@ window (``T`` on the deck, main lobe ``2 / T``) the shape lies in the lobe
   the deck), the residual scaled to an unbiased noise estimate by ``n / (n - K - 2)``
   (``n = 2 B T`` independent samples in the lobe, ``B`` its width, ``K + 2`` fitted
   parameters). ``K`` coefficients fitted to ``n`` samples at power ratio ``S`` err by
-  ``|dc|^2 / |c|^2 = K / (n S)``; the Eq. 39 MAC ``cos theta >= m`` (the user's target,
-  :data:`SHAPE_MAC_TARGET`) allows ``tan^2 theta = (1 - m^2) / m^2``, so the least SNR is
-  ``K m^2 / (n (1 - m^2))`` (:func:`least_snr`, ``least_snr_db``).
+  ``|dc|^2 / |c|^2 = X / (n S)``, ``X`` chi-square with ``K`` degrees of freedom; the
+  Eq. 39 MAC ``cos theta >= m`` (the user's target, :data:`SHAPE_MAC_TARGET`) allows
+  ``tan^2 theta = (1 - m^2) / m^2``, so the least SNR is ``chi2_K(p) m^2 / (n (1 - m^2))``
+  for the target met with probability ``p`` (:data:`CONFIDENCE`; :func:`least_snr`,
+  ``least_snr_db``).
 * **band halves** (``band_agreement``): the shape solved from the fit's signal in the band
   below the loaded frequency and from the band above it (:func:`_split_shapes`). Each half
   holds one sideband of every term, so the whole shape, while a stationary disturbance
@@ -56,16 +58,20 @@ from typing import Any, NamedTuple, Optional, Sequence
 
 import numpy as np
 
+from scipy import stats
+
 from ..reference import paper_mac
 from .contact import wheel_forces_n
 from .modal_model import band_gain, BandOperator, modal_response, sine_basis
 
-__all__ = ['agreement_limit', 'FIT_TRUST', 'fit_trust', 'least_snr', 'lobe_half_width_hz',
+__all__ = ['agreement_limit', 'CONFIDENCE', 'FIT_TRUST', 'fit_trust', 'least_snr', 'lobe_half_width_hz',
            'mode_checks', 'ModeChecks', 'SHAPE_MAC_TARGET']
 
 #: Eq. 39 MAC against the true shape that a trusted mode is to reach (the least of the
 #: issue's median targets: mode 3 of the truck on class A roads)
 SHAPE_MAC_TARGET = 0.95
+#: Probability with which a mode at the least SNR reaches the target (:func:`least_snr`)
+CONFIDENCE = 0.95
 #: Limits of a trusted fitted mode kept from the fit itself: condition number of the
 #: scaled Jacobian, frequency standard error as a fraction of the frequency
 FIT_TRUST = {'condition': 1e4, 'frequency_std': 0.01}
@@ -191,17 +197,20 @@ def lobe_half_width_hz(size: int, speed_m_s: float, length_m: float, on_s: float
 
 
 def least_snr(size: int, half_width_hz: float, on_s: float,
-              target: float = SHAPE_MAC_TARGET) -> float:
+              target: float = SHAPE_MAC_TARGET, confidence: float = CONFIDENCE) -> float:
     """
     Return the least lobe SNR (power ratio) at which ``size`` coefficients reach ``target``.
 
     A least-squares fit of ``K`` coefficients to ``n = 2 B T`` independent samples (band
     ``B = 2 half_width_hz``, ``T = on_s``) at signal-to-noise power ratio ``S`` errs by
-    ``|dc|^2 / |c|^2 = K / (n S)``; the Eq. 39 MAC ``cos theta >= target`` allows
-    ``tan^2 theta = (1 - target^2) / target^2``.
+    ``|dc|^2 / |c|^2 = X / (n S)``, ``X`` chi-square with ``K`` degrees of freedom (mean
+    ``K``); the Eq. 39 MAC ``cos theta >= target`` allows ``tan^2 theta = (1 - target^2) /
+    target^2``. The least SNR meets it with probability ``confidence``:
+    ``chi2_K(confidence) / (n tan^2 theta)``.
     """
     allowed = (1.0 - target ** 2) / target ** 2
-    return size / (2.0 * (2.0 * half_width_hz) * on_s * allowed)
+    return float(stats.chi2.ppf(confidence, size)) / (2.0 * (2.0 * half_width_hz) * on_s
+                                                      * allowed)
 
 
 def _on_deck(rec: _Record) -> np.ndarray:
