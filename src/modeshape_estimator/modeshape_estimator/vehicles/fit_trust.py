@@ -64,8 +64,8 @@ from ..reference import paper_mac
 from .contact import wheel_forces_n
 from .modal_model import band_gain, BandOperator, modal_response, sine_basis
 
-__all__ = ['agreement_limit', 'CONFIDENCE', 'FIT_TRUST', 'fit_trust', 'least_snr', 'lobe_half_width_hz',
-           'mode_checks', 'ModeChecks', 'SHAPE_MAC_TARGET']
+__all__ = ['agreement_limit', 'CONFIDENCE', 'FIT_TRUST', 'fit_trust', 'least_snr',
+           'lobe_half_width_hz', 'mode_checks', 'ModeChecks', 'SHAPE_MAC_TARGET']
 
 #: Eq. 39 MAC against the true shape that a trusted mode is to reach (the least of the
 #: issue's median targets: mode 3 of the truck on class A roads)
