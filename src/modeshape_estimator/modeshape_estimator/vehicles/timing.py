@@ -25,8 +25,8 @@ its neighbours, in samples (positive: the data lag their stamps). More than half
 much, and :func:`corrected_estimate` refits with the streams shifted by it (fractional,
 interpolated) when the walk brackets the least, so that the result is the fit at the
 timing the data prefer and the user is told the ``imu_delay_s`` to set. Where the model
-leaves most of the top band unexplained (a residual of ``INFORMATIVE_RESIDUAL`` or more: less than half of its energy explained, as with a rough
-road not cancelled) the residual's least does not mark the timing, and the check is not
+leaves most of the top band unexplained (a residual of ``INFORMATIVE_RESIDUAL`` or more:
+less than half of its energy explained, as with a rough road not cancelled) the residual's least does not mark the timing, and the check is not
 made (:func:`~.from_record.record_timing`). No rclpy here.
 """
 from __future__ import annotations
