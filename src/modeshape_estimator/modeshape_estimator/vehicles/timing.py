@@ -18,16 +18,16 @@ How
 The top mode's band residual is sharply least at the right timing (each sample off adds
 about a fifth of it on the smooth-road drives). The accelerometer streams are shifted
 against the chainage by one sample each way and the fit repeated (the same loaded
-frequencies); while a shift lowers the residual the walk goes on, up to
-``MAX_SHIFT_S``; the offset is the vertex of the parabola through the lowest residual and
-its neighbours, in samples (positive: the data lag their stamps). More than half a sample
-(the record's own resolution) means the stamps are off: :func:`timing_offset` says by how
-much, and :func:`corrected_estimate` refits with the streams shifted by it (fractional,
-interpolated) when the walk brackets the least, so that the result is the fit at the
-timing the data prefer and the user is told the ``imu_delay_s`` to set. Where the model
-leaves most of the top band unexplained (a residual of ``INFORMATIVE_RESIDUAL`` or more:
-less than half of its energy explained, as with a rough road not cancelled) the residual's least does not mark the timing, and the check is not
-made (:func:`~.from_record.record_timing`). No rclpy here.
+frequencies); while a shift lowers the residual the walk goes on, up to ``MAX_SHIFT_S``;
+the offset is the vertex of the parabola through the lowest residual and its neighbours, in
+samples (positive: the data lag their stamps). More than half a sample (the record's own
+resolution) means the stamps are off: :func:`timing_offset` says by how much, and
+:func:`corrected_estimate` refits with the streams shifted by it (fractional, interpolated)
+when the walk brackets the least, so that the result is the fit at the timing the data
+prefer and the user is told the ``imu_delay_s`` to set. Where the model leaves most of the
+top band unexplained (a residual of ``INFORMATIVE_RESIDUAL`` or more: less than half of its
+energy explained, as with a rough road not cancelled) the residual's least does not mark
+the timing, and the check is not made (:func:`~.from_record.record_timing`). No rclpy here.
 """
 from __future__ import annotations
 
