@@ -14,9 +14,10 @@ The anti-alias low-pass delays the data behind their stamps by its group delay
 (:attr:`~vehicle_sensor.accelerometer.Accelerometer.group_delay_s`, 2.6 ms at 1 kHz), which
 the passage cutter takes off the stamps when told (``imu_delay_s``). Taken off, every case
 is within 0.01 on the smooth roads. Left on, the fit's timing check
-(:func:`~modeshape_estimator.vehicles.from_record.model_fit_checked`) finds that delay on
-the smooth roads and refits at it: each mode within 0.01 of the ideal sensors again, the
-correction said in the trust (the truck's mode 3 at 2 m/s would be 0.09 off uncorrected).
+(:func:`~modeshape_estimator.vehicles.from_record.model_fit_checked`) finds that delay, on
+the smooth and the class A roads, and refits at it: each mode within 0.01 of the ideal
+sensors again, the correction said in the trust (uncorrected, the truck's mode 3 at 2 m/s
+would be 0.09 off, on class A 0.13).
 The van's axles over the joints at 8 m/s exceed the preset's +/- 2 g: the clipped streams
 are named and no mode is trusted.
 """
@@ -71,9 +72,8 @@ def _fit(streams, scenario, freqs, rough):
     return checked.estimate, checked.timing, checked.trust
 
 
-#: The smooth-road drives without joints (on a road the fit cancels, the timing check is
-#: not made: the model explains less than half of the band there)
-SMOOTH = tuple(c for c in CASES if not c[2] and not c[0].endswith('joints'))
+#: The drives without joints, smooth and class A
+DELAYED = tuple(c for c in CASES if not c[0].endswith('joints'))
 
 
 @functools.lru_cache(maxsize=None)
@@ -120,13 +120,16 @@ def test_seismic_sensors_give_the_ideal_shapes_or_say_why_not(case):
         assert out['ideal'][1].consistent
 
 
-@pytest.mark.parametrize('spec', SMOOTH, ids=[c[0] for c in SMOOTH])
+@pytest.mark.parametrize('spec', DELAYED, ids=[c[0] for c in DELAYED])
 def test_an_unknown_sensor_delay_is_found_and_corrected(spec):
     name, rough, sim, streams, freqs, ref, out = _case(*spec)
     late, delay_s = _seismic(sim, streams, delay_off=False)
     est, timing, trust = _fit(late, sim.scenario, freqs, rough)
-    # the anti-alias filter's group delay, to a tenth of a sample, and the fit made there
-    assert timing.offset_s == pytest.approx(delay_s, abs=0.1 / streams.fs_hz), name
+    # the anti-alias filter's group delay, and the fit made there: to a tenth of a sample
+    # on a smooth road (the top mode's residual marks it); on a road the fit cancels, the
+    # top mode's lobe SNR marks it, to the check's own resolution (half a sample)
+    tol = (0.5 if rough else 0.1) / streams.fs_hz
+    assert timing.offset_s == pytest.approx(delay_s, abs=tol), name
     assert not timing.consistent and timing.corrected
     macs = [paper_mac(s, r) for s, r in zip(est.shapes.shapes, ref)]
     ideal, _, ideal_trust = out['ideal']

@@ -48,9 +48,9 @@ frequency error (:data:`FIT_TRUST`; the fit's own standard error, ``band_frequen
 takes its residual as white over the whole band, while the frequency's information lies in
 the lobe: ``frequency_std_hz`` is the Cramer-Rao bound of a carrier at the lobe's SNR ``S``
 over ``B`` and ``T``, ``sqrt(3 / (2 pi^2 S B T^3))``), a timing offset that was not corrected
-(:mod:`.timing`) and a clipped accelerometer. Neither split catches an error that both
-halves share (a bias, e.g. an unknown delay on a road-cancelled fit, where the timing check
-is not made). No rclpy here.
+(:mod:`.timing`) and a clipped accelerometer. Neither check catches an error that both
+halves share and the residual does not show (a bias, e.g. a delay the timing check did not
+correct). No rclpy here.
 """
 from __future__ import annotations
 
@@ -65,7 +65,8 @@ from .contact import wheel_forces_n
 from .modal_model import band_gain, BandOperator, modal_response, sine_basis
 
 __all__ = ['agreement_limit', 'CONFIDENCE', 'FIT_TRUST', 'fit_trust', 'least_snr',
-           'lobe_half_width_hz', 'mode_checks', 'ModeChecks', 'SHAPE_MAC_TARGET']
+           'lobe_half_width_hz', 'mode_checks', 'ModeChecks', 'SHAPE_MAC_TARGET',
+           'top_snr_db']
 
 #: Eq. 39 MAC against the true shape that a trusted mode is to reach (the least of the
 #: issue's median targets: mode 3 of the truck on class A roads)
@@ -284,6 +285,19 @@ def mode_checks(streams: Any, vehicle: Any, est: Any, positions_m: Any, *,
         out.append(ModeChecks(band, 10.0 * np.log10(max(snr, 1e-30)), 10.0 * np.log10(least),
                               std))
     return tuple(out)
+
+
+def top_snr_db(streams: Any, vehicle: Any, est: Any, *, gravity_m_s2: float = 9.81,
+               cancel_road: bool = False) -> float:
+    """
+    Return the lobe SNR of an estimate's top mode, dB (module notes; as :func:`mode_checks`).
+
+    The mark of the timing on a road-cancelled fit (:func:`~.timing.timing_offset`): the
+    road's residue fills the band, so the band's residual hardly moves with the timing,
+    while the mode's lobe, where its phase against the odometry tells, does.
+    """
+    rec = _record(streams, vehicle, est.contact_m_s2, gravity_m_s2, cancel_road)
+    return 10.0 * np.log10(max(_snr(rec, est.fits[-1])[0], 1e-30))
 
 
 def _finite(x):

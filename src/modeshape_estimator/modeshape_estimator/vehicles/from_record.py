@@ -55,7 +55,7 @@ from ..result import EstimationResult
 from .bumps import lowest_mode_hz, without_bumps
 from .contact import as_two_axle
 from .identify import auto_frequencies, road_cancelled
-from .fit_trust import FIT_TRUST, fit_trust, mode_checks
+from .fit_trust import FIT_TRUST, fit_trust, mode_checks, top_snr_db
 from .timing import corrected_estimate, INFORMATIVE_RESIDUAL, timing_offset
 from .two_axle import contact_passage, estimate_two_axle, WheelStreams
 
@@ -221,12 +221,21 @@ def record_timing(est: Any, streams: WheelStreams, vehicle: Any, positions_m: An
     """
     Return the timing check of a model-based estimate, or None where it says nothing.
 
-    :func:`~.timing.timing_offset` from the estimate's loaded frequencies and top mode's
-    residual (``fit_options`` as the fit was made: ``gravity_m_s2``, ``cancel_road``,
-    ``search``); None when that residual is not below
+    :func:`~.timing.timing_offset` from the estimate's loaded frequencies (``fit_options``
+    as the fit was made: ``gravity_m_s2``, ``cancel_road``, ``search``), marked by the top
+    mode's residual; None when that residual is not below
     :data:`~.timing.INFORMATIVE_RESIDUAL` (the model explains less than half of the band's
-    energy, e.g. a road not cancelled: the residual's least then does not mark the timing).
+    energy: the residual's least then does not mark the timing). A road-cancelled fit, whose
+    band the road's residue fills, is marked by the top mode's lobe SNR instead
+    (:func:`~.fit_trust.top_snr_db`, highest at the right timing).
     """
+    if fit_options.get('cancel_road'):
+        opts = {k: fit_options[k] for k in ('gravity_m_s2', 'cancel_road') if k in fit_options}
+
+        def score(fitted, moved):
+            return -top_snr_db(moved, vehicle, fitted, **opts)
+        return timing_offset(streams, vehicle, est.frequencies_hz, positions_m, score=score,
+                             **fit_options)
     top = est.fits[-1].residual
     if not top < INFORMATIVE_RESIDUAL:
         return None

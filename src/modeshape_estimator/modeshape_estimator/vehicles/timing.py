@@ -26,12 +26,14 @@ resolution) means the stamps are off: :func:`timing_offset` says by how much, an
 when the walk brackets the least, so that the result is the fit at the timing the data
 prefer and the user is told the ``imu_delay_s`` to set. Where the model leaves most of the
 top band unexplained (a residual of ``INFORMATIVE_RESIDUAL`` or more: less than half of its
-energy explained, as with a rough road not cancelled) the residual's least does not mark
-the timing, and the check is not made (:func:`~.from_record.record_timing`). No rclpy here.
+energy explained) the residual's least does not mark the timing: on a road-cancelled fit,
+whose band the road's residue fills, the top mode's lobe SNR marks it instead (``score``,
+highest at the right timing), otherwise the check is not made
+(:func:`~.from_record.record_timing`). No rclpy here.
 """
 from __future__ import annotations
 
-from typing import Any, NamedTuple, Optional, Sequence
+from typing import Any, Callable, NamedTuple, Optional, Sequence
 
 import numpy as np
 
@@ -50,7 +52,7 @@ class TimingCheck(NamedTuple):
 
     offset_samples: float       # vertex of the top mode's residual, samples (+: data late)
     offset_s: float             # the same in seconds
-    residuals: tuple            # (shift in samples, top mode's residual) tried
+    residuals: tuple            # (shift in samples, score: top mode's residual) tried
     consistent: bool            # |offset| <= half a sample
     bracketed: bool = True      # the least lies inside the walk (not at MAX_SHIFT_S)
     corrected: bool = False     # the estimate was refitted at the offset
@@ -84,6 +86,7 @@ def shifted(streams: Any, samples: float) -> Any:
 
 def timing_offset(streams: Any, vehicle: Any, loaded_hz: Sequence[float],
                   positions_m: Any, *, residual: Optional[float] = None,
+                  score: Optional[Callable[[Any, Any], float]] = None,
                   **fit_options: Any) -> TimingCheck:
     """
     Return the timing of the accelerometers against the chainage that the fit prefers.
@@ -100,6 +103,9 @@ def timing_offset(streams: Any, vehicle: Any, loaded_hz: Sequence[float],
         Chainages of the shape samples, m.
     residual : float, optional
         The top mode's residual at the stamps given (refitted when None).
+    score : callable, optional
+        ``score(estimate, streams)``, lower at the better timing, in place of the top
+        mode's residual (e.g. minus its lobe SNR, :func:`~.fit_trust.top_snr_db`).
     **fit_options
         ``search``, ``gravity_m_s2``, ``cancel_road`` of
         :func:`~.two_axle.estimate_two_axle` (as the fit was made).
@@ -112,12 +118,13 @@ def timing_offset(streams: Any, vehicle: Any, loaded_hz: Sequence[float],
     from .two_axle import estimate_two_axle
 
     def top(shift):
-        est = estimate_two_axle(shifted(streams, shift), vehicle, frequencies_hz=loaded_hz,
+        moved = shifted(streams, shift)
+        est = estimate_two_axle(moved, vehicle, frequencies_hz=loaded_hz,
                                 positions_m=positions_m, method='model', identify=None,
                                 **fit_options)
-        return float(est.fits[-1].residual)
+        return float(est.fits[-1].residual) if score is None else float(score(est, moved))
 
-    tried = {0: float(residual) if residual is not None else top(0)}
+    tried = {0: float(residual) if residual is not None and score is None else top(0)}
     for step in (1, -1):
         tried[step] = top(step)
     best = min(tried, key=tried.get)
