@@ -153,3 +153,19 @@ def test_accelerometers_of_another_stretch_are_not_trusted(spec):
     macs, trust = _checked(drive, other, freqs, 'residual' if rough else 'front')
     assert min(macs) < SHAPE_MAC_TARGET, (name, macs)
     _trusted_are_right(name, macs, trust)
+
+
+def test_a_delay_beyond_the_timing_walk_trusts_only_the_right_modes():
+    # the accelerometers 30 ms late, beyond the walk's reach (MAX_SHIFT_S): the walk stops
+    # at a nearer local least of the residual; a mode whose phase the delay spoils is wrong
+    # and refused, one that it leaves right (30 ms is about one period of mode 3) may pass
+    from modeshape_estimator.vehicles.timing import MAX_SHIFT_S
+    _, _, sim, streams, freqs, ref = _drive('truck', False)
+    late = int(round(1.5 * MAX_SHIFT_S * streams.fs_hz))
+    moved = shifted(streams, -late)         # out[n] = a[n - late]: the data lag their stamps
+    est = estimate_two_axle(moved, sim.scenario.vehicle, frequencies_hz=freqs,
+                            positions_m=POSITIONS, method='model')
+    checked = model_fit_checked(est, moved, sim.scenario.vehicle, POSITIONS)
+    macs = [paper_mac(s, r) for s, r in zip(checked.estimate.shapes.shapes, ref)]
+    assert min(macs) < SHAPE_MAC_TARGET, macs
+    _trusted_are_right('truck 30 ms late', macs, checked.trust)
