@@ -4,14 +4,15 @@ Trust of the two-axle model-based estimate: said where the shape is right, refus
 The limits of :mod:`modeshape_estimator.vehicles.fit_trust` are derived from the target
 MAC: the band halves' agreement ``2 m^2 - 1`` (two half-data estimates with independent
 errors) and the least lobe SNR ``chi2_K(p) m^2 / (n (1 - m^2))`` (least squares of ``K``
-coefficients on ``n`` samples, the target met with probability ``p``). Both derivations are checked here on synthetic draws
-(geometry and least squares alone), then the trust against the FE truth on simulated drives:
-the paper's bridge, the 12 t truck smooth at 2 m/s, over 10 mm joints and on ISO class A
-(seed 0) at 2 m/s, the 2.3 t van on class A at 4 m/s. Every mode the trust passes is within
-the target MAC of the FE shape, and with ideal sensors every mode passes. The wrong inputs:
-mode 2 started a quarter below its loaded frequency (the fit cannot reach it), and the
-accelerometers of another stretch of the drive (the streams rolled by half the record
-against the odometry).
+coefficients on ``n`` samples, the target met with probability ``p``). Both derivations are
+checked here on synthetic draws (geometry and least squares alone), then the trust against
+the FE truth on simulated drives: the paper's bridge, the 12 t truck smooth at 2 m/s, over
+10 mm joints and on ISO class A (seed 0) at 2 m/s, the 2.3 t van on class A at 4 m/s. Every
+mode the trust passes is within the target MAC of the FE shape, and with ideal sensors
+every mode passes. The wrong inputs: mode 2 started a quarter below its loaded frequency
+(the fit cannot reach it), and the accelerometers of another stretch of the drive (the
+streams rolled by half the record against the odometry). A delay beyond the timing walk:
+only modes it leaves right pass.
 """
 import functools
 
