@@ -5,18 +5,24 @@ The studies score the estimator against the simulator's finite-element modes; th
 is the only place that turns a simulation record into the estimator's
 :class:`~modeshape_estimator.passage.Passage` (arrays on the simulation clock, (N, a)
 columns for a test vehicle of ``a`` sprung masses) and runs ``vehicle_sensor``'s
-accelerometer on it.
+accelerometer on it (white noise alone, :func:`noisy_accel`; a preset on every stream of a
+two-axle vehicle, :func:`preset_streams`; the whole drive through the sensor models and the
+estimator's passage cutter, :func:`sensed_passage`).
 """
 from typing import Any, Optional
 
+from bridge_sim import simulate_cli
 from bridge_sim.beam import BeamModel
-from modeshape_estimator.passage import Passage
+from modeshape_estimator.errors import PartialPassageError
+from modeshape_estimator.passage import extract_passages, Passage
 from modeshape_estimator.shapes import passage_from_arrays
 import numpy as np
 from numpy.typing import ArrayLike
 from vehicle_sensor.accelerometer import Accelerometer, AccelerometerConfig
+from vehicle_sensor.position import PositionConfig
 
-__all__ = ['fe_modes', 'noisy_accel', 'simulated_passage']
+__all__ = ['fe_modes', 'noisy_accel', 'preset_streams', 'sensed_passage',
+           'simulated_passage']
 
 
 def simulated_passage(sim: Any, *, accel_m_s2: Optional[np.ndarray] = None,
@@ -99,3 +105,54 @@ def noisy_accel(sim: Any, noise_ug_rthz: float, seed: int) -> np.ndarray:
         _, f = sensor.process(sim.t_ns, acc[:, j] + sim.gravity_m_s2)
         out.append(np.asarray(f) - sim.gravity_m_s2)
     return np.stack(out, axis=1)
+
+
+def preset_streams(sim: Any, streams: Any, preset: str) -> Any:
+    """
+    Return a two-axle vehicle's streams seen through an accelerometer ``preset``.
+
+    Every stream (body 0, 1, then axle 0, 1; seeds 0-3 in that order) through
+    ``vehicle_sensor``'s model at the simulation's rate, its anti-alias filter's group delay
+    taken off the values (as the passage cutter does with ``imu_delay_s``: the values at
+    their true times). ``streams``: ``WheelStreams`` of ``streams_from_simulation(sim)``.
+    """
+    cfg = AccelerometerConfig.preset(preset)
+    g = float(sim.gravity_m_s2)
+    t_ns = np.round(np.asarray(sim.time_s) * 1e9).astype(np.int64)
+    t = t_ns * 1e-9
+
+    def sensed(accel, seed):
+        sensor = Accelerometer(cfg, input_rate_hz=streams.fs_hz, seed=seed)
+        _, f = sensor.process(t_ns, accel + g)
+        return np.interp(t, t - sensor.group_delay_s, f) - g
+    body = np.stack([sensed(a, k) for k, a in enumerate(streams.body_accel_m_s2.T)], axis=1)
+    axle = np.stack([sensed(a, 2 + k) for k, a in enumerate(streams.axle_accel_m_s2.T)],
+                    axis=1)
+    return streams._replace(body_accel_m_s2=body, axle_accel_m_s2=axle)
+
+
+def sensed_passage(scenario: Any, sensor: str = 'ideal') -> Passage:
+    """
+    Return the complete passage of one drive through the sensor models, as a user records it.
+
+    ``bridge_sim``'s drive (``simulate_cli.simulate_drive``: the accelerometer ``sensor``, an
+    ``AccelerometerConfig`` preset or ``'ideal'``, and the position sensor) cut by the
+    estimator's :func:`~modeshape_estimator.passage.extract_passages`.
+
+    Raises
+    ------
+    PartialPassageError
+        When the drive holds no complete passage.
+
+    """
+    setup = (simulate_cli.load_sensor('ideal') if sensor == 'ideal' else
+             simulate_cli.SensorSetup(AccelerometerConfig.preset(sensor), PositionConfig(), 0))
+    drive = simulate_cli.simulate_drive(scenario, setup, passes=1)
+    passages = extract_passages(drive.imu_t_ns, drive.imu_f_m_s2, drive.odom_t_ns,
+                                drive.odom_x_m, drive.odom_v_m_s,
+                                bridge_length_m=float(scenario.bridge.length_m))
+    ok = [p for p in passages if p.ok]
+    if not ok:
+        msg = f'no complete passage in the drive ({[p.reason for p in passages]})'
+        raise PartialPassageError(msg)
+    return ok[0]

@@ -12,7 +12,8 @@ the paper's and writes the counterparts of the paper's Figs. 5-12 as PNGs.
 Cases: 5.1 smooth road at 2 m/s (frequencies, Figs. 5-8); 5.2 speeds 2, 4, 8 m/s (Table 1,
 Fig. 9); 5.3 random traffic of Table 2 (Fig. 10); 5.4 ISO 8608 class A roughness (Figs.
 11-12). Then the studies beyond the paper (:mod:`.methods_study`, and the multi-passage
-study of ``driveby_studies.multipass_study`` where it is installed), their cases as Dask
+study of ``driveby_studies.multipass_study`` where it is installed, and the "real vehicles"
+table of ``driveby_studies.vehicles_reproduce``), their cases as Dask
 tasks on a local cluster (``--workers``, one process per core by default) or an existing
 one (``--scheduler``).
 """
@@ -210,7 +211,8 @@ def case_roughness(out: Path, smooth: Case) -> None:
 
 #: The studies beyond the paper: (module, function of ``out``), run where installed
 STUDIES = (('driveby_studies.methods_study', 'reproduce_studies'),
-           ('driveby_studies.multipass_study', 'reproduce_studies'))
+           ('driveby_studies.multipass_study', 'reproduce_studies'),
+           ('driveby_studies.vehicles_reproduce', 'reproduce_studies'))
 
 
 def beyond_the_paper(out: Path, *, client: Any = None) -> None:

@@ -225,8 +225,9 @@ def _prepare(passage, cfg, reference, positions_m, warnings):
     fv, fv_src = ident.vehicle_frequency(
         x, fs, i0, i1, given_hz=cfg.vehicle_frequency_hz or None,
         min_hz=cfg.min_frequency_hz, max_hz=max_hz)
-    x, fv, fv_src = _without_transients(passage, x, fv, fv_src, 2.0 * fs / (i1 - i0) + rate,
-                                        warnings=warnings)
+    if cfg.cut_transients:
+        x, fv, fv_src = _without_transients(passage, x, fv, fv_src,
+                                            2.0 * fs / (i1 - i0) + rate, warnings=warnings)
     spec = ident.amplitude_spectrum(x[i0:i1], fs)
     exclude = []
     if fv is not None and fv_src != 'passage':

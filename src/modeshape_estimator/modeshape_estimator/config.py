@@ -79,6 +79,10 @@ class EstimatorConfig(DictConfig):
     support_check: bool = param(
         True, 'Reject spectral peaks whose component does not vanish at the supports '
         '(forced lines) and pick the next one')
+    cut_transients: bool = param(
+        True, 'Cut impulsive road transients (joint bumps) and the ringing they set off out '
+        'of the record before the spectrum (transients.remove_transients); false = the record '
+        'as measured, as in the paper')
     decimate: bool = param(
         True, 'Process each mode at a reduced sample rate (>= 10 samples per period of the '
         'band edge; zero-phase anti-aliasing)')

@@ -3,7 +3,10 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from modeshape_estimator.errors import ConfigError
+from modeshape_estimator.errors import ConfigError, IdentificationError
+from modeshape_estimator.pipeline import estimate, EstimatorConfig
+from modeshape_estimator.reference import simply_supported_reference
+from modeshape_estimator.shapes import passage_from_arrays
 from modeshape_estimator.transients import (body_acceleration, contact_acceleration,
                                             detect_transients, fit_sprung_mass,
                                             remove_transients)
@@ -196,3 +199,22 @@ def test_a_change_of_road_slope_is_no_bump():
                                 exclusion_half_width_hz=0.4)
     assert cleaned.transients == ()
     assert np.array_equal(cleaned.accel_m_s2, a)
+
+
+def test_the_pipeline_cuts_the_bumps_unless_told_not_to():
+    # the sprung mass over bumps at both supports, a 5 Hz half-sine mode on the deck: with
+    # the cut (default) the pipeline finds the mode and its shape; with cut_transients off
+    # (the record as measured, the paper's method) the ringing buries it
+    t, x, i0, i1 = _drive()
+    z, _ = _bump_road(x)
+    a = _sprung_mass_accel(t, z) + _bridge_part(t, x)
+    p = passage_from_arrays(FS, a, x, np.full(t.size, SPEED), i0, i1, LENGTH,
+                            source='synthetic')
+    ref = simply_supported_reference(LENGTH, 1)
+    res = estimate(p, EstimatorConfig(modes=1), ref)
+    assert any('impulsive road transient' in w for w in res.warnings)
+    (mode,) = res.modes
+    assert mode.frequency_hz == pytest.approx(5.0, abs=0.1 * SPEED / LENGTH)
+    assert mode.paper_mac >= 0.999
+    with pytest.raises(IdentificationError, match='no spectral peak'):
+        estimate(p, EstimatorConfig(modes=1, cut_transients=False), ref)
