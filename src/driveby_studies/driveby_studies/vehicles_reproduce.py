@@ -83,7 +83,7 @@ NAN3 = (float('nan'),) * MODES
 
 
 def _road(name, rough, seed):
-    """One road drive: paper's and our MACs, our unloaded frequency shifts."""
+    """Run one road drive: paper's and our MACs, our unloaded frequency shifts."""
     base = load_scenario(name)
     freqs, ref = fe_modes(base, MODES, POSITIONS)
     sim = simulate(replace(base, seed=seed) if rough else base)
@@ -92,7 +92,7 @@ def _road(name, rough, seed):
 
 
 def _group(name, per_group, g):
-    """One group of combined passages (seeds ``per_group g ..``): ours, and the paper's alone."""
+    """Run one group of combined passages (seeds ``per_group g ..``), and each alone."""
     base = load_scenario(name)
     freqs, ref = fe_modes(base, MODES, POSITIONS)
     wps, paper = [], []
@@ -112,7 +112,7 @@ def _group(name, per_group, g):
 
 
 def _pipeline(passage, scenario, reference, cut):
-    """Default pipeline (``cut_transients``): MACs, frequency errors, trusted per mode."""
+    """Run the default pipeline (``cut_transients``): MACs, frequency errors, trust per mode."""
     cfg = EstimatorConfig(bridge_length_m=float(scenario.bridge.length_m), modes=MODES,
                           cut_transients=cut)
     try:
@@ -127,7 +127,7 @@ def _pipeline(passage, scenario, reference, cut):
 
 
 def _paper_joints(speed):
-    """The paper's vehicle at ``speed`` with and without joints, ideal and seismic sensor."""
+    """Run the paper's vehicle at ``speed`` with and without joints, ideal and seismic sensor."""
     out = {}
     for key, height, sensor in (('smooth', 0.0, 'ideal'), ('joints', JOINT_HEIGHT_M, 'ideal'),
                                 ('seismic', JOINT_HEIGHT_M, 'seismic')):
@@ -145,7 +145,7 @@ def _paper_joints(speed):
 
 
 def _two_axle_joints(name, speed):
-    """A two-axle vehicle over the joints and the same drive without them."""
+    """Run a two-axle vehicle over the joints and the same drive without them."""
     joints = replace(load_scenario(name), speed_m_s=speed)
     freqs, ref = fe_modes(joints, MODES, POSITIONS)
     run = _one_run(simulate(joints), ('paper', OURS), list(freqs), ref, False)
@@ -156,7 +156,7 @@ def _two_axle_joints(name, speed):
 
 
 def _paper_body(sim, body_accel, freqs):
-    """The paper's pipeline on the body sensor above the front axle (NaN where it fails)."""
+    """Run the paper's pipeline on the body sensor above the front axle (NaN: not found)."""
     ref = fe_modes(sim.scenario, MODES, POSITIONS)[1]
     try:
         res = paper_pipeline(simulated_passage(sim, accel_m_s2=body_accel[:, 0]), freqs,
@@ -168,7 +168,7 @@ def _paper_body(sim, body_accel, freqs):
 
 
 def _seismic(name, speed, rough):
-    """A two-axle drive with ideal and with seismic-grade sensors; ours with its trust."""
+    """Run a two-axle drive with ideal and with seismic-grade sensors; ours with its trust."""
     sc = load_scenario(name, **({} if speed is None else {'speed_m_s': speed}))
     sim = simulate(sc)
     freqs, ref = fe_modes(sc, MODES, POSITIONS)
@@ -276,7 +276,7 @@ def vehicle_results(*, roads: int = 10, groups: int = 10,
 
 
 def _result(label, runs, target, *, paper=None, reference=None, ours=OURS):
-    """A :class:`CaseResult` from the runs' dicts (``mine``, ``freq``, ``paper``, ...)."""
+    """Return the :class:`CaseResult` of the runs' dicts (``mine``, ``freq``, ``paper``)."""
     def arr(rows):
         return np.array(rows, dtype=np.float64).reshape(len(rows), MODES)
     trusted = ([r['trusted'] for r in runs] if all('trusted' in r for r in runs) else None)
@@ -305,8 +305,8 @@ def shapes_figure(out: Path, name: str = 'truck_rough_a', seed: int = 0) -> Path
         ax[k, 0].plot(fine, fe_fine[k] / scale, 'k-', lw=1.4, label='FE')
         for shape, style, what in ((np.asarray(paper.modes[k].shape), 'v--C3', "paper's method"),
                                    (np.asarray(est.shapes.shapes[k]), 'o-C0', 'ours (model)')):
-            fit = shape * (shape @ ref[k]) / (shape @ shape) / scale   # least squares on FE
-            ax[k, 0].plot(POSITIONS, fit, style, ms=3.5, lw=0.8,
+            unit = shape * np.sign(shape @ ref[k]) / np.max(np.abs(shape))   # FE's sign
+            ax[k, 0].plot(POSITIONS, unit, style, ms=3.5, lw=0.8,
                           label=f'{what}: Eq. 39 = {paper_mac(shape, ref[k]):.4f}')
         ax[k, 0].set_ylabel(f'mode {k + 1} (-)')
         ax[k, 0].axhline(0, color='0.7', lw=0.6)

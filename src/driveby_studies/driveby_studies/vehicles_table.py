@@ -71,7 +71,7 @@ class CaseResult(NamedTuple):
 
 
 def _filled(macs):
-    """MACs with a mode not identified counted as 0."""
+    """Return the MACs with a mode not identified counted as 0."""
     m = np.asarray(macs, dtype=np.float64)
     return np.where(np.isfinite(m), m, 0.0)
 
@@ -133,7 +133,7 @@ def _freq(err):
 
 
 def table_row(result: CaseResult) -> dict:
-    """The printed cells of one case (keys as the table's header)."""
+    """Return the printed cells of one case (keys: the table's header)."""
     met = target_met(result)
     return {'case': result.case, 'n': str(np.asarray(result.mine).shape[0]),
             'paper 1 / 2 / 3': _cells(result.paper),

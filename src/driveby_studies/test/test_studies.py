@@ -66,8 +66,8 @@ def test_vehicles_table_rows_and_targets_from_the_macs():
     rows = [table_row(r) for r in results]
     assert rows[0]['ours 1 / 2 / 3'] == ' / '.join(f'{v:.4f}' for v in smooth.mine[0])
     med, worst = np.median(rough.mine, axis=0), np.min(rough.mine, axis=0)
-    assert rows[1]['ours 1 / 2 / 3'] == ' / '.join(f'{m:.4f}({w:.4f})'
-                                                    for m, w in zip(med, worst))
+    cells = ' / '.join(f'{m:.4f}({w:.4f})' for m, w in zip(med, worst))
+    assert rows[1]['ours 1 / 2 / 3'] == cells
     assert [r['met'] for r in rows] == [
         {True: 'yes', False: 'NO'}[target_met(r)] for r in results]
     text = format_vehicles_table(results, legend=False).splitlines()
