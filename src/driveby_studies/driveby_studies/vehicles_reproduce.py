@@ -39,9 +39,9 @@ from driveby_common.errors import DrivebyError
 from modeshape_estimator.pipeline import estimate, EstimatorConfig, paper_pipeline
 from modeshape_estimator.reference import fe_reference, paper_mac
 from modeshape_estimator.vehicles import estimate_two_axle, streams_from_simulation
-from modeshape_estimator.vehicles.from_record import (_fit_trust, record_timing,
-                                                      saturated_streams)
+from modeshape_estimator.vehicles.from_record import model_fit_checked
 from modeshape_estimator.vehicles.multipass import combine_two_axle, wheel_passage
+from modeshape_estimator.vehicles.two_axle import auto_start_frequencies
 import numpy as np
 
 from .drives import fe_modes, preset_streams, sensed_passage, simulated_passage
@@ -52,7 +52,7 @@ from .vehicles_table import CaseResult, format_vehicles_table, Target
 __all__ = ['JOINT_SPEEDS', 'reproduce_studies', 'ROAD_TARGETS', 'SEISMIC_CASES',
            'vehicle_results']
 
-OURS = 'model'
+OURS = 'model_auto'
 MODES = 3
 #: The issue's targets of the road cases (scenario: target; class B one passage: none)
 ROAD_TARGETS = {'truck': Target(worst=(0.99,) * 3, freq_pct=1.0),
@@ -99,8 +99,12 @@ def _group(name, per_group, g):
     for seed in range(per_group * g, per_group * (g + 1)):
         sim = simulate(replace(base, seed=seed))
         paper.append(_one_run(sim, ('paper',), list(freqs), ref, True)['paper'][0])
-        wps.append(wheel_passage(streams_from_simulation(sim), sim.scenario.vehicle,
-                                 list(freqs), index=seed))
+        streams = streams_from_simulation(sim)
+        try:        # start frequencies found with no FE input, as for one passage
+            start = auto_start_frequencies(streams, sim.scenario.vehicle, MODES)
+        except DrivebyError:
+            continue
+        wps.append(wheel_passage(streams, sim.scenario.vehicle, list(start), index=seed))
     try:
         modes = combine_two_axle(wps, positions_m=POSITIONS, reference=ref).modes
     except DrivebyError:
@@ -176,14 +180,17 @@ def _seismic(name, speed, rough):
     seismic = preset_streams(sim, ideal, 'seismic')
     out = {}
     for key, streams in (('ideal', ideal), ('seismic', seismic)):
-        est = estimate_two_axle(streams, sc.vehicle, frequencies_hz=freqs,
-                                positions_m=POSITIONS, method=OURS,
-                                identify='residual' if rough else 'front', cancel_road=rough)
-        timing = record_timing(est, streams, sc.vehicle, POSITIONS, cancel_road=rough)
-        clipped = saturated_streams(streams)
+        try:
+            est = estimate_two_axle(streams, sc.vehicle, positions_m=POSITIONS, method='model',
+                                    n_modes=MODES)
+        except DrivebyError:        # not found: no shape, and nothing trusted
+            out[key] = dict(mine=list(NAN3), freq=list(NAN3), trusted=[False] * MODES)
+            continue
+        checked = model_fit_checked(est, streams, sc.vehicle, POSITIONS)
+        est = checked.estimate
         out[key] = dict(mine=[paper_mac(s, r) for s, r in zip(est.shapes.shapes, ref)],
                         freq=list(np.asarray(est.unloaded_frequencies_hz) / freqs - 1.0),
-                        trusted=[_fit_trust(f, timing, clipped)['trusted'] for f in est.fits])
+                        trusted=[t['trusted'] for t in checked.trust])
     out['paper'] = _paper_body(sim, seismic.body_accel_m_s2, list(freqs))
     return out
 
@@ -295,8 +302,7 @@ def shapes_figure(out: Path, name: str = 'truck_rough_a', seed: int = 0) -> Path
     fine = np.linspace(0.0, float(base.bridge.length_m), 301)
     fe_fine = fe_modes(base, MODES, fine)[1]
     est = estimate_two_axle(streams_from_simulation(sim), sim.scenario.vehicle,
-                            frequencies_hz=freqs, positions_m=POSITIONS, method=OURS,
-                            identify='residual', cancel_road=True)
+                            positions_m=POSITIONS, method='model', n_modes=MODES)
     paper = paper_pipeline(simulated_passage(sim, accel_m_s2=streams_from_simulation(
         sim, axle_sensors=False).body_accel_m_s2[:, 0]), list(freqs), POSITIONS)[0]
     fig, ax = new_figure(MODES)
@@ -304,7 +310,8 @@ def shapes_figure(out: Path, name: str = 'truck_rough_a', seed: int = 0) -> Path
         scale = np.max(np.abs(fe_fine[k]))
         ax[k, 0].plot(fine, fe_fine[k] / scale, 'k-', lw=1.4, label='FE')
         for shape, style, what in ((np.asarray(paper.modes[k].shape), 'v--C3', "paper's method"),
-                                   (np.asarray(est.shapes.shapes[k]), 'o-C0', 'ours (model)')):
+                                   (np.asarray(est.shapes.shapes[k]), 'o-C0',
+                                    'ours (model, frequencies found automatically)')):
             unit = shape * np.sign(shape @ ref[k]) / np.max(np.abs(shape))   # FE's sign
             ax[k, 0].plot(POSITIONS, unit, style, ms=3.5, lw=0.8,
                           label=f'{what}: Eq. 39 = {paper_mac(shape, ref[k]):.4f}')

@@ -50,7 +50,8 @@ from .contact import (as_two_axle, body_point_acceleration, wheel_contact_accele
                       wheel_forces_n)
 from .model_fit import fit_modes, shape_at, WheelRecord
 
-__all__ = ['METHODS', 'PASS_THROUGH', 'TwoAxleEstimate', 'WheelStreams', 'estimate_two_axle',
+__all__ = ['auto_start_frequencies', 'METHODS', 'PASS_THROUGH', 'TwoAxleEstimate',
+           'WheelStreams', 'estimate_two_axle',
            'streams_from_simulation']
 
 #: Sprung mass whose contact transfer is the identity (module notes)
@@ -269,6 +270,22 @@ def _check_method(method, identify):
         msg = (f'method={method!r} / identify={identify!r} is not one of '
                f'{", ".join(METHODS)} / front, residual, auto, None for a two-axle vehicle')
         raise ConfigError(msg)
+
+
+def auto_start_frequencies(streams: WheelStreams, vehicle: Any, n_modes: int = 3) -> np.ndarray:
+    """
+    Return the loaded bridge frequencies of one crossing found with no search bands, Hz.
+
+    What ``identify='auto'`` starts from (:func:`~.identify.auto_frequencies` on the
+    wheels' contact signals, road pulses cut, the vehicle's own modes kept out).
+
+    Raises
+    ------
+    IdentificationError
+        If fewer than ``n_modes`` are found.
+
+    """
+    return _auto_start(streams, vehicle, None, n_modes)[1]
 
 
 def _auto_start(streams, vehicle, frequencies_hz, n_modes):
