@@ -54,6 +54,8 @@ def test_sample_matches_todays_scenario_and_simulator(name):
     sensor = simulate_cli.load_sensor(None, seed=0)
     drive = simulate_cli.simulate_drive(stored, sensor)
     np.testing.assert_array_equal(rec.imu_t_ns, drive.truth_t_ns)
-    np.testing.assert_array_equal(rec.imu_z, drive.truth_f_m_s2)
+    # the same physics to rounding: compiled kernels may round differently on another CPU
+    # (vector width, fused multiply-add), by ~1e-12 of ~10 m/s^2
+    np.testing.assert_allclose(rec.imu_z, drive.truth_f_m_s2, rtol=0.0, atol=1e-9)
     vehicle = db.read_drive(BAGS / name)
     np.testing.assert_array_equal(vehicle.imu_z, drive.imu_f_m_s2)
