@@ -22,13 +22,28 @@ __all__ = ['GOOD_MODEL', 'fft_plan', 'g_rows', 'kink_basis', 'refine_kernel']
 GOOD_MODEL = 0.75
 
 
+#: plans by FFT length (every mode of a passage, and every passage, uses the same few)
+_PLANS = {}
+
+
 def fft_plan(nfft):
     """
     Bit-reversal permutation and twiddles of a radix-2 FFT of length ``nfft``.
 
     The twiddles of the stage of half-length ``h`` are ``exp(-2 pi i k / (2 h))`` at
-    ``h + k`` (real and imaginary parts).
+    ``h + k`` (real and imaginary parts). Computed once per length (:data:`_PLANS`): the
+    arrays are shared, read them only.
     """
+    got = _PLANS.get(int(nfft))
+    if got is None:
+        got = _plan(int(nfft))
+        if len(_PLANS) < 64:
+            _PLANS[int(nfft)] = got
+    return got
+
+
+def _plan(nfft):
+    """Compute :func:`fft_plan` (permutation, twiddles' real and imaginary parts)."""
     bits = int(nfft).bit_length() - 1
     idx = np.arange(nfft)
     rev = np.zeros(nfft, dtype=np.int64)

@@ -194,26 +194,45 @@ class StepMode:
         got = self._projectors.get(key)
         if got is None:
             # the constant and the band-limited unit steps at ``events`` (columns)
-            got = self._projector(key) + (
-                np.stack([self._one] + [self.step(t) for t in key], axis=1),)
+            got = self._projector(key) + (np.stack(
+                [self._one] + self._cached(self._steps, key, self._make_steps), axis=1),)
             if len(self._projectors) < 256:
                 self._projectors[key] = got
         self.u, self.uh, self.wr, self.h = got
 
+    @staticmethod
+    def _cached(cache, times, make):
+        """
+        Return the columns of ``times`` from ``cache``; the missing ones made in one call.
+
+        ``make`` maps an array of times to one column each (2-D, a column per time); each
+        column is the one the single time gives (elementwise the same operations).
+        """
+        new = [t for t in dict.fromkeys(times) if t not in cache]
+        made = {}
+        if new:
+            cols = make(np.asarray(new, dtype=np.float64))
+            made = {t: np.ascontiguousarray(cols[:, j]) for j, t in enumerate(new)}
+            for t in new:
+                if len(cache) < 4096:
+                    cache[t] = made[t]
+        return [cache[t] if t in cache else made[t] for t in times]
+
+    def _make_steps(self, times):
+        """Unit steps at ``times`` (columns), as :meth:`step` gives them."""
+        return 0.5 + special.sici(np.pi * self.fs_b * (self.t[:, None] - times))[0] / np.pi
+
+    def _make_kinks(self, times):
+        """``G`` of the band-limited impulses at ``times`` on the fitted window (columns)."""
+        imp = np.sinc(self.fs_b * (self.t[:, None] - times))
+        if self.compiled:
+            return g_rows(imp.astype(complex), self._gain_rev, self._plan[1], self._plan[2],
+                          self._r0, self._r1, self._no_kinks, self._no_kinks)
+        return self.G(imp)[self.rows]
+
     def _kink_column(self, t_s):
         """``G`` of the band-limited impulse at ``t_s`` on the fitted window (cached)."""
-        got = self._kink_cols.get(t_s)
-        if got is None:
-            imp = self.impulse(t_s)[:, None]
-            if self.compiled:
-                none = np.zeros((self._r1 - self._r0, 0), dtype=complex)
-                got = g_rows(imp.astype(complex), self._gain_rev, self._plan[1],
-                             self._plan[2], self._r0, self._r1, none, none)[:, 0]
-            else:
-                got = self.G(imp)[self.rows][:, 0]
-            if len(self._kink_cols) < 4096:
-                self._kink_cols[t_s] = got
-        return got
+        return self._cached(self._kink_cols, [t_s], self._make_kinks)[0]
 
     def _projector(self, key):
         """Orthonormal basis of the kink columns for step times ``key`` and the data off it."""
@@ -221,7 +240,7 @@ class StepMode:
         wr = self.w[self.rows]
         if not times:
             return None, None, wr
-        eg = np.stack([self._kink_column(t) for t in times], axis=1)
+        eg = np.stack(self._cached(self._kink_cols, times, self._make_kinks), axis=1)
         u, uh, wp = kink_basis(eg, np.ascontiguousarray(wr))
         return (u, uh, wp) if u.shape[1] else (None, None, wr)
 
