@@ -154,8 +154,15 @@ def dask_client(*, client: Any = None, workers: Optional[int] = None,
     try:
         if workers is not None:
             import dask
-            # no dashboard, so no use for the workers' statistical profiler (10 ms samples)
-            with dask.config.set({'distributed.worker.profile.enabled': False}):
+            # no dashboard, so no use for the workers' statistical profiler (10 ms samples);
+            # and glibc's own trim threshold, not Dask's 64 KiB: with it every large numpy
+            # temporary goes back to the OS and is faulted in again (measured: the same
+            # estimation tasks take 1.5-2.5x the time on the workers)
+            environ = {k: v for k, v in
+                       dask.config.get('distributed.nanny.pre-spawn-environ', {}).items()
+                       if k != 'MALLOC_TRIM_THRESHOLD_'}
+            with dask.config.set({'distributed.worker.profile.enabled': False,
+                                  'distributed.nanny.pre-spawn-environ': environ}):
                 cluster = LocalCluster(n_workers=workers, threads_per_worker=1,
                                        processes=True, dashboard_address=None)
             own = Client(cluster)
