@@ -235,6 +235,39 @@ def shape_functions(nodes_x_m, x_m):
     return dofs.astype(np.int64), values
 
 
+def shape_slopes(nodes_x_m, x_m):
+    """
+    Slopes ``dN/dx`` of the Hermite shape functions of :func:`shape_functions`.
+
+    Parameters
+    ----------
+    nodes_x_m : array_like, shape (n_nodes,)
+        Increasing node chainages (m).
+    x_m : array_like
+        Chainages (m); points outside the mesh get zero slopes.
+
+    Returns
+    -------
+    ndarray of float64, shape x.shape + (4,)
+        Weights such that ``dw/dx(x) = slopes . u[dofs]`` (``dofs`` as in
+        :func:`shape_functions`).
+
+    """
+    nodes = np.asarray(nodes_x_m, float)
+    x = np.asarray(x_m, float)
+    n_el = nodes.size - 1
+    e = np.clip(np.searchsorted(nodes, x, side='right') - 1, 0, n_el - 1)
+    h = nodes[e + 1] - nodes[e]
+    xi = (x - nodes[e]) / h
+    xi2 = xi * xi
+    slopes = np.stack([6.0 * (xi2 - xi) / h,
+                       1.0 - 4.0 * xi + 3.0 * xi2,
+                       6.0 * (xi - xi2) / h,
+                       3.0 * xi2 - 2.0 * xi], axis=-1)
+    on = (x >= nodes[0]) & (x <= nodes[-1])
+    return np.where(on[..., None], slopes, 0.0)
+
+
 def mesh_nodes(config):
     """Return node chainages (m) such that every support and both ends are nodes."""
     length = config.length_m

@@ -8,11 +8,13 @@ DOF ``p_j`` to the deck through a spring ``k_j`` and damper ``c_j``):
 
     M u'' + C u' + K u = sum_j N_j f_j + f_ext(t)
     M_v q'' + C_v q' + K_v q + sum_j e_pj [k_j d_j + c_j d_j'] = 0,  d_j = q_pj - N_j u - r_j
-    f_j = -W_j + k_j d_j + c_j d_j'
+    f_j = -W_j + k_j d_j + c_j d_j',  d_j' = q_pj' - N_j u' - v_j N_j' u - r_j'
 
 ``W_j`` is contact j's static load (``m g`` for a sprung mass). The damper acts on the
-bridge velocity under the contact (the convective term ``v du/dx`` is neglected; it
-vanishes for undamped contacts). Contacts never lose the road (``contact_force_n`` may
+full rate of the contact deflection: ``N_j'`` is the slope row of the shape functions
+and ``v_j`` the contact's speed, so the convective term ``v du/dx`` of a contact moving
+over the deflected deck is included (it makes the coupling non-symmetric; it vanishes
+for undamped contacts). Contacts never lose the road (``contact_force_n`` may
 turn negative). ``f_ext`` holds optional nodal forces, e.g. an ambient deck load.
 
 Each step solves the full coupled system at ``t_{n+1}`` with Newmark's average
@@ -31,7 +33,7 @@ from typing import NamedTuple
 import numpy as np
 import scipy.linalg
 
-from bridge_sim.beam import BeamModel
+from bridge_sim.beam import BeamModel, shape_slopes
 from bridge_sim.errors import SimulationError
 from bridge_sim.newmark import band_rows, cholesky_rows, newmark_kernel
 from bridge_sim.vehicles import sprung_mass_matrices, VehicleMatrices
@@ -59,7 +61,9 @@ class CoupledResponse(NamedTuple):
 
     ``q, qd, qdd`` (N, n) vehicle motion (for sprung masses one DOF per wheel);
     ``contact_disp_m`` (N, w) road + bridge under each contact; ``contact_force_n`` (N, w)
-    force of each contact on the deck, positive downward (compression, ``m g`` at rest);
+    force of each contact on the deck, positive downward (compression, ``m g`` at rest;
+    its damper part acts on the total rate of the contact deflection, convective term
+    included);
     ``bridge_disp_m`` (N, n_nodes) nodal vertical displacement or ``None``; ``final`` the
     state at the last step.
     """
@@ -131,6 +135,12 @@ def _wheel_rows(model, chainage_m):
     return model.free_index[dofs], np.ascontiguousarray(shp)
 
 
+def _convection(model, chainage_m, speed_m_s):
+    """Convective rows ``v_j N_j'`` (N, w, 4): speed times the shape-function slopes."""
+    slopes = shape_slopes(model.nodes_x_m, chainage_m)
+    return np.ascontiguousarray(speed_m_s[..., None] * slopes)
+
+
 def _nmat(model, rows, vals):
     """Dense contact rows ``N`` (w, n_free) of one step."""
     nmat = np.zeros((rows.shape[0], model.n_free))
@@ -141,8 +151,8 @@ def _nmat(model, rows, vals):
     return nmat
 
 
-def _dense_matrices(model, system, nmat):
-    """Full coupled ``M, C, K`` (bridge free DOFs then vehicle DOFs) for one step."""
+def _dense_matrices(model, system, nmat, cmat):
+    """Full coupled ``M, C, K`` for one step (``cmat``: convective rows ``v_j N_j'``)."""
     v = system.mats
     n, nq = model.n_free, v.mass.shape[0]
     pmat = np.zeros((v.contact_dof.size, nq))
@@ -162,6 +172,9 @@ def _dense_matrices(model, system, nmat):
             big[p, :n] -= coef * row
             big[p, p] += coef
         out.append(big)
+    for row, crow, p, coef in zip(nmat, cmat, n + v.contact_dof, v.contact_damping_n_s_m):
+        out[2][:n, :n] += coef * np.outer(row, crow)  # the damper on -v N' u
+        out[2][p, :n] -= coef * crow
     return out[0], out[1], out[2], pmat
 
 
@@ -171,17 +184,17 @@ def _dense_load(system, nmat, pmat, road, road_v, g):
     return np.concatenate([nmat.T @ (-v.static_load_per_g * g - f_c), pmat.T @ f_c])
 
 
-def _contact_outputs(system, nmat, x, xv, n, road, road_v, g):
+def _contact_outputs(system, nmat, cmat, x, xv, n, road, road_v, g):
     v = system.mats
-    cu, cv = nmat @ x[:n], nmat @ xv[:n]
+    cu, cv = nmat @ x[:n], nmat @ xv[:n] + cmat @ x[:n]
     p = v.contact_dof
     force = (v.static_load_per_g * g - v.contact_stiffness_n_m * (x[n:][p] - cu - road)
              - v.contact_damping_n_s_m * (xv[n:][p] - cv - road_v))
     return cu + road, force
 
 
-def _reference_integrate(model, system, rows, vals, road, road_v, g, dt, state, rec, fext,
-                         fidx):
+def _reference_integrate(model, system, rows, vals, conv, road, road_v, g, dt, state, rec,
+                         fext, fidx):
     """Dense Newmark solve of the assembled coupled system at every step (slow)."""
     n = model.n_free
     n_steps, nw = road.shape
@@ -194,8 +207,8 @@ def _reference_integrate(model, system, rows, vals, road, road_v, g, dt, state, 
     out_c = np.zeros((2, n_steps, nw))
     out_b = np.zeros((n_steps, rec.size))
     for i in range(n_steps):
-        nmat = _nmat(model, rows[i], vals[i])
-        big_m, big_c, big_k, pmat = _dense_matrices(model, system, nmat)
+        nmat, cmat = _nmat(model, rows[i], vals[i]), _nmat(model, rows[i], conv[i])
+        big_m, big_c, big_k, pmat = _dense_matrices(model, system, nmat, cmat)
         if i > 0:
             f = _dense_load(system, nmat, pmat, road[i], road_v[i], g)
             if fext.shape[0] == n_steps:
@@ -207,7 +220,7 @@ def _reference_integrate(model, system, rows, vals, road, road_v, g, dt, state, 
             xa = an
             x = xn
         out_q[0, i], out_q[1, i], out_q[2, i] = x[n:], xv[n:], xa[n:]
-        out_c[:, i] = _contact_outputs(system, nmat, x, xv, n, road[i], road_v[i], g)
+        out_c[:, i] = _contact_outputs(system, nmat, cmat, x, xv, n, road[i], road_v[i], g)
         out_b[i] = np.where(rec >= 0, x[np.maximum(rec, 0)], 0.0)
     final = CoupledState(x[:n].copy(), xv[:n].copy(), xa[:n].copy(), x[n:].copy(),
                          xv[n:].copy(), xa[n:].copy())
@@ -297,11 +310,12 @@ def static_state(model: BeamModel, mass_kg, chainage_m, road_m, road_vel_m_s, *,
                                gravity_m_s2=gravity_m_s2)
 
 
-def _complete_state(model, system, rows, vals, road, road_v, g, state, f_ext):
+def _complete_state(model, system, rows, vals, conv, road, road_v, g, state, f_ext):
     if state.a is not None and state.qdd is not None:
         return state
     nmat = _nmat(model, rows, vals)
-    big_m, big_c, big_k, pmat = _dense_matrices(model, system, nmat)
+    big_m, big_c, big_k, pmat = _dense_matrices(model, system, nmat,
+                                                _nmat(model, rows, conv))
     f = _dense_load(system, nmat, pmat, road, road_v, g)
     f[:model.n_free] += f_ext
     x = np.concatenate([state.u, state.q])
@@ -356,6 +370,14 @@ def _vehicle_factors(system, dt, g):
             vdiag, blo, bhi, v.contact_dof,
             v.contact_stiffness_n_m.astype(float), v.contact_damping_n_s_m.astype(float),
             v.static_load_per_g * g, emat)
+
+
+def _vehicle_rows(system, dt, vals, conv):
+    """Rows ``N_j + (c_j / s_j) v_j N_j'`` (N, w, 4) of the deck motion the vehicles feel."""
+    v = system.mats
+    s = v.contact_stiffness_n_m + (2.0 / dt) * v.contact_damping_n_s_m
+    ratio = np.divide(v.contact_damping_n_s_m, s, out=np.zeros(s.size), where=s > 0)
+    return np.ascontiguousarray(vals + ratio[None, :, None] * conv)
 
 
 def integrate(model: BeamModel, mass_kg, stiffness_n_m, damping_n_s_m, chainage_m,
@@ -419,6 +441,18 @@ def _external_forces(model, bridge_force_n, n_steps):
     return np.ascontiguousarray(fext[:, keep]), free_w[keep].astype(np.int64)
 
 
+def _contact_speeds(x, speed_m_s, dt):
+    """Contact speeds (N, w): given (broadcast), else the chainage rate (central differences)."""
+    if speed_m_s is None:
+        return np.gradient(x, dt, axis=0) if x.shape[0] > 1 else np.zeros_like(x)
+    try:
+        return np.ascontiguousarray(np.broadcast_to(np.asarray(speed_m_s, float), x.shape))
+    except ValueError:
+        msg = (f'contact_speed_m_s has shape {np.shape(speed_m_s)}; expected chainage_m\'s '
+               f'{x.shape}')
+        raise SimulationError(msg) from None
+
+
 def _checked_inputs(system, chainage_m, road_m, road_vel_m_s, dt_s):
     """Chainage, road and road-rate arrays (N, w) after checking shapes and the step."""
     x = np.atleast_2d(np.asarray(chainage_m, float))
@@ -440,8 +474,8 @@ def _checked_inputs(system, chainage_m, road_m, road_vel_m_s, dt_s):
 def integrate_vehicles(model: BeamModel, system: VehicleSystem, chainage_m, road_m=None,
                        road_vel_m_s=None, *, dt_s: float, gravity_m_s2: float = 9.81,
                        bridge_force_n=None, record_bridge: bool = False,
-                       initial: CoupledState | None = None,
-                       reference: bool = False) -> CoupledResponse:
+                       initial: CoupledState | None = None, reference: bool = False,
+                       contact_speed_m_s=None) -> CoupledResponse:
     """
     Integrate bridge and vehicles over prescribed contact chainage histories.
 
@@ -468,6 +502,9 @@ def integrate_vehicles(model: BeamModel, system: VehicleSystem, chainage_m, road
         State at step 0 (default: static equilibrium, :func:`static_state_system`).
     reference : bool
         Use the dense reference solver instead of the fast path (slow).
+    contact_speed_m_s : array_like (N, w), optional
+        Speed of each contact along the deck (m/s), for the convective part ``v du/dx``
+        of the damper rate (default: the rate of ``chainage_m`` by central differences).
 
     Returns
     -------
@@ -482,27 +519,29 @@ def integrate_vehicles(model: BeamModel, system: VehicleSystem, chainage_m, road
     x, road, road_v = _checked_inputs(system, chainage_m, road_m, road_vel_m_s, dt_s)
     n_steps, nw = x.shape
     rows, vals = _wheel_rows(model, x)
-    fext, fidx = _external_forces(model, bridge_force_n, n_steps)
     g, dt = float(gravity_m_s2), float(dt_s)
+    conv = _convection(model, x, _contact_speeds(x, contact_speed_m_s, dt))
+    fext, fidx = _external_forces(model, bridge_force_n, n_steps)
     if initial is None:
         initial = static_state_system(model, system, x[0], road[0], road_v[0],
                                       gravity_m_s2=g)
     f0 = np.zeros(model.n_free)
     if fext.shape[0] == n_steps:
         f0[fidx] = fext[0]
-    initial = _complete_state(model, system, rows[0], vals[0], road[0], road_v[0], g,
-                              initial, f0)
+    initial = _complete_state(model, system, rows[0], vals[0], conv[0], road[0], road_v[0],
+                              g, initial, f0)
     rec = model.free_index[0::2].astype(np.int64)
     if reference:
         out_q, out_c, out_b, final = _reference_integrate(
-            model, system, rows, vals, road, road_v, g, dt, initial, rec, fext, fidx)
+            model, system, rows, vals, conv, road, road_v, g, dt, initial, rec, fext, fidx)
         return CoupledResponse(*out_q, *out_c, out_b if record_bridge else None, final)
     fwd, bwd, dinv, ainv = _effective_factors(model, dt)
     bridge = (band_rows(model.banded(model.mass_free)),
               band_rows(model.banded(model.stiffness_free)), fwd, bwd, dinv, ainv,
               float(model.rayleigh_alpha), float(model.rayleigh_beta))
     veh = _vehicle_factors(system, dt, g)
-    contact = (rows, vals, np.ascontiguousarray(road), np.ascontiguousarray(road_v))
+    contact = (rows, vals, _vehicle_rows(system, dt, vals, conv), conv,
+               np.ascontiguousarray(road), np.ascontiguousarray(road_v))
     state = tuple(np.array(s, float, copy=True) for s in initial)
     nq = state[3].size
     outs = tuple(np.empty((n_steps, k)) for k in (nq, nq, nq, nw, nw))

@@ -6,21 +6,23 @@ The bridge's effective matrix ``A = K + (2/dt) C + (4/dt^2) M`` is constant, ban
 are linear systems of their own (mass, damping and stiffness matrices, block-diagonal
 over the vehicles) joined to the deck only through contact springs and dampers ``k_j,
 c_j`` between vehicle DOF ``p_j`` and the contact point ``N_j u + r_j``. Condensing the
-vehicle DOFs out of each step leaves ``A + U E U^T``: ``U`` holds the Hermite rows
-``N_j`` of the contacts on the deck and ``E = S - S P D^-1 P^T S`` (``S = diag(k_j + (2/dt)
-c_j)``, ``D`` the vehicles' own effective matrix with the contact springs) is constant,
-so each step costs one banded solve plus a low-rank Woodbury correction whose rank is
-the number of contacts on the deck. The vehicle DOFs follow from ``q = D^-1 (r_v + P^T
-S N u)``.
+vehicle DOFs out of each step leaves ``A + U E V^T``: ``U`` holds the Hermite rows
+``N_j`` of the contacts on the deck, ``V`` the rows ``B_j = N_j + (c_j / s_j) v_j N_j'``
+of the deck motion the vehicles feel (the damper acts on the convective rate ``v_j N_j'
+u`` too, ``N_j'`` the slope row; ``B = N`` for undamped contacts) and ``E = S - S P D^-1
+P^T S`` (``S = diag(s_j)``, ``s_j = k_j + (2/dt) c_j``, ``D`` the vehicles' own effective
+matrix with the contact springs) is constant, so each step costs one banded solve plus
+a general (non-symmetric) low-rank Woodbury correction whose rank is the number of
+contacts on the deck. The vehicle DOFs follow from ``q = D^-1 (r_v + P^T S B u)``.
 
 Array layout: ``bridge = (mrows, krows, fwd, bwd, dinv, ainv, alpha, beta)`` (row bands
 of ``M`` and ``K``, Cholesky substitution rows, dense ``A^-1`` or an empty array, Rayleigh
 coefficients); ``veh = (vm, vc, vdinv, vdiag, blo, bhi, pdof, kt, ct, wload, emat)``
 (vehicle mass and damping, ``D^-1``, ``D`` of one-DOF blocks (divided by, as the paper's
 sprung mass always was; 1 elsewhere), each DOF's block bounds, contact DOF, contact stiffness and
-damping, static contact load, ``E``); ``contact = (dofs, shp, road, road_v)`` with free
-DOF indices (-1 constrained) and shape values (N, w, 4) and road elevation/velocity
-(N, w).
+damping, static contact load, ``E``); ``contact = (dofs, shp, bsh, conv, road, road_v)``
+with free DOF indices (-1 constrained), shape values ``N``, rows ``B`` and convective rows
+``v N'`` (N, w, 4) and road elevation/velocity (N, w).
 """
 import numpy as np
 
@@ -199,7 +201,7 @@ def newmark_kernel(bridge, veh, contact, fext, fidx, dt, state, rec, outs):
     # that takes a dozen arrays costs ~0.2 us (reference counts), ~40 % of a step.
     mrows, krows, fwd, bwd, dinv, ainv, alpha, beta = bridge
     vm, vc, vdinv, vdiag, blo, bhi, pdof, kt, ct, wload, emat = veh
-    dofs, shp, road, road_v = contact
+    dofs, shp, bsh, conv, road, road_v = contact
     u, v, a, q, qd, qdd = state
     out_q, out_qd, out_qdd, out_c, out_f, out_b = outs
     n_steps, nw, n, nq = dofs.shape[0], dofs.shape[1], u.size, q.size
@@ -233,7 +235,7 @@ def newmark_kernel(bridge, veh, contact, fext, fidx, dt, state, rec, outs):
                 on[j] = False
                 for k in range(4):
                     d = dofs[i, j, k]
-                    if d >= 0 and shp[i, j, k] != 0.0:
+                    if d >= 0 and (shp[i, j, k] != 0.0 or bsh[i, j, k] != 0.0):
                         nth += shp[i, j, k] * hb[d]
                         on[j] = True
                 p = pdof[j]
@@ -260,7 +262,7 @@ def newmark_kernel(bridge, veh, contact, fext, fidx, dt, state, rec, outs):
                         nact += 1
             _band_solve(fwd, bwd, dinv, rb, yp, yb)
             if nact > 0:
-                # Woodbury: y -= Z (I + E_aa U^T Z)^-1 E_aa U^T y with Z = A^-1 U.
+                # Woodbury: y -= Z (I + E_aa V^T Z)^-1 E_aa V^T y with Z = A^-1 U.
                 _columns(dofs, shp, i, act, nact, bridge, e, yp, z)
                 for p in range(nact):
                     gam[p] = 0.0
@@ -268,9 +270,9 @@ def newmark_kernel(bridge, veh, contact, fext, fidx, dt, state, rec, outs):
                     for k in range(4):
                         d = dofs[i, act[p], k]
                         if d >= 0:
-                            gam[p] += shp[i, act[p], k] * yb[d]
+                            gam[p] += bsh[i, act[p], k] * yb[d]
                             for r in range(nact):
-                                tmat[p, r] += shp[i, act[p], k] * z[r, d]
+                                tmat[p, r] += bsh[i, act[p], k] * z[r, d]
                 if nact == 1:  # the common case, without a call
                     gam[0] = gam[0] / (tmat[0, 0] + 1.0 / emat[act[0], act[0]])
                 else:
@@ -283,16 +285,19 @@ def newmark_kernel(bridge, veh, contact, fext, fidx, dt, state, rec, outs):
                 v[m] += 0.5 * dt * (a[m] + an)
                 a[m] = an
                 u[m] = yb[m]
-        # Deck motion under the contacts; vehicle q = D^-1 (r_v + P^T S N u); outputs.
+        # Deck motion N u, its total rate N u' + v N' u under the contacts and B u; vehicle
+        # q = D^-1 (r_v + P^T S B u); outputs.
         for j in range(nw):
-            ya[j], gj[j] = 0.0, 0.0
+            ya[j], gj[j], gam[j] = 0.0, 0.0, 0.0
             for k in range(4):
-                if dofs[i, j, k] >= 0:
-                    ya[j] += shp[i, j, k] * u[dofs[i, j, k]]
-                    gj[j] += shp[i, j, k] * v[dofs[i, j, k]]
+                d = dofs[i, j, k]
+                if d >= 0:
+                    ya[j] += shp[i, j, k] * u[d]
+                    gj[j] += shp[i, j, k] * v[d] + conv[i, j, k] * u[d]
+                    gam[j] += bsh[i, j, k] * u[d]
             out_c[i, j] = ya[j] + road[i, j]
             if i > 0:
-                rv[pdof[j]] += sv[j] * ya[j]
+                rv[pdof[j]] += sv[j] * gam[j]
         for r in range(nq):
             if i > 0:
                 xn = rv[r] / vdiag[r] if bhi[r] - blo[r] == 1 else 0.0

@@ -352,7 +352,8 @@ def simulate(scenario, *, record_bridge=False, pass_index=0, reference=False):
                                _rng(scenario, AMBIENT_STREAM, pass_index))
     resp = integrate_vehicles(model, system, x_all, road, slope * speeds, dt_s=dt,
                               gravity_m_s2=scenario.gravity_m_s2, bridge_force_n=force,
-                              record_bridge=record_bridge, reference=reference)
+                              record_bridge=record_bridge, reference=reference,
+                              contact_speed_m_s=speeds)
     a, nq = x_test.shape[1], mats.mass.shape[0]
     run, other = slice(n_spin, None), slice(a, None)
     return SimulationResult(

@@ -2,7 +2,8 @@
 import numpy as np
 import pytest
 
-from bridge_sim.beam import BeamConfig, BeamModel, RayleighDamping, shape_functions, Support
+from bridge_sim.beam import (BeamConfig, BeamModel, RayleighDamping, shape_functions,
+                             shape_slopes, Support)
 from bridge_sim.closed_form import ss_frequencies_hz, ss_mode_shapes
 from bridge_sim.errors import ConfigError, ModelError
 
@@ -110,6 +111,21 @@ def test_shape_functions_interpolate_cubics_exactly():
     inside = (x >= 0) & (x <= 4)
     np.testing.assert_allclose(got[inside], w(x[inside]), atol=1e-12)
     assert np.all(got[~inside] == 0.0)
+
+
+def test_shape_slopes_are_the_derivative_of_interpolated_cubics():
+    """The slope rows reproduce w'(x) of a cubic (in every element, zero off the mesh)."""
+    nodes = np.array([0.0, 1.0, 2.5, 4.0])
+    x = np.linspace(-0.5, 4.5, 57)
+    dofs, _ = shape_functions(nodes, x)
+    slopes = shape_slopes(nodes, x)
+    dw = lambda s: 0.9 * s ** 2 - 2 * s + 2  # noqa: E731
+    u = np.zeros(2 * nodes.size)
+    u[0::2], u[1::2] = 0.3 * nodes ** 3 - nodes ** 2 + 2 * nodes - 1, dw(nodes)
+    got = np.sum(slopes * u[dofs], axis=-1)
+    inside = (x >= 0) & (x <= 4)
+    np.testing.assert_allclose(got[inside], dw(x[inside]), atol=1e-12)
+    assert np.all(slopes[~inside] == 0.0)
 
 
 def test_rayleigh_damping_matches_ratios_at_given_modes():

@@ -1,5 +1,5 @@
 """
-Two-axle vehicle: statics, rigid-ground modes, energy, convergence, sensors.
+Two-axle vehicle: statics, rigid-ground modes, energy, convergence, tyre dampers, sensors.
 
 Its fast path against the dense reference is in ``test_simulation.py``.
 """
@@ -10,10 +10,12 @@ import pytest
 import scipy.linalg
 
 from bridge_sim.beam import BeamConfig, BeamModel
+from bridge_sim.errors import SimulationError
 from bridge_sim.scenario import load_scenario
 from bridge_sim.simulation import (combine_vehicles, CoupledState, integrate_vehicles,
                                    simulate)
-from bridge_sim.vehicles import ground_stiffness, TwoAxleVehicle, vehicle_from_dict
+from bridge_sim.vehicles import (ground_stiffness, sprung_mass_matrices, TwoAxleVehicle,
+                                 vehicle_from_dict)
 
 L, E, I, M = 30.0, 27.5e9, 0.175, 1000.0
 EI = E * I
@@ -157,8 +159,14 @@ def test_energy_conserved_when_undamped(paper_model):
 
 
 def test_time_step_convergence_is_second_order(paper_model):
-    """Truck body heave and pitch converge as dt^2 (vs dt = 62.5 us) crossing at 8 m/s."""
-    veh = truck()
+    """
+    Truck body heave and pitch converge as dt^2 (vs dt = 62.5 us) crossing at 8 m/s.
+
+    Without tyre dampers: a tyre damper rolling from the flat approach onto the deck
+    meets the slope kink at the support (the convective rate ``v du/dx`` jumps), a force
+    step between time steps that no one-step scheme integrates better than O(dt).
+    """
+    veh = truck(tyre_damping_n_s_m=0.0)
     system = combine_vehicles([veh.matrices()])
     speed, t_end = 8.0, 3.6
     out = {}
@@ -172,6 +180,72 @@ def test_time_step_convergence_is_second_order(paper_model):
     err = np.array([np.max(np.abs(out[dt] - ref), axis=0) for dt in steps])
     orders = np.log2(err[:-1] / err[1:])
     assert np.all((orders > 1.8) & (orders < 2.2)), orders
+
+
+def _truck_crossing(model, speed, dt, **kwargs):
+    veh = truck()
+    mats = veh.matrices()
+    t = np.arange(int(round((L + 4.0 + veh.wheelbase_m) / speed / dt)) + 1) * dt
+    x = (speed * t - 2.0)[:, None] - np.array([0.0, veh.wheelbase_m])[None, :]
+    return mats, x, integrate_vehicles(model, combine_vehicles([mats]), x, dt_s=dt,
+                                       gravity_m_s2=G, **kwargs)
+
+
+def test_tyre_damper_force_is_c_times_the_rate_of_the_contact_deflection(paper_model):
+    """
+    The tyre damper acts on d/dt (q_p - w(x(t), t)), convective part ``v dw/dx`` included.
+
+    From the outputs alone: the damper force ``W - k d - F`` (``d = q_p - contact_disp``)
+    averaged over each step equals ``c (d_{n+1} - d_n) / dt`` (Newmark's trapezoid,
+    exact for ``q_p`` and the deck DOFs, O(dt^2) for the moving point). The scale of
+    ``v dw/dx`` is ``v P L^2 / (16 EI)`` (slope at a support under the truck's weight P
+    at mid-span); neglecting it would leave a residual of that order. Steps next to a
+    support are left out: the road's slope kinks there, and so does the rate.
+    """
+    speed, dt = 20.0, 0.001
+    mats, x, res = _truck_crossing(paper_model, speed, dt)
+    c, k = mats.contact_damping_n_s_m, mats.contact_stiffness_n_m
+    assert np.all(c > 0)
+    d = res.q[:, mats.contact_dof] - res.contact_disp_m
+    damper = mats.static_load_per_g * G - k * d - res.contact_force_n
+    residual = 0.5 * (damper[1:] + damper[:-1]) / c - np.diff(d, axis=0) / dt
+    near = np.minimum(np.abs(x), np.abs(x - L)) <= 1.5 * speed * dt
+    far = ~(near[1:] | near[:-1])
+    scale = speed * mats.static_load_per_g.sum() * G * L ** 2 / (16 * EI)
+    assert np.max(np.abs(residual[far])) <= 1e-3 * scale
+    on = (x[1:] > 0) & (x[1:] < L)
+    assert np.max(np.abs(np.diff(d, axis=0)[on & far])) / dt > 0.2 * scale  # rate matters
+
+
+def test_truck_fast_path_equals_dense_reference_with_the_convective_term(paper_model):
+    """Damped tyres crossing: banded + non-symmetric Woodbury vs dense solve, 1e-10."""
+    _, _, fast = _truck_crossing(paper_model, 20.0, 0.002, record_bridge=True)
+    _, _, ref = _truck_crossing(paper_model, 20.0, 0.002, record_bridge=True,
+                                reference=True)
+    for key in ('q', 'qd', 'qdd', 'contact_disp_m', 'contact_force_n', 'bridge_disp_m'):
+        a, b = getattr(fast, key), getattr(ref, key)
+        scale = np.max(np.abs(b - np.mean(b, axis=0)))
+        assert np.max(np.abs(a - b)) <= 1e-10 * scale, key
+
+
+def test_undamped_contacts_do_not_depend_on_the_contact_speed(paper_model):
+    """Without contact dampers the convective term is absent: results bit-identical."""
+    system = combine_vehicles([sprung_mass_matrices(1000.0, 1.7e5, 0.0),
+                               sprung_mass_matrices(600.0, 9e4, 0.0)])
+    t = np.arange(1601) * 0.001
+    x = (20.0 * t - 1.0)[:, None] - np.array([0.0, 3.0])[None, :]
+    runs = [integrate_vehicles(paper_model, system, x, dt_s=0.001, contact_speed_m_s=v)
+            for v in (None, 0.0, 20.0 + np.sin(t)[:, None])]
+    for key in ('q', 'qdd', 'contact_force_n'):
+        for other in runs[1:]:
+            np.testing.assert_array_equal(getattr(runs[0], key), getattr(other, key))
+
+
+def test_bad_contact_speed_shape_is_named(paper_model):
+    system = combine_vehicles([sprung_mass_matrices(1000.0, 1.7e5, 1e3)])
+    with pytest.raises(SimulationError, match='contact_speed_m_s'):
+        integrate_vehicles(paper_model, system, np.zeros((5, 1)), dt_s=0.001,
+                           contact_speed_m_s=np.zeros(3))
 
 
 def test_rigid_tyres_and_uncoupled_pitch_reduce_to_two_sprung_masses():
