@@ -2,10 +2,10 @@
 Two-axle vehicles: contact response against the simulator's truth, road cancellation, MAC.
 
 Truth is the simulator's ``contact_disp_m`` (road + bridge under each wheel) and the FE
-modes of the bridge. The simulator's tyre damper acts on the deck velocity at a fixed point
-(the convective term ``v du/dx`` is neglected, see ``bridge_sim.coupled``), whereas the
-reconstruction is the physical balance; the two agree exactly for an undamped tyre, which
-is the vehicle of the reconstruction test.
+modes of the bridge. The simulator's tyre damper acts on the full rate of the tyre's
+deflection (convective term ``v du/dx`` included, see ``bridge_sim.coupled``), the
+physical balance the reconstruction inverts, so the damped truck is reconstructed as
+exactly as one without tyre dampers.
 """
 import dataclasses
 
@@ -35,7 +35,7 @@ def _undamped(scenario, *, suspension):
 
 @pytest.fixture(scope='module')
 def truck_undamped():
-    # tyre dampers removed: the simulator's contact then obeys the physical balance
+    # tyre dampers removed (the reconstruction does not lean on them)
     return simulate(_undamped(load_scenario('truck'), suspension=False))
 
 
@@ -44,24 +44,33 @@ def truck():
     return simulate('truck')
 
 
-def _band_error(truth, estimate, lo_hz, hi_hz, fs_hz=1000.0):
+def _band_error(truth, estimate, lo_hz, hi_hz, fs_hz=1000.0, keep=slice(2000, -2000)):
     sos = signal.butter(4, [lo_hz, hi_hz], btype='band', fs=fs_hz, output='sos')
-    a = signal.sosfiltfilt(sos, truth, axis=0)[2000:-2000]
-    b = signal.sosfiltfilt(sos, estimate, axis=0)[2000:-2000]
+    a = signal.sosfiltfilt(sos, truth, axis=0)[keep]
+    b = signal.sosfiltfilt(sos, estimate, axis=0)[keep]
     return np.sqrt(np.mean((a - b) ** 2, axis=0) / np.mean(a ** 2, axis=0))
 
 
+@pytest.mark.parametrize('damped', [True, False])
 @pytest.mark.parametrize('axle_sensors', [True, False])
-def test_contact_acceleration_matches_simulated_contact(truck_undamped, axle_sensors):
+def test_contact_acceleration_matches_simulated_contact(truck, truck_undamped, axle_sensors,
+                                                        damped):
     # truth: second difference of contact_disp_m; the Newmark / central-difference
-    # mismatch is (w dt)^2 / 12 = 1.3e-3 at 20 Hz, bounded here by 1 %
-    sim = truck_undamped
+    # mismatch is (w dt)^2 / 12 = 1.3e-3 at 20 Hz, bounded here by 1 %. A tyre damper
+    # crossing a support meets the slope kink of the road (a force step between time
+    # steps, integrated to O(dt) only): the damped truck is compared while both wheels
+    # are a second (the band filters' memory) or more from the supports.
+    sim = truck if damped else truck_undamped
     st = streams_from_simulation(sim, axle_sensors=axle_sensors)
     _, u = contact_passage(st, sim.scenario.vehicle, 60.0)
     w = np.asarray(sim.contact_disp_m)
     wdd = np.gradient(np.gradient(w, 1e-3, axis=0), 1e-3, axis=0)
+    margin = np.asarray(sim.speed_m_s)[:, None] * 1.0
+    x = np.asarray(sim.chainage_m)
+    inner = np.all((x > margin) & (x < sim.scenario.bridge.length_m - margin), axis=1)
+    keep = inner if damped else slice(2000, -2000)
     for lo, hi in ((0.5, 2.0), (2.0, 6.0), (6.0, 20.0)):
-        assert np.all(_band_error(wdd, u, lo, hi) < 0.01), (lo, hi)
+        assert np.all(_band_error(wdd, u, lo, hi, keep=keep) < 0.01), (lo, hi)
 
 
 def test_road_cancels_on_rigid_bridge():

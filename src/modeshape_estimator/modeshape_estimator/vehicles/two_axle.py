@@ -182,7 +182,7 @@ def estimate_two_axle(streams: WheelStreams, vehicle: Any, *,
                       identify: Optional[str] = 'front', search: float = 0.1,
                       gravity_m_s2: float = 9.81,
                       cancel_road: Optional[bool] = None,
-                      subtract_fitted: Optional[bool] = None) -> TwoAxleEstimate:
+                      subtract_fitted: bool = True) -> TwoAxleEstimate:
     """
     Estimate the bridge's mode shapes from a two-axle vehicle's accelerometers (module notes).
 
@@ -216,8 +216,9 @@ def estimate_two_axle(streams: WheelStreams, vehicle: Any, *,
     cancel_road : bool, optional
         ``method='model'``: fit the front minus the rear wheel at the same chainage (a rough
         road cancels; constant speed); None: if 'auto' found a road.
-    subtract_fitted : bool, optional
-        ``method='model'``: :func:`~.model_fit.fit_modes`'s; None: as ``cancel_road``.
+    subtract_fitted : bool
+        ``method='model'``: :func:`~.model_fit.fit_modes`'s (each mode fitted is taken from
+        the later bands).
 
     Returns
     -------
@@ -327,12 +328,8 @@ def _model_estimate(streams, vehicle, u, freqs, given, pos, cut, *, search, grav
     """
     Fit the bridge model to both wheels (``method='model'``, :mod:`.model_fit`).
 
-    ``subtract_fitted`` None: only with the road cancelled, where a rough road drives
-    a lower mode inside a higher one's band, which the subtraction removes. The simulated
-    smooth-road drives' tyre dampers act on the deck velocity without ``v du/dx``
-    (``bridge_sim.coupled``), which leaves in the contact signal reconstructed from a damped
-    tyre an error of the lower modes' size in the higher bands; the timing check
-    (:mod:`.timing`) was calibrated on the fit without the subtraction.
+    ``subtract_fitted``: a lower mode's response inside a higher one's band (a rough road
+    drives it there too) is taken out before the higher mode is fitted.
     """
     length = float(streams.bridge_length_m)
     starts = np.array([np.sin((k + 1) * np.pi * pos / length) for k in range(given.size)])
@@ -342,8 +339,7 @@ def _model_estimate(streams, vehicle, u, freqs, given, pos, cut, *, search, grav
     rec = WheelRecord(float(streams.fs_hz), np.asarray(streams.chainage_m, dtype=np.float64),
                       force, u, length)
     fits = fit_modes(rec, freqs, starts, pos, search=search, cancel_road=cancel_road,
-                     subtract_fitted=cancel_road if subtract_fitted is None
-                     else bool(subtract_fitted))
+                     subtract_fitted=bool(subtract_fitted))
     psi = np.array([shape_at(fit, pos, length) for fit in fits])
     sign = np.where(np.sum(psi * starts, axis=1) < 0.0, -1.0, 1.0)[:, None]
     peak = np.max(np.abs(psi), axis=1, keepdims=True)
