@@ -270,7 +270,9 @@ def static_state_system(model: BeamModel, system: VehicleSystem, chainage_m, roa
     CoupledState
         Bridge at rest under the static contact loads; vehicle DOFs in equilibrium on the
         deflected road (velocities following the road: a sprung mass moves with it, so
-        that no damper force acts); accelerations zero.
+        that no damper force acts; the convective rate ``v du/dx`` of a contact moving on
+        the deflected deck is not known here: moving vehicles start off the deck);
+        accelerations zero.
 
     """
     rows, vals = _wheel_rows(model, np.asarray(chainage_m, float))

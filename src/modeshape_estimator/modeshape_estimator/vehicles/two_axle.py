@@ -218,7 +218,8 @@ def estimate_two_axle(streams: WheelStreams, vehicle: Any, *,
         road cancels; constant speed); None: if 'auto' found a road.
     subtract_fitted : bool
         ``method='model'``: :func:`~.model_fit.fit_modes`'s (each mode fitted is taken from
-        the later bands).
+        the later bands), except on a record with road pulses cut out (the fitted modes'
+        response is not cut like the record there).
 
     Returns
     -------
@@ -329,7 +330,9 @@ def _model_estimate(streams, vehicle, u, freqs, given, pos, cut, *, search, grav
     Fit the bridge model to both wheels (``method='model'``, :mod:`.model_fit`).
 
     ``subtract_fitted``: a lower mode's response inside a higher one's band (a rough road
-    drives it there too) is taken out before the higher mode is fitted.
+    drives it there too) is taken out before the higher mode is fitted; not where road
+    pulses were cut (``cut``), whose samples the modes' predicted response still holds
+    (the 12 t truck over 10 mm joints: mode 3's paper MAC 0.9935 with it, 0.9997 without).
     """
     length = float(streams.bridge_length_m)
     starts = np.array([np.sin((k + 1) * np.pi * pos / length) for k in range(given.size)])
@@ -339,7 +342,7 @@ def _model_estimate(streams, vehicle, u, freqs, given, pos, cut, *, search, grav
     rec = WheelRecord(float(streams.fs_hz), np.asarray(streams.chainage_m, dtype=np.float64),
                       force, u, length)
     fits = fit_modes(rec, freqs, starts, pos, search=search, cancel_road=cancel_road,
-                     subtract_fitted=bool(subtract_fitted))
+                     subtract_fitted=bool(subtract_fitted) and not cut)
     psi = np.array([shape_at(fit, pos, length) for fit in fits])
     sign = np.where(np.sum(psi * starts, axis=1) < 0.0, -1.0, 1.0)[:, None]
     peak = np.max(np.abs(psi), axis=1, keepdims=True)
