@@ -12,6 +12,7 @@ ideal sensor's or flagged with the reason; with a damped suspension (5 %), its r
 frequency recovered and the shapes again those of the drive without joints.
 """
 import math
+import re
 
 import numpy as np
 import pytest
@@ -60,7 +61,9 @@ def drives():
 
 def test_a_wheel_hop_at_a_support_is_not_a_joint():
     # a heavy two-axle truck on the smooth road: the deck's slope change at the exit support
-    # sets off its axle hop, a transient of the vehicle, not of the road
+    # sets off its axle hop, a transient of the vehicle; the kink itself (the deflected
+    # deck's slope meets the level approach; the tyre damper's force steps by c v theta) is
+    # in the road the wheel meets, and may be cut there, but nothing on the deck is cut
     from bridge_sim import simulate_cli
     from bridge_sim.scenario import load_scenario
     from modeshape_estimator.passage import extract_passages
@@ -70,7 +73,11 @@ def test_a_wheel_hop_at_a_support_is_not_a_joint():
     (p,) = [p for p in extract_passages(drive.imu_t_ns, drive.imu_f_m_s2, drive.odom_t_ns,
                                         drive.odom_x_m, drive.odom_v_m_s,
                                         bridge_length_m=30.0) if p.ok]
-    assert _removal_notes(estimate(p, EstimatorConfig(modes=3))) == []
+    for note in _removal_notes(estimate(p, EstimatorConfig(modes=3))):
+        spans = re.findall(r'(\d+(?:\.\d+)?) to (\d+(?:\.\d+)?) m', note)
+        assert spans, note
+        for lo, hi in spans:    # within half a metre of a support
+            assert float(lo) >= 29.5 or float(hi) <= 0.5, note
 
 
 def _removal_notes(result):

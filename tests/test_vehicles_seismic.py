@@ -125,10 +125,11 @@ def test_an_unknown_sensor_delay_is_found_and_corrected(spec):
     name, rough, sim, streams, freqs, ref, out = _case(*spec)
     late, delay_s = _seismic(sim, streams, delay_off=False)
     est, timing, trust = _fit(late, sim.scenario, freqs, rough)
-    # the anti-alias filter's group delay, and the fit made there: to a tenth of a sample
-    # on a smooth road (the top mode's residual marks it); on a road the fit cancels, the
-    # top mode's lobe SNR marks it, to the check's own resolution (half a sample)
-    tol = (0.5 if rough else 0.1) / streams.fs_hz
+    # the anti-alias filter's group delay, and the fit made there: on a smooth road (the
+    # top mode's residual marks it) to a phase error of 0.05 rad at the top mode; on a road
+    # the fit cancels, the top mode's lobe SNR marks it, to the check's own resolution
+    # (half a sample)
+    tol = 0.5 / streams.fs_hz if rough else 0.05 / (2.0 * np.pi * float(freqs[-1]))
     assert timing.offset_s == pytest.approx(delay_s, abs=tol), name
     assert not timing.consistent and timing.corrected
     macs = [paper_mac(s, r) for s, r in zip(est.shapes.shapes, ref)]
