@@ -14,7 +14,8 @@ single-sensor result by the model-based estimate of :func:`~.two_axle.estimate_t
   (:func:`~modeshape_estimator.passage.checks.vertical_from_gravity`, as the passage code
   does for the main stream), then gravity (the scenario's, 9.81 m/s^2 without one) is
   subtracted;
-* chainage: the odometry's, interpolated by the passage, is the front wheel's; the rear
+* chainage: the odometry's, interpolated by the passage and smoothed (its reports' noise
+  would enter every mode's band, :mod:`.chainage`), is the front wheel's; the rear
   wheel is a wheelbase behind it. A reverse crossing (chainage falling) is estimated in its
   travel chainage ``L - x`` and its shapes are reported in bridge chainage, each mode's sign
   that of the forward estimate (positive on ``sin(n pi x / L)``).
@@ -53,6 +54,7 @@ from ..reference import mac, paper_mac
 from ..pipeline import BASELINE_METHOD, estimate
 from ..result import EstimationResult
 from .bumps import lowest_mode_hz, without_bumps
+from .chainage import smooth_chainage
 from .contact import as_two_axle
 from .identify import auto_frequencies, road_cancelled
 from .fit_trust import FIT_TRUST, fit_trust, mode_checks, top_snr_db
@@ -189,7 +191,7 @@ def wheel_streams(passage: Passage, streams: Mapping[str, Any], setup: TwoAxleSe
         else:
             axle[s.axle] = acc
     v = as_two_axle(setup.vehicle)
-    front = np.asarray(passage.chainage_m, dtype=np.float64)
+    front = smooth_chainage(passage.chainage_m, passage.fs_hz)
     if passage.direction == Direction.REVERSE:
         front = float(passage.bridge_length_m) - front
     wheelbase = v.axles[0].position_m - v.axles[1].position_m
