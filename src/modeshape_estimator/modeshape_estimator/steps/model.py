@@ -219,11 +219,11 @@ class StepMode:
         return [cache[t] if t in cache else made[t] for t in times]
 
     def _make_steps(self, times):
-        """Unit steps at ``times`` (columns), as :meth:`step` gives them."""
+        """Return the unit steps at ``times`` (columns), as :meth:`step` gives them."""
         return 0.5 + special.sici(np.pi * self.fs_b * (self.t[:, None] - times))[0] / np.pi
 
     def _make_kinks(self, times):
-        """``G`` of the band-limited impulses at ``times`` on the fitted window (columns)."""
+        """Return ``G`` of the band-limited impulses at ``times`` on the fitted window."""
         imp = np.sinc(self.fs_b * (self.t[:, None] - times))
         if self.compiled:
             return g_rows(imp.astype(complex), self._gain_rev, self._plan[1], self._plan[2],
