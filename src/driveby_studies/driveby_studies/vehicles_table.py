@@ -20,7 +20,8 @@ __all__ = ['CaseResult', 'format_vehicles_table', 'LEGEND', 'Target', 'target_me
 LEGEND = (
     "paper: the paper's method (band-pass + Hilbert envelope; two-axle vehicles: the body "
     'sensor above the front axle; paper vehicle: transient cutting off); ours: two-axle '
-    "'model' fit / paper vehicle: the default pipeline (transients cut); combined: "
+    "'model_auto' (model fit, frequencies found automatically) / paper vehicle: the "
+    'default pipeline (transients cut); combined: '
     "ours over the groups, the paper's method on each of their passages alone",
     'MAC per mode 1 / 2 / 3: median(worst) over n drives (one value for n = 1); '
     'n/a: not identified; ?: ours flagged not trusted',
