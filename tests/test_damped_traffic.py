@@ -8,6 +8,8 @@ FE modes of the simulated bridge. The full study (10 seeds x 50 passages) is
 ``driveby_studies.multipass_study.study_damped_traffic``; this test uses one seed and 30
 passages.
 """
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -15,8 +17,9 @@ from bridge_sim.scenario import load_scenario
 from bridge_sim.simulation import simulate
 from driveby_studies.multipass_study import passage_from_simulation
 from modeshape_estimator.multipass import combine_passages, MultiPassConfig
+from modeshape_estimator.passage.record import Direction
 from modeshape_estimator.pipeline import estimate, EstimatorConfig
-from modeshape_estimator.reference import fe_reference
+from modeshape_estimator.reference import fe_reference, paper_mac
 from modeshape_estimator.trust import mode_trust
 
 N_PASSES = 30
@@ -106,3 +109,33 @@ def test_trust_passes_the_paper_case_and_flags_a_damped_quiet_bridge():
             assert (m.paper_mac >= 0.99) is trusted
             if not trusted:
                 assert 'decays' in tr.reason
+
+
+def test_passages_in_both_directions_combine_like_passages_one_way(drives, combined):
+    """
+    Every other passage driven the other way: the same shapes as all driven one way.
+
+    On this symmetric span under traffic in both lanes, a recorded drive with its odometry
+    read as ``L - x`` is a crossing from chainage L to 0 (the record unchanged, each bin
+    passed at the mirrored time). The combination works in bridge chainage, so the mixed
+    set must reach the same accuracy against the FE modes as the one-way set, and the same
+    shapes: a carrier offset turns the phase forward in time whichever way the bins are
+    passed (it had been averaged with the opposite sign: mode 1 at 0.55).
+    """
+    sc, passages, _ = drives
+    res, ref = combined
+    length = sc.bridge.length_m
+    mixed = [dataclasses.replace(p, chainage_m=length - p.chainage_m,
+                                 direction=Direction.REVERSE) if i % 2 else p
+             for i, p in enumerate(passages)]
+    assert [p.direction for p in mixed[:2]] == [Direction.FORWARD, Direction.REVERSE]
+    bands = [v for f in ref.frequencies_hz for v in (0.88 * f, 1.12 * f)]
+    out = combine_passages(mixed, MultiPassConfig(search_bands_hz=tuple(bands), bootstrap=0),
+                           ref)
+    assert [m.mode for m in out.modes] == [m.mode for m in res.modes] == [1, 2, 3]
+    for one_way, both in zip(res.modes, out.modes):
+        assert both.n_passages == N_PASSES
+        assert paper_mac(np.asarray(both.shape), np.asarray(one_way.shape)) >= 0.99
+        assert both.paper_mac >= (0.99 if both.mode == 1 else 0.98), both.mode
+        assert both.paper_mac >= one_way.paper_mac - 0.01, (both.mode, one_way.paper_mac)
+        assert both.frequency_hz == pytest.approx(one_way.frequency_hz, rel=1e-3)

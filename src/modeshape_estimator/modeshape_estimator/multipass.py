@@ -83,10 +83,11 @@ segments aligned at entry, a row of the demodulated component per passage and mo
 passage order, here or as Dask tasks next to passages held by the workers, with the same
 bits. Steps 3-6 work on the rows only.
 
-Assumptions: the passages cross the same bridge the same way (entry at chainage 0) at
-similar speeds, and the excitation is stationary over the passages (traffic of the same
-kind). The shapes are normalised as the single-passage estimator's
-(``envelope.normalise_shape``: max |value| = 1, first lobe positive).
+Assumptions: the passages cross the same bridge (in either direction: the rows are in
+bridge chainage, a carrier offset is removed forward in time on each) at similar speeds,
+and the excitation is stationary over the passages (traffic of the same kind). The shapes
+are normalised as the single-passage estimator's (``envelope.normalise_shape``: max
+|value| = 1, first lobe positive).
 """
 from dataclasses import dataclass, fields
 import importlib

@@ -265,10 +265,19 @@ def _phase_track(w, fs_hz, track_s, i0, i1):
 
 
 def _carrier_correction(w, t):
-    """Remove a residual carrier offset: rotate so the lag-one co-spectrum is real."""
+    """
+    Remove a residual carrier offset: rotate so the lag-one co-spectrum is real.
+
+    The lag is taken forward in time on every row: a reverse crossing passes the bins in
+    falling chainage, so its lag-one product is conjugated (a carrier offset turns the
+    phase by ``dw |dt|`` from one bin to the next whichever way the vehicle drives).
+    """
     dt = np.diff(t, axis=1)
+    backward = (np.sum(dt, axis=1) < 0)[:, None]
+    dt = np.abs(dt)
     for _ in range(2):
-        c = np.sum(w[:, 1:] * np.conj(w[:, :-1]))
+        lag = w[:, 1:] * np.conj(w[:, :-1])
+        c = np.sum(np.where(backward, np.conj(lag), lag))
         if not np.abs(c) > 0:
             break
         mean_dt = float(np.mean(dt))

@@ -190,8 +190,17 @@ def test_node_warns_on_gaps_and_drops_stale_stamps(ros_context):
         n_before = graph.node.streams[0].accel._inputs
         graph.imu_pub.publish(imu_msg(int(t[5]), 9.81))      # goes backwards: dropped
         graph.imu_pub.publish(imu_msg(int(t[-1]) + 500_000, 9.81))
-        graph.spin_until(lambda: last_imu_ns(graph.node) == int(t[-1]) + 500_000)
-        assert graph.node.streams[0].accel._inputs == n_before + 1
+        seen = {}
+
+        def processed():
+            # read under the node's processing lock: the tick thread moves the stream's
+            # newest stamp before the model counts the sample
+            with graph.node._lock:
+                seen['inputs'] = graph.node.streams[0].accel._inputs
+                return last_imu_ns(graph.node) == int(t[-1]) + 500_000
+
+        graph.spin_until(processed)
+        assert seen['inputs'] == n_before + 1
         # run-time reconfiguration is checked against the measured input rate
         from rclpy.parameter import Parameter
         bad = graph.node.set_parameters([Parameter('accelerometer.output_rate_hz',
