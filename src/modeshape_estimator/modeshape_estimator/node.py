@@ -191,7 +191,9 @@ class ModeShapeEstimatorNode(Node):
         self._imu_topic = self.resolve_topic_name(live.DEFAULT_IMU_TOPIC)
         if self.vehicle is not None:    # cut on its first body accelerometer (vehicles.live)
             self._imu_topic = live.main_topic(self.vehicle, self._imu_topic)
-        self._two_axle = {}         # diagnostics keys of the last two-axle passage
+        # diagnostics keys of the last estimate: (two-axle estimate, per-mode trust), one
+        # tuple so that the diagnostics timer never sees one passage's half of them
+        self._passage_diag = ({}, {})
         self.done = False
         self._lock = threading.Lock()
         self._stream = LiveStream(self._new_buffer)
@@ -208,7 +210,6 @@ class ModeShapeEstimatorNode(Node):
         self._completed = 0
         self._last_error = ''
         self._last_warning = vehicle_note or ''
-        self._mode_trust = {}       # diagnostics keys of the last result's per-mode trust
         self._samples_in = 0
         self._lag_s = None
         self._outputs = PassageOutputs(self.config.output_dir,
@@ -412,7 +413,9 @@ class ModeShapeEstimatorNode(Node):
                                 imu_topic=self._imu_sub.topic_name,
                                 odom_topic=self._odom_sub.topic_name,
                                 storage=node_cfg.bag_storage, extra=job.raw[2])
-        result = self._estimate(job)
+        result, two_axle = self._estimate(job)
+        self._passage_diag = (self._passage_diag[0] if two_axle is None else two_axle,
+                              mode_trust_values(result))
         self._last_error = ''       # this passage is estimated: an older error is history
         self._result_pub.publish(String(data=result.to_json()))
         self._marker_pub.publish(shape_markers(result, frame_id=node_cfg.marker_frame_id,
@@ -425,19 +428,22 @@ class ModeShapeEstimatorNode(Node):
         for w in result.warnings:
             self._last_warning = str(w)
             self.get_logger().warning(f'passage {passage.index}: {w}')
-        self._mode_trust = mode_trust_values(result)
         if folder is not None:      # each file written beside its name, then renamed
             outputs.write_result(folder, result)
 
     def _estimate(self, job: Job):
-        """Estimate one passage: the two-axle model (as replay) or the single sensor."""
+        """
+        Estimate one passage: the two-axle model (as replay) or the single sensor.
+
+        Returns the result and the two-axle diagnostics keys (None for a single-sensor
+        vehicle).
+        """
         if job.windows is None:
-            return estimate(job.passage, job.estimator_config, job.reference)
+            return estimate(job.passage, job.estimator_config, job.reference), None
         streams = live.imu_streams(job.windows)
         result = passage_estimate(job.passage, streams, self.vehicle, job.estimator_config,
                                   job.reference)
-        self._two_axle = live.two_axle_values(result, self.vehicle, streams)
-        return result
+        return result, live.two_axle_values(result, self.vehicle, streams)
 
     def _job_failed(self, job: Optional[Job], text: str) -> None:
         if job is None:         # the warm-up
@@ -502,8 +508,9 @@ class ModeShapeEstimatorNode(Node):
             'output_error': self._output_error,
             'last_warning': self._last_warning,
         }
-        values.update(self._two_axle)
-        values.update(self._mode_trust)
+        two_axle, trust = self._passage_diag
+        values.update(two_axle)
+        values.update(trust)
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
         msg = DiagnosticArray()
         msg.header.stamp = self.get_clock().now().to_msg()
