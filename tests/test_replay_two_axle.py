@@ -10,7 +10,8 @@ first-order estimate from its apparent mass gives ~5 %). A bag without one of th
 gets exactly the single-sensor estimate of the same passage, with a warning naming the
 missing topic. Without ``--imu-topic`` (the bag has no ``/vehicle/imu``) the passages are
 cut from the vehicle's first body accelerometer; a crossing in the other direction and a
-class A road need no option and no FE input either.
+class A road need no option and no FE input either. A NaN in a stream outside the passage
+leaves it alone; one during the passage falls back, naming the stream.
 """
 import dataclasses
 import io
@@ -224,3 +225,42 @@ def test_a_class_a_road_needs_no_option_and_no_fe_input(tmp_path):
         truth = fe.shapes_at(np.asarray(m['positions_m']))[m['mode'] - 1]
         assert paper_mac(np.asarray(m['shape']), truth) >= worst, m['mode']
         assert abs(m['unloaded_frequency_hz'] / fe.frequency_hz(m['mode']) - 1.0) < 0.01
+
+
+def _with_samples(drive, k, t_ns, f):
+    """``drive`` with stream ``k``'s samples replaced by stamps ``t_ns`` and values ``f``."""
+    s = drive.streams[k]._replace(imu_t_ns=t_ns, imu_f_m_s2=f)
+    return dataclasses.replace(drive, streams=drive.streams[:k] + (s,) + drive.streams[k + 1:])
+
+
+def test_a_nan_outside_the_passage_leaves_it_alone_and_one_inside_is_named(tmp_path):
+    # an accelerometer that went on recording after the drive, with NaN samples there (a
+    # sensor fault in another stretch of the recording): the passage's estimate is the one
+    # of the clean bag; one NaN during the passage falls back, naming the stream
+    scenario = load_scenario('van_8ms')
+    sensor = simulate_cli.load_sensor('ideal')
+    drive = simulate_cli.simulate_drive(scenario, sensor)
+    s = drive.streams[3]
+    dt = int(s.imu_t_ns[1] - s.imu_t_ns[0])
+    later = s.imu_t_ns[-1] + 30 * 10**9 + dt * np.arange(1, 101)
+    tail = np.full((later.size,) + s.imu_f_m_s2.shape[1:], np.nan)
+    docs = {}
+    for name, d in (('clean', drive),
+                    ('nan_after', _with_samples(drive, 3, np.r_[s.imu_t_ns, later],
+                                                np.concatenate([s.imu_f_m_s2, tail]))),
+                    ('nan_during', _with_samples(drive, 3, s.imu_t_ns, np.where(
+                        (np.arange(s.imu_t_ns.size) == s.imu_t_ns.size // 2).reshape(
+                            (-1,) + (1,) * (s.imu_f_m_s2.ndim - 1)), np.nan, s.imu_f_m_s2)))):
+        bag = simulate_cli.write_drive(tmp_path / name, d, scenario.to_yaml(), sensor,
+                                       truth=False)
+        code, out, err = _replay(bag, '--imu-topic', MAIN, '--json', tmp_path / f'{name}.json')
+        assert code == 0, err
+        docs[name] = (out, json.loads((tmp_path / f'{name}.json').read_text()))
+    assert NOTE in docs['clean'][0] and NOTE in docs['nan_after'][0]
+    for a, b in zip(docs['clean'][1]['modes'], docs['nan_after'][1]['modes']):
+        for key in ('shape', 'unloaded_frequency_hz', 'trusted'):
+            assert a[key] == b[key], (a['mode'], key)
+    out, doc = docs['nan_during']
+    notes = [w for w in doc['warnings'] if 'two-axle estimate failed' in w]
+    assert NOTE not in out and len(notes) == 1, out
+    assert '/vehicle/axle_rear/imu holds 1 non-finite sample(s) during the passage' in notes[0]

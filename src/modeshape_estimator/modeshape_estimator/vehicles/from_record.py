@@ -124,9 +124,24 @@ def two_axle_sensors(vehicle: Any, *, gravity_m_s2: float = 9.81) -> Optional[Tw
 
 def _vertical_on(stream: Any, t_ns: np.ndarray, delay_ns: int, g: float,
                  max_gap_s: float) -> np.ndarray:
-    """Vertical acceleration (gravity removed) of one ImuStream at the stamps ``t_ns``."""
-    f = np.asarray(stream.f_m_s2, dtype=np.float64)
+    """
+    Vertical acceleration (gravity removed) of one ImuStream at the stamps ``t_ns``.
+
+    Only the stream's samples over the passage (and one each side, for the interpolation)
+    are read: a recording's other passages, and what is wrong in them (a NaN), do not
+    enter this one. The gravity direction is measured over the same samples.
+    """
     t = (np.asarray(stream.t_ns, dtype=np.int64) - delay_ns).astype(np.float64)
+    keep = (t >= t_ns[0]) & (t <= t_ns[-1])
+    f = np.asarray(stream.f_m_s2, dtype=np.float64)
+    before, after = np.flatnonzero(t < t_ns[0]), np.flatnonzero(t > t_ns[-1])
+    # the nearest sample beyond each end, where it is finite and near enough to interpolate
+    for near in ([before[np.argmax(t[before])]] if before.size else []) + (
+            [after[np.argmin(t[after])]] if after.size else []):
+        edge = t_ns[0] if t[near] < t_ns[0] else t_ns[-1]
+        if abs(t[near] - edge) <= max_gap_s * NS and np.all(np.isfinite(f[near])):
+            keep[near] = True
+    t, f = t[keep], f[keep]
     span = np.flatnonzero((t >= t_ns[0]) & (t <= t_ns[-1]))
     edges = np.r_[t_ns[0], t[span], t_ns[-1]]
     gap_s = float(np.max(np.diff(edges))) / NS
@@ -134,8 +149,10 @@ def _vertical_on(stream: Any, t_ns: np.ndarray, delay_ns: int, g: float,
         msg = (f'{stream.topic} leaves {gap_s:.3g} s of the passage without samples '
                f'(at most max_gap_s={max_gap_s:g} s)')
         raise PassageError(msg)
-    if not np.all(np.isfinite(f)):
-        msg = f'{stream.topic} holds non-finite samples (finite values needed)'
+    bad = int(np.count_nonzero(~np.isfinite(f).reshape(f.shape[0], -1).all(axis=1)))
+    if bad:
+        msg = (f'{stream.topic} holds {bad} non-finite sample(s) during the passage '
+               '(finite values needed)')
         raise PassageError(msg)
     up = vertical_from_gravity(f).values if f.ndim == 2 else f
     return np.interp(t_ns, t, up) - g
@@ -175,7 +192,7 @@ def wheel_streams(passage: Passage, streams: Mapping[str, Any], setup: TwoAxleSe
         If a topic of ``setup`` is not in ``streams`` (check :meth:`TwoAxleSetup.missing`).
     PassageError
         If a stream leaves more than ``max_gap_s`` of the passage without samples, holds
-        non-finite values or measures no gravity.
+        non-finite values during the passage or measures no gravity.
 
     """
     n = passage.accel_m_s2.shape[0]
