@@ -264,3 +264,24 @@ def test_a_nan_outside_the_passage_leaves_it_alone_and_one_inside_is_named(tmp_p
     notes = [w for w in doc['warnings'] if 'two-axle estimate failed' in w]
     assert NOTE not in out and len(notes) == 1, out
     assert '/vehicle/axle_rear/imu holds 1 non-finite sample(s) during the passage' in notes[0]
+
+
+def test_a_vehicle_with_axle_accelerometers_only_gives_the_fe_shapes(tmp_path):
+    # no body accelerometer: the passages are cut from the front axle's stream and the
+    # body above each axle is derived from the axles through the suspensions
+    scenario = load_scenario('truck_8ms')
+    text = yaml.safe_load(scenario.to_yaml())
+    text['vehicle']['accelerometers'] = [a for a in text['vehicle']['accelerometers']
+                                         if a['on'] == 'axle']
+    bag = _write(tmp_path / 'bag', scenario, drop=('body_front', 'body_rear'),
+                 scenario_yaml=yaml.safe_dump(text))
+    code, out, err = _replay(bag, '--json', tmp_path / 'r.json')
+    assert code == 0, err
+    assert 'two-axle model-based estimate from 2 accelerometers' in out, out
+    fe = fe_reference(scenario, 3)
+    modes = json.loads((tmp_path / 'r.json').read_text())['modes']
+    assert [m['mode'] for m in modes] == [1, 2, 3]
+    for m in modes:
+        truth = fe.shapes_at(np.asarray(m['positions_m']))[m['mode'] - 1]
+        assert paper_mac(np.asarray(m['shape']), truth) >= 0.99, m['mode']
+        assert abs(m['unloaded_frequency_hz'] / fe.frequency_hz(m['mode']) - 1.0) < 0.01

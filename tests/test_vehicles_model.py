@@ -19,7 +19,9 @@ worst >= 0.95 / 0.9 / 0.8 and the unloaded frequencies within 1 % on every road.
 roads the van at 4 m/s and the truck at 2 m/s reach the truck's class A targets. The same
 targets with no frequencies given (``model_auto``: found with no search bands, the vehicle's
 own modes kept out, the road's presence read from the data,
-:mod:`modeshape_estimator.vehicles.identify`), on the smooth roads too.
+:mod:`modeshape_estimator.vehicles.identify`), on the smooth roads too; and the same from
+the two axle accelerometers alone (``model_axles``: the body above each axle derived from
+them through the suspensions, checked against the simulated body to 1e-3).
 """
 import numpy as np
 import pytest
@@ -51,6 +53,16 @@ def test_with_no_frequencies_given_the_same_targets_are_reached(case):
     macs = [paper_mac(s, r) for s, r in zip(auto.shapes.shapes, ref)]
     assert len(macs) == 3 and min(macs) >= 0.99, (name, macs)
     assert np.all(np.abs(auto.unloaded_frequencies_hz / freqs - 1.0) < 0.01), name
+
+
+def test_the_axle_accelerometers_alone_reach_the_same_targets(case):
+    # no body accelerometer: the body's motion from the axles through the suspensions
+    name, freqs, ref, _, sim = case
+    axles = estimate_two_axle(streams_from_simulation(sim, body_sensors=False),
+                              sim.scenario.vehicle, positions_m=POSITIONS, method='model')
+    macs = [paper_mac(s, r) for s, r in zip(axles.shapes.shapes, ref)]
+    assert len(macs) == 3 and min(macs) >= 0.99, (name, macs)
+    assert np.all(np.abs(axles.unloaded_frequencies_hz / freqs - 1.0) < 0.01), name
 
 
 def test_shapes_and_unloaded_frequencies_reach_the_target(case):
@@ -98,6 +110,33 @@ def test_wheel_forces_match_the_simulated_contact_forces():
     assert np.max(np.abs(dynamic)) > 1.0          # the check sees the dynamic part
 
 
+@pytest.mark.parametrize('name', ['truck', 'van', 'truck_rough_a'])
+def test_the_body_from_the_axles_is_the_simulated_body(name):
+    # the simulator integrates body, axles and deck together; the body above each axle
+    # derived from the axle accelerometers alone must be the measured one (outside the
+    # first and last tenth, where the record's mirrored ends sit)
+    from modeshape_estimator.vehicles import (as_two_axle, body_from_axles,
+                                              body_point_acceleration)
+    sim = simulate(name)
+    st = streams_from_simulation(sim)
+    arms = [a.position_m for a in as_two_axle(sim.scenario.vehicle).axles]
+    truth = body_point_acceleration(st.body_accel_m_s2, st.body_positions_m, arms)
+    body = body_from_axles(st.axle_accel_m_s2, st.fs_hz, sim.scenario.vehicle)
+    inner = slice(truth.shape[0] // 10, -truth.shape[0] // 10)
+    err = np.sqrt(np.mean((body - truth)[inner] ** 2, axis=0))
+    assert np.all(err < 1e-3 * np.sqrt(np.mean(truth[inner] ** 2, axis=0))), err
+
+
+def test_axles_alone_need_a_damped_suspension():
+    from modeshape_estimator.errors import ConfigError
+    from modeshape_estimator.vehicles import as_two_axle, body_from_axles
+    v = as_two_axle(simulate('van').scenario.vehicle)
+    undamped = v._replace(axles=tuple(a._replace(suspension_damping_n_s_m=0.0)
+                                      for a in v.axles))
+    with pytest.raises(ConfigError, match='damped suspension'):
+        body_from_axles(np.zeros((100, 2)), 1000.0, undamped)
+
+
 #: Issue targets on ISO class A and B roads, per mode 1-3: (median, worst) MAC bounds
 ROUGH_TARGETS = {'van_rough_a_4ms': (None, (0.95, 0.9, 0.8)),
                  'truck_rough_a': ((0.99, 0.98, 0.95), (0.95, 0.9, 0.8)),
@@ -117,10 +156,11 @@ def rough_rows():
     # taken from each later band (model_fit.fit_modes, subtract_fitted)
     from driveby_studies.vehicles_study import study_vehicles
     cases = [(name, name, True) for name in ROUGH_TARGETS]
-    return study_vehicles(roads=ROADS, methods=('model', 'model_auto'), cases=cases)
+    return study_vehicles(roads=ROADS, methods=('model', 'model_auto', 'model_axles'),
+                          cases=cases)
 
 
-@pytest.mark.parametrize('method', ['model', 'model_auto'])
+@pytest.mark.parametrize('method', ['model', 'model_auto', 'model_axles'])
 def test_rough_roads_reach_the_targets(rough_rows, method):
     for name, (median, worst) in ROUGH_TARGETS.items():
         rows = sorted((r for r in rough_rows if r['case'] == name and r['method'] == method),
@@ -131,7 +171,7 @@ def test_rough_roads_reach_the_targets(rough_rows, method):
             assert all(r['median'] >= m for r, m in zip(rows, median)), (name, rows)
 
 
-@pytest.mark.parametrize('method', ['model', 'model_auto'])
+@pytest.mark.parametrize('method', ['model', 'model_auto', 'model_axles'])
 def test_rough_frequencies_within_one_percent_on_every_road(rough_rows, method):
     # the unloaded frequencies of every road against the FE ones, found automatically
     # (model_auto: no FE input) as well as from the FE bands

@@ -18,7 +18,9 @@ road the loaded frequencies come from the front-minus-rear residual and the fit 
 front wheel minus the rear one at the same chainage, the road cancelled); ``model_auto``:
 the same fit with no FE input, its start frequencies found with no search bands and the
 road's presence read from the data (:mod:`modeshape_estimator.vehicles.identify`; its
-shifts are still reported against the FE frequencies). The table gives
+shifts are still reported against the FE frequencies); ``model_axles``: ``model_auto`` from
+the two axle accelerometers alone (the body above each axle from them through the
+suspensions, :func:`modeshape_estimator.vehicles.body_from_axles`). The table gives
 per case, method and mode the median and the worst MAC, the identified loaded (coupled)
 frequency's shift from the FE one (the heavy-vehicle effect, ``shift_pct``) and, for
 ``model``, the unloaded frequency's (``unloaded_pct``, the median; ``unloaded_worst_pct``,
@@ -82,9 +84,10 @@ def _one_run(sim, methods, freqs, ref, rough):
         try:
             if method == 'paper':
                 shapes, f = _paper(sim, freqs)
-            elif method == 'model_auto':
-                est = estimate_two_axle(streams_from_simulation(sim), sim.scenario.vehicle,
-                                        positions_m=POSITIONS, method='model')
+            elif method in ('model_auto', 'model_axles'):
+                est = estimate_two_axle(
+                    streams_from_simulation(sim, body_sensors=method == 'model_auto'),
+                    sim.scenario.vehicle, positions_m=POSITIONS, method='model')
                 shapes, f = list(est.shapes.shapes), list(est.frequencies_hz)
                 unloaded = list(est.unloaded_frequencies_hz)
             else:

@@ -289,7 +289,8 @@ def read_bag(path: Any, args: Any) -> Tuple[Any, Optional[str]]:
     When the main Imu topic is the default one and the bag lacks it, but the vehicle (the
     bag's scenario, or ``--vehicle``) is a two-axle vehicle with named accelerometers whose
     ``/vehicle/NAME/imu`` topics are recorded, the passages are cut from its first body
-    accelerometer in the vehicle's order (the estimate reads every stream anyway).
+    accelerometer in the vehicle's order, or its first recorded one without one on the
+    body (the estimate reads every stream anyway).
 
     Parameters
     ----------
@@ -316,26 +317,33 @@ def read_bag(path: Any, args: Any) -> Tuple[Any, Optional[str]]:
     except MissingTopicError:
         if args.imu_topic != drive_bag.IMU_TOPIC:
             raise
-        topic = _body_topic(path, args)
+        topic, which = _main_topic(path, args)
         if topic is None:
             raise
     rec = drive_bag.read_drive(path, imu_topic=topic, odom_topic=args.odom_topic)
     return rec, (f'no {drive_bag.IMU_TOPIC} in the bag: passages cut from {topic}, the '
-                 f'first body accelerometer of the two-axle vehicle')
+                 f'first {which} accelerometer of the two-axle vehicle')
 
 
-def _body_topic(path, args):
-    """Return the first recorded body accelerometer of the bag's two-axle vehicle, or None."""
+def _main_topic(path, args):
+    """
+    Return the stream to cut on and what it is, or (None, '').
+
+    The first recorded body accelerometer of the bag's two-axle vehicle; without one on
+    the body, its first recorded accelerometer (as the live node, ``vehicles.live``).
+    """
     streams = sorted(t.name for t in drive_bag.bag_topics(path)
                      if t.name.startswith('/vehicle/') and t.message_count > 0
                      and drive_bag.is_imu_stream_topic(t.name))
     if not streams:
-        return None
+        return None, ''
     rec = drive_bag.read_drive(path, imu_topic=streams[0], odom_topic=args.odom_topic)
     setup, _ = _two_axle_setup(_scenario(rec.scenario_yaml, path), args)
-    body = [] if setup is None else [s.topic for s in setup.sensors
-                                     if s.mount == 'body' and s.topic in streams]
-    return body[0] if body else None
+    recorded = [] if setup is None else [s for s in setup.sensors if s.topic in streams]
+    body = [s for s in recorded if s.mount == 'body']
+    if body:
+        return body[0].topic, 'body'
+    return (recorded[0].topic, 'recorded') if recorded else (None, '')
 
 
 def replay_bag(path: Any, args: Any, config: Any, *,

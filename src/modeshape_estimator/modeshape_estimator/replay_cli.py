@@ -92,7 +92,8 @@ def build_parser():
                         help='write shapes.png and spectrum.png per passage into DIR')
     parser.add_argument('--imu-topic', default=drive_bag.IMU_TOPIC,
                         help=f'sensor_msgs/Imu topic (default {drive_bag.IMU_TOPIC}; without '
-                        f'it, a two-axle vehicle\'s first body accelerometer)')
+                        f'it, a two-axle vehicle\'s first body accelerometer, or its first '
+                        f'one without one on the body)')
     parser.add_argument('--odom-topic', default=drive_bag.ODOM_TOPIC,
                         help=f'nav_msgs/Odometry topic (default {drive_bag.ODOM_TOPIC})')
     where = parser.add_mutually_exclusive_group()

@@ -9,14 +9,15 @@ bridge's modes, driven by the wheel forces measured through the vehicle model, t
 wheels at once (:mod:`.model_fit` on :mod:`.modal_model`, ``method='model'``): shapes,
 unloaded and loaded frequencies, per-mode trust. No rclpy here.
 """
-from .contact import (as_two_axle, AxleParams, body_point_acceleration,
+from .contact import (as_two_axle, AxleParams, body_from_axles, body_point_acceleration,
                       static_wheel_loads_n, TwoAxleParams, wheel_contact_acceleration,
                       wheel_forces_n)
 from .model_fit import fit_modes, ModeFit, WheelRecord
 from .two_axle import (estimate_two_axle, streams_from_simulation, TwoAxleEstimate,
                        WheelStreams)
 
-__all__ = ['as_two_axle', 'AxleParams', 'body_point_acceleration', 'estimate_two_axle',
+__all__ = ['as_two_axle', 'AxleParams', 'body_from_axles', 'body_point_acceleration',
+           'estimate_two_axle',
            'fit_modes', 'ModeFit', 'static_wheel_loads_n', 'streams_from_simulation',
            'TwoAxleEstimate', 'TwoAxleParams', 'wheel_contact_acceleration', 'wheel_forces_n',
            'WheelRecord', 'WheelStreams']

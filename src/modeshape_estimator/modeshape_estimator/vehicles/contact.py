@@ -195,6 +195,29 @@ def _lowpass_gain(f_hz, lowpass_hz):
     return 1.0 / np.sqrt(1.0 + (f_hz / lowpass_hz) ** 16)
 
 
+def _pair(x, fs_hz, what):
+    """``x`` as an (N, 2) float array (front, rear), with ``fs_hz`` checked."""
+    x = np.asarray(x, dtype=np.float64)
+    if not fs_hz > 0 or x.ndim != 2 or x.shape[1] != 2:
+        msg = (f'need fs_hz > 0 (got {fs_hz}) and {what} accelerations of shape (N, 2), got '
+               f'{x.shape}')
+        raise ConfigError(msg)
+    return x
+
+
+def _grid(n, fs_hz):
+    """FFT length of a mirrored record of ``n`` samples, its frequencies (Hz, rad/s)."""
+    nfft = fft.next_fast_len(2 * n)
+    f = fft.rfftfreq(nfft, 1.0 / fs_hz)
+    return nfft, f, 2.0 * np.pi * f
+
+
+def _suspensions(v, w):
+    """Complex suspension stiffness ``k + i w c`` per frequency and axle, (F, 2)."""
+    return np.array([a.suspension_stiffness_n_m + 1j * w * a.suspension_damping_n_s_m
+                     for a in v.axles]).T
+
+
 def wheel_contact_acceleration(body_point_m_s2: ArrayLike, fs_hz: float, vehicle: Any, *,
                                axle_accel_m_s2: Optional[ArrayLike] = None,
                                lowpass_hz: Optional[float] = None) -> np.ndarray:
@@ -227,18 +250,11 @@ def wheel_contact_acceleration(body_point_m_s2: ArrayLike, fs_hz: float, vehicle
 
     """
     v = as_two_axle(vehicle)
-    b = np.asarray(body_point_m_s2, dtype=np.float64)
-    if not fs_hz > 0 or b.ndim != 2 or b.shape[1] != 2:
-        msg = (f'need fs_hz > 0 (got {fs_hz}) and body accelerations of shape (N, 2), got '
-               f'{b.shape}')
-        raise ConfigError(msg)
+    b = _pair(body_point_m_s2, fs_hz, 'body')
     n = b.shape[0]
-    nfft = fft.next_fast_len(2 * n)
-    f = fft.rfftfreq(nfft, 1.0 / fs_hz)
-    w = 2.0 * np.pi * f
+    nfft, f, w = _grid(n, fs_hz)
     spec_b = fft.rfft(_mirror(b - b[0], nfft), axis=0)
-    susp = np.array([a.suspension_stiffness_n_m + 1j * w * a.suspension_damping_n_s_m
-                     for a in v.axles]).T                       # (F, 2)
+    susp = _suspensions(v, w)                                   # (F, 2)
     tyre = np.array([a.tyre_stiffness_n_m + 1j * w * a.tyre_damping_n_s_m
                      for a in v.axles]).T
     if axle_accel_m_s2 is not None:
@@ -264,6 +280,61 @@ def _axle_from_body(spec_b, w, susp, v):
                                              v.pitch_inertia_kg_m2 * heave_pitch[1]]))
     # F_i = susp_i (Y_i - B_i) in displacements, i.e. Y_i'' = B_i'' - w^2 F_i / susp_i
     return spec_b - (w ** 2)[:, None] * force.T / susp
+
+
+def body_from_axles(axle_accel_m_s2: ArrayLike, fs_hz: float, vehicle: Any, *,
+                    lowpass_hz: Optional[float] = None) -> np.ndarray:
+    """
+    Return the body acceleration above each axle from the axle accelerometers alone.
+
+    The body (mass ``M``, pitch inertia ``J``) is driven through the suspensions only:
+    with ``S_i = k_i + i w c_i``, ``q = (z'', theta'')`` and the lever ``L = [[1, 1],
+    [a_0, a_1]]``, ``(L S L^T - w^2 diag(M, J)) q = L S y''`` at each frequency, and the
+    body above axle ``i`` is ``z'' + a_i theta''`` (the inverse of the relation that gives
+    the axles from the body). An undamped suspension leaves the body's own modes
+    undetermined (the matrix is singular at their frequencies), so a damping is required.
+
+    Parameters
+    ----------
+    axle_accel_m_s2 : array_like (N, 2)
+        Front and rear axle accelerometers (gravity removed), m/s^2.
+    fs_hz : float
+        Sample rate, Hz.
+    vehicle : TwoAxleParams or anything :func:`as_two_axle` reads
+        The vehicle model.
+    lowpass_hz : float, optional
+        Band limit of the output, Hz (default ``0.4 fs``).
+
+    Returns
+    -------
+    ndarray (N, 2)
+        Body acceleration above the front and the rear axle, m/s^2.
+
+    Raises
+    ------
+    ConfigError
+        For bad shapes or sample rate, or a suspension without damping.
+
+    """
+    v = as_two_axle(vehicle)
+    y = _pair(axle_accel_m_s2, fs_hz, 'axle')
+    if not all(a.suspension_damping_n_s_m > 0 for a in v.axles):
+        msg = ('axle accelerometers alone need a damped suspension (suspension_damping_n_s_m '
+               '> 0): without damping the body modes are not determined by the axles')
+        raise ConfigError(msg)
+    n = y.shape[0]
+    nfft, f, w = _grid(n, fs_hz)
+    susp = _suspensions(v, w)                                   # (F, 2)
+    lever = np.stack([np.ones(2), np.array([a.position_m for a in v.axles])])   # (2, 2)
+    system = np.einsum('ij,fj,kj->fik', lever, susp, lever)
+    system[:, 0, 0] -= w ** 2 * v.body_mass_kg
+    system[:, 1, 1] -= w ** 2 * v.pitch_inertia_kg_m2
+    spec_y = fft.rfft(_mirror(y - y[0], nfft), axis=0)
+    rhs = np.einsum('ij,fj->fi', lever, susp * spec_y)
+    heave_pitch = np.linalg.solve(system, rhs[:, :, None])[:, :, 0]
+    spec_b = heave_pitch @ lever                                # (F, 2): z'' + a_i theta''
+    spec_b *= _lowpass_gain(f, lowpass_hz or 0.4 * fs_hz)[:, None]
+    return fft.irfft(spec_b, nfft, axis=0)[:n] + y[0]
 
 
 def static_wheel_loads_n(vehicle: Any, gravity_m_s2: float = 9.81) -> np.ndarray:
@@ -339,12 +410,9 @@ def wheel_forces_n(body_accel_m_s2: ArrayLike, body_positions_m: Sequence[float]
             raise ConfigError(msg)
         b = body_point_acceleration(body_accel_m_s2, body_positions_m, arms)
         n = b.shape[0]
-        nfft = fft.next_fast_len(2 * n)
-        f = fft.rfftfreq(nfft, 1.0 / fs_hz)
-        w = 2.0 * np.pi * f
-        stiff = np.array([a.suspension_stiffness_n_m + 1j * w * a.suspension_damping_n_s_m
-                          for a in v.axles]).T
-        spec = _axle_from_body(fft.rfft(_mirror(b - b[0], nfft), axis=0), w, stiff, v)
+        nfft, f, w = _grid(n, fs_hz)
+        spec = _axle_from_body(fft.rfft(_mirror(b - b[0], nfft), axis=0), w,
+                               _suspensions(v, w), v)
         spec *= _lowpass_gain(f, lowpass_hz or 0.4 * fs_hz)[:, None]
         y = fft.irfft(spec, nfft, axis=0)[:n]
     else:

@@ -14,6 +14,8 @@ single-sensor result by the model-based estimate of :func:`~.two_axle.estimate_t
   (:func:`~modeshape_estimator.passage.checks.vertical_from_gravity`, as the passage code
   does for the main stream), then gravity (the scenario's, 9.81 m/s^2 without one) is
   subtracted;
+* body: a vehicle with accelerometers on both axles and none on the body gets the body above
+  each axle from the axles through the suspensions (:func:`~.contact.body_from_axles`);
 * chainage: the odometry's, interpolated by the passage and smoothed (its reports' noise
   would enter every mode's band, :mod:`.chainage`), is the front wheel's; the rear
   wheel is a wheelbase behind it. A reverse crossing (chainage falling) is estimated in its
@@ -55,7 +57,7 @@ from ..pipeline import BASELINE_METHOD, estimate
 from ..result import EstimationResult
 from .bumps import lowest_mode_hz, without_bumps
 from .chainage import smooth_chainage
-from .contact import as_two_axle
+from .contact import as_two_axle, body_from_axles
 from .identify import auto_frequencies, road_cancelled
 from .fit_trust import FIT_TRUST, fit_trust, mode_checks, top_snr_db
 from .timing import corrected_estimate, INFORMATIVE_RESIDUAL, timing_offset
@@ -208,14 +210,21 @@ def wheel_streams(passage: Passage, streams: Mapping[str, Any], setup: TwoAxleSe
         else:
             axle[s.axle] = acc
     v = as_two_axle(setup.vehicle)
+    axles = np.stack([axle[0], axle[1]], axis=1) if sorted(axle) == [0, 1] else None
+    if not body:
+        if axles is None:
+            msg = ('a two-axle estimate needs a body accelerometer or one on each axle; the '
+                   f'vehicle has {", ".join(s.name for s in setup.sensors)}')
+            raise PassageError(msg)
+        # no body accelerometer: the body above each axle from the axles (its balance)
+        body = list(body_from_axles(axles, passage.fs_hz, v).T)
+        pos = [a.position_m for a in v.axles]
     front = smooth_chainage(passage.chainage_m, passage.fs_hz)
     if passage.direction == Direction.REVERSE:
         front = float(passage.bridge_length_m) - front
     wheelbase = v.axles[0].position_m - v.axles[1].position_m
     return WheelStreams(float(passage.fs_hz),
-                        np.stack(body, axis=1) if body else np.zeros((n, 0)), tuple(pos),
-                        np.stack([axle[0], axle[1]], axis=1) if sorted(axle) == [0, 1]
-                        else None,
+                        np.stack(body, axis=1), tuple(pos), axles,
                         np.stack([front, front - wheelbase], axis=1),
                         np.asarray(passage.speed_m_s, dtype=np.float64),
                         float(passage.bridge_length_m))

@@ -46,7 +46,8 @@ from ..shapes.contact import band_limit_hz
 from ..shapes.residual import residual_signal
 from .bumps import without_bumps
 from .identify import auto_frequencies
-from .contact import (as_two_axle, body_point_acceleration, wheel_contact_acceleration,
+from .contact import (as_two_axle, body_from_axles, body_point_acceleration,
+                      wheel_contact_acceleration,
                       wheel_forces_n)
 from .model_fit import fit_modes, shape_at, WheelRecord
 
@@ -108,7 +109,8 @@ class TwoAxleEstimate(NamedTuple):
     identification: Any = None          # identify 'auto': the identify.AutoFrequencies
 
 
-def streams_from_simulation(sim: Any, *, axle_sensors: bool = True) -> WheelStreams:
+def streams_from_simulation(sim: Any, *, axle_sensors: bool = True,
+                            body_sensors: bool = True) -> WheelStreams:
     """
     Return the :class:`WheelStreams` of a ``bridge_sim`` two-axle ``SimulationResult``.
 
@@ -119,6 +121,9 @@ def streams_from_simulation(sim: Any, *, axle_sensors: bool = True) -> WheelStre
         ``speed_m_s``, ``time_s``, ``gravity_m_s2`` and ``scenario`` (vehicle, bridge).
     axle_sensors : bool
         Use the axle accelerometers (False: the body ones only).
+    body_sensors : bool
+        Use the body accelerometers (False: the axle ones only, the body above each axle
+        from them, :func:`~.contact.body_from_axles`).
 
     Returns
     -------
@@ -143,11 +148,17 @@ def streams_from_simulation(sim: Any, *, axle_sensors: bool = True) -> WheelStre
         else:
             axle[int(np.argmin([abs(v.axles[0].position_m - offset - a.position_m)
                                 for a in v.axles]))] = acc
-    if not body or (axle_sensors and sorted(axle) != [0, 1]):
-        msg = (f'the run needs >= 1 body and (axle_sensors) 2 axle accelerometers, got '
-               f'{[(s.name, s.mount) for s in sim.sensors]}')
+    if not (body or not body_sensors) or (axle_sensors and sorted(axle) != [0, 1]):
+        msg = (f'the run needs >= 1 body (body_sensors) and 2 axle (axle_sensors) '
+               f'accelerometers, got {[(s.name, s.mount) for s in sim.sensors]}')
         raise ConfigError(msg)
+    if not (axle_sensors or body_sensors):
+        raise ConfigError('streams_from_simulation: body_sensors or axle_sensors must be True')
     t = np.asarray(sim.time_s, dtype=np.float64)
+    if not body_sensors:
+        body = list(body_from_axles(np.stack([axle[0], axle[1]], axis=1),
+                                    1.0 / float(np.median(np.diff(t))), v).T)
+        pos = [a.position_m for a in v.axles]
     return WheelStreams(1.0 / float(np.median(np.diff(t))), np.stack(body, axis=1),
                         tuple(pos),
                         np.stack([axle[0], axle[1]], axis=1) if axle_sensors else None,
