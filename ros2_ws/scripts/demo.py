@@ -192,6 +192,13 @@ def plan_drive(opts):
     return Plan(name, sim_params, paper, scenario, fe_hz, vehicle_hz, crossing_s, names)
 
 
+def sensor_delay_s(sensor, scenario):
+    """Group delay of preset ``sensor`` at the simulator's rate (one sample per step), s."""
+    from vehicle_sensor.accelerometer import Accelerometer, AccelerometerConfig
+    return Accelerometer(AccelerometerConfig.preset(sensor),
+                         1.0 / float(scenario.dt_s)).group_delay_s
+
+
 def _start_nodes(graph, opts, plan, wait):
     """Start the estimator and the sensor node, wait for them, then start the simulator."""
     from driveby_bringup.local_graph import config_file
@@ -200,6 +207,9 @@ def _start_nodes(graph, opts, plan, wait):
                   'reference': f'scenario:{plan.name}',
                   'bridge_length_m': float(plan.scenario.bridge.length_m),
                   'vehicle_frequency_hz': plan.vehicle_hz}
+    # the sensor's anti-alias filter delays its data behind its stamps: the estimator takes
+    # that delay off (passage.imu_delay_s), as a user sets it for a known sensor
+    est_params['passage.imu_delay_s'] = round(sensor_delay_s(opts.sensor, plan.scenario), 7)
     sensor_params, est_imu, truth_imu = {}, ['/vehicle/imu'], ['/bridge_sim/imu']
     if plan.accelerometers:
         # several accelerometers: the estimator takes every one with the vehicle's model
