@@ -21,7 +21,6 @@ scenario's ``vehicle.accelerometers``).
 """
 import argparse
 import json
-import math
 from pathlib import Path
 import shutil
 import sys
