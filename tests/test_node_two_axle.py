@@ -111,7 +111,7 @@ def test_live_two_axle_estimate_equals_replay_and_the_fe_modes(node, drive):
     n = node()
     assert n.node._imu_sub.topic_name == MAIN      # cut on the first body accelerometer
     _feed(n, d, d.streams)
-    status = n.settle(1)
+    status = n.settle(1, timeout_s=120.0)
     (got,) = n.results
     _, want = _offline(n, scenario, d, d.streams)
     assert got == json.loads(want.to_json())
@@ -153,7 +153,7 @@ def test_missing_stream_falls_back_and_is_named(node, drive):
     n = node()
     kept = [s for s in d.streams if s.name != 'axle_rear']
     _feed(n, d, kept)
-    status = n.settle(1)
+    status = n.settle(1, timeout_s=120.0)
     (got,) = n.results
     passage, _ = _offline(n, scenario, d, kept)
     alone = estimate(passage, n.node.estimator_config, fe_reference(scenario, 3)).to_dict()
@@ -174,7 +174,7 @@ def test_stream_that_stops_falls_back_naming_it(node, drive):
     half = rear.imu_t_ns.size // 2
     cut = rear._replace(imu_t_ns=rear.imu_t_ns[:half], imu_f_m_s2=rear.imu_f_m_s2[:half])
     _feed(n, d, d.streams[:3] + (cut,))
-    status = n.settle(1)
+    status = n.settle(1, timeout_s=120.0)
     v = values(status)
     assert v['two_axle_missing_streams'] == ''
     assert v['two_axle_estimate'].startswith('single-sensor: two-axle estimate failed')

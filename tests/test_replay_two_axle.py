@@ -285,3 +285,30 @@ def test_a_vehicle_with_axle_accelerometers_only_gives_the_fe_shapes(tmp_path):
         truth = fe.shapes_at(np.asarray(m['positions_m']))[m['mode'] - 1]
         assert paper_mac(np.asarray(m['shape']), truth) >= 0.99, m['mode']
         assert abs(m['unloaded_frequency_hz'] / fe.frequency_hz(m['mode']) - 1.0) < 0.01
+
+
+def test_replay_combine_mixes_a_forward_and_a_backward_two_axle_crossing(tmp_path):
+    # the truck's drive at 2 m/s and the same drive mirrored (the truck from chainage L to
+    # 0): the backward one alone and both combined give the FE shapes and unloaded
+    # frequencies
+    scenario = load_scenario('truck')
+    length = scenario.bridge.length_m
+    sensor = simulate_cli.load_sensor('ideal')
+    drive = simulate_cli.simulate_drive(scenario, sensor)
+    back = dataclasses.replace(drive, odom_x_m=length - drive.odom_x_m,
+                               odom_v_m_s=-drive.odom_v_m_s,
+                               truth_x_m=length - drive.truth_x_m,
+                               truth_v_m_s=-drive.truth_v_m_s)
+    for name, d in (('forward', drive), ('backward', back)):
+        simulate_cli.write_drive(tmp_path / 'fleet' / name, d, scenario.to_yaml(), sensor)
+    fe = fe_reference(scenario, 3)
+    for bags, n in (([tmp_path / 'fleet' / 'backward'], 1), ([tmp_path / 'fleet'], 2)):
+        code, out, err = _replay(*bags, '--combine', '--json', tmp_path / 'c.json')
+        assert code == 0, err
+        assert f'{n} two-axle passage(s)' in out, out
+        doc = json.loads((tmp_path / 'c.json').read_text())
+        assert [m['mode'] for m in doc['modes']] == [1, 2, 3]
+        for m in doc['modes']:
+            truth = fe.shapes_at(np.asarray(m['positions_m']))[m['mode'] - 1]
+            assert paper_mac(np.asarray(m['shape']), truth) >= 0.99, (bags, m['mode'])
+            assert abs(m['frequency_hz'] / fe.frequency_hz(m['mode']) - 1.0) < 0.01

@@ -140,9 +140,12 @@ def test_a_wrong_start_frequency_is_not_trusted(drive):
                                identify='residual' if rough else 'front',
                                cancel_road=rough).frequencies_hz
     macs, trust = _checked(drive, streams, loaded * np.array([1.0, 0.75, 1.0]), None)
-    # a wrong shape is flagged (with the lower modes taken out of its band the refit may
-    # still find the true mode: then right, and flagged or not)
+    # a wrong shape is flagged (on a road-cancelled fit, with the lower modes taken out of
+    # its band, the refit may still find the true mode: then right, and flagged or not);
+    # on a smooth road the scan stays within 10 % of the wrong start: refused
     assert macs[1] >= SHAPE_MAC_TARGET or not trust[1]['trusted'], (name, macs)
+    if not rough:
+        assert macs[1] < SHAPE_MAC_TARGET and not trust[1]['trusted'], (name, macs)
     _trusted_are_right(name, macs, trust)
 
 

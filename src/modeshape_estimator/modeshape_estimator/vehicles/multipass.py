@@ -53,7 +53,7 @@ from ..multipass_partials import passage_set
 from ..reference import mac, paper_mac
 from ..shapes.contact import band_limit_hz
 from ..shapes.residual import residual_signal
-from .contact import as_two_axle, wheel_forces_n
+from .contact import wheel_forces_n
 from .model_fit import (_Band, _factors, _Spectra, band_edges_hz, basis_size, LM_TOL,
                         RATE_PER_EDGE, RESHAPE_ROUNDS, SCAN_STEP, SHIFT_SAFETY, WheelRecord)
 from .two_axle import contact_passage, loaded_frequencies
@@ -160,18 +160,17 @@ def recorded_passage(passage: Any, streams: Any, setup: Any, config: Any,
     Return the :class:`WheelPassage` of a crossing cut from a recorded drive.
 
     ``streams`` the record's ``imu_streams``, ``setup`` its
-    :class:`~.from_record.TwoAxleSetup`, ``config`` the estimator's (IMU delay, gaps);
-    a reverse crossing has the rear wheel a wheelbase *above* the front one.
+    :class:`~.from_record.TwoAxleSetup`, ``config`` the estimator's (IMU delay, gaps).
+    :func:`~.from_record.wheel_streams` gives a reverse crossing in travel chainage; its
+    wheels are put back in bridge chainage (the rear wheel a wheelbase *above* the front
+    one), where :func:`wheel_passage` finds it mirrored.
     """
     from ..passage.record import Direction
     from .from_record import wheel_streams
     ws = wheel_streams(passage, streams, setup, imu_delay_s=config.passage.imu_delay_s,
                        max_gap_s=config.passage.max_gap_s)
     if passage.direction != Direction.FORWARD:
-        v = as_two_axle(setup.vehicle)
-        front = ws.chainage_m[:, 0]
-        wheelbase = v.axles[0].position_m - v.axles[1].position_m
-        ws = ws._replace(chainage_m=np.stack([front, front + wheelbase], axis=1))
+        ws = ws._replace(chainage_m=float(ws.bridge_length_m) - ws.chainage_m)
     return wheel_passage(ws, setup.vehicle, frequencies_hz, gravity_m_s2=setup.gravity_m_s2,
                          passage=passage, source=passage.source, index=passage.index)
 
