@@ -28,7 +28,7 @@ import pytest
 
 from bridge_sim.scenario import load_scenario
 from bridge_sim.simulation import simulate
-from driveby_studies.drives import fe_modes
+from driveby_studies.drives import fe_modes, preset_streams
 from modeshape_estimator.reference import paper_mac
 from modeshape_estimator.vehicles import estimate_two_axle, streams_from_simulation
 from modeshape_estimator.vehicles.from_record import model_fit_checked
@@ -44,24 +44,10 @@ CASES = (('truck', None, False), ('truck_8ms', None, False), ('van', None, False
 
 
 def _seismic(sim, streams, *, delay_off):
-    """The streams seen through the seismic preset (one seed per sensor), delay taken off."""
-    cfg = AccelerometerConfig.preset('seismic')
-    g = float(sim.gravity_m_s2)
-    t_ns = np.round(np.asarray(sim.time_s) * 1e9).astype(np.int64)
-    t = t_ns * 1e-9
-    delays = []
-
-    def sensed(accel, seed):
-        sensor = Accelerometer(cfg, input_rate_hz=streams.fs_hz, seed=seed)
-        stamps, f = sensor.process(t_ns, accel + g)
-        assert np.array_equal(stamps, t_ns)
-        delays.append(sensor.group_delay_s)
-        # as the passage cutter does with imu_delay_s: the values at their true times
-        return np.interp(t, t - sensor.group_delay_s, f) - g if delay_off else f - g
-    body = np.stack([sensed(a, k) for k, a in enumerate(streams.body_accel_m_s2.T)], axis=1)
-    axle = np.stack([sensed(a, 2 + k) for k, a in enumerate(streams.axle_accel_m_s2.T)],
-                    axis=1)
-    return streams._replace(body_accel_m_s2=body, axle_accel_m_s2=axle), delays[0]
+    """The streams seen through the seismic preset (one seed per sensor), and its delay."""
+    delay_s = Accelerometer(AccelerometerConfig.preset('seismic'),
+                            input_rate_hz=streams.fs_hz).group_delay_s
+    return preset_streams(sim, streams, 'seismic', delay_off=delay_off), delay_s
 
 
 def _fit(streams, scenario, freqs, rough):

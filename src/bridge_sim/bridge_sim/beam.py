@@ -198,6 +198,15 @@ def element_matrices(length_m, ei_n_m2, mass_per_length_kg_m):
     return k, m
 
 
+def _element_coordinates(nodes_x_m, x_m):
+    """Element index, length, local coordinate ``xi`` in [0, 1] and on-mesh mask of ``x_m``."""
+    nodes = np.asarray(nodes_x_m, float)
+    x = np.asarray(x_m, float)
+    e = np.clip(np.searchsorted(nodes, x, side='right') - 1, 0, nodes.size - 2)
+    h = nodes[e + 1] - nodes[e]
+    return e, h, (x - nodes[e]) / h, (x >= nodes[0]) & (x <= nodes[-1])
+
+
 def shape_functions(nodes_x_m, x_m):
     """
     Hermite cubic shape functions of a mesh at chainages ``x_m``.
@@ -217,19 +226,13 @@ def shape_functions(nodes_x_m, x_m):
         Weights such that ``w(x) = values . u[dofs]``.
 
     """
-    nodes = np.asarray(nodes_x_m, float)
-    x = np.asarray(x_m, float)
-    n_el = nodes.size - 1
-    e = np.clip(np.searchsorted(nodes, x, side='right') - 1, 0, n_el - 1)
-    h = nodes[e + 1] - nodes[e]
-    xi = (x - nodes[e]) / h
+    e, h, xi, on = _element_coordinates(nodes_x_m, x_m)
     xi2 = xi * xi
     xi3 = xi2 * xi
     values = np.stack([1.0 - 3.0 * xi2 + 2.0 * xi3,
                        h * (xi - 2.0 * xi2 + xi3),
                        3.0 * xi2 - 2.0 * xi3,
                        h * (xi3 - xi2)], axis=-1)
-    on = (x >= nodes[0]) & (x <= nodes[-1])
     values = np.where(on[..., None], values, 0.0)
     dofs = 2 * e[..., None] + np.arange(4)
     return dofs.astype(np.int64), values
@@ -253,18 +256,12 @@ def shape_slopes(nodes_x_m, x_m):
         :func:`shape_functions`).
 
     """
-    nodes = np.asarray(nodes_x_m, float)
-    x = np.asarray(x_m, float)
-    n_el = nodes.size - 1
-    e = np.clip(np.searchsorted(nodes, x, side='right') - 1, 0, n_el - 1)
-    h = nodes[e + 1] - nodes[e]
-    xi = (x - nodes[e]) / h
+    _, h, xi, on = _element_coordinates(nodes_x_m, x_m)
     xi2 = xi * xi
     slopes = np.stack([6.0 * (xi2 - xi) / h,
                        1.0 - 4.0 * xi + 3.0 * xi2,
                        6.0 * (xi - xi2) / h,
                        3.0 * xi2 - 2.0 * xi], axis=-1)
-    on = (x >= nodes[0]) & (x <= nodes[-1])
     return np.where(on[..., None], slopes, 0.0)
 
 

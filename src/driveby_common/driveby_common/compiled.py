@@ -14,11 +14,19 @@ except ImportError:  # pragma: no cover
 __all__ = ['jit', 'numba']
 
 
-def jit(fn):
-    """Compile ``fn`` with numba, cached on disk when the cache directory is writable."""
+def jit(fn=None, *, inline=False):
+    """
+    Compile ``fn`` with numba, cached on disk when the cache directory is writable.
+
+    ``inline=True`` (as ``@jit(inline=True)``): a small helper of other kernels, inlined
+    into each caller by numba (no call in their inner loops).
+    """
+    if fn is None:
+        return lambda f: jit(f, inline=inline)
     if numba is None:  # pragma: no cover
         return fn
+    options = {'inline': 'always'} if inline else {}
     try:
-        return numba.njit(cache=True)(fn)
+        return numba.njit(cache=True, **options)(fn)
     except RuntimeError:  # pragma: no cover - no writable cache location
-        return numba.njit(fn)
+        return numba.njit(**options)(fn)

@@ -107,14 +107,16 @@ def noisy_accel(sim: Any, noise_ug_rthz: float, seed: int) -> np.ndarray:
     return np.stack(out, axis=1)
 
 
-def preset_streams(sim: Any, streams: Any, preset: str) -> Any:
+def preset_streams(sim: Any, streams: Any, preset: str, *, delay_off: bool = True) -> Any:
     """
     Return a two-axle vehicle's streams seen through an accelerometer ``preset``.
 
     Every stream (body 0, 1, then axle 0, 1; seeds 0-3 in that order) through
-    ``vehicle_sensor``'s model at the simulation's rate, its anti-alias filter's group delay
-    taken off the values (as the passage cutter does with ``imu_delay_s``: the values at
-    their true times). ``streams``: ``WheelStreams`` of ``streams_from_simulation(sim)``.
+    ``vehicle_sensor``'s model at the simulation's rate (the preset's output rate; a preset
+    that decimates is refused), its anti-alias filter's group delay taken off the values
+    unless ``delay_off`` is False (as the passage cutter does with ``imu_delay_s``: the
+    values at their true times). ``streams``: ``WheelStreams`` of
+    ``streams_from_simulation(sim)``.
     """
     cfg = AccelerometerConfig.preset(preset)
     g = float(sim.gravity_m_s2)
@@ -123,8 +125,10 @@ def preset_streams(sim: Any, streams: Any, preset: str) -> Any:
 
     def sensed(accel, seed):
         sensor = Accelerometer(cfg, input_rate_hz=streams.fs_hz, seed=seed)
-        _, f = sensor.process(t_ns, accel + g)
-        return np.interp(t, t - sensor.group_delay_s, f) - g
+        stamps, f = sensor.process(t_ns, accel + g)
+        if not np.array_equal(stamps, t_ns):
+            raise ValueError(f'preset {preset!r} does not sample at the simulation\'s rate')
+        return np.interp(t, t - sensor.group_delay_s, f) - g if delay_off else f - g
     body = np.stack([sensed(a, k) for k, a in enumerate(streams.body_accel_m_s2.T)], axis=1)
     axle = np.stack([sensed(a, 2 + k) for k, a in enumerate(streams.axle_accel_m_s2.T)],
                     axis=1)

@@ -36,7 +36,7 @@ from bridge_sim.scenario import load_scenario
 from bridge_sim.simulation import simulate
 from driveby_common.engine import map_cases
 from driveby_common.errors import DrivebyError
-from modeshape_estimator.pipeline import estimate, EstimatorConfig, paper_pipeline
+from modeshape_estimator.pipeline import estimate, EstimatorConfig
 from modeshape_estimator.reference import fe_reference, paper_mac
 from modeshape_estimator.vehicles import estimate_two_axle, streams_from_simulation
 from modeshape_estimator.vehicles.from_record import model_fit_checked
@@ -44,9 +44,9 @@ from modeshape_estimator.vehicles.multipass import combine_two_axle, wheel_passa
 from modeshape_estimator.vehicles.two_axle import auto_start_frequencies
 import numpy as np
 
-from .drives import fe_modes, preset_streams, sensed_passage, simulated_passage
+from .drives import fe_modes, preset_streams, sensed_passage
 from .figures import new_figure, save_figure
-from .vehicles_study import _one_run, CASES, COMBINED_CASES, POSITIONS
+from .vehicles_study import _one_run, _paper, _shifts, CASES, COMBINED_CASES, POSITIONS
 from .vehicles_table import CaseResult, format_vehicles_table, Target
 
 __all__ = ['JOINT_SPEEDS', 'reproduce_studies', 'ROAD_TARGETS', 'SEISMIC_CASES',
@@ -110,9 +110,8 @@ def _group(name, per_group, g):
     except DrivebyError:
         modes = ()
     mine = [modes[k].paper_mac if k < len(modes) else np.nan for k in range(MODES)]
-    freq = [modes[k].frequency_hz / freqs[k] - 1.0 if k < len(modes) else np.nan
-            for k in range(MODES)]
-    return dict(paper=paper, mine=mine, freq=freq)
+    return dict(paper=paper, mine=mine,
+                freq=_shifts([m.frequency_hz for m in modes], freqs, MODES))
 
 
 def _pipeline(passage, scenario, reference, cut):
@@ -159,16 +158,14 @@ def _two_axle_joints(name, speed):
                 reference=smooth[OURS][0])
 
 
-def _paper_body(sim, body_accel, freqs):
+def _paper_body(sim, body_accel, freqs, ref):
     """Run the paper's pipeline on the body sensor above the front axle (NaN: not found)."""
-    ref = fe_modes(sim.scenario, MODES, POSITIONS)[1]
     try:
-        res = paper_pipeline(simulated_passage(sim, accel_m_s2=body_accel[:, 0]), freqs,
-                             POSITIONS)[0]
+        shapes, _ = _paper(sim, freqs, body_accel)
     except DrivebyError:
         return list(NAN3)
-    return [paper_mac(np.asarray(res.modes[k].shape), ref[k]) if k < len(res.modes)
-            else np.nan for k in range(MODES)]
+    return [paper_mac(shapes[k], ref[k]) if k < len(shapes) else np.nan
+            for k in range(MODES)]
 
 
 def _seismic(name, speed, rough):
@@ -191,7 +188,7 @@ def _seismic(name, speed, rough):
         out[key] = dict(mine=[paper_mac(s, r) for s, r in zip(est.shapes.shapes, ref)],
                         freq=list(np.asarray(est.unloaded_frequencies_hz) / freqs - 1.0),
                         trusted=[t['trusted'] for t in checked.trust])
-    out['paper'] = _paper_body(sim, seismic.body_accel_m_s2, list(freqs))
+    out['paper'] = _paper_body(sim, seismic.body_accel_m_s2, list(freqs), ref)
     return out
 
 
@@ -301,15 +298,15 @@ def shapes_figure(out: Path, name: str = 'truck_rough_a', seed: int = 0) -> Path
     freqs, ref = fe_modes(base, MODES, POSITIONS)
     fine = np.linspace(0.0, float(base.bridge.length_m), 301)
     fe_fine = fe_modes(base, MODES, fine)[1]
-    est = estimate_two_axle(streams_from_simulation(sim), sim.scenario.vehicle,
-                            positions_m=POSITIONS, method='model', n_modes=MODES)
-    paper = paper_pipeline(simulated_passage(sim, accel_m_s2=streams_from_simulation(
-        sim, axle_sensors=False).body_accel_m_s2[:, 0]), list(freqs), POSITIONS)[0]
+    streams = streams_from_simulation(sim)
+    est = estimate_two_axle(streams, sim.scenario.vehicle, positions_m=POSITIONS,
+                            method='model', n_modes=MODES)
+    paper, _ = _paper(sim, list(freqs), streams.body_accel_m_s2)
     fig, ax = new_figure(MODES)
     for k in range(MODES):
         scale = np.max(np.abs(fe_fine[k]))
         ax[k, 0].plot(fine, fe_fine[k] / scale, 'k-', lw=1.4, label='FE')
-        for shape, style, what in ((np.asarray(paper.modes[k].shape), 'v--C3', "paper's method"),
+        for shape, style, what in ((paper[k], 'v--C3', "paper's method"),
                                    (np.asarray(est.shapes.shapes[k]), 'o-C0',
                                     'ours (model, frequencies found automatically)')):
             unit = shape * np.sign(shape @ ref[k]) / np.max(np.abs(shape))   # FE's sign

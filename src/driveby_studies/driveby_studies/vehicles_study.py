@@ -68,10 +68,16 @@ POSITIONS = np.linspace(0.0, 30.0, 21)
 METHODS = ('paper', 'contact', 'residual_ls', 'model', 'model_auto')
 
 
-def _paper(sim, freqs):
-    """Run the paper's pipeline on the first body sensor (above the front axle)."""
-    st = streams_from_simulation(sim, axle_sensors=False)
-    p = simulated_passage(sim, accel_m_s2=st.body_accel_m_s2[:, 0])
+def _paper(sim, freqs, body_accel=None):
+    """
+    Run the paper's pipeline on the first body sensor (above the front axle).
+
+    ``body_accel``: the body sensors' records (N, s) to use instead of the simulation's
+    ideal ones.
+    """
+    if body_accel is None:
+        body_accel = streams_from_simulation(sim, axle_sensors=False).body_accel_m_s2
+    p = simulated_passage(sim, accel_m_s2=body_accel[:, 0])
     res = paper_pipeline(p, freqs, POSITIONS)[0]
     return [np.asarray(m.shape) for m in res.modes], [m.frequency_hz for m in res.modes]
 

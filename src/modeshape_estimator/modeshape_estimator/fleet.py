@@ -275,7 +275,7 @@ def _to_combine(p, rec, setup, config, reference, notes, path):
                  for k in range(1, config.modes + 1)]
         if None in freqs:
             freqs = [m.frequency_hz for m in start_result(p, ws, setup, config, reference).modes]
-        return recorded_passage(p, rec.imu_streams, setup, config, freqs)
+        return recorded_passage(p, ws, setup, freqs)
     except EstimatorError as exc:
         notes.append(f'{path}: passage {p.index}: two-axle passage failed ({exc}): '
                      f'single-sensor passage')
@@ -317,33 +317,34 @@ def read_bag(path: Any, args: Any) -> Tuple[Any, Optional[str]]:
     except MissingTopicError:
         if args.imu_topic != drive_bag.IMU_TOPIC:
             raise
-        topic, which = _main_topic(path, args)
+        rec, topic, which = _main_topic(path, args)
         if topic is None:
             raise
-    rec = drive_bag.read_drive(path, imu_topic=topic, odom_topic=args.odom_topic)
-    return rec, (f'no {drive_bag.IMU_TOPIC} in the bag: passages cut from {topic}, the '
-                 f'first {which} accelerometer of the two-axle vehicle')
+    return rec.with_main_stream(topic), (
+        f'no {drive_bag.IMU_TOPIC} in the bag: passages cut from {topic}, the first '
+        f'{which} accelerometer of the two-axle vehicle')
 
 
 def _main_topic(path, args):
     """
-    Return the stream to cut on and what it is, or (None, '').
+    Return the record read on some stream, the stream to cut on and what it is.
 
     The first recorded body accelerometer of the bag's two-axle vehicle; without one on
-    the body, its first recorded accelerometer (as the live node, ``vehicles.live``).
+    the body, its first recorded accelerometer (as the live node, ``vehicles.live``);
+    (record or None, None, '') when there is none.
     """
     streams = sorted(t.name for t in drive_bag.bag_topics(path)
                      if t.name.startswith('/vehicle/') and t.message_count > 0
                      and drive_bag.is_imu_stream_topic(t.name))
     if not streams:
-        return None, ''
+        return None, None, ''
     rec = drive_bag.read_drive(path, imu_topic=streams[0], odom_topic=args.odom_topic)
     setup, _ = _two_axle_setup(_scenario(rec.scenario_yaml, path), args)
     recorded = [] if setup is None else [s for s in setup.sensors if s.topic in streams]
     body = [s for s in recorded if s.mount == 'body']
     if body:
-        return body[0].topic, 'body'
-    return (recorded[0].topic, 'recorded') if recorded else (None, '')
+        return rec, body[0].topic, 'body'
+    return (rec, recorded[0].topic, 'recorded') if recorded else (rec, None, '')
 
 
 def replay_bag(path: Any, args: Any, config: Any, *,

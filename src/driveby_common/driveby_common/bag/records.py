@@ -6,7 +6,7 @@ nanoseconds (``t_ns``, int64); specific force is in m/s^2.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from types import MappingProxyType
 from typing import Mapping, NamedTuple
@@ -160,6 +160,17 @@ class DriveRecord:
     imu_streams: Mapping[str, ImuStream] = field(
         default_factory=lambda: MappingProxyType({}))
     recovered: Recovery | None = None
+
+    def with_main_stream(self, topic: str) -> 'DriveRecord':
+        """
+        Return the record with ``topic`` (one of :attr:`imu_streams`) as its main stream.
+
+        The same record as ``read_drive(path, imu_topic=topic)`` gives (every stream is read
+        whichever is the main one), without reading the bag again.
+        """
+        s = self.imu_streams[topic]
+        return replace(self, imu_topic=topic, imu_t_ns=s.t_ns, imu_f=s.f_m_s2,
+                       imu_log_t_ns=s.log_t_ns, imu_frame_id=s.frame_id)
 
     @property
     def imu_z(self) -> np.ndarray:

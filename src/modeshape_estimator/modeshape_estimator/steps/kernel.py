@@ -130,6 +130,33 @@ def _dif_single(xr, xi, tw_re, tw_im, h):
                 xi[j, c] = dr * wi + di * wr
 
 
+@_jit(inline=True)
+def _dif4_store(xr, xi, e0, e1, e2, e3, c, a0r, a0i, a1r, a1i, a2r, a2i, a3r, a3i,
+                wr0, wi0, wr1, wi1, vr, vi):
+    """
+    Two decimation-in-frequency stages on four elements, stored at rows ``e0..e3``, col ``c``.
+
+    Stage ``h`` pairs (e0, e2) and (e1, e3) with twiddles ``w0``, ``w1``; stage ``h / 2``
+    pairs (e0, e1) and (e2, e3) with ``v``.
+    """
+    y0r, y0i = a0r + a2r, a0i + a2i
+    dr, di = a0r - a2r, a0i - a2i
+    y2r, y2i = dr * wr0 - di * wi0, dr * wi0 + di * wr0
+    y1r, y1i = a1r + a3r, a1i + a3i
+    dr, di = a1r - a3r, a1i - a3i
+    y3r, y3i = dr * wr1 - di * wi1, dr * wi1 + di * wr1
+    xr[e0, c] = y0r + y1r
+    xi[e0, c] = y0i + y1i
+    dr, di = y0r - y1r, y0i - y1i
+    xr[e1, c] = dr * vr - di * vi
+    xi[e1, c] = dr * vi + di * vr
+    xr[e2, c] = y2r + y3r
+    xi[e2, c] = y2i + y3i
+    dr, di = y2r - y3r, y2i - y3i
+    xr[e3, c] = dr * vr - di * vi
+    xi[e3, c] = dr * vi + di * vr
+
+
 @_jit
 def _dif_pass(xr, xi, tw_re, tw_im, h):
     """
@@ -148,26 +175,10 @@ def _dif_pass(xr, xi, tw_re, tw_im, h):
             wr1, wi1 = tw_re[h + q + k], tw_im[h + q + k]
             vr, vi = tw_re[q + k], tw_im[q + k]
             for c in range(m):
-                # stage h: (e0, e2) and (e1, e3)
-                ar, ai, br, bi = xr[e0, c], xi[e0, c], xr[e2, c], xi[e2, c]
-                y0r, y0i = ar + br, ai + bi
-                dr, di = ar - br, ai - bi
-                y2r, y2i = dr * wr0 - di * wi0, dr * wi0 + di * wr0
-                ar, ai, br, bi = xr[e1, c], xi[e1, c], xr[e3, c], xi[e3, c]
-                y1r, y1i = ar + br, ai + bi
-                dr, di = ar - br, ai - bi
-                y3r, y3i = dr * wr1 - di * wi1, dr * wi1 + di * wr1
-                # stage h / 2: (e0, e1) and (e2, e3)
-                xr[e0, c] = y0r + y1r
-                xi[e0, c] = y0i + y1i
-                dr, di = y0r - y1r, y0i - y1i
-                xr[e1, c] = dr * vr - di * vi
-                xi[e1, c] = dr * vi + di * vr
-                xr[e2, c] = y2r + y3r
-                xi[e2, c] = y2i + y3i
-                dr, di = y2r - y3r, y2i - y3i
-                xr[e3, c] = dr * vr - di * vi
-                xi[e3, c] = dr * vi + di * vr
+                _dif4_store(xr, xi, e0, e1, e2, e3, c,
+                            xr[e0, c], xi[e0, c], xr[e1, c], xi[e1, c],
+                            xr[e2, c], xi[e2, c], xr[e3, c], xi[e3, c],
+                            wr0, wi0, wr1, wi1, vr, vi)
 
 
 @_jit
@@ -252,24 +263,8 @@ def _dif_first(cols, xr, xi, tw_re, tw_im, h):
             x1 = cols[e1, c] if in1 else 0j
             x2 = cols[e2, c] if in2 else 0j
             x3 = cols[e3, c] if in3 else 0j
-            ar, ai, br, bi = x0.real, x0.imag, x2.real, x2.imag
-            y0r, y0i = ar + br, ai + bi
-            dr, di = ar - br, ai - bi
-            y2r, y2i = dr * wr0 - di * wi0, dr * wi0 + di * wr0
-            ar, ai, br, bi = x1.real, x1.imag, x3.real, x3.imag
-            y1r, y1i = ar + br, ai + bi
-            dr, di = ar - br, ai - bi
-            y3r, y3i = dr * wr1 - di * wi1, dr * wi1 + di * wr1
-            xr[e0, c] = y0r + y1r
-            xi[e0, c] = y0i + y1i
-            dr, di = y0r - y1r, y0i - y1i
-            xr[e1, c] = dr * vr - di * vi
-            xi[e1, c] = dr * vi + di * vr
-            xr[e2, c] = y2r + y3r
-            xi[e2, c] = y2i + y3i
-            dr, di = y2r - y3r, y2i - y3i
-            xr[e3, c] = dr * vr - di * vi
-            xi[e3, c] = dr * vi + di * vr
+            _dif4_store(xr, xi, e0, e1, e2, e3, c, x0.real, x0.imag, x1.real, x1.imag,
+                        x2.real, x2.imag, x3.real, x3.imag, wr0, wi0, wr1, wi1, vr, vi)
 
 
 @_jit
@@ -365,8 +360,8 @@ def _chol_factor(g):
 
 
 @_jit
-def _chol_apply(low, x):
-    """Solve ``low low^H y = x`` in place (every column of ``x``)."""
+def _forward(low, x):
+    """Solve ``low y = x`` in place (lower triangular ``low``, every column of ``x``)."""
     m = low.shape[0]
     for c in range(x.shape[1]):
         for i in range(m):
@@ -374,6 +369,14 @@ def _chol_apply(low, x):
             for k in range(i):
                 z -= low[i, k] * x[k, c]
             x[i, c] = z / low[i, i]
+
+
+@_jit
+def _chol_apply(low, x):
+    """Solve ``low low^H y = x`` in place (every column of ``x``)."""
+    m = low.shape[0]
+    _forward(low, x)
+    for c in range(x.shape[1]):
         for i in range(m - 1, -1, -1):
             z = x[i, c]
             for k in range(i + 1, m):
@@ -396,18 +399,6 @@ def _chol_solve(g, b):
 def _gram(base, x):
     """``base^H x`` (the columns' inner products over the rows)."""
     return np.ascontiguousarray(base.conj().T) @ x
-
-
-@_jit
-def _forward(low, x):
-    """Solve ``low y = x`` in place (lower triangular ``low``, every column of ``x``)."""
-    m = low.shape[0]
-    for c in range(x.shape[1]):
-        for i in range(m):
-            z = x[i, c]
-            for k in range(i):
-                z -= low[i, k] * x[k, c]
-            x[i, c] = z / low[i, i]
 
 
 @_jit

@@ -132,7 +132,7 @@ class StepMode:
         self._events = None
         self.u = self.uh = None
         self._gain_col = self.gain[:, None]
-        self._steps, self._impulses = {}, {}
+        self._steps = {}
         self._projectors, self._kink_cols, self._base = {}, {}, None
         self._autocorr = self._bm_rows = None
         self.h = None
@@ -155,35 +155,11 @@ class StepMode:
         self.wr = self.w[self.rows]
         self.use([])
 
-    def step(self, t_s):
-        """
-        Return the unit step at ``t_s`` on the baseband grid, band-limited to its Nyquist.
-
-        ``1/2 + Si(pi fs_b (t - t_s)) / pi``: the continuous step seen through an ideal
-        low-pass at the baseband Nyquist, which is what the band-pass ``G`` sees of it; a
-        sampled sharp step would fold its ``1 / nu`` spectrum back into the band.
-        """
-        got = self._steps.get(t_s)
-        if got is None:
-            got = 0.5 + special.sici(np.pi * self.fs_b * (self.t - t_s))[0] / np.pi
-            if len(self._steps) < 4096:
-                self._steps[t_s] = got
-        return got
-
     def G(self, cols):
         """Apply the band-pass at baseband (FFT with the exact gain, zero padded: no wrap)."""
         f = sp_fft.fft(cols, self.gain.size, axis=0)
         f *= self._gain_col
         return sp_fft.ifft(f, axis=0, overwrite_x=True)[:self.n]
-
-    def impulse(self, t_s):
-        """Band-limited unit impulse at ``t_s`` (the derivative of :meth:`step`, per sample)."""
-        got = self._impulses.get(t_s)
-        if got is None:
-            got = np.sinc(self.fs_b * (self.t - t_s))
-            if len(self._impulses) < 4096:
-                self._impulses[t_s] = got
-        return got
 
     def use(self, events):
         """Set the kink columns for the step times ``events`` (projector and data)."""
@@ -219,20 +195,27 @@ class StepMode:
         return [cache[t] if t in cache else made[t] for t in times]
 
     def _make_steps(self, times):
-        """Return the unit steps at ``times`` (columns), as :meth:`step` gives them."""
+        """
+        Return the unit steps at ``times`` (columns) on the baseband grid, band-limited.
+
+        ``1/2 + Si(pi fs_b (t - t_s)) / pi``: the continuous step seen through an ideal
+        low-pass at the baseband Nyquist, which is what the band-pass ``G`` sees of it; a
+        sampled sharp step would fold its ``1 / nu`` spectrum back into the band.
+        """
         return 0.5 + special.sici(np.pi * self.fs_b * (self.t[:, None] - times))[0] / np.pi
 
     def _make_kinks(self, times):
-        """Return ``G`` of the band-limited impulses at ``times`` on the fitted window."""
+        """
+        Return ``G`` of the band-limited impulses at ``times`` on the fitted window.
+
+        The impulse is the derivative of :meth:`_make_steps`' step per sample,
+        ``sinc(fs_b (t - t_s))``.
+        """
         imp = np.sinc(self.fs_b * (self.t[:, None] - times))
         if self.compiled:
             return g_rows(imp.astype(complex), self._gain_rev, self._plan[1], self._plan[2],
                           self._r0, self._r1, self._no_kinks, self._no_kinks)
         return self.G(imp)[self.rows]
-
-    def _kink_column(self, t_s):
-        """``G`` of the band-limited impulse at ``t_s`` on the fitted window (cached)."""
-        return self._cached(self._kink_cols, [t_s], self._make_kinks)[0]
 
     def _projector(self, key):
         """Orthonormal basis of the kink columns for step times ``key`` and the data off it."""

@@ -63,9 +63,15 @@ from .fit_trust import FIT_TRUST, fit_trust, mode_checks, top_snr_db
 from .timing import corrected_estimate, INFORMATIVE_RESIDUAL, timing_offset
 from .two_axle import contact_passage, estimate_two_axle, WheelStreams
 
-__all__ = ['CheckedFit', 'FIT_TRUST', 'model_fit_checked', 'model_result', 'passage_estimate',
-           'record_timing', 'saturated_streams', 'SensorTopic', 'start_result', 'two_axle_sensors',
-           'TwoAxleSetup', 'wheel_streams']
+__all__ = ['CheckedFit', 'FALLBACK', 'FIT_TRUST', 'MODEL_NOTE', 'model_fit_checked',
+           'model_result', 'passage_estimate', 'record_timing', 'saturated_streams',
+           'SensorTopic', 'start_result', 'two_axle_sensors', 'TwoAxleSetup', 'wheel_streams']
+
+
+FALLBACK = 'single-sensor estimate'
+"""How :func:`passage_estimate` ends the warning of its fall-back."""
+MODEL_NOTE = 'two-axle model-based estimate'
+"""How :func:`model_result` starts the warning naming its estimate."""
 
 
 class SensorTopic(NamedTuple):
@@ -390,7 +396,7 @@ def model_result(baseline: EstimationResult, streams: WheelStreams, setup: TwoAx
             ref = np.asarray(m.reference_shape, dtype=np.float64)
             upd.update(mac=mac(shape, ref), paper_mac=paper_mac(shape, ref))
         modes.append(dataclasses.replace(m, **upd))
-    note = (f'two-axle model-based estimate from {len(setup.sensors)} accelerometers '
+    note = (f'{MODEL_NOTE} from {len(setup.sensors)} accelerometers '
             f'({", ".join(setup.topics)}): frequency_hz loaded, unloaded_frequency_hz the '
             f'bridge alone, envelope |psi| in kg^-1/2')
     if timing is not None and timing.corrected:
@@ -507,7 +513,7 @@ def passage_estimate(passage: Passage, streams: Mapping[str, Any], setup: TwoAxl
 
     """
     def single(note):
-        return _noted(estimate(passage, config, reference), f'{note}: single-sensor estimate')
+        return _noted(estimate(passage, config, reference), f'{note}: {FALLBACK}')
 
     missing = setup.missing(streams)
     if missing:

@@ -23,7 +23,7 @@ from driveby_common.bag.cdr import decode_messages, frame_id_of, IMU_ACCEL_COLUM
 from driveby_common.bag.records import ImuStream
 from driveby_common.bag.topics import IMU_TYPE
 
-from .from_record import two_axle_sensors, TwoAxleSetup
+from .from_record import FALLBACK, MODEL_NOTE, two_axle_sensors, TwoAxleSetup
 from .vehicle_file import load_vehicle
 
 __all__ = ['DEFAULT_IMU_TOPIC', 'imu_streams', 'live_vehicle', 'main_topic',
@@ -32,10 +32,6 @@ __all__ = ['DEFAULT_IMU_TOPIC', 'imu_streams', 'live_vehicle', 'main_topic',
 DEFAULT_IMU_TOPIC = '/vehicle/imu'
 GRAVITY_M_S2 = 9.81
 """Gravity of a vehicle given without its scenario, m/s^2 (as ``replay`` without one)."""
-FALLBACK = 'single-sensor estimate'
-"""How :func:`~.from_record.passage_estimate` ends the warning of its fall-back."""
-MODEL_NOTE = 'two-axle model-based estimate'
-"""How :func:`~.from_record.model_result` starts the warning naming its estimate."""
 
 
 def live_vehicle(spec: str, *, error_cls: Type[Exception]

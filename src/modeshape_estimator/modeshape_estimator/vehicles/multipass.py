@@ -52,7 +52,7 @@ from ..errors import ConfigError, InsufficientDataError
 from ..multipass_partials import passage_set
 from ..reference import mac, paper_mac
 from ..shapes.contact import band_limit_hz
-from ..shapes.residual import residual_signal
+from .identify import road_cancelled
 from .contact import wheel_forces_n
 from .model_fit import (_Band, _factors, _Spectra, band_edges_hz, basis_size, LM_TOL,
                         RATE_PER_EDGE, RESHAPE_ROUNDS, SCAN_STEP, SHIFT_SAFETY, WheelRecord)
@@ -142,8 +142,7 @@ def wheel_passage(streams: Any, vehicle: Any, frequencies_hz: Sequence[float], *
     if mirrored:
         streams = streams._replace(chainage_m=length - x)
     p, u = contact_passage(streams, vehicle, band_limit_hz(streams.fs_hz, given))
-    r, _, ok = residual_signal(u, p.chainage_m, p.fs_hz)
-    found = loaded_frequencies(np.where(ok, r, 0.0), p, given)
+    found = loaded_frequencies(road_cancelled(u, p), p, given)
     loaded = np.full(given.size, np.nan)
     loaded[:min(found.size, given.size)] = found[:given.size]
     force = wheel_forces_n(streams.body_accel_m_s2, streams.body_positions_m, streams.fs_hz,
@@ -154,21 +153,17 @@ def wheel_passage(streams: Any, vehicle: Any, frequencies_hz: Sequence[float], *
     return WheelPassage(rec, mirrored, loaded, passage, str(source), index)
 
 
-def recorded_passage(passage: Any, streams: Any, setup: Any, config: Any,
+def recorded_passage(passage: Any, ws: Any, setup: Any,
                      frequencies_hz: Sequence[float]) -> WheelPassage:
     """
     Return the :class:`WheelPassage` of a crossing cut from a recorded drive.
 
-    ``streams`` the record's ``imu_streams``, ``setup`` its
-    :class:`~.from_record.TwoAxleSetup`, ``config`` the estimator's (IMU delay, gaps).
-    :func:`~.from_record.wheel_streams` gives a reverse crossing in travel chainage; its
-    wheels are put back in bridge chainage (the rear wheel a wheelbase *above* the front
-    one), where :func:`wheel_passage` finds it mirrored.
+    ``ws`` its :func:`~.from_record.wheel_streams`, ``setup`` the record's
+    :class:`~.from_record.TwoAxleSetup`. A reverse crossing's wheel streams are in travel
+    chainage; its wheels are put back in bridge chainage (the rear wheel a wheelbase
+    *above* the front one), where :func:`wheel_passage` finds it mirrored.
     """
     from ..passage.record import Direction
-    from .from_record import wheel_streams
-    ws = wheel_streams(passage, streams, setup, imu_delay_s=config.passage.imu_delay_s,
-                       max_gap_s=config.passage.max_gap_s)
     if passage.direction != Direction.FORWARD:
         ws = ws._replace(chainage_m=float(ws.bridge_length_m) - ws.chainage_m)
     return wheel_passage(ws, setup.vehicle, frequencies_hz, gravity_m_s2=setup.gravity_m_s2,

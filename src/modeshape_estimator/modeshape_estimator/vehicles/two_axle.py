@@ -43,9 +43,8 @@ from ..passage import Passage
 from ..pipeline import estimate_shapes, PAPER_FALLBACK_BAND, paper_pipeline
 from ..shapes import ModeShapes, passage_from_arrays, VehicleParams
 from ..shapes.contact import band_limit_hz
-from ..shapes.residual import residual_signal
 from .bumps import without_bumps
-from .identify import auto_frequencies
+from .identify import auto_frequencies, road_cancelled
 from .contact import (as_two_axle, body_from_axles, body_point_acceleration,
                       wheel_contact_acceleration,
                       wheel_forces_n)
@@ -316,19 +315,13 @@ def _auto_start(streams, vehicle, frequencies_hz, n_modes):
 
 def _banded_frequencies(u, passage, given, pos, lp, identify, method):
     """Coupled frequencies in search bands around ``given`` ('front' or 'residual')."""
-    sig = u[:, 0] if identify == 'front' else _residual(u, passage)
+    sig = u[:, 0] if identify == 'front' else road_cancelled(u, passage)
     if method == 'model':
         return loaded_frequencies(sig, passage, given)
     res = paper_pipeline(passage, given, pos, accel_m_s2=sig, auto=False, max_hz=lp)[0]
     if len(res.modes) == given.size:
         return np.array([m.frequency_hz for m in res.modes])
     return given
-
-
-def _residual(u, passage):
-    """Front minus rear wheel at the same chainage (the road cancelled), zero where unknown."""
-    r, _, ok = residual_signal(u, passage.chainage_m, passage.fs_hz)
-    return np.where(ok, r, 0.0)
 
 
 def loaded_frequencies(accel_m_s2: np.ndarray, passage: Passage,
